@@ -1,0 +1,126 @@
+"""The assumed-modes model against the paper's table and physics.md's 4-DOF column."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wheelset_monitor.model import AssumedModesModel
+from wheelset_monitor.params import ModelParams, WheelsetParams
+
+PAPER = WheelsetParams()
+NO_GEAR = WheelsetParams(gear_mass=0.0, gear_inertia=0.0)
+CENTRED = WheelsetParams(gear_position=PAPER.axle_length / 2)
+
+# (wheelset, load, quantity, paper, 4-DOF): physics.md's reference table, left wheel.
+TABLE = [
+    (NO_GEAR, "symmetric", "res", [95.5], [95.51]),
+    (NO_GEAR, "symmetric", "anti", [94.0], [93.97]),
+    (NO_GEAR, "antisymmetric", "anti", [192.5], [192.50]),
+    (NO_GEAR, "antisymmetric", "res", [205.0], [204.67]),
+    (PAPER, "symmetric", "res", [90.0, 191.0], [89.53, 191.33]),
+    (PAPER, "symmetric", "anti", [85.3, 193.2], [85.46, 193.29]),
+    (PAPER, "antisymmetric", "anti", [89.0, 187.0], [89.35, 186.93]),
+    (CENTRED, "symmetric", "res", [83.0], [82.92]),
+    (CENTRED, "symmetric", "anti", [76.6], [76.63]),
+    # The paper gives no number here, only "the same as with the gear near the wheel" (~191):
+    # checked against that within 1 Hz in test_centred_antisymmetric_same_as_gear_near_wheel.
+    (CENTRED, "antisymmetric", "res", None, [192.07]),
+]
+
+
+@pytest.mark.parametrize(("ws", "load", "what", "paper", "four_dof"), TABLE)
+def test_four_dof_reproduces_paper(ws, load, what, paper, four_dof):
+    res = AssumedModesModel(ws).resonances(ws.left_wheel_x, load, 10.0, 300.0)
+    got = res.resonances_hz if what == "res" else res.antiresonances_hz
+    assert len(got) == len(four_dof)
+    np.testing.assert_allclose(got, four_dof, atol=0.05)
+    if paper is not None:
+        np.testing.assert_allclose(got, paper, atol=0.5)
+
+
+def test_centred_antisymmetric_same_as_gear_near_wheel():
+    centred = AssumedModesModel(CENTRED).resonances(CENTRED.left_wheel_x, "antisymmetric")
+    near = AssumedModesModel(PAPER).resonances(PAPER.left_wheel_x, "antisymmetric")
+    assert abs(centred.resonances_hz[0] - near.resonances_hz[1]) < 1.0
+
+
+def test_right_wheel_antiresonances():
+    m = AssumedModesModel(PAPER)
+    sym = m.resonances(PAPER.right_wheel_x, "symmetric").antiresonances_hz
+    anti = m.resonances(PAPER.right_wheel_x, "antisymmetric").antiresonances_hz
+    np.testing.assert_allclose(sym, [86.65, 187.67], atol=0.05)
+    np.testing.assert_allclose(anti, [89.67, 183.04], atol=0.05)
+
+
+@pytest.mark.parametrize(
+    ("ws", "expected"),
+    [
+        (
+            NO_GEAR,
+            {
+                2: (95.51, 204.67),
+                4: (93.93, 199.95),
+                8: (93.49, 194.53),
+                16: (93.00, 191.22),
+                32: (92.80, 189.64),
+            },
+        ),
+        (
+            PAPER,
+            {
+                2: (89.53, 191.33),
+                4: (88.38, 188.15),
+                8: (87.98, 183.34),
+                16: (87.70, 180.84),
+                32: (87.53, 179.52),
+            },
+        ),
+    ],
+)
+def test_truncation_table(ws, expected):
+    for n, (f1, f2) in expected.items():
+        f = AssumedModesModel(ws, ModelParams(elastic_modes=n)).natural_frequencies_hz
+        np.testing.assert_allclose(f[:2], [f1, f2], atol=0.006)
+
+
+def test_bare_beam_closed_form():
+    bare = WheelsetParams(wheel_mass=1e-12, wheel_inertia=0.0, gear_mass=0.0, gear_inertia=0.0)
+    f = AssumedModesModel(bare, ModelParams(elastic_modes=4)).natural_frequencies_hz
+    np.testing.assert_allclose(f[:2], [205.907, 567.591], rtol=1e-4)
+
+
+def test_gear_centred_decouples():
+    m = AssumedModesModel(CENTRED)
+    sym = m.resonances(CENTRED.left_wheel_x, "symmetric", 10, 300).resonances_hz
+    anti = m.resonances(CENTRED.left_wheel_x, "antisymmetric", 10, 300).resonances_hz
+    assert len(sym) == 1
+    assert len(anti) == 1
+    assert sym[0] < 100 < anti[0]
+
+
+def test_reciprocity():
+    m = AssumedModesModel(PAPER, ModelParams(elastic_modes=8))
+    f = np.linspace(10, 300, 200)
+    h = m.frf_matrix(f, [PAPER.left_wheel_x, PAPER.right_wheel_x])
+    np.testing.assert_allclose(h[:, 0, 1], h[:, 1, 0], rtol=1e-10)
+
+
+def test_mass_line_at_low_frequency():
+    # Far below the first elastic mode the wheelset moves as a rigid body: the receptance of
+    # the symmetric load at the centre of mass tends to -2/(M_total w^2) (closed form).
+    ws = NO_GEAR
+    m = AssumedModesModel(ws)
+    total = ws.mass_per_length * ws.axle_length + 2 * ws.wheel_mass
+    f = 0.5
+    h = m.frf([f], [ws.axle_length / 2], "symmetric", damped=False)[0, 0]
+    w = 2 * np.pi * f
+    np.testing.assert_allclose(h.real, -2.0 / (total * w**2), rtol=1e-4)
+
+
+def test_high_mode_count_is_accurate():
+    m = AssumedModesModel(PAPER, ModelParams(elastic_modes=64))
+    assert np.all(np.isfinite(m.mass_matrix))
+    f = m.natural_frequencies_hz
+    assert 87.35 < f[0] < 87.53
+    assert 177.82 < f[1] < 179.52

@@ -1,0 +1,1 @@
+"""Offline bag tools (rosbags): synth, replay, play."""
