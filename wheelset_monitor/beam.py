@@ -1,6 +1,7 @@
 """Free-free modes of a uniform Euler-Bernoulli beam, evaluated without cancellation.
 
-X_n(x) = cosh(b x) + cos(b x) - s (sinh(b x) + sin(b x)),  s = (cosh bl - cos bl)/(sinh bl - sin bl)
+X_n(x) = cosh(b x) + cos(b x) - s (sinh(b x) + sin(b x)),
+s = (cosh bl - cos bl) / (sinh bl - sin bl),
 normalised so that int_0^l X_n^2 dx = l (|X_n(0)| = 2). This is the paper's eq. (4) up to a
 constant factor. The growing exponentials cancel analytically: with E = exp(-b l),
 

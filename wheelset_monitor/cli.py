@@ -18,7 +18,7 @@ from .errors import WheelsetMonitorError
 VERBS: dict[str, tuple[str, str]] = {
     "model": (
         "wheelset_monitor.cli_model",
-        "natural frequencies, resonances and receptance plots",
+        "frequencies, resonances, receptance plots",
     ),
     "synth": ("wheelset_monitor.bag.synth", "write a synthetic bag of forces and accelerations"),
     "replay": ("wheelset_monitor.bag.replay", "run the deflection and FRF pipelines on a bag"),

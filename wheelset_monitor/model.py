@@ -12,6 +12,7 @@ Damping is modal: every elastic mode of the coupled system has the damping ratio
 
 from __future__ import annotations
 
+import itertools
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from functools import cached_property
@@ -235,7 +236,7 @@ class WheelsetModel(ABC):
         poles = np.sort(wr[(wr > wlo) & (wr < whi)])
         edges = np.concatenate([[wlo], poles, [whi]])
         zeros: list[float] = []
-        for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        for lo, hi in itertools.pairwise(edges):
             span = hi - lo
             eps = 1e-9 * span
             # Cosine spacing: dense near the poles at the ends of the interval.

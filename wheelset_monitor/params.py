@@ -8,6 +8,7 @@ parameter and the value.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
@@ -237,10 +238,8 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ParameterError(f"override {key}: value {raw!r} is not valid YAML") from err
     if isinstance(value, str):
         # PyYAML reads 2.1e11 as a string: accept plain float syntax too.
-        try:
+        with contextlib.suppress(ValueError):
             value = float(value) if value.strip() and _looks_numeric(value) else value
-        except ValueError:
-            pass
     return key, value
 
 
@@ -276,7 +275,7 @@ def default_config_path() -> Path:
         share = Path(get_package_share_directory("wheelset_monitor")) / "config"
         if (share / "wheelset_060ea.yaml").is_file():
             return share / "wheelset_060ea.yaml"
-    except Exception:  # noqa: BLE001 - ament index absent or package not registered
+    except Exception:
         pass
     return Path(__file__).resolve().parent.parent / "config" / "wheelset_060ea.yaml"
 
