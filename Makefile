@@ -24,8 +24,8 @@ demo: $(STAMP)
 	$(BIN)/python -m wheelset_monitor.demo
 
 lint: $(STAMP)
-	$(BIN)/ruff check wheelset_monitor test bench
-	$(BIN)/ruff format --check wheelset_monitor test bench
+	$(BIN)/ruff check wheelset_monitor test $(wildcard bench)
+	$(BIN)/ruff format --check wheelset_monitor test $(wildcard bench)
 
 typecheck: $(STAMP)
 	$(BIN)/mypy
