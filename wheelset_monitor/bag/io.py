@@ -1,0 +1,468 @@
+"""rosbags adapter: open, inspect, stream and write ROS 2 bags (sqlite3 and mcap).
+
+Reading uses ``rosbags.rosbag2.Reader``: a bag directory with ``metadata.yaml`` (any version
+rosbag2 wrote, split over several files or not) or a bare ``.db3`` / ``.mcap`` file. Messages
+come in bag (log) time order, one at a time, so memory stays bounded however long the bag is;
+they are deserialised with the Jazzy typestore (bags from older recorders carry no message
+definitions) and converted to numbers by :mod:`wheelset_monitor.messages`, the same functions the
+nodes use.
+
+Every failure (missing file, truncated or corrupt storage, unreadable metadata, a message that
+does not deserialise, missing topics, wrong types) raises :class:`BagError` naming the file, the
+topic and the value.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import BagError, InputError
+from ..messages import imu_accel_z, parse_batch, wrench_force_z
+
+__all__ = [
+    "ARRAY",
+    "IMU",
+    "ROLES",
+    "STORAGES",
+    "WRENCH",
+    "BagReader",
+    "BagWriter",
+    "InputTopics",
+    "SignalBlock",
+    "Storage",
+    "detect_storage",
+    "iter_signal_blocks",
+    "parse_topic_overrides",
+    "select_inputs",
+    "typestore",
+]
+
+Storage = Literal["sqlite3", "mcap"]
+STORAGES: tuple[str, str] = ("sqlite3", "mcap")
+
+WRENCH = "geometry_msgs/msg/WrenchStamped"
+IMU = "sensor_msgs/msg/Imu"
+ARRAY = "std_msgs/msg/Float64MultiArray"
+
+#: Input roles -> (topic name relative to the wheelset's namespace, message type).
+ROLES: dict[str, tuple[str, str]] = {
+    "force_batch": ("contact_force/batch", ARRAY),
+    "accel_batch": ("acceleration/batch", ARRAY),
+    "force_left": ("contact_force/left", WRENCH),
+    "force_right": ("contact_force/right", WRENCH),
+    "accel_left": ("acceleration/left", IMU),
+    "accel_right": ("acceleration/right", IMU),
+}
+
+#: For each signal, its batch role and its pair of per-sample roles.
+_SIGNALS: dict[str, tuple[str, tuple[str, str]]] = {
+    "force": ("force_batch", ("force_left", "force_right")),
+    "accel": ("accel_batch", ("accel_left", "accel_right")),
+}
+
+_TYPESTORE: Any = None
+
+
+def typestore() -> Any:
+    """The rosbags typestore of ROS 2 Jazzy (built once)."""
+    global _TYPESTORE
+    if _TYPESTORE is None:
+        from rosbags.typesys import Stores, get_typestore
+
+        _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+    return _TYPESTORE
+
+
+def detect_storage(path: Path) -> Storage:
+    """Storage format of a bag directory or bare file (by metadata or suffix)."""
+    if path.is_file():
+        return "mcap" if path.suffix == ".mcap" else "sqlite3"
+    meta = path / "metadata.yaml"
+    try:
+        text = meta.read_text(encoding="utf-8")
+    except OSError:
+        return "sqlite3"
+    return "mcap" if "storage_identifier: mcap" in text else "sqlite3"
+
+
+@dataclass(frozen=True)
+class TopicSummary:
+    """A topic of a bag: message type and number of messages."""
+
+    msgtype: str
+    count: int
+
+
+class BagReader:
+    """A bag opened for reading (context manager). Raises :class:`BagError` naming the file.
+
+    ``path``: a bag directory (``metadata.yaml``) or a bare ``.db3``/``.mcap`` file.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._reader: Any = None
+        self.storage: Storage = "sqlite3"
+
+    def __enter__(self) -> BagReader:
+        self.open()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def open(self) -> None:
+        from rosbags.rosbag2 import Reader
+
+        p = self.path
+        if not p.exists():
+            raise BagError(f"bag {p}: no such file or directory")
+        if p.is_dir() and not (p / "metadata.yaml").is_file():
+            inside = sorted(q.name for q in p.iterdir())[:10]
+            raise BagError(f"bag {p}: not a bag directory (no metadata.yaml; found {inside})")
+        if p.is_file() and p.suffix not in (".db3", ".mcap"):
+            raise BagError(
+                f"bag {p}: unrecognised file type {p.suffix!r} "
+                "(expected a bag directory, a .db3 or a .mcap file)"
+            )
+        try:
+            reader = Reader(p)
+            reader.open()
+        except Exception as err:
+            raise BagError(f"bag {p}: cannot be opened ({_describe(err)})") from err
+        self._reader = reader
+        self.storage = detect_storage(p)
+
+    def close(self) -> None:
+        if self._reader is not None:
+            reader, self._reader = self._reader, None
+            try:
+                reader.close()
+            except Exception as err:
+                raise BagError(f"bag {self.path}: error on close ({_describe(err)})") from err
+
+    @property
+    def reader(self) -> Any:
+        if self._reader is None:
+            raise BagError(f"bag {self.path}: not open")
+        return self._reader
+
+    @property
+    def topics(self) -> dict[str, TopicSummary]:
+        """Topic name -> (message type, message count) as the bag's index says."""
+        out: dict[str, TopicSummary] = {}
+        for conn in self.reader.connections:
+            prev = out.get(conn.topic)
+            count = int(conn.msgcount) + (prev.count if prev else 0)
+            out[conn.topic] = TopicSummary(conn.msgtype, count)
+        return out
+
+    @property
+    def message_count(self) -> int:
+        return int(self.reader.message_count)
+
+    @property
+    def start_ns(self) -> int:
+        return int(self.reader.start_time)
+
+    @property
+    def end_ns(self) -> int:
+        return int(self.reader.end_time)
+
+    def raw_messages(
+        self, topics: Sequence[str] | None = None
+    ) -> Iterator[tuple[str, str, int, bytes]]:
+        """(topic, msgtype, log time [ns], CDR bytes) in log-time order; all topics if None."""
+        reader = self.reader
+        conns = [c for c in reader.connections if topics is None or c.topic in topics]
+        if not conns:
+            return
+        try:
+            for conn, t_ns, raw in reader.messages(connections=conns):
+                yield conn.topic, conn.msgtype, int(t_ns), raw
+        except (BagError, GeneratorExit):
+            raise
+        except Exception as err:
+            raise BagError(
+                f"bag {self.path}: cannot read messages, the storage is truncated or corrupt "
+                f"({_describe(err)})"
+            ) from err
+
+    def messages(self, topics: Sequence[str] | None = None) -> Iterator[tuple[str, int, Any]]:
+        """(topic, log time [ns], deserialised message) in log-time order."""
+        store = typestore()
+        for topic, msgtype, t_ns, raw in self.raw_messages(topics):
+            try:
+                msg = store.deserialize_cdr(raw, msgtype)
+            except Exception as err:
+                raise BagError(
+                    f"bag {self.path}: topic {topic}: message at {t_ns} ns does not "
+                    f"deserialise as {msgtype} ({_describe(err)})"
+                ) from err
+            yield topic, t_ns, msg
+
+
+def _describe(err: BaseException) -> str:
+    text = str(err).strip() or type(err).__name__
+    if isinstance(err, sqlite3.Error):
+        return f"sqlite3: {text}"
+    return text
+
+
+# --- input topics -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class InputTopics:
+    """The topics a replay reads. ``force``/``accel``: "batch" or "per-sample".
+
+    ``names``: role -> absolute topic name (roles of :data:`ROLES` that are used).
+    """
+
+    namespace: str
+    force: str
+    accel: str
+    names: Mapping[str, str] = field(default_factory=dict)
+
+    @property
+    def topics(self) -> list[str]:
+        return list(self.names.values())
+
+    def role_of(self) -> dict[str, str]:
+        return {v: k for k, v in self.names.items()}
+
+
+def parse_topic_overrides(items: Sequence[str] | None) -> dict[str, str]:
+    """``ROLE=NAME`` items (``--topic force_batch=/rig/forces``) -> {role: name}."""
+    out: dict[str, str] = {}
+    for item in items or []:
+        role, sep, name = item.partition("=")
+        role, name = role.strip(), name.strip()
+        if not sep or not name:
+            raise BagError(f"--topic {item!r}: expected ROLE=NAME with ROLE in {sorted(ROLES)}")
+        if role not in ROLES:
+            raise BagError(f"--topic {item!r}: unknown role {role!r} (known: {sorted(ROLES)})")
+        out[role] = name
+    return out
+
+
+def _join(namespace: str, rel: str) -> str:
+    if rel.startswith("/"):
+        return rel
+    return f"{namespace.rstrip('/')}/{rel}" if namespace.strip("/") else f"/{rel}"
+
+
+def _namespaces(found: Mapping[str, TopicSummary]) -> list[str]:
+    """Namespaces under which the bag holds at least one input topic by its default name."""
+    spaces: set[str] = set()
+    for topic in found:
+        for rel, _ in ROLES.values():
+            if topic == f"/{rel}":
+                spaces.add("")
+            elif topic.endswith(f"/{rel}"):
+                spaces.add(topic[: -len(rel) - 1])
+    return sorted(spaces)
+
+
+def _listing(found: Mapping[str, TopicSummary]) -> str:
+    if not found:
+        return "none (the bag has no topics)"
+    return ", ".join(f"{t} ({s.msgtype}, {s.count} msgs)" for t, s in sorted(found.items()))
+
+
+def select_inputs(
+    bag: str | Path,
+    found: Mapping[str, TopicSummary],
+    namespace: str | None = None,
+    overrides: Mapping[str, str] | None = None,
+) -> InputTopics:
+    """Choose the force and acceleration topics of a bag.
+
+    Each signal is read from its batch topic if present, else from its two per-sample topics.
+    ``namespace`` None: the one namespace holding input topics under their default names (""
+    for ``/contact_force/batch``...). ``overrides`` {role: name}: absolute, or relative to the
+    namespace. Raises :class:`BagError` listing the expected and the found topics (with types),
+    or naming a topic of the wrong type.
+    """
+    overrides = dict(overrides or {})
+    if namespace is None:
+        spaces = _namespaces(found)
+        if len(spaces) > 1 and not all(v.startswith("/") for v in overrides.values()):
+            raise BagError(
+                f"bag {bag}: input topics under several namespaces {spaces}: choose one with "
+                "--namespace"
+            )
+        namespace = spaces[0] if spaces else ""
+    names = {role: _join(namespace, overrides.get(role, rel)) for role, (rel, _) in ROLES.items()}
+    chosen: dict[str, str] = {}
+    modes: dict[str, str] = {}
+    for signal, (batch_role, pair) in _SIGNALS.items():
+        if names[batch_role] in found:
+            roles: tuple[str, ...] = (batch_role,)
+            modes[signal] = "batch"
+        elif all(names[r] in found for r in pair):
+            roles = pair
+            modes[signal] = "per-sample"
+        else:
+            continue
+        for role in roles:
+            want = ROLES[role][1]
+            have = found[names[role]].msgtype
+            if have != want:
+                raise BagError(
+                    f"bag {bag}: topic {names[role]}: wrong message type {have} (expected {want})"
+                )
+            chosen[role] = names[role]
+    missing = [s for s in _SIGNALS if s not in modes]
+    if missing:
+        expected = []
+        for signal in missing:
+            batch_role, pair = _SIGNALS[signal]
+            alt = " + ".join(f"{names[r]} ({ROLES[r][1]})" for r in pair)
+            expected.append(f"{names[batch_role]} ({ARRAY}) or {alt}")
+        raise BagError(
+            f"bag {bag}: missing input topics: expected {'; and '.join(expected)}. "
+            f"Found: {_listing(found)}. Use --namespace NS or --topic ROLE=NAME for other names."
+        )
+    return InputTopics(namespace, modes["force"], modes["accel"], chosen)
+
+
+@dataclass(frozen=True)
+class SignalBlock:
+    """Samples of one signal from one message, in message order.
+
+    ``signal``: "force" [N] or "accel" [m/s^2]; ``side``: "both" (a batch: ``values`` (N, 2)
+    left, right), "left" or "right" (a per-sample message: ``values`` (1, 1)). ``t`` (N,) [s],
+    stamps from the message (header.stamp or the batch's t column); ``log_ns`` the bag's
+    record time [ns]; ``msg`` the deserialised message (for adapters that want the message).
+    """
+
+    signal: str
+    side: str
+    topic: str
+    log_ns: int
+    t: NDArray[np.float64]
+    values: NDArray[np.float64]
+    msg: Any
+
+
+def iter_signal_blocks(reader: BagReader, inputs: InputTopics) -> Iterator[SignalBlock | str]:
+    """Stream the input topics as :class:`SignalBlock`, in bag time order.
+
+    A message that does not parse (layout, sizes) is not fatal: it yields a ``str`` that names
+    the topic and the fault (the caller counts it as rejected), as a node would log and go on.
+    """
+    role_of = inputs.role_of()
+    for topic, t_ns, msg in reader.messages(inputs.topics):
+        role = role_of[topic]
+        signal = "force" if role.startswith("force") else "accel"
+        try:
+            if role.endswith("batch"):
+                t, left, right = parse_batch(msg, topic)
+                yield SignalBlock(
+                    signal, "both", topic, t_ns, t, np.stack([left, right], axis=1), msg
+                )
+            else:
+                tt, v = wrench_force_z(msg) if signal == "force" else imu_accel_z(msg)
+                side = role.rsplit("_", 1)[1]
+                yield SignalBlock(signal, side, topic, t_ns, np.array([tt]), np.array([[v]]), msg)
+        except InputError as err:
+            yield str(err)
+
+
+# --- writing ----------------------------------------------------------------------------------
+
+
+class BagWriter:
+    """A new bag (context manager) in ``storage`` "sqlite3" or "mcap", Jazzy types, version 9.
+
+    ``compress``: zstd chunk compression (mcap only; ignored for sqlite3). Messages are rosbags
+    message objects (:meth:`write`) or CDR bytes (:meth:`write_raw`).
+    """
+
+    def __init__(self, path: str | Path, storage: str = "sqlite3", compress: bool = False) -> None:
+        if storage not in STORAGES:
+            raise BagError(f"--storage: expected one of {list(STORAGES)}, got {storage!r}")
+        self.path = Path(path)
+        self.storage = storage
+        self.compress = compress
+        self._writer: Any = None
+        self._conns: dict[str, Any] = {}
+
+    def __enter__(self) -> BagWriter:
+        self.open()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def open(self) -> None:
+        from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+        if self.path.exists():
+            raise BagError(f"output bag {self.path}: exists already (not overwriting)")
+        plugin = StoragePlugin.MCAP if self.storage == "mcap" else StoragePlugin.SQLITE3
+        try:
+            writer = Writer(self.path, version=9, storage_plugin=plugin)
+            if self.compress and self.storage == "mcap":
+                writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+            writer.open()
+        except Exception as err:
+            raise BagError(
+                f"output bag {self.path}: cannot be created ({_describe(err)})"
+            ) from err
+        self._writer = writer
+
+    def close(self) -> None:
+        if self._writer is not None:
+            writer, self._writer = self._writer, None
+            try:
+                writer.close()
+            except Exception as err:
+                raise BagError(
+                    f"output bag {self.path}: cannot be closed ({_describe(err)})"
+                ) from err
+
+    def add_topic(self, topic: str, msgtype: str) -> None:
+        if topic in self._conns:
+            return
+        try:
+            self._conns[topic] = self._writer.add_connection(topic, msgtype, typestore=typestore())
+        except Exception as err:
+            raise BagError(
+                f"output bag {self.path}: topic {topic} ({msgtype}) cannot be added "
+                f"({_describe(err)})"
+            ) from err
+
+    def write(self, topic: str, t_ns: int, msg: Any) -> None:
+        """Serialise ``msg`` (a rosbags message object) and write it at log time ``t_ns``."""
+        self.add_topic(topic, msg.__msgtype__)
+        raw = typestore().serialize_cdr(msg, msg.__msgtype__)
+        self._writer.write(self._conns[topic], int(t_ns), raw)
+
+    def write_raw(self, topic: str, msgtype: str, t_ns: int, raw: bytes | memoryview) -> None:
+        self.add_topic(topic, msgtype)
+        self._writer.write(self._conns[topic], int(t_ns), raw)
+
+
+def msg_type(name: str) -> Any:
+    """The rosbags class of a message type (``"std_msgs/msg/Float64MultiArray"``)."""
+    return typestore().types[name]

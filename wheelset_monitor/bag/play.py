@@ -1,0 +1,253 @@
+"""``wheelset-monitor play BAG``: publish a bag's messages on live topics, with ``/clock``.
+
+For nodes running with ``use_sim_time``: the bag's messages go out as recorded (raw CDR bytes,
+no re-serialisation) in log-time order, and ``rosgraph_msgs/Clock`` on ``/clock`` follows the
+bag's log time (before the first message, at least every ``--clock-period`` of bag time, and
+after the last one). ``--rate R`` plays R times real time; ``--rate 0`` (or ``--max-rate``)
+as fast as delivery allows: messages are published in bursts and each burst waits until every
+subscriber has acknowledged it, so a subscriber whose queue holds a burst loses nothing.
+
+Publishers are reliable, keep-last with a deep queue (``--depth``, 10000). Before publishing,
+play waits (at most ``--wait`` s) until every topic has a subscriber; at the end it waits (at
+most ``--wait`` s) until everything is acknowledged, then exits (``--loop``: starts again, and
+the clock jumps back to the bag's start).
+
+``--topic NAME`` (repeatable) plays only those topics, ``--topic NAME=NEW`` renames one on the
+way (e.g. into a namespace: ``--topic /contact_force/batch=/axle_1/contact_force/batch``);
+``--namespace NS`` prefixes every topic that is played (``/contact_force/batch`` ->
+``/NS/contact_force/batch``). A ``/clock`` topic in the bag is not replayed (play makes its own).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from importlib import import_module
+from typing import Any
+
+from ..errors import BagError
+from .io import BagReader
+
+__all__ = ["PlayStats", "add_arguments", "message_class", "play", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("bag", metavar="BAG", help="bag directory or .db3/.mcap file")
+    parser.add_argument(
+        "--rate", type=float, default=1.0, metavar="R", help="times real time (1; 0 = max)"
+    )
+    parser.add_argument("--max-rate", action="store_true", help="as fast as delivery allows")
+    parser.add_argument("--loop", action="store_true", help="play again and again")
+    parser.add_argument(
+        "--topic",
+        action="append",
+        default=[],
+        metavar="NAME[=NEW]",
+        help="play only this topic (optionally renamed); repeatable",
+    )
+    parser.add_argument("--namespace", default="", metavar="NS", help="prefix of played topics")
+    parser.add_argument(
+        "--wait", type=float, default=10.0, metavar="S", help="bounded waits [s] (10)"
+    )
+    parser.add_argument("--depth", type=int, default=10000, help="publisher queue depth (10000)")
+    parser.add_argument(
+        "--burst", type=int, default=200, help="messages per acknowledged burst at max rate"
+    )
+    parser.add_argument(
+        "--clock-period", type=float, default=0.01, metavar="S", help="/clock period [s] (0.01)"
+    )
+    parser.add_argument("--quiet", action="store_true", help="no summary on stderr")
+
+
+def message_class(msgtype: str) -> Any:
+    """The rclpy message class of ``pkg/msg/Name``; raises BagError if not installed."""
+    try:
+        pkg, kind, name = msgtype.split("/")
+        return getattr(import_module(f"{pkg}.{kind}"), name)
+    except (ValueError, ImportError, AttributeError):
+        raise BagError(f"message type {msgtype}: not available in this ROS install") from None
+
+
+@dataclass
+class PlayStats:
+    """What was played: messages per topic (output names), loops, wall time [s]."""
+
+    published: dict[str, int]
+    loops: int
+    wall_s: float
+    bag_s: float
+    unmatched: list[str]
+
+
+def _plan(
+    topics: dict[str, str], selection: Sequence[str], namespace: str, bag: str
+) -> dict[str, str]:
+    """{bag topic: output topic} from ``--topic`` items and ``--namespace``."""
+    wanted: dict[str, str | None] = {}
+    for item in selection:
+        name, sep, new = item.partition("=")
+        wanted[name.strip()] = new.strip() if sep else None
+    unknown = [t for t in wanted if t not in topics]
+    if unknown:
+        listing = ", ".join(f"{t} ({m})" for t, m in sorted(topics.items())) or "none"
+        raise BagError(f"bag {bag}: topic(s) {unknown} not in the bag; found: {listing}")
+    ns = namespace.strip("/")
+    out: dict[str, str] = {}
+    for topic in topics:
+        if topic == "/clock" or (wanted and topic not in wanted):
+            continue
+        new = wanted.get(topic) or topic
+        if ns and not wanted.get(topic):
+            new = f"/{ns}/{new.lstrip('/')}"
+        out[topic] = new
+    return out
+
+
+def play(
+    bag: str,
+    rate: float = 1.0,
+    loop: bool = False,
+    selection: Sequence[str] = (),
+    namespace: str = "",
+    wait_s: float = 10.0,
+    depth: int = 10000,
+    burst: int = 200,
+    clock_period_s: float = 0.01,
+    context: Any = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> PlayStats:
+    """Publish ``bag`` (see the module docstring). rclpy must be initialised (``context``)."""
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+
+    if not rate >= 0.0:
+        raise BagError(f"--rate: must be >= 0, got {rate!r}")
+    if depth < 1 or burst < 1:
+        raise BagError(f"--depth/--burst: must be >= 1, got {depth}/{burst}")
+    qos = QoSProfile(
+        reliability=ReliabilityPolicy.RELIABLE,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+    t_wall0 = time.monotonic()
+    published: dict[str, int] = {}
+    loops = 0
+    bag_s = 0.0
+    with BagReader(bag) as reader:
+        types = {t: s.msgtype for t, s in reader.topics.items()}
+        plan = _plan(types, selection, namespace, bag)
+        node = Node(f"wheelset_play_{os.getpid()}", context=context)
+        try:
+            pubs = {
+                topic: node.create_publisher(message_class(types[topic]), new, qos)
+                for topic, new in plan.items()
+            }
+            clock_pub = node.create_publisher(Clock, "/clock", qos)
+            published = dict.fromkeys(plan.values(), 0)
+            _wait_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), wait_s)
+            unmatched = [plan[t] for t, p in pubs.items() if p.get_subscription_count() == 0]
+            clock = Clock()
+
+            def tick(t_ns: int) -> None:
+                clock.clock.sec, clock.clock.nanosec = divmod(t_ns, 1_000_000_000)
+                clock_pub.publish(clock)
+
+            period_ns = max(1, int(clock_period_s * 1e9))
+            while True:
+                start_ns = reader.start_ns
+                tick(start_ns)
+                wall0 = time.monotonic()
+                last_clock = start_ns
+                t_ns = start_ns
+                for sent, (topic, _, t_ns, raw) in enumerate(reader.raw_messages(list(plan)), 1):
+                    if should_stop is not None and should_stop():
+                        break
+                    if rate > 0.0:
+                        due = wall0 + (t_ns - start_ns) * 1e-9 / rate
+                        delay = due - time.monotonic()
+                        if delay > 0:
+                            # Keep /clock moving while waiting for the next message.
+                            while t_ns - last_clock > period_ns and delay > 0:
+                                last_clock += period_ns
+                                due_c = wall0 + (last_clock - start_ns) * 1e-9 / rate
+                                time.sleep(max(0.0, due_c - time.monotonic()))
+                                tick(last_clock)
+                                delay = due - time.monotonic()
+                            if delay > 0:
+                                time.sleep(delay)
+                    if t_ns - last_clock >= period_ns or t_ns < last_clock:
+                        tick(t_ns)
+                        last_clock = t_ns
+                    pubs[topic].publish(raw if isinstance(raw, bytes) else bytes(raw))
+                    published[plan[topic]] += 1
+                    if rate == 0.0 and sent % burst == 0:
+                        for p in pubs.values():
+                            p.wait_for_all_acked(_duration(wait_s))
+                tick(t_ns)
+                bag_s = (reader.end_ns - reader.start_ns) * 1e-9
+                loops += 1
+                if not loop or (should_stop is not None and should_stop()):
+                    break
+            for p in [*pubs.values(), clock_pub]:
+                p.wait_for_all_acked(_duration(wait_s))
+        finally:
+            node.destroy_node()
+    return PlayStats(published, loops, time.monotonic() - t_wall0, bag_s, unmatched)
+
+
+def _duration(seconds: float) -> Any:
+    from rclpy.duration import Duration
+
+    return Duration(nanoseconds=int(seconds * 1e9))
+
+
+def _wait_until(condition: Callable[[], bool], timeout_s: float) -> bool:
+    """Poll ``condition`` (graph state, updated by rclpy's own threads) for ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
+def run(args: argparse.Namespace) -> int:
+    import rclpy
+    from rclpy.context import Context
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rate = 0.0 if args.max_rate else float(args.rate)
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        stats = play(
+            args.bag,
+            rate=rate,
+            loop=args.loop,
+            selection=args.topic,
+            namespace=args.namespace,
+            wait_s=args.wait,
+            depth=args.depth,
+            burst=args.burst,
+            clock_period_s=args.clock_period,
+            context=ctx,
+        )
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    if not args.quiet:
+        total = sum(stats.published.values())
+        print(
+            f"played {args.bag}: {total} messages on {len(stats.published)} topics, "
+            f"{stats.bag_s:.3f} s of bag time in {stats.wall_s:.3f} s wall"
+            + (f" ({stats.loops} loops)" if stats.loops > 1 else ""),
+            file=sys.stderr,
+        )
+        if stats.unmatched:
+            print(f"warning: no subscriber on {stats.unmatched}", file=sys.stderr)
+    return 0

@@ -1,0 +1,330 @@
+"""``wheelset-monitor synth -o BAG``: a synthetic bag of contact forces and wheel accelerations.
+
+The signals come from :func:`wheelset_monitor.simulate.simulate` (exact periodic steady state of
+the assumed-modes model, or of the finite-element reference with ``--fe N``), with a static load,
+broadband dynamic forces, accelerometer noise at a given SNR, and optionally a resonance shift
+(``--shift mode_1=-0.5%``: a frequency scale of that mode, shape kept) and/or a local loss of
+bending stiffness (``--stiffness-loss X0:X1:FACTOR``, finite-element model only).
+
+Topics and messages are those of ``interface.md`` under ``--namespace`` (default none):
+per-sample ``contact_force/left|right`` (WrenchStamped, ``wrench.force.z``) and
+``acceleration/left|right`` (Imu, ``linear_acceleration.z``), or batches ``contact_force/batch``
+and ``acceleration/batch`` (Float64MultiArray N x 3 ``t,left,right``). A per-sample message is
+logged at its stamp, a batch at the stamp of its last sample. What was simulated (command,
+parameters, the true natural frequencies) is stored in the bag's ``custom_data`` under
+``wheelset_monitor.synth`` (JSON).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..messages import batch_data, seconds_to_stamp_parts
+from ..model import WheelsetModel, build_model
+from ..params import apply_overrides, default_config_path, load_parameter_file, split_sections
+from ..simulate import SimulatedRun, SimulationSpec, simulate
+from .io import ARRAY, IMU, ROLES, STORAGES, WRENCH, BagWriter, msg_type
+
+__all__ = [
+    "SynthOptions",
+    "add_arguments",
+    "build_synth_model",
+    "parse_shift",
+    "parse_stiffness_loss",
+    "run",
+    "write_run",
+]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("-o", "--output", required=True, metavar="BAG", help="bag to create")
+    parser.add_argument("--params", metavar="FILE", help="parameter YAML (default: 060EA)")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter"
+    )
+    parser.add_argument(
+        "--fe", type=int, metavar="N", help="finite-element reference with N elements"
+    )
+    parser.add_argument(
+        "--stiffness-loss",
+        action="append",
+        default=[],
+        metavar="X0:X1:FACTOR",
+        help="EI times FACTOR between X0 and X1 [m] (FE model only; default --fe 200)",
+    )
+    parser.add_argument(
+        "--shift",
+        action="append",
+        default=[],
+        metavar="mode_N=VALUE",
+        help="resonance shift of elastic mode N: -0.5%% (percent) or -0.45Hz",
+    )
+    parser.add_argument("--duration", type=float, default=60.0, metavar="S", help="[s] (60)")
+    parser.add_argument("--rate", type=float, default=2000.0, metavar="HZ", help="[Hz] (2000)")
+    parser.add_argument(
+        "--start-time", type=float, default=100.0, metavar="S", help="first stamp [s] (100)"
+    )
+    parser.add_argument(
+        "--static-load", type=float, default=1e5, metavar="N", help="per wheel [N] (1e5)"
+    )
+    parser.add_argument(
+        "--force-rms", type=float, default=5e3, metavar="N", help="dynamic force rms [N] (5e3)"
+    )
+    parser.add_argument(
+        "--force-band", default="5:400", metavar="LO:HI", help="dynamic force band [Hz] (5:400)"
+    )
+    parser.add_argument(
+        "--force-correlation",
+        type=float,
+        default=0.5,
+        metavar="RHO",
+        help="correlation of the two wheels' dynamic forces (0.5)",
+    )
+    parser.add_argument(
+        "--snr", default="20", metavar="DB", help="accelerometer SNR [dB] (20; 'none' = clean)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    parser.add_argument(
+        "--format", choices=("batch", "per-sample"), default="batch", help="topics (batch)"
+    )
+    parser.add_argument(
+        "--batch-size", type=int, default=200, metavar="N", help="samples per batch (200)"
+    )
+    parser.add_argument("--storage", choices=STORAGES, default="sqlite3", help="(sqlite3)")
+    parser.add_argument(
+        "--compress", action="store_true", help="zstd chunk compression (mcap only)"
+    )
+    parser.add_argument("--namespace", default="", metavar="NS", help="topic namespace (none)")
+
+
+def parse_shift(items: Sequence[str], model: WheelsetModel) -> dict[int, float]:
+    """``mode_N=-0.5%`` / ``mode_N=-0.45Hz`` items -> {N: frequency scale factor}."""
+    freqs = model.natural_frequencies_hz
+    out: dict[int, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name, value = name.strip(), value.strip().lower()
+        if not sep or not name.startswith("mode_") or not name[5:].isdigit():
+            raise ParameterError(f"--shift {item!r}: expected mode_N=VALUE% or mode_N=VALUEHz")
+        mode = int(name[5:])
+        if not 1 <= mode <= freqs.size:
+            raise ParameterError(
+                f"--shift {item!r}: mode {mode} out of range (the model has {freqs.size} "
+                "elastic modes)"
+            )
+        try:
+            if value.endswith("%"):
+                scale = 1.0 + float(value[:-1]) / 100.0
+            elif value.endswith("hz"):
+                scale = 1.0 + float(value[:-2]) / float(freqs[mode - 1])
+            else:
+                raise ValueError(value)
+        except ValueError:
+            raise ParameterError(
+                f"--shift {item!r}: value {value!r} is not a number with % or Hz"
+            ) from None
+        if not (math.isfinite(scale) and scale > 0.0):
+            raise ParameterError(f"--shift {item!r}: the shifted frequency must be > 0")
+        out[mode] = scale
+    return out
+
+
+def parse_stiffness_loss(items: Sequence[str]) -> list[tuple[float, float, float]]:
+    """``X0:X1:FACTOR`` items -> [(x0 [m], x1 [m], factor)]."""
+    out = []
+    for item in items:
+        parts = item.split(":")
+        try:
+            x0, x1, factor = (float(p) for p in parts)
+        except ValueError:
+            raise ParameterError(
+                f"--stiffness-loss {item!r}: expected X0:X1:FACTOR (numbers, m, m, -)"
+            ) from None
+        out.append((x0, x1, factor))
+    return out
+
+
+def _band(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise ParameterError(f"--force-band {text!r}: expected LO:HI in Hz") from None
+    return lo, hi
+
+
+def _snr(text: str) -> float | None:
+    if text.strip().lower() in ("none", "inf", "off"):
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise ParameterError(f"--snr {text!r}: expected a number in dB or 'none'") from None
+
+
+def build_synth_model(args: argparse.Namespace) -> WheelsetModel:
+    """The model of the parameters (file + overrides), assumed modes or FE (with losses)."""
+    path = args.params or default_config_path()
+    flat = apply_overrides(load_parameter_file(path), list(args.set))
+    ws, mp = split_sections(flat)
+    losses = parse_stiffness_loss(args.stiffness_loss)
+    if losses or args.fe is not None:
+        from ..fe import FiniteElementModel
+
+        return FiniteElementModel(
+            ws, mp, elements=args.fe if args.fe is not None else 200, stiffness_loss=losses
+        )
+    return build_model(ws, mp)
+
+
+@dataclass(frozen=True)
+class SynthOptions:
+    """How a run is written: ``format`` "batch"/"per-sample", ``batch_size`` [samples]."""
+
+    format: str = "batch"
+    batch_size: int = 200
+    storage: str = "sqlite3"
+    namespace: str = ""
+    compress: bool = False
+
+    def __post_init__(self) -> None:
+        if self.format not in ("batch", "per-sample"):
+            raise ParameterError(f"--format: expected batch or per-sample, got {self.format!r}")
+        if not 1 <= self.batch_size <= 1_000_000:
+            raise ParameterError(f"--batch-size: expected 1..1000000, got {self.batch_size!r}")
+
+
+def _topic(namespace: str, role: str) -> str:
+    rel = ROLES[role][0]
+    ns = namespace.strip("/")
+    return f"/{ns}/{rel}" if ns else f"/{rel}"
+
+
+def _ns(t: float) -> int:
+    sec, nsec = seconds_to_stamp_parts(t)
+    return sec * 1_000_000_000 + nsec
+
+
+def write_run(
+    path: str | Path, run: SimulatedRun, options: SynthOptions, custom: dict[str, Any]
+) -> int:
+    """Write ``run`` as a bag at ``path``; returns the number of messages written."""
+    from ..messages import fill_batch_layout
+
+    with BagWriter(path, options.storage, compress=options.compress) as bag:
+        bag._writer.set_custom_data("wheelset_monitor.synth", json.dumps(custom))
+        t, q, a = run.t, run.forces, run.accelerations
+        n = t.size
+        count = 0
+        if options.format == "batch":
+            Arr, Layout = msg_type(ARRAY), msg_type("std_msgs/msg/MultiArrayLayout")
+            Dim = msg_type("std_msgs/msg/MultiArrayDimension")
+            ft, at = (
+                _topic(options.namespace, "force_batch"),
+                _topic(options.namespace, "accel_batch"),
+            )
+            bag.add_topic(ft, ARRAY)
+            bag.add_topic(at, ARRAY)
+            for i0 in range(0, n, options.batch_size):
+                sl = slice(i0, min(n, i0 + options.batch_size))
+                log = _ns(float(t[sl][-1]))
+                for topic, vals in ((ft, q), (at, a)):
+                    msg = Arr(layout=Layout(dim=[], data_offset=0), data=np.empty(0))
+                    fill_batch_layout(msg, t[sl].size, "t,left,right", Dim)
+                    msg.data = batch_data(t[sl], vals[sl, 0], vals[sl, 1])
+                    bag.write(topic, log, msg)
+                    count += 1
+            return count
+        Wrench, Imu = msg_type(WRENCH), msg_type(IMU)
+        Header, Time = msg_type("std_msgs/msg/Header"), msg_type("builtin_interfaces/msg/Time")
+        Vec, Wr = msg_type("geometry_msgs/msg/Vector3"), msg_type("geometry_msgs/msg/Wrench")
+        Quat = msg_type("geometry_msgs/msg/Quaternion")
+        zero = Vec(x=0.0, y=0.0, z=0.0)
+        cov = np.zeros(9)
+        no_orientation = np.zeros(9)
+        no_orientation[0] = -1.0  # REP 145: orientation not provided
+        topics = {
+            role: _topic(options.namespace, role)
+            for role in ("force_left", "force_right", "accel_left", "accel_right")
+        }
+        for role, topic in topics.items():
+            bag.add_topic(topic, WRENCH if role.startswith("force") else IMU)
+        frames = {"left": "left_wheel", "right": "right_wheel"}
+        for i in range(n):
+            sec, nsec = seconds_to_stamp_parts(float(t[i]))
+            log = sec * 1_000_000_000 + nsec
+            for k, side in enumerate(("left", "right")):
+                hdr = Header(stamp=Time(sec=sec, nanosec=nsec), frame_id=frames[side])
+                w = Wrench(
+                    header=hdr,
+                    wrench=Wr(force=Vec(x=0.0, y=0.0, z=float(q[i, k])), torque=zero),
+                )
+                bag.write(topics[f"force_{side}"], log, w)
+                m = Imu(
+                    header=hdr,
+                    orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0),
+                    orientation_covariance=no_orientation,
+                    angular_velocity=zero,
+                    angular_velocity_covariance=cov,
+                    linear_acceleration=Vec(x=0.0, y=0.0, z=float(a[i, k])),
+                    linear_acceleration_covariance=cov,
+                )
+                bag.write(topics[f"accel_{side}"], log, m)
+                count += 2
+        return count
+
+
+def synthesise(args: argparse.Namespace) -> tuple[SimulatedRun, dict[str, Any]]:
+    """Model + spec from the arguments, simulated; also the JSON record of what was done."""
+    model = build_synth_model(args)
+    spec = SimulationSpec(
+        duration_s=args.duration,
+        sample_rate_hz=args.rate,
+        static_load_n=args.static_load,
+        force_rms_n=args.force_rms,
+        force_band_hz=_band(args.force_band),
+        force_correlation=args.force_correlation,
+        snr_db=_snr(args.snr),
+        seed=args.seed,
+        mode_scale=parse_shift(args.shift, model),
+        start_time_s=args.start_time,
+    )
+    run = simulate(model, spec)
+    custom = {
+        "argv": list(sys.argv[1:]),
+        "model": type(model).__name__,
+        "natural_frequencies_hz": [float(f) for f in run.natural_frequencies_hz[:4]],
+        "damping_ratios": [float(z) for z in run.damping_ratios[:4]],
+        "samples": int(run.t.size),
+        "sample_rate_hz": spec.sample_rate_hz,
+        "seed": spec.seed,
+    }
+    return run, custom
+
+
+def run(args: argparse.Namespace) -> int:
+    options = SynthOptions(
+        format=args.format,
+        batch_size=args.batch_size,
+        storage=args.storage,
+        namespace=args.namespace,
+        compress=args.compress,
+    )
+    sim, custom = synthesise(args)
+    count = write_run(args.output, sim, options, custom)
+    freqs = ", ".join(f"{f:.3f}" for f in sim.natural_frequencies_hz[:2])
+    print(
+        f"wrote {args.output}: {count} messages, {sim.t.size} samples at {args.rate:g} Hz "
+        f"({options.format}, {options.storage}); elastic modes {freqs} Hz",
+        file=sys.stderr,
+    )
+    return 0
