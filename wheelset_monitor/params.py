@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
@@ -176,6 +177,25 @@ class ModelParams:
         return cls(**dict(values))
 
 
+class _ParameterLoader(yaml.SafeLoader):
+    """SafeLoader that also reads exponents without a sign (``2.1e11``, ``1e5``) as floats.
+
+    PyYAML follows YAML 1.1, which needs ``2.1e+11``; ROS 2's own parameter-file parser (and YAML
+    1.2) reads ``2.1e11`` as a double, so a file that works with a node works here too. Quoted
+    scalars stay strings.
+    """
+
+
+_ParameterLoader.yaml_implicit_resolvers = {
+    key: list(value) for key, value in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_ParameterLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
 def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     """Flatten nested mappings to dotted keys: ``{"a": {"b": 1}}`` -> ``{"a.b": 1}``."""
     out: dict[str, Any] = {}
@@ -200,7 +220,7 @@ def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[
     except OSError as err:
         raise ParameterError(f"parameter file {p}: cannot be read ({err.strerror})") from err
     try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=_ParameterLoader)  # a SafeLoader subclass
     except yaml.YAMLError as err:
         raise ParameterError(f"parameter file {p}: not valid YAML ({err})") from err
     if not isinstance(doc, Mapping):
