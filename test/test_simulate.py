@@ -141,3 +141,11 @@ def test_bad_spec_names_the_field(kwargs, match):
 def test_mode_out_of_range_names_the_mode():
     with pytest.raises(ParameterError, match="mode 3"):
         simulate(MODEL, SimulationSpec(duration_s=1.0, mode_scale={3: 1.01}))
+
+
+def test_without_kinematics_same_forces_and_accelerations():
+    spec = SimulationSpec(duration_s=5.0, seed=4)
+    full, lean = simulate(MODEL, spec), simulate(MODEL, spec, kinematics=False)
+    np.testing.assert_array_equal(full.accelerations, lean.accelerations)
+    np.testing.assert_array_equal(full.forces, lean.forces)
+    assert lean.displacement.shape == (0, 3)

@@ -262,7 +262,9 @@ def modal_frf_matrix(
     inv[:, rigid][w == 0.0, :] = 0.0
     if elastic_only:
         inv[:, rigid] = 0.0
-    h = np.einsum("fr,xr,rj->fxj", inv, out, gen)
+    res = (out[:, :, None] * gen[None, :, :]).transpose(1, 0, 2)  # (n, nx, 2)
+    r2 = res.reshape(res.shape[0], -1)
+    h = (inv.real @ r2 + 1j * (inv.imag @ r2)).reshape(f.size, xs.size, 2)
     if kind == "receptance":
         return np.asarray(h)
     if kind == "mobility":
@@ -324,10 +326,15 @@ def band_shape(freqs_hz: ArrayLike, band_hz: tuple[float, float]) -> NDArray[np.
     return np.asarray(low / np.sqrt(1.0 + (f / hi) ** 8))
 
 
-def simulate(model: WheelsetModel, spec: SimulationSpec | None = None) -> SimulatedRun:
+def simulate(
+    model: WheelsetModel, spec: SimulationSpec | None = None, *, kinematics: bool = True
+) -> SimulatedRun:
     """Simulate forces at both wheels and the responses of ``model`` (see :class:`SimulatedRun`).
 
-    Cost: a few rfft/irfft of length N; 60 s at 2 kHz takes a few ms.
+    ``kinematics=False`` skips the displacement, velocity, elastic displacement and bending
+    moment (left as empty (0, 3) arrays): about 3 times faster, for Monte Carlo runs that only
+    need forces and accelerations. Cost: a few rfft/irfft of length N; 60 s at 2 kHz with
+    everything takes about 50 ms, forces and accelerations about 15 ms.
     """
     spec = spec if spec is not None else SimulationSpec()
     n, fs = spec.n_samples, spec.sample_rate_hz
@@ -359,27 +366,48 @@ def simulate(model: WheelsetModel, spec: SimulationSpec | None = None) -> Simula
     wheels = stations[:2]
     ms, md = spec.mode_scale, spec.mode_damping
 
+    # Modal coordinates once (nf, n), then every output by a small real matmul.
+    wr, zr = _modal_parameters(model, ms, md)
+    w = 2.0 * np.pi * freqs
+    den = wr[None, :] ** 2 - w[:, None] ** 2 + 2j * zr[None, :] * wr[None, :] * w[:, None]
+    den[0, : model.N_RIGID] = np.inf  # f = 0: no rigid-body response (see the module doc)
+    gen = model.mode_matrix.T @ model.input_matrix  # (n, 2)
+    g_re, g_im = fspec.real @ gen.T, fspec.imag @ gen.T  # (nf, n)
+    inv = 1.0 / den
+    qm = (inv.real * g_re - inv.imag * g_im) + 1j * (inv.real * g_im + inv.imag * g_re)
+    phi = model.mode_matrix
+
     def response(
-        x: NDArray[np.float64], kind: FrfKind, derivative: int = 0, elastic: bool = False
+        x: NDArray[np.float64],
+        factor: complex | NDArray[Any] = 1.0,
+        derivative: int = 0,
+        elastic: bool = False,
     ) -> NDArray[np.float64]:
-        h = modal_frf_matrix(model, freqs, x, kind, derivative, elastic, ms, md)
-        return np.fft.irfft(np.einsum("fxj,fj->fx", h, fspec), n=n, axis=0)
+        out = model.output_rows(x, derivative) @ phi  # (nx, n)
+        if elastic:
+            out[:, : model.N_RIGID] = 0.0
+        y = qm.real @ out.T + 1j * (qm.imag @ out.T)
+        if not np.isscalar(factor):
+            y = y * np.asarray(factor)[:, None]
+        return np.fft.irfft(y, n=n, axis=0)
 
     static = np.array([spec.static_load_n, spec.static_load_n])
-    acc_clean = response(wheels, "accelerance")
+    acc_clean = response(wheels, -(w**2) + 0j)
     static_w = model.static_elastic_profile(stations, static)
     static_m = ws.bending_stiffness * model.static_elastic_profile(stations, static, derivative=2)
-    disp = response(stations, "receptance") + static_w[None, :]
-    vel = response(stations, "mobility")
-    el = response(stations, "receptance", elastic=True) + static_w[None, :]
-    moment = ws.bending_stiffness * response(stations, "receptance", 2, True) + static_m[None, :]
+    if kinematics:
+        disp = response(stations) + static_w[None, :]
+        vel = response(stations, 1j * w)
+        el = response(stations, elastic=True) + static_w[None, :]
+        moment = ws.bending_stiffness * response(stations, 1.0, 2, True) + static_m[None, :]
+    else:
+        disp = vel = el = moment = np.empty((0, stations.size))
 
     acc = acc_clean.copy()
     if spec.snr_db is not None:
         noise_rms = np.sqrt(np.mean(acc_clean**2, axis=0)) / 10.0 ** (spec.snr_db / 20.0)
         acc += rng.standard_normal(acc.shape) * noise_rms[None, :]
 
-    wr, zr = _modal_parameters(model, ms, md)
     t = spec.start_time_s + np.arange(n) / fs
     return SimulatedRun(
         spec=spec,
