@@ -14,6 +14,7 @@ topic and the value.
 
 from __future__ import annotations
 
+import heapq
 import sqlite3
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -187,11 +188,8 @@ class BagReader:
     ) -> Iterator[tuple[str, str, int, bytes]]:
         """(topic, msgtype, log time [ns], CDR bytes) in log-time order; all topics if None."""
         reader = self.reader
-        conns = [c for c in reader.connections if topics is None or c.topic in topics]
-        if not conns:
-            return
         try:
-            for conn, t_ns, raw in reader.messages(connections=conns):
+            for conn, t_ns, raw in self._merged(reader, topics):
                 yield conn.topic, conn.msgtype, int(t_ns), raw
         except (BagError, GeneratorExit):
             raise
@@ -200,6 +198,34 @@ class BagReader:
                 f"bag {self.path}: cannot read messages, the storage is truncated or corrupt "
                 f"({_describe(err)})"
             ) from err
+
+    @staticmethod
+    def _merged(reader: Any, topics: Sequence[str] | None) -> Iterator[tuple[Any, int, bytes]]:
+        """Messages of every storage file, merged by log time.
+
+        rosbags' directory reader matches the connections of metadata.yaml to those stored in
+        each file by QoS too, and bags of older rosbag2 versions store other QoS values in the
+        file than in metadata.yaml (e.g. deadline 0 vs. 2^31 - 1 s): it then yields nothing.
+        Reading each storage file with its own connections avoids that.
+        """
+        storages = getattr(reader.storage, "storages", None)
+        if storages is None:  # a bare .db3 / .mcap file
+            storages = [reader.storage]
+        iters = []
+        for storage in storages:
+            conns = [c for c in storage.connections if topics is None or c.topic in topics]
+            if conns:
+                iters.append(storage.messages(conns))
+        if not iters:
+            return
+        merged = iters[0] if len(iters) == 1 else heapq.merge(*iters, key=lambda m: m[1])
+        if getattr(reader.storage.metadata, "compression_mode", None) == "message":
+            from rosbags.rosbag2.reader import zstd
+
+            for conn, t_ns, raw in merged:
+                yield conn, t_ns, zstd.decompress(raw)
+        else:
+            yield from merged
 
     def messages(self, topics: Sequence[str] | None = None) -> Iterator[tuple[str, int, Any]]:
         """(topic, log time [ns], deserialised message) in log-time order."""
@@ -300,7 +326,8 @@ def select_inputs(
     overrides = dict(overrides or {})
     if namespace is None:
         spaces = _namespaces(found)
-        if len(spaces) > 1 and not all(v.startswith("/") for v in overrides.values()):
+        absolute = bool(overrides) and all(v.startswith("/") for v in overrides.values())
+        if len(spaces) > 1 and not absolute:
             raise BagError(
                 f"bag {bag}: input topics under several namespaces {spaces}: choose one with "
                 "--namespace"
