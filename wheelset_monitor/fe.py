@@ -370,7 +370,7 @@ class FiniteElementModel(WheelsetModel):
         if np.any((xs < -tol) | (xs > length + tol)) or not np.all(np.isfinite(xs)):
             bad = xs[~((xs >= -tol) & (xs <= length + tol))]
             raise ParameterError(
-                f"station x: must lie on the axle (0 <= x <= {length} m), got {bad[0]!r}"
+                f"station x: must lie on the axle (0 <= x <= {length} m), got {float(bad[0])!r}"
             )
         xs = np.clip(xs, 0.0, length)
         order = (0, 2, 3)[derivative]
