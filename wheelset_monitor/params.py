@@ -222,7 +222,11 @@ def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[
     try:
         doc = yaml.load(text, Loader=_ParameterLoader)  # a SafeLoader subclass
     except yaml.YAMLError as err:
-        raise ParameterError(f"parameter file {p}: not valid YAML ({err})") from err
+        # One line: PyYAML's own message spans several, with a drawing of the context.
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise ParameterError(f"parameter file {p}: not valid YAML{where} ({problem})") from err
     if not isinstance(doc, Mapping):
         raise ParameterError(f"parameter file {p}: expected a mapping of node sections")
     merged: dict[str, Any] = {}
