@@ -4,8 +4,13 @@ For nodes running with ``use_sim_time``: the bag's messages go out as recorded (
 no re-serialisation) in log-time order, and ``rosgraph_msgs/Clock`` on ``/clock`` follows the
 bag's log time (before the first message, at least every ``--clock-period`` of bag time, and
 after the last one). ``--rate R`` plays R times real time; ``--rate 0`` (or ``--max-rate``)
-as fast as delivery allows: messages are published in bursts and each burst waits until every
-subscriber has acknowledged it, so a subscriber whose queue holds a burst loses nothing.
+as fast as delivery allows: messages are published in bursts of ``--burst`` and each burst
+waits until every subscriber has acknowledged it, and the message rate is capped at
+``--max-msg-rate`` (4000 msg/s: what a Python subscriber takes without loss, ros-notes.md), since
+an acknowledgement means "received by DDS", not "processed by the node". To make the
+acknowledgements quick, play's own Fast DDS writers get a 10 ms heartbeat period (an XML
+profile in ``FASTRTPS_DEFAULT_PROFILES_FILE``, unless the user has set one); with the default
+3 s period every small burst would wait 3 s.
 
 Publishers are reliable, keep-last with a deep queue (``--depth``, 10000). Before publishing,
 play waits (at most ``--wait`` s) until every topic has a subscriber; at the end it waits (at
@@ -27,12 +32,20 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from importlib import import_module
+from pathlib import Path
 from typing import Any
 
 from ..errors import BagError
 from .io import BagReader
 
-__all__ = ["PlayStats", "add_arguments", "message_class", "play", "run"]
+__all__ = [
+    "PlayStats",
+    "add_arguments",
+    "ensure_fast_heartbeat",
+    "message_class",
+    "play",
+    "run",
+]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -56,6 +69,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--depth", type=int, default=10000, help="publisher queue depth (10000)")
     parser.add_argument(
         "--burst", type=int, default=200, help="messages per acknowledged burst at max rate"
+    )
+    parser.add_argument(
+        "--max-msg-rate",
+        type=float,
+        default=4000.0,
+        metavar="N",
+        help="message rate cap at max rate [msg/s] (4000)",
     )
     parser.add_argument(
         "--clock-period", type=float, default=0.01, metavar="S", help="/clock period [s] (0.01)"
@@ -117,6 +137,7 @@ def play(
     depth: int = 10000,
     burst: int = 200,
     clock_period_s: float = 0.01,
+    max_msg_rate: float = 4000.0,
     context: Any = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> PlayStats:
@@ -189,6 +210,10 @@ def play(
                     if rate == 0.0 and sent % burst == 0:
                         for p in pubs.values():
                             p.wait_for_all_acked(_duration(wait_s))
+                        if max_msg_rate > 0.0:
+                            delay = wall0 + sent / max_msg_rate - time.monotonic()
+                            if delay > 0:
+                                time.sleep(delay)
                 tick(t_ns)
                 bag_s = (reader.end_ns - reader.start_ns) * 1e-9
                 loops += 1
@@ -199,6 +224,31 @@ def play(
         finally:
             node.destroy_node()
     return PlayStats(published, loops, time.monotonic() - t_wall0, bag_s, unmatched)
+
+
+_HEARTBEAT_XML = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <publisher profile_name="wheelset_play_publisher" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>10000000</nanosec></heartbeatPeriod>
+    </times>
+  </publisher>
+</profiles>
+"""
+
+
+def ensure_fast_heartbeat() -> None:
+    """Give this process's Fast DDS writers a 10 ms heartbeat (before rclpy.init)."""
+    if os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE"):
+        return
+    import tempfile
+
+    path = Path(tempfile.gettempdir()) / f"wheelset_play_{os.getuid()}_heartbeat.xml"
+    if not path.is_file() or path.read_text() != _HEARTBEAT_XML:
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(_HEARTBEAT_XML)
+        tmp.replace(path)
+    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(path)
 
 
 def _duration(seconds: float) -> Any:
@@ -222,6 +272,7 @@ def run(args: argparse.Namespace) -> int:
     from rclpy.context import Context
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    ensure_fast_heartbeat()
     rate = 0.0 if args.max_rate else float(args.rate)
     ctx = Context()
     rclpy.init(context=ctx)
@@ -236,6 +287,7 @@ def run(args: argparse.Namespace) -> int:
             depth=args.depth,
             burst=args.burst,
             clock_period_s=args.clock_period,
+            max_msg_rate=args.max_msg_rate,
             context=ctx,
         )
     finally:
