@@ -1,0 +1,759 @@
+"""Streaming integration of the wheelset's modal equations, and the deflection pipeline.
+
+No rclpy, no rosbags, no clocks: callers pass blocks of samples with their times. The same
+objects run in the deflection node and in the offline replay, so both give the same numbers.
+
+Discretisation
+--------------
+In modal coordinates ``q = Phi eta`` (mass-normalised modes of the coupled free-free model) each
+elastic mode is a damped oscillator ``eta'' + 2 zeta w eta' + w^2 eta = p``,
+``p = Phi^T B [Q1, Q2]^T``. Its discrete filter keeps the exact poles ``z = exp(s T)`` of the
+oscillator (the exact 2x2 transition matrix, so stable and exact in its free response at any
+sample rate) and a numerator fitted so that the response to a *band-limited* sampled force
+matches the continuous FRF over ``[0, band_fraction / T]`` (weighted linear least squares on the
+relative error, with the static gain imposed exactly). A zero- or first-order hold would treat
+the force as piecewise constant or linear and err by 2.5-7 % at 250 Hz with 2 kHz sampling;
+the fitted numerator brings that below 0.1 % (displacement, bending moment) and 0.6 % / 0.8
+degree (velocity) up to 0.15 of the sample rate, without delay: outputs are stamped with the
+time of the input sample they belong to.
+
+Rigid-body modes
+----------------
+The free-free model turns a static load into unbounded rigid-body motion. The elastic
+(bending) outputs are the sum over the elastic modes only: under a static load they give the
+inertia-relief solution (:meth:`WheelsetModel.static_elastic_profile`) and stay bounded. In the
+total outputs each rigid mode ``1 / s^2`` is seen through a fourth-order high-pass, two
+second-order sections ``s^2 / (s^2 + 2 zeta_h w_h s + w_h^2)`` (``rigid_highpass_hz``, default
+0.2 Hz, ``rigid_highpass_damping``, default 0.125): the rigid part then has no static offset and
+no drift, and its receptance differs from ``1 / s^2`` by less than 0.02 % in magnitude and 0.3
+degree in phase at 20 Hz (less above), so the total receptance matches the free-free model from
+20 to 300 Hz.
+
+Bad input
+---------
+Each block is screened sample by sample against the last accepted sample (reasons counted in
+:attr:`ModalIntegrator.counts`): NaN or Inf (``nonfinite``: rejected, state kept), a repeated time
+(``duplicate``) or a slightly earlier one (``out_of_order``): rejected. A time more than
+``gap_limit_s`` earlier (``time_jump``, a looped bag) or later (``gap``) resets the state. An
+interval of about m sample intervals (m >= 2, within ``interval_tolerance``) is bridged by linear
+interpolation of the force over the m - 1 missing samples (``interpolated``); any other interval
+change re-designs the filters for the new interval (``interval_change``) and restarts from the
+steady state of the current force. After a reset (and at the start) the state is the steady
+state under the current force, so a static load gives no start-up transient.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.signal import lfilter
+
+from .errors import InputError, ParameterError
+from .model import WheelsetModel, build_model
+from .params import ModelParams, WheelsetParams
+from .streams import InputHealth, SampleAligner
+
+__all__ = [
+    "STATIONS",
+    "WHEEL_FIELDS",
+    "DeflectionBlock",
+    "DeflectionOptions",
+    "DeflectionPipeline",
+    "DeflectionProfile",
+    "IntegratorOptions",
+    "ModalIntegrator",
+    "batch_labels",
+    "fit_numerator",
+]
+
+#: Output stations of the wheel outputs, in column order.
+STATIONS: tuple[str, str, str] = ("left_wheel", "right_wheel", "gear")
+#: The wheel output arrays of :class:`DeflectionBlock`, in the column order of the batch output.
+WHEEL_FIELDS: tuple[str, ...] = (
+    "position",
+    "velocity",
+    "effort",
+    "bending_position",
+    "bending_velocity",
+    "bending_effort",
+)
+#: Integrator counters (see the module docstring).
+COUNT_REASONS: tuple[str, ...] = (
+    "nonfinite",
+    "duplicate",
+    "out_of_order",
+    "time_jump",
+    "gap",
+    "interval_change",
+    "interpolated",
+)
+
+_TAPS = 4  # numerator length of every output filter (padded with zeros)
+_FloatArray = NDArray[np.float64]
+_Response = Callable[[NDArray[np.complex128]], NDArray[np.complex128]]
+
+
+def _check_number(name: str, value: float, lo: float, hi: float = math.inf) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"parameter {name}: expected a number, got {value!r}")
+    v = float(value)
+    if not (math.isfinite(v) and lo < v < hi):
+        raise ParameterError(f"parameter {name}: must be in ({lo}, {hi}), got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class IntegratorOptions:
+    """Options of :class:`ModalIntegrator` (SI units)."""
+
+    gap_limit_s: float = 0.005  # intervals longer than this reset the state [s]
+    interval_tolerance: float = 0.1  # accepted jitter of the interval, relative [1]
+    rigid_highpass_hz: float = 0.2  # corner of the rigid-mode high-pass [Hz]
+    rigid_highpass_damping: float = 0.125  # damping ratio of each high-pass section [1]
+    band_fraction: float = 0.15  # fitted band, fraction of the sample rate [1]
+
+    def __post_init__(self) -> None:
+        _check_number("gap_limit_s", self.gap_limit_s, 0.0)
+        _check_number("interval_tolerance", self.interval_tolerance, 0.0, 0.5)
+        _check_number("rigid_highpass_hz", self.rigid_highpass_hz, 0.0, 10.0)
+        _check_number("rigid_highpass_damping", self.rigid_highpass_damping, 0.0, 1.0)
+        _check_number("band_fraction", self.band_fraction, 0.0, 0.45)
+
+
+def fit_numerator(
+    poles_s: Sequence[complex],
+    response: Callable[[NDArray[np.complex128]], NDArray[np.complex128]],
+    interval_s: float,
+    band_hz: float,
+    taps: int,
+    dc_zeros: int = 0,
+    dc_gain: float | None = None,
+    n_grid: int = 400,
+) -> tuple[_FloatArray, _FloatArray]:
+    """Discrete filter ``b(z) / a(z)`` with the exact poles ``exp(s T)`` of ``poles_s``.
+
+    ``response(s)`` is the continuous transfer function; the numerator
+    ``b(z) = (1 - z^-1)^dc_zeros c(z)``, ``c`` with ``taps`` coefficients, minimises the
+    relative error of ``b / a`` against ``response(j w)`` on ``n_grid`` frequencies in
+    ``(0, band_hz]``; ``dc_gain`` (if given) is imposed at w = 0. Returns ``(b, a)``, powers of
+    ``z^-1``.
+    """
+    t = float(interval_s)
+    p = np.exp(np.asarray(poles_s, dtype=complex) * t)
+    a = np.real(np.poly(p)) if p.size else np.array([1.0])
+    w = np.linspace(2.0 * np.pi * band_hz / n_grid, 2.0 * np.pi * band_hz, n_grid)
+    z1 = np.exp(-1j * w * t)
+    a_z = np.polyval(a[::-1], z1)
+    target = response(np.asarray(1j * w, dtype=np.complex128)) * a_z / (1.0 - z1) ** dc_zeros
+    basis = z1[:, None] ** np.arange(taps)[None, :]
+    weight = 1.0 / np.abs(target)
+    rows = [basis.real * weight[:, None], basis.imag * weight[:, None]]
+    rhs = [(target * weight).real, (target * weight).imag]
+    if dc_gain is not None:
+        if dc_zeros:
+            raise ValueError("dc_gain needs dc_zeros = 0")
+        big = 1e6 * math.sqrt(n_grid)
+        gain = dc_gain * float(np.sum(a))
+        rows.append(np.full((1, taps), big / abs(gain)))
+        rhs.append(np.array([big * math.copysign(1.0, gain)]))
+    c = np.linalg.lstsq(np.concatenate(rows), np.concatenate(rhs), rcond=None)[0]
+    b = c
+    for _ in range(dc_zeros):
+        b = np.convolve(b, [1.0, -1.0])
+    return b, a
+
+
+@dataclass(frozen=True)
+class _Design:
+    """Filters of all modes for one sample interval (coefficients in powers of z^-1)."""
+
+    interval_s: float
+    a: _FloatArray  # (n_modes, _TAPS) denominators (padded with zeros)
+    disp: _FloatArray  # (n_modes, _TAPS) numerators: eta
+    vel: _FloatArray  # (n_modes, _TAPS) numerators: eta'
+    pre_a: _FloatArray  # (_TAPS,) rigid-mode high-pass stage
+    pre_b: _FloatArray  # (_TAPS,) rigid-mode high-pass stage (double zero at DC)
+
+
+def _steady_zi(b: _FloatArray, a: _FloatArray, x: float) -> _FloatArray:
+    """State of ``lfilter(b, a)`` (direct form II transposed) under a constant input ``x``."""
+    y = x * float(np.sum(b)) / float(np.sum(a))
+    terms = b[1:] * x - a[1:] * y
+    return np.asarray(np.cumsum(terms[::-1])[::-1])
+
+
+def _pad(b: _FloatArray) -> _FloatArray:
+    if b.size > _TAPS:
+        raise AssertionError("filter longer than _TAPS")
+    return np.concatenate([b, np.zeros(_TAPS - b.size)])
+
+
+def _oscillator_poles(w: float, zeta: float) -> list[complex]:
+    wd = w * math.sqrt(1.0 - zeta * zeta)
+    return [complex(-zeta * w, wd), complex(-zeta * w, -wd)]
+
+
+class ModalIntegrator:
+    """Streaming response of the modal coordinates to the wheel forces (Q1, Q2).
+
+    ``process(t, q1, q2)`` takes a block of any length and returns the accepted sample times and
+    the modal displacements ``eta`` and velocities ``eta'`` (each (n_modes, n)); the state is
+    carried between calls, so any split of a record gives the same output (to round-off). Modes
+    are in the model's order (two rigid ones first; their outputs high-passed, see the module
+    docstring). Counters of rejected, interpolated and reset events: :attr:`counts`.
+    """
+
+    def __init__(self, model: WheelsetModel, options: IntegratorOptions | None = None) -> None:
+        self.model = model
+        self.options = options if options is not None else IntegratorOptions()
+        self.n_modes = model.n_dof
+        self.n_rigid = model.N_RIGID
+        self.omega = np.asarray(model.omega, dtype=float)
+        self.zeta = np.asarray(model.modal_damping, dtype=float)
+        #: (n_modes, 2): modal force per (Q1, Q2).
+        self.participation = np.ascontiguousarray(model.mode_matrix.T @ model.input_matrix)
+        self.counts: dict[str, int] = dict.fromkeys(COUNT_REASONS, 0)
+        self.resets = 0
+        self._designs: dict[float, _Design] = {}
+        self._design: _Design | None = None
+        self._last_t = -math.inf
+        self._last_p: _FloatArray | None = None  # modal force of the last accepted sample
+        n = self.n_modes
+        self._zd = np.zeros((n, _TAPS - 1))  # filter states: eta
+        self._zv = np.zeros((n, _TAPS - 1))  # eta'
+        self._zp = np.zeros((self.n_rigid, _TAPS - 1))  # rigid high-pass stage
+
+    # --- design -----------------------------------------------------------------------------
+    def design(self, interval_s: float) -> _Design:
+        """The filters for sample interval ``interval_s`` [s] (cached)."""
+        key = float(f"{interval_s:.12g}")
+        d = self._designs.get(key)
+        if d is None:
+            d = self._make_design(key)
+            if len(self._designs) > 32:
+                self._designs.clear()
+            self._designs[key] = d
+        return d
+
+    def _make_design(self, t: float) -> _Design:
+        band = self.options.band_fraction / t
+        n = self.n_modes
+        a = np.zeros((n, _TAPS))
+        disp = np.zeros((n, _TAPS))
+        vel = np.zeros((n, _TAPS))
+        wh = 2.0 * np.pi * self.options.rigid_highpass_hz
+        zh = self.options.rigid_highpass_damping
+        ph = _oscillator_poles(wh, zh)
+
+        def osc(w: float, z: float, num_power: int) -> _Response:
+            return lambda s: s**num_power / (s * s + 2.0 * z * w * s + w * w)
+
+        for r in range(n):
+            if r < self.n_rigid:
+                # Output stage of a rigid mode: 1/D (displacement) and s/D (velocity).
+                bd, ar = fit_numerator(ph, osc(wh, zh, 0), t, band, 3, dc_gain=1.0 / wh**2)
+                bv, _ = fit_numerator(ph, osc(wh, zh, 1), t, band, 3, dc_zeros=1)
+            else:
+                w, z = float(self.omega[r]), float(self.zeta[r])
+                poles = _oscillator_poles(w, z)
+                bd, ar = fit_numerator(poles, osc(w, z, 0), t, band, 3, dc_gain=1.0 / w**2)
+                bv, _ = fit_numerator(poles, osc(w, z, 1), t, band, 3, dc_zeros=1)
+            a[r] = _pad(ar)
+            disp[r] = _pad(bd)
+            vel[r] = _pad(bv)
+        pre_b, pre_a = fit_numerator(ph, osc(wh, zh, 2), t, band, 2, dc_zeros=2)
+        return _Design(t, a, disp, vel, _pad(pre_a), _pad(pre_b))
+
+    # --- state --------------------------------------------------------------------------------
+    @property
+    def interval_s(self) -> float | None:
+        """Sample interval of the current design [s] (None before the second sample)."""
+        return None if self._design is None else self._design.interval_s
+
+    def reset(self) -> None:
+        """Forget the state: the next sample starts again from the steady state."""
+        self._last_t = -math.inf
+        self._last_p = None
+
+    def _steady_state(self, p: _FloatArray) -> None:
+        """Filter state for the modal force ``p`` (n_modes,) held constant forever."""
+        d = self._design
+        if d is None:
+            raise AssertionError("no design")
+        nr = self.n_rigid
+        for r in range(self.n_modes):
+            x = float(p[r]) if r >= nr else 0.0  # the rigid high-pass stage blocks DC
+            self._zd[r] = _steady_zi(d.disp[r], d.a[r], x)
+            self._zv[r] = _steady_zi(d.vel[r], d.a[r], x)
+        for r in range(nr):
+            self._zp[r] = _steady_zi(d.pre_b, d.pre_a, float(p[r]))
+
+    def steady_response(self, p: _FloatArray) -> tuple[_FloatArray, _FloatArray]:
+        """(eta, eta') (n_modes,) in the steady state under constant modal force ``p``."""
+        eta = np.zeros(self.n_modes)
+        nr = self.n_rigid
+        eta[nr:] = p[nr:] / self.omega[nr:] ** 2
+        return eta, np.zeros(self.n_modes)
+
+    # --- processing ---------------------------------------------------------------------------
+    def process(
+        self, t: ArrayLike, q1: ArrayLike, q2: ArrayLike
+    ) -> tuple[_FloatArray, _FloatArray, _FloatArray]:
+        """Integrate a block: times ``t`` [s], forces ``q1``, ``q2`` [N], each shape (n,).
+
+        Returns ``(t_out, eta, eta_dot)``: the accepted times (m,) and the modal displacements
+        and velocities (n_modes, m), one column per accepted input sample.
+        """
+        ta = np.asarray(t, dtype=np.float64).reshape(-1)
+        f1 = np.asarray(q1, dtype=np.float64).reshape(-1)
+        f2 = np.asarray(q2, dtype=np.float64).reshape(-1)
+        if not ta.size == f1.size == f2.size:
+            raise InputError(
+                f"integrator input: t, q1, q2 must have the same length, got "
+                f"{ta.size}, {f1.size}, {f2.size}"
+            )
+        n = self.n_modes
+        if ta.size == 0:
+            return ta, np.zeros((n, 0)), np.zeros((n, 0))
+        g = self.participation
+        p = g[:, :1] * f1 + g[:, 1:] * f2  # (n_modes, N) modal forces
+        runs = self._runs(ta, f1, f2, p)
+        outs = [self._run(*run) for run in runs]
+        if not outs:
+            return np.empty(0), np.zeros((n, 0)), np.zeros((n, 0))
+        if len(outs) == 1:
+            return runs[0].t, outs[0][0], outs[0][1]
+        return (
+            np.concatenate([r.t for r in runs]),
+            np.hstack([o[0] for o in outs]),
+            np.hstack([o[1] for o in outs]),
+        )
+
+    def _runs(
+        self, t: _FloatArray, f1: _FloatArray, f2: _FloatArray, p: _FloatArray
+    ) -> list[_Run]:
+        """Screen a block and split it into runs on one uniform grid (vectorised).
+
+        Non-finite samples are dropped first (they do not move the time reference); a backward
+        jump beyond the gap limit splits the block; duplicates and out-of-order samples are
+        those not later than every earlier time.
+        """
+        opts = self.options
+        tol = opts.interval_tolerance
+        design_T = self._design.interval_s if self._design is not None else math.nan
+        if self._last_p is not None and self._design is not None:
+            # Fast path: continuing the last sample, uniform within tolerance, all finite.
+            dt = np.diff(t, prepend=self._last_t)
+            if np.all(np.abs(dt - design_T) <= tol * design_T) and np.isfinite(p).all():
+                return [_Run(t, p, None, None, design_T)]
+        finite = np.isfinite(t) & np.isfinite(f1) & np.isfinite(f2)
+        if not finite.all():
+            self.counts["nonfinite"] += int(t.size - np.count_nonzero(finite))
+            t, p = t[finite], p[:, finite]
+        runs: list[_Run] = []
+        have_prev = self._last_p is not None
+        last = self._last_t if have_prev else -math.inf
+        T = design_T
+        while t.size:
+            # Split at the first backward jump beyond the gap limit (a looped bag).
+            before = np.maximum.accumulate(np.concatenate([[last], t[:-1]]))
+            jump = np.flatnonzero(t < before - opts.gap_limit_s)
+            cut = int(jump[0]) if jump.size else t.size
+            part_t, part_p = t[:cut], p[:, :cut]
+            later = part_t > before[:cut]
+            if not later.all():
+                dup = int(np.count_nonzero(part_t == before[:cut]))
+                self.counts["duplicate"] += dup
+                self.counts["out_of_order"] += int(part_t.size - np.count_nonzero(later)) - dup
+                part_t, part_p = part_t[later], part_p[:, later]
+            last, T, have_prev = self._split_uniform(part_t, part_p, last, T, have_prev, runs, tol)
+            if cut < t.size:
+                self.counts["time_jump"] += 1
+                self.resets += 1
+                have_prev, last = False, -math.inf
+            t, p = t[cut:], p[:, cut:]
+        return runs
+
+    def _split_uniform(
+        self,
+        t: _FloatArray,
+        p: _FloatArray,
+        last: float,
+        T: float,
+        have_prev: bool,
+        runs: list[_Run],
+        tol: float,
+    ) -> tuple[float, float, bool]:
+        """Split strictly increasing samples into runs; returns the new (last, T, have_prev)."""
+        gap = self.options.gap_limit_s
+        i = 0
+        n = t.size
+        while i < n:
+            if not have_prev:
+                mode: str | None = "start"
+            else:
+                dti = float(t[i]) - last
+                if dti > gap:
+                    self.counts["gap"] += 1
+                    self.resets += 1
+                    mode = "start"
+                elif not math.isfinite(T):
+                    mode, T = "redesign", dti
+                else:
+                    m0 = round(dti / T)
+                    if m0 >= 1 and abs(dti - m0 * T) <= tol * T:
+                        mode = None
+                    else:
+                        self.counts["interval_change"] += 1
+                        mode, T = "redesign", dti
+            # Extend the run while the intervals stay multiples of T (up to the gap limit).
+            j = i + 1
+            steps_parts: list[NDArray[np.intp]] = []
+            first_step = 1
+            if mode is None:
+                first_step = round((float(t[i]) - last) / T)
+            while j < n and math.isfinite(T):
+                hi = min(n, j + 8192)
+                dt = np.diff(t[j - 1 : hi])
+                m = np.rint(dt / T)
+                ok = (m >= 1) & (np.abs(dt - m * T) <= tol * T) & (dt <= gap)
+                bad = np.flatnonzero(~ok)
+                stop = j + (int(bad[0]) if bad.size else hi - j)
+                steps_parts.append(m[: stop - j].astype(np.intp))
+                j = stop
+                if bad.size:
+                    break
+            steps = np.concatenate([np.array([first_step], dtype=np.intp), *steps_parts])
+            if steps.size > 1 and np.any(steps[1:] > 1):
+                self.counts["interpolated"] += int(np.sum(steps[1:] - 1))
+            if first_step > 1:
+                self.counts["interpolated"] += first_step - 1
+            uniform = bool(np.all(steps == 1))
+            runs.append(_Run(t[i:j], p[:, i:j], None if uniform else steps, mode, T))
+            last = float(t[j - 1])
+            have_prev = True
+            i = j
+        return last, T, have_prev
+
+    def _run(
+        self,
+        t: _FloatArray,
+        p: _FloatArray,
+        steps: NDArray[np.intp] | None,
+        restart: str | None,
+        interval_s: float,
+    ) -> tuple[_FloatArray, _FloatArray]:
+        """Filter one run; returns (eta, eta') at its samples."""
+        head: tuple[_FloatArray, _FloatArray] | None = None
+        if restart == "start":
+            # First sample of a record or after a reset: the steady state under its force.
+            first = p[:, 0]
+            head = self.steady_response(first)
+            self._last_p = first.copy()
+            self._last_t = float(t[0])
+            if self._design is not None:
+                self._steady_state(first)
+            p, t = p[:, 1:], t[1:]
+            if steps is not None:
+                steps = steps[1:]
+            if p.shape[1] == 0:
+                return head[0][:, None], head[1][:, None]
+        elif restart == "redesign":
+            if self._last_p is None:
+                raise AssertionError("redesign without a previous sample")
+            self._design = self.design(interval_s)
+            self._steady_state(self._last_p)
+        eta, vel = self._filter(p, steps)
+        self._last_p = p[:, -1].copy()
+        self._last_t = float(t[-1])
+        if head is not None:
+            return np.hstack([head[0][:, None], eta]), np.hstack([head[1][:, None], vel])
+        return eta, vel
+
+    def _filter(
+        self, p: _FloatArray, steps: NDArray[np.intp] | None
+    ) -> tuple[_FloatArray, _FloatArray]:
+        """Run the filters from the current state over modal forces ``p`` (n_modes, m).
+
+        ``steps``: grid steps from the previous sample to each sample (None: all 1); over
+        missing samples the force is interpolated linearly.
+        """
+        d = self._design
+        if d is None or self._last_p is None:
+            raise AssertionError("filter without state")
+        n = self.n_modes
+        sel: NDArray[np.intp] | None = None
+        if steps is not None:
+            pos = np.cumsum(steps)
+            grid = np.arange(1, int(pos[-1]) + 1)
+            xp = np.concatenate([[0], pos])
+            u = np.empty((n, grid.size))
+            for r in range(n):
+                u[r] = np.interp(grid, xp, np.concatenate([[self._last_p[r]], p[r]]))
+            sel = pos - 1
+        else:
+            u = p
+        m = u.shape[1]
+        nr = self.n_rigid
+        eta = np.empty((n, m))
+        vel = np.empty((n, m))
+        if nr:
+            # The rigid modes share their filters: one 2-D call per stage.
+            hp, self._zp = lfilter(d.pre_b, d.pre_a, u[:nr], axis=1, zi=self._zp)
+            eta[:nr], self._zd[:nr] = lfilter(d.disp[0], d.a[0], hp, axis=1, zi=self._zd[:nr])
+            vel[:nr], self._zv[:nr] = lfilter(d.vel[0], d.a[0], hp, axis=1, zi=self._zv[:nr])
+        for r in range(nr, n):
+            eta[r], self._zd[r] = lfilter(d.disp[r], d.a[r], u[r], zi=self._zd[r])
+            vel[r], self._zv[r] = lfilter(d.vel[r], d.a[r], u[r], zi=self._zv[r])
+        if sel is not None:
+            eta, vel = eta[:, sel], vel[:, sel]
+        return eta, vel
+
+
+class _Run(NamedTuple):
+    """A run of samples on one uniform grid (see :meth:`ModalIntegrator._runs`)."""
+
+    t: _FloatArray
+    p: _FloatArray
+    steps: NDArray[np.intp] | None
+    restart: str | None
+    interval_s: float
+
+
+# --- the deflection pipeline ------------------------------------------------------------------
+def batch_labels() -> tuple[str, ...]:
+    """Column labels of the deflection batch output: ``t`` then ``<station>.<field>``.
+
+    Stations :data:`STATIONS`, fields :data:`WHEEL_FIELDS` (19 columns).
+    """
+    return ("t", *(f"{s}.{f}" for f in WHEEL_FIELDS for s in STATIONS))
+
+
+@dataclass(frozen=True)
+class DeflectionOptions:
+    """Node-independent options of :class:`DeflectionPipeline` (SI units).
+
+    ``pair_tolerance_s``: left/right samples closer than this in time are paired (keep it below
+    half the sample interval). ``pair_horizon_s``: how long an unpaired sample waits.
+    ``profile_stations``: axle stations x [m] of the profile (empty: ``profile_points`` evenly
+    spaced from 0 to l). ``profile_interval_s``: data-time spacing of the profiles (0: every
+    sample).
+    """
+
+    integrator: IntegratorOptions = IntegratorOptions()
+    pair_tolerance_s: float = 1e-4
+    pair_horizon_s: float = 0.5
+    profile_stations: tuple[float, ...] = ()
+    profile_points: int = 21
+    profile_interval_s: float = 0.05
+
+    def __post_init__(self) -> None:
+        _check_number("pair_tolerance_s", self.pair_tolerance_s, 0.0)
+        _check_number("pair_horizon_s", self.pair_horizon_s, self.pair_tolerance_s)
+        if self.profile_interval_s != 0.0:
+            _check_number("profile_interval_s", self.profile_interval_s, 0.0)
+        n = self.profile_points
+        if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= 1000:
+            raise ParameterError(f"parameter profile_points: expected 2..1000, got {n!r}")
+        for x in self.profile_stations:
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+                raise ParameterError(
+                    f"parameter profile_stations: expected numbers, got {self.profile_stations!r}"
+                )
+
+
+@dataclass(frozen=True)
+class DeflectionProfile:
+    """Elastic deflection along the axle at some samples.
+
+    ``t`` (m,) [s], ``x`` (S,) [m]; ``position`` [m], ``velocity`` [m/s] and ``effort``
+    (bending moment EI w'') [N m], each (m, S).
+    """
+
+    t: _FloatArray
+    x: _FloatArray
+    position: _FloatArray
+    velocity: _FloatArray
+    effort: _FloatArray
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+
+@dataclass(frozen=True)
+class DeflectionBlock:
+    """Outputs of :class:`DeflectionPipeline` for a block of accepted samples.
+
+    ``t`` (n,) [s]; each field of :data:`WHEEL_FIELDS` is (n, 3), columns :data:`STATIONS`:
+    ``position`` total displacement [m] (rigid part high-passed), ``velocity`` [m/s],
+    ``effort`` bending moment EI w'' [N m]; ``bending_*``: the elastic (bending) part only (the
+    bending moment is all elastic). ``profile``: the profiles due in this block.
+    """
+
+    t: _FloatArray
+    position: _FloatArray
+    velocity: _FloatArray
+    effort: _FloatArray
+    bending_position: _FloatArray
+    bending_velocity: _FloatArray
+    bending_effort: _FloatArray
+    profile: DeflectionProfile
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    def columns(self) -> _FloatArray:
+        """(n, 19) matrix in the column order of :func:`batch_labels`."""
+        parts = [self.t[:, None]] + [getattr(self, f) for f in WHEEL_FIELDS]
+        return np.hstack(parts)
+
+
+class DeflectionPipeline:
+    """Forces in, deflections out: the core of the deflection node and of the offline replay.
+
+    Construction: ``DeflectionPipeline(wheelset, model_params, options)`` (or pass a built
+    ``model``). Input, either:
+
+    - ``process(t, q1, q2)``: blocks of paired samples (a batch message, or a bag's batch
+      topic): times [s], left and right wheel forces [N], each (n,);
+    - ``push(channel, t, value)``: separate samples of ``"left"`` or ``"right"`` (per-sample
+      messages), paired by time within ``pair_tolerance_s`` (:class:`SampleAligner`).
+
+    Both return a :class:`DeflectionBlock` (possibly empty). State is carried between calls:
+    the same record gives the same numbers whatever the blocks. Counters: :attr:`health`
+    (per-channel samples, rates, gaps, pairing rejections), :attr:`integrator` ``.counts``
+    (non-finite, duplicate, out-of-order, gaps, resets ...), both in :meth:`key_values`.
+    """
+
+    def __init__(
+        self,
+        wheelset: WheelsetParams,
+        model_params: ModelParams | None = None,
+        options: DeflectionOptions | None = None,
+        model: WheelsetModel | None = None,
+    ) -> None:
+        self.options = options if options is not None else DeflectionOptions()
+        self.model = model if model is not None else build_model(wheelset, model_params)
+        ws = self.model.wheelset
+        opts = self.options
+        self.integrator = ModalIntegrator(self.model, opts.integrator)
+        self.health = InputHealth(["left", "right"], gap_limit_s=opts.integrator.gap_limit_s)
+        self.aligner = SampleAligner(
+            ["left", "right"], opts.pair_tolerance_s, opts.pair_horizon_s, health=self.health
+        )
+        length = ws.axle_length
+        if opts.profile_stations:
+            xs = np.asarray(opts.profile_stations, dtype=float)
+            bad = xs[(xs < 0.0) | (xs > length)]
+            if bad.size:
+                raise ParameterError(
+                    f"parameter profile_stations: station off the axle (0..{length} m), "
+                    f"got {float(bad[0])!r}"
+                )
+        else:
+            xs = np.linspace(0.0, length, opts.profile_points)
+        self.profile_x = xs
+        nr = self.model.N_RIGID
+        phi = self.model.mode_matrix
+        ei = ws.bending_stiffness
+        stations = [ws.left_wheel_x, ws.right_wheel_x, ws.gear_position]
+
+        def rows(x: Sequence[float] | _FloatArray, deriv: int, elastic: bool) -> _FloatArray:
+            r = self.model.output_rows(np.asarray(x, dtype=float), deriv) @ phi
+            if elastic:
+                r[:, :nr] = 0.0
+            return np.ascontiguousarray(r)
+
+        w_tot, w_el = rows(stations, 0, False), rows(stations, 0, True)
+        m_el = ei * rows(stations, 2, True)
+        #: eta -> [position, effort, bending_position] (9, n); eta' -> [velocity, bending_vel].
+        self._c_eta = np.vstack([w_tot, m_el, w_el])
+        self._c_vel = np.vstack([w_tot, w_el])
+        self._p_w = rows(xs, 0, True)
+        self._p_m = ei * rows(xs, 2, True)
+        self._next_profile_k = -math.inf
+
+    # --- input ------------------------------------------------------------------------------
+    def process(self, t: ArrayLike, q1: ArrayLike, q2: ArrayLike) -> DeflectionBlock:
+        """Paired samples: times [s] and left/right forces [N], each (n,)."""
+        tt, eta, vel = self.integrator.process(t, q1, q2)
+        if tt.size:
+            self.health.accepted("left", tt)
+            self.health.accepted("right", tt)
+        return self._outputs(tt, eta, vel)
+
+    def push(self, channel: str, t: ArrayLike, value: ArrayLike) -> DeflectionBlock:
+        """Samples of one wheel (``"left"`` or ``"right"``): times [s] and forces [N]."""
+        rows = self.aligner.push(channel, t, value)
+        if len(rows) == 0:
+            return self._outputs(rows.t, np.zeros((self.integrator.n_modes, 0)), _EMPTY_2D)
+        tt, eta, vel = self.integrator.process(rows.t, rows.values[:, 0], rows.values[:, 1])
+        return self._outputs(tt, eta, vel)
+
+    def reset(self) -> None:
+        """Forget the state (integrator and pairing)."""
+        self.integrator.reset()
+        self.aligner.reset()
+        self._next_profile_k = -math.inf
+
+    def key_values(self) -> list[tuple[str, str]]:
+        """Diagnostics pairs: input health, integrator counters, sample interval."""
+        out = self.health.key_values()
+        out.extend((f"integrator.{k}", str(v)) for k, v in self.integrator.counts.items())
+        out.append(("integrator.resets", str(self.integrator.resets)))
+        dt = self.integrator.interval_s
+        out.append(("sample_rate_hz", f"{1.0 / dt:.3f}" if dt else "0"))
+        return out
+
+    @property
+    def rejected_total(self) -> int:
+        """Samples rejected or dropped so far (pairing and integrator)."""
+        c = self.integrator.counts
+        integ = c["nonfinite"] + c["duplicate"] + c["out_of_order"]
+        return self.health.rejected_total + integ
+
+    # --- output -----------------------------------------------------------------------------
+    def _outputs(self, t: _FloatArray, eta: _FloatArray, vel: _FloatArray) -> DeflectionBlock:
+        n = t.size
+        if n == 0:
+            e3 = np.zeros((0, 3))
+            s = self.profile_x.size
+            prof = DeflectionProfile(
+                np.empty(0), self.profile_x, np.zeros((0, s)), np.zeros((0, s)), np.zeros((0, s))
+            )
+            return DeflectionBlock(np.empty(0), e3, e3, e3, e3, e3, e3, prof)
+        ye = (self._c_eta @ eta).T  # (n, 9)
+        yv = (self._c_vel @ vel).T  # (n, 6)
+        return DeflectionBlock(
+            t,
+            ye[:, 0:3],
+            yv[:, 0:3],
+            ye[:, 3:6],
+            ye[:, 6:9],
+            yv[:, 3:6],
+            ye[:, 3:6],
+            self._profile(t, eta, vel),
+        )
+
+    def _profile(self, t: _FloatArray, eta: _FloatArray, vel: _FloatArray) -> DeflectionProfile:
+        dt = self.options.profile_interval_s
+        if dt > 0.0:
+            k = np.floor(t / dt)
+            prev = np.concatenate([[self._next_profile_k], k[:-1]])
+            idx = np.flatnonzero(k != prev)
+            if t.size:
+                self._next_profile_k = float(k[-1])
+        else:
+            idx = np.arange(t.size)
+        e, v = eta[:, idx], vel[:, idx]
+        return DeflectionProfile(
+            t[idx], self.profile_x, (self._p_w @ e).T, (self._p_w @ v).T, (self._p_m @ e).T
+        )
+
+
+_EMPTY_2D = np.zeros((0, 0))
