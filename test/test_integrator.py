@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -105,7 +107,7 @@ def test_any_split_into_blocks_gives_the_same_output():
     cuts = np.unique(np.concatenate([[0, 1, 2, 3, 500, 501], rng.integers(0, t.size, 40)]))
     cuts = np.append(cuts, t.size)
     pieces = ModalIntegrator(MODEL)
-    parts = [pieces.process(t[a:b], q1[a:b], q2[a:b]) for a, b in zip(cuts[:-1], cuts[1:])]
+    parts = [pieces.process(t[a:b], q1[a:b], q2[a:b]) for a, b in itertools.pairwise(cuts)]
     eta_p = np.hstack([p[1] for p in parts])
     vel_p = np.hstack([p[2] for p in parts])
     scale = np.abs(eta).max(axis=1, keepdims=True)
@@ -175,7 +177,6 @@ def test_random_forces_against_fft_convolution():
     for got, ref in ((got_w, ref_w), (got_m, ref_m)):
         err = np.sqrt(np.mean((got - ref) ** 2, axis=0)) / np.sqrt(np.mean(ref**2, axis=0))
         assert err.max() < 0.01, err
-        print("rel rms error", err)
 
 
 def _clean(n=4000, fs=2000.0):
@@ -247,7 +248,7 @@ def test_missing_samples_bridged_and_interval_change_redesigns():
     keep = np.ones(t.size, bool)
     keep[1500:1502] = False  # two samples lost
     it = ModalIntegrator(MODEL)
-    tr, got, _ = it.process(t[keep], q1[keep], q2[keep])
+    _, got, _ = it.process(t[keep], q1[keep], q2[keep])
     assert it.counts["interpolated"] == 2
     assert np.abs(got - eta[:, keep]).max() < 0.1 * np.abs(eta).max()
     # The rate changes from 2 kHz to 2.5 kHz: re-designed, counted, still accurate.
@@ -278,9 +279,9 @@ def test_pipeline_per_sample_equals_batch_and_labels():
 
 
 def test_options_and_inputs_validated():
-    with pytest.raises(ParameterError, match="gap_limit_s.*-1"):
+    with pytest.raises(ParameterError, match=r"gap_limit_s.*-1"):
         IntegratorOptions(gap_limit_s=-1.0)
-    with pytest.raises(ParameterError, match="profile_stations.*3.5"):
+    with pytest.raises(ParameterError, match=r"profile_stations.*3\.5"):
         DeflectionPipeline(WS, options=DeflectionOptions(profile_stations=(0.0, 3.5)))
     with pytest.raises(InputError, match="same length"):
         ModalIntegrator(MODEL).process([0.0, 1.0], [1.0], [1.0, 2.0])
