@@ -185,9 +185,8 @@ class WheelsetModel(ABC):
         f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
         w = 2.0 * np.pi * f
         res = self.modal_residues(np.atleast_1d(np.asarray(x, dtype=float)), load, derivative)
-        wr, zr = self.omega, self.modal_damping if damped else np.zeros(self.n_dof)
-        den = wr[None, :] ** 2 - w[:, None] ** 2 + 2j * zr[None, :] * wr[None, :] * w[:, None]
-        h = (1.0 / den) @ res.T
+        zr = self.modal_damping if damped else np.zeros(self.n_dof)
+        h = _modal_receptance_factors(w, self.omega, zr) @ res.T
         return _convert_kind(h, w, kind)
 
     def frf_matrix(
@@ -198,10 +197,10 @@ class WheelsetModel(ABC):
         w = 2.0 * np.pi * f
         out = self.output_rows(np.atleast_1d(np.asarray(x, dtype=float))) @ self.mode_matrix
         gen = self.mode_matrix.T @ self.input_matrix  # (n, 2)
-        wr, zr = self.omega, self.modal_damping
-        den = wr[None, :] ** 2 - w[:, None] ** 2 + 2j * zr[None, :] * wr[None, :] * w[:, None]
-        h = np.einsum("fr,xr,rj->fxj", 1.0 / den, out, gen)
-        return _convert_kind(h, w, kind)
+        # Residues of each (station, input) pair as columns: one matrix product over modes.
+        res = (out[:, :, None] * gen[None, :, :]).transpose(1, 0, 2).reshape(gen.shape[0], -1)
+        h = _modal_receptance_factors(w, self.omega, self.modal_damping) @ res
+        return _convert_kind(h.reshape(f.size, out.shape[0], gen.shape[1]), w, kind)
 
     def moment_frf(
         self, freqs_hz: ArrayLike, x: ArrayLike, load: str | tuple[float, float] | ArrayLike
@@ -283,8 +282,19 @@ class WheelsetModel(ABC):
         """Bending moment EI w'' [N m] along ``x`` for a unit-amplitude load (static if f = 0)."""
         ei = self.wheelset.bending_stiffness
         if freq_hz == 0.0:
-            return ei * self.static_elastic_profile(x, load, derivative=2).astype(complex)
+            static = self.static_elastic_profile(x, load, derivative=2)
+            return np.asarray(ei * static, dtype=np.complex128)
         return ei * self.harmonic_profile(x, freq_hz, load, derivative=2)
+
+
+def _modal_receptance_factors(
+    w: NDArray[np.float64], wr: NDArray[np.float64], zr: NDArray[np.float64]
+) -> NDArray[np.complex128]:
+    """1 / (w_r^2 - w^2 + 2 i z_r w_r w): (n_freq x n_modes), built without temporaries."""
+    den = np.empty((w.size, wr.size), dtype=complex)
+    den.real = wr[None, :] ** 2 - w[:, None] ** 2
+    den.imag = (2.0 * zr * wr)[None, :] * w[:, None]
+    return np.asarray(1.0 / den)
 
 
 def _convert_kind(
