@@ -1,0 +1,298 @@
+"""The deflection node: contact forces in, axle displacement, velocity and bending moment out.
+
+A thin adapter over :class:`wheelset_monitor.integrator.DeflectionPipeline` (the offline replay
+runs the same object, so live and replay numbers agree).
+
+Subscriptions (reliable, deep queues):
+  ``contact_force/left``, ``contact_force/right`` (geometry_msgs/WrenchStamped, ``force.z``,
+  one sample per message; paired by stamp within ``pair_tolerance_s``) and
+  ``contact_force/batch`` (std_msgs/Float64MultiArray, N x 3 ``t,left,right``).
+Publications:
+  ``deflection/wheels`` and ``deflection/bending`` (sensor_msgs/JointState, names
+  ``left_wheel, right_wheel, gear``; position [m], velocity [m/s], effort = bending moment
+  [N m]; one message per paired sample, stamped with the sample's time), for per-sample input;
+  ``deflection/batch`` (Float64MultiArray N x 19, columns
+  :func:`wheelset_monitor.integrator.batch_labels`) for batch input;
+  ``deflection/profile`` (JointState, names ``x=<m>``, the elastic deflection, velocity and
+  bending moment along the axle at ``profile_stations``, every ``1 / profile_rate_hz`` of data
+  time); ``/diagnostics`` (``<node>: inputs`` status every ``diagnostics_period_s``).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from ..errors import InputError, ParameterError
+from ..integrator import (
+    STATIONS,
+    DeflectionBlock,
+    DeflectionOptions,
+    DeflectionPipeline,
+    IntegratorOptions,
+    batch_labels,
+)
+from ..messages import (
+    fill_batch_layout,
+    parse_batch,
+    seconds_to_stamp_parts,
+    stamp_to_seconds,
+    to_float64_sequence,
+)
+from ..params import WheelsetParams
+from .common import (
+    ERROR,
+    OK,
+    STALE,
+    WARN,
+    NodeParameters,
+    ParameterSet,
+    ParamSpec,
+    diagnostic_status,
+    non_negative,
+    positive,
+    run_node,
+    signal_qos,
+)
+
+__all__ = ["NODE_NAME", "PARAMETERS", "DeflectionNode", "main", "options_from"]
+
+NODE_NAME = "deflection"
+
+
+def _fraction(name: str, value: Any) -> float:
+    v = positive(name, value)
+    if not v < 0.5:
+        raise ParameterError(f"parameter {name}: must be < 0.5, got {value!r}")
+    return v
+
+
+def _damping(name: str, value: Any) -> float:
+    v = positive(name, value)
+    if not v < 1.0:
+        raise ParameterError(f"parameter {name}: must be in (0, 1), got {value!r}")
+    return v
+
+
+def _stations(name: str, value: Any) -> tuple[float, ...]:
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or len(value) == 0:
+        raise ParameterError(
+            f"parameter {name}: expected a non-empty list of x [m], got {value!r}"
+        )
+    out = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ParameterError(f"parameter {name}: expected numbers, got {list(value)!r}")
+        out.append(float(v))
+    return tuple(out)
+
+
+def _depth(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 1_000_000:
+        raise ParameterError(f"parameter {name}: expected an integer in 1..1000000, got {value!r}")
+    return int(value)
+
+
+#: Node parameters besides ``wheelset.*`` and ``model.*`` (name, default, description, check).
+PARAMETERS: list[ParamSpec] = [
+    ParamSpec("pair_tolerance_s", 1e-4, "left/right stamps closer than this pair [s]", positive),
+    ParamSpec("pair_horizon_s", 0.5, "how long an unpaired sample waits [s]", positive),
+    ParamSpec("gap_limit_s", 0.005, "a longer interval resets the integrator [s]", positive),
+    ParamSpec("interval_tolerance", 0.1, "accepted interval jitter, relative [1]", _fraction),
+    ParamSpec(
+        "rigid_highpass_hz",
+        0.2,
+        "corner of the rigid-body high-pass (total outputs) [Hz]",
+        positive,
+    ),
+    ParamSpec("rigid_highpass_damping", 0.125, "damping of each high-pass section [1]", _damping),
+    ParamSpec(
+        "profile_stations",
+        [round(float(x), 6) for x in np.linspace(0.0, WheelsetParams().axle_length, 21)],
+        "axle stations of deflection/profile, x from the gear end [m]",
+        _stations,
+    ),
+    ParamSpec(
+        "profile_rate_hz",
+        20.0,
+        "profiles per second of data time (0 = every sample) [Hz]",
+        non_negative,
+    ),
+    ParamSpec("diagnostics_period_s", 1.0, "period of /diagnostics [s]", positive),
+    ParamSpec("stale_after_s", 3.0, "no input for this long: STALE [s]", positive),
+    ParamSpec("qos_depth", 10000, "queue depth of the signal topics [messages]", _depth, True),
+]
+
+
+def options_from(pset: ParameterSet) -> DeflectionOptions:
+    """The pipeline options of a validated parameter set (raises ParameterError)."""
+    v = pset.values
+    rate = float(v["profile_rate_hz"])
+    return DeflectionOptions(
+        integrator=IntegratorOptions(
+            gap_limit_s=v["gap_limit_s"],
+            interval_tolerance=v["interval_tolerance"],
+            rigid_highpass_hz=v["rigid_highpass_hz"],
+            rigid_highpass_damping=v["rigid_highpass_damping"],
+        ),
+        pair_tolerance_s=v["pair_tolerance_s"],
+        pair_horizon_s=v["pair_horizon_s"],
+        profile_stations=tuple(v["profile_stations"]),
+        profile_interval_s=1.0 / rate if rate > 0.0 else 0.0,
+    )
+
+
+def _check(pset: ParameterSet) -> None:
+    DeflectionPipeline(pset.wheelset, pset.model, options_from(pset))
+
+
+class DeflectionNode(Node):
+    """ROS adapter of :class:`DeflectionPipeline` (topics and parameters: module docstring)."""
+
+    def __init__(self, name: str = NODE_NAME, **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        self.params = NodeParameters(self, PARAMETERS, check=_check)
+        self.params.on_change = self._apply
+        pset = self.params.current
+        self.pipeline = DeflectionPipeline(pset.wheelset, pset.model, options_from(pset))
+        self._labels = ",".join(batch_labels())
+        self.malformed: dict[str, int] = {}
+        self._arrivals = 0
+        self._seen_arrivals = 0
+        self._last_arrival: float | None = None
+        self._last_rejected = 0
+        qos = signal_qos(int(pset["qos_depth"]))
+        self.pub_wheels = self.create_publisher(JointState, "deflection/wheels", qos)
+        self.pub_bending = self.create_publisher(JointState, "deflection/bending", qos)
+        self.pub_batch = self.create_publisher(Float64MultiArray, "deflection/batch", qos)
+        self.pub_profile = self.create_publisher(JointState, "deflection/profile", qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(
+            WrenchStamped, "contact_force/left", lambda m: self._on_sample("left", m), qos
+        )
+        self.create_subscription(
+            WrenchStamped, "contact_force/right", lambda m: self._on_sample("right", m), qos
+        )
+        self.create_subscription(Float64MultiArray, "contact_force/batch", self._on_batch, qos)
+        self._batch_topic = self.resolve_topic_name("contact_force/batch")
+        self._wheels = JointState(name=list(STATIONS))
+        self._bending = JointState(name=list(STATIONS))
+        self._set_profile_names()
+        self._diag_timer = self.create_timer(
+            float(pset["diagnostics_period_s"]), self._publish_diagnostics
+        )
+
+    # --- parameters -------------------------------------------------------------------------
+    def _apply(self, pset: ParameterSet) -> None:
+        """An accepted runtime change: a new pipeline (state restarts), counters kept."""
+        old = self.pipeline
+        self.pipeline = DeflectionPipeline(pset.wheelset, pset.model, options_from(pset))
+        self.pipeline.health = old.health
+        self.pipeline.aligner.health = old.health
+        self._set_profile_names()
+        period = float(pset["diagnostics_period_s"])
+        if abs(period - self.params.current["diagnostics_period_s"]) > 0.0:
+            self._diag_timer.cancel()
+            self._diag_timer = self.create_timer(period, self._publish_diagnostics)
+        self.get_logger().info("parameters changed: deflection pipeline restarted")
+
+    def _set_profile_names(self) -> None:
+        self._profile_names = [f"x={x:.4f}" for x in self.pipeline.profile_x]
+
+    # --- input ------------------------------------------------------------------------------
+    def _on_sample(self, side: str, msg: WrenchStamped) -> None:
+        self._arrivals += 1
+        t = stamp_to_seconds(msg.header.stamp)
+        blk = self.pipeline.push(side, [t], [msg.wrench.force.z])
+        if len(blk):
+            self._publish_samples(blk)
+
+    def _on_batch(self, msg: Float64MultiArray) -> None:
+        self._arrivals += 1
+        topic = self._batch_topic
+        try:
+            t, left, right = parse_batch(msg, topic)
+        except InputError as err:
+            self.malformed[topic] = self.malformed.get(topic, 0) + 1
+            self.get_logger().warning(str(err), throttle_duration_sec=1.0)
+            return
+        blk = self.pipeline.process(t, left, right)
+        if len(blk) == 0:
+            return
+        out = Float64MultiArray()
+        fill_batch_layout(out, len(blk), self._labels)
+        out.data = to_float64_sequence(blk.columns().reshape(-1))
+        self.pub_batch.publish(out)
+        self._publish_profile(blk)
+
+    # --- output -----------------------------------------------------------------------------
+    def _publish_samples(self, blk: DeflectionBlock) -> None:
+        w, b = self._wheels, self._bending
+        cols = blk.columns().tolist()
+        for row in cols:
+            sec, nsec = seconds_to_stamp_parts(row[0])
+            w.header.stamp.sec = b.header.stamp.sec = sec
+            w.header.stamp.nanosec = b.header.stamp.nanosec = nsec
+            w.position, w.velocity, w.effort = row[1:4], row[4:7], row[7:10]
+            b.position, b.velocity, b.effort = row[10:13], row[13:16], row[16:19]
+            self.pub_wheels.publish(w)
+            self.pub_bending.publish(b)
+        self._publish_profile(blk)
+
+    def _publish_profile(self, blk: DeflectionBlock) -> None:
+        prof = blk.profile
+        if len(prof) == 0:
+            return
+        msg = JointState(name=self._profile_names)
+        for i in range(len(prof)):
+            sec, nsec = seconds_to_stamp_parts(float(prof.t[i]))
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
+            msg.position = prof.position[i].tolist()
+            msg.velocity = prof.velocity[i].tolist()
+            msg.effort = prof.effort[i].tolist()
+            self.pub_profile.publish(msg)
+
+    def _publish_diagnostics(self) -> None:
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if self._arrivals != self._seen_arrivals:
+            self._seen_arrivals = self._arrivals
+            self._last_arrival = now
+        pset = self.params.current
+        rejected = self.pipeline.rejected_total + sum(self.malformed.values())
+        stale = self._last_arrival is None or now - self._last_arrival > pset["stale_after_s"]
+        if stale:
+            level, text = STALE, "no input"
+        elif sum(self.malformed.values()) and rejected > self._last_rejected:
+            level, text = ERROR, "malformed batch messages"
+        elif rejected > self._last_rejected:
+            level, text = WARN, f"{rejected - self._last_rejected} samples rejected"
+        else:
+            level, text = OK, "ok"
+        self._last_rejected = rejected
+        values = self.pipeline.key_values()
+        values.extend((f"malformed.{k}", str(v)) for k, v in sorted(self.malformed.items()))
+        values.append(("rejected", str(rejected)))
+        status = diagnostic_status(
+            f"{self.get_fully_qualified_name()}: inputs", level, text, pset.wheelset.id, values
+        )
+        arr = DiagnosticArray(status=[status])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(arr)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Console script ``deflection_node``."""
+    return run_node(DeflectionNode, args if args is not None else sys.argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
