@@ -185,8 +185,9 @@ def format_table(model: WheelsetModel, report: dict[str, Any]) -> str:
     if info["kind"] == "assumed-modes" and info["elastic_modes"] <= 4:
         lines += [
             "",
-            "note: few assumed modes overestimate the frequencies (3-9 % for the paper's "
-            "model); --converged gives the finite-element reference",
+            "note: few assumed modes overestimate the frequencies (the paper's 2-mode model: "
+            "+2.5 % and +7.6 % for its wheelset); --converged gives the finite-element "
+            "reference",
         ]
     return "\n".join(lines)
 
