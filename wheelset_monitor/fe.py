@@ -16,7 +16,11 @@ interpolates with, by Gauss quadrature exact for their polynomial degree. The ri
 (wheels, gear) are lumped at their nodes: mass on ``w``, rotary inertia on ``psi``.
 
 ``stiffness_loss`` is a sequence of ``(x_start, x_end, factor)``: EI is multiplied by ``factor``
-between ``x_start`` and ``x_end`` [m] (a crack-like local loss of bending stiffness).
+between ``x_start`` and ``x_end`` [m] (a crack-like local loss of bending stiffness; overlapping
+spans multiply). Every segment between mesh points gets at least one element, so a mesh asked
+for fewer elements than it has segments gets one per segment (:attr:`elements` tells).
+
+Cubic elements converge fast: for the paper's wheelset 20 elements are within 0.001 Hz of 400.
 """
 
 from __future__ import annotations
