@@ -120,6 +120,14 @@ def test_params_file(capsys, tmp_path):
     assert len(lists(rep, "symmetric", "left")[0]) == 2
 
 
+def test_missing_default_config_falls_back_to_the_built_in_defaults(capsys, monkeypatch, tmp_path):
+    import wheelset_monitor.cli_model as cli_model
+
+    monkeypatch.setattr(cli_model, "default_config_path", lambda: tmp_path / "absent.yaml")
+    rep = run_json(capsys)
+    np.testing.assert_allclose(rep["natural_frequencies_hz"], [89.53, 191.33], atol=0.005)
+
+
 def test_table_output(capsys):
     assert cli.main(["model"]) == 0
     out = capsys.readouterr().out
