@@ -305,9 +305,11 @@ class FrfMonitorPipeline:
         if math.isnan(self._last_t):
             brk[0] = True
         starts = np.flatnonzero(brk)
+        if starts.size == 0 or starts[0] != 0:  # the block continues the previous run
+            starts = np.insert(starts, 0, 0)
         ends = np.append(starts[1:], idx.size)
         for s0, s1 in zip(starts.tolist(), ends.tolist(), strict=True):
-            if not (s0 == 0 and math.isnan(self._last_t)):
+            if brk[s0] and not (s0 == 0 and math.isnan(self._last_t)):
                 self.gaps += 1
                 gap = ts[s0] - (ts[s0 - 1] if s0 > 0 else self._last_t)
                 if gap < 3.0 * dt_nom:  # not a dropout: the stream's rate is not ours
