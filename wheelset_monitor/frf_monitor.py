@@ -199,13 +199,17 @@ class FrfMonitorParams:
             lo = p.frequency_hz * (1.0 - tracker.search_fraction)
             if hi > fmax or lo < frf.fmin_hz:
                 raise ParameterError(
-                    f"parameter frf.fmin_hz/fmax_hz: the search band of {p.name} "
-                    f"({lo:.1f}-{hi:.1f} Hz) leaves [{frf.fmin_hz}, {fmax}] Hz"
+                    f"parameter frf.fmin_hz/fmax_hz/sample_rate_hz: the search band of {p.name} "
+                    f"({lo:.1f}-{hi:.1f} Hz) leaves [{frf.fmin_hz}, {fmax}] Hz (Nyquist of "
+                    f"sample_rate_hz {fs} Hz: {fs / 2.0} Hz)"
                 )
         base_hz = _pair("monitor.baseline_hz", v["monitor.baseline_hz"])
         base_sig = _pair("monitor.baseline_sigma_hz", v["monitor.baseline_sigma_hz"])
         report = _text("monitor.baseline_report", v["monitor.baseline_report"])
-        from_report = baselines_from_report(report, MODE_NAMES) if report else {}
+        try:
+            from_report = baselines_from_report(report, MODE_NAMES) if report else {}
+        except InputError as err:
+            raise ParameterError(f"parameter monitor.baseline_report: {err}") from err
         baselines: dict[str, Baseline] = {}
         for i, name in enumerate(MODE_NAMES):
             if base_hz[i] > 0.0:
@@ -258,6 +262,7 @@ class FrfMonitorPipeline:
         self._last_t = math.nan
         self._next_fit = -math.inf
         self._first_t = math.nan
+        self._single_row_run = False
 
     # --- input ------------------------------------------------------------------------------
     def push(self, t: ArrayLike, forces: ArrayLike, accelerations: ArrayLike) -> int:
@@ -309,12 +314,14 @@ class FrfMonitorPipeline:
             starts = np.insert(starts, 0, 0)
         ends = np.append(starts[1:], idx.size)
         for s0, s1 in zip(starts.tolist(), ends.tolist(), strict=True):
-            if brk[s0] and not (s0 == 0 and math.isnan(self._last_t)):
+            broken = bool(brk[s0]) and not (s0 == 0 and math.isnan(self._last_t))
+            if broken:
                 self.gaps += 1
-                gap = ts[s0] - (ts[s0 - 1] if s0 > 0 else self._last_t)
-                if gap < 3.0 * dt_nom:  # not a dropout: the stream's rate is not ours
-                    self.rate_mismatch += 1
                 self.dropped_partial += self.estimator.discard_partial()
+                if self._single_row_run:
+                    # Two gaps in a row: not a dropout, the rows' rate is not sample_rate_hz.
+                    self.rate_mismatch += 1
+            self._single_row_run = broken and s1 - s0 == 1
             sel = idx[s0:s1]
             fits += self._push_contiguous(tt[sel], q[sel], a[sel])
         self._last_t = float(ts[-1])
@@ -361,6 +368,11 @@ class FrfMonitorPipeline:
         self._next_fit = -math.inf
 
     # --- output -----------------------------------------------------------------------------
+    @property
+    def last_t(self) -> float:
+        """Time [s] of the last accepted row (NaN before any)."""
+        return self._last_t
+
     def frf(self) -> FrfEstimate | None:
         """The current averaged FRF estimate (None before the first segment)."""
         return self.estimator.estimate()

@@ -92,7 +92,12 @@ PARAMETERS: list[ParamSpec] = [
         "stamps of one sample closer than this pair [s]; 0 = 0.25 / sample_rate_hz",
         non_negative,
     ),
-    ParamSpec("align_horizon_s", 1.0, "how long an unpaired sample waits [s]", positive),
+    ParamSpec(
+        "align_horizon_s",
+        2.0,
+        "how long an unpaired sample waits [s] (data time; keep it above a batch's duration)",
+        positive,
+    ),
     ParamSpec("diagnostics_period_s", 1.0, "period of /diagnostics [s] (node clock)", positive),
     ParamSpec("frf_period_s", 1.0, "period of frf/estimate [s] (node clock)", positive),
     ParamSpec("stale_after_s", 3.0, "no input for this long: STALE [s] (node clock)", positive),
@@ -138,6 +143,7 @@ class FrfMonitorNode(Node):
         self._seen_arrivals = 0
         self._last_arrival: float | None = None
         self._last_rejected = 0
+        self._last_mismatch = 0
         self._published_segments = -1
         qos = signal_qos(int(pset["qos_depth"]))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -180,6 +186,7 @@ class FrfMonitorNode(Node):
                 getattr(self, timer).cancel()
                 setattr(self, timer, self.create_timer(float(pset[key]), cb))
         self._published_segments = -1
+        self._last_mismatch = 0
         self.get_logger().info("parameters changed: FRF monitor restarted")
 
     # --- input ------------------------------------------------------------------------------
@@ -271,11 +278,12 @@ class FrfMonitorNode(Node):
             level, text = ERROR, "malformed messages"
         elif rejected > self._last_rejected:
             level, text = WARN, f"{rejected - self._last_rejected} samples rejected"
-        elif self.pipeline.rate_mismatch:
-            level, text = WARN, "row spacing differs from sample_rate_hz"
+        elif self.pipeline.rate_mismatch > self._last_mismatch:
+            level, text = WARN, "row spacing differs from 1 / sample_rate_hz"
         else:
             level, text = OK, "ok"
         self._last_rejected = rejected
+        self._last_mismatch = self.pipeline.rate_mismatch
         values: list[tuple[str, str]] = list(health.key_values())
         values += [(f"pipeline.{k}", v) for k, v in self.pipeline.input_values().items()]
         values += [(f"malformed.{k}", str(v)) for k, v in sorted(self.malformed.items())]
