@@ -111,6 +111,8 @@ def format_value(v: float) -> str:
 
 
 def _pair(name: str, value: Any) -> tuple[float, float]:
+    if isinstance(value, (str, bytes)):
+        raise ParameterError(f"parameter {name}: expected two numbers, got {value!r}")
     try:
         vals = [float(v) for v in value]
     except (TypeError, ValueError):
