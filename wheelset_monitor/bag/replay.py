@@ -303,7 +303,9 @@ class _Replay:
         self.tracks: list[tuple[float, list[tuple[float, float, float, int]]]] = []
         self.t_first = math.inf
         self.t_last = -math.inf
-        self.force_samples = 0
+        self.force_counts = {"left": 0, "right": 0}
+        self._buf: dict[tuple[str, str], list[SignalBlock]] = {}
+        self._buffered = 0
         self._profile_names = [f"x={x:.4f}" for x in self.deflection.profile_x]
         self._last_fits = 0
         t = msg_type
@@ -315,32 +317,70 @@ class _Replay:
         self.Dim = t("std_msgs/msg/MultiArrayDimension")
 
     # --- input ------------------------------------------------------------------------------
+    #: Per-sample messages are gathered per channel and pushed in blocks of this many messages
+    #: (the aligners pair by stamp and the integrator is block-invariant, so the numbers are
+    #: those of pushing message by message, as the nodes do; see the tests).
+    CHUNK = 512
+
     def feed(self, blk: SignalBlock | str) -> None:
         self.messages += 1
         if isinstance(blk, str):
             self.rejected_messages += 1
             return
+        if blk.side != "both":
+            self._buf.setdefault((blk.signal, blk.side), []).append(blk)
+            self._buffered += 1
+            if self._buffered >= self.CHUNK:
+                self.flush()
+            return
+        self.flush()
         if blk.signal == "force":
-            if blk.side == "both":
-                out = self.deflection.process(blk.t, blk.values[:, 0], blk.values[:, 1])
-                self._deflection_batch(out)
-                fits = self.frf_inputs.push("force_left", blk.t, blk.values[:, 0])
-                fits += self.frf_inputs.push("force_right", blk.t, blk.values[:, 1])
-            else:
-                out = self.deflection.push(blk.side, blk.t, blk.values[:, 0])
-                self._deflection_samples(out)
-                fits = self.frf_inputs.push(f"force_{blk.side}", blk.t, blk.values[:, 0])
-            self.force_samples += blk.t.size
-            if blk.t.size:
-                self.t_first = min(self.t_first, float(blk.t[0]))
-                self.t_last = max(self.t_last, float(blk.t[-1]))
-        elif blk.side == "both":
+            out = self.deflection.process(blk.t, blk.values[:, 0], blk.values[:, 1])
+            self._deflection_batch(out)
+            fits = self.frf_inputs.push("force_left", blk.t, blk.values[:, 0])
+            fits += self.frf_inputs.push("force_right", blk.t, blk.values[:, 1])
+            self._count("left", blk.t)
+            self._count("right", blk.t)
+        else:
             fits = self.frf_inputs.push("accel_left", blk.t, blk.values[:, 0])
             fits += self.frf_inputs.push("accel_right", blk.t, blk.values[:, 1])
-        else:
-            fits = self.frf_inputs.push(f"accel_{blk.side}", blk.t, blk.values[:, 0])
         if fits:
             self._on_fit()
+
+    def flush(self) -> None:
+        """Push the gathered per-sample messages: forces (left, right), then accelerations."""
+        if not self._buffered:
+            return
+        buf, self._buf, self._buffered = self._buf, {}, 0
+        fits = 0
+        for signal, side in (
+            ("force", "left"),
+            ("force", "right"),
+            ("accel", "left"),
+            ("accel", "right"),
+        ):
+            blks = buf.get((signal, side))
+            if not blks:
+                continue
+            t = np.concatenate([b.t for b in blks])
+            v = np.concatenate([b.values[:, 0] for b in blks])
+            if signal == "force":
+                self._deflection_samples(self.deflection.push(side, t, v))
+                self._count(side, t)
+            fits += self.frf_inputs.push(f"{signal}_{side}", t, v)
+        if fits:
+            self._on_fit()
+
+    def _count(self, side: str, t: NDArray[np.float64]) -> None:
+        self.force_counts[side] += t.size
+        if t.size:
+            self.t_first = min(self.t_first, float(t.min()))
+            self.t_last = max(self.t_last, float(t.max()))
+
+    @property
+    def force_samples(self) -> int:
+        """Force samples received (per wheel; the larger count of the two)."""
+        return max(self.force_counts.values())
 
     # --- outputs ----------------------------------------------------------------------------
     def _stamp(self, t: float) -> tuple[Any, int]:
@@ -374,7 +414,7 @@ class _Replay:
         if len(out) == 0:
             return
         self._account(out)
-        cols = out.columns()
+        cols = np.ascontiguousarray(out.columns())
         names = list(STATIONS)
         for row in cols:
             header, log = self._stamp(float(row[0]))
@@ -482,12 +522,13 @@ class _Replay:
             status = "STALE"
         else:
             status = ["OK", "WARN", "ERROR"][min(2, self.frf.level)]
-        rejected = (
-            self.deflection.rejected_total
-            + self.frf_inputs.health.rejected_total
-            + sum(self.frf.rejected.values())
-            + self.rejected_messages
-        )
+        detail = {
+            "deflection": int(self.deflection.rejected_total),
+            "frf_alignment": int(self.frf_inputs.health.rejected_total),
+            "frf_rows": int(sum(self.frf.rejected.values())),
+            "messages": int(self.rejected_messages),
+        }
+        rejected = sum(detail.values())
         dt = 1.0 / self.frf_params.frf.sample_rate_hz
         duration = self.t_last - self.t_first + dt if self.force_samples else 0.0
         return {
@@ -499,6 +540,7 @@ class _Replay:
                 "samples": int(self.force_samples),
                 "rejected": int(rejected),
                 "rejected_messages": int(self.rejected_messages),
+                "rejected_by": detail,
                 "frf_rows": int(self.frf.samples),
                 "topics": dict(self.inputs.names),
                 "format": {"force": self.inputs.force, "accel": self.inputs.accel},
@@ -557,6 +599,7 @@ def replay(bag: str | Path, out_dir: str | Path, options: ReplayOptions) -> Repl
     t_start = time.perf_counter()
     out = Path(out_dir)
     params = pipeline_params(options)
+    frf_parameter_set(params)  # bad FRF parameters fail before the bag is opened
     timings: dict[str, float] = {}
     with BagReader(bag) as reader:
         inputs = select_inputs(bag, reader.topics, options.namespace, options.topics)
@@ -576,6 +619,7 @@ def replay(bag: str | Path, out_dir: str | Path, options: ReplayOptions) -> Repl
                 run.feed(blk)
                 if not isinstance(blk, str):
                     progress.update(blk.log_ns)
+            run.flush()
             progress.done()
             run.write_frf()
     timings["replay_s"] = time.perf_counter() - t_start
