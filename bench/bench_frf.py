@@ -170,7 +170,10 @@ def seeds_table(n: int = 10) -> None:
         run = simulate(MODEL, SimulationSpec(seed=seed), kinematics=False)
         ours.append([f for f, _ in ours_offline(run, 2000.0)[1]])
         f, h = scipy_h1(run, 2000.0)
-        lscf.append(ema_fit(f, h))
+        try:
+            lscf.append(ema_fit(f, h))
+        except ImportError:
+            lscf.append([float("nan")] * 2)
     print(f"\nAccuracy over {n} seeds, 2 kHz, 20 dB, 60 s: bias / spread [Hz]")
     for name, vals in (("ours: VarPro NLS on H1", ours), ("sdypy-EMA LSCF on H1", lscf)):
         v = np.array(vals)
@@ -192,11 +195,16 @@ def main() -> None:
         run = simulate(MODEL, spec, kinematics=False)
         t_est, t_pipe, live = ours_streaming(run, fs)
         t_off, off = ours_offline(run, fs)
-        t_csd, t_ema, ema = peer_batch(run, fs)
+        try:
+            t_csd, t_ema, ema = peer_batch(run, fs)
+        except ImportError as err:  # pip install -r requirements-bench.txt
+            print(f"sdypy-EMA not installed ({err}): LSCF row left out")
+            t_csd, _ = best_of(lambda: scipy_h1(run, fs))
+            t_ema, ema = float("nan"), [float("nan")] * 2
         try:
             t_pyfrf = peer_pyfrf(run, fs)
-        except Exception as err:  # a peer failing must not hide our numbers
-            print(f"pyFRF failed at {fs:g} Hz: {err!r}")
+        except Exception as err:  # a missing or failing peer must not hide our numbers
+            print(f"pyFRF unavailable at {fs:g} Hz: {err!r}")
             t_pyfrf = float("nan")
         per = {
             "ours: streaming estimator (1 s blocks)": t_est,
