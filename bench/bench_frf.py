@@ -199,7 +199,7 @@ def main() -> None:
             t_csd, t_ema, ema = peer_batch(run, fs)
         except ImportError as err:  # pip install -r requirements-bench.txt
             print(f"sdypy-EMA not installed ({err}): LSCF row left out")
-            t_csd, _ = best_of(lambda: scipy_h1(run, fs))
+            t_csd, _ = best_of(lambda r=run, f=fs: scipy_h1(r, f))
             t_ema, ema = float("nan"), [float("nan")] * 2
         try:
             t_pyfrf = peer_pyfrf(run, fs)
