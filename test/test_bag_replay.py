@@ -310,9 +310,9 @@ def test_per_sample_blocks_give_the_message_by_message_numbers(
     from wheelset_monitor.bag import replay as rp
 
     bag = tmp_path / "p"
-    _synth(bag, "--duration", 2, "--seed", 9, "--format", "per-sample")
+    _synth(bag, "--duration", 3, "--seed", 9, "--format", "per-sample")
     opts = rp.ReplayOptions(
-        overrides=("frf.segment_s=0.5", "monitor.update_period_s=0.25"), plots=False
+        overrides=("frf.segment_s=1.0", "monitor.update_period_s=0.5"), plots=False
     )
     blocks = rp.replay(bag, tmp_path / "blocks", opts)
     monkeypatch.setattr(rp._Replay, "CHUNK", 1)
