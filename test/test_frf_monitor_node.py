@@ -326,6 +326,49 @@ def test_runtime_parameters_refused_or_applied(harness):
     assert h.node.pipeline.params.detector.warn_sigma == 5.0
 
 
+def test_use_sim_time_staleness_follows_clock(ros_context):
+    """Under use_sim_time the diagnostics timer and staleness run on /clock, deterministically."""
+    from rosgraph_msgs.msg import Clock
+
+    h = Harness(ros_context, FAST | {"use_sim_time": True, "stale_after_s": 2.0})
+    try:
+        pub = h.peer.create_publisher(Clock, "/clock", 10)
+        h.spin(lambda: pub.get_subscription_count() > 0)
+        sim = [500.0]
+
+        def advance(dt):
+            sim[0] += dt
+            msg = Clock()
+            msg.clock.sec, msg.clock.nanosec = seconds_to_stamp_parts(sim[0])
+            pub.publish(msg)
+
+        def tick_until(pred, dt):
+            start = len(h.diag)
+
+            def cond():
+                advance(dt)
+                h.executor.spin_once(timeout_sec=0.01)
+                st = h.status("inputs", start)
+                return st is not None and pred(st)
+
+            assert spin_until(h.executor, cond, 20.0)
+            return h.status("inputs", start)
+
+        advance(0.0)
+        run = simulate(MODEL, SimulationSpec(duration_s=1.0, seed=9), kinematics=False)
+        h.publish_run(run)
+        # Data arrived at sim time ~500: the next status is not stale ...
+        st = tick_until(lambda s: True, 0.05)
+        assert st.level != STALE
+        assert h.diag[-1].header.stamp.sec >= 500
+        # ... until 2 s of sim time pass without input (wall time is irrelevant).
+        t_data = sim[0]
+        tick_until(lambda s: s.level == STALE, 0.25)
+        assert 2.0 <= sim[0] - t_data <= 3.0
+    finally:
+        h.close()
+
+
 def _run_node(args, tmp_path):
     exe = shutil.which("frf_monitor_node", path=str(Path(sys.executable).parent))
     assert exe, "console script frf_monitor_node not installed"
