@@ -2,15 +2,17 @@
 
 For nodes running with ``use_sim_time``: the bag's messages go out as recorded (raw CDR bytes,
 no re-serialisation) in log-time order, and ``rosgraph_msgs/Clock`` on ``/clock`` follows the
-bag's log time (before the first message, at least every ``--clock-period`` of bag time, and
-after the last one). ``--rate R`` plays R times real time; ``--rate 0`` (or ``--max-rate``)
-as fast as delivery allows: messages are published in bursts of ``--burst`` and each burst
-waits until every subscriber has acknowledged it, and the message rate is capped at
-``--max-msg-rate`` (4000 msg/s: what a Python subscriber takes without loss, ros-notes.md), since
-an acknowledgement means "received by DDS", not "processed by the node". To make the
-acknowledgements quick, play's own Fast DDS writers get a 10 ms heartbeat period (an XML
-profile in ``FASTRTPS_DEFAULT_PROFILES_FILE``, unless the user has set one); with the default
-3 s period every small burst would wait 3 s.
+bag's log time (before the first message, at least every ``--clock-period`` of bag time, after
+the last one, and on for ``--tail`` seconds of bag time, 2 s by default, so that the timers of
+``use_sim_time`` nodes fire once all data is in).
+
+``--rate R`` plays R times real time; ``--rate 0`` (or ``--max-rate``) as fast as delivery
+allows: messages go out in bursts of ``--burst``, each burst waits until every subscriber has
+acknowledged it, and the message rate is capped at ``--max-msg-rate`` (4000 msg/s, what a
+Python subscriber takes without loss, ros-notes.md), since an acknowledgement means "received
+by DDS", not "processed by the node". To make acknowledgements quick, play's own Fast DDS
+writers get a 10 ms heartbeat period (an XML profile in ``FASTRTPS_DEFAULT_PROFILES_FILE``,
+unless the user has set one); with the default 3 s period every small burst would wait 3 s.
 
 Publishers are reliable, keep-last with a deep queue (``--depth``, 10000). Before publishing,
 play waits (at most ``--wait`` s) until every topic has a subscriber; at the end it waits (at
@@ -26,6 +28,7 @@ way (e.g. into a namespace: ``--topic /contact_force/batch=/axle_1/contact_force
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -79,6 +82,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--clock-period", type=float, default=0.01, metavar="S", help="/clock period [s] (0.01)"
+    )
+    parser.add_argument(
+        "--tail",
+        type=float,
+        default=2.0,
+        metavar="S",
+        help="keep /clock running this long after the last message [s of bag time] (2)",
     )
     parser.add_argument("--quiet", action="store_true", help="no summary on stderr")
 
@@ -138,6 +148,7 @@ def play(
     burst: int = 200,
     clock_period_s: float = 0.01,
     max_msg_rate: float = 4000.0,
+    tail_s: float = 2.0,
     context: Any = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> PlayStats:
@@ -215,6 +226,16 @@ def play(
                             if delay > 0:
                                 time.sleep(delay)
                 tick(t_ns)
+                # Let /clock run on (timers of use_sim_time nodes fire after the last data).
+                pace = rate if rate > 0.0 else 1.0
+                wall_tail = time.monotonic()
+                for k in range(1, math.ceil(tail_s / clock_period_s - 1e-9) + 1):
+                    if should_stop is not None and should_stop():
+                        break
+                    delay = wall_tail + k * clock_period_s / pace - time.monotonic()
+                    if delay > 0:
+                        time.sleep(delay)
+                    tick(t_ns + k * period_ns)
                 bag_s = (reader.end_ns - reader.start_ns) * 1e-9
                 loops += 1
                 if not loop or (should_stop is not None and should_stop()):
@@ -288,6 +309,7 @@ def run(args: argparse.Namespace) -> int:
             burst=args.burst,
             clock_period_s=args.clock_period,
             max_msg_rate=args.max_msg_rate,
+            tail_s=args.tail,
             context=ctx,
         )
     finally:
