@@ -89,6 +89,7 @@ def ours_offline(run: Any, fs: float) -> tuple[float, list[tuple[float, float]]]
     tracker = ResonanceTracker(
         [ModePrior("mode_1", float(FN[0])), ModePrior("mode_2", float(FN[1]))],
         nperseg=cfg.nperseg,
+        sample_rate_hz=fs,
     )
 
     def go() -> list[tuple[float, float]]:

@@ -41,6 +41,7 @@ def _tracker(priors=FN, names=NAMES):
     return ResonanceTracker(
         [ModePrior(n, float(p), ZETA) for n, p in zip(names, priors, strict=True)],
         nperseg=CFG.nperseg,
+        sample_rate_hz=CFG.sample_rate_hz,
     )
 
 
@@ -103,10 +104,10 @@ def _check_bias_and_sigma(mc, snr_db):
         # (measured 20 dB: 0.93 / 1.66, 0 dB: 1.8 / 2.3 x the bound: with correlated forces the
         # antisymmetric part that drives mode_2 is weaker than the multiple coherence suggests).
         assert 0.4 < spread[k] / bound[:, k].mean() < 2.5, (snr_db, k, spread, bound.mean(0))
-        # Bias: leakage of the 4 s Hann segments lowers both modes slightly (about 0.01-0.02
-        # Hz); it is below 0.03 % of f and below 2 sigma of one run.
-        assert abs(bias[k]) < 3e-4 * FN[k] + 3 * spread[k] / math.sqrt(n), (snr_db, k, bias)
-        assert abs(bias[k]) < 2.0 * spread[k]
+        # Bias: none beyond the Monte Carlo's own uncertainty and 0.005 % of f (fitting the
+        # accelerance, where the rigid modes are a constant, and modelling the window's leakage).
+        assert abs(bias[k]) < 5e-5 * FN[k] + 3 * spread[k] / math.sqrt(n), (snr_db, k, bias)
+        assert abs(bias[k]) < 0.5 * spread[k]
 
 
 def test_bias_and_sigma_20db(healthy_20db):

@@ -250,7 +250,11 @@ class FrfMonitorPipeline:
         self.params = params
         self.estimator = FrfEstimator(params.frf)
         self.tracker = ResonanceTracker(
-            params.priors, params.tracker, params.frf.window, params.frf.nperseg
+            params.priors,
+            params.tracker,
+            params.frf.window,
+            params.frf.nperseg,
+            params.frf.sample_rate_hz,
         )
         self.detector = ShiftDetector(params.baselines, params.detector)
         self.estimates: list[ModeEstimate] = []

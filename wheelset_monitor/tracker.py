@@ -1,21 +1,27 @@
 """Resonance tracking on a running FRF estimate, and detection of frequency shifts.
 
 Tracking (:func:`fit_mode`, :class:`ResonanceTracker`): for each mode, (1) locate the resonance
-coarsely as the largest interior maximum of sum_p |H_p|^2 (receptance) over a wide band
+coarsely as the largest interior maximum of sum_p |H_p|^2 (accelerance) over a wide band
 ``prior (1 -/+ search_fraction)`` (robust to priors 10 % off), then (2) fit a single-mode
 model with local residual terms over ``f_peak (1 -/+ fit_halfwidth zeta_prior)``:
 
-    H_p(w) = A_p w_n^2 / (w_n^2 - w^2 + 2 i zeta w_n w) + C_p + D_p (w - w_c) / w_c,
+    H_p(w) = A_p w^2 / (w_n^2 - w^2 + 2 i zeta w_n w) + C_p + D_p (w - w_c) / w_c,
 
 common (w_n, zeta) for all paths p, complex A_p, C_p, D_p per path, by weighted nonlinear least
 squares (``scipy.optimize.least_squares``) with the linear parameters projected out (variable
 projection, Golub & Pereyra 1973). Residuals are weighted by the random error of the FRF
 (Bendat & Piersol 2010, eq. 9.90; see :mod:`wheelset_monitor.frf`), so ``(J^T J)^-1`` is the
-covariance of (f_n, zeta). Neighbouring Welch lines are correlated by the window; the standard
-deviations are inflated by ``sqrt(N sum w^4 / (sum w^2)^2)`` (1.39 for Hann), the variance of a
-smooth functional of correlated cross-spectral lines. ``frequency_hz`` is the undamped natural
-frequency of the fitted pole. The receptance is fitted (accelerance / -w^2): the rigid-body
-modes then act as a smooth mass line absorbed by the residual terms.
+covariance of (f_n, zeta), whitened with the full covariance of the paths' errors (errors of
+H_i1 and H_i2 are correlated when the forces are). Neighbouring Welch lines are correlated by
+the window; the standard deviations are inflated by ``sqrt(N sum w^4 / (sum w^2)^2)`` (1.39 for
+Hann), the variance of a smooth functional of correlated cross-spectral lines.
+``frequency_hz`` is the undamped natural frequency of the fitted pole.
+
+The accelerance is fitted as measured: there the rigid-body modes contribute a constant, which
+C_p absorbs exactly (in receptance their -1/(M w^2) mass line is curved, and a linear residual
+biased the frequency by -0.02 %). With the sample rate known, the mode term is convolved with the
+window's leakage kernel |W(nu)|^2 (:func:`leakage_kernel`), which removes the leakage bias of
+the damping (+1 % of zeta with 4 s Hann segments).
 
 Which FRF: the four H1 paths when the 2 x 2 estimate is identifiable over the fit band,
 otherwise the two paths of the symmetric FRF (see :class:`FrfEstimate`), and the estimate says
@@ -57,6 +63,7 @@ __all__ = [
     "TrackerConfig",
     "baselines_from_report",
     "fit_mode",
+    "leakage_kernel",
     "window_correlation_factor",
 ]
 
@@ -160,6 +167,27 @@ def window_correlation_factor(window: str, n: int) -> float:
     return float(n * np.sum(w**4) / np.sum(w**2) ** 2)
 
 
+#: Leakage kernel of Welch estimates: (frequency offsets [Hz] (J,), weights (J,) summing to 1).
+LeakageKernel = tuple[NDArray[np.float64], NDArray[np.float64]]
+
+
+def leakage_kernel(window: str, nperseg: int, sample_rate_hz: float) -> LeakageKernel:
+    """|W(nu)|^2 of the segment window, normalised, on a 1/8-line grid over +/- 4 lines.
+
+    The expected Welch H1 is the true FRF smoothed by this kernel (for smooth input spectra;
+    Bendat & Piersol 2010, sec. 8.5 and 9.1.4): fitting the smoothed model removes the leakage
+    bias of a resonance that is a few lines wide. The DTFT comes from numpy's zero-padded FFT.
+    """
+    w = np.asarray(get_window(window, nperseg, fftbins=True), dtype=float)
+    pad = 8
+    spec = np.abs(np.fft.fft(w, n=pad * nperseg)) ** 2
+    j = np.arange(-4 * pad, 4 * pad + 1)
+    weights = spec[j % spec.size]
+    weights = weights / weights.sum()
+    offsets = j * sample_rate_hz / (pad * nperseg)
+    return offsets.astype(float), weights.astype(float)
+
+
 def _failed(name: str, message: str, est: FrfEstimate | None) -> ModeEstimate:
     t = est.t_end if est is not None else math.nan
     avg = est.averaged_time_s if est is not None else 0.0
@@ -172,12 +200,12 @@ def _failed(name: str, message: str, est: FrfEstimate | None) -> ModeEstimate:
 def _paths(
     est: FrfEstimate, sel: NDArray[np.intp], force_symmetric: bool
 ) -> tuple[NDArray[np.complex128], NDArray[np.complex128], NDArray[np.float64], str]:
-    """(H (m, P) receptance, its error covariance (m, P, P), coherence (m,), source)."""
+    """(H (m, P) accelerance, its error covariance (m, P, P), coherence (m,), source)."""
     if not force_symmetric and bool(np.all(est.identifiable[sel])):
-        h, cov = est.h1_as("receptance")
+        h, cov = est.h1_as("accelerance")
         coh = np.mean(est.multiple_coherence[sel], axis=1)
         return h[sel], cov[sel], coh, "mimo"
-    hs, cs = est.h_sym_as("receptance")
+    hs, cs = est.h_sym_as("accelerance")
     return hs[sel], cs[sel], np.mean(est.coherence_sym[sel], axis=1), "symmetric"
 
 
@@ -211,6 +239,7 @@ def _fit_band(
     cfg: TrackerConfig,
     window_factor: float,
     force_symmetric: bool,
+    kernel: LeakageKernel | None = None,
 ) -> ModeEstimate:
     f = est.freqs_hz
     half = cfg.fit_halfwidth * zeta0 * centre_hz
@@ -238,10 +267,18 @@ def _fit_band(
     rhs = np.concatenate([hw.real.reshape(-1), hw.imag.reshape(-1)])
     slope = (w - wc) / scale_w
 
+    if kernel is not None:
+        # The window-smoothed mode term: sum_j K_j d(w + nu_j).
+        wj = w[:, None] + 2.0 * np.pi * kernel[0][None, :]  # (m, J)
+        kj = kernel[1][None, :]
+
     def solve(theta: NDArray[np.float64]) -> NDArray[np.float64]:
         wn = 2.0 * np.pi * theta[0]
         z = theta[1]
-        d = wn**2 / (wn**2 - w**2 + 2j * z * wn * w)
+        if kernel is None:
+            d = w**2 / (wn**2 - w**2 + 2j * z * wn * w)
+        else:
+            d = np.sum(kj * (wj**2 / (wn**2 - wj**2 + 2j * z * wn * wj)), axis=1)
         b = np.stack([d, np.ones_like(d), slope + 0j], axis=1)  # (m, 3)
         # Column (p, k) of the whitened design: W_f[:, p] b_k(f); rows (f, q).
         cols = (wmat[:, :, :, None] * b[:, None, None, :]).reshape(m * npath, npath * 3)
@@ -307,22 +344,24 @@ def fit_mode(
     config: TrackerConfig | None = None,
     window_factor: float = 1.0,
     force_symmetric: bool = False,
+    kernel: LeakageKernel | None = None,
 ) -> ModeEstimate:
     """Locate and fit one mode on ``est`` (see the module docstring). Never raises on bad data:
-    a failed fit is a :class:`ModeEstimate` with ``ok=False`` and a message."""
+    a failed fit is a :class:`ModeEstimate` with ``ok=False`` and a message. ``kernel``
+    (:func:`leakage_kernel`): fit the window-smoothed model (no leakage bias)."""
     cfg = config if config is not None else TrackerConfig()
     peak = _coarse_peak(est, prior, cfg)
     if peak is None:
         return _failed(prior.name, "no resonance peak inside the search band", est)
-    # The accelerance/receptance peak of a damped mode sits near f_n; start the fit there.
+    # The accelerance peak of a damped mode sits near f_n; start the fit there.
     first = _fit_band(
-        est, prior.name, peak, prior.damping_ratio, cfg, window_factor, force_symmetric
+        est, prior.name, peak, prior.damping_ratio, cfg, window_factor, force_symmetric, kernel
     )
     if not (cfg.refine and first.ok):
         return first
     second = _fit_band(
         est, prior.name, first.frequency_hz, prior.damping_ratio, cfg, window_factor,
-        force_symmetric,
+        force_symmetric, kernel,
     )  # fmt: skip
     return second if second.ok else first
 
@@ -336,17 +375,23 @@ class ResonanceTracker:
         config: TrackerConfig | None = None,
         window: str = "hann",
         nperseg: int = 8000,
+        sample_rate_hz: float | None = None,
     ) -> None:
         if not priors:
             raise ParameterError("tracker: need at least one mode prior")
         self.priors = tuple(priors)
         self.config = config if config is not None else TrackerConfig()
         self.window_factor = window_correlation_factor(window, nperseg)
+        #: With the sample rate known, fits model the window's leakage (no bias from it).
+        self.kernel = (
+            leakage_kernel(window, nperseg, sample_rate_hz) if sample_rate_hz is not None else None
+        )
 
     def update(self, est: FrfEstimate, force_symmetric: bool = False) -> list[ModeEstimate]:
         """One :class:`ModeEstimate` per prior, in prior order."""
         return [
-            fit_mode(est, p, self.config, self.window_factor, force_symmetric) for p in self.priors
+            fit_mode(est, p, self.config, self.window_factor, force_symmetric, self.kernel)
+            for p in self.priors
         ]
 
 
