@@ -343,22 +343,21 @@ def test_use_sim_time_staleness_follows_clock(ros_context):
             pub.publish(msg)
 
         def tick_until(pred, dt):
-            start = len(h.diag)
-
-            def cond():
+            """Advance /clock by dt (> the 0.2 s period), wait for that period's status."""
+            for _ in range(40):
+                n = len(h.diag)
                 advance(dt)
-                h.executor.spin_once(timeout_sec=0.01)
-                st = h.status("inputs", start)
-                return st is not None and pred(st)
-
-            assert spin_until(h.executor, cond, 20.0)
-            return h.status("inputs", start)
+                assert spin_until(h.executor, lambda n=n: len(h.diag) > n, 10.0)
+                st = h.status("inputs", n)
+                if st is not None and pred(st):
+                    return st
+            raise AssertionError("no such status within 40 clock steps")
 
         advance(0.0)
         run = simulate(MODEL, SimulationSpec(duration_s=1.0, seed=9), kinematics=False)
         h.publish_run(run)
         # Data arrived at sim time ~500: the next status is not stale ...
-        st = tick_until(lambda s: True, 0.05)
+        st = tick_until(lambda s: True, 0.25)
         assert st.level != STALE
         assert h.diag[-1].header.stamp.sec >= 500
         # ... until 2 s of sim time pass without input (wall time is irrelevant).
