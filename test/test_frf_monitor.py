@@ -171,3 +171,17 @@ def test_model_baseline_default_is_only_a_gross_check():
 def test_bad_parameters_name_the_key(flat, match):
     with pytest.raises(ParameterError, match=match):
         FrfMonitorParams.from_flat(flat)
+
+
+def test_time_jump_back_resets_like_a_fresh_pipeline():
+    """A looped bag: the second pass gives the same numbers as a fresh pipeline."""
+    run = _run(8, 20.0)
+    params = FrfMonitorParams.from_flat({"monitor.min_averaging_s": 10.0})
+    looped, fresh = FrfMonitorPipeline(params), FrfMonitorPipeline(params)
+    _feed(looped, run, block=3000)
+    assert looped.fits > 0
+    _feed(looped, run, block=3000)
+    _feed(fresh, run, block=3000)
+    assert looped.input_values()["resets"] == "1"
+    assert "rejected.out_of_order" not in looped.input_values()
+    assert looped.mode_statuses() == fresh.mode_statuses()

@@ -20,7 +20,8 @@ API::
     pipe.level            # worst mode level
 
 Samples must be aligned rows (the node pairs channels with :class:`SampleAligner`). Rows with a
-non-finite value or a time not after the previous row are rejected and counted; a spacing that
+non-finite value or a time not after the previous row are rejected and counted (a jump back by
+more than 1 s is a new time base, e.g. a looped bag: the pipeline resets); a spacing that
 differs from 1 / ``sample_rate_hz`` by more than 25 % is a gap: the partial Welch segment is
 dropped and averaging resumes after it (nothing is interpolated). A stream at another rate than
 ``sample_rate_hz`` is thus all gaps, and says so (``rate_mismatch``).
@@ -245,6 +246,8 @@ class FrfMonitorPipeline:
 
     #: Relative deviation of a row spacing from 1 / sample_rate_hz that counts as a gap.
     GAP_TOLERANCE = 0.25
+    #: A row this much [s] before the latest is a new time base (looped bag): reset.
+    RESET_AFTER_S = 1.0
 
     def __init__(self, params: FrfMonitorParams) -> None:
         self.params = params
@@ -264,6 +267,7 @@ class FrfMonitorPipeline:
         self.rate_mismatch = 0
         self.rejected: dict[str, int] = {}
         self.fits = 0
+        self.resets = 0
         self.dropped_partial = 0
         self._last_t = math.nan
         self._next_fit = -math.inf
@@ -285,6 +289,18 @@ class FrfMonitorPipeline:
             )
         if n == 0:
             return 0
+        # A jump back in time by more than RESET_AFTER_S is a new time base (a looped bag):
+        # finish the rows before it, start afresh at it.
+        finite_t = np.where(np.isfinite(tt), tt, -np.inf)
+        last = self._last_t if math.isfinite(self._last_t) else -np.inf
+        running = np.maximum.accumulate(np.concatenate(([last], finite_t)))[:-1]
+        jumps = np.flatnonzero(finite_t < running - self.RESET_AFTER_S)
+        if jumps.size:
+            j = int(jumps[0])
+            fits = self.push(tt[:j], q[:j], a[:j]) if j else 0
+            self.reset()
+            self.resets += 1
+            return fits + self.push(tt[j:], q[j:], a[j:])
         good = np.isfinite(tt) & np.all(np.isfinite(q), axis=1) & np.all(np.isfinite(a), axis=1)
         fits = 0
         if not good.all():
@@ -452,6 +468,7 @@ class FrfMonitorPipeline:
             "rate_mismatch": str(self.rate_mismatch),
             "dropped_partial_segment_samples": str(self.dropped_partial),
             "fits": str(self.fits),
+            "resets": str(self.resets),
             "averaged_time_s": format_value(est.averaged_time_s),
             "last_t": format_value(self._last_t),
         }
