@@ -1,0 +1,162 @@
+"""Live nodes fed by ``play`` and the offline ``replay`` of the same bag give the same numbers.
+
+The two real node executables run as subprocesses in the namespace /axle_1 with
+``use_sim_time``; ``wheelset-monitor play`` publishes the bag with /clock; a listener in this
+process records ``/diagnostics`` and ``deflection/batch``. Then ``wheelset-monitor replay`` runs
+on the same bag, and the mode estimates and deflections are compared.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from bag_helpers import REPO, console_script, run_cli, wheelset_monitor_cmd
+from conftest import spin_until
+
+from wheelset_monitor.bag.io import BagReader
+
+DURATION = 36.0
+SAMPLES = int(DURATION * 2000)
+NS = "/axle_1"
+KEYS = ("frequency_hz", "sigma_hz", "damping_ratio", "shift_hz", "shift_percent", "coherence")
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH")) if p)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return env
+
+
+def _start_node(script: str, module: str) -> subprocess.Popen[str]:
+    args = [
+        *console_script(script, module),
+        "--ros-args",
+        "-r",
+        f"__ns:={NS}",
+        "-p",
+        "use_sim_time:=true",
+        "--params-file",
+        str(REPO / "config" / "wheelset_060ea.yaml"),
+    ]
+    return subprocess.Popen(
+        args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env()
+    )
+
+
+def _stop(proc: subprocess.Popen[str]) -> str:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    _, err = proc.communicate()
+    return err
+
+
+def _values(status: Any) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
+def test_live_nodes_and_replay_agree(ros_context: Any, tmp_path: Path) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+
+    from wheelset_monitor.nodes.common import signal_qos
+
+    bag = tmp_path / "bag"
+    synth = run_cli(
+        "synth", "-o", bag, "--duration", DURATION, "--seed", 11, "--namespace", NS.strip("/")
+    )
+    assert synth.returncode == 0, synth.stderr
+
+    node = Node("equivalence_listener", context=ros_context)
+    diags: list[Any] = []
+    rows: list[np.ndarray] = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 100)
+    node.create_subscription(
+        Float64MultiArray,
+        f"{NS}/deflection/batch",
+        lambda m: rows.append(np.asarray(m.data).reshape(-1, 19)),
+        signal_qos(),
+    )
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    deflection = _start_node("deflection_node", "wheelset_monitor.nodes.deflection_node")
+    frf = _start_node("frf_monitor_node", "wheelset_monitor.nodes.frf_monitor_node")
+    play: subprocess.Popen[str] | None = None
+    final: dict[str, Any] = {}
+
+    def all_in() -> bool:
+        for arr in diags:
+            names = {s.name: s for s in arr.status}
+            inputs = names.get(f"{NS}/frf_monitor: inputs")
+            if inputs is not None and _values(inputs).get("pipeline.rows") == str(SAMPLES):
+                final.update(names)
+        got = sum(r.shape[0] for r in rows)
+        return bool(final) and got >= SAMPLES and play is not None and play.poll() is not None
+
+    try:
+        # Both nodes up (their subscriptions seen) before playing.
+        def ready() -> bool:
+            return (
+                node.count_subscribers(f"{NS}/contact_force/batch") >= 2
+                and node.count_subscribers(f"{NS}/acceleration/batch") >= 1
+            )
+
+        assert spin_until(ex, ready, 60.0)
+        # 5 x real time: the nodes keep up, so their timers (on /clock) see all the data.
+        play = subprocess.Popen(
+            [*wheelset_monitor_cmd(), "play", str(bag), "--rate", "5", "--wait", "30"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=_env(),
+        )
+        done = spin_until(ex, all_in, timeout_s=120.0)
+        play_err = play.communicate(timeout=30)[1]
+        assert play.returncode == 0, play_err
+        names = sorted(
+            {s.name: _values(s).get("pipeline.rows") for a in diags for s in a.status}.items()
+        )
+        assert done, (names, sum(r.shape[0] for r in rows), play_err, _stop(deflection))
+    finally:
+        if play is not None and play.poll() is None:
+            play.kill()
+            play.wait()
+        errs = _stop(deflection) + _stop(frf)
+        node.destroy_node()
+    assert "Traceback" not in errs, errs
+
+    out = tmp_path / "replay"
+    proc = run_cli("replay", bag, "-o", out, "--no-plots")
+    assert proc.returncode == 0, proc.stderr
+    with BagReader(out / "bag") as reader:
+        offline_rows = np.concatenate(
+            [
+                np.asarray(m.data).reshape(-1, 19)
+                for _, _, m in reader.messages([f"{NS}/deflection/batch"])
+            ]
+        )
+        last = [m for _, _, m in reader.messages(["/diagnostics"])][-1]
+    offline = {s.name: _values(s) for s in last.status}
+    live_rows = np.concatenate(rows)
+    assert live_rows.shape == offline_rows.shape == (SAMPLES, 19)
+    # Same core, same samples, same blocks: the deflections agree bit for bit.
+    np.testing.assert_array_equal(live_rows, offline_rows)
+    for mode in ("mode_1", "mode_2"):
+        name = f"{NS}/frf_monitor: {mode}"
+        live = _values(final[name])
+        for key in KEYS:  # 9 significant digits in both: agreement to 1e-9 relative
+            assert live[key] == offline[name][key], (mode, key, live[key], offline[name][key])
+        assert float(live["frequency_hz"]) > 0.0
+        assert live["data_time_s"] == offline[name]["data_time_s"]
