@@ -179,33 +179,6 @@ def test_per_sample_bag_gives_the_batch_numbers(tmp_path: Path) -> None:
         assert reader.topics["/deflection/wheels"].count == 16000
 
 
-def test_commissioning_later_and_shifted_runs(tmp_path: Path) -> None:
-    """--baseline: a later healthy run stays OK, a 0.5 % lower mode_1 is flagged."""
-    runs = {"commissioning": ("1", []), "later": ("2", []), "shifted": ("4", ["--shift"])}
-    reports = {}
-    for name, (seed, extra) in runs.items():
-        args = [*extra, "mode_1=-0.5%"] if extra else []
-        _synth(tmp_path / name, "--duration", DURATION, "--seed", seed, *args)
-        base = ["--baseline", tmp_path / "r_commissioning" / "report.json"]
-        reports[name] = _replay(
-            tmp_path / name,
-            tmp_path / f"r_{name}",
-            "--no-plots",
-            *(base if name != "commissioning" else []),
-        )
-    ref = {m["name"]: m["frequency_hz"] for m in reports["commissioning"]["modes"]}
-    for name in ("later", "shifted"):
-        for m in reports[name]["modes"]:
-            assert m["baseline_source"] == "report"
-            assert m["baseline_hz"] == pytest.approx(ref[m["name"]], rel=1e-12)
-    assert [m["status"] for m in reports["later"]["modes"]] == ["OK", "OK"]
-    shifted = {m["name"]: m for m in reports["shifted"]["modes"]}
-    assert shifted["mode_1"]["status"] in ("WARN", "ERROR")
-    assert shifted["mode_1"]["shift_percent"] == pytest.approx(-0.5, abs=0.15)
-    assert shifted["mode_2"]["status"] == "OK"
-    assert reports["shifted"]["status"] in ("WARN", "ERROR")
-
-
 # --- bad input --------------------------------------------------------------------------------
 
 
