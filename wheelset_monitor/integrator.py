@@ -173,16 +173,18 @@ class _Design:
     """Filters of all modes for one sample interval (coefficients in powers of z^-1)."""
 
     interval_s: float
-    a: _FloatArray  # (n_modes, _TAPS) denominators (padded with zeros)
-    disp: _FloatArray  # (n_modes, _TAPS) numerators: eta
+    a: _FloatArray  # (n_modes, 3) denominators (exact poles)
+    disp: _FloatArray  # (n_modes, 3) numerators: eta
     vel: _FloatArray  # (n_modes, _TAPS) numerators: eta'
-    pre_a: _FloatArray  # (_TAPS,) rigid-mode high-pass stage
+    pre_a: _FloatArray  # (3,) rigid-mode high-pass stage
     pre_b: _FloatArray  # (_TAPS,) rigid-mode high-pass stage (double zero at DC)
 
 
 def _steady_zi(b: _FloatArray, a: _FloatArray, x: float) -> _FloatArray:
     """State of ``lfilter(b, a)`` (direct form II transposed) under a constant input ``x``."""
     y = x * float(np.sum(b)) / float(np.sum(a))
+    k = max(a.size, b.size)
+    b, a = np.pad(b, (0, k - b.size)), np.pad(a, (0, k - a.size))
     terms = b[1:] * x - a[1:] * y
     return np.asarray(np.cumsum(terms[::-1])[::-1])
 
@@ -224,7 +226,7 @@ class ModalIntegrator:
         self._last_t = -math.inf
         self._last_p: _FloatArray | None = None  # modal force of the last accepted sample
         n = self.n_modes
-        self._zd = np.zeros((n, _TAPS - 1))  # filter states: eta
+        self._zd = np.zeros((n, 2))  # filter states: eta
         self._zv = np.zeros((n, _TAPS - 1))  # eta'
         self._zp = np.zeros((self.n_rigid, _TAPS - 1))  # rigid high-pass stage
 
@@ -243,8 +245,8 @@ class ModalIntegrator:
     def _make_design(self, t: float) -> _Design:
         band = self.options.band_fraction / t
         n = self.n_modes
-        a = np.zeros((n, _TAPS))
-        disp = np.zeros((n, _TAPS))
+        a = np.zeros((n, 3))
+        disp = np.zeros((n, 3))
         vel = np.zeros((n, _TAPS))
         wh = 2.0 * np.pi * self.options.rigid_highpass_hz
         zh = self.options.rigid_highpass_damping
@@ -263,11 +265,11 @@ class ModalIntegrator:
                 poles = _oscillator_poles(w, z)
                 bd, ar = fit_numerator(poles, osc(w, z, 0), t, band, 3, dc_gain=1.0 / w**2)
                 bv, _ = fit_numerator(poles, osc(w, z, 1), t, band, 3, dc_zeros=1)
-            a[r] = _pad(ar)
-            disp[r] = _pad(bd)
+            a[r] = ar
+            disp[r] = bd
             vel[r] = _pad(bv)
         pre_b, pre_a = fit_numerator(ph, osc(wh, zh, 2), t, band, 2, dc_zeros=2)
-        return _Design(t, a, disp, vel, _pad(pre_a), _pad(pre_b))
+        return _Design(t, a, disp, vel, pre_a, _pad(pre_b))
 
     # --- state --------------------------------------------------------------------------------
     @property
@@ -542,7 +544,7 @@ class DeflectionOptions:
     half the sample interval). ``pair_horizon_s``: how long an unpaired sample waits.
     ``profile_stations``: axle stations x [m] of the profile (empty: ``profile_points`` evenly
     spaced from 0 to l). ``profile_interval_s``: data-time spacing of the profiles (0: every
-    sample).
+    sample, None: no profiles).
     """
 
     integrator: IntegratorOptions = IntegratorOptions()
@@ -550,12 +552,12 @@ class DeflectionOptions:
     pair_horizon_s: float = 0.5
     profile_stations: tuple[float, ...] = ()
     profile_points: int = 21
-    profile_interval_s: float = 0.05
+    profile_interval_s: float | None = 0.05
 
     def __post_init__(self) -> None:
         _check_number("pair_tolerance_s", self.pair_tolerance_s, 0.0)
         _check_number("pair_horizon_s", self.pair_horizon_s, self.pair_tolerance_s)
-        if self.profile_interval_s != 0.0:
+        if self.profile_interval_s is not None and self.profile_interval_s != 0.0:
             _check_number("profile_interval_s", self.profile_interval_s, 0.0)
         n = self.profile_points
         if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= 1000:
@@ -742,7 +744,9 @@ class DeflectionPipeline:
 
     def _profile(self, t: _FloatArray, eta: _FloatArray, vel: _FloatArray) -> DeflectionProfile:
         dt = self.options.profile_interval_s
-        if dt > 0.0:
+        if dt is None:
+            idx = np.empty(0, dtype=np.intp)
+        elif dt > 0.0:
             k = np.floor(t / dt)
             prev = np.concatenate([[self._next_profile_k], k[:-1]])
             idx = np.flatnonzero(k != prev)

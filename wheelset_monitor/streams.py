@@ -22,7 +22,9 @@ Rules, per channel:
   (``expired``), e.g. when one channel has stopped.
 
 The tolerance should be below half the smallest sample interval, so that a sample has at most
-one candidate partner per channel.
+one candidate partner per channel. Push the channels in interleaved pieces spanning less than the
+horizon: a piece of one channel that runs ahead of the others by more than ``horizon_s``
+expires its own oldest samples before their partners arrive.
 
 :class:`InputHealth` counts samples, rates, gaps and rejections by channel and reason, in data
 time; only staleness uses a clock, and the caller passes its time in.

@@ -242,13 +242,14 @@ def diagnostic_status(
 def run_node(
     node_factory: Callable[[], Node],
     args: Sequence[str] | None = None,
-    events_executor: bool = True,
+    events_executor: bool = False,
 ) -> int:
     """main() of a node: init, build, spin until Ctrl-C or shutdown, clean up; exit status.
 
     A :class:`WheelsetMonitorError` while building the node (a bad parameter) prints one
     ``error: ...`` line on stderr and returns 1. ``events_executor``: spin with
-    ``rclpy.experimental.EventsExecutor`` (about twice the message rate of the default one).
+    ``rclpy.experimental.EventsExecutor`` instead of the SingleThreadedExecutor (off by
+    default: in rclpy 7.1.6 it kept a core busy while idle and ignored SIGINT/SIGTERM here).
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor

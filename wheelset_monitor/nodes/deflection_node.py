@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -45,7 +46,6 @@ from ..messages import (
     fill_batch_layout,
     parse_batch,
     seconds_to_stamp_parts,
-    stamp_to_seconds,
     to_float64_sequence,
 )
 from ..params import WheelsetParams
@@ -67,6 +67,7 @@ from .common import (
 __all__ = ["NODE_NAME", "PARAMETERS", "DeflectionNode", "main", "options_from"]
 
 NODE_NAME = "deflection"
+_FLUSH_CHUNK = 200  # samples per side and pipeline call when catching up (0.1 s at 2 kHz)
 
 
 def _fraction(name: str, value: Any) -> float:
@@ -124,10 +125,17 @@ PARAMETERS: list[ParamSpec] = [
     ParamSpec(
         "profile_rate_hz",
         20.0,
-        "profiles per second of data time (0 = every sample) [Hz]",
+        "profiles per second of data time (0 = no profile) [Hz]",
         non_negative,
     ),
     ParamSpec("diagnostics_period_s", 1.0, "period of /diagnostics [s]", positive),
+    ParamSpec(
+        "flush_period_s",
+        0.01,
+        "per-sample input is processed in blocks this often (steady clock) [s]",
+        positive,
+        True,
+    ),
     ParamSpec("stale_after_s", 3.0, "no input for this long: STALE [s]", positive),
     ParamSpec("qos_depth", 10000, "queue depth of the signal topics [messages]", _depth, True),
 ]
@@ -147,7 +155,7 @@ def options_from(pset: ParameterSet) -> DeflectionOptions:
         pair_tolerance_s=v["pair_tolerance_s"],
         pair_horizon_s=v["pair_horizon_s"],
         profile_stations=tuple(v["profile_stations"]),
-        profile_interval_s=1.0 / rate if rate > 0.0 else 0.0,
+        profile_interval_s=1.0 / rate if rate > 0.0 else None,
     )
 
 
@@ -170,18 +178,29 @@ class DeflectionNode(Node):
         self._seen_arrivals = 0
         self._last_arrival: float | None = None
         self._last_rejected = 0
+        self.published_samples = 0  # per-sample outputs (deflection/wheels messages)
+        self.published_batch_samples = 0  # rows of deflection/batch
         qos = signal_qos(int(pset["qos_depth"]))
         self.pub_wheels = self.create_publisher(JointState, "deflection/wheels", qos)
         self.pub_bending = self.create_publisher(JointState, "deflection/bending", qos)
         self.pub_batch = self.create_publisher(Float64MultiArray, "deflection/batch", qos)
         self.pub_profile = self.create_publisher(JointState, "deflection/profile", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(
-            WrenchStamped, "contact_force/left", lambda m: self._on_sample("left", m), qos
+        # Per-sample subscriptions live on a helper node that no executor spins: the flush
+        # timer takes their messages directly, one wake-up per period instead of one executor
+        # round per message (rclpy's executor costs about 100 us per message).
+        self._input_node = Node(
+            f"{self.get_name()}_samples",
+            namespace=self.get_namespace(),
+            context=self.context,
+            start_parameter_services=False,
         )
-        self.create_subscription(
-            WrenchStamped, "contact_force/right", lambda m: self._on_sample("right", m), qos
-        )
+        self._sample_subs = {
+            side: self._input_node.create_subscription(
+                WrenchStamped, f"contact_force/{side}", self._on_sample_message, qos
+            )
+            for side in ("left", "right")
+        }
         self.create_subscription(Float64MultiArray, "contact_force/batch", self._on_batch, qos)
         self._batch_topic = self.resolve_topic_name("contact_force/batch")
         self._wheels = JointState(name=list(STATIONS))
@@ -189,6 +208,14 @@ class DeflectionNode(Node):
         self._set_profile_names()
         self._diag_timer = self.create_timer(
             float(pset["diagnostics_period_s"]), self._publish_diagnostics
+        )
+        # Per-sample input is processed by a steady-clock timer (independent of use_sim_time)
+        # over everything queued, so under load the work is vectorised over many samples and
+        # nothing is lost.
+        self._flush_timer = self.create_timer(
+            float(pset["flush_period_s"]),
+            self.flush,
+            clock=Clock(clock_type=ClockType.STEADY_TIME),
         )
 
     # --- parameters -------------------------------------------------------------------------
@@ -209,12 +236,48 @@ class DeflectionNode(Node):
         self._profile_names = [f"x={x:.4f}" for x in self.pipeline.profile_x]
 
     # --- input ------------------------------------------------------------------------------
-    def _on_sample(self, side: str, msg: WrenchStamped) -> None:
-        self._arrivals += 1
-        t = stamp_to_seconds(msg.header.stamp)
-        blk = self.pipeline.push(side, [t], [msg.wrench.force.z])
-        if len(blk):
-            self._publish_samples(blk)
+    def _on_sample_message(self, msg: WrenchStamped) -> None:
+        """Never called (the helper node is not spun); messages are taken in :meth:`flush`."""
+
+    def _take_samples(self, side: str, limit: int = 50000) -> tuple[list[float], list[float]]:
+        """Take up to ``limit`` queued WrenchStamped of one side: (times [s], forces [N])."""
+        sub = self._sample_subs[side]
+        ts: list[float] = []
+        vs: list[float] = []
+        with sub.handle:
+            take = sub.handle.take_message
+            for _ in range(limit):
+                info = take(sub.msg_type, False)
+                if info is None:
+                    break
+                msg = info[0]
+                stamp = msg.header.stamp
+                ts.append(stamp.sec + stamp.nanosec * 1e-9)
+                vs.append(msg.wrench.force.z)
+        return ts, vs
+
+    def flush(self) -> None:
+        """Take the queued per-sample input, run the pipeline over it, publish the results.
+
+        Both sides are taken in alternating pieces of at most ``_FLUSH_CHUNK`` samples, so that
+        after a backlog neither side runs ahead of the other by more than the pairing horizon.
+        """
+        more = True
+        while more:
+            more = False
+            for side in ("left", "right"):
+                ts, vs = self._take_samples(side, _FLUSH_CHUNK)
+                if not ts:
+                    continue
+                more = more or len(ts) == _FLUSH_CHUNK
+                self._arrivals += 1
+                blk = self.pipeline.push(side, ts, vs)
+                if len(blk):
+                    self._publish_samples(blk)
+
+    def destroy_node(self) -> None:
+        self._input_node.destroy_node()
+        super().destroy_node()
 
     def _on_batch(self, msg: Float64MultiArray) -> None:
         self._arrivals += 1
@@ -232,6 +295,7 @@ class DeflectionNode(Node):
         fill_batch_layout(out, len(blk), self._labels)
         out.data = to_float64_sequence(blk.columns().reshape(-1))
         self.pub_batch.publish(out)
+        self.published_batch_samples += len(blk)
         self._publish_profile(blk)
 
     # --- output -----------------------------------------------------------------------------
@@ -246,6 +310,7 @@ class DeflectionNode(Node):
             b.position, b.velocity, b.effort = row[10:13], row[13:16], row[16:19]
             self.pub_wheels.publish(w)
             self.pub_bending.publish(b)
+        self.published_samples += len(cols)
         self._publish_profile(blk)
 
     def _publish_profile(self, blk: DeflectionBlock) -> None:
@@ -281,6 +346,8 @@ class DeflectionNode(Node):
         values = self.pipeline.key_values()
         values.extend((f"malformed.{k}", str(v)) for k, v in sorted(self.malformed.items()))
         values.append(("rejected", str(rejected)))
+        values.append(("published.wheels", str(self.published_samples)))
+        values.append(("published.batch_samples", str(self.published_batch_samples)))
         status = diagnostic_status(
             f"{self.get_fully_qualified_name()}: inputs", level, text, pset.wheelset.id, values
         )
