@@ -200,6 +200,14 @@ def test_unreadable_params_file(capsys, tmp_path):
     broken.write_text("/**: [unclosed\n", encoding="utf-8")
     assert cli.main(["model", "--params", str(broken)]) == 1
     assert f"parameter file {broken}: not valid YAML" in _error_line(capsys.readouterr().err)
+    binary = tmp_path / "binary.yaml"
+    binary.write_bytes(b"\xff\xfe\x00")
+    assert cli.main(["model", "--params", str(binary)]) == 1
+    assert f"parameter file {binary}: not UTF-8" in _error_line(capsys.readouterr().err)
+    node_only = tmp_path / "node_only.yaml"
+    node_only.write_text("frf_monitor:\n  ros__parameters: {}\n", encoding="utf-8")
+    assert cli.main(["model", "--params", str(node_only)]) == 1
+    assert "no section applies to every node" in _error_line(capsys.readouterr().err)
 
 
 @pytest.mark.parametrize(

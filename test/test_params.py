@@ -192,6 +192,31 @@ def test_bad_parameter_file(tmp_path, text, match):
         load_parameter_file(p)
 
 
+def test_file_that_is_not_utf8_is_a_clear_error(tmp_path):
+    p = tmp_path / "binary.yaml"
+    p.write_bytes(b"\xff\xfe/**:\n")
+    with pytest.raises(ParameterError, match=rf"parameter file {re.escape(str(p))}: not UTF-8"):
+        load_parameter_file(p)
+
+
+def test_only_node_sections_read_for_every_node_is_an_error(tmp_path):
+    # The command line reads '/**' only: a file with node sections alone must not silently
+    # give the built-in defaults.
+    p = _write(tmp_path, "frf_monitor:\n  ros__parameters:\n    wheelset: {gear_position: 1.0}\n")
+    with pytest.raises(ParameterError, match=r"no section applies to every node.*frf_monitor"):
+        load_parameter_file(p)
+    assert load_parameter_file(p, node_name="/axle_1/frf_monitor") == {
+        "wheelset.gear_position": 1.0
+    }
+
+
+@pytest.mark.parametrize("section", ["wheelset", "model"])
+def test_a_section_that_is_not_a_mapping_is_an_error(tmp_path, section):
+    p = _write(tmp_path, f"/**:\n  ros__parameters:\n    {section}: 5\n")
+    with pytest.raises(ParameterError, match=rf"parameter {section}: expected a mapping.*got 5"):
+        split_sections(load_parameter_file(p))
+
+
 def test_missing_parameter_file(tmp_path):
     p = tmp_path / "nope.yaml"
     with pytest.raises(

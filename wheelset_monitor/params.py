@@ -219,6 +219,11 @@ def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[
         text = p.read_text(encoding="utf-8")
     except OSError as err:
         raise ParameterError(f"parameter file {p}: cannot be read ({err.strerror})") from err
+    except UnicodeDecodeError as err:
+        raise ParameterError(
+            f"parameter file {p}: not UTF-8 text (byte {err.object[err.start]:#04x} at offset "
+            f"{err.start})"
+        ) from err
     try:
         doc = yaml.load(text, Loader=_ParameterLoader)  # a SafeLoader subclass
     except yaml.YAMLError as err:
@@ -237,6 +242,13 @@ def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[
         specific = [
             k for k in doc if str(k).strip("/").split("/")[-1] == base and k not in wildcard
         ]
+    if not wildcard and node_name is None and doc:
+        # Without this, a file of node-specific sections read for no node (the command line)
+        # would silently give the built-in defaults instead of the user's values.
+        raise ParameterError(
+            f"parameter file {p}: no section applies to every node (need '/**'; found "
+            f"{[str(k) for k in doc]})"
+        )
     for key in wildcard + specific:
         section = doc[key]
         if not isinstance(section, Mapping) or "ros__parameters" not in section:
@@ -286,6 +298,12 @@ def apply_overrides(flat: Mapping[str, Any], overrides: list[str]) -> dict[str, 
 
 def split_sections(flat: Mapping[str, Any]) -> tuple[WheelsetParams, ModelParams]:
     """Build the wheelset and model parameters from a flat dotted dict (other keys ignored)."""
+    for section in ("wheelset", "model"):
+        if section in flat:  # e.g. ``wheelset: 5`` in YAML: not a mapping of parameters
+            raise ParameterError(
+                f"parameter {section}: expected a mapping of {section}.* parameters, got "
+                f"{flat[section]!r}"
+            )
     wheel = {k.split(".", 1)[1]: v for k, v in flat.items() if k.startswith("wheelset.")}
     model = {k.split(".", 1)[1]: v for k, v in flat.items() if k.startswith("model.")}
     return WheelsetParams.from_mapping(wheel), ModelParams.from_mapping(model)
