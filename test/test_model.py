@@ -124,3 +124,55 @@ def test_high_mode_count_is_accurate():
     f = m.natural_frequencies_hz
     assert 87.35 < f[0] < 87.53
     assert 177.82 < f[1] < 179.52
+
+
+def _rigid_accelerance(ws: WheelsetParams, x: float, xload: float) -> float:
+    """Rigid-body accelerance at x for a force at xload: 1/M + (x - xc)(xload - xc)/J_c."""
+    beam = ws.mass_per_length * ws.axle_length
+    bodies = ws.bodies()
+    total = beam + sum(mk for _, mk, _ in bodies)
+    xc = (beam * ws.axle_length / 2 + sum(xk * mk for xk, mk, _ in bodies)) / total
+    j = beam * ws.axle_length**2 / 12 + beam * (ws.axle_length / 2 - xc) ** 2
+    j += sum(mk * (xk - xc) ** 2 + jk for xk, mk, jk in bodies)
+    return 1.0 / total + (x - xc) * (xload - xc) / j
+
+
+@pytest.mark.parametrize("fe", [None, 40])
+def test_frf_at_zero_frequency(fe):
+    # At f = 0 the accelerance of a free-free body is its (finite) mass line, the receptance
+    # and mobility are infinite: never NaN.
+    from wheelset_monitor.model import build_model
+
+    m = build_model(PAPER, fe_elements=fe)
+    x = [PAPER.left_wheel_x, PAPER.right_wheel_x]
+    with np.errstate(all="raise"):
+        acc = m.frf_matrix([0.0], x, "accelerance")[0]
+        rec = m.frf([0.0], x, "left")[0]
+        mob = m.frf([0.0], x, "left", kind="mobility")[0]
+    for i, xi in enumerate(x):
+        for j, xj in enumerate(x):
+            assert acc[i, j] == pytest.approx(_rigid_accelerance(PAPER, xi, xj), rel=1e-9)
+    assert np.all(np.isinf(rec.real))
+    assert np.all(rec.imag == 0.0)
+    assert np.all(np.isinf(mob.imag))
+    assert np.all(mob.real == 0.0)
+    # The signs are those of the mass line just above 0 Hz.
+    near = m.frf([1e-3], x, "left")[0]
+    assert np.all(np.sign(rec.real) == np.sign(near.real))
+
+
+def test_undamped_frf_at_a_natural_frequency_is_infinite_not_nan():
+    m = AssumedModesModel(PAPER, ModelParams(damping_ratio=0.0))
+    fn = float(m.natural_frequencies_hz[0])
+    x = [PAPER.left_wheel_x]
+    with np.errstate(all="raise"):
+        for kind in ("receptance", "mobility", "accelerance"):
+            h = m.frf([fn], x, "left", kind=kind)[0, 0]
+            below = m.frf([fn * (1 - 1e-9)], x, "left", kind=kind)[0, 0]
+            part = (h.imag, below.imag) if kind == "mobility" else (h.real, below.real)
+            assert np.isinf(part[0]), kind
+            assert np.sign(part[0]) == np.sign(part[1]), kind
+        hm = m.frf_matrix([fn], x)
+    assert not np.any(np.isnan(hm))
+    # The damped model at the same frequency stays finite.
+    assert np.isfinite(AssumedModesModel(PAPER).frf([fn], x)[0, 0])

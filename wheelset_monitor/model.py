@@ -186,8 +186,7 @@ class WheelsetModel(ABC):
         w = 2.0 * np.pi * f
         res = self.modal_residues(np.atleast_1d(np.asarray(x, dtype=float)), load, derivative)
         zr = self.modal_damping if damped else np.zeros(self.n_dof)
-        h = _modal_receptance_factors(w, self.omega, zr) @ res.T
-        return _convert_kind(h, w, kind)
+        return _modal_sum(w, self.omega, zr, res.T, kind, self.N_RIGID)
 
     def frf_matrix(
         self, freqs_hz: ArrayLike, x: ArrayLike, kind: FrfKind = "receptance"
@@ -199,8 +198,8 @@ class WheelsetModel(ABC):
         gen = self.mode_matrix.T @ self.input_matrix  # (n, 2)
         # Residues of each (station, input) pair as columns: one matrix product over modes.
         res = (out[:, :, None] * gen[None, :, :]).transpose(1, 0, 2).reshape(gen.shape[0], -1)
-        h = _modal_receptance_factors(w, self.omega, self.modal_damping) @ res
-        return _convert_kind(h.reshape(f.size, out.shape[0], gen.shape[1]), w, kind)
+        h = _modal_sum(w, self.omega, self.modal_damping, res, kind, self.N_RIGID)
+        return h.reshape(f.size, out.shape[0], gen.shape[1])
 
     def moment_frf(
         self, freqs_hz: ArrayLike, x: ArrayLike, load: str | tuple[float, float] | ArrayLike
@@ -290,24 +289,71 @@ class WheelsetModel(ABC):
 def _modal_receptance_factors(
     w: NDArray[np.float64], wr: NDArray[np.float64], zr: NDArray[np.float64]
 ) -> NDArray[np.complex128]:
-    """1 / (w_r^2 - w^2 + 2 i z_r w_r w): (n_freq x n_modes), built without temporaries."""
+    """1 / (w_r^2 - w^2 + 2 i z_r w_r w): (n_freq x n_modes), built without temporaries.
+
+    An undamped mode exactly at its pole (a zero denominator) gives 0 here: see
+    :func:`_modal_sum`, which puts the infinity in.
+    """
     den = np.empty((w.size, wr.size), dtype=complex)
     den.real = wr[None, :] ** 2 - w[:, None] ** 2
     den.imag = (2.0 * zr * wr)[None, :] * w[:, None]
+    pole = den == 0.0
+    if pole.any():
+        den[pole] = np.inf
     return np.asarray(1.0 / den)
 
 
-def _convert_kind(
-    h: NDArray[np.complex128], w: NDArray[np.float64], kind: FrfKind
-) -> NDArray[np.complex128]:
-    shape = (-1,) + (1,) * (h.ndim - 1)
+def _kind_factor(w: NDArray[np.float64], kind: FrfKind) -> NDArray[np.complex128]:
+    """1, i w or -w^2: receptance, mobility or accelerance from receptance, (n_freq,)."""
     if kind == "receptance":
-        return h
+        return np.ones(w.size, dtype=complex)
     if kind == "mobility":
-        return np.asarray(h * (1j * w).reshape(shape))
+        return np.asarray(1j * w)
     if kind == "accelerance":
-        return np.asarray(h * (-(w**2)).reshape(shape))
+        return np.asarray(-(w**2) + 0j)
     raise ParameterError(f"FRF kind {kind!r}: expected receptance, mobility or accelerance")
+
+
+def _modal_sum(
+    w: NDArray[np.float64],
+    wr: NDArray[np.float64],
+    zr: NDArray[np.float64],
+    res: NDArray[np.float64],
+    kind: FrfKind,
+    n_rigid: int,
+) -> NDArray[np.complex128]:
+    """FRF (n_freq x n_out) = sum_r res[r] kind(w) / (w_r^2 - w^2 + 2 i z_r w_r w).
+
+    ``res`` (n_modes x n_out) residues, the ``n_rigid`` rigid modes first (w_r = 0, undamped).
+    The rigid modes share one factor, taken in closed form: -1/w^2 (receptance), -i/w
+    (mobility), 1 (accelerance, the mass line), so that f = 0 gives the finite accelerance and
+    an infinite (not NaN) receptance and mobility.
+    """
+    kf = _kind_factor(w, kind)
+    el = _modal_receptance_factors(w, wr[n_rigid:], zr[n_rigid:]) * kf[:, None]
+    h = el @ res[n_rigid:]
+    # An undamped elastic mode exactly at its pole: a signed infinity where it participates
+    # (real for receptance and accelerance, imaginary for mobility), not complex 0/0 = NaN.
+    pole = (wr[None, n_rigid:] ** 2 == w[:, None] ** 2) & (zr[None, n_rigid:] == 0.0)
+    for i, r in zip(*np.nonzero(pole & (w[:, None] > 0.0)), strict=True):
+        sign = np.sign(res[n_rigid + r]) * (-1.0 if kind == "accelerance" else 1.0)
+        hit = sign != 0.0
+        part, other = (h.imag, h.real) if kind == "mobility" else (h.real, h.imag)
+        part[i, hit] = np.inf * sign[hit]
+        other[i, hit] = 0.0
+    rigid = res[:n_rigid].sum(axis=0)  # (n_out,)
+    if kind == "accelerance":
+        return np.asarray(h + rigid[None, :])
+    zero = w == 0.0
+    wsafe = np.where(zero, 1.0, w)[:, None]
+    # Rigid term at f = 0: a signed infinity in the real (receptance) or imaginary (mobility)
+    # part; built part by part, because inf * complex gives NaN parts.
+    inf = np.where(rigid == 0.0, 0.0, -np.inf * np.sign(rigid))[None, :]
+    if kind == "mobility":
+        h.imag += np.where(zero[:, None], inf, -rigid[None, :] / wsafe)
+    else:
+        h.real += np.where(zero[:, None], inf, -rigid[None, :] / wsafe**2)
+    return np.asarray(h)
 
 
 class AssumedModesModel(WheelsetModel):
