@@ -297,9 +297,8 @@ def _modal_receptance_factors(
     den = np.empty((w.size, wr.size), dtype=complex)
     den.real = wr[None, :] ** 2 - w[:, None] ** 2
     den.imag = (2.0 * zr * wr)[None, :] * w[:, None]
-    pole = den == 0.0
-    if pole.any():
-        den[pole] = np.inf
+    if not np.all(zr > 0.0):
+        den[den == 0.0] = np.inf
     return np.asarray(1.0 / den)
 
 
@@ -330,12 +329,15 @@ def _modal_sum(
     an infinite (not NaN) receptance and mobility.
     """
     kf = _kind_factor(w, kind)
-    el = _modal_receptance_factors(w, wr[n_rigid:], zr[n_rigid:]) * kf[:, None]
-    h = el @ res[n_rigid:]
+    h = _modal_receptance_factors(w, wr[n_rigid:], zr[n_rigid:]) @ res[n_rigid:]
+    if kind != "receptance":
+        h *= kf[:, None]
     # An undamped elastic mode exactly at its pole: a signed infinity where it participates
     # (real for receptance and accelerance, imaginary for mobility), not complex 0/0 = NaN.
-    pole = (wr[None, n_rigid:] ** 2 == w[:, None] ** 2) & (zr[None, n_rigid:] == 0.0)
-    for i, r in zip(*np.nonzero(pole & (w[:, None] > 0.0)), strict=True):
+    undamped = np.flatnonzero(zr[n_rigid:] == 0.0)
+    pole = wr[None, n_rigid + undamped] ** 2 == w[:, None] ** 2
+    for i, u in zip(*np.nonzero(pole & (w[:, None] > 0.0)), strict=True):
+        r = undamped[u]
         sign = np.sign(res[n_rigid + r]) * (-1.0 if kind == "accelerance" else 1.0)
         hit = sign != 0.0
         part, other = (h.imag, h.real) if kind == "mobility" else (h.real, h.imag)
