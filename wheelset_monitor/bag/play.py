@@ -3,8 +3,8 @@
 For nodes running with ``use_sim_time``: the bag's messages go out as recorded (raw CDR bytes,
 no re-serialisation) in log-time order, and ``rosgraph_msgs/Clock`` on ``/clock`` follows the
 bag's log time (before the first message, at least every ``--clock-period`` of bag time, after
-the last one, and on for ``--tail`` seconds of bag time, 2 s by default, so that the timers of
-``use_sim_time`` nodes fire once all data is in).
+the last one, and on for ``--tail`` seconds at real time, 2 s by default, so that the timers of
+``use_sim_time`` nodes fire once all data is in and lagging subscribers catch up).
 
 ``--rate R`` plays R times real time; ``--rate 0`` (or ``--max-rate``) as fast as delivery
 allows: messages go out in bursts of ``--burst``, each burst waits until every subscriber has
@@ -226,8 +226,10 @@ def play(
                             if delay > 0:
                                 time.sleep(delay)
                 tick(t_ns)
-                # Let /clock run on (timers of use_sim_time nodes fire after the last data).
-                pace = rate if rate > 0.0 else 1.0
+                # Let /clock run on at real time: timers of use_sim_time nodes fire after the
+                # last data, and subscribers that lag get the time to take what they were sent
+                # before play's writers go away (a node 0.6 s behind lost its last batches).
+                pace = 1.0
                 wall_tail = time.monotonic()
                 for k in range(1, math.ceil(tail_s / clock_period_s - 1e-9) + 1):
                     if should_stop is not None and should_stop():
