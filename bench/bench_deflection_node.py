@@ -1,8 +1,8 @@
 """The deflection node end to end over Fast DDS (three processes: source, node, sink).
 
-1. Per-sample input at 2 kHz on both wheels (WrenchStamped): delivered count of
-   ``deflection/wheels`` (lossless?), latency p50 / p99 from the sample stamp (wall time at
-   publication) to reception by the sink.
+1. Per-sample input at 2 kHz on both wheels (WrenchStamped, stamped on a regular 2 kHz grid
+   of wall-clock time, published on schedule): delivered count of ``deflection/wheels``
+   (lossless?), latency p50 / p99 from the sample stamp to reception by the sink.
 2. Batch input (Float64MultiArray of 1000 samples, as fast as the transport takes it):
    throughput in samples/s through the node (``contact_force/batch`` -> ``deflection/batch``)
    against the bare transport measured in the same run (the same source and sink code, the sink
@@ -139,6 +139,15 @@ def _result(proc: subprocess.Popen[str]) -> dict[str, float]:
     return dict(json.loads(out.strip().splitlines()[-1]))
 
 
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process [s] (Linux /proc; nan elsewhere)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _start_node() -> subprocess.Popen[bytes]:
     exe = shutil.which("deflection_node", path=str(Path(sys.executable).parent))
     if exe is None:
@@ -230,6 +239,7 @@ def source(seconds: float) -> None:
                 p.publish(m)
 
         _warm_up(sink_p, warm_sample)
+        cpu0 = _cpu_seconds(node_proc.pid)
         t0 = time.perf_counter() + 0.1
         wall0 = time.time() + 0.1
         late = 0.0
@@ -243,16 +253,19 @@ def source(seconds: float) -> None:
                 if now >= due:
                     break
             late = max(late, now - due)
-            stamp = seconds_to_stamp_parts(wall0 + (now - t0))
+            # Stamped by the sensor's sample clock (a regular grid), as the integrator expects.
+            stamp = seconds_to_stamp_parts(wall0 + i / fs)
             ml.header.stamp.sec, ml.header.stamp.nanosec = stamp
             mr.header.stamp.sec, mr.header.stamp.nanosec = stamp
             ml.wrench.force.z = float(q[0, i])
             mr.wrench.force.z = float(q[1, i])
             pub_l.publish(ml)
             pub_r.publish(mr)
+        node_cpu = 100.0 * (_cpu_seconds(node_proc.pid) - cpu0) / (time.perf_counter() - t0)
         res = _result(sink_p)
         res["sent"] = n
         res["source_max_late_ms"] = 1e3 * late
+        res["node_cpu_percent"] = node_cpu
         results["per-sample"] = res
         # --- 3. batch throughput through the node ------------------------------------------
         results["node"] = batch_run("node", 1)
@@ -273,7 +286,10 @@ def _report(r: dict[str, dict[str, float]], seconds: float) -> None:
         f"{'deflection/wheels':24s} {int(ps['sent']):8d} {int(ps['count']):9d} {lost:6d} "
         f"{ps.get('p50_ms', float('nan')):8.3f} {ps.get('p99_ms', float('nan')):8.3f}"
     )
-    print(f"(source max lateness {ps['source_max_late_ms']:.2f} ms)")
+    print(
+        f"(node CPU {ps['node_cpu_percent']:.0f} % of one core while sending; "
+        f"source max lateness {ps['source_max_late_ms']:.2f} ms)"
+    )
     print(f"\nbatch input, Float64MultiArray of {N_BATCH} samples")
     print(f"{'path':32s} {'samples':>9s} {'received':>9s} {'samples/s':>11s} {'ratio':>6s}")
     bare_rate = r["bare"]["count"] / r["bare"]["seconds"]

@@ -251,13 +251,30 @@ def test_missing_samples_bridged_and_interval_change_redesigns():
     _, got, _ = it.process(t[keep], q1[keep], q2[keep])
     assert it.counts["interpolated"] == 2
     assert np.abs(got - eta[:, keep]).max() < 0.1 * np.abs(eta).max()
-    # The rate changes from 2 kHz to 2.5 kHz: re-designed, counted, still accurate.
+    # The rate changes from 2 kHz to 2.5 kHz: re-designed after 16 intervals, counted.
     it2 = ModalIntegrator(MODEL)
     it2.process(t[:100], q1[:100], q2[:100])
     t_new = t[99] + np.arange(1, 101) / 2500.0
-    it2.process(t_new, q1[100:200], q2[100:200])
+    it2.process(t_new[:10], q1[100:110], q2[100:110])  # the streak spans calls
+    it2.process(t_new[10:], q1[110:200], q2[110:200])
     assert it2.counts["interval_change"] == 1
+    assert it2.counts["jitter"] == 16
     assert it2.interval_s == pytest.approx(1 / 2500.0)
+
+
+def test_jittery_stamps_stay_on_the_grid():
+    """Arrival-time stamps (+-30 % jitter): placed on the 2 kHz grid, no re-design, the same
+    output as with exact stamps."""
+    t, q1, q2, _, eta = _clean()
+    rng = np.random.default_rng(9)
+    tj = t + rng.uniform(-0.3, 0.3, t.size) / 2000.0
+    tj[0] = t[0]
+    it = ModalIntegrator(MODEL)
+    it.process(t[:2], q1[:2], q2[:2])
+    _, got, _ = it.process(tj[2:], q1[2:], q2[2:])
+    assert it.counts["interval_change"] == 0
+    assert it.counts["jitter"] > 100
+    np.testing.assert_allclose(got, eta[:, 2:], rtol=1e-12, atol=1e-12 * np.abs(eta).max())
 
 
 def test_pipeline_per_sample_equals_batch_and_labels():

@@ -36,10 +36,12 @@ Each block is screened sample by sample against the last accepted sample (reason
 (``duplicate``) or a slightly earlier one (``out_of_order``): rejected. A time more than
 ``gap_limit_s`` earlier (``time_jump``, a looped bag) or later (``gap``) resets the state. An
 interval of about m sample intervals (m >= 2, within ``interval_tolerance``) is bridged by linear
-interpolation of the force over the m - 1 missing samples (``interpolated``); any other interval
-change re-designs the filters for the new interval (``interval_change``) and restarts from the
-steady state of the current force. After a reset (and at the start) the state is the steady
-state under the current force, so a static load gives no start-up transient.
+interpolation of the force over the m - 1 missing samples (``interpolated``); an interval off
+that grid is jitter (``jitter``: counted, the sample is placed on the nearest grid step); 16
+off-grid intervals in a row that agree with each other mean a new sample rate: the filters are
+re-designed for their median interval (``interval_change``) and restart from the steady state
+of the current force. After a reset (and at the start) the state is the steady state under the
+current force, so a static load gives no start-up transient.
 """
 
 from __future__ import annotations
@@ -91,7 +93,9 @@ COUNT_REASONS: tuple[str, ...] = (
     "gap",
     "interval_change",
     "interpolated",
+    "jitter",
 )
+_STREAK = 16  # consecutive off-grid intervals that mean a new sample rate
 
 _TAPS = 4  # numerator length of every output filter (padded with zeros)
 _FloatArray = NDArray[np.float64]
@@ -221,6 +225,8 @@ class ModalIntegrator:
         self.participation = np.ascontiguousarray(model.mode_matrix.T @ model.input_matrix)
         self.counts: dict[str, int] = dict.fromkeys(COUNT_REASONS, 0)
         self.resets = 0
+        self._streak: list[float] = []  # consecutive off-grid intervals [s]
+        self._last_nominal = -math.inf  # grid time of the last accepted sample [s]
         self._designs: dict[float, _Design] = {}
         self._design: _Design | None = None
         self._last_t = -math.inf
@@ -280,6 +286,8 @@ class ModalIntegrator:
     def reset(self) -> None:
         """Forget the state: the next sample starts again from the steady state."""
         self._last_t = -math.inf
+        self._last_nominal = -math.inf
+        self._streak.clear()
         self._last_p = None
 
     def _steady_state(self, p: _FloatArray) -> None:
@@ -350,8 +358,9 @@ class ModalIntegrator:
         design_T = self._design.interval_s if self._design is not None else math.nan
         if self._last_p is not None and self._design is not None:
             # Fast path: continuing the last sample, uniform within tolerance, all finite.
-            dt = np.diff(t, prepend=self._last_t)
-            if np.all(np.abs(dt - design_T) <= tol * design_T) and np.isfinite(p).all():
+            nominal = self._last_nominal + np.arange(1, t.size + 1) * design_T
+            if np.all(np.abs(t - nominal) <= tol * design_T) and np.isfinite(p).all():
+                self._last_nominal = float(nominal[-1])
                 return [_Run(t, p, None, None, design_T)]
         finite = np.isfinite(t) & np.isfinite(f1) & np.isfinite(f2)
         if not finite.all():
@@ -391,56 +400,105 @@ class ModalIntegrator:
         runs: list[_Run],
         tol: float,
     ) -> tuple[float, float, bool]:
-        """Split strictly increasing samples into runs; returns the new (last, T, have_prev)."""
+        """Split strictly increasing samples into runs; returns the new (last, T, have_prev).
+
+        Each interval is placed on the grid as m = max(1, round(dt / T)) steps (m > 1: missing
+        samples, interpolated). An interval off the grid by more than ``tol`` T is jitter
+        (counted, still placed on the grid); ``_STREAK`` off-grid intervals in a row that agree
+        with each other mean the rate has changed: the filters are re-designed for their median.
+        """
         gap = self.options.gap_limit_s
-        i = 0
         n = t.size
+        i = 0
         while i < n:
+            mode: str | None = None
             if not have_prev:
-                mode: str | None = "start"
+                mode = "start"
             else:
-                dti = float(t[i]) - last
-                if dti > gap:
+                d0 = float(t[i]) - last
+                if d0 > gap:
                     self.counts["gap"] += 1
                     self.resets += 1
                     mode = "start"
                 elif not math.isfinite(T):
-                    mode, T = "redesign", dti
-                else:
-                    m0 = round(dti / T)
-                    if m0 >= 1 and abs(dti - m0 * T) <= tol * T:
-                        mode = None
-                    else:
-                        self.counts["interval_change"] += 1
-                        mode, T = "redesign", dti
-            # Extend the run while the intervals stay multiples of T (up to the gap limit).
-            j = i + 1
-            steps_parts: list[NDArray[np.intp]] = []
-            first_step = 1
-            if mode is None:
-                first_step = round((float(t[i]) - last) / T)
+                    mode, T = "redesign", d0  # second sample of the record
+            parts: list[NDArray[np.intp]] = []
+            if mode is not None:
+                self._streak.clear()
+                parts.append(np.ones(1, dtype=np.intp))
+                j, prev, nom = i + 1, float(t[i]), float(t[i])
+            else:
+                j, prev, nom = i, last, self._last_nominal
+            next_mode: str | None = None
+            next_T = T
             while j < n and math.isfinite(T):
                 hi = min(n, j + 8192)
-                dt = np.diff(t[j - 1 : hi])
-                m = np.rint(dt / T)
-                ok = (m >= 1) & (np.abs(dt - m * T) <= tol * T) & (dt <= gap)
-                bad = np.flatnonzero(~ok)
-                stop = j + (int(bad[0]) if bad.size else hi - j)
-                steps_parts.append(m[: stop - j].astype(np.intp))
-                j = stop
-                if bad.size:
+                seg = t[j:hi]
+                dt = np.diff(np.concatenate([[prev], seg]))
+                # Grid steps from the nominal (grid) time of the previous sample: jitter does
+                # not accumulate, missing samples show as steps > 1.
+                idx = np.rint((seg - nom) / T)
+                m = np.maximum(np.diff(np.concatenate([[0.0], idx])), 1.0)
+                nominal = nom + np.cumsum(m) * T
+                jit = np.abs(seg - nominal) > tol * T
+                gaps = np.flatnonzero(dt > gap)
+                upto = int(gaps[0]) if gaps.size else dt.size
+                k_redesign = self._streak_scan(jit, dt, upto)
+                stop = upto if k_redesign is None else k_redesign
+                self.counts["jitter"] += int(np.count_nonzero(jit[:stop]))
+                self.counts["jitter"] += 0 if k_redesign is None else 1
+                if stop:
+                    parts.append(m[:stop].astype(np.intp))
+                    prev = float(t[j + stop - 1])
+                    nom = float(nominal[stop - 1])
+                j += stop
+                if k_redesign is not None:
+                    self.counts["interval_change"] += 1
+                    next_mode, next_T = "redesign", float(np.median(self._streak))
+                    self._streak.clear()
                     break
-            steps = np.concatenate([np.array([first_step], dtype=np.intp), *steps_parts])
-            if steps.size > 1 and np.any(steps[1:] > 1):
-                self.counts["interpolated"] += int(np.sum(steps[1:] - 1))
-            if first_step > 1:
-                self.counts["interpolated"] += first_step - 1
-            uniform = bool(np.all(steps == 1))
-            runs.append(_Run(t[i:j], p[:, i:j], None if uniform else steps, mode, T))
-            last = float(t[j - 1])
-            have_prev = True
+                if stop < dt.size:
+                    break  # a gap: the next run starts there
+            if j > i:
+                steps = np.concatenate(parts)
+                self.counts["interpolated"] += int(np.sum(steps - 1))
+                uniform = bool(np.all(steps == 1))
+                runs.append(_Run(t[i:j], p[:, i:j], None if uniform else steps, mode, T))
+                last = float(t[j - 1])
+                self._last_nominal = nom
+                have_prev = True
+            if next_mode == "redesign" and j < n:
+                # The sample that completed the streak starts a run at the new interval.
+                T = next_T
+                runs.append(_Run(t[j : j + 1], p[:, j : j + 1], None, "redesign", T))
+                last = self._last_nominal = float(t[j])
+                j += 1
             i = j
         return last, T, have_prev
+
+    def _streak_scan(self, jit: NDArray[np.bool_], dt: _FloatArray, upto: int) -> int | None:
+        """Track consecutive off-grid intervals; index (< upto) where a re-design is due.
+
+        Due when the last ``_STREAK`` intervals were all off the grid and agree with their
+        median within the tolerance (a new rate, not random jitter).
+        """
+        if not jit[:upto].any():
+            if upto:
+                self._streak.clear()
+            return None
+        tol = self.options.interval_tolerance
+        for k in range(upto):
+            if jit[k]:
+                self._streak.append(float(dt[k]))
+                if len(self._streak) >= _STREAK:
+                    # A new rate only if the intervals agree with each other (not jitter).
+                    med = float(np.median(self._streak))
+                    if max(abs(d - med) for d in self._streak) <= tol * med:
+                        return k
+                    del self._streak[0]
+            else:
+                self._streak.clear()
+        return None
 
     def _run(
         self,
