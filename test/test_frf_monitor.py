@@ -185,3 +185,29 @@ def test_time_jump_back_resets_like_a_fresh_pipeline():
     assert looped.input_values()["resets"] == "1"
     assert "rejected.out_of_order" not in looped.input_values()
     assert looped.mode_statuses() == fresh.mode_statuses()
+
+
+@pytest.mark.parametrize("stale_rows", [1, 200])
+def test_a_few_stale_rows_do_not_reset_the_averages(stale_rows):
+    """Rows stamped long ago in the middle of a live stream (a resent batch, a driver's
+    unstamped sample) are rejected; they must not wipe the averages and the verdict levels
+    as a looped bag (a new time base that goes on) does."""
+    run = _run(11, 24.0)
+    params = FrfMonitorParams.from_flat({"monitor.min_averaging_s": 10.0})
+    pipe, clean = FrfMonitorPipeline(params), FrfMonitorPipeline(params)
+    half = run.t.size // 2
+    first = slice(0, half)
+    pipe.push(run.t[first], run.forces[first], run.accelerations[first])
+    clean.push(run.t[first], run.forces[first], run.accelerations[first])
+    old = slice(0, stale_rows)
+    pipe.push(run.t[old], run.forces[old], run.accelerations[old])
+    for i in range(half, run.t.size, 1000):  # the live stream goes on
+        s = slice(i, i + 1000)
+        pipe.push(run.t[s], run.forces[s], run.accelerations[s])
+        clean.push(run.t[s], run.forces[s], run.accelerations[s])
+    values = pipe.input_values()
+    assert values["resets"] == "0"
+    assert values["rejected.out_of_order"] == str(stale_rows)
+    assert values["gaps"] == "0"
+    assert pipe.mode_statuses() == clean.mode_statuses()
+    assert pipe.estimator.segments == clean.estimator.segments

@@ -21,7 +21,9 @@ API::
 
 Samples must be aligned rows (the node pairs channels with :class:`SampleAligner`). Rows with a
 non-finite value or a time not after the previous row are rejected and counted (a jump back by
-more than 1 s is a new time base, e.g. a looped bag: the pipeline resets); a spacing that
+more than 1 s may be a new time base, e.g. a looped bag: its rows are held until they span 1 s,
+then the pipeline resets and takes them; if the old time base goes on first, the held rows were
+stale and are rejected as ``out_of_order``, and the averages are kept); a spacing that
 differs from 1 / ``sample_rate_hz`` by more than 25 % is a gap: the partial Welch segment is
 dropped and averaging resumes after it (nothing is interpolated). A stream at another rate than
 ``sample_rate_hz`` is thus all gaps, and says so (``rate_mismatch``).
@@ -273,6 +275,9 @@ class FrfMonitorPipeline:
         self._next_fit = -math.inf
         self._first_t = math.nan
         self._single_row_run = False
+        #: Rows (t, forces, accelerations) of an unconfirmed jump back in time.
+        self._candidate: list[tuple[NDArray[np.float64], ...]] = []
+        self._candidate_span = (math.inf, -math.inf)
 
     # --- input ------------------------------------------------------------------------------
     def push(self, t: ArrayLike, forces: ArrayLike, accelerations: ArrayLike) -> int:
@@ -289,18 +294,65 @@ class FrfMonitorPipeline:
             )
         if n == 0:
             return 0
-        # A jump back in time by more than RESET_AFTER_S is a new time base (a looped bag):
-        # finish the rows before it, start afresh at it.
+        if self._candidate:
+            return self._push_candidate(tt, q, a)
+        # A jump back in time by more than RESET_AFTER_S may be a new time base (a looped bag):
+        # finish the rows before it; the rows from it on are held as a candidate time base.
         finite_t = np.where(np.isfinite(tt), tt, -np.inf)
         last = self._last_t if math.isfinite(self._last_t) else -np.inf
         running = np.maximum.accumulate(np.concatenate(([last], finite_t)))[:-1]
         jumps = np.flatnonzero(finite_t < running - self.RESET_AFTER_S)
         if jumps.size:
             j = int(jumps[0])
-            fits = self.push(tt[:j], q[:j], a[:j]) if j else 0
+            fits = self._push_rows(tt[:j], q[:j], a[:j]) if j else 0
+            return fits + self._push_candidate(tt[j:], q[j:], a[j:])
+        return self._push_rows(tt, q, a)
+
+    def _push_candidate(
+        self, tt: NDArray[np.float64], q: NDArray[np.float64], a: NDArray[np.float64]
+    ) -> int:
+        """Rows while a jump back in time is unconfirmed (``tt[0]`` is on the candidate base).
+
+        The candidate becomes the time base (reset, then its rows are processed as a fresh
+        pipeline would) once it spans RESET_AFTER_S of data; a row that continues the old time
+        base first means the jump was a few stale rows: they are rejected (``out_of_order``)
+        and nothing is lost.
+        """
+        n = tt.size
+        later = np.flatnonzero(tt > self._last_t)  # NaN-safe: NaN is not later
+        cont = int(later[0]) if later.size else n
+        # Span of the candidate's finite times, row by row (with the rows held before).
+        ft = tt[:cont]
+        lo0, hi0 = self._candidate_span
+        lo = np.minimum.accumulate(np.where(np.isfinite(ft), ft, np.inf))
+        hi = np.maximum.accumulate(np.where(np.isfinite(ft), ft, -np.inf))
+        span = np.maximum(hi, hi0) - np.minimum(lo, lo0)
+        confirmed = np.flatnonzero(span >= self.RESET_AFTER_S)
+        if confirmed.size:  # a new time base: start afresh with the candidate's rows
+            k = int(confirmed[0]) + 1
+            held = [*self._candidate, (tt[:k], q[:k], a[:k])]
+            rows = [np.concatenate(parts) for parts in zip(*held, strict=True)]
             self.reset()
             self.resets += 1
-            return fits + self.push(tt[j:], q[j:], a[j:])
+            fits = self._push_rows(rows[0], rows[1], rows[2])
+            return fits + (self.push(tt[k:], q[k:], a[k:]) if k < n else 0)
+        if cont < n:  # the old time base goes on: the candidate was a few stale rows
+            self._reject("out_of_order", sum(c[0].size for c in self._candidate) + cont)
+            self._candidate = []
+            self._candidate_span = (math.inf, -math.inf)
+            return self._push_rows(tt[cont:], q[cont:], a[cont:])
+        self._candidate.append((tt.copy(), q.copy(), a.copy()))
+        if cont:
+            self._candidate_span = (min(lo0, float(lo[-1])), max(hi0, float(hi[-1])))
+        return 0
+
+    def _push_rows(
+        self, tt: NDArray[np.float64], q: NDArray[np.float64], a: NDArray[np.float64]
+    ) -> int:
+        """Rows on the current time base: reject bad ones, split at gaps, feed the estimator."""
+        n = tt.size
+        if n == 0:
+            return 0
         good = np.isfinite(tt) & np.all(np.isfinite(q), axis=1) & np.all(np.isfinite(a), axis=1)
         fits = 0
         if not good.all():
@@ -384,6 +436,8 @@ class FrfMonitorPipeline:
     def reset(self) -> None:
         """Forget the averages and the verdict levels (e.g. after a time jump back)."""
         self.estimator.reset()
+        self._candidate = []
+        self._candidate_span = (math.inf, -math.inf)
         self.detector.levels.clear()
         self.estimates, self.verdicts = [], []
         self._last_t = math.nan
@@ -469,6 +523,7 @@ class FrfMonitorPipeline:
             "dropped_partial_segment_samples": str(self.dropped_partial),
             "fits": str(self.fits),
             "resets": str(self.resets),
+            "held_rows": str(sum(c[0].size for c in self._candidate)),
             "averaged_time_s": format_value(est.averaged_time_s),
             "last_t": format_value(self._last_t),
         }
