@@ -256,3 +256,22 @@ def test_console_script_bad_input(argv, expected):
     assert proc.returncode == 1
     assert expected in _error_line(proc.stderr)
     assert proc.stdout == ""
+
+
+def test_console_script_into_a_closed_pipe_is_no_traceback():
+    # `wheelset-monitor model --json | head -3`: the reader goes away before the output ends.
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    proc = subprocess.Popen(
+        [_script(), "model", "--json", "--fmax", "2000", "--elastic-modes", "40"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+    )
+    assert proc.stdout is not None
+    assert proc.stderr is not None
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    proc.wait(timeout=120)
+    assert "Traceback" not in err
+    assert "BrokenPipeError" not in err
+    assert proc.returncode == 1

@@ -8,6 +8,7 @@ raise. Exit 0 on success, 1 on bad input, 2 on bad usage (argparse).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable, Sequence
 from importlib import import_module
@@ -58,7 +59,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``wheelset-monitor``; returns the exit status."""
     args = build_parser().parse_args(argv)
     try:
-        return int(args.func(args))
+        status = int(args.func(args))
+        sys.stdout.flush()
+        return status
+    except BrokenPipeError:
+        # The reader of stdout went away (``| head``): no traceback, and none at exit either
+        # (Python's documented recipe: point stdout at devnull before the final flush).
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except WheelsetMonitorError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
