@@ -389,6 +389,7 @@ def _run_node(args, tmp_path):
         (["-p", "frf.segment_s:=-1.0"], "parameter frf.segment_s"),
         (["-p", "monitor.baseline_report:=/nonexistent/report.json"], "report.json: cannot"),
         (["-p", "wheelset.gear_position:=9.0"], "parameter wheelset.gear_position"),
+        (["-p", "diagnostics_period_s:=2.0"], "parameter diagnostics_period_s: must be <= 1"),
     ],
 )
 def test_bad_parameter_at_startup_exits_1_with_one_error_line(args, needle, tmp_path):

@@ -82,6 +82,16 @@ def _depth(name: str, value: Any) -> int:
     return int(value)
 
 
+def _diagnostics_period(name: str, value: Any) -> float:
+    v = positive(name, value)
+    if v > 1.0:
+        raise ParameterError(
+            f"parameter {name}: must be <= 1 s (/diagnostics at least once a second), got "
+            f"{value!r}"
+        )
+    return v
+
+
 #: Node parameters besides ``wheelset.*``, ``model.*``: the pipeline's (validated together by
 #: FrfMonitorParams) and the node's own.
 PARAMETERS: list[ParamSpec] = [
@@ -98,7 +108,13 @@ PARAMETERS: list[ParamSpec] = [
         "how long an unpaired sample waits [s] (data time; keep it above a batch's duration)",
         positive,
     ),
-    ParamSpec("diagnostics_period_s", 1.0, "period of /diagnostics [s] (node clock)", positive),
+    ParamSpec(
+        "diagnostics_period_s",
+        1.0,
+        "period of /diagnostics [s] (node clock), in (0, 1]: interface.md asks for at least "
+        "one a second",
+        _diagnostics_period,
+    ),
     ParamSpec("frf_period_s", 1.0, "period of frf/estimate [s] (node clock)", positive),
     ParamSpec("stale_after_s", 3.0, "no input for this long: STALE [s] (node clock)", positive),
     ParamSpec("qos_depth", 10000, "queue depth of the signal topics [messages]", _depth, True),
