@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -48,7 +49,8 @@ def test_json_on_the_papers_config_gives_the_four_dof_column(capsys):
     np.testing.assert_allclose(
         lists(rep, "antisymmetric", "right")[1], [89.67, 183.04], atol=0.005
     )
-    assert rep["model"] == {"kind": "assumed-modes", "elastic_modes": 2}
+    assert rep["model"]["kind"] == "assumed-modes"
+    assert rep["model"]["elastic_modes"] == 2
     assert rep["band_hz"] == [10.0, 300.0]
 
 
@@ -275,3 +277,28 @@ def test_console_script_into_a_closed_pipe_is_no_traceback():
     assert "Traceback" not in err
     assert "BrokenPipeError" not in err
     assert proc.returncode == 1
+
+
+def test_fmax_beyond_the_assumed_modes_is_a_warning(capsys):
+    # The 2-mode model has no third mode: asked for resonances up to 600 Hz it would silently
+    # list two, while the FE reference has a third at 396.4 Hz. One more assumed mode bounds
+    # that missing mode from above (Rayleigh-Ritz): 496.5 Hz >= 396.4 Hz.
+    rep = run_json(capsys, "--fmax", "600")
+    above = rep["model"]["missing_mode_above_hz"]
+    fe = run_json(capsys, "--fe", "40", "--fmax", "600")["natural_frequencies_hz"]
+    assert len(fe) == 3
+    assert fe[2] <= above < 600.0
+    assert cli.main(["model", "--fmax", "600"]) == 0
+    assert "warning: --fmax 600 Hz reaches beyond this model: it has no mode 3" in (
+        capsys.readouterr().out
+    )
+    assert cli.main(["model"]) == 0  # the paper's band stays below it: no warning
+    assert "warning" not in capsys.readouterr().out
+
+
+def test_table_columns_stay_apart_with_many_resonances(capsys):
+    assert cli.main(["model", "--fe", "40", "--fmax", "900"]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("symmetric")]
+    res, anti = re.split(r" {3,}", lines[0])[-2:]
+    assert len(res.split(", ")) == 4
+    assert anti.strip().startswith("83.6")

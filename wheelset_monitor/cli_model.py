@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +29,9 @@ from .params import (
 )
 
 __all__ = ["CONVERGED_ELEMENTS", "add_arguments", "load_params", "model_report", "run"]
+
+#: Most elastic modes ModelParams accepts.
+MAX_ELASTIC_MODES = 200
 
 #: Elements of the finite-element model behind ``--converged`` (converged to 0.01 Hz).
 CONVERGED_ELEMENTS = 200
@@ -120,7 +124,14 @@ def describe(model: WheelsetModel) -> dict[str, Any]:
     if isinstance(model, FiniteElementModel):
         beam = "timoshenko" if model.timoshenko else "euler-bernoulli"
         return {"kind": "finite-element", "elements": model.elements, "beam": beam}
-    return {"kind": "assumed-modes", "elastic_modes": model.options.elastic_modes}
+    # Rayleigh-Ritz: one more assumed mode gives an upper bound of the first mode this model
+    # lacks; resonances above it are missing from the model's output.
+    n = model.options.elastic_modes
+    out: dict[str, Any] = {"kind": "assumed-modes", "elastic_modes": n}
+    if n < MAX_ELASTIC_MODES:
+        more = build_model(model.wheelset, replace(model.options, elastic_modes=n + 1))
+        out["missing_mode_above_hz"] = round(float(more.natural_frequencies_hz[n]), 4)
+    return out
 
 
 def model_report(model: WheelsetModel, fmin: float = 10.0, fmax: float = 300.0) -> dict[str, Any]:
@@ -172,16 +183,35 @@ def format_table(model: WheelsetModel, report: dict[str, Any]) -> str:
         f"{_fmt(report['natural_frequencies_hz'])}",
         "",
         f"undamped receptance at the wheels, {fmin:g}-{fmax:g} Hz:",
-        f"{'load case':<15}{'wheel':<7}{'x [m]':>7}   {'resonances [Hz]':<22}antiresonances [Hz]",
     ]
+    # The resonance column is as wide as its longest entry (many modes with a high --fmax).
+    width = 3 + max(
+        [len("resonances [Hz]")]
+        + [
+            len(_fmt(e["resonances_hz"]))
+            for r in report["receptance"].values()
+            for e in r.values()
+        ]
+    )
+    lines.append(
+        f"{'load case':<15}{'wheel':<7}{'x [m]':>7}   {'resonances [Hz]':<{width}}"
+        "antiresonances [Hz]"
+    )
     stations = {"left": ws.left_wheel_x, "right": ws.right_wheel_x}
     for load in LOADS:
         for wheel in WHEELS:
             entry = report["receptance"][load][wheel]
             lines.append(
                 f"{load:<15}{wheel:<7}{stations[wheel]:>7.3f}   "
-                f"{_fmt(entry['resonances_hz']):<22}{_fmt(entry['antiresonances_hz'])}"
+                f"{_fmt(entry['resonances_hz']):<{width}}{_fmt(entry['antiresonances_hz'])}"
             )
+    if fmax >= info.get("missing_mode_above_hz", math.inf):
+        lines += [
+            "",
+            f"warning: --fmax {fmax:g} Hz reaches beyond this model: it has no mode "
+            f"{info['elastic_modes'] + 1} (about {info['missing_mode_above_hz']:.0f} Hz or "
+            "lower), so resonances there are missing; use more --elastic-modes or --converged",
+        ]
     if info["kind"] == "assumed-modes" and info["elastic_modes"] <= 4:
         lines += [
             "",
