@@ -116,7 +116,17 @@ def test_live_nodes_and_replay_agree(ros_context: Any, tmp_path: Path) -> None:
         assert spin_until(ex, ready, 60.0)
         # 5 x real time: the nodes keep up, so their timers (on /clock) see all the data.
         play = subprocess.Popen(
-            [*wheelset_monitor_cmd(), "play", str(bag), "--rate", "5", "--wait", "30"],
+            [
+                *wheelset_monitor_cmd(),
+                "play",
+                str(bag),
+                "--rate",
+                "5",
+                "--tail",
+                "5",
+                "--wait",
+                "30",
+            ],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
@@ -125,10 +135,9 @@ def test_live_nodes_and_replay_agree(ros_context: Any, tmp_path: Path) -> None:
         done = spin_until(ex, all_in, timeout_s=120.0)
         play_err = play.communicate(timeout=30)[1]
         assert play.returncode == 0, play_err
-        names = sorted(
-            {s.name: _values(s).get("pipeline.rows") for a in diags for s in a.status}.items()
-        )
-        assert done, (names, sum(r.shape[0] for r in rows), play_err, _stop(deflection))
+        got = sum(r.shape[0] for r in rows)
+        live_rows = [_values(st).get("pipeline.rows") for a in diags for st in a.status]
+        assert done, (got, [x for x in live_rows if x][-3:], play_err)
     finally:
         if play is not None and play.poll() is None:
             play.kill()

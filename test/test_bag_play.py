@@ -90,7 +90,8 @@ def test_play_publishes_every_message_with_clock(
         z = [m.wrench.force.z for m in got[topic]]
         assert z == [m.wrench.force.z for m in expected]
     clock = [c.clock.sec * 10**9 + c.clock.nanosec for c in got["/clock"]]
-    assert clock[0] == start_ns
+    # The first ticks may go out before this listener's /clock subscription is matched.
+    assert start_ns <= clock[0] <= start_ns + 500_000_000
     assert all(b >= a for a, b in itertools.pairwise(clock))
     assert clock[-1] >= end_ns - 1
 
