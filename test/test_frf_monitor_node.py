@@ -262,6 +262,35 @@ def test_bad_inputs_counted_and_good_data_kept(harness):
     h.wait_status("inputs", lambda s: s.level == OK)
 
 
+def test_only_unusable_messages_make_the_modes_stale(harness):
+    """A sensor that keeps sending NaN must not keep the last verdicts looking current."""
+    h = harness
+    run = simulate(MODEL, SimulationSpec(duration_s=5.0, seed=6), kinematics=False)
+    h.publish_run(run)
+    st = h.wait_status("mode_1", lambda s: s.level != STALE)
+    assert "stale" not in st.message
+    t0 = float(run.t[-1])
+    k = [0]
+
+    def nan_batch_then_check():
+        k[0] += 1
+        t = t0 + (k[0] * 10 + np.arange(10)) / 2000.0
+        bad = np.full(10, np.nan)
+        n = h.node._arrivals
+        h.batch(h.pub_fb, t, run.forces[:10, 0], run.forces[:10, 1])
+        h.batch(h.pub_ab, t, bad, bad)
+        assert spin_until(h.executor, lambda: h.node._arrivals >= n + 2, 5.0)
+        mode = h.status("mode_1")
+        return mode is not None and mode.level == STALE
+
+    h.spin(nan_batch_then_check, timeout=15.0)
+    assert "no usable input" in h.status("mode_1").message
+    assert h.status("mode_2").level == STALE
+    inputs = h.status("inputs")
+    assert inputs.level in (WARN, ERROR)  # messages do arrive: the inputs say what is wrong
+    assert int(kv(inputs)["accel_left.rejected.nonfinite"]) > 0
+
+
 def test_unequal_rates_and_one_channel_missing(harness):
     h = harness
     run = simulate(MODEL, SimulationSpec(duration_s=3.0, seed=4), kinematics=False)

@@ -17,7 +17,8 @@ Publications:
   shift_percent, sigma_hz, damping_ratio, coherence, and more: see
   :meth:`FrfMonitorPipeline.mode_statuses`) and ``...: inputs`` (rates, gaps, rejected samples,
   malformed messages), hardware_id = ``wheelset.id``; all STALE when no input arrived for
-  ``stale_after_s``.
+  ``stale_after_s``, the modes also when messages arrived but gave no usable rows (NaN values,
+  a channel missing) for that long.
   ``frf/estimate`` (std_msgs/Float64MultiArray, N x 19, labelled columns
   :data:`FRF_LABELS`) every ``frf_period_s`` when the estimate changed: per line, the frequency
   [Hz] and for each H1 path (``h11`` = Q1 -> left, ``h12`` = Q2 -> left, ``h21``, ``h22``) and
@@ -158,6 +159,8 @@ class FrfMonitorNode(Node):
         self._arrivals = 0
         self._seen_arrivals = 0
         self._last_arrival: float | None = None
+        self._seen_rows = 0
+        self._last_rows: float | None = None
         self._last_rejected = 0
         self._last_mismatch = 0
         self._published_segments = -1
@@ -203,6 +206,7 @@ class FrfMonitorNode(Node):
                 setattr(self, timer, self.create_timer(float(pset[key]), cb))
         self._published_segments = -1
         self._last_mismatch = 0
+        self._seen_rows = 0
         self.get_logger().info("parameters changed: FRF monitor restarted")
 
     # --- input ------------------------------------------------------------------------------
@@ -269,9 +273,15 @@ class FrfMonitorNode(Node):
         if self._arrivals != self._seen_arrivals:
             self._seen_arrivals = self._arrivals
             self._last_arrival = now
+        if self.pipeline.samples != self._seen_rows:
+            self._seen_rows = self.pipeline.samples
+            self._last_rows = now
         pset = self.params.current
         stale_after = float(pset["stale_after_s"])
         stale = self._last_arrival is None or now - self._last_arrival > stale_after
+        # Messages that give no usable rows (NaN values, one channel missing, all rejected) do
+        # not keep the modes' last verdicts fresh: they go STALE too, the inputs say why.
+        unusable = self._last_rows is None or now - self._last_rows > stale_after
         fq = self.get_fully_qualified_name()
         hw = pset.wheelset.id
         statuses = []
@@ -279,6 +289,8 @@ class FrfMonitorNode(Node):
             level, text = st["level"], st["message"]
             if stale:
                 level, text = STALE, f"stale: no input for {stale_after:g} s; last: {text}"
+            elif unusable:
+                level, text = STALE, f"stale: no usable input for {stale_after:g} s; last: {text}"
             statuses.append(
                 diagnostic_status(f"{fq}: {st['name']}", level, text, hw, st["values"])
             )
