@@ -197,7 +197,7 @@ def source(seconds: float) -> None:
         f = 1e5 + 5000.0 * rng.standard_normal((2, N_BATCH))
         data.append(to_float64_sequence(batch_data(t, f[0], f[1])))
 
-    def batch_run(mode: str, subscribers: int) -> dict[str, float]:
+    def batch_run(mode: str, subscribers: int, pid: int = 0) -> dict[str, float]:
         sink_p = _start_sink(mode, total, 60.0)
         wait_matched(pub_b, subscribers)
         _wait_ready(sink_p)
@@ -210,6 +210,7 @@ def source(seconds: float) -> None:
             pub_b.publish(msg)
 
         _warm_up(sink_p, warm)
+        cpu0 = _cpu_seconds(pid) if pid else 0.0
         start = time.time()
         for k in range(n_msgs):
             msg.data = data[k]
@@ -217,6 +218,8 @@ def source(seconds: float) -> None:
         res = _result(sink_p)
         res["sent"] = total
         res["seconds"] = res["last"] - start
+        if pid:
+            res["node_cpu_percent"] = 100.0 * (_cpu_seconds(pid) - cpu0) / res["seconds"]
         return res
 
     # --- 1. bare transport (no node running) ------------------------------------------------
@@ -268,7 +271,7 @@ def source(seconds: float) -> None:
         res["node_cpu_percent"] = node_cpu
         results["per-sample"] = res
         # --- 3. batch throughput through the node ------------------------------------------
-        results["node"] = batch_run("node", 1)
+        results["node"] = batch_run("node", 1, node_proc.pid)
     finally:
         node_proc.terminate()
         node_proc.wait(timeout=20)
@@ -303,6 +306,7 @@ def _report(r: dict[str, dict[str, float]], seconds: float) -> None:
             f"{name:32s} {int(x['sent']):9d} {int(x['count']):9d} {rate:11.3e} "
             f"{rate / bare_rate:6.2f}"
         )
+    print(f"(node CPU {r['node']['node_cpu_percent']:.0f} % of one core during the batch run)")
 
 
 def main() -> None:

@@ -172,7 +172,7 @@ def test_per_sample_input_gives_per_sample_output_equal_to_the_core(harness):
         if i % 50 == 0:
             harness.executor.spin_once(timeout_sec=0)
     harness.spin(lambda: len(harness.wheels) == n and len(harness.bending) == n)
-    core = DeflectionPipeline(WS, options=DeflectionOptions(profile_interval_s=0.05)).process(
+    core = DeflectionPipeline(WS, options=DeflectionOptions(profile_interval_s=0.1)).process(
         t, q[0], q[1]
     )
     stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in harness.wheels])
@@ -186,9 +186,9 @@ def test_per_sample_input_gives_per_sample_output_equal_to_the_core(harness):
             got = np.array([list(getattr(m, attr)) for m in msgs])
             want = getattr(core, field)
             np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
-    # The profile: 20 per second of data time, at the configured stations.
+    # The profile: 10 per second of data time (the default), at the configured stations.
     harness.spin(lambda: len(harness.profiles) == len(core.profile))
-    assert len(core.profile) == 4
+    assert len(core.profile) == 2
     prof = np.array([list(m.position) for m in harness.profiles])
     np.testing.assert_allclose(prof, core.profile.position, rtol=1e-12)
     assert harness.profiles[0].name[0] == "x=0.0000"

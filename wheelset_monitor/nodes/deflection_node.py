@@ -67,6 +67,7 @@ from .common import (
 __all__ = ["NODE_NAME", "PARAMETERS", "DeflectionNode", "main", "options_from"]
 
 NODE_NAME = "deflection"
+_BATCH_DRAIN = 50  # queued batch messages handled per executor round
 _FLUSH_CHUNK = 200  # samples per side and pipeline call when catching up (0.1 s at 2 kHz)
 
 
@@ -124,7 +125,7 @@ PARAMETERS: list[ParamSpec] = [
     ),
     ParamSpec(
         "profile_rate_hz",
-        20.0,
+        10.0,
         "profiles per second of data time (0 = no profile) [Hz]",
         non_negative,
     ),
@@ -201,7 +202,9 @@ class DeflectionNode(Node):
             )
             for side in ("left", "right")
         }
-        self.create_subscription(Float64MultiArray, "contact_force/batch", self._on_batch, qos)
+        self._batch_sub = self.create_subscription(
+            Float64MultiArray, "contact_force/batch", self._on_batch, qos
+        )
         self._batch_topic = self.resolve_topic_name("contact_force/batch")
         self._wheels = JointState(name=list(STATIONS))
         self._bending = JointState(name=list(STATIONS))
@@ -234,6 +237,7 @@ class DeflectionNode(Node):
 
     def _set_profile_names(self) -> None:
         self._profile_names = [f"x={x:.4f}" for x in self.pipeline.profile_x]
+        self._profile_msg = JointState(name=self._profile_names)
 
     # --- input ------------------------------------------------------------------------------
     def _on_sample_message(self, msg: WrenchStamped) -> None:
@@ -280,6 +284,18 @@ class DeflectionNode(Node):
         super().destroy_node()
 
     def _on_batch(self, msg: Float64MultiArray) -> None:
+        """A batch message; then the ones already queued behind it (one executor round)."""
+        sub = self._batch_sub
+        for _ in range(_BATCH_DRAIN):
+            self._process_batch(msg)
+            with sub.handle:
+                info = sub.handle.take_message(sub.msg_type, False)
+            if info is None:
+                return
+            msg = info[0]
+        self._process_batch(msg)
+
+    def _process_batch(self, msg: Float64MultiArray) -> None:
         self._arrivals += 1
         topic = self._batch_topic
         try:
@@ -317,13 +333,13 @@ class DeflectionNode(Node):
         prof = blk.profile
         if len(prof) == 0:
             return
-        msg = JointState(name=self._profile_names)
+        msg = self._profile_msg
         for i in range(len(prof)):
             sec, nsec = seconds_to_stamp_parts(float(prof.t[i]))
             msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
-            msg.position = prof.position[i].tolist()
-            msg.velocity = prof.velocity[i].tolist()
-            msg.effort = prof.effort[i].tolist()
+            msg.position = to_float64_sequence(prof.position[i])
+            msg.velocity = to_float64_sequence(prof.velocity[i])
+            msg.effort = to_float64_sequence(prof.effort[i])
             self.pub_profile.publish(msg)
 
     def _publish_diagnostics(self) -> None:
