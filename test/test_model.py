@@ -176,3 +176,14 @@ def test_undamped_frf_at_a_natural_frequency_is_infinite_not_nan():
     assert not np.any(np.isnan(hm))
     # The damped model at the same frequency stays finite.
     assert np.isfinite(AssumedModesModel(PAPER).frf([fn], x)[0, 0])
+
+
+def test_bending_moment_frf_at_zero_frequency_is_the_static_inertia_relief_moment():
+    # The rigid modes do not bend the axle: the moment FRF at f = 0 is finite (no NaN, no
+    # warning) and equals the static inertia-relief moment computed from the elastic modes.
+    m = AssumedModesModel(PAPER, ModelParams(elastic_modes=8))
+    x = np.linspace(0.0, PAPER.axle_length, 9)
+    with np.errstate(all="raise"):
+        h = m.moment_frf([0.0], x, "symmetric")[0]
+    np.testing.assert_allclose(h.real, m.bending_moment_profile(x, "symmetric").real, rtol=1e-12)
+    np.testing.assert_array_equal(h.imag, 0.0)

@@ -350,7 +350,7 @@ def _modal_sum(
     wsafe = np.where(zero, 1.0, w)[:, None]
     # Rigid term at f = 0: a signed infinity in the real (receptance) or imaginary (mobility)
     # part; built part by part, because inf * complex gives NaN parts.
-    inf = np.where(rigid == 0.0, 0.0, -np.inf * np.sign(rigid))[None, :]
+    inf = np.where(rigid == 0.0, 0.0, np.copysign(np.inf, -rigid))[None, :]
     if kind == "mobility":
         h.imag += np.where(zero[:, None], inf, -rigid[None, :] / wsafe)
     else:
