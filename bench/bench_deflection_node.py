@@ -23,6 +23,7 @@ import argparse
 import json
 import select
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -273,8 +274,12 @@ def source(seconds: float) -> None:
         # --- 3. batch throughput through the node ------------------------------------------
         results["node"] = batch_run("node", 1, node_proc.pid)
     finally:
-        node_proc.terminate()
-        node_proc.wait(timeout=20)
+        node_proc.send_signal(signal.SIGINT)
+        try:
+            node_proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            node_proc.kill()
+            node_proc.wait()
         node.destroy_node()
         rclpy.try_shutdown()
     _report(results, seconds)

@@ -271,6 +271,11 @@ def run_node(
         return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # SIGTERM shuts the context down under a spinning executor, which then fails to build
+        # its wait set (RCLError): a normal shutdown, not an error.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
