@@ -3,8 +3,9 @@
 The same system for all: the modal equations of the paper's 4-DOF wheelset model (2 rigid and
 2 elastic modes, 2 % damping) driven by the two wheel forces (Q1, Q2) at 2 kHz. Throughput in
 samples/s counts time steps (each step takes both forces); measured side by side in one run.
-Accuracy: amplitude and phase error of the steady-state response to a sampled 250 Hz sinusoid
-against the continuous FRF, for each method.
+The integrator streams blocks of 65536 samples (state carried); the peers get the whole record
+in one call. Accuracy: amplitude and phase error of the steady-state response to a sampled
+250 Hz sinusoid against the continuous FRF, for each method.
 
 Run: python bench/bench_integrator.py
 """
@@ -82,8 +83,10 @@ def main() -> None:
     q = 1e5 + 5000.0 * rng.standard_normal((2, n_big))
 
     def ours():
+        # Streaming: a fresh integrator fed blocks of 65536 samples (the first one starts it).
         it = ModalIntegrator(model)
-        it.process(t_big, q[0], q[1])
+        for k in range(0, n_big, 65536):
+            it.process(t_big[k : k + 65536], q[0, k : k + 65536], q[1, k : k + 65536])
 
     t_ours = best_time(ours)
 

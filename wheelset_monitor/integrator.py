@@ -178,7 +178,7 @@ class _Design:
 
     interval_s: float
     a: _FloatArray  # (n_modes, 3) denominators (exact poles)
-    disp: _FloatArray  # (n_modes, 3) numerators: eta
+    disp: _FloatArray  # (n_modes, _TAPS) numerators: eta
     vel: _FloatArray  # (n_modes, _TAPS) numerators: eta'
     pre_a: _FloatArray  # (3,) rigid-mode high-pass stage
     pre_b: _FloatArray  # (_TAPS,) rigid-mode high-pass stage (double zero at DC)
@@ -232,8 +232,8 @@ class ModalIntegrator:
         self._last_t = -math.inf
         self._last_p: _FloatArray | None = None  # modal force of the last accepted sample
         n = self.n_modes
-        self._zd = np.zeros((n, 2))  # filter states: eta
-        self._zv = np.zeros((n, _TAPS - 1))  # eta'
+        self._za = np.zeros((n, 2))  # all-pole output stage: v = x / a(z)
+        self._hist = np.zeros((n, _TAPS - 1))  # last values of v (the FIR taps' memory)
         self._zp = np.zeros((self.n_rigid, _TAPS - 1))  # rigid high-pass stage
 
     # --- design -----------------------------------------------------------------------------
@@ -252,7 +252,7 @@ class ModalIntegrator:
         band = self.options.band_fraction / t
         n = self.n_modes
         a = np.zeros((n, 3))
-        disp = np.zeros((n, 3))
+        disp = np.zeros((n, _TAPS))
         vel = np.zeros((n, _TAPS))
         wh = 2.0 * np.pi * self.options.rigid_highpass_hz
         zh = self.options.rigid_highpass_damping
@@ -272,7 +272,7 @@ class ModalIntegrator:
                 bd, ar = fit_numerator(poles, osc(w, z, 0), t, band, 3, dc_gain=1.0 / w**2)
                 bv, _ = fit_numerator(poles, osc(w, z, 1), t, band, 3, dc_zeros=1)
             a[r] = ar
-            disp[r] = bd
+            disp[r] = _pad(bd)
             vel[r] = _pad(bv)
         pre_b, pre_a = fit_numerator(ph, osc(wh, zh, 2), t, band, 2, dc_zeros=2)
         return _Design(t, a, disp, vel, pre_a, _pad(pre_b))
@@ -298,8 +298,8 @@ class ModalIntegrator:
         nr = self.n_rigid
         for r in range(self.n_modes):
             x = float(p[r]) if r >= nr else 0.0  # the rigid high-pass stage blocks DC
-            self._zd[r] = _steady_zi(d.disp[r], d.a[r], x)
-            self._zv[r] = _steady_zi(d.vel[r], d.a[r], x)
+            self._za[r] = _steady_zi(np.ones(1), d.a[r], x)
+            self._hist[r] = x / float(np.sum(d.a[r]))
         for r in range(nr):
             self._zp[r] = _steady_zi(d.pre_b, d.pre_a, float(p[r]))
 
@@ -562,14 +562,21 @@ class ModalIntegrator:
         nr = self.n_rigid
         eta = np.empty((n, m))
         vel = np.empty((n, m))
+        k = _TAPS - 1
+        # Output stage: the all-pole part v = x / a(z) by lfilter (C speed, carried state),
+        # the numerators of eta and eta' as short convolutions over v (one IIR pass per mode).
+        vext = np.empty((n, k + m))
+        vext[:, :k] = self._hist
         if nr:
             # The rigid modes share their filters: one 2-D call per stage.
             hp, self._zp = lfilter(d.pre_b, d.pre_a, u[:nr], axis=1, zi=self._zp)
-            eta[:nr], self._zd[:nr] = lfilter(d.disp[0], d.a[0], hp, axis=1, zi=self._zd[:nr])
-            vel[:nr], self._zv[:nr] = lfilter(d.vel[0], d.a[0], hp, axis=1, zi=self._zv[:nr])
+            vext[:nr, k:], self._za[:nr] = lfilter([1.0], d.a[0], hp, axis=1, zi=self._za[:nr])
         for r in range(nr, n):
-            eta[r], self._zd[r] = lfilter(d.disp[r], d.a[r], u[r], zi=self._zd[r])
-            vel[r], self._zv[r] = lfilter(d.vel[r], d.a[r], u[r], zi=self._zv[r])
+            vext[r, k:], self._za[r] = lfilter([1.0], d.a[r], u[r], zi=self._za[r])
+        for r in range(n):
+            eta[r] = np.convolve(vext[r], d.disp[r], "valid")
+            vel[r] = np.convolve(vext[r], d.vel[r], "valid")
+        self._hist = vext[:, -k:].copy()
         if sel is not None:
             eta, vel = eta[:, sel], vel[:, sel]
         return eta, vel
