@@ -270,3 +270,42 @@ def test_real_rosbag2_bags_read(tmp_path: Path, name: str) -> None:
             select_inputs(path, topics)
     for topic, summary in topics.items():
         assert f"{topic} ({summary.msgtype}" in str(info.value)
+
+
+def test_bare_storage_file_reads_like_the_directory(tmp_path: Path) -> None:
+    out = tmp_path / "bag"
+    assert run_cli("synth", "-o", out, "--duration", 1, "--storage", "mcap").returncode == 0
+    (bare,) = out.glob("*.mcap")
+    with BagReader(out) as a, BagReader(bare) as b:
+        assert a.topics == b.topics
+        ra = [(t, n, bytes(r)) for t, _, n, r in a.raw_messages()]
+        rb = [(t, n, bytes(r)) for t, _, n, r in b.raw_messages()]
+    assert ra == rb
+    assert len(ra) == 20
+
+
+def test_synth_fe_and_stiffness_loss(tmp_path: Path) -> None:
+    """--fe N uses the FE reference; a local EI loss lowers mode 1 (independent FE model)."""
+    import yaml
+
+    from wheelset_monitor.fe import FiniteElementModel
+
+    def truth(path: Path) -> list[float]:
+        doc = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        return list(
+            json.loads(doc["custom_data"]["wheelset_monitor.synth"])["natural_frequencies_hz"]
+        )
+
+    fe, loss = tmp_path / "fe", tmp_path / "loss"
+    assert run_cli("synth", "-o", fe, "--duration", 0.5, "--fe", 60).returncode == 0
+    proc = run_cli(
+        "synth", "-o", loss, "--duration", 0.5, "--fe", 60, "--stiffness-loss", "0.9:1.1:0.5"
+    )
+    assert proc.returncode == 0, proc.stderr
+    intact = FiniteElementModel(WheelsetParams(), elements=60).natural_frequencies_hz
+    cracked = FiniteElementModel(
+        WheelsetParams(), elements=60, stiffness_loss=[(0.9, 1.1, 0.5)]
+    ).natural_frequencies_hz
+    assert truth(fe)[:2] == pytest.approx(list(intact[:2]), rel=1e-12)
+    assert truth(loss)[:2] == pytest.approx(list(cracked[:2]), rel=1e-12)
+    assert truth(loss)[0] < 0.99 * truth(fe)[0]

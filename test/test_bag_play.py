@@ -126,3 +126,32 @@ def test_play_bad_input(tmp_path: Path) -> None:
     assert_clean_error(
         run_cli("play", bag, "--topic", "/nope", "--wait", "0"), "/nope", "/contact_force/batch"
     )
+
+
+def test_play_loop_until_interrupted(ros_context: Any, tmp_path: Path) -> None:
+    import signal
+
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+
+    bag = tmp_path / "bag"
+    assert run_cli("synth", "-o", bag, "--duration", 0.5).returncode == 0  # 3 batches per topic
+    node, ex, got = _subscribe(
+        ros_context, {"/contact_force/batch": Float64MultiArray, "/clock": Clock}
+    )
+    proc = _start_play(bag, "--loop", "--rate", "4", "--tail", "0", "--wait", "10")
+    try:
+        looped = spin_until(ex, lambda: len(got["/contact_force/batch"]) >= 9, 60)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        node.destroy_node()
+    assert looped
+    assert proc.returncode == 0, err
+    assert "interrupted" in err
+    assert "Traceback" not in err
+    clock = [c.clock.sec * 10**9 + c.clock.nanosec for c in got["/clock"]]
+    assert any(b < a for a, b in itertools.pairwise(clock))  # the clock restarts each loop

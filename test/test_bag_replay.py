@@ -114,11 +114,12 @@ def test_replay_finds_the_simulated_resonances(
 def test_output_bag_round_trip(tmp_path: Path, storage: str) -> None:
     """The derived topics read back by rosbags (and by the mcap library for mcap)."""
     bag = tmp_path / "in"
-    _synth(bag, "--duration", 10, "--storage", storage, "--namespace", "axle_3")
-    report = _replay(bag, tmp_path / "out", "--no-plots")
+    other = "mcap" if storage == "sqlite3" else "sqlite3"
+    _synth(bag, "--duration", 10, "--storage", other, "--namespace", "axle_3")
+    report = _replay(bag, tmp_path / "out", "--no-plots", "--storage", storage)
     out_bag = tmp_path / "out" / "bag"
     with BagReader(out_bag) as reader:
-        assert reader.storage == storage
+        assert reader.storage == storage  # --storage, not the input's
         topics = reader.topics
         assert topics["/axle_3/deflection/batch"].msgtype == ARRAY
         assert topics["/axle_3/deflection/profile"].msgtype == "sensor_msgs/msg/JointState"

@@ -293,12 +293,15 @@ def _wait_until(condition: Callable[[], bool], timeout_s: float) -> bool:
 def run(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     ensure_fast_heartbeat()
     rate = 0.0 if args.max_rate else float(args.rate)
     ctx = Context()
-    rclpy.init(context=ctx)
+    # Python's own SIGINT handling: Ctrl-C raises KeyboardInterrupt in the playback loop (rclpy's
+    # handler would only shut the context down, which the loop does not watch while sleeping).
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     try:
         stats = play(
             args.bag,
@@ -313,7 +316,11 @@ def run(args: argparse.Namespace) -> int:
             max_msg_rate=args.max_msg_rate,
             tail_s=args.tail,
             context=ctx,
+            should_stop=lambda: not ctx.ok(),
         )
+    except KeyboardInterrupt:
+        print(f"play {args.bag}: interrupted", file=sys.stderr)
+        return 0 if args.loop else 1
     finally:
         rclpy.try_shutdown(context=ctx)
     if not args.quiet:
