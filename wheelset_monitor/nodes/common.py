@@ -7,23 +7,33 @@ objects at startup (a bad value raises :class:`ParameterError`, which :func:`run
 one ``error: parameter X: ...`` line on stderr and exit status 1) and guards runtime changes: a
 bad value is refused with the reason and the old value kept; a good one is passed to the node's
 ``on_change`` callback with the new validated objects.
+
+ROS arguments: before ``rclpy.init``, :func:`check_ros_arguments` checks what rcl would refuse
+with a multi-line traceback (a missing, unreadable or malformed ``--params-file``, a ``-p``
+rule without ``:=``, with an empty or non-YAML value), naming the file or parameter and the
+value; whatever rcl still refuses is reported by :func:`run_node` on one line too.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import re
 import sys
-from collections.abc import Callable, Mapping, Sequence
+import tempfile
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
+import yaml
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..errors import ParameterError, WheelsetMonitorError
-from ..params import ModelParams, WheelsetParams
+from ..params import ModelParams, WheelsetParams, load_parameter_file
 
 __all__ = [
     "ERROR",
@@ -33,6 +43,7 @@ __all__ = [
     "NodeParameters",
     "ParamSpec",
     "ParameterSet",
+    "check_ros_arguments",
     "diagnostic_status",
     "level_byte",
     "level_int",
@@ -239,6 +250,141 @@ def diagnostic_status(
     )
 
 
+# --- ROS arguments and main() ------------------------------------------------------------------
+#: ROS arguments that take a value (skipped over when looking for --params-file and -p).
+_VALUED_ROS_FLAGS = frozenset(
+    {"-r", "--remap", "-e", "--enclave", "--log-level", "--log-config-file", "--log-file-name"}
+)
+
+
+def _ros_tokens(argv: Sequence[str]) -> list[str]:
+    """The tokens inside the ``--ros-args ... [--]`` sections of ``argv``."""
+    out: list[str] = []
+    inside = False
+    for tok in argv:
+        if tok == "--ros-args":
+            inside = True
+        elif tok == "--" and inside:
+            inside = False
+        elif inside:
+            out.append(tok)
+    return out
+
+
+def _check_sections(tree: Mapping[Any, Any], path: str, where: str = "") -> None:
+    """rcl's layout of a parameter file: node (or namespace) keys down to ``ros__parameters``."""
+    for key, section in tree.items():
+        name = f"{where}{key}"
+        if key == "ros__parameters":
+            if not isinstance(section, Mapping):
+                raise ParameterError(
+                    f"parameter file {path}: {name} must be a mapping of parameters, got "
+                    f"{section!r}"
+                )
+        elif not isinstance(section, Mapping):
+            raise ParameterError(
+                f"parameter file {path}: {name}: {section!r} is not under a "
+                f"'<node>: ros__parameters:' section"
+            )
+        elif "ros__parameters" in section:
+            _check_sections({"ros__parameters": section["ros__parameters"]}, path, f"{name}.")
+        else:
+            _check_sections(section, path, f"{name}.")
+
+
+def _check_params_file(path: str) -> None:
+    # Reading, UTF-8 and YAML errors, with the file named, as the command line reports them.
+    load_parameter_file(path, node_name="")
+    with open(path, encoding="utf-8") as fh:
+        doc = yaml.safe_load(fh)
+    if not isinstance(doc, Mapping) or not doc:
+        raise ParameterError(f"parameter file {path}: expected a mapping of node sections")
+    _check_sections(doc, path)
+
+
+def _check_override(flag: str, rule: str) -> None:
+    if ":=" not in rule:
+        raise ParameterError(f"parameter override {flag} {rule!r}: expected NAME:=VALUE")
+    name, value = rule.split(":=", 1)
+    if not name:
+        raise ParameterError(f"parameter override {flag} {rule!r}: empty NAME")
+    if not value.strip():
+        raise ParameterError(
+            f"parameter {name}: empty value in {flag} {rule!r} (an empty string is written "
+            f"{name}:='\"\"')"
+        )
+    try:
+        yaml.safe_load(value)
+    except yaml.YAMLError as err:
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise ParameterError(
+            f"parameter {name}: value {value!r} in {flag} is not valid YAML ({problem})"
+        ) from err
+
+
+def check_ros_arguments(argv: Sequence[str]) -> None:
+    """Check the ``--params-file`` and ``-p``/``--param`` arguments of a node's ``argv``.
+
+    Raises :class:`ParameterError` naming the file or parameter and the value for what rcl
+    would refuse (it raises a multi-line RCLError) or silently ignore (a file that sets
+    nothing): a missing or unreadable file, one that is not UTF-8 YAML, not a mapping of
+    ``<node>: ros__parameters:`` sections; a rule without ``:=``, with an empty NAME, an empty
+    value or a value that is not YAML.
+    """
+    toks = _ros_tokens(argv)
+    i = 0
+    while i < len(toks):
+        tok = toks[i]
+        if tok in ("--params-file", "-p", "--param"):
+            if i + 1 >= len(toks):
+                what = "file" if tok == "--params-file" else "NAME:=VALUE"
+                raise ParameterError(f"{tok}: no {what} given")
+            if tok == "--params-file":
+                _check_params_file(toks[i + 1])
+            else:
+                _check_override(tok, toks[i + 1])
+            i += 2
+        else:
+            i += 2 if tok in _VALUED_ROS_FLAGS else 1
+
+
+def _one_line(err: BaseException) -> str:
+    """An rcl/rclpy error message on one line, without rcl's C source locations."""
+    text = str(err).removeprefix("failed to initialize rcl: ")
+    text = re.sub(r", at \S+\.c:\d+", "", text)
+    text = text.replace(". Error: error not set", "")
+    return " ".join(text.split())
+
+
+@contextlib.contextmanager
+def _stderr_held() -> Iterator[None]:
+    """Hold what is written to file descriptor 2 (rcl logs there from C) inside the block.
+
+    On a normal exit it is written out; on an exception it is dropped (the caller reports the
+    error on one line instead of rcl's log line plus the exception).
+    """
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no usable fd 2: nothing to hold
+        yield
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        ok = False
+        try:
+            yield
+            ok = True
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            if ok:
+                tmp.seek(0)
+                data = tmp.read()
+                if data:
+                    os.write(2, data)
+
+
 def run_node(
     node_factory: Callable[[], Node],
     args: Sequence[str] | None = None,
@@ -246,15 +392,31 @@ def run_node(
 ) -> int:
     """main() of a node: init, build, spin until Ctrl-C or shutdown, clean up; exit status.
 
-    A :class:`WheelsetMonitorError` while building the node (a bad parameter) prints one
-    ``error: ...`` line on stderr and returns 1. ``events_executor``: spin with
+    Bad ROS arguments (:func:`check_ros_arguments`, or anything else ``rclpy.init`` refuses)
+    and a :class:`WheelsetMonitorError` while building the node (a bad parameter) print one
+    ``error: ...`` line on stderr and return 1. ``events_executor``: spin with
     ``rclpy.experimental.EventsExecutor`` instead of the SingleThreadedExecutor (off by
     default: in rclpy 7.1.6 it kept a core busy while idle and ignored SIGINT/SIGTERM here).
     """
     import rclpy
+    from rclpy.exceptions import NameValidationException, ParameterException
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    rclpy.init(args=list(args) if args is not None else None)
+    argv = list(args) if args is not None else list(sys.argv)
+    try:
+        check_ros_arguments(argv)
+    except WheelsetMonitorError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    try:
+        with _stderr_held():
+            rclpy.init(args=argv)
+    except RuntimeError as err:  # RCLError, UnknownROSArgsError (rclpy's C extension)
+        if type(err).__name__ == "UnknownROSArgsError":
+            print(f"error: unknown ROS arguments: {_one_line(err)}", file=sys.stderr)
+        else:
+            print(f"error: ROS arguments: {_one_line(err)}", file=sys.stderr)
+        return 1
     node: Node | None = None
     try:
         node = node_factory()
@@ -268,6 +430,9 @@ def run_node(
         executor.spin()
     except WheelsetMonitorError as err:
         print(f"error: {err}", file=sys.stderr)
+        return 1
+    except (NameValidationException, ParameterException) as err:
+        print(f"error: {_one_line(err)}", file=sys.stderr)
         return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

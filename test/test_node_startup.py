@@ -1,0 +1,105 @@
+"""Both node console scripts: bad ROS arguments at startup give one ``error:`` line, exit 1.
+
+The real executables run as subprocesses (bounded timeout); what rcl rejects while parsing the
+arguments (a missing or malformed ``--params-file``, an empty ``-p`` value) must not end in a
+traceback, and neither must what the node's own validation rejects.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPTS = ("deflection_node", "frf_monitor_node")
+
+
+def _run(script: str, ros_args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
+    exe = shutil.which(script, path=str(Path(sys.executable).parent))
+    assert exe, f"console script {script} not installed"
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return subprocess.run(
+        [exe, "--ros-args", *ros_args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env,
+        cwd=cwd,
+    )
+
+
+def _one_error_line(proc: subprocess.CompletedProcess[str]) -> str:
+    assert proc.returncode == 1, (proc.returncode, proc.stderr)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("error: "), lines
+    return lines[0]
+
+
+def _files(tmp_path: Path) -> dict[str, Path]:
+    files = {
+        "missing": tmp_path / "no_such_params.yaml",
+        "bad_yaml": tmp_path / "bad_yaml.yaml",
+        "not_ros": tmp_path / "not_ros.yaml",
+        "no_ros_parameters": tmp_path / "no_ros_parameters.yaml",
+    }
+    files["bad_yaml"].write_text("/**:\n  ros__parameters:\n    axle_length: 2.11: 3\n")
+    files["not_ros"].write_text("axle_length: 2.11\n")
+    files["no_ros_parameters"].write_text("/**:\n  wheelset:\n    axle_length: 2.11\n")
+    return files
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+@pytest.mark.parametrize(
+    ("case", "needles"),
+    [
+        ("missing", ["cannot be read", "No such file"]),
+        ("bad_yaml", ["not valid YAML", "line 3"]),
+        ("not_ros", ["ros__parameters"]),
+        ("no_ros_parameters", ["ros__parameters"]),
+    ],
+)
+def test_bad_params_file_is_one_error_line(script, case, needles, tmp_path):
+    path = _files(tmp_path)[case]
+    line = _one_error_line(_run(script, ["--params-file", str(path)], tmp_path))
+    assert str(path) in line, line
+    for needle in needles:
+        assert needle in line, line
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_empty_parameter_value_is_one_error_line(script, tmp_path):
+    line = _one_error_line(_run(script, ["-p", "wheelset.id:="], tmp_path))
+    assert "parameter wheelset.id" in line, line
+    assert "'wheelset.id:='" in line, line  # the value as given
+    assert "empty" in line, line
+
+
+@pytest.mark.parametrize(
+    ("args", "needles"),
+    [
+        (["-p", "wheelset.id"], ["wheelset.id", "NAME:=VALUE"]),
+        (["-p", "tracker.prior_hz:=[90.0, 191"], ["parameter tracker.prior_hz", "'[90.0, 191'"]),
+        # Not caught by the checks before rclpy.init: rcl's own message, on one line.
+        (["-p", "tracker.prior_hz:=[90.0, abc]"], ["tracker.prior_hz:=[90.0, abc]"]),
+        (["--params-file"], ["--params-file", "no file"]),
+        (["--no-such-flag"], ["--no-such-flag"]),
+    ],
+)
+def test_other_bad_ros_arguments_are_one_error_line(args, needles, tmp_path):
+    line = _one_error_line(_run("frf_monitor_node", args, tmp_path))
+    for needle in needles:
+        assert needle in line, line
+    assert "/project/src" not in line  # no C source locations
+
+
+def test_an_empty_string_value_reaches_the_node_validation(tmp_path):
+    """``-p wheelset.id:='""'`` is a valid override (an empty string): the node refuses it."""
+    line = _one_error_line(_run("deflection_node", ["-p", 'wheelset.id:=""'], tmp_path))
+    assert "parameter wheelset.id: expected a non-empty string, got ''" in line, line
