@@ -211,3 +211,27 @@ def test_a_few_stale_rows_do_not_reset_the_averages(stale_rows):
     assert values["gaps"] == "0"
     assert pipe.mode_statuses() == clean.mode_statuses()
     assert pipe.estimator.segments == clean.estimator.segments
+
+
+def test_report_modes_without_an_estimate_are_stale_with_a_reason():
+    """Too little data for one Welch segment: no estimate, so the modes are STALE (as the
+    node's diagnostics), frequency null, a reason given; the numbers stay null."""
+    pipe = FrfMonitorPipeline(FrfMonitorParams.from_flat({}))
+    run = _run(12, 3.0)  # shorter than a 4 s segment
+    _feed(pipe, run)
+    assert pipe.estimates == []
+    modes = pipe.report_modes()
+    json.dumps(modes)
+    for m in modes:
+        assert m["status"] == "STALE"
+        assert m["frequency_hz"] is None
+        assert m["sigma_hz"] is None
+        assert m["shift_hz"] is None
+        assert isinstance(m["reason"], str)
+        assert "no estimate" in m["reason"]
+        assert f"{run.t.size} rows" in m["reason"]
+    # Once estimated, the reason goes and the status is the verdict's.
+    _feed(pipe, _run(13, 40.0))
+    for m in pipe.report_modes():
+        assert m["status"] == "OK"
+        assert "reason" not in m

@@ -533,7 +533,13 @@ class FrfMonitorPipeline:
         return vals
 
     def report_modes(self) -> list[dict[str, Any]]:
-        """The ``modes`` list of report.json (interface.md); unknown numbers are None."""
+        """The ``modes`` list of report.json (interface.md); unknown numbers are None.
+
+        A mode never estimated (too little usable data for a Welch segment and a fit) has
+        ``"status": "STALE"`` (the level the node's diagnostics give "no estimate") and a
+        ``"reason"``; so does, with the level of its last verdict, a mode whose latest fit
+        gave no frequency. Estimated modes have no ``reason`` key.
+        """
 
         def num(x: float) -> float | None:
             return float(x) if math.isfinite(x) else None
@@ -544,20 +550,32 @@ class FrfMonitorPipeline:
         for prior in self.params.priors:
             base = self.params.baselines[prior.name]
             e, v = by_est.get(prior.name), by_ver.get(prior.name)
-            out.append(
-                {
-                    "name": prior.name,
-                    "frequency_hz": num(e.frequency_hz) if e else None,
-                    "sigma_hz": num(e.sigma_hz) if e else None,
-                    "damping_ratio": num(e.damping_ratio) if e else None,
-                    "baseline_hz": base.frequency_hz,
-                    "baseline_source": base.source,
-                    "shift_hz": num(v.shift_hz) if v else None,
-                    "shift_percent": num(v.shift_percent) if v else None,
-                    "status": LEVEL_NAMES[v.level] if v else "OK",
-                }
-            )
+            mode: dict[str, Any] = {
+                "name": prior.name,
+                "frequency_hz": num(e.frequency_hz) if e else None,
+                "sigma_hz": num(e.sigma_hz) if e else None,
+                "damping_ratio": num(e.damping_ratio) if e else None,
+                "baseline_hz": base.frequency_hz,
+                "baseline_source": base.source,
+                "shift_hz": num(v.shift_hz) if v else None,
+                "shift_percent": num(v.shift_percent) if v else None,
+                "status": LEVEL_NAMES[v.level] if v else LEVEL_NAMES[3],
+            }
+            if e is None or v is None:
+                mode["reason"] = self._no_estimate_reason()
+            elif mode["frequency_hz"] is None:
+                mode["reason"] = f"no frequency from the latest fit: {e.message or v.message}"
+            out.append(mode)
         return out
+
+    def _no_estimate_reason(self) -> str:
+        cfg = self.params.frf
+        if self.estimator.segments == 0:
+            return (
+                f"no estimate: {self.samples} rows accepted, a {cfg.segment_s:g} s Welch "
+                f"segment needs {cfg.nperseg} contiguous rows at {cfg.sample_rate_hz:g} Hz"
+            )
+        return f"no estimate: {self.estimator.segments} segments but no fit yet"
 
 
 def estimate_from_arrays(
