@@ -11,10 +11,12 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 from bag_helpers import REPO, console_script, run_cli, wheelset_monitor_cmd
 from conftest import spin_until
 
@@ -23,6 +25,9 @@ from wheelset_monitor.bag.io import BagReader
 DURATION = 36.0
 SAMPLES = int(DURATION * 2000)
 NS = "/axle_1"
+#: A domain of its own (conftest's are 100-199, shared by parallel test runs of several people):
+#: another run's nodes in /axle_1 on the same domain would feed these nodes.
+DOMAIN = 200 + os.getpid() % 30
 KEYS = ("frequency_hz", "sigma_hz", "damping_ratio", "shift_hz", "shift_percent", "coherence")
 
 
@@ -30,6 +35,7 @@ def _env() -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH")) if p)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(DOMAIN)
     return env
 
 
@@ -65,7 +71,21 @@ def _values(status: Any) -> dict[str, str]:
     return {kv.key: kv.value for kv in status.values}
 
 
-def test_live_nodes_and_replay_agree(ros_context: Any, tmp_path: Path) -> None:
+@pytest.fixture
+def domain_context() -> Iterator[Any]:
+    """A fresh rclpy Context on :data:`DOMAIN`."""
+    import rclpy
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_live_nodes_and_replay_agree(domain_context: Any, tmp_path: Path) -> None:
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
@@ -79,7 +99,7 @@ def test_live_nodes_and_replay_agree(ros_context: Any, tmp_path: Path) -> None:
     )
     assert synth.returncode == 0, synth.stderr
 
-    node = Node("equivalence_listener", context=ros_context)
+    node = Node("equivalence_listener", context=domain_context)
     diags: list[Any] = []
     rows: list[np.ndarray] = []
     node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 100)
@@ -89,7 +109,7 @@ def test_live_nodes_and_replay_agree(ros_context: Any, tmp_path: Path) -> None:
         lambda m: rows.append(np.asarray(m.data).reshape(-1, 19)),
         signal_qos(),
     )
-    ex = SingleThreadedExecutor(context=ros_context)
+    ex = SingleThreadedExecutor(context=domain_context)
     ex.add_node(node)
     deflection = _start_node("deflection_node", "wheelset_monitor.nodes.deflection_node")
     frf = _start_node("frf_monitor_node", "wheelset_monitor.nodes.frf_monitor_node")

@@ -21,7 +21,7 @@ def _start_play(*args: str | Path) -> subprocess.Popen[str]:
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH")) if p)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     return subprocess.Popen(
-        [*wheelset_monitor_cmd(), "play", *map(str, args)],
+        [*wheelset_monitor_cmd(), "play", "--tail", "0", *map(str, args)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -139,7 +139,7 @@ def test_play_loop_until_interrupted(ros_context: Any, tmp_path: Path) -> None:
     node, ex, got = _subscribe(
         ros_context, {"/contact_force/batch": Float64MultiArray, "/clock": Clock}
     )
-    proc = _start_play(bag, "--loop", "--rate", "4", "--tail", "0", "--wait", "10")
+    proc = _start_play(bag, "--loop", "--max-rate", "--wait", "10")
     try:
         looped = spin_until(ex, lambda: len(got["/contact_force/batch"]) >= 9, 60)
         proc.send_signal(signal.SIGINT)

@@ -16,8 +16,9 @@ unless the user has set one); with the default 3 s period every small burst woul
 
 Publishers are reliable, keep-last with a deep queue (``--depth``, 10000). Before publishing,
 play waits (at most ``--wait`` s) until every topic has a subscriber; at the end it waits (at
-most ``--wait`` s) until everything is acknowledged, then exits (``--loop``: starts again, and
-the clock jumps back to the bag's start).
+most ``--wait`` s) until everything is acknowledged, keeps its publishers ``--linger`` s longer
+(1 s: a subscriber loses what it has not taken yet when the writer goes away), then exits
+(``--loop``: starts again, and the clock jumps back to the bag's start).
 
 ``--topic NAME`` (repeatable) plays only those topics, ``--topic NAME=NEW`` renames one on the
 way (e.g. into a namespace: ``--topic /contact_force/batch=/axle_1/contact_force/batch``);
@@ -90,6 +91,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="keep /clock running this long after the last message [s of bag time] (2)",
     )
+    parser.add_argument(
+        "--linger",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="keep the publishers this long after everything is acknowledged [s] (1)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no summary on stderr")
 
 
@@ -149,6 +157,7 @@ def play(
     clock_period_s: float = 0.01,
     max_msg_rate: float = 4000.0,
     tail_s: float = 2.0,
+    linger_s: float = 1.0,
     context: Any = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> PlayStats:
@@ -244,6 +253,9 @@ def play(
                     break
             for p in [*pubs.values(), clock_pub]:
                 p.wait_for_all_acked(_duration(wait_s))
+            # Acknowledged is not taken: a subscriber loses what it has not taken yet when the
+            # writer goes away (observed with Fast DDS), so the writers stay a little longer.
+            time.sleep(max(0.0, linger_s))
         finally:
             node.destroy_node()
     return PlayStats(published, loops, time.monotonic() - t_wall0, bag_s, unmatched)
@@ -315,6 +327,7 @@ def run(args: argparse.Namespace) -> int:
             clock_period_s=args.clock_period,
             max_msg_rate=args.max_msg_rate,
             tail_s=args.tail,
+            linger_s=args.linger,
             context=ctx,
             should_stop=lambda: not ctx.ok(),
         )
