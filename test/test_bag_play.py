@@ -139,7 +139,9 @@ def test_play_loop_until_interrupted(ros_context: Any, tmp_path: Path) -> None:
     node, ex, got = _subscribe(
         ros_context, {"/contact_force/batch": Float64MultiArray, "/clock": Clock}
     )
-    proc = _start_play(bag, "--loop", "--max-rate", "--wait", "10")
+    proc = _start_play(
+        bag, "--loop", "--max-rate", "--topic", "/contact_force/batch", "--wait", "10"
+    )
     try:
         looped = spin_until(ex, lambda: len(got["/contact_force/batch"]) >= 9, 60)
         proc.send_signal(signal.SIGINT)
