@@ -120,16 +120,160 @@ def test_unmatched_when_timestamps_disagree():
 
 
 def test_backward_jump_resets():
+    """All channels jump back and go on (a looped bag): reset, the old pending samples are
+    dropped as ``reset``, the new pass pairs as in a fresh aligner."""
     al = SampleAligner(["left", "right"], DT / 4, horizon_s=0.2)
     t = 100.0 + np.arange(100) * DT
     al.push("left", t, np.zeros(100))
     al.push("right", t[:90], np.zeros(90))  # 10 left samples pending
-    rows = al.push("left", [0.0], [1.0])  # looped bag: back to t = 0
+    t2 = np.arange(400) * DT  # back to t = 0, 0.2 s
+    rows = al.push("left", t2, t2 + 1.0)  # held: not yet confirmed by the other channel
     assert len(rows) == 0
+    assert al.health.resets == 0
+    assert al.held == {"left": 400, "right": 0}
+    rows = al.push("right", t2, t2 + 2.0)
     assert al.health.resets == 1
-    assert al.health.channels["left"].rejected["reset"] == 10
-    rows = al.push("right", [0.0], [2.0])
-    np.testing.assert_array_equal(rows.values, [[1.0, 2.0]])
+    assert al.health.channels["left"].rejected == {"reset": 10}
+    np.testing.assert_array_equal(rows.t, t2)
+    np.testing.assert_array_equal(rows.values, np.stack([t2 + 1.0, t2 + 2.0], axis=1))
+    assert al.held == {"left": 0, "right": 0}
+
+
+def _stream(n, k=2):
+    t = 50.0 + np.arange(n) * DT
+    return t, np.stack([np.sin(t * (c + 1)) for c in range(k)], axis=1)
+
+
+def _interleaved(al, t, vals, names, extra=None):
+    """Push one sample per channel in turn; ``extra[i]`` = (channel, t, value) pushed just
+    before sample i."""
+    out = []
+    for i in range(t.size):
+        if extra and i in extra:
+            for ch, te, ve in extra[i]:
+                out.append(al.push(ch, [te], [ve]))
+        for c, name in enumerate(names):
+            out.append(al.push(name, [t[i]], [vals[i, c]]))
+    return _collect(out)
+
+
+@pytest.mark.parametrize("names", [["left", "right"], ["fl", "fr", "al", "ar"]])
+@pytest.mark.parametrize("where", [1, 500, 1999])
+def test_one_stray_old_sample_is_rejected_and_nobody_loses_data(names, where):
+    """ONE sample stamped 5 s in the past on one channel (horizon 1 s): rejected as
+    out_of_order, no reset, every row of every channel kept."""
+    k = len(names)
+    t, vals = _stream(2000, k)
+    clean = SampleAligner(names, DT / 4, horizon_s=1.0)
+    want_t, want_v = _interleaved(clean, t, vals, names)
+    al = SampleAligner(names, DT / 4, horizon_s=1.0)
+    got_t, got_v = _interleaved(al, t, vals, names, {where: [(names[1], t[0] - 5.0, 9e9)]})
+    assert al.health.resets == 0
+    np.testing.assert_array_equal(got_t, want_t)
+    np.testing.assert_array_equal(got_v, want_v)
+    assert got_t.size == 2000
+    assert al.health.channels[names[1]].rejected == {"out_of_order": 1}
+    assert al.health.rejected_total == 1
+
+
+def test_a_resent_old_batch_on_one_channel_is_rejected():
+    t, vals = _stream(4000)
+    al = SampleAligner(["left", "right"], DT / 4, horizon_s=2.0, reset_after_s=1.0)
+    rows = [al.push("left", t[:3000], vals[:3000, 0]), al.push("right", t[:3000], vals[:3000, 1])]
+    rows.append(al.push("left", t[:200], vals[:200, 0]))  # 1.4 s old, resent: held
+    assert al.held["left"] == 200
+    rows.append(al.push("left", t[3000:], vals[3000:, 0]))  # the stream goes on
+    rows.append(al.push("right", t[3000:], vals[3000:, 1]))
+    got_t, got_v = _collect(rows)
+    np.testing.assert_array_equal(got_t, t)
+    np.testing.assert_array_equal(got_v, vals)
+    assert al.health.resets == 0
+    assert al.health.channels["left"].rejected == {"out_of_order": 200}
+    assert al.held == {"left": 0, "right": 0}
+
+
+def test_per_sample_backlog_behind_batches_is_rejected_not_reset():
+    """The live failure: the same four signals arrive as batches and, lagging 3 s behind, as
+    per-sample messages, served round-robin (one message per subscription per round). The
+    lagging copies are rejected; the batches' rows are all kept; no reset."""
+    names = ["force_left", "force_right", "accel_left", "accel_right"]
+    t, vals = _stream(20000, 4)  # 10 s
+    al = SampleAligner(names, DT / 4, horizon_s=2.0)
+    lag = int(3.0 / DT)
+    rows = []
+    per_sample = 0
+    for b0 in range(0, t.size, 200):
+        for c, name in enumerate(names):  # one per-sample message of each channel ...
+            i = (b0 - lag) // 200  # one sample per round: the backlog grows
+            if i >= 0:
+                rows.append(al.push(name, [t[i]], [vals[i, c]]))
+                per_sample += 1
+        sl = slice(b0, b0 + 200)  # ... then the two batch messages (left, right each)
+        for c, name in enumerate(names):
+            rows.append(al.push(name, t[sl], vals[sl, c]))
+    got_t, got_v = _collect(rows)
+    assert al.health.resets == 0
+    np.testing.assert_array_equal(got_t, t)
+    np.testing.assert_array_equal(got_v, vals)
+    assert per_sample > 100
+    assert al.health.rejected_total == per_sample
+
+
+@pytest.mark.parametrize("chunk", [1, 37, 1000])
+def test_looped_stream_resets_once_and_any_chunking_gives_the_same_rows(chunk):
+    """A looped bag of per-sample or batch messages: one reset, the second pass gives exactly
+    the rows of a fresh aligner, whatever the chunking."""
+    names = ["fl", "fr", "al", "ar"]
+    t, vals = _stream(3000, 4)  # 1.5 s
+    tt = np.concatenate([t, t])
+    vv = np.concatenate([vals, vals + 1.0])
+    fresh = SampleAligner(names, DT / 4, horizon_s=1.0)
+    want = []
+    for a in range(0, t.size, chunk):
+        for c, n in enumerate(names):
+            want.append(fresh.push(n, t[a : a + chunk], vals[a : a + chunk, c] + 1.0))
+    want_t, want_v = _collect(want)
+    assert want_t.size == t.size
+    al = SampleAligner(names, DT / 4, horizon_s=1.0)
+    rows = []
+    for a in range(0, tt.size, chunk):
+        for c, n in enumerate(names):
+            rows.append(al.push(n, tt[a : a + chunk], vv[a : a + chunk, c]))
+    got_t, got_v = _collect(rows)
+    assert al.health.resets == 1
+    np.testing.assert_array_equal(got_t[: t.size], t)
+    np.testing.assert_array_equal(got_v[: t.size], vals)
+    np.testing.assert_array_equal(got_t[t.size :], want_t)
+    np.testing.assert_array_equal(got_v[t.size :], want_v)
+
+
+def test_a_dead_channel_does_not_block_a_reset_forever():
+    """After a loop one channel stays silent: the others' held samples reset the aligner once
+    they span the horizon (their partners could not have waited longer)."""
+    al = SampleAligner(["left", "right"], DT / 4, horizon_s=0.1)
+    t = 10.0 + np.arange(400) * DT
+    al.push("left", t, np.zeros(400))
+    al.push("right", t, np.zeros(400))
+    t2 = np.arange(400) * DT  # 0.2 s, only on the left
+    al.push("left", t2, np.ones(400))
+    assert al.health.resets == 1
+    assert al.held["left"] == 0
+    assert al.pending["left"] <= 0.1 / DT + 1  # the rest waits, then expires as usual
+
+
+def test_one_stray_future_sample_costs_no_reset():
+    """A sample stamped 5 s ahead on one channel: its own channel goes on from the past; the
+    stray one is dropped, the channels pair again, without a reset."""
+    t, vals = _stream(2000)
+    al = SampleAligner(["left", "right"], DT / 4, horizon_s=1.0)
+    got_t, got_v = _interleaved(
+        al, t, vals, ["left", "right"], {1000: [("left", t[1000] + 5.0, 9e9)]}
+    )
+    assert al.health.resets == 0
+    assert al.health.channels["left"].rejected.get("out_of_order") == 1
+    assert got_t.size >= 1998  # at most the pair waiting at the stray's arrival lost
+    assert got_t[-1] == t[-1]
+    assert 9e9 not in got_v
 
 
 def test_input_health_rates_and_gaps():

@@ -13,9 +13,24 @@ Rules, per channel:
   the other channels at that time then have no partner and are dropped as ``unmatched`` once
   that is certain (every row needs all channels; the other rows are not affected);
 - a time equal to the channel's last accepted time is rejected (``duplicate``), an earlier one
-  (``out_of_order``), unless it is more than ``reset_after_s`` earlier: then the time base has
-  jumped backwards (a looped bag) and the aligner resets: all pending samples are dropped
-  (``reset``) and the new sample is accepted;
+  (``out_of_order``), unless it is more than ``reset_after_s`` earlier: then the time base may
+  have jumped backwards (a looped bag), or the sample is stale (a resent batch, a backlog of
+  per-sample messages behind a batch topic carrying the same signal, an unstamped sample).
+  The jump is held, not acted on: the channel's samples that go on from the earlier time are
+  *held* (:attr:`SampleAligner.held`) while the other channels go on pairing as before.
+
+  - If the channel's stream goes on after its last accepted time first, the held samples were
+    stale: they are rejected (``out_of_order``) and nothing else changes.
+  - The jump is confirmed, and the aligner resets, when every channel holds samples spanning
+    at least ``confirm_s`` (all channels jumped back and went on: a looped bag), or when one
+    channel's held samples span ``horizon_s`` (a channel fell silent; its partners could not
+    have waited longer). A reset drops the pending samples of the old time base (``reset``)
+    and the held samples become the channels' new pending samples: nothing of the new pass is
+    lost, its rows come out once it is confirmed, exactly as from a fresh aligner.
+  - A jump back that lands within ``reset_after_s`` of the latest time of the other channels
+    means this channel's *own* last sample was the stray one (stamped ahead): its pending
+    samples from that time on are rejected (``out_of_order``) and the channel goes on,
+    without a reset.
 - a sample that can no longer be matched (the other channels have moved past it by more than the
   tolerance) is dropped (``unmatched``); a sample waiting longer than ``horizon_s`` (in data time,
   behind the newest sample of any channel) for a partner that never comes is dropped
@@ -208,7 +223,9 @@ class SampleAligner:
     """Pair K channels by timestamp within ``tolerance_s`` (see the module docstring).
 
     ``horizon_s``: how long (data time) a sample waits for its partners; ``reset_after_s``: a
-    backward jump larger than this resets the aligner (default: ``horizon_s``).
+    backward jump larger than this may be a new time base (default: ``horizon_s``);
+    ``confirm_s``: how long (data time) every channel must go on from the earlier time before
+    the aligner resets (default: half the horizon; 0 < ``confirm_s`` <= ``horizon_s``).
     """
 
     def __init__(
@@ -218,6 +235,7 @@ class SampleAligner:
         horizon_s: float = 1.0,
         reset_after_s: float | None = None,
         health: InputHealth | None = None,
+        confirm_s: float | None = None,
     ) -> None:
         if len(channels) < 1 or len(set(channels)) != len(channels):
             raise ParameterError(f"aligner channels: need distinct names, got {list(channels)!r}")
@@ -232,25 +250,45 @@ class SampleAligner:
         self.tolerance_s = float(tolerance_s)
         self.horizon_s = float(horizon_s)
         self.reset_after_s = float(horizon_s if reset_after_s is None else reset_after_s)
+        if not (math.isfinite(self.reset_after_s) and self.reset_after_s > 0.0):
+            raise ParameterError(f"aligner reset_after_s: must be > 0, got {reset_after_s!r}")
+        self.confirm_s = float(0.5 * horizon_s if confirm_s is None else confirm_s)
+        if not (math.isfinite(self.confirm_s) and 0.0 < self.confirm_s <= self.horizon_s):
+            raise ParameterError(
+                f"aligner confirm_s: must be in (0, horizon_s = {horizon_s}], got {confirm_s!r}"
+            )
         self.health = health if health is not None else InputHealth(self.names)
         k = len(self.names)
         self._t: list[NDArray[np.float64]] = [_EMPTY] * k
         self._v: list[NDArray[np.float64]] = [_EMPTY] * k
         self._last: list[float] = [-math.inf] * k
         self._newest = -math.inf
+        # Held samples of an unconfirmed jump back, per channel (pieces, strictly increasing).
+        self._held_t: list[list[NDArray[np.float64]]] = [[] for _ in range(k)]
+        self._held_v: list[list[NDArray[np.float64]]] = [[] for _ in range(k)]
+        self._held_n = [0] * k
+        self._held_first = [math.nan] * k
+        self._held_last = [math.nan] * k
 
     @property
     def pending(self) -> dict[str, int]:
         """Samples waiting for partners, per channel."""
         return {c: int(self._t[i].size) for i, c in enumerate(self.names)}
 
+    @property
+    def held(self) -> dict[str, int]:
+        """Samples held after an unconfirmed jump back in time, per channel."""
+        return {c: self._held_n[i] for i, c in enumerate(self.names)}
+
     def reset(self) -> None:
-        """Drop all pending samples (counted as ``reset``) and forget the channels' last times."""
+        """Drop all pending and held samples (counted as ``reset``) and forget the channels'
+        last times."""
         for i, c in enumerate(self.names):
-            self.health.rejected(c, "reset", int(self._t[i].size))
+            self.health.rejected(c, "reset", int(self._t[i].size) + self._held_n[i])
             self._t[i] = _EMPTY
             self._v[i] = _EMPTY
             self._last[i] = -math.inf
+            self._drop_held(i)
         self._newest = -math.inf
         self.health.resets += 1
 
@@ -269,56 +307,166 @@ class SampleAligner:
             raise InputError(
                 f"channel {channel}: {ta.size} times but {va.size} values (need one per sample)"
             )
+        parts: list[AlignedRows] = []
         if ta.size:
-            ta, va = self._screen(i, ta, va)
+            good = np.isfinite(ta) & np.isfinite(va)
+            if not good.all():
+                self.health.rejected(channel, "nonfinite", int(ta.size - np.count_nonzero(good)))
+                ta, va = ta[good], va[good]
         if ta.size:
-            self.health.accepted(channel, ta)
-            self._t[i] = np.concatenate((self._t[i], ta)) if self._t[i].size else ta
-            self._v[i] = np.concatenate((self._v[i], va)) if self._v[i].size else va
-            self._last[i] = float(ta[-1])
-            self._newest = max(self._newest, self._last[i])
-        rows = self._match()
+            if (
+                not self._held_n[i]
+                and ta[0] > self._last[i]
+                and (ta.size == 1 or bool(np.all(ta[1:] > ta[:-1])))
+            ):
+                self._accept(i, ta, va)  # fast path: strictly increasing, after the last
+            else:
+                self._screen(i, ta, va, parts)
+        parts.append(self._match())
         self._expire()
-        return rows
+        if len(parts) == 1:
+            return parts[0]
+        return AlignedRows(
+            np.concatenate([p.t for p in parts]), np.concatenate([p.values for p in parts])
+        )
 
     # --- internals --------------------------------------------------------------------------
+    def _accept(self, i: int, t: NDArray[np.float64], v: NDArray[np.float64]) -> None:
+        """Append strictly increasing samples after the channel's last accepted time."""
+        self.health.accepted(self.names[i], t)
+        self._t[i] = np.concatenate((self._t[i], t)) if self._t[i].size else t
+        self._v[i] = np.concatenate((self._v[i], v)) if self._v[i].size else v
+        self._last[i] = float(t[-1])
+        self._newest = max(self._newest, self._last[i])
+
+    def _hold(self, i: int, t: NDArray[np.float64], v: NDArray[np.float64]) -> None:
+        if not self._held_n[i]:
+            self._held_first[i] = float(t[0])
+        self._held_t[i].append(t)
+        self._held_v[i].append(v)
+        self._held_n[i] += int(t.size)
+        self._held_last[i] = float(t[-1])
+
+    def _drop_held(self, i: int) -> None:
+        self._held_t[i], self._held_v[i] = [], []
+        self._held_n[i] = 0
+        self._held_first[i] = self._held_last[i] = math.nan
+
+    def _others_confirm(self, i: int) -> bool:
+        """Every other channel holds samples spanning at least ``confirm_s``."""
+        return all(
+            self._held_n[c] and self._held_last[c] - self._held_first[c] >= self.confirm_s
+            for c in range(len(self.names))
+            if c != i
+        )
+
+    def _confirm_reset(self) -> None:
+        """A confirmed jump back: drop the old pending samples, the held ones become pending."""
+        for c, name in enumerate(self.names):
+            self.health.rejected(name, "reset", int(self._t[c].size))
+            self._t[c], self._v[c] = _EMPTY, _EMPTY
+            self._last[c] = -math.inf
+            if self._held_n[c]:
+                ht, hv = np.concatenate(self._held_t[c]), np.concatenate(self._held_v[c])
+                self._drop_held(c)
+                self._accept(c, ht, hv)
+        self._newest = max(self._last)
+        self.health.resets += 1
+
+    def _ahead_of_others(self, i: int, t: float) -> bool:
+        """``t`` is not behind the other channels: channel ``i``'s own last was stamped ahead."""
+        others = [self._last[c] for c in range(len(self.names)) if c != i]
+        latest = max(others, default=-math.inf)
+        return math.isfinite(latest) and t >= latest - self.reset_after_s
+
+    def _drop_ahead(self, i: int, t: float) -> None:
+        """Reject channel ``i``'s pending samples at or after ``t`` (its stray ahead sample)."""
+        tc = self._t[i]
+        cut = int(np.searchsorted(tc, t, side="left"))
+        self.health.rejected(self.names[i], "out_of_order", int(tc.size - cut))
+        self._t[i], self._v[i] = tc[:cut], self._v[i][:cut]
+        self._last[i] = float(tc[cut - 1]) if cut else -math.inf
+        self._newest = max(self._last)
+
     def _screen(
-        self, i: int, t: NDArray[np.float64], v: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Reject non-finite, duplicate and out-of-order samples; reset on a backward jump."""
+        self, i: int, t: NDArray[np.float64], v: NDArray[np.float64], parts: list[AlignedRows]
+    ) -> None:
+        """Finite samples of channel ``i`` off the fast path: accept, hold, reject or reset.
+
+        Runs of samples that go on (from the last accepted time, or from the held samples) are
+        taken at once; the exceptions one by one. Rows completed before a confirmed reset are
+        appended to ``parts``.
+        """
         name = self.names[i]
-        good = np.isfinite(t) & np.isfinite(v)
-        if not good.all():
-            self.health.rejected(name, "nonfinite", int(t.size - np.count_nonzero(good)))
-            t, v = t[good], v[good]
-            if t.size == 0:
-                return t, v
-        # Fast path: strictly increasing and after the last accepted time.
-        if t[0] > self._last[i] and (t.size == 1 or bool(np.all(t[1:] > t[:-1]))):
-            return t, v
-        keep = np.zeros(t.size, dtype=bool)
+        n = t.size
+        acc: list[NDArray[np.intp]] = []  # index runs accepted on the current time base
         last = self._last[i]
-        for j, tj in enumerate(t.tolist()):
-            if tj > last:
-                keep[j] = True
-                last = tj
-            elif tj < last - self.reset_after_s:
-                # Time base jumped backwards (looped bag): emit nothing old, start again.
-                kept_t, kept_v = t[keep], v[keep]
-                if kept_t.size:
-                    self.health.accepted(name, kept_t)
-                    self._t[i] = np.concatenate((self._t[i], kept_t))
-                    self._v[i] = np.concatenate((self._v[i], kept_v))
-                    self._last[i] = float(kept_t[-1])
-                self.reset()
-                keep[:] = False
-                keep[j] = True
-                last = tj
-            elif tj == last:
+
+        def flush() -> None:
+            if acc:
+                idx = np.concatenate(acc)
+                acc.clear()
+                self._accept(i, t[idx], v[idx])
+
+        j = 0
+        while j < n:
+            seg = t[j:]
+            if not self._held_n[i]:
+                prev = np.concatenate(([last], seg[:-1]))
+                bad = np.flatnonzero(~(seg > prev))
+                k = int(bad[0]) if bad.size else seg.size
+                if k:
+                    acc.append(np.arange(j, j + k))
+                    last = float(t[j + k - 1])
+                    j += k
+                    continue
+                tj = float(t[j])
+                if tj == last:
+                    self.health.rejected(name, "duplicate")
+                elif tj >= last - self.reset_after_s:
+                    self.health.rejected(name, "out_of_order")
+                elif self._ahead_of_others(i, tj):
+                    flush()
+                    self._drop_ahead(i, tj)
+                    last = self._last[i]
+                    continue  # sample j goes on from the channel's remaining samples
+                else:
+                    flush()
+                    self._hold(i, t[j : j + 1], v[j : j + 1])
+                j += 1
+                continue
+            # Holding: the run that goes on from the held samples, below the last accepted.
+            held_last = self._held_last[i]
+            prev = np.concatenate(([held_last], seg[:-1]))
+            bad = np.flatnonzero(~((seg > prev) & (seg <= last)))
+            k = int(bad[0]) if bad.size else seg.size
+            if k:
+                span = seg[:k] - self._held_first[i]
+                need = self.confirm_s if self._others_confirm(i) else self.horizon_s
+                conf = np.flatnonzero(span >= need)
+                c = int(conf[0]) + 1 if conf.size else k
+                self._hold(i, t[j : j + c], v[j : j + c])
+                j += c
+                if conf.size:  # confirmed: a new time base
+                    parts.append(self._match())
+                    self._confirm_reset()
+                    last = self._last[i]
+                continue
+            tj = float(t[j])
+            if tj > last:  # the old time base goes on: the held samples were stale
+                self.health.rejected(name, "out_of_order", self._held_n[i])
+                self._drop_held(i)
+                continue
+            if tj == held_last:
                 self.health.rejected(name, "duplicate")
+            elif tj < held_last - self.reset_after_s:  # jumped back again: start over here
+                self.health.rejected(name, "out_of_order", self._held_n[i])
+                self._drop_held(i)
+                self._hold(i, t[j : j + 1], v[j : j + 1])
             else:
                 self.health.rejected(name, "out_of_order")
-        return t[keep], v[keep]
+            j += 1
+        flush()
 
     def _match(self) -> AlignedRows:
         k = len(self.names)
