@@ -309,3 +309,54 @@ def test_converged_model_runs():
     pipe = DeflectionPipeline(WS, model=model, options=DeflectionOptions(profile_interval_s=1.0))
     got = _tone_response(pipe, 2000.0, 150.0, (1.0, 1.0))
     _assert_match(got["position"], model.frf([150.0], X3, (1.0, 1.0))[0], 0.01, 1.0, "N=16")
+
+
+@pytest.mark.parametrize("chunked", [False, True])
+@pytest.mark.parametrize("stale", [1, 200])
+def test_stale_old_samples_are_rejected_without_a_reset(stale, chunked):
+    """A few samples stamped long ago in the middle of the stream (a resent batch, a lagging
+    per-sample copy, an unstamped sample): rejected as out_of_order, the state goes on as if
+    they had never come, no reset, no output at their times."""
+    t, q1, q2, _, eta = _clean()
+    at = 2500
+    old = slice(0, stale)  # 1.25 s in the past, garbage forces
+    tt = np.concatenate([t[:at], t[old], t[at:]])
+    a = np.concatenate([q1[:at], np.full(stale, 9e9), q1[at:]])
+    b = np.concatenate([q2[:at], np.full(stale, -9e9), q2[at:]])
+    it = ModalIntegrator(MODEL)
+    if chunked:  # the stale samples as their own call, the rest in pieces
+        cuts = [0, 1000, at, at + stale, at + stale + 7, tt.size]
+        parts = [it.process(tt[i:j], a[i:j], b[i:j]) for i, j in itertools.pairwise(cuts)]
+        tr = np.concatenate([p[0] for p in parts])
+        got = np.hstack([p[1] for p in parts])
+    else:
+        tr, got, _ = it.process(tt, a, b)
+    assert it.counts["time_jump"] == 0
+    assert it.counts["gap"] == 0
+    assert it.resets == 0
+    assert it.counts["out_of_order"] == stale
+    np.testing.assert_array_equal(tr, t)
+    np.testing.assert_allclose(got, eta, rtol=0, atol=1e-12 * np.abs(eta).max())
+    assert it.held_samples == 0
+
+
+def test_looped_record_is_held_until_confirmed_then_output_in_full():
+    """A looped record in pieces: nothing of the second pass is lost; it comes out once it has
+    gone on for jump_confirm_s, identical to a fresh integrator, whatever the chunking."""
+    t, q1, q2, _, eta = _clean()
+    tt, a, b = np.concatenate([t, t]), np.tile(q1, 2), np.tile(q2, 2)
+    it = ModalIntegrator(MODEL, IntegratorOptions(jump_confirm_s=0.5))
+    tr1, _, _ = it.process(tt[:4100], a[:4100], b[:4100])  # 100 samples of the second pass
+    assert tr1.size == 4000
+    assert it.held_samples == 100
+    assert it.counts["time_jump"] == 0
+    rng = np.random.default_rng(3)
+    cuts = np.unique(np.concatenate([[4100, 4999, 5000, 5001], rng.integers(4100, 8000, 9)]))
+    cuts = np.append(cuts, 8000)
+    parts = [it.process(tt[i:j], a[i:j], b[i:j]) for i, j in itertools.pairwise(cuts)]
+    tr2 = np.concatenate([p[0] for p in parts])
+    got = np.hstack([p[1] for p in parts])
+    assert it.counts["time_jump"] == 1
+    assert it.resets == 1
+    np.testing.assert_array_equal(tr2, t)
+    np.testing.assert_allclose(got, eta, rtol=1e-12, atol=1e-14)

@@ -34,7 +34,13 @@ Bad input
 Each block is screened sample by sample against the last accepted sample (reasons counted in
 :attr:`ModalIntegrator.counts`): NaN or Inf (``nonfinite``: rejected, state kept), a repeated time
 (``duplicate``) or a slightly earlier one (``out_of_order``): rejected. A time more than
-``gap_limit_s`` earlier (``time_jump``, a looped bag) or later (``gap``) resets the state. An
+``gap_limit_s`` later (``gap``) resets the state. A time more than ``gap_limit_s`` earlier may
+be a new time base (a looped bag) or stale samples (a resent batch, a per-sample copy lagging
+behind a batch topic, an unstamped sample): the samples from it on are *held*
+(:attr:`ModalIntegrator.held_samples`, no output yet) until either the old time base goes on
+(they were stale: rejected as ``out_of_order``, the state untouched) or they have gone on for
+``jump_confirm_s`` (``time_jump``: reset, then the held samples are processed as by a fresh
+integrator, so nothing of the new pass is lost; its outputs come out at confirmation). An
 interval of about m sample intervals (m >= 2, within ``interval_tolerance``) is bridged by linear
 interpolation of the force over the m - 1 missing samples (``interpolated``); an interval off
 that grid is jitter (``jitter``: counted, the sample is placed on the nearest grid step); 16
@@ -120,9 +126,11 @@ class IntegratorOptions:
     rigid_highpass_hz: float = 0.2  # corner of the rigid-mode high-pass [Hz]
     rigid_highpass_damping: float = 0.125  # damping ratio of each high-pass section [1]
     band_fraction: float = 0.15  # fitted band, fraction of the sample rate [1]
+    jump_confirm_s: float = 1.0  # a jump back resets once the new times go on this long [s]
 
     def __post_init__(self) -> None:
         _check_number("gap_limit_s", self.gap_limit_s, 0.0)
+        _check_number("jump_confirm_s", self.jump_confirm_s, 0.0)
         _check_number("interval_tolerance", self.interval_tolerance, 0.0, 0.5)
         _check_number("rigid_highpass_hz", self.rigid_highpass_hz, 0.0, 10.0)
         _check_number("rigid_highpass_damping", self.rigid_highpass_damping, 0.0, 1.0)
@@ -235,6 +243,9 @@ class ModalIntegrator:
         self._za = np.zeros((n, 2))  # all-pole output stage: v = x / a(z)
         self._hist = np.zeros((n, _TAPS - 1))  # last values of v (the FIR taps' memory)
         self._zp = np.zeros((self.n_rigid, _TAPS - 1))  # rigid high-pass stage
+        # Samples (t, q1, q2) of an unconfirmed jump back in time, and their first time.
+        self._held: list[tuple[_FloatArray, _FloatArray, _FloatArray]] = []
+        self._held_first = math.nan
 
     # --- design -----------------------------------------------------------------------------
     def design(self, interval_s: float) -> _Design:
@@ -283,12 +294,22 @@ class ModalIntegrator:
         """Sample interval of the current design [s] (None before the second sample)."""
         return None if self._design is None else self._design.interval_s
 
+    @property
+    def held_samples(self) -> int:
+        """Samples held after an unconfirmed jump back in time (see the module docstring)."""
+        return sum(h[0].size for h in self._held)
+
     def reset(self) -> None:
-        """Forget the state: the next sample starts again from the steady state."""
+        """Forget the state: the next sample starts again from the steady state.
+
+        Held samples of an unconfirmed jump back are dropped too (not counted).
+        """
         self._last_t = -math.inf
         self._last_nominal = -math.inf
         self._streak.clear()
         self._last_p = None
+        self._held = []
+        self._held_first = math.nan
 
     def _steady_state(self, p: _FloatArray) -> None:
         """Filter state for the modal force ``p`` (n_modes,) held constant forever."""
@@ -330,6 +351,80 @@ class ModalIntegrator:
         n = self.n_modes
         if ta.size == 0:
             return ta, np.zeros((n, 0)), np.zeros((n, 0))
+        if self._held:
+            return self._process_held(ta, f1, f2)
+        # A jump back by more than the gap limit: the samples before it are processed, those
+        # from it on held until confirmed (a new time base) or refuted (stale samples).
+        gap = self.options.gap_limit_s
+        last = self._last_t if self._last_p is not None else -math.inf
+        t0 = float(ta[0])
+        if t0 >= last - gap and (ta.size == 1 or bool(np.all(ta[1:] > ta[:-1]))):
+            return self._process_block(ta, f1, f2)  # increasing: no jump back possible
+        finite = np.isfinite(ta) & np.isfinite(f1) & np.isfinite(f2)
+        ft = np.where(finite, ta, -np.inf)
+        running = np.maximum.accumulate(np.concatenate(([last], ft[:-1])))
+        jumps = np.flatnonzero(ft < running - gap)
+        if jumps.size:
+            j = int(jumps[0])
+            head = self._process_block(ta[:j], f1[:j], f2[:j])
+            return self._join(head, self._process_held(ta[j:], f1[j:], f2[j:]))
+        return self._process_block(ta, f1, f2)
+
+    def _join(
+        self,
+        a: tuple[_FloatArray, _FloatArray, _FloatArray],
+        b: tuple[_FloatArray, _FloatArray, _FloatArray],
+    ) -> tuple[_FloatArray, _FloatArray, _FloatArray]:
+        if a[0].size == 0:
+            return b
+        if b[0].size == 0:
+            return a
+        return np.concatenate([a[0], b[0]]), np.hstack([a[1], b[1]]), np.hstack([a[2], b[2]])
+
+    def _process_held(
+        self, t: _FloatArray, f1: _FloatArray, f2: _FloatArray
+    ) -> tuple[_FloatArray, _FloatArray, _FloatArray]:
+        """Samples while a jump back is unconfirmed (``t[0]`` is held or goes on from it)."""
+        n_modes = self.n_modes
+        empty = (np.empty(0), np.zeros((n_modes, 0)), np.zeros((n_modes, 0)))
+        finite = np.isfinite(t) & np.isfinite(f1) & np.isfinite(f2)
+        if not finite.all():
+            self.counts["nonfinite"] += int(t.size - np.count_nonzero(finite))
+            t, f1, f2 = t[finite], f1[finite], f2[finite]
+        n = t.size
+        if n == 0:
+            return empty
+        later = np.flatnonzero(t > self._last_t)
+        cont = int(later[0]) if later.size else n  # the old time base goes on from here
+        first = self._held_first if self._held else float(t[0])
+        span = np.maximum.accumulate(t[:cont]) - first
+        confirmed = np.flatnonzero(span >= self.options.jump_confirm_s)
+        if confirmed.size:  # a new time base: start afresh with the held samples
+            k = int(confirmed[0]) + 1
+            held = [*self._held, (t[:k], f1[:k], f2[:k])]
+            rows = [np.concatenate(parts) for parts in zip(*held, strict=True)]
+            self.reset()
+            self.counts["time_jump"] += 1
+            self.resets += 1
+            out = self.process(rows[0], rows[1], rows[2])
+            return self._join(out, self.process(t[k:], f1[k:], f2[k:])) if k < n else out
+        if cont < n:  # the old time base goes on: the held samples were stale
+            self.counts["out_of_order"] += self.held_samples + cont
+            self._held = []
+            self._held_first = math.nan
+            return self.process(t[cont:], f1[cont:], f2[cont:])
+        if not self._held:
+            self._held_first = first
+        self._held.append((t.copy(), f1.copy(), f2.copy()))
+        return empty
+
+    def _process_block(
+        self, ta: _FloatArray, f1: _FloatArray, f2: _FloatArray
+    ) -> tuple[_FloatArray, _FloatArray, _FloatArray]:
+        """Samples on the current time base (no jump back beyond the gap limit)."""
+        n = self.n_modes
+        if ta.size == 0:
+            return ta, np.zeros((n, 0)), np.zeros((n, 0))
         g = self.participation
         p = g[:, :1] * f1 + g[:, 1:] * f2  # (n_modes, N) modal forces
         runs = self._runs(ta, f1, f2, p)
@@ -350,8 +445,9 @@ class ModalIntegrator:
         """Screen a block and split it into runs on one uniform grid (vectorised).
 
         Non-finite samples are dropped first (they do not move the time reference); a backward
-        jump beyond the gap limit splits the block; duplicates and out-of-order samples are
-        those not later than every earlier time.
+        jump beyond the gap limit splits the block (a safeguard: :meth:`process` takes such
+        jumps out first and holds them); duplicates and out-of-order samples are those not
+        later than every earlier time.
         """
         opts = self.options
         tol = opts.interval_tolerance
@@ -773,6 +869,8 @@ class DeflectionPipeline:
         out = self.health.key_values()
         out.extend((f"integrator.{k}", str(v)) for k, v in self.integrator.counts.items())
         out.append(("integrator.resets", str(self.integrator.resets)))
+        out.append(("integrator.held", str(self.integrator.held_samples)))
+        out.append(("aligner.held", str(sum(self.aligner.held.values()))))
         dt = self.integrator.interval_s
         out.append(("sample_rate_hz", f"{1.0 / dt:.3f}" if dt else "0"))
         return out
