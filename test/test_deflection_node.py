@@ -264,6 +264,36 @@ def test_bad_inputs_counted_and_good_data_kept(harness):
     harness.spin(lambda: len(harness.wheels) == good + 10)
 
 
+def test_lagging_per_sample_copies_do_not_reset_the_integrator(harness):
+    """Batches, and per-sample copies of the same forces 1 s behind (a backlog): the copies
+    are rejected as out_of_order, the integrator is never reset, and deflection/batch is
+    exactly what the core gives for the batches alone."""
+    h, node = harness, harness.node
+    t, q1, q2 = _tone(150.0, (1.0, 1.0), dur=3.0)
+    want = DeflectionPipeline(WS, options=DeflectionOptions(profile_interval_s=0.05))
+    ref = want.process(t, q1, q2).columns()
+    lag, copies = int(1.0 * FS), 0
+    for i in range(0, t.size, 200):  # a batch taken, then a lagging per-sample pair
+        done = node.published_batch_samples
+        h.send_batch(t[i : i + 200], q1[i : i + 200], q2[i : i + 200])
+        h.spin(lambda: node.published_batch_samples > done)  # noqa: B023
+        if i >= lag:
+            k = i - lag + copies
+            arrivals = node._arrivals
+            h.send_sample("left", t[k], q1[k])
+            h.send_sample("right", t[k], q2[k])
+            copies += 1
+            h.spin(lambda: node._arrivals >= arrivals + 2)  # noqa: B023
+    integ = node.pipeline.integrator
+    assert copies >= 15
+    assert integ.resets == 0
+    assert integ.counts["time_jump"] == 0
+    assert integ.counts["out_of_order"] + integ.held_samples == copies
+    assert node.published_samples == 0  # no output at the copies' stale times
+    h.spin(lambda: sum(len(m.data) for m in h.batches) == ref.size)
+    np.testing.assert_array_equal(h.batch_rows(), ref)
+
+
 def test_runtime_parameter_refused_or_applied(harness):
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient

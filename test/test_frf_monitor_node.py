@@ -291,6 +291,60 @@ def test_only_unusable_messages_make_the_modes_stale(harness):
     assert int(kv(inputs)["accel_left.rejected.nonfinite"]) > 0
 
 
+def test_lagging_per_sample_copies_are_rejected_and_a_loop_still_resets(harness):
+    """The live failure: the same signals as batches and, 3 s behind (more than
+    align_horizon_s), as per-sample messages. The lagging copies are rejected as out_of_order
+    and every batch row is kept, with no reset; played again from the start (a looped bag),
+    the aligner and the pipeline reset once each."""
+    from wheelset_monitor.nodes.frf_monitor_node import CHANNELS
+
+    h = harness
+    run = simulate(MODEL, SimulationSpec(duration_s=6.0, seed=8), kinematics=False)
+    q, a = run.forces, run.accelerations
+    n, lag = run.t.size, 6000
+    wrench, imu = h.Wrench(), h.Imu()
+
+    def per_sample(i):
+        sec, ns = seconds_to_stamp_parts(float(run.t[i]))
+        for side, c in (("left", 0), ("right", 1)):
+            wrench.header.stamp.sec, wrench.header.stamp.nanosec = sec, ns
+            wrench.wrench.force.z = float(q[i, c])
+            h.pub_f[side].publish(wrench)
+            imu.header.stamp.sec, imu.header.stamp.nanosec = sec, ns
+            imu.linear_acceleration.z = float(a[i, c])
+            h.pub_a[side].publish(imu)
+
+    copies = 0
+    node = h.node
+    for i in range(0, n, 200):  # each batch pair taken, then the lagging copies
+        s = slice(i, i + 200)
+        arrivals = node._arrivals
+        h.batch(h.pub_fb, run.t[s], q[s, 0], q[s, 1])
+        h.batch(h.pub_ab, run.t[s], a[s, 0], a[s, 1])
+        h.spin(lambda: node._arrivals >= arrivals + 2)  # noqa: B023
+        if i >= lag:
+            arrivals = node._arrivals
+            per_sample(i - lag + copies // 4)
+            copies += 4
+            h.spin(lambda: node._arrivals >= arrivals + 4)  # noqa: B023
+    health = node.aligner.health
+    h.spin(lambda: h.node.pipeline.last_t >= run.t[-1] - 1e-9)
+    assert copies >= 60
+    assert health.resets == 0
+    assert h.node.pipeline.samples == n  # every batch row
+    assert h.node.pipeline.resets == 0
+    st = h.wait_status("inputs", lambda s: kv(s)["pipeline.rows"] == str(n))
+    assert kv(st)["resets"] == "0"
+    rejected = sum(int(kv(st)[f"{c}.rejected.out_of_order"]) for c in CHANNELS)
+    assert node.aligner.held == dict.fromkeys(CHANNELS, 1)  # the last copies: no batch after
+    assert rejected == copies - 4
+    # The same run again from t = 0: a loop, confirmed and reset once.
+    h.publish_run(run, block=200)
+    assert health.resets == 1
+    assert h.node.pipeline.resets == 1
+    assert h.node.pipeline.samples > n
+
+
 def test_unequal_rates_and_one_channel_missing(harness):
     h = harness
     run = simulate(MODEL, SimulationSpec(duration_s=3.0, seed=4), kinematics=False)

@@ -313,6 +313,7 @@ class FrfMonitorNode(Node):
         self._last_rejected = rejected
         self._last_mismatch = self.pipeline.rate_mismatch
         values: list[tuple[str, str]] = list(health.key_values())
+        values.append(("held", str(sum(self.aligner.held.values()))))
         values += [(f"pipeline.{k}", v) for k, v in self.pipeline.input_values().items()]
         values += [(f"malformed.{k}", str(v)) for k, v in sorted(self.malformed.items())]
         values.append(("rejected", str(rejected)))
