@@ -131,9 +131,13 @@ def test_live_nodes_and_replay_agree(domain_context: Any, tmp_path: Path) -> Non
             return (
                 node.count_subscribers(f"{NS}/contact_force/batch") >= 2
                 and node.count_subscribers(f"{NS}/acceleration/batch") >= 1
+                and node.count_publishers(f"{NS}/deflection/batch") >= 1
             )
 
         assert spin_until(ex, ready, 60.0)
+        # The writers' side of the matches (deflection node -> this listener) may lag the
+        # readers' side seen here: a moment more, or the first output batch can be missed.
+        spin_until(ex, lambda: False, 1.0)
         # 5 x real time: the nodes keep up, so their timers (on /clock) see all the data.
         play = subprocess.Popen(
             [

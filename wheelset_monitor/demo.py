@@ -144,11 +144,13 @@ def live_run(bag: Path, params: Path, out: Path, rate: float) -> dict[str, Any] 
             return (
                 node.count_subscribers(f"{NS}/contact_force/batch") >= 2
                 and node.count_subscribers(f"{NS}/acceleration/batch") >= 1
+                and node.count_publishers(f"{NS}/deflection/batch") >= 1
             )
 
         if not _spin_until(ex, ready, 60.0):
             print("demo: the nodes did not come up within 60 s (see logs/)", file=sys.stderr)
             return None
+        _spin_until(ex, lambda: False, 1.0)  # the writers' side of the matches may lag
         play_cmd = [*console_script("wheelset-monitor", "wheelset_monitor.cli"), "play"]
         play_cmd += [str(bag), "--rate", str(rate)]
         print(f"$ wheelset-monitor play {bag} --rate {rate}", flush=True)
