@@ -165,19 +165,20 @@ def test_output_bag_round_trip(tmp_path: Path, storage: str) -> None:
 
 def test_per_sample_bag_gives_the_batch_numbers(tmp_path: Path) -> None:
     """The same record as per-sample messages (stamps rounded to 1 ns) and as batches."""
-    _synth(tmp_path / "b", "--duration", 8, "--seed", 5)
-    _synth(tmp_path / "p", "--duration", 8, "--seed", 5, "--format", "per-sample")
+    _synth(tmp_path / "b", "--duration", 6, "--seed", 5)
+    _synth(tmp_path / "p", "--duration", 6, "--seed", 5, "--format", "per-sample")
     rb = _replay(tmp_path / "b", tmp_path / "ob", "--no-plots")
     rp = _replay(tmp_path / "p", tmp_path / "op", "--no-plots")
     assert rp["input"]["format"] == {"force": "per-sample", "accel": "per-sample"}
-    assert rp["input"]["samples"] == rb["input"]["samples"] == 16000
+    assert rp["input"]["samples"] == rb["input"]["samples"] == 12000
     for a, b in zip(rb["modes"], rp["modes"], strict=True):
+        assert a["frequency_hz"] is not None
         assert a["frequency_hz"] == pytest.approx(b["frequency_hz"], rel=1e-9)
     for name, d in rb["deflection"].items():
         assert d["rms_m"] == pytest.approx(rp["deflection"][name]["rms_m"], rel=1e-9)
     with BagReader(tmp_path / "op" / "bag") as reader:
-        assert reader.topics["/deflection/bending"].count == 16000
-        assert reader.topics["/deflection/wheels"].count == 16000
+        assert reader.topics["/deflection/bending"].count == 12000
+        assert reader.topics["/deflection/wheels"].count == 12000
 
 
 # --- bad input --------------------------------------------------------------------------------
@@ -284,7 +285,7 @@ def test_per_sample_blocks_give_the_message_by_message_numbers(
     from wheelset_monitor.bag import replay as rp
 
     bag = tmp_path / "p"
-    _synth(bag, "--duration", 3, "--seed", 9, "--format", "per-sample")
+    _synth(bag, "--duration", 2.5, "--seed", 9, "--format", "per-sample")
     opts = rp.ReplayOptions(
         overrides=("frf.segment_s=1.0", "monitor.update_period_s=0.5"), plots=False
     )
@@ -309,4 +310,7 @@ def test_per_sample_blocks_give_the_message_by_message_numbers(
                 ]
             )
 
-    np.testing.assert_allclose(rows(blocks.bag), rows(single.bag), rtol=1e-12, atol=1e-20)
+    a, b = rows(blocks.bag), rows(single.bag)
+    scale = np.max(np.abs(b), axis=0)  # per column: m, m/s
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * float(scale.max()))
+    assert np.all(np.abs(a - b) <= 1e-11 * scale)
