@@ -367,3 +367,18 @@ def test_stamp_conversions():
     s = _S()
     s.sec, s.nanosec = sec, ns
     assert stamp_to_seconds(s) == pytest.approx(12.250000003, abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"confirm_s": 0.0}, r"confirm_s: must be in \(0, horizon_s = 1.0\], got 0.0"),
+        ({"confirm_s": 2.0}, r"confirm_s: .* got 2.0"),
+        ({"reset_after_s": -1.0}, r"reset_after_s: must be > 0, got -1.0"),
+    ],
+)
+def test_aligner_options_validated(kw, match):
+    from wheelset_monitor.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=match):
+        SampleAligner(["left", "right"], DT / 4, horizon_s=1.0, **kw)
