@@ -579,7 +579,7 @@ class _Progress:
 
     def update(self, t_ns: int) -> None:
         now = time.monotonic()
-        if not self.enabled or now - self.last < 0.2:
+        if not self.enabled or (now - self.last < 0.2 and self.last > 0.0):
             return
         self.last = now
         frac = min(1.0, max(0.0, (t_ns - self.t0) / self.span))
@@ -590,6 +590,8 @@ class _Progress:
 
     def done(self) -> None:
         if self.enabled:
+            self.last = 0.0
+            self.update(self.t0 + self.span)
             sys.stderr.write("\n")
             sys.stderr.flush()
 
