@@ -101,11 +101,13 @@ def plot_modes(run: Any, path: Path) -> Path | None:
             m = lvl == level
             if m.any():
                 ax.plot(t[m], f[m], "o", color=colour, ms=3, label=text)
-        ok = np.isfinite(f)
+        ok = np.isfinite(f) & np.isfinite(s)
         if ok.any():
-            span = np.concatenate([f[ok] - 3 * s[ok], f[ok] + 3 * s[ok], [base.frequency_hz]])
-            pad = 0.05 * (span.max() - span.min()) + 1e-3
-            ax.set_ylim(span.min() - pad, span.max() + pad)
+            # Robust limits: the typical value and uncertainty, not the first, unsettled fits.
+            centre = float(np.median(f[ok]))
+            s_typ = float(np.median(s[ok]))
+            half = max(6.0 * s_typ, 1.2 * abs(base.frequency_hz - centre), 0.02)
+            ax.set_ylim(centre - half, centre + half)
         ax.set_ylabel("frequency [Hz]")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=8)
