@@ -311,6 +311,26 @@ def test_converged_model_runs():
     _assert_match(got["position"], model.frf([150.0], X3, (1.0, 1.0))[0], 0.01, 1.0, "N=16")
 
 
+@pytest.mark.parametrize(("fs", "f"), [(2000.0, 250.0), (2000.0, 280.0), (500.0, 70.0)])
+def test_converged_model_with_modes_above_nyquist(fs, f):
+    """16 elastic modes: several lie above fs / 2, where their exact poles alias into the band.
+
+    The bending moment and the elastic deflection still match the model within 1 %, 1 degree.
+    """
+    model = AssumedModesModel(WS, ModelParams(elastic_modes=16))
+    assert model.natural_frequencies_hz.max() > fs / 2.0
+    for load in ((1.0, 0.0), (1.0, -1.0)):
+        pipe = DeflectionPipeline(
+            WS, model=model, options=DeflectionOptions(profile_interval_s=1.0)
+        )
+        got = _tone_response(pipe, fs, f, load)
+        what = f"N=16 {fs} Hz {f} Hz {load}"
+        _assert_match(got["effort"], model.moment_frf([f], X3, load)[0], 0.01, 1.0, "M " + what)
+        el = model.harmonic_profile(X3, f, load, elastic_only=True)
+        _assert_match(got["bending_position"], el, 0.01, 1.0, "w_el " + what)
+        _assert_match(got["position"], model.frf([f], X3, load)[0], 0.01, 1.0, "w " + what)
+
+
 @pytest.mark.parametrize("chunked", [False, True])
 @pytest.mark.parametrize("stale", [1, 200])
 def test_stale_old_samples_are_rejected_without_a_reset(stale, chunked):

@@ -15,7 +15,10 @@ relative error, with the static gain imposed exactly). A zero- or first-order ho
 the force as piecewise constant or linear and err by 2.5-7 % at 250 Hz with 2 kHz sampling;
 the fitted numerator brings that below 0.1 % (displacement, bending moment) and 0.6 % / 0.8
 degree (velocity) up to 0.15 of the sample rate, without delay: outputs are stamped with the
-time of the input sample they belong to.
+time of the input sample they belong to. A mode above the Nyquist frequency cannot be
+resolved: its exact poles would alias into the band (with ``model.elastic_modes`` 16 at 2 kHz
+that put 8 % into the bending moment at 280 Hz), so its filter has a double real pole at
+``-w`` instead and a four-tap numerator fitted to its (quasi-static) continuous response.
 
 Rigid-body modes
 ----------------
@@ -279,8 +282,13 @@ class ModalIntegrator:
                 bv, _ = fit_numerator(ph, osc(wh, zh, 1), t, band, 3, dc_zeros=1)
             else:
                 w, z = float(self.omega[r]), float(self.zeta[r])
-                poles = _oscillator_poles(w, z)
-                bd, ar = fit_numerator(poles, osc(w, z, 0), t, band, 3, dc_gain=1.0 / w**2)
+                if w * t <= math.pi:
+                    poles, taps = _oscillator_poles(w, z), 3
+                else:
+                    # Above the Nyquist frequency the exact poles alias into the band: the
+                    # filter keeps non-oscillating poles and fits the quasi-static response.
+                    poles, taps = [complex(-w), complex(-w)], _TAPS
+                bd, ar = fit_numerator(poles, osc(w, z, 0), t, band, taps, dc_gain=1.0 / w**2)
                 bv, _ = fit_numerator(poles, osc(w, z, 1), t, band, 3, dc_zeros=1)
             a[r] = ar
             disp[r] = _pad(bd)
