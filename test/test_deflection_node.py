@@ -318,6 +318,18 @@ def test_runtime_parameter_refused_or_applied(harness):
     harness.spin(fut.done, 10.0)
     assert fut.result().results[0].successful
     assert harness.node.pipeline.integrator.options.rigid_highpass_hz == 0.5
+    # A longer gap limit applies to the input health too: a 10 ms hole is no gap any more.
+    fut = client.set_parameters([Parameter("gap_limit_s", value=0.02)])
+    harness.spin(fut.done, 10.0)
+    assert fut.result().results[0].successful
+    t = np.delete(np.arange(400) / FS, np.arange(200, 219))  # 10 ms without samples
+    harness.send_batch(t, np.full(t.size, 1e5), np.full(t.size, 1e5))
+    harness.spin(lambda: sum(m.layout.dim[0].size for m in harness.batches) == t.size)
+    values = dict(harness.node.pipeline.key_values())
+    assert values["integrator.gap"] == "0"
+    assert values["integrator.interpolated"] == "19"
+    assert values["left.gaps"] == "0", values
+    assert values["right.gaps"] == "0", values
 
 
 def test_use_sim_time_diagnostics_follow_clock(ros_context):

@@ -228,6 +228,7 @@ class DeflectionNode(Node):
         self.pipeline = DeflectionPipeline(pset.wheelset, pset.model, options_from(pset))
         self.pipeline.health = old.health
         self.pipeline.aligner.health = old.health
+        old.health.gap_limit_s = self.pipeline.options.integrator.gap_limit_s
         self._set_profile_names()
         period = float(pset["diagnostics_period_s"])
         if abs(period - self.params.current["diagnostics_period_s"]) > 0.0:
