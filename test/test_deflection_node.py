@@ -264,6 +264,25 @@ def test_bad_inputs_counted_and_good_data_kept(harness):
     harness.spin(lambda: len(harness.wheels) == good + 10)
 
 
+def test_diagnostics_level_follows_what_was_rejected_since_the_last_report(ros_context):
+    """A malformed batch is an ERROR once; a NaN sample later is a WARN, not ERROR again."""
+    h = Harness(ros_context, {"diagnostics_period_s": 0.1})
+    try:
+        t = 1.0 + np.arange(20) / FS
+        h.send_batch(t, np.ones(20), np.ones(20), label="t,l,r")
+        h.spin(lambda: h.inputs_status() is not None and h.inputs_status().level == b"\x02")
+        h.send_batch(t, np.ones(20), np.ones(20))
+        h.spin(lambda: h.inputs_status().level == b"\x00")
+        q = np.ones(20)
+        q[5] = np.nan
+        h.send_batch(t + 0.01, q, np.ones(20))
+        h.spin(lambda: h.inputs_status().level != b"\x00")
+        st = h.inputs_status()
+        assert (st.level, st.message) == (b"\x01", "1 samples rejected")
+    finally:
+        h.close()
+
+
 def test_lagging_per_sample_copies_do_not_reset_the_integrator(harness):
     """Batches, and per-sample copies of the same forces 1 s behind (a backlog): the copies
     are rejected as out_of_order, the integrator is never reset, and deflection/batch is

@@ -179,6 +179,7 @@ class DeflectionNode(Node):
         self._seen_arrivals = 0
         self._last_arrival: float | None = None
         self._last_rejected = 0
+        self._last_malformed = 0
         self.published_samples = 0  # per-sample outputs (deflection/wheels messages)
         self.published_batch_samples = 0  # rows of deflection/batch
         qos = signal_qos(int(pset["qos_depth"]))
@@ -349,17 +350,19 @@ class DeflectionNode(Node):
             self._seen_arrivals = self._arrivals
             self._last_arrival = now
         pset = self.params.current
-        rejected = self.pipeline.rejected_total + sum(self.malformed.values())
+        malformed = sum(self.malformed.values())
+        rejected = self.pipeline.rejected_total + malformed
         stale = self._last_arrival is None or now - self._last_arrival > pset["stale_after_s"]
         if stale:
             level, text = STALE, "no input"
-        elif sum(self.malformed.values()) and rejected > self._last_rejected:
+        elif malformed > self._last_malformed:
             level, text = ERROR, "malformed batch messages"
         elif rejected > self._last_rejected:
             level, text = WARN, f"{rejected - self._last_rejected} samples rejected"
         else:
             level, text = OK, "ok"
         self._last_rejected = rejected
+        self._last_malformed = malformed
         values = self.pipeline.key_values()
         values.extend((f"malformed.{k}", str(v)) for k, v in sorted(self.malformed.items()))
         values.append(("rejected", str(rejected)))
