@@ -194,6 +194,25 @@ def test_per_sample_input_gives_per_sample_output_equal_to_the_core(harness):
     assert harness.profiles[0].name[0] == "x=0.0000"
 
 
+def test_per_sample_output_stamps_equal_epoch_input_stamps_to_the_nanosecond(harness):
+    """ROS time near 1.8e9 s: a float holds it only to 0.24 us, the stamps must still match."""
+    n = 200
+    parts = [divmod(1_797_000_000_123_456_789 + k * 500_000, 1_000_000_000) for k in range(n)]
+    for i, (sec, nsec) in enumerate(parts):
+        for side, pub in (("left", harness.pub_l), ("right", harness.pub_r)):
+            msg = harness._wrench()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
+            msg.wrench.force.z = 1e5 + 1e3 * (i % 7) + (side == "left")
+            pub.publish(msg)
+    harness.spin(lambda: len(harness.wheels) == n and len(harness.bending) == n)
+    harness.spin(lambda: len(harness.profiles) >= 1)
+    for msgs in (harness.wheels, harness.bending):
+        got = [(m.header.stamp.sec, m.header.stamp.nanosec) for m in msgs]
+        assert got == parts
+    for m in harness.profiles:
+        assert (m.header.stamp.sec, m.header.stamp.nanosec) in parts
+
+
 def test_static_load_and_noise_ten_simulated_minutes_through_the_node(harness):
     """10 minutes at 2 kHz as batch messages: no drift, mean elastic deflection = inertia
     relief, nothing lost."""

@@ -20,6 +20,7 @@ Publications:
 
 from __future__ import annotations
 
+import itertools
 import math
 import sys
 from collections.abc import Sequence
@@ -69,6 +70,7 @@ __all__ = ["NODE_NAME", "PARAMETERS", "DeflectionNode", "main", "options_from"]
 NODE_NAME = "deflection"
 _BATCH_DRAIN = 50  # queued batch messages handled per executor round
 _FLUSH_CHUNK = 200  # samples per side and pipeline call when catching up (0.1 s at 2 kHz)
+_STAMPS_KEPT = 100_000  # exact input stamps remembered for the outputs (about 25 s at 2 kHz)
 
 
 def _fraction(name: str, value: Any) -> float:
@@ -180,6 +182,9 @@ class DeflectionNode(Node):
         self._last_arrival: float | None = None
         self._last_rejected = 0
         self._last_malformed = 0
+        # Exact (sec, nanosec) of the taken per-sample stamps by their float time: a float
+        # holds ROS time near 1.8e9 s only to 0.24 us, the outputs carry the input's stamp.
+        self._stamps: dict[float, tuple[int, int]] = {}
         self.published_samples = 0  # per-sample outputs (deflection/wheels messages)
         self.published_batch_samples = 0  # rows of deflection/batch
         qos = signal_qos(int(pset["qos_depth"]))
@@ -258,8 +263,13 @@ class DeflectionNode(Node):
                     break
                 msg = info[0]
                 stamp = msg.header.stamp
-                ts.append(stamp.sec + stamp.nanosec * 1e-9)
+                t = stamp.sec + stamp.nanosec * 1e-9
+                self._stamps[t] = (stamp.sec, stamp.nanosec)
+                ts.append(t)
                 vs.append(msg.wrench.force.z)
+        if len(self._stamps) > _STAMPS_KEPT:  # those of rejected samples: forget the oldest
+            for key in list(itertools.islice(self._stamps, len(self._stamps) // 2)):
+                del self._stamps[key]
         return ts, vs
 
     def flush(self) -> None:
@@ -320,8 +330,11 @@ class DeflectionNode(Node):
     def _publish_samples(self, blk: DeflectionBlock) -> None:
         w, b = self._wheels, self._bending
         cols = blk.columns().tolist()
+        stamps = self._stamps
+        prof_parts = [stamps.get(float(t)) for t in blk.profile.t]
         for row in cols:
-            sec, nsec = seconds_to_stamp_parts(row[0])
+            parts = stamps.pop(row[0], None)
+            sec, nsec = parts if parts is not None else seconds_to_stamp_parts(row[0])
             w.header.stamp.sec = b.header.stamp.sec = sec
             w.header.stamp.nanosec = b.header.stamp.nanosec = nsec
             w.position, w.velocity, w.effort = row[1:4], row[4:7], row[7:10]
@@ -329,15 +342,18 @@ class DeflectionNode(Node):
             self.pub_wheels.publish(w)
             self.pub_bending.publish(b)
         self.published_samples += len(cols)
-        self._publish_profile(blk)
+        self._publish_profile(blk, prof_parts)
 
-    def _publish_profile(self, blk: DeflectionBlock) -> None:
+    def _publish_profile(
+        self, blk: DeflectionBlock, parts: Sequence[tuple[int, int] | None] = ()
+    ) -> None:
         prof = blk.profile
         if len(prof) == 0:
             return
         msg = self._profile_msg
         for i in range(len(prof)):
-            sec, nsec = seconds_to_stamp_parts(float(prof.t[i]))
+            known = parts[i] if i < len(parts) else None
+            sec, nsec = known if known is not None else seconds_to_stamp_parts(float(prof.t[i]))
             msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
             msg.position = to_float64_sequence(prof.position[i])
             msg.velocity = to_float64_sequence(prof.velocity[i])
