@@ -235,3 +235,38 @@ def test_report_modes_without_an_estimate_are_stale_with_a_reason():
     for m in pipe.report_modes():
         assert m["status"] == "OK"
         assert "reason" not in m
+
+
+@pytest.mark.parametrize("seed", [20, 21, 22])
+def test_six_seconds_live_publish_no_frequency_and_say_why(seed):
+    """The reported defect: 6 s of live data (2 Welch segments, n_d 1.9) gave mode_2 at
+    182 Hz with sigma 8e-7 Hz in /diagnostics and the report. Now every per-segment fit of the
+    first 6 s is no fit: NaN / null frequency and sigma, a reason naming tracker.min_averages
+    and the averages seen, report status STALE; at 22 s (n_d 9.1) the fits are published."""
+    pipe = FrfMonitorPipeline(FrfMonitorParams.from_flat({}))
+    run = _run(seed, 22.0)
+    fits = checked = 0
+    for i in range(0, run.t.size, 2000):
+        s = slice(i, i + 2000)
+        fits += pipe.push(run.t[s], run.forces[s], run.accelerations[s])
+        if run.t[s][-1] > 6.0 or not pipe.estimates:
+            continue
+        n_d = pipe.frf().n_averages
+        checked += 1
+        for st in pipe.mode_statuses():
+            assert st["values"]["frequency_hz"] == "nan"
+            assert st["values"]["sigma_hz"] == "nan"
+            assert st["level"] == 0
+            assert st["values"]["verdict"] == "held"
+            assert f"{n_d:.2f} independent averages < tracker.min_averages 6" in st["message"]
+        for m in pipe.report_modes():
+            assert m["frequency_hz"] is None
+            assert m["sigma_hz"] is None
+            assert m["status"] == "STALE"
+            assert "tracker.min_averages" in m["reason"]
+    assert fits >= 10
+    assert checked == 3  # after 4, 5 and 6 s of data (fits at 4 s and 6 s)
+    for e, f in zip(pipe.estimates, FN, strict=True):  # 22 s: n_d 9.1
+        assert e.ok, e.message
+        assert abs(e.frequency_hz - f) < 5 * e.sigma_hz
+        assert e.sigma_hz > 0.005

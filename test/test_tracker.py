@@ -27,7 +27,9 @@ from wheelset_monitor.tracker import (
     ModePrior,
     ResonanceTracker,
     ShiftDetector,
+    TrackerConfig,
     baselines_from_report,
+    sigma_bound_hz,
 )
 
 MODEL = AssumedModesModel(WheelsetParams())
@@ -277,3 +279,111 @@ def test_no_peak_is_a_failed_estimate_not_an_exception():
         assert (not m.ok) or m.coherence < 0.5
         v = det.update(m)
         assert (v.level, v.verdict) == (0, False)
+
+
+# --- short data: no fit rather than a wrong fit with a tiny sigma ------------------------------
+def _short_estimate(seed, duration=6.0):
+    """A live-style FRF (exponential averaging) of ``duration`` s: 2 segments at 6 s."""
+    run = simulate(MODEL, SimulationSpec(duration_s=duration, seed=seed), kinematics=False)
+    est = FrfEstimator(FrfConfig(2000.0))
+    est.push(run.t, run.forces, run.accelerations)
+    e = est.estimate()
+    assert e is not None
+    return e
+
+
+def _tracker_with(**kw):
+    return ResonanceTracker(
+        [ModePrior(n, float(p), ZETA) for n, p in zip(NAMES, FN, strict=True)],
+        TrackerConfig(**kw),
+        nperseg=CFG.nperseg,
+        sample_rate_hz=CFG.sample_rate_hz,
+    )
+
+
+UNCHECKED = {"min_averages": 1.0, "max_chi2": 1e300, "sigma_floor_factor": 0.0}
+
+
+def test_the_defect_without_the_checks_six_seconds_give_tiny_wrong_sigmas():
+    """The reported defect, with every new check off: 6 s (n_d 1.9) give fits whose sigma is
+    ~1e-7 Hz while they are off by far more than that (the error covariance from 2 segments is
+    near-singular: the whitened residual is ~0, chi2 ~1e11)."""
+    bad = 0
+    for seed in range(4):
+        e = _short_estimate(300 + seed)
+        assert e.n_averages < 2.0
+        for m, f in zip(_tracker_with(**UNCHECKED).update(e), FN, strict=True):
+            if m.ok and m.sigma_hz < 1e-4 and abs(m.frequency_hz - f) > 100 * m.sigma_hz:
+                bad += 1
+                assert m.chi2 > 1e6
+    assert bad >= 4
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_six_seconds_give_no_fit_with_the_reason(seed):
+    e = _short_estimate(300 + seed)
+    det = ShiftDetector(
+        {n: Baseline(float(f), 0.0, "parameters") for n, f in zip(NAMES, FN, strict=True)},
+        DetectorConfig(min_averaging_s=0.0),
+    )
+    for m in _tracker().update(e):
+        assert not m.ok
+        assert math.isnan(m.frequency_hz)
+        assert math.isnan(m.sigma_hz)
+        assert "tracker.min_averages 6" in m.message
+        assert f"{e.n_averages:.2f} independent averages" in m.message
+        v = det.update(m)
+        assert (v.level, v.verdict) == (0, False)
+        assert "min_averages" in v.message
+
+
+def test_chi2_and_sigma_floor_each_reject_the_six_second_fits():
+    """Defence in depth: with the averages gate off, the chi2 check alone, and the sigma floor
+    alone, reject every fit of 6 s that is not otherwise failed; none is published."""
+    for seed in range(4):
+        e = _short_estimate(300 + seed)
+        chi2_only = _tracker_with(min_averages=1.0, sigma_floor_factor=0.0).update(e)
+        floor_only = _tracker_with(min_averages=1.0, max_chi2=1e300).update(e)
+        for m in chi2_only + floor_only:
+            assert not m.ok, m
+            assert math.isnan(m.frequency_hz), m
+        assert any("chi2" in m.message and "tracker.max_chi2 10" in m.message for m in chi2_only)
+        assert any("below 0.1 x the bound" in m.message for m in floor_only)
+
+
+def test_twenty_seconds_are_fitted_and_sigma_is_near_the_bound():
+    """From n_d >= 6 (here 20 s, 9 segments, n_d 8.3) the fit is published; its sigma is
+    within a factor of 10 above the bound sqrt(B / (3 T SNR_pk)) from the best line's
+    coherence (nowhere near the 0.1 floor), chi2 < 3."""
+    e = _short_estimate(310, 20.0)
+    assert e.n_averages >= 6.0
+    for m, f in zip(_tracker().update(e), FN, strict=True):
+        assert m.ok, m.message
+        assert abs(m.frequency_hz - f) < 5 * m.sigma_hz
+        assert m.chi2 < 3.0
+        bound = sigma_bound_hz(m.frequency_hz, m.damping_ratio, e.averaged_time_s,
+                               m.peak_coherence)  # fmt: skip
+        assert bound < m.sigma_hz < 10.0 * bound
+
+
+def test_sigma_bound_matches_the_notes():
+    """signal-processing notes: 90 Hz, zeta 2 %, gamma^2 0.99 (SNR_pk 99), T 10 s: 0.035 Hz."""
+    assert sigma_bound_hz(90.0, 0.02, 10.0, 0.99) == pytest.approx(0.0349, abs=2e-4)
+    assert sigma_bound_hz(90.0, 0.02, 60.0, 0.99) == pytest.approx(0.014, abs=5e-4)
+    assert sigma_bound_hz(90.0, 0.02, 60.0, 0.99) == pytest.approx(math.sqrt(3.6 / (180 * 99)))
+    assert sigma_bound_hz(90.0, 0.02, 6.0, 1.0) == pytest.approx(math.sqrt(3.6 / 18e6))
+    assert math.isnan(sigma_bound_hz(90.0, 0.02, 0.0, 0.9))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"min_averages": 0.5}, r"tracker.min_averages: must be >= 1, got 0.5"),
+        ({"max_chi2": 0.0}, r"tracker.max_chi2: must be > 0, got 0.0"),
+        ({"sigma_floor_factor": 2.0}, r"tracker.sigma_floor_factor: must be in \[0, 1\], got 2"),
+        ({"max_chi2": float("nan")}, r"tracker.max_chi2: expected a finite number, got nan"),
+    ],
+)
+def test_bad_sanity_config_names_the_parameter(kwargs, match):
+    with pytest.raises(ParameterError, match=match):
+        TrackerConfig(**kwargs)

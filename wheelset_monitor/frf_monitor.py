@@ -537,7 +537,8 @@ class FrfMonitorPipeline:
 
         A mode never estimated (too little usable data for a Welch segment and a fit) has
         ``"status": "STALE"`` (the level the node's diagnostics give "no estimate") and a
-        ``"reason"``; so does, with the level of its last verdict, a mode whose latest fit
+        ``"reason"``; so does, with the level of its last verdict (STALE if it never had one,
+        e.g. fewer averages than ``tracker.min_averages`` so far), a mode whose latest fit
         gave no frequency. Estimated modes have no ``reason`` key.
         """
 
@@ -565,6 +566,8 @@ class FrfMonitorPipeline:
                 mode["reason"] = self._no_estimate_reason()
             elif mode["frequency_hz"] is None:
                 mode["reason"] = f"no frequency from the latest fit: {e.message or v.message}"
+                if prior.name not in self.detector.levels:  # never a verdict: not "OK"
+                    mode["status"] = LEVEL_NAMES[3]
             out.append(mode)
         return out
 

@@ -64,6 +64,7 @@ __all__ = [
     "baselines_from_report",
     "fit_mode",
     "leakage_kernel",
+    "sigma_bound_hz",
     "window_correlation_factor",
 ]
 
@@ -108,12 +109,26 @@ class TrackerConfig:
       +/- 6 % at zeta 2 %: three half-power half-bandwidths).
     - ``min_points`` (8): fewest lines in the fit band.
     - ``refine`` (True): re-centre the band on the fitted frequency and fit once more.
+    - ``min_averages`` (6.0): no fit below this many independent averages n_d (well above
+      the two inputs and four paths of the 2 x 2 FRF): from fewer, the estimated error
+      covariance of the FRF is near-singular (2 segments: rank-deficient residual spectra,
+      coherence ~ 1) and the whitened fit returns a wrong frequency with a sigma of 1e-7 Hz;
+      at n_d 3-5 the sigma is still 3-10x too small (chi2 4-15). 6 is reached after 16 s
+      with 4 s segments at 50 % overlap (18 s with a 20 s exponential memory).
+    - ``max_chi2`` (10.0): a fit with a larger reduced chi-square is rejected (the model or
+      the error covariance does not describe the data: its sigma would be meaningless).
+    - ``sigma_floor_factor`` (0.1): a fit whose sigma_hz is below this fraction of the bound
+      sqrt(B / (3 T SNR_pk)) (B = 2 zeta f, T the averaged time, SNR_pk from the best
+      coherence of the fit band, capped at 1e6) is rejected: no data allow it.
     """
 
     search_fraction: float = 0.15
     fit_halfwidth: float = 3.0
     min_points: int = 8
     refine: bool = True
+    min_averages: float = 6.0
+    max_chi2: float = 10.0
+    sigma_floor_factor: float = 0.1
 
     def __post_init__(self) -> None:
         s = _num("tracker.search_fraction", self.search_fraction)
@@ -134,6 +149,20 @@ class TrackerConfig:
             )
         object.__setattr__(self, "search_fraction", s)
         object.__setattr__(self, "fit_halfwidth", h)
+        n_min = _num("tracker.min_averages", self.min_averages)
+        c_max = _num("tracker.max_chi2", self.max_chi2)
+        floor = _num("tracker.sigma_floor_factor", self.sigma_floor_factor)
+        if not n_min >= 1.0:
+            raise ParameterError(f"parameter tracker.min_averages: must be >= 1, got {n_min}")
+        if not c_max > 0.0:
+            raise ParameterError(f"parameter tracker.max_chi2: must be > 0, got {c_max}")
+        if not 0.0 <= floor <= 1.0:
+            raise ParameterError(
+                f"parameter tracker.sigma_floor_factor: must be in [0, 1], got {floor}"
+            )
+        object.__setattr__(self, "min_averages", n_min)
+        object.__setattr__(self, "max_chi2", c_max)
+        object.__setattr__(self, "sigma_floor_factor", floor)
 
 
 @dataclass(frozen=True)
@@ -143,7 +172,7 @@ class ModeEstimate:
     multiple (or symmetric) coherence over the fit band), ``source`` ("mimo" | "symmetric"),
     ``band_hz`` of the fit, ``points`` lines used, ``chi2`` reduced chi-square of the fit,
     ``averaged_time_s`` [s] of the FRF, ``t`` [s] data time of the FRF, ``ok`` and ``message``
-    (why not, when not ok)."""
+    (why not, when not ok), ``peak_coherence`` the largest coherence in the fit band."""
 
     name: str
     frequency_hz: float
@@ -159,6 +188,7 @@ class ModeEstimate:
     t: float
     ok: bool
     message: str = ""
+    peak_coherence: float = math.nan
 
 
 def window_correlation_factor(window: str, n: int) -> float:
@@ -335,7 +365,67 @@ def _fit_band(
         t=est.t_end,
         ok=ok,
         message=msg,
+        peak_coherence=float(np.max(coh)),
     )
+
+
+#: Largest peak SNR gamma^2 / (1 - gamma^2) credited to the data by the sigma floor.
+_MAX_SNR = 1e6
+
+
+def sigma_bound_hz(
+    frequency_hz: float, damping_ratio: float, averaged_time_s: float, coherence: float
+) -> float:
+    """The single-resonance bound sqrt(B / (3 T SNR_pk)) [Hz] (signal-processing notes):
+    B = 2 zeta f [Hz], T [s] the averaged time, SNR_pk = g2 / (1 - g2) from the peak
+    coherence ``coherence`` (capped at 1e6: a coherence of 1 from few averages is not
+    evidence of noise-free data). NaN when an input is not finite or not positive."""
+    if not (
+        math.isfinite(frequency_hz)
+        and math.isfinite(damping_ratio)
+        and math.isfinite(coherence)
+        and averaged_time_s > 0.0
+        and frequency_hz > 0.0
+        and damping_ratio > 0.0
+    ):
+        return math.nan
+    g2 = min(max(coherence, 0.0), 1.0)
+    snr = _MAX_SNR if g2 >= 1.0 else min(g2 / (1.0 - g2), _MAX_SNR)
+    if snr <= 0.0:
+        return math.inf
+    return math.sqrt(2.0 * damping_ratio * frequency_hz / (3.0 * averaged_time_s * snr))
+
+
+def _sanity(
+    e: ModeEstimate, est: FrfEstimate, prior: ModePrior, cfg: TrackerConfig, peak_coh: float
+) -> ModeEstimate:
+    """Reject (NaN estimate, reason in ``message``) an ok fit that the data cannot support:
+    outside the search band, chi2 above ``max_chi2``, sigma below the physical floor. A fit
+    that failed (e.g. hit a bound) keeps no numbers either: they go into its message."""
+    what = f"f {e.frequency_hz:.3f} Hz, sigma_hz {e.sigma_hz:.3g}"
+    if not e.ok:
+        if math.isnan(e.frequency_hz):
+            return e
+        return _failed(e.name, f"{e.message} ({what})", est)
+    lo = prior.frequency_hz * (1 - cfg.search_fraction)
+    hi = prior.frequency_hz * (1 + cfg.search_fraction)
+    if not lo < e.frequency_hz < hi:
+        return _failed(
+            e.name, f"fit rejected: {what} outside the search band {lo:.2f}-{hi:.2f} Hz", est
+        )
+    if not e.chi2 <= cfg.max_chi2:
+        return _failed(
+            e.name, f"fit rejected: chi2 {e.chi2:.3g} > tracker.max_chi2 {cfg.max_chi2:g} "
+            f"({what})", est,
+        )  # fmt: skip
+    bound = sigma_bound_hz(e.frequency_hz, e.damping_ratio, est.averaged_time_s, peak_coh)
+    floor = cfg.sigma_floor_factor * bound
+    if math.isfinite(floor) and not e.sigma_hz >= floor:
+        return _failed(
+            e.name, f"fit rejected: {what} below {cfg.sigma_floor_factor:g} x the bound "
+            f"{bound:.3g} Hz for {est.averaged_time_s:.1f} s of data", est,
+        )  # fmt: skip
+    return e
 
 
 def fit_mode(
@@ -350,6 +440,11 @@ def fit_mode(
     a failed fit is a :class:`ModeEstimate` with ``ok=False`` and a message. ``kernel``
     (:func:`leakage_kernel`): fit the window-smoothed model (no leakage bias)."""
     cfg = config if config is not None else TrackerConfig()
+    if not est.n_averages >= cfg.min_averages:
+        return _failed(
+            prior.name, f"no fit: {est.n_averages:.2f} independent averages < "
+            f"tracker.min_averages {cfg.min_averages:g} ({est.segments} segments)", est,
+        )  # fmt: skip
     peak = _coarse_peak(est, prior, cfg)
     if peak is None:
         return _failed(prior.name, "no resonance peak inside the search band", est)
@@ -357,13 +452,14 @@ def fit_mode(
     first = _fit_band(
         est, prior.name, peak, prior.damping_ratio, cfg, window_factor, force_symmetric, kernel
     )
-    if not (cfg.refine and first.ok):
-        return first
-    second = _fit_band(
-        est, prior.name, first.frequency_hz, prior.damping_ratio, cfg, window_factor,
-        force_symmetric, kernel,
-    )  # fmt: skip
-    return second if second.ok else first
+    if cfg.refine and first.ok:
+        second = _fit_band(
+            est, prior.name, first.frequency_hz, prior.damping_ratio, cfg, window_factor,
+            force_symmetric, kernel,
+        )  # fmt: skip
+        if second.ok:
+            first = second
+    return _sanity(first, est, prior, cfg, first.peak_coherence)
 
 
 class ResonanceTracker:
