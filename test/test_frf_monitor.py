@@ -166,6 +166,9 @@ def test_model_baseline_default_is_only_a_gross_check():
         ({"frf.window": 3}, "frf.window"),
         ({"monitor.baseline_report": "/no/such/report.json"}, "monitor.baseline_report"),
         ({"monitor.min_coherence": "high"}, "monitor.min_coherence"),
+        ({"tracker.min_averages": 0.0}, "tracker.min_averages: must be >= 1, got 0.0"),
+        ({"tracker.max_chi2": "big"}, "tracker.max_chi2"),
+        ({"tracker.sigma_floor_factor": -0.1}, "tracker.sigma_floor_factor"),
     ],
 )
 def test_bad_parameters_name_the_key(flat, match):
@@ -270,3 +273,15 @@ def test_six_seconds_live_publish_no_frequency_and_say_why(seed):
         assert e.ok, e.message
         assert abs(e.frequency_hz - f) < 5 * e.sigma_hz
         assert e.sigma_hz > 0.005
+
+
+def test_sanity_settings_are_parameters():
+    """tracker.min_averages lowered: 12 s (n_d 4.7) are fitted; the default refuses them."""
+    run = _run(23, 12.0)
+    default = FrfMonitorPipeline(FrfMonitorParams.from_flat({}))
+    _feed(default, run)
+    assert all(not e.ok for e in default.estimates)
+    low = FrfMonitorPipeline(FrfMonitorParams.from_flat({"tracker.min_averages": 4.0}))
+    assert low.params.tracker.min_averages == 4.0
+    _feed(low, run)
+    assert any(e.ok for e in low.estimates), [e.message for e in low.estimates]

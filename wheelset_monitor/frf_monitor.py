@@ -88,6 +88,13 @@ PARAMETERS: tuple[tuple[str, Any, str], ...] = (
     ("tracker.damping_prior", 0.0, "prior damping ratio [1]; 0 = model.damping_ratio"),
     ("tracker.search_fraction", 0.15, "coarse search band: prior (1 -/+ this)"),
     ("tracker.fit_halfwidth", 3.0, "fit band half-width in units of zeta f"),
+    ("tracker.min_averages", 6.0, "no fit below this many independent averages n_d"),
+    ("tracker.max_chi2", 10.0, "a fit with a larger reduced chi-square is rejected"),
+    (
+        "tracker.sigma_floor_factor",
+        0.1,
+        "a fit with sigma below this x sqrt(B / (3 T SNR_pk)) is rejected",
+    ),
     ("monitor.update_period_s", 1.0, "refit period [s of data time]"),
     ("monitor.baseline_hz", [0.0, 0.0], "baseline of mode_1, mode_2 [Hz]; 0 = report/model"),
     ("monitor.baseline_sigma_hz", [0.0, 0.0], "standard uncertainty of the baselines [Hz]"),
@@ -184,6 +191,11 @@ class FrfMonitorParams:
         tracker = TrackerConfig(
             search_fraction=_number("tracker.search_fraction", v["tracker.search_fraction"]),
             fit_halfwidth=_number("tracker.fit_halfwidth", v["tracker.fit_halfwidth"]),
+            min_averages=_number("tracker.min_averages", v["tracker.min_averages"]),
+            max_chi2=_number("tracker.max_chi2", v["tracker.max_chi2"]),
+            sigma_floor_factor=_number(
+                "tracker.sigma_floor_factor", v["tracker.sigma_floor_factor"]
+            ),
         )
         mobj = model_obj if model_obj is not None else build_model(ws, mp)
         fn = mobj.natural_frequencies_hz
