@@ -262,6 +262,33 @@ def test_missing_samples_bridged_and_interval_change_redesigns():
     assert it2.interval_s == pytest.approx(1 / 2500.0)
 
 
+@pytest.mark.parametrize("fs", [2000.0, 20000.0])
+def test_epoch_time_stamps_are_no_jitter(fs):
+    """ROS time near 1.8e9 s is a float with 0.24 us steps: an exact 2 or 20 kHz grid read
+    through it is no jitter and no new rate; the grid interval is refined (at the same samples
+    whatever the blocks) and the output converges to that of the same record near t = 0."""
+    n = int(20 * fs)
+    ns = 1_797_000_000_123_456_789 + np.arange(n, dtype=np.int64) * round(1e9 / fs)
+    t = (ns // 1_000_000_000).astype(float) + (ns % 1_000_000_000) * 1e-9
+    rng = np.random.default_rng(5)
+    q = 1e5 + 2000.0 * rng.standard_normal((2, n))
+    outs = []
+    for block in (n, 8191, 20):
+        it = ModalIntegrator(MODEL)
+        parts = [
+            it.process(t[a : a + block], q[0, a : a + block], q[1, a : a + block])
+            for a in range(0, n, block)
+        ]
+        assert {k: v for k, v in it.counts.items() if v} == {}
+        outs.append(np.hstack([p[1] for p in parts]))
+    _, ref, _ = ModalIntegrator(MODEL).process(np.arange(n) / fs, q[0], q[1])
+    scale = np.abs(ref[2:]).max()
+    for eta in outs[1:]:
+        assert np.max(np.abs(eta - outs[0])) <= 1e-12 * np.abs(outs[0]).max()
+    settled = int(0.5 * fs)
+    assert np.max(np.abs(outs[0][2:, settled:] - ref[2:, settled:])) < 1e-4 * scale
+
+
 def test_jittery_stamps_stay_on_the_grid():
     """Arrival-time stamps (+-30 % jitter): placed on the 2 kHz grid, no re-design, the same
     output as with exact stamps."""

@@ -50,7 +50,13 @@ that grid is jitter (``jitter``: counted, the sample is placed on the nearest gr
 off-grid intervals in a row that agree with each other mean a new sample rate: the filters are
 re-designed for their median interval (``interval_change``) and restart from the steady state
 of the current force. After a reset (and at the start) the state is the steady state under the
-current force, so a static load gives no start-up transient.
+current force, so a static load gives no start-up transient. The grid interval starts as the
+first interval and is refined over the run (the mean interval since the run's first sample, at
+the first sample on the grid to float resolution 16, 32, 64 ... steps on, the same samples
+whatever the blocks): ROS time near 1.8e9 s is a float with 0.24 us steps, so one interval is
+off by up to 5e-4 of it at 2 kHz (5e-3 at 20 kHz) and a grid that kept it drifted off the
+samples (jitter, then bogus re-designs with restarts). When the refined interval differs from
+the design's by more than 1e-5, the filters are re-designed for it with their state kept.
 """
 
 from __future__ import annotations
@@ -105,6 +111,7 @@ COUNT_REASONS: tuple[str, ...] = (
     "jitter",
 )
 _STREAK = 16  # consecutive off-grid intervals that mean a new sample rate
+_RETUNE = 1e-5  # the refined grid interval differs this much (relative): filters re-designed
 
 _TAPS = 4  # numerator length of every output filter (padded with zeros)
 _FloatArray = NDArray[np.float64]
@@ -238,6 +245,12 @@ class ModalIntegrator:
         self.resets = 0
         self._streak: list[float] = []  # consecutive off-grid intervals [s]
         self._last_nominal = -math.inf  # grid time of the last accepted sample [s]
+        # The sample grid: anchor time, grid steps from it to the last sample, and its interval
+        # refined over the run (stamps near 1.8e9 s are floats with 0.24 us steps, so one
+        # interval alone is off by up to 1e-3 T at 2 kHz and the grid would drift).
+        self._anchor_t = math.nan
+        self._anchor_steps = 0
+        self._grid_T = math.nan
         self._designs: dict[float, _Design] = {}
         self._design: _Design | None = None
         self._last_t = -math.inf
@@ -462,9 +475,15 @@ class ModalIntegrator:
         design_T = self._design.interval_s if self._design is not None else math.nan
         if self._last_p is not None and self._design is not None:
             # Fast path: continuing the last sample, uniform within tolerance, all finite.
-            nominal = self._last_nominal + np.arange(1, t.size + 1) * design_T
-            if np.all(np.abs(t - nominal) <= tol * design_T) and np.isfinite(p).all():
+            g = self._grid_T
+            k0 = self._anchor_steps
+            # Grid times from the anchor (not accumulated: near 1.8e9 s each addition rounds).
+            nominal = self._anchor_t + (k0 + np.arange(1, t.size + 1)) * g
+            tuned = abs(g - design_T) <= _RETUNE * design_T
+            quiet = k0 + t.size < max(16, 1 << k0.bit_length())  # no refinement due
+            if tuned and quiet and np.all(np.abs(t - nominal) <= tol * g) and np.isfinite(p).all():
                 self._last_nominal = float(nominal[-1])
+                self._anchor_steps = k0 + t.size
                 return [_Run(t, p, None, None, design_T)]
         finite = np.isfinite(t) & np.isfinite(f1) & np.isfinite(f2)
         if not finite.all():
@@ -526,27 +545,48 @@ class ModalIntegrator:
                     mode = "start"
                 elif not math.isfinite(T):
                     mode, T = "redesign", d0  # second sample of the record
+            run_mode = mode
+            if mode is None and have_prev and abs(self._grid_T - T) > _RETUNE * T:
+                # The refined grid interval: re-designed filters, state kept (no transient).
+                run_mode, T = "retune", self._grid_T
             parts: list[NDArray[np.intp]] = []
             if mode is not None:
                 self._streak.clear()
                 parts.append(np.ones(1, dtype=np.intp))
                 j, prev, nom = i + 1, float(t[i]), float(t[i])
+                self._anchor_t, self._anchor_steps, self._grid_T = float(t[i]), 0, T
             else:
                 j, prev, nom = i, last, self._last_nominal
             next_mode: str | None = None
             next_T = T
             while j < n and math.isfinite(T):
+                G = self._grid_T
                 hi = min(n, j + 8192)
                 seg = t[j:hi]
                 dt = np.diff(np.concatenate([[prev], seg]))
                 # Grid steps from the nominal (grid) time of the previous sample: jitter does
                 # not accumulate, missing samples show as steps > 1.
-                idx = np.rint((seg - nom) / T)
-                m = np.maximum(np.diff(np.concatenate([[0.0], idx])), 1.0)
-                nominal = nom + np.cumsum(m) * T
-                jit = np.abs(seg - nominal) > tol * T
+                k0 = self._anchor_steps
+                anchor = self._anchor_t
+                idx = np.rint((seg - anchor) / G)  # grid steps from the anchor
+                m = np.maximum(np.diff(np.concatenate([[float(k0)], idx])), 1.0)
+                csf = k0 + np.cumsum(m)
+                nominal = anchor + csf * G
+                jit = np.abs(seg - nominal) > tol * G
                 gaps = np.flatnonzero(dt > gap)
                 upto = int(gaps[0]) if gaps.size else dt.size
+                # The grid interval is refined at the first sample 16, 32, 64 ... steps from
+                # the anchor that is on the grid to float resolution (not jittered): the same
+                # samples whatever the blocks.
+                due = max(16, 1 << k0.bit_length())
+                cs = csf[:upto]
+                exact = np.abs(seg[:upto] - nominal[:upto]) <= 64.0 * np.spacing(
+                    np.abs(seg[:upto])
+                )
+                ref = np.flatnonzero((cs >= due) & exact)
+                k_ref = int(ref[0]) if ref.size else -1
+                if k_ref >= 0:
+                    upto = k_ref + 1
                 k_redesign = self._streak_scan(jit, dt, upto)
                 stop = upto if k_redesign is None else k_redesign
                 self.counts["jitter"] += int(np.count_nonzero(jit[:stop]))
@@ -555,7 +595,14 @@ class ModalIntegrator:
                     parts.append(m[:stop].astype(np.intp))
                     prev = float(t[j + stop - 1])
                     nom = float(nominal[stop - 1])
+                    self._anchor_steps = int(cs[stop - 1])
+                    if k_redesign is None and k_ref == stop - 1:
+                        self._last_nominal = nom
+                        self._refine_grid(0, float(seg[k_ref]))
+                        nom = self._last_nominal
                 j += stop
+                if k_redesign is None and abs(self._grid_T - T) > _RETUNE * T:
+                    break  # re-tune from the next sample on
                 if k_redesign is not None:
                     self.counts["interval_change"] += 1
                     next_mode, next_T = "redesign", float(np.median(self._streak))
@@ -567,7 +614,7 @@ class ModalIntegrator:
                 steps = np.concatenate(parts)
                 self.counts["interpolated"] += int(np.sum(steps - 1))
                 uniform = bool(np.all(steps == 1))
-                runs.append(_Run(t[i:j], p[:, i:j], None if uniform else steps, mode, T))
+                runs.append(_Run(t[i:j], p[:, i:j], None if uniform else steps, run_mode, T))
                 last = float(t[j - 1])
                 self._last_nominal = nom
                 have_prev = True
@@ -576,9 +623,24 @@ class ModalIntegrator:
                 T = next_T
                 runs.append(_Run(t[j : j + 1], p[:, j : j + 1], None, "redesign", T))
                 last = self._last_nominal = float(t[j])
+                self._anchor_t, self._anchor_steps, self._grid_T = last, 0, T
                 j += 1
             i = j
         return last, T, have_prev
+
+    def _refine_grid(self, steps: int, t_on_grid: float) -> None:
+        """``steps`` more grid steps to an on-grid sample at ``t_on_grid`` [s]: refine the grid.
+
+        The grid interval becomes the mean interval since the anchor (once 16 steps long), and
+        the last nominal time moves onto the refined grid.
+        """
+        self._anchor_steps += steps
+        k = self._anchor_steps
+        if k >= 16 and math.isfinite(self._anchor_t):
+            g = (t_on_grid - self._anchor_t) / k
+            if abs(g - self._grid_T) <= 0.5 * self.options.interval_tolerance * self._grid_T:
+                self._grid_T = g
+                self._last_nominal = self._anchor_t + k * g
 
     def _streak_scan(self, jit: NDArray[np.bool_], dt: _FloatArray, upto: int) -> int | None:
         """Track consecutive off-grid intervals; index (< upto) where a re-design is due.
@@ -627,6 +689,8 @@ class ModalIntegrator:
                 steps = steps[1:]
             if p.shape[1] == 0:
                 return head[0][:, None], head[1][:, None]
+        elif restart == "retune":
+            self._design = self.design(interval_s)
         elif restart == "redesign":
             if self._last_p is None:
                 raise AssertionError("redesign without a previous sample")
