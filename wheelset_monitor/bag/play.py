@@ -29,6 +29,7 @@ way (e.g. into a namespace: ``--topic /contact_force/batch=/axle_1/contact_force
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import sys
@@ -180,6 +181,7 @@ def play(
     published: dict[str, int] = {}
     loops = 0
     bag_s = 0.0
+    ended = False  # Ctrl-C after the last message
     with BagReader(bag) as reader:
         types = {t: s.msgtype for t, s in reader.topics.items()}
         plan = _plan(types, selection, namespace, bag)
@@ -240,22 +242,29 @@ def play(
                 # before play's writers go away (a node 0.6 s behind lost its last batches).
                 pace = 1.0
                 wall_tail = time.monotonic()
-                for k in range(1, math.ceil(tail_s / clock_period_s - 1e-9) + 1):
-                    if should_stop is not None and should_stop():
-                        break
-                    delay = wall_tail + k * clock_period_s / pace - time.monotonic()
-                    if delay > 0:
-                        time.sleep(delay)
-                    tick(t_ns + k * period_ns)
                 bag_s = (reader.end_ns - reader.start_ns) * 1e-9
                 loops += 1
-                if not loop or (should_stop is not None and should_stop()):
+                # Every message was published: Ctrl-C from here on only ends the courtesy
+                # tail and linger, a clean end (exit 0).
+                try:
+                    for k in range(1, math.ceil(tail_s / clock_period_s - 1e-9) + 1):
+                        if should_stop is not None and should_stop():
+                            break
+                        delay = wall_tail + k * clock_period_s / pace - time.monotonic()
+                        if delay > 0:
+                            time.sleep(delay)
+                        tick(t_ns + k * period_ns)
+                except KeyboardInterrupt:
+                    ended = True
+                if ended or not loop or (should_stop is not None and should_stop()):
                     break
-            for p in [*pubs.values(), clock_pub]:
-                p.wait_for_all_acked(_duration(wait_s))
-            # Acknowledged is not taken: a subscriber loses what it has not taken yet when the
-            # writer goes away (observed with Fast DDS), so the writers stay a little longer.
-            time.sleep(max(0.0, linger_s))
+            if not ended:
+                for p in [*pubs.values(), clock_pub]:
+                    p.wait_for_all_acked(_duration(wait_s))
+                # Acknowledged is not taken: a subscriber loses what it has not taken yet when
+                # the writer goes away (observed with Fast DDS), so the writers stay longer.
+                with contextlib.suppress(KeyboardInterrupt):
+                    time.sleep(max(0.0, linger_s))
         finally:
             node.destroy_node()
     return PlayStats(published, loops, time.monotonic() - t_wall0, bag_s, unmatched)
