@@ -38,6 +38,17 @@ def _synth(path: Path, *args: Any) -> None:
     assert proc.returncode == 0, proc.stderr
 
 
+#: The tracker's quality gates off: the short records of the plumbing tests below (equality of
+#: two paths, round trips) are far too short for a trustworthy fit, which the gates refuse
+#: (tested in test_tracker.py); these tests need numbers to compare, not good ones.
+GATES_OFF = (
+    "tracker.min_averages=1",
+    "tracker.max_chi2=1e300",
+    "tracker.sigma_floor_factor=0",
+)
+GATES_OFF_ARGS = tuple(a for kv in GATES_OFF for a in ("--set", kv))
+
+
 def _replay(bag: Path, out: Path, *args: Any) -> dict[str, Any]:
     proc = run_cli("replay", bag, "-o", out, *args)
     assert proc.returncode == 0, proc.stderr
@@ -116,7 +127,7 @@ def test_output_bag_round_trip(tmp_path: Path, storage: str) -> None:
     bag = tmp_path / "in"
     other = "mcap" if storage == "sqlite3" else "sqlite3"
     _synth(bag, "--duration", 10, "--storage", other, "--namespace", "axle_3")
-    report = _replay(bag, tmp_path / "out", "--no-plots", "--storage", storage)
+    report = _replay(bag, tmp_path / "out", "--no-plots", "--storage", storage, *GATES_OFF_ARGS)
     out_bag = tmp_path / "out" / "bag"
     with BagReader(out_bag) as reader:
         assert reader.storage == storage  # --storage, not the input's
@@ -167,8 +178,8 @@ def test_per_sample_bag_gives_the_batch_numbers(tmp_path: Path) -> None:
     """The same record as per-sample messages (stamps rounded to 1 ns) and as batches."""
     _synth(tmp_path / "b", "--duration", 6, "--seed", 5)
     _synth(tmp_path / "p", "--duration", 6, "--seed", 5, "--format", "per-sample")
-    rb = _replay(tmp_path / "b", tmp_path / "ob", "--no-plots")
-    rp = _replay(tmp_path / "p", tmp_path / "op", "--no-plots")
+    rb = _replay(tmp_path / "b", tmp_path / "ob", "--no-plots", *GATES_OFF_ARGS)
+    rp = _replay(tmp_path / "p", tmp_path / "op", "--no-plots", *GATES_OFF_ARGS)
     assert rp["input"]["format"] == {"force": "per-sample", "accel": "per-sample"}
     assert rp["input"]["samples"] == rb["input"]["samples"] == 12000
     for a, b in zip(rb["modes"], rp["modes"], strict=True):
@@ -269,7 +280,7 @@ def test_unsorted_and_malformed_messages_are_a_partial_result(tmp_path: Path) ->
         bad = _batch_msg(run.t[:3], run.t[:3], run.t[:3])
         bad.layout.dim[0].stride = 7
         bag.write("/contact_force/batch", 10**9 * 70, bad)
-    proc = run_cli("replay", path, "-o", tmp_path / "out", "--no-plots")
+    proc = run_cli("replay", path, "-o", tmp_path / "out", "--no-plots", *GATES_OFF_ARGS)
     assert proc.returncode == 0, proc.stderr
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert report["input"]["rejected_messages"] == 1
@@ -287,7 +298,7 @@ def test_per_sample_blocks_give_the_message_by_message_numbers(
     bag = tmp_path / "p"
     _synth(bag, "--duration", 2.5, "--seed", 9, "--format", "per-sample")
     opts = rp.ReplayOptions(
-        overrides=("frf.segment_s=1.0", "monitor.update_period_s=0.5"), plots=False
+        overrides=("frf.segment_s=1.0", "monitor.update_period_s=0.5", *GATES_OFF), plots=False
     )
     blocks = rp.replay(bag, tmp_path / "blocks", opts)
     monkeypatch.setattr(rp._Replay, "CHUNK", 1)
