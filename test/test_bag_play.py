@@ -105,7 +105,14 @@ def test_play_topic_selection_and_rename(ros_context: Any, tmp_path: Path) -> No
         ros_context, {"/renamed": Float64MultiArray, "/acceleration/batch": Float64MultiArray}
     )
     proc = _start_play(
-        bag, "--max-rate", "--topic", "/contact_force/batch=/renamed", "--wait", "3"
+        bag,
+        "--max-rate",
+        "--topic",
+        "/contact_force/batch=/renamed",
+        "--wait",
+        "20",
+        "--linger",
+        "3",
     )
     try:
         assert spin_until(ex, lambda: proc.poll() is not None and len(got["/renamed"]) >= 10, 60)
