@@ -165,6 +165,9 @@ def test_live_nodes_and_replay_agree(domain_context: Any, tmp_path: Path) -> Non
                 # loses what it has not taken when the writer goes): stopped below.
                 "--linger",
                 "120",
+                # Both nodes take the forces: play starts only once both are matched.
+                "--subscribers",
+                f"{NS}/contact_force/batch=2",
             ],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
@@ -178,7 +181,7 @@ def test_live_nodes_and_replay_agree(domain_context: Any, tmp_path: Path) -> Non
         assert play.returncode == 0, play_err
         got = sum(r.shape[0] for r in rows)
         live_rows = [_values(st).get("pipeline.rows") for a in diags for st in a.status]
-        assert done, (got, [x for x in live_rows if x][-3:], play_err)
+        assert done, (got, published, [x for x in live_rows if x][-3:], play_err)
     finally:
         if play is not None and play.poll() is None:
             play.kill()

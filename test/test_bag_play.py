@@ -164,3 +164,15 @@ def test_play_loop_until_interrupted(ros_context: Any, tmp_path: Path) -> None:
     assert "Traceback" not in err
     clock = [c.clock.sec * 10**9 + c.clock.nanosec for c in got["/clock"]]
     assert any(b < a for a, b in itertools.pairwise(clock))  # the clock restarts each loop
+
+
+def test_play_subscribers_spec_errors(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    assert run_cli("synth", "-o", bag, "--duration", 1).returncode == 0
+    for spec, named in (("/contact_force/batch=x", "TOPIC=N"), ("/nope=2", "/nope")):
+        proc = run_cli("play", bag, "--subscribers", spec, "--wait", "0")
+        assert proc.returncode == 1, proc.stderr
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1, proc.stderr
+        assert lines[0].startswith("error: --subscribers"), proc.stderr
+        assert named in lines[0]

@@ -155,6 +155,8 @@ def live_run(bag: Path, params: Path, out: Path, rate: float) -> dict[str, Any] 
         # The writers stay (--linger) until the nodes have taken everything: a lagging reader
         # loses what it has not taken when the writer goes. Stopped below once all is in.
         play_cmd += [str(bag), "--rate", str(rate), "--linger", "300"]
+        # Both nodes take the forces: play starts only once both are matched.
+        play_cmd += ["--subscribers", f"{NS}/contact_force/batch=2"]
         print(f"$ wheelset-monitor play {bag} --rate {rate}", flush=True)
         play = subprocess.Popen(play_cmd, env=_env(), text=True)
         procs.append(play)

@@ -34,7 +34,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import import_module
 from pathlib import Path
@@ -70,6 +70,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--namespace", default="", metavar="NS", help="prefix of played topics")
     parser.add_argument(
         "--wait", type=float, default=10.0, metavar="S", help="bounded waits [s] (10)"
+    )
+    parser.add_argument(
+        "--subscribers",
+        action="append",
+        default=[],
+        metavar="TOPIC=N",
+        help="wait (up to --wait) until TOPIC (as played) has N matched subscribers, e.g. two "
+        "nodes on one force topic; repeatable (default: 1 on every topic)",
     )
     parser.add_argument("--depth", type=int, default=10000, help="publisher queue depth (10000)")
     parser.add_argument(
@@ -161,6 +169,7 @@ def play(
     linger_s: float = 1.0,
     context: Any = None,
     should_stop: Callable[[], bool] | None = None,
+    min_subscribers: Mapping[str, int] | None = None,
 ) -> PlayStats:
     """Publish ``bag`` (see the module docstring). rclpy must be initialised (``context``)."""
     from rclpy.node import Node
@@ -193,7 +202,21 @@ def play(
             }
             clock_pub = node.create_publisher(Clock, "/clock", qos)
             published = dict.fromkeys(plan.values(), 0)
-            _wait_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), wait_s)
+            need = dict(min_subscribers or {})
+            for name in need:
+                if name not in plan.values():
+                    raise BagError(
+                        f"--subscribers: topic {name!r} is not played (played: "
+                        f"{sorted(plan.values())})"
+                    )
+            # Every subscriber must be matched before the first message: a volatile writer
+            # sends only to matched readers, so a node matched late misses the start.
+            _wait_until(
+                lambda: all(
+                    p.get_subscription_count() >= need.get(plan[t], 1) for t, p in pubs.items()
+                ),
+                wait_s,
+            )
             unmatched = [plan[t] for t, p in pubs.items() if p.get_subscription_count() == 0]
             clock = Clock()
 
@@ -301,6 +324,21 @@ def _duration(seconds: float) -> Any:
     return Duration(nanoseconds=int(seconds * 1e9))
 
 
+def _parse_subscribers(specs: Sequence[str]) -> dict[str, int]:
+    """``["/a/topic=2", ...]`` -> ``{"/a/topic": 2}`` (BagError naming a bad spec)."""
+    out: dict[str, int] = {}
+    for spec in specs:
+        name, sep, count = spec.rpartition("=")
+        try:
+            n = int(count)
+        except ValueError:
+            n = -1
+        if not sep or not name or n < 1:
+            raise BagError(f"--subscribers: expected TOPIC=N with N >= 1, got {spec!r}")
+        out[name if name.startswith("/") else f"/{name}"] = n
+    return out
+
+
 def _wait_until(condition: Callable[[], bool], timeout_s: float) -> bool:
     """Poll ``condition`` (graph state, updated by rclpy's own threads) for ``timeout_s``."""
     deadline = time.monotonic() + timeout_s
@@ -339,6 +377,7 @@ def run(args: argparse.Namespace) -> int:
             linger_s=args.linger,
             context=ctx,
             should_stop=lambda: not ctx.ok(),
+            min_subscribers=_parse_subscribers(args.subscribers),
         )
     except KeyboardInterrupt:
         print(f"play {args.bag}: interrupted", file=sys.stderr)
