@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import cho_factor, cho_solve, eigh
 
 from .errors import ParameterError
-from .model import WheelsetModel
+from .model import WheelsetModel, normalise_modes
 from .params import ModelParams, WheelsetParams
 
 __all__ = [
@@ -340,10 +340,7 @@ class FiniteElementModel(WheelsetModel):
         # Rigid modes, M-orthonormal: translation and rotation about the centre of mass.
         rigid = r @ np.linalg.inv(np.linalg.cholesky(s)).T
         phi = np.concatenate([rigid, elastic], axis=1)
-        norms = np.sqrt(np.einsum("ir,ij,jr->r", phi, m, phi))
-        phi = phi / norms
-        idx = np.argmax(np.abs(phi), axis=0)
-        phi = phi * np.sign(phi[idx, np.arange(phi.shape[1])])
+        phi = normalise_modes(phi, m)
         omega = np.concatenate([np.zeros(self.N_RIGID), np.sqrt(lam)])
         return omega, phi
 

@@ -35,6 +35,7 @@ __all__ = [
     "WheelsetModel",
     "build_model",
     "load_vector",
+    "normalise_modes",
 ]
 
 FrfKind = Literal["receptance", "mobility", "accelerance"]
@@ -125,13 +126,8 @@ class WheelsetModel(ABC):
         lam[: self.N_RIGID] = 0.0  # free-free: exactly two rigid modes
         if np.any(lam[self.N_RIGID :] <= 0.0):
             raise ParameterError("model: more than two zero-frequency modes (check parameters)")
-        # Mass-normalise (eigh already does; renormalise against round-off).
-        norms = np.sqrt(np.einsum("ir,ij,jr->r", phi, m, phi))
-        phi = phi / norms
-        # Sign convention: largest component positive, for reproducible mode shapes.
-        idx = np.argmax(np.abs(phi), axis=0)
-        phi = phi * np.sign(phi[idx, np.arange(phi.shape[1])])
-        return np.sqrt(lam), phi
+        # eigh already mass-normalises; renormalise against round-off.
+        return np.sqrt(lam), normalise_modes(phi, m)
 
     @property
     def omega(self) -> NDArray[np.float64]:
@@ -284,6 +280,14 @@ class WheelsetModel(ABC):
             static = self.static_elastic_profile(x, load, derivative=2)
             return np.asarray(ei * static, dtype=np.complex128)
         return ei * self.harmonic_profile(x, freq_hz, load, derivative=2)
+
+
+def normalise_modes(phi: NDArray[np.float64], m: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Modes ``phi`` (n x n_modes) scaled to unit modal mass with M (n x n), and signed so that
+    each mode's largest component is positive (reproducible mode shapes)."""
+    phi = phi / np.sqrt(np.einsum("ir,ij,jr->r", phi, m, phi))
+    idx = np.argmax(np.abs(phi), axis=0)
+    return np.asarray(phi * np.sign(phi[idx, np.arange(phi.shape[1])]))
 
 
 def _modal_receptance_factors(

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import InputError, ParameterError
-from .model import FrfKind, WheelsetModel
+from .model import FrfKind, WheelsetModel, _kind_factor
 
 __all__ = [
     "STATIONS",
@@ -265,13 +265,12 @@ def modal_frf_matrix(
     res = (out[:, :, None] * gen[None, :, :]).transpose(1, 0, 2)  # (n, nx, 2)
     r2 = res.reshape(res.shape[0], -1)
     h = (inv.real @ r2 + 1j * (inv.imag @ r2)).reshape(f.size, xs.size, 2)
+    factor = _kind_factor(w, kind)  # also rejects an unknown kind
     if kind == "receptance":
         return np.asarray(h)
-    if kind == "mobility":
-        return np.asarray(h * (1j * w)[:, None, None])
-    if kind == "accelerance":
-        return np.asarray(h * (-(w**2))[:, None, None])
-    raise ParameterError(f"FRF kind {kind!r}: expected receptance, mobility or accelerance")
+    # Real -w^2 for accelerance (as before): a complex factor with a 0 imaginary part would
+    # turn an infinite part into NaN.
+    return np.asarray(h * (factor if kind == "mobility" else factor.real)[:, None, None])
 
 
 def fft_response(
