@@ -156,9 +156,11 @@ def test_batches_ok_then_shift_flagged_then_stale(harness):
     assert 0.01 < float(values["damping_ratio"]) < 0.03
     assert float(values["coherence"]) > 0.9
     assert h.status("mode_2").level == OK
-    inputs = h.status("inputs")
+    # A status array published just before the last batch was processed may still be in
+    # flight: wait (bounded) for one that has counted every row, then check it.
+    n_rows = str(healthy.t.size)
+    inputs = h.wait_status("inputs", lambda s: kv(s).get("pipeline.rows") == n_rows)
     assert inputs.level == OK, inputs.message
-    assert kv(inputs)["pipeline.rows"] == str(healthy.t.size)
     # The FRF for plotting: N x 19 labelled columns, the peak of |H11| near mode_1.
     h.spin(lambda: len(h.frf) > 0)
     msg = h.frf[-1]
