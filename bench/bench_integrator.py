@@ -24,6 +24,7 @@ from wheelset_monitor.model import AssumedModesModel
 from wheelset_monitor.params import WheelsetParams
 
 FS = 2000.0
+ROUNDS = 4
 
 
 def modal_state_space(model):
@@ -88,15 +89,21 @@ def main() -> None:
         for k in range(0, n_big, 65536):
             it.process(t_big[k : k + 65536], q[0, k : k + 65536], q[1, k : k + 65536])
 
-    t_ours = best_time(ours)
-
     n_lsim = 40_000
     t_l = t_big[:n_lsim]
     u_l = q[:, :n_lsim].T
-    t_lsim = best_time(lambda: lsim((a, b, c_full, np.zeros((c_full.shape[0], 2))), u_l, t_l), 2)
-
     sysd = cont2discrete((a, b, c_full, np.zeros((c_full.shape[0], 2))), 1.0 / FS, method="foh")
-    t_dlsim = best_time(lambda: dlsim(sysd, u_l, t=t_l), 2)
+
+    # Interleaved rounds (this, lsim, dlsim, ...), the best of each: a machine whose speed
+    # drifts during the run (a shared host) then moves every method alike, not one of them.
+    t_ours = t_lsim = t_dlsim = np.inf
+    for _ in range(ROUNDS):
+        t_ours = min(t_ours, best_time(ours, 2))
+        t_lsim = min(
+            t_lsim,
+            best_time(lambda: lsim((a, b, c_full, np.zeros((c_full.shape[0], 2))), u_l, t_l), 1),
+        )
+        t_dlsim = min(t_dlsim, best_time(lambda: dlsim(sysd, u_l, t=t_l), 1))
 
     n_ivp = 2000
     t_i = t_big[:n_ivp]
@@ -134,7 +141,10 @@ def main() -> None:
         ("scipy.integrate.solve_ivp", n_ivp / t_ivp, (np.nan, np.nan)),
     ]
     ref = rows[0][1]
-    print(f"Modal integration, 4-DOF model, 2 forces, {FS:.0f} Hz (best of runs)")
+    print(
+        f"Modal integration, 4-DOF model, 2 forces, {FS:.0f} Hz "
+        f"(best of {ROUNDS} interleaved rounds)"
+    )
     print(
         f"{'method':28s} {'steps/s':>12s} {'ours / it':>10s} {'|H| err 250Hz':>14s} "
         f"{'phase err':>10s}"

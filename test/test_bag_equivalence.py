@@ -147,8 +147,8 @@ def test_live_nodes_and_replay_agree(domain_context: Any, tmp_path: Path) -> Non
 
         assert spin_until(ex, ready, 60.0)
         # The writers' side of the matches (deflection node -> this listener) may lag the
-        # readers' side seen here: a moment more, or the first output batch can be missed.
-        spin_until(ex, lambda: False, 1.0)
+        # readers' side seen here, so the first output batch can be missed: play's own start
+        # (a new process) covers that lag, and LISTENED_SHARE allows for it (no sleep here).
         # 5 x real time: the nodes keep up, so their timers (on /clock) see all the data.
         play = subprocess.Popen(
             [

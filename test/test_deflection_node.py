@@ -264,8 +264,17 @@ def test_bad_inputs_counted_and_good_data_kept(harness):
     harness.send_batch(t[:3] + 10, np.ones(3), np.ones(3), label="t,l,r")
     harness.spin(lambda: len(harness.wheels) == good)
     harness.spin(lambda: harness.node.malformed.get("/contact_force/batch", 0) == 1)
+    # An array published before the last rejection was counted may still be in flight: wait
+    # (bounded) for the first one that has counted the malformed batch.
     harness.diag.clear()
-    harness.spin(lambda: harness.inputs_status() is not None, 5.0)
+
+    def counted():
+        st = harness.inputs_status()
+        return st is not None and any(
+            v.key == "malformed./contact_force/batch" and v.value == "1" for v in st.values
+        )
+
+    harness.spin(counted, 5.0)
     st = harness.inputs_status()
     kv = {v.key: v.value for v in st.values}
     assert kv["left.rejected.nonfinite"] == "1"

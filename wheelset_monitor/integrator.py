@@ -68,7 +68,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.signal import lfilter
+from scipy.signal import sosfilt, sosfilt_zi
 
 from .errors import InputError, ParameterError
 from .model import WheelsetModel, build_model
@@ -114,7 +114,9 @@ _STREAK = 16  # consecutive off-grid intervals that mean a new sample rate
 _RETUNE = 1e-5  # the refined grid interval differs this much (relative): filters re-designed
 
 _TAPS = 4  # numerator length of every output filter (padded with zeros)
+_FIR = _TAPS + 2  # taps of the FIR stage of a chain (a numerator times a partner's denominator)
 _FloatArray = NDArray[np.float64]
+_ComplexArray = NDArray[np.complex128]
 _Response = Callable[[NDArray[np.complex128]], NDArray[np.complex128]]
 
 
@@ -156,6 +158,7 @@ def fit_numerator(
     dc_zeros: int = 0,
     dc_gain: float | None = None,
     n_grid: int = 400,
+    core: bool = False,
 ) -> tuple[_FloatArray, _FloatArray]:
     """Discrete filter ``b(z) / a(z)`` with the exact poles ``exp(s T)`` of ``poles_s``.
 
@@ -163,7 +166,7 @@ def fit_numerator(
     ``b(z) = (1 - z^-1)^dc_zeros c(z)``, ``c`` with ``taps`` coefficients, minimises the
     relative error of ``b / a`` against ``response(j w)`` on ``n_grid`` frequencies in
     ``(0, band_hz]``; ``dc_gain`` (if given) is imposed at w = 0. Returns ``(b, a)``, powers of
-    ``z^-1``.
+    ``z^-1`` (with ``core``: ``(c, a)``, the numerator without its DC zeros).
     """
     t = float(interval_s)
     p = np.exp(np.asarray(poles_s, dtype=complex) * t)
@@ -184,10 +187,32 @@ def fit_numerator(
         rows.append(np.full((1, taps), big / abs(gain)))
         rhs.append(np.array([big * math.copysign(1.0, gain)]))
     c = np.linalg.lstsq(np.concatenate(rows), np.concatenate(rhs), rcond=None)[0]
+    if core:
+        return c, a
     b = c
     for _ in range(dc_zeros):
         b = np.convolve(b, [1.0, -1.0])
     return b, a
+
+
+@dataclass(frozen=True)
+class _Chain:
+    """One recursive pass of the filter bank: modes ``lo:hi`` from the complex input Q1 + j Q2.
+
+    The all-pole cascade ``sos`` (second-order sections) runs over ``Q1 + j Q2`` (two real
+    signals in one pass); mode r takes ``y_r = g_r1 Re(v) + g_r2 Im(v)`` of its output ``v`` and
+    the FIR taps ``disp[r - lo]`` (eta) and ``vel[r - lo]`` (eta') over ``y_r``. Each FIR holds
+    the mode's own numerator times the denominators of the other modes in the cascade, so that
+    ``b_r / a_r`` is what mode r sees.
+    """
+
+    lo: int
+    hi: int
+    sos: _FloatArray  # (n_sections, 6)
+    zi_unit: _FloatArray  # (n_sections, 2): sosfilt state under a unit constant input
+    dc_gain: float  # the cascade's static gain (0 with the rigid high-pass)
+    disp: _FloatArray  # (hi - lo, _FIR)
+    vel: _FloatArray  # (hi - lo, _FIR)
 
 
 @dataclass(frozen=True)
@@ -200,21 +225,32 @@ class _Design:
     vel: _FloatArray  # (n_modes, _TAPS) numerators: eta'
     pre_a: _FloatArray  # (3,) rigid-mode high-pass stage
     pre_b: _FloatArray  # (_TAPS,) rigid-mode high-pass stage (double zero at DC)
+    chains: tuple[_Chain, ...]  # the same filters as run: see _Chain
 
 
-def _steady_zi(b: _FloatArray, a: _FloatArray, x: float) -> _FloatArray:
-    """State of ``lfilter(b, a)`` (direct form II transposed) under a constant input ``x``."""
-    y = x * float(np.sum(b)) / float(np.sum(a))
-    k = max(a.size, b.size)
-    b, a = np.pad(b, (0, k - b.size)), np.pad(a, (0, k - a.size))
-    terms = b[1:] * x - a[1:] * y
-    return np.asarray(np.cumsum(terms[::-1])[::-1])
+def _pad(b: _FloatArray, taps: int = _TAPS) -> _FloatArray:
+    if b.size > taps:
+        raise AssertionError(f"filter longer than {taps} taps")
+    return np.concatenate([b, np.zeros(taps - b.size)])
 
 
-def _pad(b: _FloatArray) -> _FloatArray:
-    if b.size > _TAPS:
-        raise AssertionError("filter longer than _TAPS")
-    return np.concatenate([b, np.zeros(_TAPS - b.size)])
+def _chain(
+    lo: int, hi: int, sections: list[tuple[_FloatArray, _FloatArray]], disp: list, vel: list
+) -> _Chain:
+    """A :class:`_Chain` of the sections ``(b, a)`` (each b with at most 3 taps)."""
+    sos = np.array([np.concatenate([_pad(b, 3), a]) for b, a in sections])
+    dc = 1.0
+    for b, a in sections:
+        dc *= float(np.sum(b)) / float(np.sum(a))
+    return _Chain(
+        lo,
+        hi,
+        sos,
+        np.asarray(sosfilt_zi(sos), dtype=np.float64),
+        dc,
+        np.array([_pad(np.asarray(b, dtype=float), _FIR) for b in disp]),
+        np.array([_pad(np.asarray(b, dtype=float), _FIR) for b in vel]),
+    )
 
 
 def _oscillator_poles(w: float, zeta: float) -> list[complex]:
@@ -254,11 +290,10 @@ class ModalIntegrator:
         self._designs: dict[float, _Design] = {}
         self._design: _Design | None = None
         self._last_t = -math.inf
-        self._last_p: _FloatArray | None = None  # modal force of the last accepted sample
-        n = self.n_modes
-        self._za = np.zeros((n, 2))  # all-pole output stage: v = x / a(z)
-        self._hist = np.zeros((n, _TAPS - 1))  # last values of v (the FIR taps' memory)
-        self._zp = np.zeros((self.n_rigid, _TAPS - 1))  # rigid high-pass stage
+        self._last_p: complex | None = None  # forces Q1 + j Q2 of the last accepted sample
+        # Per chain (see _Chain): the sosfilt state of its cascade over Q1 + j Q2.
+        self._zc: list[_ComplexArray] = []
+        self._hist = np.zeros((self.n_modes, _FIR - 1))  # last y_r (the FIR taps' memory)
         # Samples (t, q1, q2) of an unconfirmed jump back in time, and their first time.
         self._held: list[tuple[_FloatArray, _FloatArray, _FloatArray]] = []
         self._held_first = math.nan
@@ -306,8 +341,46 @@ class ModalIntegrator:
             a[r] = ar
             disp[r] = _pad(bd)
             vel[r] = _pad(bv)
-        pre_b, pre_a = fit_numerator(ph, osc(wh, zh, 2), t, band, 2, dc_zeros=2)
-        return _Design(t, a, disp, vel, pre_a, _pad(pre_b))
+        pre_c, pre_a = fit_numerator(ph, osc(wh, zh, 2), t, band, 2, dc_zeros=2, core=True)
+        pre_b = np.convolve(np.convolve(pre_c, [1.0, -1.0]), [1.0, -1.0])
+        # The filters as run: the rigid modes in one chain (the high-pass zeros (1 - z^-1)^2
+        # over pre_a, then 1/a; the rest of the high-pass numerator, pre_c, in the FIR), the
+        # elastic modes in pairs (1/a_r, then 1/a_s; each FIR times the partner's a).
+        chains: list[_Chain] = []
+        nr = self.n_rigid
+        if nr:
+            dc2 = np.array([1.0, -2.0, 1.0])
+            chains.append(
+                _chain(
+                    0,
+                    nr,
+                    [(dc2, pre_a), (np.ones(1), a[0])],
+                    [np.convolve(pre_c, disp[r]) for r in range(nr)],
+                    [np.convolve(pre_c, vel[r]) for r in range(nr)],
+                )
+            )
+        for lo in range(nr, n, 2):
+            hi = min(lo + 2, n)
+            group = range(lo, hi)
+            sections = [(np.ones(1), a[r]) for r in group]
+
+            def partners(r: int, group: range = group) -> _FloatArray:
+                out = np.ones(1)
+                for s in group:
+                    if s != r:
+                        out = np.convolve(out, a[s])
+                return out
+
+            chains.append(
+                _chain(
+                    lo,
+                    hi,
+                    sections,
+                    [np.convolve(disp[r], partners(r)) for r in group],
+                    [np.convolve(vel[r], partners(r)) for r in group],
+                )
+            )
+        return _Design(t, a, disp, vel, pre_a, _pad(pre_b), tuple(chains))
 
     # --- state --------------------------------------------------------------------------------
     @property
@@ -332,21 +405,22 @@ class ModalIntegrator:
         self._held = []
         self._held_first = math.nan
 
-    def _steady_state(self, p: _FloatArray) -> None:
-        """Filter state for the modal force ``p`` (n_modes,) held constant forever."""
+    def _steady_state(self, x: complex) -> None:
+        """Filter state for the forces ``x`` = Q1 + j Q2 held constant forever."""
         d = self._design
         if d is None:
             raise AssertionError("no design")
-        nr = self.n_rigid
-        for r in range(self.n_modes):
-            x = float(p[r]) if r >= nr else 0.0  # the rigid high-pass stage blocks DC
-            self._za[r] = _steady_zi(np.ones(1), d.a[r], x)
-            self._hist[r] = x / float(np.sum(d.a[r]))
-        for r in range(nr):
-            self._zp[r] = _steady_zi(d.pre_b, d.pre_a, float(p[r]))
+        g = self.participation
+        self._zc = []
+        for c in d.chains:
+            self._zc.append(np.asarray(c.zi_unit * x, dtype=np.complex128))
+            v = x * c.dc_gain  # the cascade's steady output (0 through the rigid high-pass)
+            y = g[c.lo : c.hi, 0] * v.real + g[c.lo : c.hi, 1] * v.imag
+            self._hist[c.lo : c.hi] = y[:, None]
 
-    def steady_response(self, p: _FloatArray) -> tuple[_FloatArray, _FloatArray]:
-        """(eta, eta') (n_modes,) in the steady state under constant modal force ``p``."""
+    def steady_response(self, q: _FloatArray) -> tuple[_FloatArray, _FloatArray]:
+        """(eta, eta') (n_modes,) in the steady state under constant forces ``q`` = (Q1, Q2)."""
+        p = self.participation @ np.asarray(q, dtype=float)
         eta = np.zeros(self.n_modes)
         nr = self.n_rigid
         eta[nr:] = p[nr:] / self.omega[nr:] ** 2
@@ -446,9 +520,9 @@ class ModalIntegrator:
         n = self.n_modes
         if ta.size == 0:
             return ta, np.zeros((n, 0)), np.zeros((n, 0))
-        g = self.participation
-        p = g[:, :1] * f1 + g[:, 1:] * f2  # (n_modes, N) modal forces
-        runs = self._runs(ta, f1, f2, p)
+        x = np.empty(ta.size, dtype=np.complex128)  # the forces as Q1 + j Q2
+        x.real, x.imag = f1, f2
+        runs = self._runs(ta, f1, f2, x)
         outs = [self._run(*run) for run in runs]
         if not outs:
             return np.empty(0), np.zeros((n, 0)), np.zeros((n, 0))
@@ -461,7 +535,7 @@ class ModalIntegrator:
         )
 
     def _runs(
-        self, t: _FloatArray, f1: _FloatArray, f2: _FloatArray, p: _FloatArray
+        self, t: _FloatArray, f1: _FloatArray, f2: _FloatArray, p: _ComplexArray
     ) -> list[_Run]:
         """Screen a block and split it into runs on one uniform grid (vectorised).
 
@@ -488,7 +562,7 @@ class ModalIntegrator:
         finite = np.isfinite(t) & np.isfinite(f1) & np.isfinite(f2)
         if not finite.all():
             self.counts["nonfinite"] += int(t.size - np.count_nonzero(finite))
-            t, p = t[finite], p[:, finite]
+            t, p = t[finite], p[finite]
         runs: list[_Run] = []
         have_prev = self._last_p is not None
         last = self._last_t if have_prev else -math.inf
@@ -498,25 +572,25 @@ class ModalIntegrator:
             before = np.maximum.accumulate(np.concatenate([[last], t[:-1]]))
             jump = np.flatnonzero(t < before - opts.gap_limit_s)
             cut = int(jump[0]) if jump.size else t.size
-            part_t, part_p = t[:cut], p[:, :cut]
+            part_t, part_p = t[:cut], p[:cut]
             later = part_t > before[:cut]
             if not later.all():
                 dup = int(np.count_nonzero(part_t == before[:cut]))
                 self.counts["duplicate"] += dup
                 self.counts["out_of_order"] += int(part_t.size - np.count_nonzero(later)) - dup
-                part_t, part_p = part_t[later], part_p[:, later]
+                part_t, part_p = part_t[later], part_p[later]
             last, T, have_prev = self._split_uniform(part_t, part_p, last, T, have_prev, runs, tol)
             if cut < t.size:
                 self.counts["time_jump"] += 1
                 self.resets += 1
                 have_prev, last = False, -math.inf
-            t, p = t[cut:], p[:, cut:]
+            t, p = t[cut:], p[cut:]
         return runs
 
     def _split_uniform(
         self,
         t: _FloatArray,
-        p: _FloatArray,
+        p: _ComplexArray,
         last: float,
         T: float,
         have_prev: bool,
@@ -614,14 +688,14 @@ class ModalIntegrator:
                 steps = np.concatenate(parts)
                 self.counts["interpolated"] += int(np.sum(steps - 1))
                 uniform = bool(np.all(steps == 1))
-                runs.append(_Run(t[i:j], p[:, i:j], None if uniform else steps, run_mode, T))
+                runs.append(_Run(t[i:j], p[i:j], None if uniform else steps, run_mode, T))
                 last = float(t[j - 1])
                 self._last_nominal = nom
                 have_prev = True
             if next_mode == "redesign" and j < n:
                 # The sample that completed the streak starts a run at the new interval.
                 T = next_T
-                runs.append(_Run(t[j : j + 1], p[:, j : j + 1], None, "redesign", T))
+                runs.append(_Run(t[j : j + 1], p[j : j + 1], None, "redesign", T))
                 last = self._last_nominal = float(t[j])
                 self._anchor_t, self._anchor_steps, self._grid_T = last, 0, T
                 j += 1
@@ -669,7 +743,7 @@ class ModalIntegrator:
     def _run(
         self,
         t: _FloatArray,
-        p: _FloatArray,
+        p: _ComplexArray,
         steps: NDArray[np.intp] | None,
         restart: str | None,
         interval_s: float,
@@ -678,16 +752,16 @@ class ModalIntegrator:
         head: tuple[_FloatArray, _FloatArray] | None = None
         if restart == "start":
             # First sample of a record or after a reset: the steady state under its force.
-            first = p[:, 0]
-            head = self.steady_response(first)
-            self._last_p = first.copy()
+            first = complex(p[0])
+            head = self.steady_response(np.array([first.real, first.imag]))
+            self._last_p = first
             self._last_t = float(t[0])
             if self._design is not None:
                 self._steady_state(first)
-            p, t = p[:, 1:], t[1:]
+            p, t = p[1:], t[1:]
             if steps is not None:
                 steps = steps[1:]
-            if p.shape[1] == 0:
+            if p.size == 0:
                 return head[0][:, None], head[1][:, None]
         elif restart == "retune":
             self._design = self.design(interval_s)
@@ -697,16 +771,16 @@ class ModalIntegrator:
             self._design = self.design(interval_s)
             self._steady_state(self._last_p)
         eta, vel = self._filter(p, steps)
-        self._last_p = p[:, -1].copy()
+        self._last_p = complex(p[-1])
         self._last_t = float(t[-1])
         if head is not None:
             return np.hstack([head[0][:, None], eta]), np.hstack([head[1][:, None], vel])
         return eta, vel
 
     def _filter(
-        self, p: _FloatArray, steps: NDArray[np.intp] | None
+        self, q: _ComplexArray, steps: NDArray[np.intp] | None
     ) -> tuple[_FloatArray, _FloatArray]:
-        """Run the filters from the current state over modal forces ``p`` (n_modes, m).
+        """Run the filters from the current state over the forces ``q`` = Q1 + j Q2 (m,).
 
         ``steps``: grid steps from the previous sample to each sample (None: all 1); over
         missing samples the force is interpolated linearly.
@@ -714,37 +788,44 @@ class ModalIntegrator:
         d = self._design
         if d is None or self._last_p is None:
             raise AssertionError("filter without state")
-        n = self.n_modes
         sel: NDArray[np.intp] | None = None
         if steps is not None:
             pos = np.cumsum(steps)
             grid = np.arange(1, int(pos[-1]) + 1)
             xp = np.concatenate([[0], pos])
-            u = np.empty((n, grid.size))
-            for r in range(n):
-                u[r] = np.interp(grid, xp, np.concatenate([[self._last_p[r]], p[r]]))
+            x = np.empty(grid.size, dtype=np.complex128)
+            last = self._last_p
+            x.real = np.interp(grid, xp, np.concatenate([[last.real], q.real]))
+            x.imag = np.interp(grid, xp, np.concatenate([[last.imag], q.imag]))
             sel = pos - 1
         else:
-            u = p
-        m = u.shape[1]
-        nr = self.n_rigid
+            x = q
+        m = x.size
+        n = self.n_modes
+        k = _FIR - 1
+        g = self.participation
+        # Each chain: one pass of its all-pole cascade over Q1 + j Q2 (sosfilt, carried state),
+        # y_r = g_r1 Re(v) + g_r2 Im(v) per mode, then the short FIRs of eta and eta' over y_r.
+        yext = np.empty((n, k + m))
+        yext[:, :k] = self._hist
+        tmp = np.empty(m)
+        for i, c in enumerate(d.chains):
+            v, self._zc[i] = sosfilt(c.sos, x, zi=self._zc[i])
+            # y_r = g_r1 Re(v) + g_r2 Im(v), straight into the FIRs' input rows (elementwise:
+            # the same rounding whatever the block length).
+            vr, vi = v.real, v.imag
+            for r in range(c.lo, c.hi):
+                y = yext[r, k:]
+                np.multiply(vr, g[r, 0], out=y)
+                np.multiply(vi, g[r, 1], out=tmp)
+                y += tmp
         eta = np.empty((n, m))
         vel = np.empty((n, m))
-        k = _TAPS - 1
-        # Output stage: the all-pole part v = x / a(z) by lfilter (C speed, carried state),
-        # the numerators of eta and eta' as short convolutions over v (one IIR pass per mode).
-        vext = np.empty((n, k + m))
-        vext[:, :k] = self._hist
-        if nr:
-            # The rigid modes share their filters: one 2-D call per stage.
-            hp, self._zp = lfilter(d.pre_b, d.pre_a, u[:nr], axis=1, zi=self._zp)
-            vext[:nr, k:], self._za[:nr] = lfilter([1.0], d.a[0], hp, axis=1, zi=self._za[:nr])
-        for r in range(nr, n):
-            vext[r, k:], self._za[r] = lfilter([1.0], d.a[r], u[r], zi=self._za[r])
-        for r in range(n):
-            eta[r] = np.convolve(vext[r], d.disp[r], "valid")
-            vel[r] = np.convolve(vext[r], d.vel[r], "valid")
-        self._hist = vext[:, -k:].copy()
+        for c in d.chains:
+            for j, r in enumerate(range(c.lo, c.hi)):
+                eta[r] = np.convolve(yext[r], c.disp[j], "valid")
+                vel[r] = np.convolve(yext[r], c.vel[j], "valid")
+        self._hist = yext[:, -k:].copy()
         if sel is not None:
             eta, vel = eta[:, sel], vel[:, sel]
         return eta, vel
@@ -754,7 +835,7 @@ class _Run(NamedTuple):
     """A run of samples on one uniform grid (see :meth:`ModalIntegrator._runs`)."""
 
     t: _FloatArray
-    p: _FloatArray
+    p: _ComplexArray  # the forces Q1 + j Q2
     steps: NDArray[np.intp] | None
     restart: str | None
     interval_s: float
