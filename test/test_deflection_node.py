@@ -262,8 +262,10 @@ def test_bad_inputs_counted_and_good_data_kept(harness):
             harness.send_sample("left", t[i - 5], 5.0)  # out of order
     # A malformed batch: wrong column label.
     harness.send_batch(t[:3] + 10, np.ones(3), np.ones(3), label="t,l,r")
+    # An empty batch (N = 0): refused and counted too, not taken silently.
+    harness.send_batch(np.empty(0), np.empty(0), np.empty(0))
     harness.spin(lambda: len(harness.wheels) == good)
-    harness.spin(lambda: harness.node.malformed.get("/contact_force/batch", 0) == 1)
+    harness.spin(lambda: harness.node.malformed.get("/contact_force/batch", 0) == 2)
     # An array published before the last rejection was counted may still be in flight: wait
     # (bounded) for the first one that has counted the malformed batch.
     harness.diag.clear()
@@ -271,7 +273,7 @@ def test_bad_inputs_counted_and_good_data_kept(harness):
     def counted():
         st = harness.inputs_status()
         return st is not None and any(
-            v.key == "malformed./contact_force/batch" and v.value == "1" for v in st.values
+            v.key == "malformed./contact_force/batch" and v.value == "2" for v in st.values
         )
 
     harness.spin(counted, 5.0)
@@ -281,7 +283,7 @@ def test_bad_inputs_counted_and_good_data_kept(harness):
     assert kv["left.rejected.duplicate"] == "1"
     assert kv["left.rejected.out_of_order"] == "1"
     assert kv["right.rejected.unmatched"] == "1"
-    assert kv["malformed./contact_force/batch"] == "1"
+    assert kv["malformed./contact_force/batch"] == "2"
     assert st.level in (b"\x01", b"\x02")
     assert st.hardware_id == WS.id
     # Still publishing good data afterwards.
@@ -349,6 +351,7 @@ def test_runtime_parameter_refused_or_applied(harness):
     assert spin_until(harness.executor, client.services_are_ready, 10.0)
     for name, bad, why in (
         ("gap_limit_s", -1.0, "must be > 0"),
+        ("jump_confirm_s", 0.0, "must be > 0"),
         ("wheelset.wheel_position", 1.5, "wheels overlap"),
         ("profile_stations", [0.0, 9.0], "off the axle"),
         ("model.elastic_modes", "two", "integer"),
@@ -365,6 +368,10 @@ def test_runtime_parameter_refused_or_applied(harness):
     harness.spin(fut.done, 10.0)
     assert fut.result().results[0].successful
     assert harness.node.pipeline.integrator.options.rigid_highpass_hz == 0.5
+    fut = client.set_parameters([Parameter("jump_confirm_s", value=0.25)])
+    harness.spin(fut.done, 10.0)
+    assert fut.result().results[0].successful
+    assert harness.node.pipeline.integrator.options.jump_confirm_s == 0.25
     # A longer gap limit applies to the input health too: a 10 ms hole is no gap any more.
     fut = client.set_parameters([Parameter("gap_limit_s", value=0.02)])
     harness.spin(fut.done, 10.0)

@@ -336,7 +336,7 @@ def test_lagging_per_sample_copies_are_rejected_and_a_loop_still_resets(harness)
     assert h.node.pipeline.samples == n  # every batch row
     assert h.node.pipeline.resets == 0
     st = h.wait_status("inputs", lambda s: kv(s)["pipeline.rows"] == str(n))
-    assert kv(st)["resets"] == "0"
+    assert kv(st)["aligner.resets"] == "0"
     rejected = sum(int(kv(st)[f"{c}.rejected.out_of_order"]) for c in CHANNELS)
     assert node.aligner.held == dict.fromkeys(CHANNELS, 1)  # the last copies: no batch after
     assert rejected == copies - 4

@@ -356,6 +356,14 @@ def test_parse_batch_names_the_bad_field(field, value, match):
         parse_batch(msg, "contact_force/batch")
 
 
+def test_an_empty_batch_is_rejected_by_name():
+    """N = 0 is refused (and so counted as malformed by the nodes and the replay), not taken
+    silently as a message that carried nothing."""
+    msg, _ = _batch(0)
+    with pytest.raises(InputError, match=r"topic contact_force/batch: layout.dim\[0\].size is 0"):
+        parse_batch(msg, "contact_force/batch")
+
+
 def test_stamp_conversions():
     sec, ns = seconds_to_stamp_parts(12.25 + 3e-9)
     assert (sec, ns) == (12, 250000003)

@@ -107,6 +107,8 @@ def parse_columns(msg: Any, topic: str, labels: str | Sequence[str]) -> NDArray[
     if int(d1.stride) != k:
         raise InputError(f"topic {topic}: layout.dim[1].stride must be {k}, got {d1.stride}")
     n = int(d0.size)
+    if n == 0:
+        raise InputError(f"topic {topic}: layout.dim[0].size is 0: an empty batch has no samples")
     if int(d0.stride) != k * n:
         raise InputError(
             f"topic {topic}: layout.dim[0].stride must be {k} x size = {k * n}, got {d0.stride}"

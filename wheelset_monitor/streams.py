@@ -204,7 +204,7 @@ class InputHealth:
             for reason in sorted(h.rejected):
                 out.append((f"{name}.rejected.{reason}", str(h.rejected[reason])))
         out.append(("rejected_total", str(self.rejected_total)))
-        out.append(("resets", str(self.resets)))
+        out.append(("aligner.resets", str(self.resets)))  # time-base restarts of the aligner
         return out
 
 

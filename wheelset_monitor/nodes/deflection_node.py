@@ -113,6 +113,12 @@ PARAMETERS: list[ParamSpec] = [
     ParamSpec("gap_limit_s", 0.005, "a longer interval resets the integrator [s]", positive),
     ParamSpec("interval_tolerance", 0.1, "accepted interval jitter, relative [1]", _fraction),
     ParamSpec(
+        "jump_confirm_s",
+        1.0,
+        "a jump back in time resets the integrator once the new times went on this long [s]",
+        positive,
+    ),
+    ParamSpec(
         "rigid_highpass_hz",
         0.2,
         "corner of the rigid-body high-pass (total outputs) [Hz]",
@@ -152,6 +158,7 @@ def options_from(pset: ParameterSet) -> DeflectionOptions:
         integrator=IntegratorOptions(
             gap_limit_s=v["gap_limit_s"],
             interval_tolerance=v["interval_tolerance"],
+            jump_confirm_s=v["jump_confirm_s"],
             rigid_highpass_hz=v["rigid_highpass_hz"],
             rigid_highpass_damping=v["rigid_highpass_damping"],
         ),
