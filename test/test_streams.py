@@ -276,6 +276,31 @@ def test_one_stray_future_sample_costs_no_reset():
     assert 9e9 not in got_v
 
 
+def test_a_stray_future_sample_at_the_end_of_a_batch_expires_nothing():
+    """Batches: the left one ends with a sample stamped 5 s ahead and comes before the right
+    one. The stray must not expire the waiting samples (the left batch's own, here): every row
+    but the stray's pairs, the stray is rejected once the left channel goes on, no reset."""
+    t, vals = _stream(2000)
+    al = SampleAligner(["left", "right"], DT / 4, horizon_s=1.0)
+    left = vals[:, 0].copy()
+    t_left = t.copy()
+    t_left[199] += 5.0  # the last sample of the first left batch
+    rows = []
+    for lo in range(0, t.size, 200):
+        s = slice(lo, lo + 200)
+        rows.append(al.push("left", t_left[s], left[s]))
+        rows.append(al.push("right", t[s], vals[s, 1]))
+    got_t, got_v = _collect(rows)
+    health = al.health.channels
+    assert health["left"].rejected.get("expired", 0) == 0
+    assert health["right"].rejected.get("expired", 0) == 0
+    assert health["left"].rejected.get("out_of_order") == 1  # the stray
+    assert health["right"].rejected.get("unmatched") == 1  # the stray's partner
+    assert al.health.resets == 0
+    np.testing.assert_array_equal(got_t, np.delete(t, 199))
+    np.testing.assert_array_equal(got_v, np.delete(vals, 199, axis=0))
+
+
 def test_input_health_rates_and_gaps():
     h = InputHealth(["a"], gap_limit_s=0.01)
     t = np.arange(2000) / 2000.0

@@ -34,7 +34,10 @@ Rules, per channel:
 - a sample that can no longer be matched (the other channels have moved past it by more than the
   tolerance) is dropped (``unmatched``); a sample waiting longer than ``horizon_s`` (in data time,
   behind the newest sample of any channel) for a partner that never comes is dropped
-  (``expired``), e.g. when one channel has stopped.
+  (``expired``), e.g. when one channel has stopped. A sample stamped more than ``horizon_s``
+  after its channel's previous one does not move that clock until the channel goes on from
+  it: a lone stray stamped far ahead (rejected once its channel's next sample comes) expires
+  nobody's waiting samples.
 
 The tolerance should be below half the smallest sample interval, so that a sample has at most
 one candidate partner per channel. Push the channels in interleaved pieces spanning less than the
@@ -262,7 +265,10 @@ class SampleAligner:
         self._t: list[NDArray[np.float64]] = [_EMPTY] * k
         self._v: list[NDArray[np.float64]] = [_EMPTY] * k
         self._last: list[float] = [-math.inf] * k
-        self._newest = -math.inf
+        # Per channel, the newest time that expires others' samples: the last sample's, once a
+        # sample within horizon_s of it came before it (one stray stamped far ahead, which the
+        # channel's next sample shows up, must not expire the other channels' waiting samples).
+        self._vouched: list[float] = [-math.inf] * k
         # Held samples of an unconfirmed jump back, per channel (pieces, strictly increasing).
         self._held_t: list[list[NDArray[np.float64]]] = [[] for _ in range(k)]
         self._held_v: list[list[NDArray[np.float64]]] = [[] for _ in range(k)]
@@ -288,8 +294,8 @@ class SampleAligner:
             self._t[i] = _EMPTY
             self._v[i] = _EMPTY
             self._last[i] = -math.inf
+            self._vouched[i] = -math.inf
             self._drop_held(i)
-        self._newest = -math.inf
         self.health.resets += 1
 
     def push(self, channel: str, t: ArrayLike, values: ArrayLike) -> AlignedRows:
@@ -336,8 +342,12 @@ class SampleAligner:
         self.health.accepted(self.names[i], t)
         self._t[i] = np.concatenate((self._t[i], t)) if self._t[i].size else t
         self._v[i] = np.concatenate((self._v[i], v)) if self._v[i].size else v
+        prev = float(t[-2]) if t.size > 1 else self._last[i]
         self._last[i] = float(t[-1])
-        self._newest = max(self._newest, self._last[i])
+        if not math.isfinite(prev) or self._last[i] - prev <= self.horizon_s:
+            self._vouched[i] = self._last[i]
+        else:
+            self._vouched[i] = max(self._vouched[i], prev)
 
     def _hold(self, i: int, t: NDArray[np.float64], v: NDArray[np.float64]) -> None:
         if not self._held_n[i]:
@@ -366,11 +376,11 @@ class SampleAligner:
             self.health.rejected(name, "reset", int(self._t[c].size))
             self._t[c], self._v[c] = _EMPTY, _EMPTY
             self._last[c] = -math.inf
+            self._vouched[c] = -math.inf
             if self._held_n[c]:
                 ht, hv = np.concatenate(self._held_t[c]), np.concatenate(self._held_v[c])
                 self._drop_held(c)
                 self._accept(c, ht, hv)
-        self._newest = max(self._last)
         self.health.resets += 1
 
     def _ahead_of_others(self, i: int, t: float) -> bool:
@@ -386,7 +396,7 @@ class SampleAligner:
         self.health.rejected(self.names[i], "out_of_order", int(tc.size - cut))
         self._t[i], self._v[i] = tc[:cut], self._v[i][:cut]
         self._last[i] = float(tc[cut - 1]) if cut else -math.inf
-        self._newest = max(self._last)
+        self._vouched[i] = min(self._vouched[i], self._last[i])
 
     def _screen(
         self, i: int, t: NDArray[np.float64], v: NDArray[np.float64], parts: list[AlignedRows]
@@ -516,7 +526,7 @@ class SampleAligner:
         return AlignedRows(rows_t, vals)
 
     def _expire(self) -> None:
-        limit = self._newest - self.horizon_s
+        limit = max(self._vouched) - self.horizon_s
         for c in range(len(self.names)):
             tc = self._t[c]
             if tc.size and tc[0] < limit:
