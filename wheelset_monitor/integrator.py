@@ -548,17 +548,9 @@ class ModalIntegrator:
         tol = opts.interval_tolerance
         design_T = self._design.interval_s if self._design is not None else math.nan
         if self._last_p is not None and self._design is not None:
-            # Fast path: continuing the last sample, uniform within tolerance, all finite.
-            g = self._grid_T
-            k0 = self._anchor_steps
-            # Grid times from the anchor (not accumulated: near 1.8e9 s each addition rounds).
-            nominal = self._anchor_t + (k0 + np.arange(1, t.size + 1)) * g
-            tuned = abs(g - design_T) <= _RETUNE * design_T
-            quiet = k0 + t.size < max(16, 1 << k0.bit_length())  # no refinement due
-            if tuned and quiet and np.all(np.abs(t - nominal) <= tol * g) and np.isfinite(p).all():
-                self._last_nominal = float(nominal[-1])
-                self._anchor_steps = k0 + t.size
-                return [_Run(t, p, None, None, design_T)]
+            fast = self._fast_run(t, p, design_T, tol)
+            if fast is not None:
+                return [fast]
         finite = np.isfinite(t) & np.isfinite(f1) & np.isfinite(f2)
         if not finite.all():
             self.counts["nonfinite"] += int(t.size - np.count_nonzero(finite))
@@ -586,6 +578,55 @@ class ModalIntegrator:
                 have_prev, last = False, -math.inf
             t, p = t[cut:], p[cut:]
         return runs
+
+    def _fast_run(
+        self, t: _FloatArray, p: _ComplexArray, design_T: float, tol: float
+    ) -> _Run | None:
+        """The block as one run if it continues the last sample on the grid (the usual case).
+
+        Every sample one grid step after the previous within the tolerance, all finite, the
+        design tuned to the grid; grid refinements due in the block (see the module docstring)
+        are made here exactly as :meth:`_split_uniform` makes them, unless one needs a re-tune.
+        None (and nothing changed): the general path has to split the block.
+        """
+        g = self._grid_T
+        if not abs(g - design_T) <= _RETUNE * design_T:
+            return None
+        anchor = self._anchor_t
+        k0 = self._anchor_steps
+        n = t.size
+        # Grid times from the anchor (not accumulated: near 1.8e9 s each addition rounds).
+        steps = k0 + np.arange(1, n + 1, dtype=np.float64)
+        dev = np.abs(t - (anchor + steps * g))
+        if not (bool(np.all(dev <= tol * g)) and bool(np.isfinite(p).all())):
+            return None
+        j = 0  # samples before j are on the grid g (refined up to there)
+        while True:
+            due = max(16, 1 << k0.bit_length())  # the next refinement, in steps from the anchor
+            j_due = j + (due - k0) - 1
+            if j_due >= n:
+                break
+            # The first sample from the due one on that lies on the grid to float resolution.
+            exact = dev[j_due:] <= 64.0 * np.spacing(np.abs(t[j_due:]))
+            hit = np.flatnonzero(exact)
+            if not hit.size:
+                break
+            j_ref = j_due + int(hit[0])
+            k_ref = k0 + (j_ref - j) + 1
+            g_new = (float(t[j_ref]) - anchor) / k_ref
+            if abs(g_new - g) <= 0.5 * self.options.interval_tolerance * g:
+                if not abs(g_new - design_T) <= _RETUNE * design_T:
+                    return None  # a re-tune: the general path splits the run there
+                g = g_new
+                rest = slice(j_ref + 1, n)
+                dev[rest] = np.abs(t[rest] - (anchor + steps[rest] * g))
+                if not bool(np.all(dev[rest] <= tol * g)):
+                    return None
+            k0, j = k_ref, j_ref + 1
+        self._grid_T = g
+        self._anchor_steps = self._anchor_steps + n
+        self._last_nominal = anchor + float(self._anchor_steps) * g
+        return _Run(t, p, None, None, design_T)
 
     def _split_uniform(
         self,
