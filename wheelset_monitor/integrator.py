@@ -211,8 +211,8 @@ class _Chain:
     sos: _FloatArray  # (n_sections, 6)
     zi_unit: _FloatArray  # (n_sections, 2): sosfilt state under a unit constant input
     dc_gain: float  # the cascade's static gain (0 with the rigid high-pass)
-    disp: _FloatArray  # (hi - lo, _FIR)
-    vel: _FloatArray  # (hi - lo, _FIR)
+    disp: tuple[_FloatArray, ...]  # per mode, at most _FIR taps (trailing zeros trimmed)
+    vel: tuple[_FloatArray, ...]
 
 
 @dataclass(frozen=True)
@@ -234,6 +234,15 @@ def _pad(b: _FloatArray, taps: int = _TAPS) -> _FloatArray:
     return np.concatenate([b, np.zeros(taps - b.size)])
 
 
+def _trim(b: _FloatArray) -> _FloatArray:
+    """FIR taps without trailing zeros (each costs time in np.convolve), at most _FIR."""
+    nz = np.flatnonzero(b)
+    out = b[: int(nz[-1]) + 1] if nz.size else b[:1]
+    if out.size > _FIR:
+        raise AssertionError(f"FIR longer than {_FIR} taps")
+    return np.ascontiguousarray(out)
+
+
 def _chain(
     lo: int, hi: int, sections: list[tuple[_FloatArray, _FloatArray]], disp: list, vel: list
 ) -> _Chain:
@@ -248,8 +257,8 @@ def _chain(
         sos,
         np.asarray(sosfilt_zi(sos), dtype=np.float64),
         dc,
-        np.array([_pad(np.asarray(b, dtype=float), _FIR) for b in disp]),
-        np.array([_pad(np.asarray(b, dtype=float), _FIR) for b in vel]),
+        tuple(_trim(np.asarray(b, dtype=float)) for b in disp),
+        tuple(_trim(np.asarray(b, dtype=float)) for b in vel),
     )
 
 
@@ -448,6 +457,14 @@ class ModalIntegrator:
             return ta, np.zeros((n, 0)), np.zeros((n, 0))
         if self._held:
             return self._process_held(ta, f1, f2)
+        if self._last_p is not None and self._design is not None:
+            # The usual case first: the block continues the last sample on the grid.
+            x = np.empty(ta.size, dtype=np.complex128)  # the forces as Q1 + j Q2
+            x.real, x.imag = f1, f2
+            fast = self._fast_run(ta, x, self._design.interval_s, self.options.interval_tolerance)
+            if fast is not None:
+                eta, vel = self._run(*fast)
+                return ta, eta, vel
         # A jump back by more than the gap limit: the samples before it are processed, those
         # from it on held until confirmed (a new time base) or refuted (stale samples).
         gap = self.options.gap_limit_s
@@ -596,9 +613,13 @@ class ModalIntegrator:
         k0 = self._anchor_steps
         n = t.size
         # Grid times from the anchor (not accumulated: near 1.8e9 s each addition rounds).
-        steps = k0 + np.arange(1, n + 1, dtype=np.float64)
-        dev = np.abs(t - (anchor + steps * g))
-        if not (bool(np.all(dev <= tol * g)) and bool(np.isfinite(p).all())):
+        steps = np.arange(k0 + 1, k0 + n + 1, dtype=np.float64)
+        dev = np.multiply(steps, g)
+        dev += anchor
+        np.subtract(t, dev, out=dev)
+        np.abs(dev, out=dev)
+        # (NaN anywhere fails both tests; a finite sum means finite forces.)
+        if not (float(dev.max()) <= tol * g and math.isfinite(float(np.sum(p.view(np.float64))))):
             return None
         j = 0  # samples before j are on the grid g (refined up to there)
         while True:
@@ -864,8 +885,9 @@ class ModalIntegrator:
         vel = np.empty((n, m))
         for c in d.chains:
             for j, r in enumerate(range(c.lo, c.hi)):
-                eta[r] = np.convolve(yext[r], c.disp[j], "valid")
-                vel[r] = np.convolve(yext[r], c.vel[j], "valid")
+                bd, bv = c.disp[j], c.vel[j]
+                eta[r] = np.convolve(yext[r, k + 1 - bd.size :], bd, "valid")
+                vel[r] = np.convolve(yext[r, k + 1 - bv.size :], bv, "valid")
         self._hist = yext[:, -k:].copy()
         if sel is not None:
             eta, vel = eta[:, sel], vel[:, sel]
