@@ -306,6 +306,7 @@ class ModalIntegrator:
         # Samples (t, q1, q2) of an unconfirmed jump back in time, and their first time.
         self._held: list[tuple[_FloatArray, _FloatArray, _FloatArray]] = []
         self._held_first = math.nan
+        self._ramp = np.arange(1, 2, dtype=np.float64)  # 1, 2, ... (grown on demand)
 
     # --- design -----------------------------------------------------------------------------
     def design(self, interval_s: float) -> _Design:
@@ -613,7 +614,9 @@ class ModalIntegrator:
         k0 = self._anchor_steps
         n = t.size
         # Grid times from the anchor (not accumulated: near 1.8e9 s each addition rounds).
-        steps = np.arange(k0 + 1, k0 + n + 1, dtype=np.float64)
+        if self._ramp.size < n:
+            self._ramp = np.arange(1, max(n, 2 * self._ramp.size) + 1, dtype=np.float64)
+        steps = self._ramp[:n] + float(k0)  # 1 .. n steps on (exact: integers below 2^53)
         dev = np.multiply(steps, g)
         dev += anchor
         np.subtract(t, dev, out=dev)
@@ -627,12 +630,18 @@ class ModalIntegrator:
             j_due = j + (due - k0) - 1
             if j_due >= n:
                 break
-            # The first sample from the due one on that lies on the grid to float resolution.
-            exact = dev[j_due:] <= 64.0 * np.spacing(np.abs(t[j_due:]))
-            hit = np.flatnonzero(exact)
+            # The first sample from the due one on that lies on the grid to float resolution
+            # (looked for near the due one first: it usually is the due one).
+            hit = np.empty(0, dtype=np.intp)
+            for lo, hi in ((j_due, min(n, j_due + 64)), (j_due + 64, n)):
+                if lo < hi:
+                    ok = dev[lo:hi] <= 64.0 * np.spacing(np.abs(t[lo:hi]))
+                    hit = lo + np.flatnonzero(ok)
+                    if hit.size:
+                        break
             if not hit.size:
                 break
-            j_ref = j_due + int(hit[0])
+            j_ref = int(hit[0])
             k_ref = k0 + (j_ref - j) + 1
             g_new = (float(t[j_ref]) - anchor) / k_ref
             if abs(g_new - g) <= 0.5 * self.options.interval_tolerance * g:
