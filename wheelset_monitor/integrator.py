@@ -114,6 +114,7 @@ _STREAK = 16  # consecutive off-grid intervals that mean a new sample rate
 _RETUNE = 1e-5  # the refined grid interval differs this much (relative): filters re-designed
 
 _TAPS = 4  # numerator length of every output filter (padded with zeros)
+_CHUNK = 65536  # samples filtered per pass (cache-sized)
 _FIR = _TAPS + 2  # taps of the FIR stage of a chain (a numerator times a partner's denominator)
 _FloatArray = NDArray[np.float64]
 _ComplexArray = NDArray[np.complex128]
@@ -873,6 +874,22 @@ class ModalIntegrator:
             x = q
         m = x.size
         n = self.n_modes
+        eta = np.empty((n, m))
+        vel = np.empty((n, m))
+        # In chunks that stay in the cache (long blocks were up to 2x slower per sample).
+        for lo in range(0, m, _CHUNK):
+            hi = min(m, lo + _CHUNK)
+            self._filter_chunk(d, x[lo:hi], eta[:, lo:hi], vel[:, lo:hi])
+        if sel is not None:
+            eta, vel = eta[:, sel], vel[:, sel]
+        return eta, vel
+
+    def _filter_chunk(
+        self, d: _Design, x: _ComplexArray, eta: _FloatArray, vel: _FloatArray
+    ) -> None:
+        """The filters over ``x`` (m,) from the current state, into ``eta``, ``vel`` (n, m)."""
+        m = x.size
+        n = self.n_modes
         k = _FIR - 1
         g = self.participation
         # Each chain: one pass of its all-pole cascade over Q1 + j Q2 (sosfilt, carried state),
@@ -890,17 +907,12 @@ class ModalIntegrator:
                 np.multiply(vr, g[r, 0], out=y)
                 np.multiply(vi, g[r, 1], out=tmp)
                 y += tmp
-        eta = np.empty((n, m))
-        vel = np.empty((n, m))
         for c in d.chains:
             for j, r in enumerate(range(c.lo, c.hi)):
                 bd, bv = c.disp[j], c.vel[j]
                 eta[r] = np.convolve(yext[r, k + 1 - bd.size :], bd, "valid")
                 vel[r] = np.convolve(yext[r, k + 1 - bv.size :], bv, "valid")
         self._hist = yext[:, -k:].copy()
-        if sel is not None:
-            eta, vel = eta[:, sel], vel[:, sel]
-        return eta, vel
 
 
 class _Run(NamedTuple):
