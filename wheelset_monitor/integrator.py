@@ -459,6 +459,14 @@ class ModalIntegrator:
             return ta, np.zeros((n, 0)), np.zeros((n, 0))
         if self._held:
             return self._process_held(ta, f1, f2)
+        if (self._last_p is None or self._design is None) and ta.size > 2:
+            # Starting: the first two samples set the state and the design, the rest can then
+            # take the fast path (the same output as one pass: the filters are block-invariant).
+            head = self._process_block(ta[:2], f1[:2], f2[:2])
+            rest = (ta[2:], f1[2:], f2[2:])
+            if self._last_p is None or self._design is None:
+                return self._join(head, self._process_block(*rest))
+            return self._join(head, self.process(*rest))
         if self._last_p is not None and self._design is not None:
             # The usual case first: the block continues the last sample on the grid.
             x = np.empty(ta.size, dtype=np.complex128)  # the forces as Q1 + j Q2
