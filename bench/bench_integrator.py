@@ -24,7 +24,7 @@ from wheelset_monitor.model import AssumedModesModel
 from wheelset_monitor.params import WheelsetParams
 
 FS = 2000.0
-ROUNDS = 4
+ROUNDS = 7
 
 
 def modal_state_space(model):
@@ -94,16 +94,21 @@ def main() -> None:
     u_l = q[:, :n_lsim].T
     sysd = cont2discrete((a, b, c_full, np.zeros((c_full.shape[0], 2))), 1.0 / FS, method="foh")
 
-    # Interleaved rounds (this, lsim, dlsim, ...), the best of each: a machine whose speed
-    # drifts during the run (a shared host) then moves every method alike, not one of them.
-    t_ours = t_lsim = t_dlsim = np.inf
+    # Interleaved rounds (this, lsim, dlsim, this, ...): the speed of a shared host drifts by
+    # up to 1.5x within a minute here, so a ratio is only taken between neighbours in time.
+    # Rates: the best of all rounds; ratios: the median (and range) of the rounds' ratios.
+    rounds = []
     for _ in range(ROUNDS):
-        t_ours = min(t_ours, best_time(ours, 2))
-        t_lsim = min(
-            t_lsim,
-            best_time(lambda: lsim((a, b, c_full, np.zeros((c_full.shape[0], 2))), u_l, t_l), 1),
-        )
-        t_dlsim = min(t_dlsim, best_time(lambda: dlsim(sysd, u_l, t=t_l), 1))
+        t1 = best_time(ours, 2)
+        t2 = best_time(lambda: lsim((a, b, c_full, np.zeros((c_full.shape[0], 2))), u_l, t_l), 1)
+        t3 = best_time(lambda: dlsim(sysd, u_l, t=t_l), 1)
+        rounds.append((t1, t2, t3))
+    times = np.array(rounds)
+    t_ours, t_lsim, t_dlsim = times.min(axis=0)
+    per_round = {
+        "scipy.signal.lsim": (times[:, 1] / n_lsim) / (times[:, 0] / n_big),
+        "scipy.signal.dlsim (foh)": (times[:, 2] / n_lsim) / (times[:, 0] / n_big),
+    }
 
     n_ivp = 2000
     t_i = t_big[:n_ivp]
@@ -143,7 +148,7 @@ def main() -> None:
     ref = rows[0][1]
     print(
         f"Modal integration, 4-DOF model, 2 forces, {FS:.0f} Hz "
-        f"(best of {ROUNDS} interleaved rounds)"
+        f"({ROUNDS} interleaved rounds; steps/s: the best; ratios: the median round)"
     )
     print(
         f"{'method':28s} {'steps/s':>12s} {'ours / it':>10s} {'|H| err 250Hz':>14s} "
@@ -151,12 +156,18 @@ def main() -> None:
     )
     for name, rate, (amp, deg) in rows:
         ratio = ref / rate if np.isfinite(rate) else np.nan
+        if name in per_round:
+            ratio = float(np.median(per_round[name]))
         rate_s = f"{rate:12.3e}" if np.isfinite(rate) else f"{'-':>12s}"
         ratio_s = f"{ratio:10.1f}" if np.isfinite(ratio) else f"{'-':>10s}"
         amp_s = f"{100 * amp:13.3f}%" if np.isfinite(amp) else f"{'-':>14s}"
         deg_s = f"{deg:9.3f}d" if np.isfinite(deg) else f"{'-':>10s}"
         print(f"{name:28s} {rate_s} {ratio_s} {amp_s} {deg_s}")
     print(f"(input samples/s of the integrator: 2 x {ref:.3e} = {2 * ref:.3e})")
+    for name, r in per_round.items():
+        print(
+            f"ours / {name}, per round: median {np.median(r):.1f}, {r.min():.1f} to {r.max():.1f}"
+        )
 
 
 if __name__ == "__main__":
