@@ -308,6 +308,9 @@ class ModalIntegrator:
         self._held: list[tuple[_FloatArray, _FloatArray, _FloatArray]] = []
         self._held_first = math.nan
         self._ramp = np.arange(1, 2, dtype=np.float64)  # 1, 2, ... (grown on demand)
+        self._dev = np.empty(2)  # work buffer of the fast path
+        self._yext = np.empty((self.n_modes, _FIR))  # work buffers of the filters
+        self._tmp = np.empty(_FIR)
 
     # --- design -----------------------------------------------------------------------------
     def design(self, interval_s: float) -> _Design:
@@ -625,8 +628,9 @@ class ModalIntegrator:
         # Grid times from the anchor (not accumulated: near 1.8e9 s each addition rounds).
         if self._ramp.size < n:
             self._ramp = np.arange(1, max(n, 2 * self._ramp.size) + 1, dtype=np.float64)
-        steps = self._ramp[:n] + float(k0)  # 1 .. n steps on (exact: integers below 2^53)
-        dev = np.multiply(steps, g)
+            self._dev = np.empty(2 * self._ramp.size)
+        steps = np.add(self._ramp[:n], float(k0), out=self._dev[n : 2 * n])  # 1 .. n steps on
+        dev = np.multiply(steps, g, out=self._dev[:n])
         dev += anchor
         np.subtract(t, dev, out=dev)
         np.abs(dev, out=dev)
@@ -902,9 +906,13 @@ class ModalIntegrator:
         g = self.participation
         # Each chain: one pass of its all-pole cascade over Q1 + j Q2 (sosfilt, carried state),
         # y_r = g_r1 Re(v) + g_r2 Im(v) per mode, then the short FIRs of eta and eta' over y_r.
-        yext = np.empty((n, k + m))
+        # Work buffers kept between calls (fresh ones each block cost page faults).
+        if self._yext.shape[1] < k + m:
+            self._yext = np.empty((n, k + max(m, 2 * (self._yext.shape[1] - k))))
+            self._tmp = np.empty(self._yext.shape[1])
+        yext = self._yext[:, : k + m]
+        tmp = self._tmp[:m]
         yext[:, :k] = self._hist
-        tmp = np.empty(m)
         for i, c in enumerate(d.chains):
             v, self._zc[i] = sosfilt(c.sos, x, zi=self._zc[i])
             # y_r = g_r1 Re(v) + g_r2 Im(v), straight into the FIRs' input rows (elementwise:
@@ -920,7 +928,7 @@ class ModalIntegrator:
                 bd, bv = c.disp[j], c.vel[j]
                 eta[r] = np.convolve(yext[r, k + 1 - bd.size :], bd, "valid")
                 vel[r] = np.convolve(yext[r, k + 1 - bv.size :], bv, "valid")
-        self._hist = yext[:, -k:].copy()
+        self._hist = yext[:, m:].copy()
 
 
 class _Run(NamedTuple):
