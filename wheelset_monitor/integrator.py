@@ -20,6 +20,19 @@ resolved: its exact poles would alias into the band (with ``model.elastic_modes`
 that put 8 % into the bending moment at 280 Hz), so its filter has a double real pole at
 ``-w`` instead and a four-tap numerator fitted to its (quasi-static) continuous response.
 
+How the filters run
+-------------------
+The forces enter as one complex signal ``Q1 + j Q2``: a filter with real coefficients filters
+both in one pass. The all-pole parts run as ``scipy.signal.sosfilt`` cascades over it (state
+carried between calls): one for the rigid modes (which share their filters) and one per pair of
+elastic modes (the pair's common denominator ``a_r a_s`` as two sections; in sosfilt the second
+section costs little). Each mode takes ``y_r = g_r1 Re(v) + g_r2 Im(v)`` of its cascade's
+output, ``g`` the participation of the two forces, and two short FIRs over ``y_r`` (its
+numerators times the partner's denominator) give ``eta_r`` and ``eta_r'``. For the 4-DOF model
+that is two complex passes instead of six real ones (1.3x). A block that goes on from the last
+sample on the grid takes a fast path (one vectorised check); long blocks run in chunks of
+65536 samples (cache).
+
 Rigid-body modes
 ----------------
 The free-free model turns a static load into unbounded rigid-body motion. The elastic
