@@ -407,3 +407,28 @@ def test_looped_record_is_held_until_confirmed_then_output_in_full():
     assert it.resets == 1
     np.testing.assert_array_equal(tr2, t)
     np.testing.assert_allclose(got, eta, rtol=1e-12, atol=1e-14)
+
+
+def test_the_public_sosfilt_gives_the_same_numbers_as_its_kernel(monkeypatch):
+    """The integrator calls scipy's sosfilt loop without its wrapper when that private kernel
+    checks out, else sosfilt itself: both give the same numbers, bit for bit."""
+    import wheelset_monitor.integrator as integ
+
+    assert integ._SOSFILT is not None  # this scipy (pinned) has the kernel as expected
+    rng = np.random.default_rng(7)
+    t = 1.7e9 + np.arange(5000) / 2000.0
+    q1, q2 = 1e5 + 5e3 * rng.standard_normal((2, t.size))
+
+    def run():
+        it = ModalIntegrator(MODEL)
+        parts = [
+            it.process(t[i : i + 700], q1[i : i + 700], q2[i : i + 700])
+            for i in range(0, t.size, 700)
+        ]
+        return np.hstack([p[1] for p in parts]), np.hstack([p[2] for p in parts])
+
+    fast = run()
+    monkeypatch.setattr(integ, "_SOSFILT", None)
+    public = run()
+    np.testing.assert_array_equal(fast[0], public[0])
+    np.testing.assert_array_equal(fast[1], public[1])

@@ -223,6 +223,7 @@ class _Chain:
     lo: int
     hi: int
     sos: _FloatArray  # (n_sections, 6)
+    sos_c: _ComplexArray  # the same as complex (for the sosfilt kernel)
     zi_unit: _FloatArray  # (n_sections, 2): sosfilt state under a unit constant input
     dc_gain: float  # the cascade's static gain (0 with the rigid high-pass)
     disp: tuple[_FloatArray, ...]  # per mode, at most _FIR taps (trailing zeros trimmed)
@@ -248,6 +249,34 @@ def _pad(b: _FloatArray, taps: int = _TAPS) -> _FloatArray:
     return np.concatenate([b, np.zeros(taps - b.size)])
 
 
+def _sosfilt_kernel() -> Callable[..., None] | None:
+    """scipy's own sosfilt loop without its Python wrapper, if this scipy has it as expected.
+
+    ``scipy.signal.sosfilt`` spends about 23 of its 25 us per call validating and copying (the
+    live node filters blocks of a few samples, 2 calls each); its Cython loop
+    ``scipy.signal._sosfilt._sosfilt(sos, x, zi)`` filters ``x`` (n, m) and ``zi`` (n, s, 2) in
+    place. It is private, so it is used only if it exists, takes those arguments and gives
+    bit for bit what ``sosfilt`` gives on a test case; otherwise ``sosfilt`` itself is used.
+    """
+    try:
+        from scipy.signal._sosfilt import _sosfilt as kernel
+
+        sos = np.array([[0.5, 0.2, 0.1, 1.0, -1.2, 0.5], [1.0, -0.3, 0.0, 1.0, 0.4, 0.1]])
+        x = np.arange(7) + 1j * np.arange(7)[::-1]
+        zi = np.array([[0.1 + 0.2j, -0.3j], [0.5, 0.25 + 1j]])
+        want, want_zf = sosfilt(sos, x, zi=zi)
+        got, got_zf = x.reshape(1, -1).copy(), zi.reshape(1, 2, 2).copy()
+        kernel(sos.astype(np.complex128), got, got_zf)
+        if np.array_equal(got[0], want) and np.array_equal(got_zf[0], want_zf):
+            return kernel
+    except Exception:  # any failure (missing, other signature): the public function
+        pass
+    return None
+
+
+_SOSFILT = _sosfilt_kernel()
+
+
 def _trim(b: _FloatArray) -> _FloatArray:
     """FIR taps without trailing zeros (each costs time in np.convolve), at most _FIR."""
     nz = np.flatnonzero(b)
@@ -269,6 +298,7 @@ def _chain(
         lo,
         hi,
         sos,
+        np.ascontiguousarray(sos, dtype=np.complex128),
         np.asarray(sosfilt_zi(sos), dtype=np.float64),
         dc,
         tuple(_trim(np.asarray(b, dtype=float)) for b in disp),
@@ -314,7 +344,7 @@ class ModalIntegrator:
         self._design: _Design | None = None
         self._last_t = -math.inf
         self._last_p: complex | None = None  # forces Q1 + j Q2 of the last accepted sample
-        # Per chain (see _Chain): the sosfilt state of its cascade over Q1 + j Q2.
+        # Per chain (see _Chain): the sosfilt state of its cascade over Q1 + j Q2, (1, s, 2).
         self._zc: list[_ComplexArray] = []
         self._hist = np.zeros((self.n_modes, _FIR - 1))  # last y_r (the FIR taps' memory)
         # Samples (t, q1, q2) of an unconfirmed jump back in time, and their first time.
@@ -324,6 +354,7 @@ class ModalIntegrator:
         self._dev = np.empty(2)  # work buffer of the fast path
         self._yext = np.empty((self.n_modes, _FIR))  # work buffers of the filters
         self._tmp = np.empty(_FIR)
+        self._vbuf = np.empty((1, _FIR), dtype=np.complex128)
 
     # --- design -----------------------------------------------------------------------------
     def design(self, interval_s: float) -> _Design:
@@ -440,7 +471,7 @@ class ModalIntegrator:
         g = self.participation
         self._zc = []
         for c in d.chains:
-            self._zc.append(np.asarray(c.zi_unit * x, dtype=np.complex128))
+            self._zc.append(np.ascontiguousarray((c.zi_unit * x)[None], dtype=np.complex128))
             v = x * c.dc_gain  # the cascade's steady output (0 through the rigid high-pass)
             y = g[c.lo : c.hi, 0] * v.real + g[c.lo : c.hi, 1] * v.imag
             self._hist[c.lo : c.hi] = y[:, None]
@@ -926,8 +957,17 @@ class ModalIntegrator:
         yext = self._yext[:, : k + m]
         tmp = self._tmp[:m]
         yext[:, :k] = self._hist
+        if self._vbuf.shape[1] < m:
+            self._vbuf = np.empty((1, max(m, 2 * self._vbuf.shape[1])), dtype=np.complex128)
+        vbuf = self._vbuf[:, :m]
         for i, c in enumerate(d.chains):
-            v, self._zc[i] = sosfilt(c.sos, x, zi=self._zc[i])
+            if _SOSFILT is not None:  # in place, on a copy of the input
+                np.copyto(vbuf[0], x)
+                _SOSFILT(c.sos_c, vbuf, self._zc[i])
+                v = vbuf[0]
+            else:
+                v, zf = sosfilt(c.sos, x, zi=self._zc[i][0])
+                self._zc[i] = np.ascontiguousarray(zf[None])
             # y_r = g_r1 Re(v) + g_r2 Im(v), straight into the FIRs' input rows (elementwise:
             # the same rounding whatever the block length).
             vr, vi = v.real, v.imag
