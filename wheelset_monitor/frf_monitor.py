@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -56,6 +56,7 @@ from .tracker import (
     ResonanceTracker,
     ShiftDetector,
     TrackerConfig,
+    _num,
     baselines_from_report,
 )
 
@@ -132,12 +133,6 @@ def _pair(name: str, value: Any) -> tuple[float, float]:
     return vals[0], vals[1]
 
 
-def _number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ParameterError(f"parameter {name}: expected a finite number, got {value!r}")
-    return float(value)
-
-
 def _text(name: str, value: Any) -> str:
     if not isinstance(value, str):
         raise ParameterError(f"parameter {name}: expected a string, got {value!r}")
@@ -173,29 +168,27 @@ class FrfMonitorParams:
         ws = wheelset if wheelset is not None else WheelsetParams()
         mp = model if model is not None else ModelParams()
         v = {**_DEFAULTS, **{k: flat[k] for k in _DEFAULTS if k in flat}}
-        fs = _number("sample_rate_hz", v["sample_rate_hz"])
+        fs = _num("sample_rate_hz", v["sample_rate_hz"])
         if not fs > 0.0:
             raise ParameterError(f"parameter sample_rate_hz: must be > 0, got {fs}")
         frf = FrfConfig(
             sample_rate_hz=fs,
-            segment_s=_number("frf.segment_s", v["frf.segment_s"]),
-            overlap=_number("frf.overlap", v["frf.overlap"]),
+            segment_s=_num("frf.segment_s", v["frf.segment_s"]),
+            overlap=_num("frf.overlap", v["frf.overlap"]),
             window=_text("frf.window", v["frf.window"]),
             averaging=_text("frf.averaging", v["frf.averaging"]),  # type: ignore[arg-type]
-            memory_s=_number("frf.memory_s", v["frf.memory_s"]),
+            memory_s=_num("frf.memory_s", v["frf.memory_s"]),
             detrend=_text("frf.detrend", v["frf.detrend"]),  # type: ignore[arg-type]
-            fmin_hz=_number("frf.fmin_hz", v["frf.fmin_hz"]),
-            fmax_hz=_number("frf.fmax_hz", v["frf.fmax_hz"]),
-            max_condition=_number("frf.max_condition", v["frf.max_condition"]),
+            fmin_hz=_num("frf.fmin_hz", v["frf.fmin_hz"]),
+            fmax_hz=_num("frf.fmax_hz", v["frf.fmax_hz"]),
+            max_condition=_num("frf.max_condition", v["frf.max_condition"]),
         )
         tracker = TrackerConfig(
-            search_fraction=_number("tracker.search_fraction", v["tracker.search_fraction"]),
-            fit_halfwidth=_number("tracker.fit_halfwidth", v["tracker.fit_halfwidth"]),
-            min_averages=_number("tracker.min_averages", v["tracker.min_averages"]),
-            max_chi2=_number("tracker.max_chi2", v["tracker.max_chi2"]),
-            sigma_floor_factor=_number(
-                "tracker.sigma_floor_factor", v["tracker.sigma_floor_factor"]
-            ),
+            search_fraction=_num("tracker.search_fraction", v["tracker.search_fraction"]),
+            fit_halfwidth=_num("tracker.fit_halfwidth", v["tracker.fit_halfwidth"]),
+            min_averages=_num("tracker.min_averages", v["tracker.min_averages"]),
+            max_chi2=_num("tracker.max_chi2", v["tracker.max_chi2"]),
+            sigma_floor_factor=_num("tracker.sigma_floor_factor", v["tracker.sigma_floor_factor"]),
         )
         mobj = model_obj if model_obj is not None else build_model(ws, mp)
         fn = mobj.natural_frequencies_hz
@@ -204,7 +197,7 @@ class FrfMonitorParams:
                 f"parameter model.elastic_modes: need >= 2 elastic modes to track, got {fn.size}"
             )
         prior_hz = _pair("tracker.prior_hz", v["tracker.prior_hz"])
-        zeta = _number("tracker.damping_prior", v["tracker.damping_prior"])
+        zeta = _num("tracker.damping_prior", v["tracker.damping_prior"])
         zeta = zeta if zeta > 0.0 else (mp.damping_ratio if mp.damping_ratio > 0 else 0.02)
         priors = tuple(
             ModePrior(name, p if p > 0.0 else float(fn[i]), zeta)
@@ -235,21 +228,11 @@ class FrfMonitorParams:
                 baselines[name] = from_report[name]
             else:
                 baselines[name] = Baseline(float(fn[i]), base_sig[i], "model")
+        # Each monitor.<field> of DetectorConfig (which checks them, naming the parameter).
         detector = DetectorConfig(
-            **{
-                f: _number(f"monitor.{f}", v[f"monitor.{f}"])
-                for f in (
-                    "warn_sigma",
-                    "error_sigma",
-                    "min_shift_percent",
-                    "model_min_shift_percent",
-                    "hysteresis_sigma",
-                    "min_coherence",
-                    "min_averaging_s",
-                )
-            }
+            **{f.name: v[f"monitor.{f.name}"] for f in fields(DetectorConfig)}
         )
-        upd = _number("monitor.update_period_s", v["monitor.update_period_s"])
+        upd = _num("monitor.update_period_s", v["monitor.update_period_s"])
         if not upd > 0.0:
             raise ParameterError(f"parameter monitor.update_period_s: must be > 0, got {upd}")
         return cls(ws, mp, frf, tracker, (priors[0], priors[1]), baselines, detector, upd)

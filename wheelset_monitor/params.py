@@ -25,6 +25,7 @@ __all__ = [
     "WheelsetParams",
     "apply_overrides",
     "default_config_path",
+    "finite_number",
     "flatten",
     "load_parameter_file",
     "parse_override",
@@ -33,8 +34,8 @@ __all__ = [
 ]
 
 
-def _number(name: str, value: Any) -> float:
-    """Return ``value`` as a finite float, or raise naming ``name``."""
+def finite_number(name: str, value: Any) -> float:
+    """Return ``value`` as a finite float, or raise naming parameter ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ParameterError(f"parameter {name}: expected a number, got {value!r}")
     v = float(value)
@@ -77,7 +78,9 @@ class WheelsetParams:
         for f in fields(self):
             if f.name == "id":
                 continue
-            object.__setattr__(self, f.name, _number(f"wheelset.{f.name}", getattr(self, f.name)))
+            object.__setattr__(
+                self, f.name, finite_number(f"wheelset.{f.name}", getattr(self, f.name))
+            )
         for name in ("axle_length", "axle_diameter", "youngs_modulus", "density", "wheel_mass"):
             _positive(f"wheelset.{name}", getattr(self, name))
         for name in ("wheel_inertia", "gear_mass", "gear_inertia"):
@@ -163,7 +166,7 @@ class ModelParams:
             raise ParameterError(
                 f"parameter model.elastic_modes: expected an integer in 1..200, got {n!r}"
             )
-        z = _number("model.damping_ratio", self.damping_ratio)
+        z = finite_number("model.damping_ratio", self.damping_ratio)
         if not 0.0 <= z < 1.0:
             raise ParameterError(f"parameter model.damping_ratio: must be in [0, 1), got {z!r}")
         object.__setattr__(self, "damping_ratio", z)

@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import InputError, ParameterError
 from .model import FrfKind, WheelsetModel, _kind_factor
+from .params import finite_number
 
 __all__ = [
     "STATIONS",
@@ -45,12 +46,7 @@ STATIONS: tuple[str, str, str] = ("left_wheel", "right_wheel", "gear")
 
 
 def _finite(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"parameter simulation.{name}: expected a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ParameterError(f"parameter simulation.{name}: must be finite, got {value!r}")
-    return v
+    return finite_number(f"simulation.{name}", value)
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
 
@@ -578,15 +578,7 @@ class DetectorConfig:
     min_averaging_s: float = 30.0
 
     def __post_init__(self) -> None:
-        for f in (
-            "warn_sigma",
-            "error_sigma",
-            "min_shift_percent",
-            "model_min_shift_percent",
-            "hysteresis_sigma",
-            "min_coherence",
-            "min_averaging_s",
-        ):
+        for f in (fl.name for fl in fields(self)):
             v = _num(f"monitor.{f}", getattr(self, f))
             if v < 0.0:
                 raise ParameterError(f"parameter monitor.{f}: must be >= 0, got {v}")

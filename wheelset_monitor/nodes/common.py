@@ -17,7 +17,6 @@ value; whatever rcl still refuses is reported by :func:`run_node` on one line to
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import re
 import sys
@@ -33,7 +32,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..errors import ParameterError, WheelsetMonitorError
-from ..params import ModelParams, WheelsetParams, load_parameter_file
+from ..params import ModelParams, WheelsetParams, finite_number, load_parameter_file
 
 __all__ = [
     "ERROR",
@@ -76,18 +75,9 @@ _MODEL_UNITS = {
 
 
 # --- validators for ParamSpec ---------------------------------------------------------------
-def _as_float(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"parameter {name}: expected a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ParameterError(f"parameter {name}: must be finite, got {value!r}")
-    return v
-
-
 def positive(name: str, value: Any) -> float:
     """Validator: a finite number > 0 (returns it as float)."""
-    v = _as_float(name, value)
+    v = finite_number(name, value)
     if not v > 0.0:
         raise ParameterError(f"parameter {name}: must be > 0, got {value!r}")
     return v
@@ -95,7 +85,7 @@ def positive(name: str, value: Any) -> float:
 
 def non_negative(name: str, value: Any) -> float:
     """Validator: a finite number >= 0 (returns it as float)."""
-    v = _as_float(name, value)
+    v = finite_number(name, value)
     if not v >= 0.0:
         raise ParameterError(f"parameter {name}: must be >= 0, got {value!r}")
     return v
