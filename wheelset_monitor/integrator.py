@@ -232,15 +232,10 @@ class _Chain:
 
 @dataclass(frozen=True)
 class _Design:
-    """Filters of all modes for one sample interval (coefficients in powers of z^-1)."""
+    """Filters of all modes for one sample interval, as they run (see :class:`_Chain`)."""
 
     interval_s: float
-    a: _FloatArray  # (n_modes, 3) denominators (exact poles)
-    disp: _FloatArray  # (n_modes, _TAPS) numerators: eta
-    vel: _FloatArray  # (n_modes, _TAPS) numerators: eta'
-    pre_a: _FloatArray  # (3,) rigid-mode high-pass stage
-    pre_b: _FloatArray  # (_TAPS,) rigid-mode high-pass stage (double zero at DC)
-    chains: tuple[_Chain, ...]  # the same filters as run: see _Chain
+    chains: tuple[_Chain, ...]
 
 
 def _pad(b: _FloatArray, taps: int = _TAPS) -> _FloatArray:
@@ -275,6 +270,25 @@ def _sosfilt_kernel() -> Callable[..., None] | None:
 
 
 _SOSFILT = _sosfilt_kernel()
+
+
+def _refinement_due(k0: int) -> int:
+    """Grid steps from the anchor at which the grid is refined next: 16, 32, 64, ..."""
+    return max(16, 1 << k0.bit_length())
+
+
+def _on_grid(dev: _FloatArray, t: _FloatArray) -> NDArray[np.bool_]:
+    """Samples at times ``t`` whose distance ``dev`` from the grid is within float resolution."""
+    return np.asarray(dev <= 64.0 * np.spacing(np.abs(t)))
+
+
+def _refined_interval(
+    g: float, anchor_t: float, t_on_grid: float, steps: int, tol: float
+) -> float | None:
+    """The mean interval over ``steps`` grid steps from the anchor to an on-grid sample, or
+    None if it is off the current interval ``g`` by more than half the tolerance."""
+    g_new = (t_on_grid - anchor_t) / steps
+    return g_new if abs(g_new - g) <= 0.5 * tol * g else None
 
 
 def _trim(b: _FloatArray) -> _FloatArray:
@@ -400,7 +414,6 @@ class ModalIntegrator:
             disp[r] = _pad(bd)
             vel[r] = _pad(bv)
         pre_c, pre_a = fit_numerator(ph, osc(wh, zh, 2), t, band, 2, dc_zeros=2, core=True)
-        pre_b = np.convolve(np.convolve(pre_c, [1.0, -1.0]), [1.0, -1.0])
         # The filters as run: the rigid modes in one chain (the high-pass zeros (1 - z^-1)^2
         # over pre_a, then 1/a; the rest of the high-pass numerator, pre_c, in the FIR), the
         # elastic modes in pairs (1/a_r, then 1/a_s; each FIR times the partner's a).
@@ -438,7 +451,7 @@ class ModalIntegrator:
                     [np.convolve(vel[r], partners(r)) for r in group],
                 )
             )
-        return _Design(t, a, disp, vel, pre_a, _pad(pre_b), tuple(chains))
+        return _Design(t, tuple(chains))
 
     # --- state --------------------------------------------------------------------------------
     @property
@@ -683,8 +696,7 @@ class ModalIntegrator:
             return None
         j = 0  # samples before j are on the grid g (refined up to there)
         while True:
-            due = max(16, 1 << k0.bit_length())  # the next refinement, in steps from the anchor
-            j_due = j + (due - k0) - 1
+            j_due = j + (_refinement_due(k0) - k0) - 1
             if j_due >= n:
                 break
             # The first sample from the due one on that lies on the grid to float resolution
@@ -692,16 +704,15 @@ class ModalIntegrator:
             hit = np.empty(0, dtype=np.intp)
             for lo, hi in ((j_due, min(n, j_due + 64)), (j_due + 64, n)):
                 if lo < hi:
-                    ok = dev[lo:hi] <= 64.0 * np.spacing(np.abs(t[lo:hi]))
-                    hit = lo + np.flatnonzero(ok)
+                    hit = lo + np.flatnonzero(_on_grid(dev[lo:hi], t[lo:hi]))
                     if hit.size:
                         break
             if not hit.size:
                 break
             j_ref = int(hit[0])
             k_ref = k0 + (j_ref - j) + 1
-            g_new = (float(t[j_ref]) - anchor) / k_ref
-            if abs(g_new - g) <= 0.5 * self.options.interval_tolerance * g:
+            g_new = _refined_interval(g, anchor, float(t[j_ref]), k_ref, tol)
+            if g_new is not None:
                 if not abs(g_new - design_T) <= _RETUNE * design_T:
                     return None  # a re-tune: the general path splits the run there
                 g = g_new
@@ -780,12 +791,9 @@ class ModalIntegrator:
                 # The grid interval is refined at the first sample 16, 32, 64 ... steps from
                 # the anchor that is on the grid to float resolution (not jittered): the same
                 # samples whatever the blocks.
-                due = max(16, 1 << k0.bit_length())
                 cs = csf[:upto]
-                exact = np.abs(seg[:upto] - nominal[:upto]) <= 64.0 * np.spacing(
-                    np.abs(seg[:upto])
-                )
-                ref = np.flatnonzero((cs >= due) & exact)
+                exact = _on_grid(np.abs(seg[:upto] - nominal[:upto]), seg[:upto])
+                ref = np.flatnonzero((cs >= _refinement_due(k0)) & exact)
                 k_ref = int(ref[0]) if ref.size else -1
                 if k_ref >= 0:
                     upto = k_ref + 1
@@ -839,8 +847,9 @@ class ModalIntegrator:
         self._anchor_steps += steps
         k = self._anchor_steps
         if k >= 16 and math.isfinite(self._anchor_t):
-            g = (t_on_grid - self._anchor_t) / k
-            if abs(g - self._grid_T) <= 0.5 * self.options.interval_tolerance * self._grid_T:
+            tol = self.options.interval_tolerance
+            g = _refined_interval(self._grid_T, self._anchor_t, t_on_grid, k, tol)
+            if g is not None:
                 self._grid_T = g
                 self._last_nominal = self._anchor_t + k * g
 
