@@ -21,7 +21,7 @@ $(STAMP): requirements.txt requirements-dev.txt setup.py
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/python -m wheelset_monitor.demo
+	$(BIN)/python -m wheelset_monitor.cli.demo
 
 lint: $(STAMP)
 	$(BIN)/ruff check wheelset_monitor test $(wildcard bench)

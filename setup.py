@@ -10,11 +10,11 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "bench"]),
-    package_data={PACKAGE: ["py.typed"]},
+    package_data={PACKAGE: ["py.typed", "config/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config", glob(f"{PACKAGE}/config/*.yaml")),
     ],
     install_requires=["numpy>=1.26", "scipy>=1.11", "PyYAML>=6", "rosbags>=0.11,<0.12"],
     python_requires=">=3.10",
@@ -26,9 +26,9 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "wheelset-monitor = wheelset_monitor.cli:main",
-            "deflection_node = wheelset_monitor.nodes.deflection_node:main",
-            "frf_monitor_node = wheelset_monitor.nodes.frf_monitor_node:main",
+            "wheelset-monitor = wheelset_monitor.cli.main:main",
+            "deflection_node = wheelset_monitor.ros.deflection_node:main",
+            "frf_monitor_node = wheelset_monitor.ros.frf_monitor_node:main",
         ],
     },
 )

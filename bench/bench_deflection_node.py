@@ -49,7 +49,7 @@ def sink(mode: str, expected: int, timeout: float) -> None:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from wheelset_monitor.nodes.common import signal_qos
+    from wheelset_monitor.ros.common import signal_qos
 
     rclpy.init()
     node = Node("bench_sink", namespace=NS)
@@ -153,7 +153,12 @@ def _start_node() -> subprocess.Popen[bytes]:
     exe = shutil.which("deflection_node", path=str(Path(sys.executable).parent))
     if exe is None:
         raise RuntimeError("console script deflection_node not found (pip install -e .)")
-    cfg = Path(__file__).resolve().parent.parent / "config" / "wheelset_060ea.yaml"
+    cfg = (
+        Path(__file__).resolve().parent.parent
+        / "wheelset_monitor"
+        / "config"
+        / "wheelset_060ea.yaml"
+    )
     cmd = [exe, "--ros-args", "--params-file", str(cfg), "-r", f"__ns:={NS}"]
     cmd += ["--log-level", "warn", *EXTRA_NODE_ARGS]
     return subprocess.Popen(cmd)
@@ -165,13 +170,13 @@ def source(seconds: float) -> None:
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
 
-    from wheelset_monitor.messages import (
+    from wheelset_monitor.ros.common import signal_qos
+    from wheelset_monitor.signals.messages import (
         batch_data,
         fill_batch_layout,
         seconds_to_stamp_parts,
         to_float64_sequence,
     )
-    from wheelset_monitor.nodes.common import signal_qos
 
     rclpy.init()
     node = Node("bench_source", namespace=NS)

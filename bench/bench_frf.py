@@ -35,12 +35,12 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 import numpy as np
 from scipy.signal import csd
 
-from wheelset_monitor.frf import FrfConfig, FrfEstimator
-from wheelset_monitor.frf_monitor import FrfMonitorParams, FrfMonitorPipeline
-from wheelset_monitor.model import AssumedModesModel
-from wheelset_monitor.params import WheelsetParams
-from wheelset_monitor.simulate import SimulationSpec, simulate
-from wheelset_monitor.tracker import ModePrior, ResonanceTracker
+from wheelset_monitor.config.params import WheelsetParams
+from wheelset_monitor.model.modal import AssumedModesModel
+from wheelset_monitor.model.simulate import SimulationSpec, simulate
+from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimator
+from wheelset_monitor.monitor.pipeline import FrfMonitorParams, FrfMonitorPipeline
+from wheelset_monitor.monitor.tracker import ModePrior, ResonanceTracker
 
 DURATION = 60.0
 SEGMENT_S = 4.0

@@ -19,9 +19,9 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import interp1d
 from scipy.signal import cont2discrete, dlsim, lsim
 
-from wheelset_monitor.integrator import ModalIntegrator
-from wheelset_monitor.model import AssumedModesModel
-from wheelset_monitor.params import WheelsetParams
+from wheelset_monitor.config.params import WheelsetParams
+from wheelset_monitor.deflection.integrator import ModalIntegrator
+from wheelset_monitor.model.modal import AssumedModesModel
 
 FS = 2000.0
 ROUNDS = 7

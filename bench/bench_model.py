@@ -32,9 +32,9 @@ from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from wheelset_monitor.fe import FiniteElementModel  # noqa: E402
-from wheelset_monitor.model import AssumedModesModel, WheelsetModel  # noqa: E402
-from wheelset_monitor.params import ModelParams, WheelsetParams  # noqa: E402
+from wheelset_monitor.config.params import ModelParams, WheelsetParams  # noqa: E402
+from wheelset_monitor.model.fe import FiniteElementModel  # noqa: E402
+from wheelset_monitor.model.modal import AssumedModesModel, WheelsetModel  # noqa: E402
 
 N_FREQ = 10_000
 #: The FE model's dense solves run on every STRIDE_FE-th frequency only.

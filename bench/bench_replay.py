@@ -39,7 +39,7 @@ from wheelset_monitor.bag.replay import ReplayOptions, replay  # noqa: E402
 
 
 def synth(path: Path, seconds: float, *args: str) -> None:
-    cmd = [sys.executable, "-m", "wheelset_monitor.cli", "synth", "-o", str(path)]
+    cmd = [sys.executable, "-m", "wheelset_monitor.cli.main", "synth", "-o", str(path)]
     cmd += ["--duration", str(seconds), *args]
     env = dict(os.environ, PYTHONPATH=str(REPO))
     subprocess.run(cmd, check=True, env=env, capture_output=True)

@@ -4,7 +4,7 @@ Reading uses ``rosbags.rosbag2.Reader``: a bag directory with ``metadata.yaml`` 
 rosbag2 wrote, split over several files or not) or a bare ``.db3`` / ``.mcap`` file. Messages
 come in bag (log) time order, one at a time, so memory stays bounded however long the bag is;
 they are deserialised with the Jazzy typestore (bags from older recorders carry no message
-definitions) and converted to numbers by :mod:`wheelset_monitor.messages`, the same functions the
+definitions) and converted to numbers by :mod:`..signals.messages`, the same functions the
 nodes use.
 
 Every failure (missing file, truncated or corrupt storage, unreadable metadata, a message that
@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import BagError, InputError
-from ..messages import imu_accel_z, parse_batch, wrench_force_z
+from ..signals.messages import imu_accel_z, parse_batch, wrench_force_z
 
 __all__ = [
     "ARRAY",

@@ -1,8 +1,8 @@
 """``wheelset-monitor replay BAG -o DIR``: the deflection and FRF pipelines on a recorded bag.
 
 The bag is streamed message by message (bounded memory however long it is) through the same
-core objects as the live nodes: :class:`~wheelset_monitor.integrator.DeflectionPipeline` (the
-deflection node) and :class:`~wheelset_monitor.frf_monitor.FrfMonitorPipeline` (the FRF monitor
+core objects as the live nodes: `DeflectionPipeline` (the
+deflection node) and `FrfMonitorPipeline` (the FRF monitor
 node), built from the same parameters (``--params FILE`` with the nodes' sections, ``--set
 KEY=VALUE``) and fed the same samples in the same order, so the numbers are the nodes' numbers.
 
@@ -38,8 +38,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import BagError, ParameterError, WheelsetMonitorError
-from ..params import (
+from ..config.params import (
     ModelParams,
     WheelsetParams,
     apply_overrides,
@@ -47,6 +46,7 @@ from ..params import (
     load_parameter_file,
     split_sections,
 )
+from ..errors import BagError, ParameterError, WheelsetMonitorError
 from .io import (
     STORAGES,
     BagReader,
@@ -156,10 +156,10 @@ def node_values(specs: Sequence[Any], flat: Mapping[str, Any]) -> dict[str, Any]
 
 def pipeline_params(options: ReplayOptions) -> PipelineParams:
     """Parameters of both pipelines, validated as the nodes validate theirs."""
-    from ..nodes.common import ParameterSet
-    from ..nodes.deflection_node import PARAMETERS as DEFL_PARAMETERS
-    from ..nodes.deflection_node import options_from
-    from ..nodes.frf_monitor_node import PARAMETERS as FRF_PARAMETERS
+    from ..ros.common import ParameterSet
+    from ..ros.deflection_node import PARAMETERS as DEFL_PARAMETERS
+    from ..ros.deflection_node import options_from
+    from ..ros.frf_monitor_node import PARAMETERS as FRF_PARAMETERS
 
     flat_d = _flat(options.params_file, DEFLECTION_NODE, options.overrides)
     flat_f = _flat(options.params_file, FRF_NODE, options.overrides)
@@ -182,8 +182,8 @@ def pipeline_params(options: ReplayOptions) -> PipelineParams:
 
 def frf_parameter_set(params: PipelineParams, sample_rate_hz: float | None = None) -> Any:
     """The FRF node's validated ParameterSet (``sample_rate_hz`` replaces the parameter's)."""
-    from ..nodes.common import ParameterSet
-    from ..nodes.frf_monitor_node import _check
+    from ..ros.common import ParameterSet
+    from ..ros.frf_monitor_node import _check
 
     values = dict(params.frf_values)
     if sample_rate_hz is not None:
@@ -234,7 +234,7 @@ class _Stats:
             self.peak = np.maximum(self.peak, np.max(np.abs(v), axis=0))
 
     def as_dict(self) -> dict[str, dict[str, float | None]]:
-        from ..integrator import STATIONS
+        from ..deflection.integrator import STATIONS
 
         out: dict[str, dict[str, float | None]] = {}
         for i, name in enumerate(STATIONS):
@@ -245,13 +245,13 @@ class _Stats:
 
 class _FrfInputs:
     """Pairs forces and accelerations into the FRF pipeline's rows exactly as the FRF node does
-    (:class:`~wheelset_monitor.nodes.frf_monitor_node.FrfMonitorNode`): one
+    (:class:`~wheelset_monitor.ros.frf_monitor_node.FrfMonitorNode`): one
     :class:`SampleAligner` over the four channels; a batch pushes its left, then its right
     column, and rows go to the pipeline as soon as they are complete."""
 
     def __init__(self, pipeline: Any, tolerance_s: float, horizon_s: float) -> None:
-        from ..nodes.frf_monitor_node import CHANNELS
-        from ..streams import SampleAligner
+        from ..ros.frf_monitor_node import CHANNELS
+        from ..signals.timebase import SampleAligner
 
         self.pipeline = pipeline
         self.aligner = SampleAligner(list(CHANNELS), tolerance_s, horizon_s)
@@ -276,9 +276,9 @@ class _Replay:
         t1: float,
         sample_rate_hz: float | None,
     ) -> None:
-        from ..frf_monitor import FrfMonitorPipeline
-        from ..integrator import DeflectionPipeline, batch_labels
-        from ..nodes.frf_monitor_node import _tolerance, monitor_params
+        from ..deflection.integrator import DeflectionPipeline, batch_labels
+        from ..monitor.pipeline import FrfMonitorPipeline
+        from ..ros.frf_monitor_node import _tolerance, monitor_params
 
         self.params = params
         self.inputs = inputs
@@ -384,7 +384,7 @@ class _Replay:
 
     # --- outputs ----------------------------------------------------------------------------
     def _stamp(self, t: float) -> tuple[Any, int]:
-        from ..messages import seconds_to_stamp_parts
+        from ..signals.messages import seconds_to_stamp_parts
 
         sec, nsec = seconds_to_stamp_parts(t)
         return self.Header(stamp=self.Time(sec=sec, nanosec=nsec), frame_id=""), (
@@ -396,7 +396,7 @@ class _Replay:
         self.stats.add(out.bending_position)
 
     def _deflection_batch(self, out: Any) -> None:
-        from ..messages import fill_batch_layout
+        from ..signals.messages import fill_batch_layout
 
         if len(out) == 0:
             return
@@ -409,7 +409,7 @@ class _Replay:
         self._profile(out)
 
     def _deflection_samples(self, out: Any) -> None:
-        from ..integrator import STATIONS
+        from ..deflection.integrator import STATIONS
 
         if len(out) == 0:
             return
@@ -493,8 +493,8 @@ class _Replay:
 
     def write_frf(self) -> None:
         """The final FRF estimate on ``<ns>/frf/estimate``, columns as the FRF node's."""
-        from ..messages import fill_batch_layout
-        from ..nodes.frf_monitor_node import FRF_LABELS
+        from ..ros.frf_monitor_node import FRF_LABELS
+        from ..signals.messages import fill_batch_layout
 
         est = self.frf.frf()
         if est is None:
@@ -629,7 +629,7 @@ def replay(bag: str | Path, out_dir: str | Path, options: ReplayOptions) -> Repl
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
     plots: list[Path] = []
     if options.plots:
-        from .replay_plots import plot_all
+        from .plots import plot_all
 
         t_plot = time.perf_counter()
         plots = plot_all(run, out)

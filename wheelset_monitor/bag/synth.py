@@ -1,6 +1,6 @@
 """``wheelset-monitor synth -o BAG``: a synthetic bag of contact forces and wheel accelerations.
 
-The signals come from :func:`wheelset_monitor.simulate.simulate` (exact periodic steady state of
+The signals come from `model.simulate.simulate` (exact periodic steady state of
 the assumed-modes model, or of the finite-element reference with ``--fe N``), with a static load,
 broadband dynamic forces, accelerometer noise at a given SNR, and optionally a resonance shift
 (``--shift mode_1=-0.5%``: a frequency scale of that mode, shape kept) and/or a local loss of
@@ -28,11 +28,16 @@ from typing import Any
 
 import numpy as np
 
+from ..config.params import (
+    apply_overrides,
+    default_config_path,
+    load_parameter_file,
+    split_sections,
+)
 from ..errors import ParameterError
-from ..messages import batch_data, seconds_to_stamp_parts
-from ..model import WheelsetModel, build_model
-from ..params import apply_overrides, default_config_path, load_parameter_file, split_sections
-from ..simulate import SimulatedRun, SimulationSpec, simulate
+from ..model.modal import WheelsetModel, build_model
+from ..model.simulate import SimulatedRun, SimulationSpec, simulate
+from ..signals.messages import batch_data, seconds_to_stamp_parts
 from .io import ARRAY, IMU, ROLES, STORAGES, WRENCH, BagWriter, msg_type
 
 __all__ = [
@@ -178,7 +183,7 @@ def build_synth_model(args: argparse.Namespace) -> WheelsetModel:
     ws, mp = split_sections(flat)
     losses = parse_stiffness_loss(args.stiffness_loss)
     if losses or args.fe is not None:
-        from ..fe import FiniteElementModel
+        from ..model.fe import FiniteElementModel
 
         return FiniteElementModel(
             ws, mp, elements=args.fe if args.fe is not None else 200, stiffness_loss=losses
@@ -218,7 +223,7 @@ def write_run(
     path: str | Path, run: SimulatedRun, options: SynthOptions, custom: dict[str, Any]
 ) -> int:
     """Write ``run`` as a bag at ``path``; returns the number of messages written."""
-    from ..messages import fill_batch_layout
+    from ..signals.messages import fill_batch_layout
 
     with BagWriter(path, options.storage, compress=options.compress) as bag:
         bag._writer.set_custom_data("wheelset_monitor.synth", json.dumps(custom))

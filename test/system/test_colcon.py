@@ -1,0 +1,101 @@
+"""The package builds with colcon (ament_python) and installs its executables and config."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+SOURCES = ["setup.py", "setup.cfg", "package.xml", "resource", "wheelset_monitor"]
+EXECUTABLES = ["wheelset-monitor", "deflection_node", "frf_monitor_node"]
+
+
+@pytest.fixture(scope="module")
+def colcon_install(tmp_path_factory) -> Path:
+    pytest.importorskip("colcon_core", reason="colcon-core is not installed")
+    pytest.importorskip("colcon_ros", reason="colcon-ros is not installed")
+    ws = tmp_path_factory.mktemp("colcon_ws")
+    pkg = ws / "src" / "wheelset_monitor"
+    pkg.mkdir(parents=True)
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
+    for name in SOURCES:
+        src = ROOT / name
+        if src.is_dir():
+            shutil.copytree(src, pkg / name, ignore=ignore)
+        else:
+            shutil.copy2(src, pkg / name)
+    bindir = str(Path(sys.executable).parent)
+    env = dict(os.environ, PATH=bindir + os.pathsep + os.environ.get("PATH", ""))
+    env.pop("PYTHONPATH", None)
+    proc = subprocess.run(
+        [sys.executable, "-m", "colcon", "build", "--base-paths", "src"],
+        cwd=ws,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return ws / "install" / "wheelset_monitor"
+
+
+def test_executables_installed(colcon_install):
+    libdir = colcon_install / "lib" / "wheelset_monitor"
+    for name in EXECUTABLES:
+        exe = libdir / name
+        assert exe.is_file(), f"{exe} missing; have {sorted(p.name for p in libdir.iterdir())}"
+        assert os.access(exe, os.X_OK)
+
+
+def test_config_and_package_index_installed(colcon_install):
+    share = colcon_install / "share" / "wheelset_monitor"
+    config = share / "config" / "wheelset_060ea.yaml"
+    assert config.is_file()
+    assert config.read_text(encoding="utf-8") == (
+        ROOT / "wheelset_monitor" / "config" / "wheelset_060ea.yaml"
+    ).read_text(encoding="utf-8")
+    assert (share / "package.xml").is_file()
+    index = colcon_install / "share" / "ament_index" / "resource_index" / "packages"
+    assert (index / "wheelset_monitor").is_file()
+
+
+def test_installed_cli_runs_from_the_install_space(colcon_install):
+    # The installed script, with the install space first on the path (as `source setup.bash`
+    # would do), imports the installed package and finds the installed config via ament_index.
+    site = next((colcon_install / "lib").glob("python3*/site-packages"))
+    env = dict(
+        os.environ,
+        PYTHONPATH=str(site),
+        AMENT_PREFIX_PATH=str(colcon_install),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+    )
+    exe = colcon_install / "lib" / "wheelset_monitor" / "wheelset-monitor"
+    proc = subprocess.run(
+        [str(exe), "model", "--json"], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    rep = json.loads(proc.stdout)
+    assert [round(f, 2) for f in rep["natural_frequencies_hz"]] == [89.53, 191.33]
+    probe = (
+        "import wheelset_monitor, wheelset_monitor.config.params as p; "
+        "print(wheelset_monitor.__file__); print(p.default_config_path())"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", probe],
+        env=env,
+        cwd=colcon_install,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    module_file, config = proc.stdout.split()
+    assert Path(module_file).is_relative_to(colcon_install)
+    assert Path(config) == colcon_install / "share" / "wheelset_monitor" / "config" / (
+        "wheelset_060ea.yaml"
+    )

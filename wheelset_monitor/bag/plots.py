@@ -1,0 +1,147 @@
+"""Plots of a replay (matplotlib, Agg backend): readable at a glance.
+
+- ``frf.png``: magnitude of the accelerance (symmetric FRF, per wheel) and its coherence, with
+  the tracked resonances (solid) and their baselines (dashed) marked.
+- ``modes.png``: each mode's frequency over data time with its +-2 sigma band, the baseline and
+  the WARN / ERROR points.
+- ``deflection.png``: the bending (elastic) deflection at the wheels and the gear over time
+  (min/max envelope per time bucket, so any length of bag fits), in micrometres.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["plot_all"]
+
+_COLOURS = ("tab:blue", "tab:red", "tab:green")
+
+
+def _figure(rows: int, height: float = 3.2) -> tuple[Any, Any]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(rows, 1, figsize=(10, height * rows), squeeze=False)
+    return fig, axes[:, 0]
+
+
+def _save(fig: Any, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_frf(run: Any, path: Path) -> Path | None:
+    est = run.frf.frf()
+    if est is None:
+        return None
+    fig, (ax_mag, ax_coh) = _figure(2)
+    h, _ = est.h_sym_as("accelerance")
+    f = est.freqs_hz
+    lo, hi = 10.0, min(400.0, float(f[-1]))
+    sel = (f >= lo) & (f <= hi)
+    for k, side in enumerate(("left", "right")):
+        ax_mag.semilogy(f[sel], np.abs(h[sel, k]), color=_COLOURS[k], lw=1.0, label=side)
+        ax_coh.plot(f[sel], est.coherence_sym[sel, k], color=_COLOURS[k], lw=1.0, label=side)
+    report = {m["name"]: m for m in run.frf.report_modes()}
+    for ax in (ax_mag, ax_coh):
+        for m in report.values():
+            if m["frequency_hz"] is not None:
+                ax.axvline(m["frequency_hz"], color="k", lw=0.8)
+            ax.axvline(m["baseline_hz"], color="0.5", lw=0.8, ls="--")
+        ax.set_xlim(lo, hi)
+        ax.grid(True, which="both", alpha=0.3)
+    ymax = ax_mag.get_ylim()[1]
+    for name, m in report.items():
+        if m["frequency_hz"] is not None:
+            ax_mag.text(
+                m["frequency_hz"],
+                ymax,
+                f" {name} {m['frequency_hz']:.2f} Hz\n {m['status']}",
+                va="top",
+                fontsize=8,
+            )
+    ax_mag.set_ylabel("|accelerance| [m/s² per N]")
+    ax_mag.set_title(
+        f"FRF per unit mean wheel force ({est.averaged_time_s:.0f} s averaged); "
+        "solid: tracked resonance, dashed: baseline"
+    )
+    ax_mag.legend(loc="lower right")
+    ax_coh.set_ylim(0, 1.02)
+    ax_coh.set_ylabel("coherence")
+    ax_coh.set_xlabel("frequency [Hz]")
+    return _save(fig, path)
+
+
+def plot_modes(run: Any, path: Path) -> Path | None:
+    if not run.tracks:
+        return None
+    names = [p.name for p in run.frf.params.priors]
+    fig, axes = _figure(len(names), 2.8)
+    t = np.array([tr[0] for tr in run.tracks])
+    for i, (ax, name) in enumerate(zip(axes, names, strict=True)):
+        f = np.array([tr[1][i][0] for tr in run.tracks])
+        s = np.array([tr[1][i][1] for tr in run.tracks])
+        lvl = np.array([tr[1][i][3] for tr in run.tracks])
+        base = run.frf.params.baselines[name]
+        ax.fill_between(t, f - 2 * s, f + 2 * s, color=_COLOURS[0], alpha=0.25, lw=0)
+        ax.plot(t, f, color=_COLOURS[0], lw=1.2, label=f"{name} (±2σ band)")
+        ax.axhline(
+            base.frequency_hz, color="k", ls="--", lw=1.0, label=f"baseline ({base.source})"
+        )
+        for level, colour, text in ((1, "orange", "WARN"), (2, "red", "ERROR")):
+            m = lvl == level
+            if m.any():
+                ax.plot(t[m], f[m], "o", color=colour, ms=3, label=text)
+        ok = np.isfinite(f) & np.isfinite(s)
+        if ok.any():
+            # Robust limits: the typical value and uncertainty, not the first, unsettled fits.
+            centre = float(np.median(f[ok]))
+            s_typ = float(np.median(s[ok]))
+            half = max(6.0 * s_typ, 1.2 * abs(base.frequency_hz - centre), 0.02)
+            ax.set_ylim(centre - half, centre + half)
+        ax.set_ylabel("frequency [Hz]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    axes[0].set_title("tracked natural frequencies over data time")
+    axes[-1].set_xlabel("time [s]")
+    return _save(fig, path)
+
+
+def plot_deflection(run: Any, path: Path) -> Path | None:
+    from ..deflection.integrator import STATIONS
+
+    t, lo, hi = run.env.series()
+    if t.size == 0:
+        return None
+    fig, axes = _figure(len(STATIONS), 2.4)
+    for i, (ax, name) in enumerate(zip(axes, STATIONS, strict=True)):
+        ax.fill_between(t, lo[:, i] * 1e6, hi[:, i] * 1e6, color=_COLOURS[i], lw=0.5)
+        d = run.stats.as_dict()[name]
+        ax.set_ylabel(f"{name}\nbending [µm]")
+        ax.set_title(
+            f"{name}: rms {d['rms_m'] * 1e6:.2f} µm, peak {d['peak_m'] * 1e6:.2f} µm "
+            "(elastic deflection incl. static)",
+            fontsize=9,
+        )
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    return _save(fig, path)
+
+
+def plot_all(run: Any, out_dir: Path) -> list[Path]:
+    """Write the three plots into ``out_dir``; returns the files written."""
+    made = [
+        plot_frf(run, out_dir / "frf.png"),
+        plot_modes(run, out_dir / "modes.png"),
+        plot_deflection(run, out_dir / "deflection.png"),
+    ]
+    return [p for p in made if p is not None]

@@ -1,0 +1,79 @@
+"""``wheelset-monitor VERB``: the command line (model, synth, replay, play).
+
+Three layers, as in rosbags: argparse here; ``run_<verb>(args) -> int`` in each verb's module,
+which turns the package's errors into one ``error:`` line and exit status 1; core functions that
+raise. Exit 0 on success, 1 on bad input, 2 on bad usage (argparse).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Callable, Sequence
+from importlib import import_module
+
+from ..errors import WheelsetMonitorError
+
+# verb -> (module, help). Each module defines add_arguments(parser) and run(args) -> int.
+VERBS: dict[str, tuple[str, str]] = {
+    "model": (
+        "wheelset_monitor.cli.model",
+        "frequencies, resonances, receptance plots",
+    ),
+    "synth": ("wheelset_monitor.bag.synth", "write a synthetic bag of forces and accelerations"),
+    "replay": ("wheelset_monitor.bag.replay", "run the deflection and FRF pipelines on a bag"),
+    "play": ("wheelset_monitor.ros.play", "publish a bag on live topics with /clock"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="wheelset-monitor",
+        description="Bending vibration of railway driving wheelsets: model, bags, replay.",
+    )
+    sub = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
+    for verb, (module, text) in VERBS.items():
+        p = sub.add_parser(verb, help=text, description=text)
+        try:
+            mod = import_module(module)
+        except ModuleNotFoundError as err:
+            if err.name != module:
+                raise
+            p.set_defaults(func=_missing(verb))
+            continue
+        mod.add_arguments(p)
+        p.set_defaults(func=mod.run)
+    return parser
+
+
+def _missing(verb: str) -> Callable[[argparse.Namespace], int]:
+    def run(_: argparse.Namespace) -> int:
+        print(f"error: verb {verb!r} is not available in this build", file=sys.stderr)
+        return 1
+
+    return run
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``wheelset-monitor``; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        status = int(args.func(args))
+        sys.stdout.flush()
+        return status
+    except BrokenPipeError:
+        # The reader of stdout went away (``| head``): no traceback, and none at exit either
+        # (Python's documented recipe: point stdout at devnull before the final flush).
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+    except WheelsetMonitorError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,269 @@
+"""``wheelset-monitor model``: natural frequencies, resonances and receptance plots.
+
+Builds the assumed-modes model (default: the paper's 4-DOF model) or the finite-element
+reference (``--fe N``, ``--converged``) from a parameter file plus ``--set`` overrides, and
+prints the elastic natural frequencies and the resonances/antiresonances of the undamped
+receptance at each wheel for symmetric and antisymmetric load, as a table or as JSON
+(``shared/docs/interface.md``). ``--plot FILE.png`` draws the paper's receptance figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from ..config.params import (
+    ModelParams,
+    WheelsetParams,
+    apply_overrides,
+    default_config_path,
+    load_parameter_file,
+    parse_override,
+    split_sections,
+)
+from ..errors import ParameterError
+from ..model.modal import WheelsetModel, build_model
+
+__all__ = ["CONVERGED_ELEMENTS", "add_arguments", "load_params", "model_report", "run"]
+
+#: Most elastic modes ModelParams accepts.
+MAX_ELASTIC_MODES = 200
+
+#: Elements of the finite-element model behind ``--converged`` (converged to 0.01 Hz).
+CONVERGED_ELEMENTS = 200
+
+LOADS = ("symmetric", "antisymmetric")
+WHEELS = ("left", "right")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the ``model`` verb."""
+    parser.add_argument(
+        "--params",
+        metavar="FILE",
+        help="ROS 2 parameter YAML file (default: the installed config/wheelset_060ea.yaml)",
+    )
+    parser.add_argument(
+        "--set",
+        metavar="KEY=VALUE",
+        action="append",
+        default=[],
+        dest="overrides",
+        help="override a parameter, e.g. wheelset.gear_position=1.055 (repeatable)",
+    )
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument(
+        "--elastic-modes",
+        metavar="N",
+        type=int,
+        help="assumed-modes model with N elastic modes (default: model.elastic_modes, 2)",
+    )
+    which.add_argument(
+        "--fe",
+        metavar="N",
+        type=int,
+        help="finite-element reference with N elements instead of assumed modes",
+    )
+    which.add_argument(
+        "--converged",
+        action="store_true",
+        help=f"shortcut for --fe {CONVERGED_ELEMENTS} (converged to 0.01 Hz)",
+    )
+    parser.add_argument(
+        "--timoshenko",
+        action="store_true",
+        help="Timoshenko beam (shear, rotary inertia of the axle); needs --fe or --converged",
+    )
+    parser.add_argument("--fmin", metavar="HZ", type=float, default=10.0, help="default 10")
+    parser.add_argument("--fmax", metavar="HZ", type=float, default=300.0, help="default 300")
+    parser.add_argument("--json", action="store_true", help="print JSON (interface.md)")
+    parser.add_argument(
+        "--plot",
+        metavar="FILE.png",
+        help="write the paper's receptance figures 3, 5-9 (model vs FE reference) to FILE.png",
+    )
+
+
+def load_params(
+    params_file: str | None, overrides: list[str], elastic_modes: int | None = None
+) -> tuple[WheelsetParams, ModelParams]:
+    """Parameters from ``params_file`` (or the default config, or built-in defaults) + overrides.
+
+    Only ``wheelset.*`` and ``model.*`` keys may be overridden; anything else is an error.
+    """
+    if params_file is not None:
+        flat = load_parameter_file(params_file)
+    else:
+        path = default_config_path()
+        flat = load_parameter_file(path) if path.is_file() else {}
+    for text in overrides:
+        key, _ = parse_override(text)
+        if not key.startswith(("wheelset.", "model.")):
+            raise ParameterError(
+                f"--set {text}: unknown parameter {key!r} (expected wheelset.* or model.*)"
+            )
+    flat = apply_overrides(flat, overrides)
+    if elastic_modes is not None:
+        flat["model.elastic_modes"] = elastic_modes
+    return split_sections(flat)
+
+
+def _check_band(fmin: float, fmax: float) -> None:
+    if not (math.isfinite(fmin) and math.isfinite(fmax) and 0.0 <= fmin < fmax):
+        raise ParameterError(f"--fmin/--fmax: need 0 <= fmin < fmax (finite), got {fmin}, {fmax}")
+
+
+def describe(model: WheelsetModel) -> dict[str, Any]:
+    """The ``"model"`` entry of the JSON output: kind and size of the model."""
+    from ..model.fe import FiniteElementModel
+
+    if isinstance(model, FiniteElementModel):
+        beam = "timoshenko" if model.timoshenko else "euler-bernoulli"
+        return {"kind": "finite-element", "elements": model.elements, "beam": beam}
+    # Rayleigh-Ritz: one more assumed mode gives an upper bound of the first mode this model
+    # lacks; resonances above it are missing from the model's output.
+    n = model.options.elastic_modes
+    out: dict[str, Any] = {"kind": "assumed-modes", "elastic_modes": n}
+    if n < MAX_ELASTIC_MODES:
+        more = build_model(model.wheelset, replace(model.options, elastic_modes=n + 1))
+        out["missing_mode_above_hz"] = round(float(more.natural_frequencies_hz[n]), 4)
+    return out
+
+
+def model_report(model: WheelsetModel, fmin: float = 10.0, fmax: float = 300.0) -> dict[str, Any]:
+    """The JSON structure of interface.md, plus the additive keys ``model`` and ``band_hz``."""
+    _check_band(fmin, fmax)
+    ws = model.wheelset
+    stations = {"left": ws.left_wheel_x, "right": ws.right_wheel_x}
+    freqs = [round(float(f), 4) for f in model.natural_frequencies_hz if f <= fmax]
+    receptance = {
+        load: {
+            wheel: model.resonances(stations[wheel], load, fmin, fmax).as_dict()
+            for wheel in WHEELS
+        }
+        for load in LOADS
+    }
+    return {
+        "natural_frequencies_hz": freqs,
+        "receptance": receptance,
+        "model": describe(model),
+        "band_hz": [fmin, fmax],
+    }
+
+
+def _fmt(values: list[float]) -> str:
+    return ", ".join(f"{v:.2f}" for v in values) if values else "-"
+
+
+def format_table(model: WheelsetModel, report: dict[str, Any]) -> str:
+    """Readable text of :func:`model_report`."""
+    ws = model.wheelset
+    info = report["model"]
+    if info["kind"] == "finite-element":
+        title = f"finite elements, {info['elements']} elements ({info['beam']} beam)"
+    else:
+        n = info["elastic_modes"]
+        title = f"assumed modes, {n} elastic modes" + (" (the paper's model)" if n == 2 else "")
+    gear = (
+        f"gear {ws.gear_mass:g} kg at c = {ws.gear_position:g} m"
+        if ws.gear_mass > 0.0 or ws.gear_inertia > 0.0
+        else "no gear"
+    )
+    fmin, fmax = report["band_hz"]
+    lines = [
+        f"wheelset {ws.id}: l = {ws.axle_length:g} m, d = {ws.axle_diameter:g} m, "
+        f"wheels at a = {ws.wheel_position:g} m, {gear}",
+        f"model: {title}",
+        "",
+        f"natural frequencies of the elastic modes up to {fmax:g} Hz [Hz]: "
+        f"{_fmt(report['natural_frequencies_hz'])}",
+        "",
+        f"undamped receptance at the wheels, {fmin:g}-{fmax:g} Hz:",
+    ]
+    # The resonance column is as wide as its longest entry (many modes with a high --fmax).
+    width = 3 + max(
+        [len("resonances [Hz]")]
+        + [
+            len(_fmt(e["resonances_hz"]))
+            for r in report["receptance"].values()
+            for e in r.values()
+        ]
+    )
+    lines.append(
+        f"{'load case':<15}{'wheel':<7}{'x [m]':>7}   {'resonances [Hz]':<{width}}"
+        "antiresonances [Hz]"
+    )
+    stations = {"left": ws.left_wheel_x, "right": ws.right_wheel_x}
+    for load in LOADS:
+        for wheel in WHEELS:
+            entry = report["receptance"][load][wheel]
+            lines.append(
+                f"{load:<15}{wheel:<7}{stations[wheel]:>7.3f}   "
+                f"{_fmt(entry['resonances_hz']):<{width}}{_fmt(entry['antiresonances_hz'])}"
+            )
+    if fmax >= info.get("missing_mode_above_hz", math.inf):
+        lines += [
+            "",
+            f"warning: --fmax {fmax:g} Hz reaches beyond this model: it has no mode "
+            f"{info['elastic_modes'] + 1} (about {info['missing_mode_above_hz']:.0f} Hz or "
+            "lower), so resonances there are missing; use more --elastic-modes or --converged",
+        ]
+    if info["kind"] == "assumed-modes" and info["elastic_modes"] <= 4:
+        lines += [
+            "",
+            "note: few assumed modes overestimate the frequencies (the paper's 2-mode model: "
+            "+2.5 % and +7.6 % for its wheelset); --converged gives the finite-element "
+            "reference",
+        ]
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the verb; ParameterError propagates to cli.main (one ``error:`` line, exit 1)."""
+    _check_band(args.fmin, args.fmax)
+    fe = CONVERGED_ELEMENTS if args.converged else args.fe
+    if args.timoshenko and fe is None:
+        raise ParameterError(
+            "--timoshenko: needs the finite-element model (--fe N or --converged)"
+        )
+    wheelset, options = load_params(args.params, args.overrides, args.elastic_modes)
+    model = build_model(wheelset, options, fe_elements=fe, timoshenko=args.timoshenko)
+    report = model_report(model, args.fmin, args.fmax)
+    if args.plot:
+        _plot(args.plot, wheelset, options, fe, args.timoshenko, args.fmin, args.fmax)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(format_table(model, report))
+        if args.plot:
+            print(f"\nplot written to {args.plot}")
+    return 0
+
+
+def _plot(
+    path: str,
+    wheelset: WheelsetParams,
+    options: ModelParams,
+    fe: int | None,
+    timoshenko: bool,
+    fmin: float,
+    fmax: float,
+) -> None:
+    from ..model.plots import paper_figure_models, plot_paper_figures
+
+    out = Path(path)
+    if out.suffix.lower() != ".png":
+        raise ParameterError(f"--plot {path}: expected a .png file name")
+    if not out.parent.is_dir():
+        raise ParameterError(f"--plot {path}: directory {out.parent} does not exist")
+    models = paper_figure_models(
+        wheelset, options, fe_elements=fe or CONVERGED_ELEMENTS, timoshenko=timoshenko
+    )
+    try:
+        plot_paper_figures(models, out, max(fmin, 1e-3), fmax)
+    except OSError as err:
+        raise ParameterError(f"--plot {path}: cannot be written ({err.strerror})") from err

@@ -1,0 +1,330 @@
+"""Frozen, validated parameters of the wheelset and of its model.
+
+The keys are those of ``shared/docs/interface.md`` (``wheelset.*`` and ``model.*``), read from a
+ROS 2 parameter YAML file (``/**: ros__parameters: ...``), from ROS parameters, or from
+``--set KEY=VALUE`` overrides. Every invalid value raises :class:`ParameterError` naming the
+parameter and the value.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ..errors import ParameterError
+
+__all__ = [
+    "ModelParams",
+    "WheelsetParams",
+    "apply_overrides",
+    "default_config_path",
+    "finite_number",
+    "flatten",
+    "load_parameter_file",
+    "parse_override",
+    "split_sections",
+    "with_changes",
+]
+
+
+def finite_number(name: str, value: Any) -> float:
+    """Return ``value`` as a finite float, or raise naming parameter ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"parameter {name}: expected a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ParameterError(f"parameter {name}: must be finite, got {value!r}")
+    return v
+
+
+def _positive(name: str, value: float) -> None:
+    if not value > 0.0:
+        raise ParameterError(f"parameter {name}: must be > 0, got {value!r}")
+
+
+def _non_negative(name: str, value: float) -> None:
+    if not value >= 0.0:
+        raise ParameterError(f"parameter {name}: must be >= 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class WheelsetParams:
+    """Geometry and inertia of a driving wheelset (SI units). Defaults: the paper's 060EA."""
+
+    id: str = "060EA-axle-1"
+    axle_length: float = 2.11  # l [m]
+    axle_diameter: float = 0.1991  # d [m]
+    youngs_modulus: float = 2.1e11  # E [Pa]
+    density: float = 7850.0  # rho [kg/m^3]
+    wheel_mass: float = 500.0  # M_r [kg]
+    wheel_inertia: float = 48.82  # J_r [kg m^2]
+    wheel_position: float = 0.305  # a [m] from each end
+    gear_mass: float = 350.0  # M_c [kg]
+    gear_inertia: float = 17.0  # J_c [kg m^2]
+    gear_position: float = 0.52  # c [m] from x = 0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.id, str) or not self.id:
+            raise ParameterError(
+                f"parameter wheelset.id: expected a non-empty string, got {self.id!r}"
+            )
+        for f in fields(self):
+            if f.name == "id":
+                continue
+            object.__setattr__(
+                self, f.name, finite_number(f"wheelset.{f.name}", getattr(self, f.name))
+            )
+        for name in ("axle_length", "axle_diameter", "youngs_modulus", "density", "wheel_mass"):
+            _positive(f"wheelset.{name}", getattr(self, name))
+        for name in ("wheel_inertia", "gear_mass", "gear_inertia"):
+            _non_negative(f"wheelset.{name}", getattr(self, name))
+        length = self.axle_length
+        if not 0.0 <= self.wheel_position <= length:
+            raise ParameterError(
+                f"parameter wheelset.wheel_position: wheel off the axle (0 <= a <= {length} m), "
+                f"got {self.wheel_position!r}"
+            )
+        if not self.wheel_position < length / 2.0:
+            raise ParameterError(
+                f"parameter wheelset.wheel_position: wheels overlap (a must be < l/2 = "
+                f"{length / 2.0} m), got {self.wheel_position!r}"
+            )
+        if not 0.0 <= self.gear_position <= length:
+            raise ParameterError(
+                f"parameter wheelset.gear_position: gear off the axle (0 <= c <= {length} m), "
+                f"got {self.gear_position!r}"
+            )
+
+    # Derived section properties -------------------------------------------------------------
+    @property
+    def area(self) -> float:
+        """Cross-section area S [m^2]."""
+        return math.pi * self.axle_diameter**2 / 4.0
+
+    @property
+    def second_moment(self) -> float:
+        """Second moment of area I = pi d^4 / 64 [m^4]."""
+        return math.pi * self.axle_diameter**4 / 64.0
+
+    @property
+    def bending_stiffness(self) -> float:
+        """EI [N m^2]."""
+        return self.youngs_modulus * self.second_moment
+
+    @property
+    def mass_per_length(self) -> float:
+        """m = rho S [kg/m]."""
+        return self.density * self.area
+
+    @property
+    def left_wheel_x(self) -> float:
+        """x of the left wheel (loaded by Q1) [m]."""
+        return self.wheel_position
+
+    @property
+    def right_wheel_x(self) -> float:
+        """x of the right wheel (loaded by Q2) [m]."""
+        return self.axle_length - self.wheel_position
+
+    def bodies(self) -> list[tuple[float, float, float]]:
+        """Rigid bodies as (x [m], mass [kg], rotary inertia [kg m^2]); the gear if it has mass."""
+        out = [
+            (self.left_wheel_x, self.wheel_mass, self.wheel_inertia),
+            (self.right_wheel_x, self.wheel_mass, self.wheel_inertia),
+        ]
+        if self.gear_mass > 0.0 or self.gear_inertia > 0.0:
+            out.append((self.gear_position, self.gear_mass, self.gear_inertia))
+        return out
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> WheelsetParams:
+        """Build from ``{"axle_length": ..., ...}`` (keys without the ``wheelset.`` prefix)."""
+        known = {f.name for f in fields(cls)}
+        for key in values:
+            if key not in known:
+                raise ParameterError(f"parameter wheelset.{key}: unknown (known: {sorted(known)})")
+        return cls(**dict(values))
+
+
+@dataclass(frozen=True)
+class ModelParams:
+    """Options of the model: number of elastic modes and modal damping."""
+
+    elastic_modes: int = 2
+    damping_ratio: float = 0.02
+
+    def __post_init__(self) -> None:
+        n = self.elastic_modes
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 200:
+            raise ParameterError(
+                f"parameter model.elastic_modes: expected an integer in 1..200, got {n!r}"
+            )
+        z = finite_number("model.damping_ratio", self.damping_ratio)
+        if not 0.0 <= z < 1.0:
+            raise ParameterError(f"parameter model.damping_ratio: must be in [0, 1), got {z!r}")
+        object.__setattr__(self, "damping_ratio", z)
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> ModelParams:
+        known = {f.name for f in fields(cls)}
+        for key in values:
+            if key not in known:
+                raise ParameterError(f"parameter model.{key}: unknown (known: {sorted(known)})")
+        return cls(**dict(values))
+
+
+class _ParameterLoader(yaml.SafeLoader):
+    """SafeLoader that also reads exponents without a sign (``2.1e11``, ``1e5``) as floats.
+
+    PyYAML follows YAML 1.1, which needs ``2.1e+11``; ROS 2's own parameter-file parser (and YAML
+    1.2) reads ``2.1e11`` as a double, so a file that works with a node works here too. Quoted
+    scalars stay strings.
+    """
+
+
+_ParameterLoader.yaml_implicit_resolvers = {
+    key: list(value) for key, value in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_ParameterLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Flatten nested mappings to dotted keys: ``{"a": {"b": 1}}`` -> ``{"a.b": 1}``."""
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(flatten(value, f"{name}."))
+        else:
+            out[name] = value
+    return out
+
+
+def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[str, Any]:
+    """Read a ROS 2 parameter YAML file into a flat dotted dict.
+
+    Sections ``/**`` and ``**`` apply to every node; a section named after ``node_name`` (with or
+    without a namespace wildcard ``/**/``) is applied on top, as ROS does.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ParameterError(f"parameter file {p}: cannot be read ({err.strerror})") from err
+    except UnicodeDecodeError as err:
+        raise ParameterError(
+            f"parameter file {p}: not UTF-8 text (byte {err.object[err.start]:#04x} at offset "
+            f"{err.start})"
+        ) from err
+    try:
+        doc = yaml.load(text, Loader=_ParameterLoader)  # a SafeLoader subclass
+    except yaml.YAMLError as err:
+        # One line: PyYAML's own message spans several, with a drawing of the context.
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise ParameterError(f"parameter file {p}: not valid YAML{where} ({problem})") from err
+    if not isinstance(doc, Mapping):
+        raise ParameterError(f"parameter file {p}: expected a mapping of node sections")
+    merged: dict[str, Any] = {}
+    wildcard = [k for k in doc if str(k).strip("/") in ("**", "")]
+    specific = []
+    if node_name:
+        base = node_name.strip("/").split("/")[-1]
+        specific = [
+            k for k in doc if str(k).strip("/").split("/")[-1] == base and k not in wildcard
+        ]
+    if not wildcard and node_name is None and doc:
+        # Without this, a file of node-specific sections read for no node (the command line)
+        # would silently give the built-in defaults instead of the user's values.
+        raise ParameterError(
+            f"parameter file {p}: no section applies to every node (need '/**'; found "
+            f"{[str(k) for k in doc]})"
+        )
+    for key in wildcard + specific:
+        section = doc[key]
+        if not isinstance(section, Mapping) or "ros__parameters" not in section:
+            raise ParameterError(f"parameter file {p}: section {key!r} has no ros__parameters")
+        params = section["ros__parameters"]
+        if not isinstance(params, Mapping):
+            raise ParameterError(f"parameter file {p}: {key}.ros__parameters is not a mapping")
+        merged.update(flatten(params))
+    return merged
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse ``KEY=VALUE`` (VALUE as YAML: ``2.1e+11``, ``true``, ``"id"``)."""
+    if "=" not in text:
+        raise ParameterError(f"override {text!r}: expected KEY=VALUE")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise ParameterError(f"override {text!r}: empty KEY")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError as err:
+        raise ParameterError(f"override {key}: value {raw!r} is not valid YAML") from err
+    if isinstance(value, str):
+        # PyYAML reads 2.1e11 as a string: accept plain float syntax too.
+        with contextlib.suppress(ValueError):
+            value = float(value) if value.strip() and _looks_numeric(value) else value
+    return key, value
+
+
+def _looks_numeric(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def apply_overrides(flat: Mapping[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Return ``flat`` with each ``KEY=VALUE`` of ``overrides`` applied."""
+    out = dict(flat)
+    for text in overrides:
+        key, value = parse_override(text)
+        out[key] = value
+    return out
+
+
+def split_sections(flat: Mapping[str, Any]) -> tuple[WheelsetParams, ModelParams]:
+    """Build the wheelset and model parameters from a flat dotted dict (other keys ignored)."""
+    for section in ("wheelset", "model"):
+        if section in flat:  # e.g. ``wheelset: 5`` in YAML: not a mapping of parameters
+            raise ParameterError(
+                f"parameter {section}: expected a mapping of {section}.* parameters, got "
+                f"{flat[section]!r}"
+            )
+    wheel = {k.split(".", 1)[1]: v for k, v in flat.items() if k.startswith("wheelset.")}
+    model = {k.split(".", 1)[1]: v for k, v in flat.items() if k.startswith("model.")}
+    return WheelsetParams.from_mapping(wheel), ModelParams.from_mapping(model)
+
+
+def default_config_path() -> Path:
+    """Path of ``wheelset_060ea.yaml``: installed share/ (colcon) or the source tree (pip -e)."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        share = Path(get_package_share_directory("wheelset_monitor")) / "config"
+        if (share / "wheelset_060ea.yaml").is_file():
+            return share / "wheelset_060ea.yaml"
+    except Exception:
+        pass
+    return Path(__file__).resolve().parent / "wheelset_060ea.yaml"
+
+
+def with_changes(params: WheelsetParams, **changes: Any) -> WheelsetParams:
+    """Return a validated copy of ``params`` with ``changes`` applied."""
+    return replace(params, **changes)

@@ -1,0 +1,417 @@
+"""Streaming 2 x 2 FRF estimation (H1, H2, coherences) with Welch segments.
+
+Inputs are the two contact forces x = (Q1, Q2) [N], outputs the two wheel accelerations
+y = (a_left, a_right) [m/s^2]. Each complete segment of ``segment_s`` seconds (hop
+``segment_s (1 - overlap)``) is detrended (mean or linear fit: removes the static load and slow
+drifts), windowed and transformed with numpy's rfft; the cross-spectral matrices
+``Gxx = E[X X^H]``, ``Gyx = E[Y X^H]``, ``Gyy = E[Y Y^H]`` (one-sided densities) are averaged
+linearly (offline) or exponentially (live). The estimators are those of Bendat & Piersol,
+*Random Data* (4th ed., 2010), ch. 7 and 9, and Maia & Silva, *Theoretical and Experimental
+Modal Analysis* (1997), ch. 4:
+
+- H1 = Gyx Gxx^-1 (noise on the outputs), H2 = Gyy Gxy^-1 (noise on the inputs; square case),
+  with ``Gxy = Gyx^H``;
+- ordinary coherence g2_ij = |Gyx_ij|^2 / (Gxx_jj Gyy_ii); multiple coherence
+  g2_i:x = (Gyx Gxx^-1 Gxy)_ii / Gyy_ii;
+- random error of H1 (B&P eq. 9.90 generalised): E|dH_ij|^2 = Gnn_i [Gxx^-1]_jj / n_d with the
+  residual output density Gnn_i = (1 - g2_i:x) Gyy_ii and n_d the number of independent
+  averages (segments corrected for overlap: Welch 1967).
+
+The 2 x 2 matrix is identifiable only where Gxx is well conditioned. Where
+``cond(Gxx) > max_condition`` (the two forces too correlated: identical forces give a singular
+Gxx) H1, H2 and the multiple coherences are NaN, and the *symmetric* FRF is what can be
+estimated: the response per unit of the mean wheel force u = (Q1 + Q2) / 2,
+``H_sym_i = Gyu_i / Guu``, which equals H_i1 + H_i2 (the model's "symmetric" load case) when
+Q1 = Q2. It is always computed, with its own coherence and random error.
+
+Block-length invariance: samples are buffered until a segment is complete and every segment is
+processed alone in the same way, so the estimate is bit-identical however the stream is
+chunked. Clocks stay out: the caller passes sample times, used only to stamp segments.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.signal import detrend as sp_detrend
+from scipy.signal import get_window
+
+from ..errors import InputError, ParameterError
+from ..model.modal import FrfKind
+
+__all__ = ["FrfConfig", "FrfEstimate", "FrfEstimator", "kind_factor"]
+
+Averaging = Literal["exponential", "linear"]
+Detrend = Literal["constant", "linear"]
+
+
+@dataclass(frozen=True)
+class FrfConfig:
+    """Settings of :class:`FrfEstimator`; every field is validated (errors name ``frf.<field>``).
+
+    - ``sample_rate_hz`` [Hz]: sample rate of the aligned stream.
+    - ``segment_s`` [s] (4.0): Welch segment length (line spacing 1 / segment_s; keep it at or
+      below a quarter of the half-power bandwidth 2 zeta f: 4 s gives 0.25 Hz vs 3.6 Hz at 90 Hz).
+    - ``overlap`` (0.5): fraction of a segment shared with the next, in [0, 0.95].
+    - ``window`` ("hann"): any window name scipy.signal.get_window knows.
+    - ``averaging`` ("exponential" | "linear"): exponential for live use, linear offline.
+    - ``memory_s`` [s] (60.0): exponential averaging memory: the forgetting factor
+      lambda = (M - 1) / (M + 1), M = memory_s / hop, gives the variance of a linear average
+      over memory_s of data.
+    - ``detrend`` ("linear" | "constant"): per-segment removal of the static load.
+    - ``fmin_hz``, ``fmax_hz`` [Hz] (1, 500): band of the kept lines (clipped to Nyquist).
+    - ``max_condition`` (100): cond(Gxx) above which the 2 x 2 FRF counts as not identifiable.
+    """
+
+    sample_rate_hz: float
+    segment_s: float = 4.0
+    overlap: float = 0.5
+    window: str = "hann"
+    averaging: Averaging = "exponential"
+    memory_s: float = 60.0
+    detrend: Detrend = "linear"
+    fmin_hz: float = 1.0
+    fmax_hz: float = 500.0
+    max_condition: float = 100.0
+
+    def __post_init__(self) -> None:
+        for name in (
+            "sample_rate_hz",
+            "segment_s",
+            "overlap",
+            "memory_s",
+            "fmin_hz",
+            "fmax_hz",
+            "max_condition",
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ParameterError(f"parameter frf.{name}: expected a finite number, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        if not self.sample_rate_hz > 0.0:
+            raise ParameterError(
+                f"parameter frf.sample_rate_hz: must be > 0, got {self.sample_rate_hz!r}"
+            )
+        if self.nperseg < 16:
+            raise ParameterError(
+                f"parameter frf.segment_s: need >= 16 samples per segment, got {self.segment_s!r}"
+                f" s at {self.sample_rate_hz} Hz"
+            )
+        if not 0.0 <= self.overlap <= 0.95:
+            raise ParameterError(
+                f"parameter frf.overlap: must be in [0, 0.95], got {self.overlap}"
+            )
+        if self.averaging not in ("exponential", "linear"):
+            raise ParameterError(
+                f"parameter frf.averaging: expected 'exponential' or 'linear', got "
+                f"{self.averaging!r}"
+            )
+        if self.detrend not in ("constant", "linear"):
+            raise ParameterError(
+                f"parameter frf.detrend: expected 'constant' or 'linear', got {self.detrend!r}"
+            )
+        if not self.memory_s >= self.segment_s:
+            raise ParameterError(
+                f"parameter frf.memory_s: must be >= frf.segment_s ({self.segment_s} s), got "
+                f"{self.memory_s!r}"
+            )
+        if not 0.0 <= self.fmin_hz < self.fmax_hz:
+            raise ParameterError(
+                f"parameter frf.fmin_hz/fmax_hz: need 0 <= fmin < fmax, got {self.fmin_hz!r}, "
+                f"{self.fmax_hz!r}"
+            )
+        if not self.max_condition > 1.0:
+            raise ParameterError(
+                f"parameter frf.max_condition: must be > 1, got {self.max_condition!r}"
+            )
+        try:
+            get_window(self.window, 16)
+        except (ValueError, TypeError) as err:
+            raise ParameterError(f"parameter frf.window: {self.window!r} ({err})") from None
+
+    @property
+    def nperseg(self) -> int:
+        """Samples per segment."""
+        return round(self.segment_s * self.sample_rate_hz)
+
+    @property
+    def hop(self) -> int:
+        """Samples between segment starts (>= 1)."""
+        return max(1, self.nperseg - round(self.overlap * self.nperseg))
+
+    @property
+    def forgetting_factor(self) -> float:
+        """lambda of the exponential average (1 for linear averaging)."""
+        if self.averaging == "linear":
+            return 1.0
+        m = self.memory_s * self.sample_rate_hz / self.hop
+        return (m - 1.0) / (m + 1.0)
+
+
+def kind_factor(freqs_hz: ArrayLike, kind: FrfKind) -> NDArray[np.complex128]:
+    """Multiplier (nf,) from accelerance to ``kind``: 1, 1/(i w) or -1/w^2 (0 at f = 0)."""
+    w = 2.0 * np.pi * np.asarray(freqs_hz, dtype=float)
+    safe = np.where(w > 0.0, w, 1.0)
+    if kind == "accelerance":
+        return np.ones(w.shape, dtype=complex)
+    if kind == "mobility":
+        return np.where(w > 0.0, 1.0 / (1j * safe), 0.0).astype(complex)
+    if kind == "receptance":
+        return np.where(w > 0.0, -1.0 / safe**2, 0.0).astype(complex)
+    raise ParameterError(f"FRF kind {kind!r}: expected receptance, mobility or accelerance")
+
+
+@dataclass(frozen=True)
+class FrfEstimate:
+    """The current estimate, in accelerance [m/s^2/N] (see :meth:`h1_as` for other forms).
+
+    Shapes: nf lines; index [i, j] = output i (0 left, 1 right accel.), input j (0 Q1, 1 Q2).
+
+    - ``freqs_hz`` (nf,); ``h1``, ``h2`` (nf, 2, 2), NaN where not identifiable;
+    - ``coherence`` (nf, 2, 2) ordinary; ``multiple_coherence`` (nf, 2) (NaN where not
+      identifiable); ``input_coherence`` (nf,) between Q1 and Q2; ``condition`` (nf,) of Gxx;
+      ``identifiable`` (nf,) bool;
+    - ``var_h1`` (nf, 2, 2): E|dH1|^2 (complex variance; real and imaginary parts each have half);
+      ``cov_h1`` (nf, 4, 4): the full covariance E[dh dh^H] of h = vec(H1) = (H11, H12, H21, H22)
+      (row-major), cov[(i,j),(k,l)] = Gnn_ik [Gxx^-1]_lj / n_d with the residual output matrix
+      Gnn = Gyy - Gyx Gxx^-1 Gxy: errors of H_i1 and H_i2 are correlated when the forces are;
+    - ``h_sym`` (nf, 2), ``coherence_sym`` (nf, 2), ``var_sym`` (nf, 2), ``cov_sym`` (nf, 2, 2):
+      the symmetric FRF per unit of the mean wheel force, its coherence and error (co)variance;
+    - ``n_averages``: independent averages n_d (overlap-corrected), ``segments``: segments used,
+      ``averaged_time_s`` [s]: data time the average spans (linear) or its memory (exponential),
+      ``t_end`` [s]: time of the last sample of the newest segment.
+    """
+
+    freqs_hz: NDArray[np.float64]
+    h1: NDArray[np.complex128]
+    h2: NDArray[np.complex128]
+    coherence: NDArray[np.float64]
+    multiple_coherence: NDArray[np.float64]
+    input_coherence: NDArray[np.float64]
+    condition: NDArray[np.float64]
+    identifiable: NDArray[np.bool_]
+    var_h1: NDArray[np.float64]
+    cov_h1: NDArray[np.complex128]
+    h_sym: NDArray[np.complex128]
+    coherence_sym: NDArray[np.float64]
+    var_sym: NDArray[np.float64]
+    cov_sym: NDArray[np.complex128]
+    n_averages: float
+    segments: int
+    averaged_time_s: float
+    t_end: float
+
+    def h1_as(self, kind: FrfKind) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+        """(vec H1 (nf, 4), cov_h1 (nf, 4, 4)) in ``kind`` form."""
+        f = kind_factor(self.freqs_hz, kind)
+        h = self.h1.reshape(-1, 4) * f[:, None]
+        return h, self.cov_h1 * (np.abs(f) ** 2)[:, None, None]
+
+    def h_sym_as(self, kind: FrfKind) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+        """(H_sym (nf, 2), cov_sym (nf, 2, 2)) in ``kind`` form."""
+        f = kind_factor(self.freqs_hz, kind)
+        return self.h_sym * f[:, None], self.cov_sym * (np.abs(f) ** 2)[:, None, None]
+
+
+class FrfEstimator:
+    """Streaming Welch estimator of the 2 x 2 FRF (see the module docstring).
+
+    ``push(t, x, y)`` takes contiguous samples (caller's job: split the stream at gaps and call
+    :meth:`discard_partial`); ``estimate()`` returns the current :class:`FrfEstimate` or None
+    before the first segment.
+    """
+
+    def __init__(self, config: FrfConfig) -> None:
+        self.config = config
+        n = config.nperseg
+        self._window = np.asarray(get_window(config.window, n, fftbins=True), dtype=float)
+        freqs = np.fft.rfftfreq(n, 1.0 / config.sample_rate_hz)
+        self._keep = np.flatnonzero((freqs >= config.fmin_hz) & (freqs <= config.fmax_hz))
+        if self._keep.size == 0:
+            raise ParameterError(
+                f"parameter frf.fmin_hz/fmax_hz: no line in [{config.fmin_hz}, "
+                f"{config.fmax_hz}] Hz at a spacing of {1.0 / config.segment_s} Hz"
+            )
+        self.freqs_hz: NDArray[np.float64] = np.asarray(freqs[self._keep], dtype=np.float64)
+        # One-sided density scaling (as scipy.signal.csd with scaling="density").
+        self._scale = 2.0 / (config.sample_rate_hz * float(np.sum(self._window**2)))
+        self._overlap_factor = self._welch_overlap_factor()
+        self._lam = config.forgetting_factor
+        self._buf = np.empty((n, 5))
+        self.reset()
+
+    def _welch_overlap_factor(self) -> float:
+        """1 + 2 sum_j c_j: variance inflation of overlapped segments (Welch 1967, eq. 7)."""
+        w, n, hop = self._window, self.config.nperseg, self.config.hop
+        e = float(np.sum(w**2))
+        total = 1.0
+        j = 1
+        while j * hop < n:
+            c = float(np.sum(w[: n - j * hop] * w[j * hop :])) / e
+            total += 2.0 * c * c
+            j += 1
+        return total
+
+    def reset(self) -> None:
+        """Forget everything (averages and the partial segment)."""
+        nf = self._keep.size
+        self._g = np.zeros((nf, 4, 4), dtype=complex)
+        self._wsum = 0.0
+        self._w2sum = 0.0
+        self.segments = 0
+        self._fill = 0
+        self._t_end = math.nan
+
+    def discard_partial(self) -> int:
+        """Drop the buffered partial segment (at a gap in the stream); returns samples dropped."""
+        dropped = self._fill
+        self._fill = 0
+        return dropped
+
+    @property
+    def samples_to_next_segment(self) -> int:
+        """Samples still needed to complete the next segment."""
+        return self.config.nperseg - self._fill
+
+    def push(self, t: ArrayLike, x: ArrayLike, y: ArrayLike) -> list[float]:
+        """Add contiguous samples: ``t`` (n,) [s], ``x`` (n, 2) forces [N], ``y`` (n, 2) [m/s^2].
+
+        Returns the end times [s] of the segments completed by this call. Raises
+        :class:`InputError` on mismatched shapes or non-finite values (nothing is added then).
+        """
+        tt = np.asarray(t, dtype=float).reshape(-1)
+        xx = np.asarray(x, dtype=float)
+        yy = np.asarray(y, dtype=float)
+        n = tt.size
+        if xx.shape != (n, 2) or yy.shape != (n, 2):
+            raise InputError(
+                f"frf input: expected t (n,), x (n, 2), y (n, 2); got {tt.shape}, {xx.shape}, "
+                f"{yy.shape}"
+            )
+        if not (np.all(np.isfinite(tt)) and np.all(np.isfinite(xx)) and np.all(np.isfinite(yy))):
+            raise InputError("frf input: non-finite sample (NaN or inf) in t, forces or outputs")
+        done: list[float] = []
+        nper, hop = self.config.nperseg, self.config.hop
+        i = 0
+        while i < n:
+            k = min(n - i, nper - self._fill)
+            sl = slice(self._fill, self._fill + k)
+            self._buf[sl, 0] = tt[i : i + k]
+            self._buf[sl, 1:3] = xx[i : i + k]
+            self._buf[sl, 3:5] = yy[i : i + k]
+            self._fill += k
+            i += k
+            if self._fill == nper:
+                self._process(self._buf[:, 1:5])
+                self._t_end = float(self._buf[-1, 0])
+                done.append(self._t_end)
+                keep = nper - hop
+                if keep > 0:
+                    self._buf[:keep] = self._buf[hop:]
+                self._fill = keep
+        return done
+
+    def _process(self, seg: NDArray[np.float64]) -> None:
+        z = sp_detrend(seg, axis=0, type=self.config.detrend) * self._window[:, None]
+        spec = np.fft.rfft(z, axis=0)[self._keep]  # (nf, 4): Q1, Q2, a_l, a_r
+        g = spec[:, :, None] * spec.conj()[:, None, :] * self._scale
+        lam = self._lam
+        if lam == 1.0:
+            self._g += g
+            self._wsum += 1.0
+            self._w2sum += 1.0
+        else:
+            self._g *= lam
+            self._g += (1.0 - lam) * g
+            self._wsum = lam * self._wsum + (1.0 - lam)
+            self._w2sum = lam * lam * self._w2sum + (1.0 - lam) ** 2
+        self.segments += 1
+
+    @property
+    def n_averages(self) -> float:
+        """Independent averages n_d: (sum w)^2 / sum w^2 over segments, overlap-corrected."""
+        if self._w2sum == 0.0:
+            return 0.0
+        return self._wsum**2 / self._w2sum / self._overlap_factor
+
+    @property
+    def averaged_time_s(self) -> float:
+        """Data time spanned by the average [s] (capped at memory_s when exponential)."""
+        if self.segments == 0:
+            return 0.0
+        cfg = self.config
+        span = ((self.segments - 1) * cfg.hop + cfg.nperseg) / cfg.sample_rate_hz
+        return span if cfg.averaging == "linear" else min(span, cfg.memory_s)
+
+    def estimate(self) -> FrfEstimate | None:
+        """The current estimate, or None before the first complete segment."""
+        if self.segments == 0:
+            return None
+        g = self._g / self._wsum
+        gxx, gyx, gyy = g[:, 0:2, 0:2], g[:, 2:4, 0:2], g[:, 2:4, 2:4]
+        pxx = np.real(np.einsum("fii->fi", gxx))
+        pyy = np.real(np.einsum("fii->fi", gyy))
+        tiny = np.finfo(float).tiny
+        eig = np.linalg.eigvalsh(gxx)  # ascending, (nf, 2)
+        with np.errstate(over="ignore", divide="ignore"):
+            cond = np.where(eig[:, 0] > tiny, eig[:, 1] / np.maximum(eig[:, 0], tiny), np.inf)
+        ok = cond <= self.config.max_condition
+        input_coh = np.abs(gxx[:, 0, 1]) ** 2 / np.maximum(pxx[:, 0] * pxx[:, 1], tiny)
+        coh = np.abs(gyx) ** 2 / np.maximum(pyy[:, :, None] * pxx[:, None, :], tiny)
+        nf = self.freqs_hz.size
+        h1 = np.full((nf, 2, 2), np.nan + 0j)
+        h2 = np.full((nf, 2, 2), np.nan + 0j)
+        mcoh = np.full((nf, 2), np.nan)
+        var = np.full((nf, 2, 2), np.nan)
+        cov = np.full((nf, 4, 4), np.nan + 0j)
+        n_d = self.n_averages
+        if np.any(ok):
+            inv = np.linalg.inv(gxx[ok])
+            h = gyx[ok] @ inv
+            h1[ok] = h
+            gxy = np.conj(np.swapaxes(gyx[ok], 1, 2))
+            det = np.abs(np.linalg.det(gxy))
+            good = det > tiny
+            h2_ok = np.full(h.shape, np.nan + 0j)
+            if np.any(good):
+                h2_ok[good] = gyy[ok][good] @ np.linalg.inv(gxy[good])
+            h2[ok] = h2_ok
+            explained = np.real(np.einsum("fij,fji->fi", h, gxy))
+            m = np.clip(explained / np.maximum(pyy[ok], tiny), 0.0, 1.0)
+            mcoh[ok] = m
+            gnn = gyy[ok] - h @ gxy  # residual output spectral matrix (nf, 2, 2)
+            c = np.einsum("fik,flj->fijkl", gnn, inv) / max(n_d, 1.0)
+            cov[ok] = c.reshape(-1, 4, 4)
+            var[ok] = np.real(np.einsum("fijij->fij", c))
+        guu = 0.25 * (pxx[:, 0] + pxx[:, 1] + 2.0 * np.real(gxx[:, 0, 1]))
+        gyu = 0.5 * (gyx[:, :, 0] + gyx[:, :, 1])
+        guu_safe = np.maximum(guu, tiny)
+        h_sym = gyu / guu_safe[:, None]
+        coh_sym = np.clip(np.abs(gyu) ** 2 / np.maximum(guu[:, None] * pyy, tiny), 0.0, 1.0)
+        gnn_sym = gyy - gyu[:, :, None] * gyu.conj()[:, None, :] / guu_safe[:, None, None]
+        cov_sym = gnn_sym / guu_safe[:, None, None] / max(n_d, 1.0)
+        var_sym = np.real(np.einsum("fii->fi", cov_sym))
+        return FrfEstimate(
+            freqs_hz=self.freqs_hz,
+            h1=h1,
+            h2=h2,
+            coherence=coh,
+            multiple_coherence=mcoh,
+            input_coherence=input_coh,
+            condition=cond,
+            identifiable=ok,
+            var_h1=var,
+            cov_h1=cov,
+            h_sym=h_sym,
+            coherence_sym=coh_sym,
+            var_sym=var_sym,
+            cov_sym=cov_sym,
+            n_averages=n_d,
+            segments=self.segments,
+            averaged_time_s=self.averaged_time_s,
+            t_end=self._t_end,
+        )

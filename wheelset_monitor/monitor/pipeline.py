@@ -1,0 +1,588 @@
+"""The FRF monitor pipeline: aligned samples in, mode estimates and verdicts out (core, no ROS).
+
+Both the ``frf_monitor_node`` and the offline replay (``wheelset-monitor replay``) drive one
+:class:`FrfMonitorPipeline`, so a live run and a replay of the same samples give the same
+numbers, bit for bit: processing depends only on the samples and their times, never on a clock
+or on how the stream is chunked.
+
+API::
+
+    params = FrfMonitorParams.from_flat(flat, wheelset, model)   # flat: dotted keys (YAML/ROS)
+    pipe = FrfMonitorPipeline(params)                           # builds the model for priors
+    pipe.push(t, forces, accelerations)   # t (n,) [s]; forces (n, 2) Q1, Q2 [N];
+                                          # accelerations (n, 2) left, right [m/s^2]
+    pipe.estimates      # list[ModeEstimate] (latest fit of mode_1, mode_2) or [] before the first
+    pipe.verdicts       # list[ModeVerdict] (level 0 OK / 1 WARN / 2 ERROR, message, shift)
+    pipe.frf()          # FrfEstimate (the current averaged FRF) or None
+    pipe.mode_statuses()  # [{"name", "level", "message", "values": {key: str}}] for diagnostics
+    pipe.input_values()   # {key: str}: samples, segments, gaps, rejected, ... (data time)
+    pipe.report_modes()   # report.json "modes" list (interface.md)
+    pipe.level            # worst mode level
+
+Samples must be aligned rows (the node pairs channels with :class:`SampleAligner`). Rows with a
+non-finite value or a time not after the previous row are rejected and counted (a jump back by
+more than 1 s may be a new time base, e.g. a looped bag: its rows are held until they span 1 s,
+then the pipeline resets and takes them; if the old time base goes on first, the held rows were
+stale and are rejected as ``out_of_order``, and the averages are kept); a spacing that
+differs from 1 / ``sample_rate_hz`` by more than 25 % is a gap: the partial Welch segment is
+dropped and averaging resumes after it (nothing is interpolated). A stream at another rate than
+``sample_rate_hz`` is thus all gaps, and says so (``rate_mismatch``).
+
+Fits are scheduled on data time: after every completed segment whose end time has reached the
+next multiple of ``monitor.update_period_s``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..config.params import ModelParams, WheelsetParams
+from ..errors import InputError, ParameterError
+from ..model.modal import WheelsetModel, build_model
+from .frf import FrfConfig, FrfEstimate, FrfEstimator
+from .tracker import (
+    LEVEL_NAMES,
+    Baseline,
+    DetectorConfig,
+    ModeEstimate,
+    ModePrior,
+    ModeVerdict,
+    ResonanceTracker,
+    ShiftDetector,
+    TrackerConfig,
+    _num,
+    baselines_from_report,
+)
+
+__all__ = [
+    "MODE_NAMES",
+    "PARAMETERS",
+    "FrfMonitorParams",
+    "FrfMonitorPipeline",
+    "estimate_from_arrays",
+    "format_value",
+]
+
+#: Names of the tracked modes (mode_1 near 90 Hz, mode_2 near 191 Hz for the 060EA).
+MODE_NAMES: tuple[str, str] = ("mode_1", "mode_2")
+
+#: The pipeline's parameters: (dotted name, default, description with unit). ROS parameter
+#: names and YAML keys are the same; the node declares exactly these.
+PARAMETERS: tuple[tuple[str, Any, str], ...] = (
+    ("sample_rate_hz", 2000.0, "nominal sample rate of the aligned inputs [Hz]"),
+    ("frf.segment_s", 4.0, "Welch segment length [s] (line spacing 1/segment_s)"),
+    ("frf.overlap", 0.5, "segment overlap fraction [0, 0.95]"),
+    ("frf.window", "hann", "window name (scipy.signal.get_window)"),
+    ("frf.averaging", "exponential", "'exponential' (live) or 'linear' (all data equally)"),
+    ("frf.memory_s", 60.0, "exponential averaging memory [s]: variance of a linear average"),
+    ("frf.detrend", "linear", "per-segment static-load removal: 'linear' or 'constant'"),
+    ("frf.fmin_hz", 1.0, "lowest FRF line kept [Hz]"),
+    ("frf.fmax_hz", 500.0, "highest FRF line kept [Hz] (clipped to Nyquist)"),
+    ("frf.max_condition", 100.0, "cond(Gxx) above which the 2x2 FRF is not identifiable"),
+    ("tracker.prior_hz", [0.0, 0.0], "priors of mode_1, mode_2 [Hz]; 0 = the model's"),
+    ("tracker.damping_prior", 0.0, "prior damping ratio [1]; 0 = model.damping_ratio"),
+    ("tracker.search_fraction", 0.15, "coarse search band: prior (1 -/+ this)"),
+    ("tracker.fit_halfwidth", 3.0, "fit band half-width in units of zeta f"),
+    ("tracker.min_averages", 6.0, "no fit below this many independent averages n_d"),
+    ("tracker.max_chi2", 10.0, "a fit with a larger reduced chi-square is rejected"),
+    (
+        "tracker.sigma_floor_factor",
+        0.1,
+        "a fit with sigma below this x sqrt(B / (3 T SNR_pk)) is rejected",
+    ),
+    ("monitor.update_period_s", 1.0, "refit period [s of data time]"),
+    ("monitor.baseline_hz", [0.0, 0.0], "baseline of mode_1, mode_2 [Hz]; 0 = report/model"),
+    ("monitor.baseline_sigma_hz", [0.0, 0.0], "standard uncertainty of the baselines [Hz]"),
+    ("monitor.baseline_report", "", "commissioning report.json giving the baselines"),
+    ("monitor.warn_sigma", 4.7, "WARN when |shift| >= this many combined sigmas"),
+    ("monitor.error_sigma", 7.0, "ERROR when |shift| >= this many combined sigmas"),
+    (
+        "monitor.min_shift_percent",
+        0.2,
+        "WARN floor of |shift| [%] (ERROR: 2x) vs a measured baseline",
+    ),
+    ("monitor.model_min_shift_percent", 10.0, "the floor [%] when the baseline is the model"),
+    ("monitor.hysteresis_sigma", 1.0, "a level is left this many sigmas below its threshold"),
+    ("monitor.min_coherence", 0.5, "no verdict below this mean coherence in the fit band"),
+    ("monitor.min_averaging_s", 30.0, "no verdict before this much averaged data [s]"),
+)
+
+_DEFAULTS = {name: default for name, default, _ in PARAMETERS}
+
+
+def format_value(v: float) -> str:
+    """A KeyValue string for a float: 9 significant digits, "nan" when unknown."""
+    return "nan" if not math.isfinite(v) else f"{v:.9g}"
+
+
+def _pair(name: str, value: Any) -> tuple[float, float]:
+    if isinstance(value, (str, bytes)):
+        raise ParameterError(f"parameter {name}: expected two numbers, got {value!r}")
+    try:
+        vals = [float(v) for v in value]
+    except (TypeError, ValueError):
+        raise ParameterError(f"parameter {name}: expected two numbers, got {value!r}") from None
+    if len(vals) != 2 or not all(math.isfinite(v) and v >= 0.0 for v in vals):
+        raise ParameterError(f"parameter {name}: expected two finite numbers >= 0, got {value!r}")
+    return vals[0], vals[1]
+
+
+def _text(name: str, value: Any) -> str:
+    if not isinstance(value, str):
+        raise ParameterError(f"parameter {name}: expected a string, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class FrfMonitorParams:
+    """Validated parameters of the pipeline (see :data:`PARAMETERS` for names and units)."""
+
+    wheelset: WheelsetParams
+    model: ModelParams
+    frf: FrfConfig
+    tracker: TrackerConfig
+    priors: tuple[ModePrior, ModePrior]
+    baselines: Mapping[str, Baseline]
+    detector: DetectorConfig
+    update_period_s: float
+
+    @classmethod
+    def from_flat(
+        cls,
+        flat: Mapping[str, Any],
+        wheelset: WheelsetParams | None = None,
+        model: ModelParams | None = None,
+        model_obj: WheelsetModel | None = None,
+    ) -> FrfMonitorParams:
+        """Build from dotted keys (missing keys take their defaults; other keys are ignored).
+
+        ``wheelset``/``model`` default to the paper's. ``model_obj`` (built if None) gives the
+        priors and the model baselines: its first two elastic natural frequencies.
+        """
+        ws = wheelset if wheelset is not None else WheelsetParams()
+        mp = model if model is not None else ModelParams()
+        v = {**_DEFAULTS, **{k: flat[k] for k in _DEFAULTS if k in flat}}
+        fs = _num("sample_rate_hz", v["sample_rate_hz"])
+        if not fs > 0.0:
+            raise ParameterError(f"parameter sample_rate_hz: must be > 0, got {fs}")
+        frf = FrfConfig(
+            sample_rate_hz=fs,
+            segment_s=_num("frf.segment_s", v["frf.segment_s"]),
+            overlap=_num("frf.overlap", v["frf.overlap"]),
+            window=_text("frf.window", v["frf.window"]),
+            averaging=_text("frf.averaging", v["frf.averaging"]),  # type: ignore[arg-type]
+            memory_s=_num("frf.memory_s", v["frf.memory_s"]),
+            detrend=_text("frf.detrend", v["frf.detrend"]),  # type: ignore[arg-type]
+            fmin_hz=_num("frf.fmin_hz", v["frf.fmin_hz"]),
+            fmax_hz=_num("frf.fmax_hz", v["frf.fmax_hz"]),
+            max_condition=_num("frf.max_condition", v["frf.max_condition"]),
+        )
+        tracker = TrackerConfig(
+            search_fraction=_num("tracker.search_fraction", v["tracker.search_fraction"]),
+            fit_halfwidth=_num("tracker.fit_halfwidth", v["tracker.fit_halfwidth"]),
+            min_averages=_num("tracker.min_averages", v["tracker.min_averages"]),
+            max_chi2=_num("tracker.max_chi2", v["tracker.max_chi2"]),
+            sigma_floor_factor=_num("tracker.sigma_floor_factor", v["tracker.sigma_floor_factor"]),
+        )
+        mobj = model_obj if model_obj is not None else build_model(ws, mp)
+        fn = mobj.natural_frequencies_hz
+        if fn.size < 2:
+            raise ParameterError(
+                f"parameter model.elastic_modes: need >= 2 elastic modes to track, got {fn.size}"
+            )
+        prior_hz = _pair("tracker.prior_hz", v["tracker.prior_hz"])
+        zeta = _num("tracker.damping_prior", v["tracker.damping_prior"])
+        zeta = zeta if zeta > 0.0 else (mp.damping_ratio if mp.damping_ratio > 0 else 0.02)
+        priors = tuple(
+            ModePrior(name, p if p > 0.0 else float(fn[i]), zeta)
+            for i, (name, p) in enumerate(zip(MODE_NAMES, prior_hz, strict=True))
+        )
+        fmax = min(frf.fmax_hz, fs / 2.0)
+        for p in priors:
+            hi = p.frequency_hz * (1.0 + tracker.search_fraction)
+            lo = p.frequency_hz * (1.0 - tracker.search_fraction)
+            if hi > fmax or lo < frf.fmin_hz:
+                raise ParameterError(
+                    f"parameter frf.fmin_hz/fmax_hz/sample_rate_hz: the search band of {p.name} "
+                    f"({lo:.1f}-{hi:.1f} Hz) leaves [{frf.fmin_hz}, {fmax}] Hz (Nyquist of "
+                    f"sample_rate_hz {fs} Hz: {fs / 2.0} Hz)"
+                )
+        base_hz = _pair("monitor.baseline_hz", v["monitor.baseline_hz"])
+        base_sig = _pair("monitor.baseline_sigma_hz", v["monitor.baseline_sigma_hz"])
+        report = _text("monitor.baseline_report", v["monitor.baseline_report"])
+        try:
+            from_report = baselines_from_report(report, MODE_NAMES) if report else {}
+        except InputError as err:
+            raise ParameterError(f"parameter monitor.baseline_report: {err}") from err
+        baselines: dict[str, Baseline] = {}
+        for i, name in enumerate(MODE_NAMES):
+            if base_hz[i] > 0.0:
+                baselines[name] = Baseline(base_hz[i], base_sig[i], "parameters")
+            elif name in from_report:
+                baselines[name] = from_report[name]
+            else:
+                baselines[name] = Baseline(float(fn[i]), base_sig[i], "model")
+        # Each monitor.<field> of DetectorConfig (which checks them, naming the parameter).
+        detector = DetectorConfig(
+            **{f.name: v[f"monitor.{f.name}"] for f in fields(DetectorConfig)}
+        )
+        upd = _num("monitor.update_period_s", v["monitor.update_period_s"])
+        if not upd > 0.0:
+            raise ParameterError(f"parameter monitor.update_period_s: must be > 0, got {upd}")
+        return cls(ws, mp, frf, tracker, (priors[0], priors[1]), baselines, detector, upd)
+
+
+class FrfMonitorPipeline:
+    """Streaming FRF estimation, resonance tracking and shift detection (module docstring)."""
+
+    #: Relative deviation of a row spacing from 1 / sample_rate_hz that counts as a gap.
+    GAP_TOLERANCE = 0.25
+    #: A row this much [s] before the latest is a new time base (looped bag): reset.
+    RESET_AFTER_S = 1.0
+
+    def __init__(self, params: FrfMonitorParams) -> None:
+        self.params = params
+        self.estimator = FrfEstimator(params.frf)
+        self.tracker = ResonanceTracker(
+            params.priors,
+            params.tracker,
+            params.frf.window,
+            params.frf.nperseg,
+            params.frf.sample_rate_hz,
+        )
+        self.detector = ShiftDetector(params.baselines, params.detector)
+        self.estimates: list[ModeEstimate] = []
+        self.verdicts: list[ModeVerdict] = []
+        self.samples = 0
+        self.gaps = 0
+        self.rate_mismatch = 0
+        self.rejected: dict[str, int] = {}
+        self.fits = 0
+        self.resets = 0
+        self.dropped_partial = 0
+        self._last_t = math.nan
+        self._next_fit = -math.inf
+        self._first_t = math.nan
+        self._single_row_run = False
+        #: Rows (t, forces, accelerations) of an unconfirmed jump back in time.
+        self._candidate: list[tuple[NDArray[np.float64], ...]] = []
+        self._candidate_span = (math.inf, -math.inf)
+
+    # --- input ------------------------------------------------------------------------------
+    def push(self, t: ArrayLike, forces: ArrayLike, accelerations: ArrayLike) -> int:
+        """Add aligned rows; returns the number of fits made. Bad rows are counted, not raised;
+        mismatched shapes raise :class:`InputError` (nothing added)."""
+        tt = np.asarray(t, dtype=float).reshape(-1)
+        q = np.asarray(forces, dtype=float)
+        a = np.asarray(accelerations, dtype=float)
+        n = tt.size
+        if q.shape != (n, 2) or a.shape != (n, 2):
+            raise InputError(
+                f"frf monitor input: expected t (n,), forces (n, 2), accelerations (n, 2); got "
+                f"{tt.shape}, {q.shape}, {a.shape}"
+            )
+        if n == 0:
+            return 0
+        if self._candidate:
+            return self._push_candidate(tt, q, a)
+        # A jump back in time by more than RESET_AFTER_S may be a new time base (a looped bag):
+        # finish the rows before it; the rows from it on are held as a candidate time base.
+        finite_t = np.where(np.isfinite(tt), tt, -np.inf)
+        last = self._last_t if math.isfinite(self._last_t) else -np.inf
+        running = np.maximum.accumulate(np.concatenate(([last], finite_t)))[:-1]
+        jumps = np.flatnonzero(finite_t < running - self.RESET_AFTER_S)
+        if jumps.size:
+            j = int(jumps[0])
+            fits = self._push_rows(tt[:j], q[:j], a[:j]) if j else 0
+            return fits + self._push_candidate(tt[j:], q[j:], a[j:])
+        return self._push_rows(tt, q, a)
+
+    def _push_candidate(
+        self, tt: NDArray[np.float64], q: NDArray[np.float64], a: NDArray[np.float64]
+    ) -> int:
+        """Rows while a jump back in time is unconfirmed (``tt[0]`` is on the candidate base).
+
+        The candidate becomes the time base (reset, then its rows are processed as a fresh
+        pipeline would) once it spans RESET_AFTER_S of data; a row that continues the old time
+        base first means the jump was a few stale rows: they are rejected (``out_of_order``)
+        and nothing is lost.
+        """
+        n = tt.size
+        later = np.flatnonzero(tt > self._last_t)  # NaN-safe: NaN is not later
+        cont = int(later[0]) if later.size else n
+        # Span of the candidate's finite times, row by row (with the rows held before).
+        ft = tt[:cont]
+        lo0, hi0 = self._candidate_span
+        lo = np.minimum.accumulate(np.where(np.isfinite(ft), ft, np.inf))
+        hi = np.maximum.accumulate(np.where(np.isfinite(ft), ft, -np.inf))
+        span = np.maximum(hi, hi0) - np.minimum(lo, lo0)
+        confirmed = np.flatnonzero(span >= self.RESET_AFTER_S)
+        if confirmed.size:  # a new time base: start afresh with the candidate's rows
+            k = int(confirmed[0]) + 1
+            held = [*self._candidate, (tt[:k], q[:k], a[:k])]
+            rows = [np.concatenate(parts) for parts in zip(*held, strict=True)]
+            self.reset()
+            self.resets += 1
+            fits = self._push_rows(rows[0], rows[1], rows[2])
+            return fits + (self.push(tt[k:], q[k:], a[k:]) if k < n else 0)
+        if cont < n:  # the old time base goes on: the candidate was a few stale rows
+            self._reject("out_of_order", sum(c[0].size for c in self._candidate) + cont)
+            self._candidate = []
+            self._candidate_span = (math.inf, -math.inf)
+            return self._push_rows(tt[cont:], q[cont:], a[cont:])
+        self._candidate.append((tt.copy(), q.copy(), a.copy()))
+        if cont:
+            self._candidate_span = (min(lo0, float(lo[-1])), max(hi0, float(hi[-1])))
+        return 0
+
+    def _push_rows(
+        self, tt: NDArray[np.float64], q: NDArray[np.float64], a: NDArray[np.float64]
+    ) -> int:
+        """Rows on the current time base: reject bad ones, split at gaps, feed the estimator."""
+        n = tt.size
+        if n == 0:
+            return 0
+        good = np.isfinite(tt) & np.all(np.isfinite(q), axis=1) & np.all(np.isfinite(a), axis=1)
+        fits = 0
+        if not good.all():
+            self._reject("nonfinite", int(n - np.count_nonzero(good)))
+        # Times must increase; anything else is rejected (checked row by row against the last).
+        idx = np.flatnonzero(good)
+        if idx.size == 0:
+            return 0
+        ts = tt[idx]
+        prev = np.concatenate(([self._last_t], ts[:-1]))
+        inc = ~(ts <= prev)  # NaN-safe: the first row after a reset compares with NaN
+        if not inc.all():
+            # Fall back to a running maximum for a block with out-of-order rows.
+            keep = np.zeros(idx.size, dtype=bool)
+            last = self._last_t
+            for j, tj in enumerate(ts.tolist()):
+                if not tj <= last:
+                    keep[j] = True
+                    last = tj
+            self._reject("out_of_order", int(idx.size - np.count_nonzero(keep)))
+            idx = idx[keep]
+            ts = tt[idx]
+        if idx.size == 0:
+            return 0
+        dt_nom = 1.0 / self.params.frf.sample_rate_hz
+        prev = np.concatenate(([self._last_t], ts[:-1]))
+        dev = np.abs((ts - prev) / dt_nom - 1.0)
+        brk = ~(dev <= self.GAP_TOLERANCE)  # True at the first row after a gap (or first row)
+        if math.isnan(self._last_t):
+            brk[0] = True
+        starts = np.flatnonzero(brk)
+        if starts.size == 0 or starts[0] != 0:  # the block continues the previous run
+            starts = np.insert(starts, 0, 0)
+        ends = np.append(starts[1:], idx.size)
+        for s0, s1 in zip(starts.tolist(), ends.tolist(), strict=True):
+            broken = bool(brk[s0]) and not (s0 == 0 and math.isnan(self._last_t))
+            if broken:
+                self.gaps += 1
+                self.dropped_partial += self.estimator.discard_partial()
+                if self._single_row_run:
+                    # Two gaps in a row: not a dropout, the rows' rate is not sample_rate_hz.
+                    self.rate_mismatch += 1
+            self._single_row_run = broken and s1 - s0 == 1
+            sel = idx[s0:s1]
+            fits += self._push_contiguous(tt[sel], q[sel], a[sel])
+        self._last_t = float(ts[-1])
+        if math.isnan(self._first_t):
+            self._first_t = float(ts[0])
+        self.samples += idx.size
+        return fits
+
+    def _reject(self, reason: str, n: int) -> None:
+        if n > 0:
+            self.rejected[reason] = self.rejected.get(reason, 0) + n
+
+    def _push_contiguous(
+        self, t: NDArray[np.float64], q: NDArray[np.float64], a: NDArray[np.float64]
+    ) -> int:
+        fits = 0
+        i, n = 0, t.size
+        period = self.params.update_period_s
+        while i < n:
+            k = min(n - i, self.estimator.samples_to_next_segment)
+            done = self.estimator.push(t[i : i + k], q[i : i + k], a[i : i + k])
+            i += k
+            for t_end in done:
+                if t_end >= self._next_fit:
+                    self._fit()
+                    fits += 1
+                    self._next_fit = (math.floor(t_end / period) + 1.0) * period
+        return fits
+
+    def _fit(self) -> None:
+        est = self.estimator.estimate()
+        if est is None:
+            return
+        self.estimates = self.tracker.update(est)
+        self.verdicts = [self.detector.update(e) for e in self.estimates]
+        self.fits += 1
+
+    def reset(self) -> None:
+        """Forget the averages and the verdict levels (e.g. after a time jump back)."""
+        self.estimator.reset()
+        self._candidate = []
+        self._candidate_span = (math.inf, -math.inf)
+        self.detector.levels.clear()
+        self.estimates, self.verdicts = [], []
+        self._last_t = math.nan
+        self._next_fit = -math.inf
+
+    # --- output -----------------------------------------------------------------------------
+    @property
+    def last_t(self) -> float:
+        """Time [s] of the last accepted row (NaN before any)."""
+        return self._last_t
+
+    def frf(self) -> FrfEstimate | None:
+        """The current averaged FRF estimate (None before the first segment)."""
+        return self.estimator.estimate()
+
+    @property
+    def level(self) -> int:
+        """Worst level over the modes (0 OK, 1 WARN, 2 ERROR)."""
+        return max((v.level for v in self.verdicts), default=0)
+
+    def mode_statuses(self) -> list[dict[str, Any]]:
+        """One dict per mode: ``name`` (mode_1 ...), ``level`` (int), ``message``, ``values``
+        (KeyValues as strings: frequency_hz, baseline_hz, shift_hz, shift_percent, sigma_hz,
+        damping_ratio, coherence, then baseline_source, baseline_sigma_hz, z, frf_source,
+        averaged_time_s, fit_points, chi2, data_time_s)."""
+        out: list[dict[str, Any]] = []
+        by_est = {e.name: e for e in self.estimates}
+        by_ver = {v.name: v for v in self.verdicts}
+        for prior in self.params.priors:
+            name = prior.name
+            base = self.params.baselines[name]
+            e, v = by_est.get(name), by_ver.get(name)
+            if e is None or v is None:
+                level, msg = 0, "waiting for data"
+                vals = dict.fromkeys(
+                    ("frequency_hz", "shift_hz", "shift_percent", "sigma_hz"), "nan"
+                )
+                vals |= {"damping_ratio": "nan", "coherence": "nan"}
+                extra: dict[str, str] = {"frf_source": "", "averaged_time_s": "0"}
+            else:
+                level, msg = v.level, v.message
+                vals = {
+                    "frequency_hz": format_value(e.frequency_hz),
+                    "shift_hz": format_value(v.shift_hz),
+                    "shift_percent": format_value(v.shift_percent),
+                    "sigma_hz": format_value(e.sigma_hz),
+                    "damping_ratio": format_value(e.damping_ratio),
+                    "coherence": format_value(e.coherence),
+                }
+                extra = {
+                    "frf_source": e.source,
+                    "averaged_time_s": format_value(e.averaged_time_s),
+                    "z": format_value(v.z),
+                    "fit_points": str(e.points),
+                    "chi2": format_value(e.chi2),
+                    "data_time_s": format_value(e.t),
+                    "verdict": "yes" if v.verdict else "held",
+                }
+            values = {
+                "frequency_hz": vals["frequency_hz"],
+                "baseline_hz": format_value(base.frequency_hz),
+                "shift_hz": vals["shift_hz"],
+                "shift_percent": vals["shift_percent"],
+                "sigma_hz": vals["sigma_hz"],
+                "damping_ratio": vals["damping_ratio"],
+                "coherence": vals["coherence"],
+                "baseline_source": base.source,
+                "baseline_sigma_hz": format_value(base.sigma_hz),
+                "prior_hz": format_value(prior.frequency_hz),
+                **extra,
+            }
+            out.append({"name": name, "level": level, "message": msg, "values": values})
+        return out
+
+    def input_values(self) -> dict[str, str]:
+        """Counters of the pipeline's input (data time) as KeyValue strings."""
+        est = self.estimator
+        vals = {
+            "rows": str(self.samples),
+            "segments": str(est.segments),
+            "gaps": str(self.gaps),
+            "rate_mismatch": str(self.rate_mismatch),
+            "dropped_partial_segment_samples": str(self.dropped_partial),
+            "fits": str(self.fits),
+            "resets": str(self.resets),
+            "held_rows": str(sum(c[0].size for c in self._candidate)),
+            "averaged_time_s": format_value(est.averaged_time_s),
+            "last_t": format_value(self._last_t),
+        }
+        for reason in sorted(self.rejected):
+            vals[f"rejected.{reason}"] = str(self.rejected[reason])
+        vals["rejected_rows"] = str(sum(self.rejected.values()))
+        return vals
+
+    def report_modes(self) -> list[dict[str, Any]]:
+        """The ``modes`` list of report.json (interface.md); unknown numbers are None.
+
+        A mode never estimated (too little usable data for a Welch segment and a fit) has
+        ``"status": "STALE"`` (the level the node's diagnostics give "no estimate") and a
+        ``"reason"``; so does, with the level of its last verdict (STALE if it never had one,
+        e.g. fewer averages than ``tracker.min_averages`` so far), a mode whose latest fit
+        gave no frequency. Estimated modes have no ``reason`` key.
+        """
+
+        def num(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+
+        out: list[dict[str, Any]] = []
+        by_est = {e.name: e for e in self.estimates}
+        by_ver = {v.name: v for v in self.verdicts}
+        for prior in self.params.priors:
+            base = self.params.baselines[prior.name]
+            e, v = by_est.get(prior.name), by_ver.get(prior.name)
+            mode: dict[str, Any] = {
+                "name": prior.name,
+                "frequency_hz": num(e.frequency_hz) if e else None,
+                "sigma_hz": num(e.sigma_hz) if e else None,
+                "damping_ratio": num(e.damping_ratio) if e else None,
+                "baseline_hz": base.frequency_hz,
+                "baseline_source": base.source,
+                "shift_hz": num(v.shift_hz) if v else None,
+                "shift_percent": num(v.shift_percent) if v else None,
+                "status": LEVEL_NAMES[v.level] if v else LEVEL_NAMES[3],
+            }
+            if e is None or v is None:
+                mode["reason"] = self._no_estimate_reason()
+            elif mode["frequency_hz"] is None:
+                mode["reason"] = f"no frequency from the latest fit: {e.message or v.message}"
+                if prior.name not in self.detector.levels:  # never a verdict: not "OK"
+                    mode["status"] = LEVEL_NAMES[3]
+            out.append(mode)
+        return out
+
+    def _no_estimate_reason(self) -> str:
+        cfg = self.params.frf
+        if self.estimator.segments == 0:
+            return (
+                f"no estimate: {self.samples} rows accepted, a {cfg.segment_s:g} s Welch "
+                f"segment needs {cfg.nperseg} contiguous rows at {cfg.sample_rate_hz:g} Hz"
+            )
+        return f"no estimate: {self.estimator.segments} segments but no fit yet"
+
+
+def estimate_from_arrays(
+    params: FrfMonitorParams,
+    t: ArrayLike,
+    forces: ArrayLike,
+    accelerations: ArrayLike,
+) -> FrfMonitorPipeline:
+    """Run a fresh pipeline over whole arrays and return it (convenience for offline use)."""
+    pipe = FrfMonitorPipeline(params)
+    pipe.push(t, forces, accelerations)
+    return pipe

@@ -1,0 +1,668 @@
+"""Resonance tracking on a running FRF estimate, and detection of frequency shifts.
+
+Tracking (:func:`fit_mode`, :class:`ResonanceTracker`): for each mode, (1) locate the resonance
+coarsely as the largest interior maximum of sum_p |H_p|^2 (accelerance) over a wide band
+``prior (1 -/+ search_fraction)`` (robust to priors 10 % off), then (2) fit a single-mode
+model with local residual terms over ``f_peak (1 -/+ fit_halfwidth zeta_prior)``:
+
+    H_p(w) = A_p w^2 / (w_n^2 - w^2 + 2 i zeta w_n w) + C_p + D_p (w - w_c) / w_c,
+
+common (w_n, zeta) for all paths p, complex A_p, C_p, D_p per path, by weighted nonlinear least
+squares (``scipy.optimize.least_squares``) with the linear parameters projected out (variable
+projection, Golub & Pereyra 1973). Residuals are weighted by the random error of the FRF
+(Bendat & Piersol 2010, eq. 9.90; see `monitor.frf`), so ``(J^T J)^-1`` is the
+covariance of (f_n, zeta), whitened with the full covariance of the paths' errors (errors of
+H_i1 and H_i2 are correlated when the forces are). Neighbouring Welch lines are correlated by
+the window; the standard deviations are inflated by ``sqrt(N sum w^4 / (sum w^2)^2)`` (1.39 for
+Hann), the variance of a smooth functional of correlated cross-spectral lines.
+``frequency_hz`` is the undamped natural frequency of the fitted pole.
+
+The accelerance is fitted as measured: there the rigid-body modes contribute a constant, which
+C_p absorbs exactly (in receptance their -1/(M w^2) mass line is curved, and a linear residual
+biased the frequency by -0.02 %). With the sample rate known, the mode term is convolved with the
+window's leakage kernel |W(nu)|^2 (:func:`leakage_kernel`), which removes the leakage bias of
+the damping (+1 % of zeta with 4 s Hann segments).
+
+Which FRF: the four H1 paths when the 2 x 2 estimate is identifiable over the fit band,
+otherwise the two paths of the symmetric FRF (see :class:`FrfEstimate`), and the estimate says
+so (``source``).
+
+Detection (:class:`ShiftDetector`): shift = f - f_baseline, combined uncertainty
+sigma_c = sqrt(sigma^2 + sigma_baseline^2), z = |shift| / sigma_c. WARN when z >= warn_sigma
+and |shift| >= min_shift_percent, ERROR with error_sigma and twice that floor; a level is left
+only when z falls below its threshold minus ``hysteresis_sigma`` (or the shift below 80 % of
+the floor). No verdict (the level is held) before ``min_averaging_s`` of data or when the mean
+coherence in the fit band is below ``min_coherence`` or the fit failed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+from scipy.signal import get_window
+
+from ..errors import InputError, ParameterError
+from .frf import FrfEstimate
+
+__all__ = [
+    "Baseline",
+    "DetectorConfig",
+    "ModeEstimate",
+    "ModePrior",
+    "ModeVerdict",
+    "ResonanceTracker",
+    "ShiftDetector",
+    "TrackerConfig",
+    "baselines_from_report",
+    "fit_mode",
+    "leakage_kernel",
+    "sigma_bound_hz",
+    "window_correlation_factor",
+]
+
+BaselineSource = Literal["model", "parameters", "report"]
+OK, WARN, ERROR = 0, 1, 2
+LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", 3: "STALE"}
+
+
+def _num(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ParameterError(f"parameter {name}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class ModePrior:
+    """A tracked mode: ``name`` ("mode_1"), prior ``frequency_hz`` [Hz] and ``damping_ratio``."""
+
+    name: str
+    frequency_hz: float
+    damping_ratio: float = 0.02
+
+    def __post_init__(self) -> None:
+        f = _num(f"tracker.{self.name}.prior_hz", self.frequency_hz)
+        z = _num(f"tracker.{self.name}.damping_ratio", self.damping_ratio)
+        if not f > 0.0:
+            raise ParameterError(f"parameter tracker.{self.name}.prior_hz: must be > 0, got {f}")
+        if not 0.0 < z < 0.5:
+            raise ParameterError(
+                f"parameter tracker.{self.name}.damping_ratio: must be in (0, 0.5), got {z}"
+            )
+        object.__setattr__(self, "frequency_hz", f)
+        object.__setattr__(self, "damping_ratio", z)
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Settings of the resonance fit.
+
+    - ``search_fraction`` (0.15): coarse search band prior (1 -/+ this).
+    - ``fit_halfwidth`` (3.0): half-width of the fit band in units of zeta_prior f (3 ->
+      +/- 6 % at zeta 2 %: three half-power half-bandwidths).
+    - ``min_points`` (8): fewest lines in the fit band.
+    - ``refine`` (True): re-centre the band on the fitted frequency and fit once more.
+    - ``min_averages`` (6.0): no fit below this many independent averages n_d (well above
+      the two inputs and four paths of the 2 x 2 FRF): from fewer, the estimated error
+      covariance of the FRF is near-singular (2 segments: rank-deficient residual spectra,
+      coherence ~ 1) and the whitened fit returns a wrong frequency with a sigma of 1e-7 Hz;
+      at n_d 3-5 the sigma is still 3-10x too small (chi2 4-15). 6 is reached after 16 s
+      with 4 s segments at 50 % overlap (18 s with a 20 s exponential memory).
+    - ``max_chi2`` (10.0): a fit with a larger reduced chi-square is rejected (the model or
+      the error covariance does not describe the data: its sigma would be meaningless).
+    - ``sigma_floor_factor`` (0.1): a fit whose sigma_hz is below this fraction of the bound
+      sqrt(B / (3 T SNR_pk)) (B = 2 zeta f, T the averaged time, SNR_pk from the best
+      coherence of the fit band, capped at 1e6) is rejected: no data allow it.
+    """
+
+    search_fraction: float = 0.15
+    fit_halfwidth: float = 3.0
+    min_points: int = 8
+    refine: bool = True
+    min_averages: float = 6.0
+    max_chi2: float = 10.0
+    sigma_floor_factor: float = 0.1
+
+    def __post_init__(self) -> None:
+        s = _num("tracker.search_fraction", self.search_fraction)
+        h = _num("tracker.fit_halfwidth", self.fit_halfwidth)
+        if not 0.0 < s < 0.5:
+            raise ParameterError(
+                f"parameter tracker.search_fraction: must be in (0, 0.5), got {s}"
+            )
+        if not 0.5 <= h <= 20.0:
+            raise ParameterError(f"parameter tracker.fit_halfwidth: must be in [0.5, 20], got {h}")
+        if isinstance(self.min_points, bool) or not isinstance(self.min_points, int):
+            raise ParameterError(
+                f"parameter tracker.min_points: expected an integer, got {self.min_points!r}"
+            )
+        if self.min_points < 5:
+            raise ParameterError(
+                f"parameter tracker.min_points: must be >= 5, got {self.min_points}"
+            )
+        object.__setattr__(self, "search_fraction", s)
+        object.__setattr__(self, "fit_halfwidth", h)
+        n_min = _num("tracker.min_averages", self.min_averages)
+        c_max = _num("tracker.max_chi2", self.max_chi2)
+        floor = _num("tracker.sigma_floor_factor", self.sigma_floor_factor)
+        if not n_min >= 1.0:
+            raise ParameterError(f"parameter tracker.min_averages: must be >= 1, got {n_min}")
+        if not c_max > 0.0:
+            raise ParameterError(f"parameter tracker.max_chi2: must be > 0, got {c_max}")
+        if not 0.0 <= floor <= 1.0:
+            raise ParameterError(
+                f"parameter tracker.sigma_floor_factor: must be in [0, 1], got {floor}"
+            )
+        object.__setattr__(self, "min_averages", n_min)
+        object.__setattr__(self, "max_chi2", c_max)
+        object.__setattr__(self, "sigma_floor_factor", floor)
+
+
+@dataclass(frozen=True)
+class ModeEstimate:
+    """One fit: undamped natural ``frequency_hz`` [Hz] of the pole, ``sigma_hz`` [Hz] its
+    standard uncertainty, ``damping_ratio`` [1] and ``sigma_damping``, ``coherence`` (mean
+    multiple (or symmetric) coherence over the fit band), ``source`` ("mimo" | "symmetric"),
+    ``band_hz`` of the fit, ``points`` lines used, ``chi2`` reduced chi-square of the fit,
+    ``averaged_time_s`` [s] of the FRF, ``t`` [s] data time of the FRF, ``ok`` and ``message``
+    (why not, when not ok), ``peak_coherence`` the largest coherence in the fit band."""
+
+    name: str
+    frequency_hz: float
+    sigma_hz: float
+    damping_ratio: float
+    sigma_damping: float
+    coherence: float
+    source: str
+    band_hz: tuple[float, float]
+    points: int
+    chi2: float
+    averaged_time_s: float
+    t: float
+    ok: bool
+    message: str = ""
+    peak_coherence: float = math.nan
+
+
+def window_correlation_factor(window: str, n: int) -> float:
+    """N sum w^4 / (sum w^2)^2: variance inflation of smooth functionals of Welch lines."""
+    w = np.asarray(get_window(window, n, fftbins=True), dtype=float)
+    return float(n * np.sum(w**4) / np.sum(w**2) ** 2)
+
+
+#: Leakage kernel of Welch estimates: (frequency offsets [Hz] (J,), weights (J,) summing to 1).
+LeakageKernel = tuple[NDArray[np.float64], NDArray[np.float64]]
+
+
+def leakage_kernel(window: str, nperseg: int, sample_rate_hz: float) -> LeakageKernel:
+    """|W(nu)|^2 of the segment window, normalised, on a 1/8-line grid over +/- 4 lines.
+
+    The expected Welch H1 is the true FRF smoothed by this kernel (for smooth input spectra;
+    Bendat & Piersol 2010, sec. 8.5 and 9.1.4): fitting the smoothed model removes the leakage
+    bias of a resonance that is a few lines wide. The DTFT comes from numpy's zero-padded FFT.
+    """
+    w = np.asarray(get_window(window, nperseg, fftbins=True), dtype=float)
+    pad = 8
+    spec = np.abs(np.fft.fft(w, n=pad * nperseg)) ** 2
+    j = np.arange(-4 * pad, 4 * pad + 1)
+    weights = spec[j % spec.size]
+    weights = weights / weights.sum()
+    offsets = j * sample_rate_hz / (pad * nperseg)
+    return offsets.astype(float), weights.astype(float)
+
+
+def _failed(name: str, message: str, est: FrfEstimate | None) -> ModeEstimate:
+    t = est.t_end if est is not None else math.nan
+    avg = est.averaged_time_s if est is not None else 0.0
+    return ModeEstimate(
+        name, math.nan, math.nan, math.nan, math.nan, math.nan, "", (math.nan, math.nan), 0,
+        math.nan, avg, t, False, message,
+    )  # fmt: skip
+
+
+def _paths(
+    est: FrfEstimate, sel: NDArray[np.intp], force_symmetric: bool
+) -> tuple[NDArray[np.complex128], NDArray[np.complex128], NDArray[np.float64], str]:
+    """(H (m, P) accelerance, its error covariance (m, P, P), coherence (m,), source)."""
+    if not force_symmetric and bool(np.all(est.identifiable[sel])):
+        h, cov = est.h1_as("accelerance")
+        coh = np.mean(est.multiple_coherence[sel], axis=1)
+        return h[sel], cov[sel], coh, "mimo"
+    hs, cs = est.h_sym_as("accelerance")
+    return hs[sel], cs[sel], np.mean(est.coherence_sym[sel], axis=1), "symmetric"
+
+
+def _coarse_peak(est: FrfEstimate, prior: ModePrior, cfg: TrackerConfig) -> float | None:
+    f = est.freqs_hz
+    lo, hi = (
+        prior.frequency_hz * (1 - cfg.search_fraction),
+        prior.frequency_hz * (1 + cfg.search_fraction),
+    )
+    sel = np.flatnonzero((f >= lo) & (f <= hi))
+    if sel.size < 5:
+        return None
+    h, _, _, _ = _paths(est, sel, False)
+    ind = np.sum(np.abs(h) ** 2, axis=1)
+    if not np.all(np.isfinite(ind)):
+        return None
+    # Light smoothing (3-line moving average) against noisy single lines.
+    sm = np.convolve(ind, np.ones(3) / 3.0, mode="same")
+    interior = np.flatnonzero((sm[1:-1] > sm[:-2]) & (sm[1:-1] >= sm[2:])) + 1
+    if interior.size == 0:
+        return None
+    best = interior[np.argmax(sm[interior])]
+    return float(f[sel[best]])
+
+
+def _fit_band(
+    est: FrfEstimate,
+    name: str,
+    centre_hz: float,
+    zeta0: float,
+    cfg: TrackerConfig,
+    window_factor: float,
+    force_symmetric: bool,
+    kernel: LeakageKernel | None = None,
+) -> ModeEstimate:
+    f = est.freqs_hz
+    half = cfg.fit_halfwidth * zeta0 * centre_hz
+    band = (centre_hz - half, centre_hz + half)
+    sel = np.flatnonzero((f >= band[0]) & (f <= band[1]))
+    if sel.size < cfg.min_points:
+        return _failed(name, f"fit band {band[0]:.2f}-{band[1]:.2f} Hz: {sel.size} lines", est)
+    h, cov, coh, source = _paths(est, sel, force_symmetric)
+    if not (np.all(np.isfinite(h)) and np.all(np.isfinite(cov))):
+        return _failed(name, "FRF not finite in the fit band", est)
+    m, npath = h.shape
+    # Whitening: e = L^-1 (h - model) with cov = L L^H, times sqrt(2) so that the real and
+    # imaginary parts of e have unit variance (circular complex errors).
+    eye = np.eye(npath)
+    ridge = 1e-12 * np.real(np.einsum("fpp->f", cov))[:, None, None] * eye
+    try:
+        chol = np.linalg.cholesky(cov + ridge)
+    except np.linalg.LinAlgError:
+        return _failed(name, "FRF error covariance not positive definite", est)
+    wmat = np.linalg.inv(chol) * math.sqrt(2.0)  # (m, P, P)
+    w = 2.0 * np.pi * f[sel]
+    wc = 2.0 * np.pi * centre_hz
+    scale_w = 2.0 * np.pi * half
+    hw = np.einsum("fqp,fp->fq", wmat, h)  # (m, P) whitened data
+    rhs = np.concatenate([hw.real.reshape(-1), hw.imag.reshape(-1)])
+    slope = (w - wc) / scale_w
+
+    if kernel is not None:
+        # The window-smoothed mode term: sum_j K_j d(w + nu_j).
+        wj = w[:, None] + 2.0 * np.pi * kernel[0][None, :]  # (m, J)
+        kj = kernel[1][None, :]
+
+    def solve(theta: NDArray[np.float64]) -> NDArray[np.float64]:
+        wn = 2.0 * np.pi * theta[0]
+        z = theta[1]
+        if kernel is None:
+            d = w**2 / (wn**2 - w**2 + 2j * z * wn * w)
+        else:
+            d = np.sum(kj * (wj**2 / (wn**2 - wj**2 + 2j * z * wn * wj)), axis=1)
+        b = np.stack([d, np.ones_like(d), slope + 0j], axis=1)  # (m, 3)
+        # Column (p, k) of the whitened design: W_f[:, p] b_k(f); rows (f, q).
+        cols = (wmat[:, :, :, None] * b[:, None, None, :]).reshape(m * npath, npath * 3)
+        a_mat = np.block([[cols.real, -cols.imag], [cols.imag, cols.real]])
+        # Normal equations (24 x 24 at most; columns are well scaled): 20x cheaper than lstsq.
+        sol = np.linalg.solve(a_mat.T @ a_mat, a_mat.T @ rhs)
+        return np.asarray(rhs - a_mat @ sol)
+
+    x0 = np.array([centre_hz, zeta0])
+    lo_b = np.array([band[0] + 0.25 * half, 1e-4])
+    hi_b = np.array([band[1] - 0.25 * half, 0.3])
+    x0 = np.clip(x0, lo_b, hi_b)
+    try:
+        sol = least_squares(
+            solve,
+            x0,
+            bounds=(lo_b, hi_b),
+            x_scale=np.array([zeta0 * centre_hz, zeta0]),
+            method="trf",
+            jac="2-point",
+            xtol=1e-10,
+            ftol=1e-12,
+            gtol=1e-12,
+            max_nfev=200,
+        )
+    except (ValueError, np.linalg.LinAlgError) as err:
+        return _failed(name, f"fit failed ({err})", est)
+    jac = sol.jac
+    n_lin = 6 * npath
+    dof = max(sol.fun.size - n_lin - 2, 1)
+    chi2 = float(np.sum(sol.fun**2)) / dof
+    try:
+        cov = np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        return _failed(name, "singular fit (no resonance in the band?)", est)
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * math.sqrt(window_factor)
+    fn, zeta = float(sol.x[0]), float(sol.x[1])
+    at_bound = bool(np.any(np.isclose(sol.x, lo_b, rtol=0, atol=1e-9 * np.abs(lo_b) + 1e-12)))
+    at_bound |= bool(np.any(np.isclose(sol.x, hi_b, rtol=0, atol=1e-9 * np.abs(hi_b) + 1e-12)))
+    ok = bool(sol.success) and not at_bound and math.isfinite(sd[0])
+    msg = "" if ok else ("fit hit a bound" if at_bound else f"fit: {sol.message}")
+    return ModeEstimate(
+        name=name,
+        frequency_hz=fn,
+        sigma_hz=float(sd[0]),
+        damping_ratio=zeta,
+        sigma_damping=float(sd[1]),
+        coherence=float(np.mean(coh)),
+        source=source,
+        band_hz=(float(f[sel[0]]), float(f[sel[-1]])),
+        points=int(sel.size),
+        chi2=chi2,
+        averaged_time_s=est.averaged_time_s,
+        t=est.t_end,
+        ok=ok,
+        message=msg,
+        peak_coherence=float(np.max(coh)),
+    )
+
+
+#: Largest peak SNR gamma^2 / (1 - gamma^2) credited to the data by the sigma floor.
+_MAX_SNR = 1e6
+
+
+def sigma_bound_hz(
+    frequency_hz: float, damping_ratio: float, averaged_time_s: float, coherence: float
+) -> float:
+    """The single-resonance bound sqrt(B / (3 T SNR_pk)) [Hz] (signal-processing notes):
+    B = 2 zeta f [Hz], T [s] the averaged time, SNR_pk = g2 / (1 - g2) from the peak
+    coherence ``coherence`` (capped at 1e6: a coherence of 1 from few averages is not
+    evidence of noise-free data). NaN when an input is not finite or not positive."""
+    if not (
+        math.isfinite(frequency_hz)
+        and math.isfinite(damping_ratio)
+        and math.isfinite(coherence)
+        and averaged_time_s > 0.0
+        and frequency_hz > 0.0
+        and damping_ratio > 0.0
+    ):
+        return math.nan
+    g2 = min(max(coherence, 0.0), 1.0)
+    snr = _MAX_SNR if g2 >= 1.0 else min(g2 / (1.0 - g2), _MAX_SNR)
+    if snr <= 0.0:
+        return math.inf
+    return math.sqrt(2.0 * damping_ratio * frequency_hz / (3.0 * averaged_time_s * snr))
+
+
+def _sanity(
+    e: ModeEstimate, est: FrfEstimate, prior: ModePrior, cfg: TrackerConfig, peak_coh: float
+) -> ModeEstimate:
+    """Reject (NaN estimate, reason in ``message``) an ok fit that the data cannot support:
+    outside the search band, chi2 above ``max_chi2``, sigma below the physical floor. A fit
+    that failed (e.g. hit a bound) keeps no numbers either: they go into its message."""
+    what = f"f {e.frequency_hz:.3f} Hz, sigma_hz {e.sigma_hz:.3g}"
+    if not e.ok:
+        if math.isnan(e.frequency_hz):
+            return e
+        return _failed(e.name, f"{e.message} ({what})", est)
+    lo = prior.frequency_hz * (1 - cfg.search_fraction)
+    hi = prior.frequency_hz * (1 + cfg.search_fraction)
+    if not lo < e.frequency_hz < hi:
+        return _failed(
+            e.name, f"fit rejected: {what} outside the search band {lo:.2f}-{hi:.2f} Hz", est
+        )
+    if not e.chi2 <= cfg.max_chi2:
+        return _failed(
+            e.name, f"fit rejected: chi2 {e.chi2:.3g} > tracker.max_chi2 {cfg.max_chi2:g} "
+            f"({what})", est,
+        )  # fmt: skip
+    bound = sigma_bound_hz(e.frequency_hz, e.damping_ratio, est.averaged_time_s, peak_coh)
+    floor = cfg.sigma_floor_factor * bound
+    if math.isfinite(floor) and not e.sigma_hz >= floor:
+        return _failed(
+            e.name, f"fit rejected: {what} below {cfg.sigma_floor_factor:g} x the bound "
+            f"{bound:.3g} Hz for {est.averaged_time_s:.1f} s of data", est,
+        )  # fmt: skip
+    return e
+
+
+def fit_mode(
+    est: FrfEstimate,
+    prior: ModePrior,
+    config: TrackerConfig | None = None,
+    window_factor: float = 1.0,
+    force_symmetric: bool = False,
+    kernel: LeakageKernel | None = None,
+) -> ModeEstimate:
+    """Locate and fit one mode on ``est`` (see the module docstring). Never raises on bad data:
+    a failed fit is a :class:`ModeEstimate` with ``ok=False`` and a message. ``kernel``
+    (:func:`leakage_kernel`): fit the window-smoothed model (no leakage bias)."""
+    cfg = config if config is not None else TrackerConfig()
+    if not est.n_averages >= cfg.min_averages:
+        return _failed(
+            prior.name, f"no fit: {est.n_averages:.2f} independent averages < "
+            f"tracker.min_averages {cfg.min_averages:g} ({est.segments} segments)", est,
+        )  # fmt: skip
+    peak = _coarse_peak(est, prior, cfg)
+    if peak is None:
+        return _failed(prior.name, "no resonance peak inside the search band", est)
+    # The accelerance peak of a damped mode sits near f_n; start the fit there.
+    first = _fit_band(
+        est, prior.name, peak, prior.damping_ratio, cfg, window_factor, force_symmetric, kernel
+    )
+    if cfg.refine and first.ok:
+        second = _fit_band(
+            est, prior.name, first.frequency_hz, prior.damping_ratio, cfg, window_factor,
+            force_symmetric, kernel,
+        )  # fmt: skip
+        if second.ok:
+            first = second
+    return _sanity(first, est, prior, cfg, first.peak_coherence)
+
+
+class ResonanceTracker:
+    """Fits every prior mode on an FRF estimate; stateless between calls (deterministic)."""
+
+    def __init__(
+        self,
+        priors: Sequence[ModePrior],
+        config: TrackerConfig | None = None,
+        window: str = "hann",
+        nperseg: int = 8000,
+        sample_rate_hz: float | None = None,
+    ) -> None:
+        if not priors:
+            raise ParameterError("tracker: need at least one mode prior")
+        self.priors = tuple(priors)
+        self.config = config if config is not None else TrackerConfig()
+        self.window_factor = window_correlation_factor(window, nperseg)
+        #: With the sample rate known, fits model the window's leakage (no bias from it).
+        self.kernel = (
+            leakage_kernel(window, nperseg, sample_rate_hz) if sample_rate_hz is not None else None
+        )
+
+    def update(self, est: FrfEstimate, force_symmetric: bool = False) -> list[ModeEstimate]:
+        """One :class:`ModeEstimate` per prior, in prior order."""
+        return [
+            fit_mode(est, p, self.config, self.window_factor, force_symmetric, self.kernel)
+            for p in self.priors
+        ]
+
+
+# --- shift detection -------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Baseline:
+    """Baseline of one mode: ``frequency_hz`` [Hz], ``sigma_hz`` [Hz] (0 = exact) and where it
+    came from (``source``: "model", "parameters" or "report")."""
+
+    frequency_hz: float
+    sigma_hz: float = 0.0
+    source: BaselineSource = "model"
+
+    def __post_init__(self) -> None:
+        f = _num("monitor.baseline_hz", self.frequency_hz)
+        s = _num("monitor.baseline_sigma_hz", self.sigma_hz)
+        if not f > 0.0:
+            raise ParameterError(f"parameter monitor.baseline_hz: must be > 0, got {f}")
+        if not s >= 0.0:
+            raise ParameterError(f"parameter monitor.baseline_sigma_hz: must be >= 0, got {s}")
+        if self.source not in ("model", "parameters", "report"):
+            raise ParameterError(
+                f"parameter monitor.baseline_source: expected model, parameters or report, got "
+                f"{self.source!r}"
+            )
+        object.__setattr__(self, "frequency_hz", f)
+        object.__setattr__(self, "sigma_hz", s)
+
+
+def baselines_from_report(path: str | Path, names: Sequence[str]) -> dict[str, Baseline]:
+    """Baselines from a commissioning ``report.json`` (interface.md): ``frequency_hz`` and, if
+    present, ``sigma_hz`` of each mode in ``names``. Raises :class:`InputError` naming the file
+    and the field at fault."""
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise InputError(f"baseline report {p}: cannot be read ({err.strerror})") from err
+    except json.JSONDecodeError as err:
+        raise InputError(f"baseline report {p}: not valid JSON ({err})") from err
+    modes = doc.get("modes") if isinstance(doc, Mapping) else None
+    if not isinstance(modes, list):
+        raise InputError(f"baseline report {p}: field 'modes' missing or not a list")
+    by_name = {m.get("name"): m for m in modes if isinstance(m, Mapping)}
+    out: dict[str, Baseline] = {}
+    for name in names:
+        m = by_name.get(name)
+        if m is None:
+            raise InputError(f"baseline report {p}: no mode named {name!r} in 'modes'")
+        f = m.get("frequency_hz")
+        if (
+            isinstance(f, bool)
+            or not isinstance(f, (int, float))
+            or not math.isfinite(f)
+            or f <= 0
+        ):
+            raise InputError(f"baseline report {p}: modes[{name}].frequency_hz invalid: {f!r}")
+        s = m.get("sigma_hz", 0.0)
+        if s is None or isinstance(s, bool) or not isinstance(s, (int, float)):
+            s = 0.0
+        if not math.isfinite(s) or s < 0:
+            raise InputError(f"baseline report {p}: modes[{name}].sigma_hz invalid: {s!r}")
+        out[name] = Baseline(float(f), float(s), "report")
+    return out
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Thresholds of :class:`ShiftDetector` (parameters ``monitor.*``).
+
+    - ``warn_sigma`` (4.7), ``error_sigma`` (7.0): z = |shift| / sigma_c thresholds.
+    - ``min_shift_percent`` (0.2) [%]: relative floor of a WARN (ERROR: twice it) against a
+      measured baseline ("parameters" or "report").
+    - ``model_min_shift_percent`` (10.0) [%]: the floor when the baseline is the model, which is
+      only a prior (a real wheelset differs from its model by 3-9 %): only gross departures are
+      flagged until a commissioning baseline is given.
+    - ``hysteresis_sigma`` (1.0): a level is left when z drops this far below its threshold.
+    - ``min_coherence`` (0.5): no verdict below this mean coherence in the fit band.
+    - ``min_averaging_s`` (30.0) [s]: no verdict before this much averaged data.
+    """
+
+    warn_sigma: float = 4.7
+    error_sigma: float = 7.0
+    min_shift_percent: float = 0.2
+    model_min_shift_percent: float = 10.0
+    hysteresis_sigma: float = 1.0
+    min_coherence: float = 0.5
+    min_averaging_s: float = 30.0
+
+    def __post_init__(self) -> None:
+        for f in (fl.name for fl in fields(self)):
+            v = _num(f"monitor.{f}", getattr(self, f))
+            if v < 0.0:
+                raise ParameterError(f"parameter monitor.{f}: must be >= 0, got {v}")
+            object.__setattr__(self, f, v)
+        if not 0.0 < self.warn_sigma <= self.error_sigma:
+            raise ParameterError(
+                f"parameter monitor.error_sigma: must be >= monitor.warn_sigma "
+                f"({self.warn_sigma}) and > 0, got {self.error_sigma}"
+            )
+        if not self.min_coherence <= 1.0:
+            raise ParameterError(
+                f"parameter monitor.min_coherence: must be in [0, 1], got {self.min_coherence}"
+            )
+        if not self.hysteresis_sigma < self.warn_sigma:
+            raise ParameterError(
+                f"parameter monitor.hysteresis_sigma: must be < monitor.warn_sigma, got "
+                f"{self.hysteresis_sigma}"
+            )
+
+
+@dataclass(frozen=True)
+class ModeVerdict:
+    """The detector's output for one mode: ``level`` (0 OK, 1 WARN, 2 ERROR), ``message``,
+    ``shift_hz`` [Hz], ``shift_percent`` [%], ``z`` (shift in combined sigmas), ``verdict``
+    (False: no new verdict, the level was held)."""
+
+    name: str
+    level: int
+    message: str
+    shift_hz: float
+    shift_percent: float
+    z: float
+    verdict: bool
+
+
+@dataclass
+class ShiftDetector:
+    """Per-mode WARN/ERROR state machine (see the module docstring)."""
+
+    baselines: Mapping[str, Baseline]
+    config: DetectorConfig = field(default_factory=DetectorConfig)
+    levels: dict[str, int] = field(default_factory=dict)
+
+    def floor_percent(self, name: str) -> float:
+        b = self.baselines[name]
+        c = self.config
+        return c.model_min_shift_percent if b.source == "model" else c.min_shift_percent
+
+    def update(self, est: ModeEstimate) -> ModeVerdict:
+        """Judge one estimate and update the level of its mode."""
+        c = self.config
+        base = self.baselines[est.name]
+        prev = self.levels.get(est.name, OK)
+        if not est.ok or not math.isfinite(est.frequency_hz):
+            return ModeVerdict(
+                est.name, prev, f"no verdict: {est.message}", math.nan, math.nan, math.nan, False
+            )
+        shift = est.frequency_hz - base.frequency_hz
+        pct = 100.0 * shift / base.frequency_hz
+        sig_c = math.hypot(est.sigma_hz, base.sigma_hz)
+        z = abs(shift) / sig_c if sig_c > 0 else math.inf
+        if est.averaged_time_s < c.min_averaging_s:
+            msg = f"no verdict: averaging {est.averaged_time_s:.1f} of {c.min_averaging_s:.1f} s"
+            return ModeVerdict(est.name, prev, msg, shift, pct, z, False)
+        if not est.coherence >= c.min_coherence:
+            msg = f"no verdict: coherence {est.coherence:.3f} < {c.min_coherence:.3f}"
+            return ModeVerdict(est.name, prev, msg, shift, pct, z, False)
+        floor = self.floor_percent(est.name)
+        a = abs(pct)
+        h = c.hysteresis_sigma
+        raise_error = z >= c.error_sigma and a >= 2.0 * floor
+        hold_error = prev == ERROR and z >= c.error_sigma - h and a >= 0.8 * 2.0 * floor
+        raise_warn = z >= c.warn_sigma and a >= floor
+        hold_warn = prev >= WARN and z >= c.warn_sigma - h and a >= 0.8 * floor
+        if raise_error or hold_error:
+            level = ERROR
+        elif raise_warn or hold_warn:
+            level = WARN
+        else:
+            level = OK
+        self.levels[est.name] = level
+        words = {OK: "within", WARN: "shift", ERROR: "large shift"}[level]
+        msg = (
+            f"{words}: {shift:+.3f} Hz ({pct:+.3f} %, {z:.1f} sigma) vs {base.source} baseline "
+            f"{base.frequency_hz:.3f} Hz"
+        )
+        return ModeVerdict(est.name, level, msg, shift, pct, z, True)

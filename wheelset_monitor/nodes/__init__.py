@@ -1,1 +1,0 @@
-"""ROS 2 nodes: thin adapters around the numerical core."""
