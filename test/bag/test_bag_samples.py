@@ -37,7 +37,9 @@ def test_committed_bag_is_reproduced_by_its_command(tmp_path: Path) -> None:
     for topic in want:
         assert want[topic].shape == (72000, 3)
         # Equal to rounding: BLAS/FFT kernels differ by processor (seen: 1.8e-16 relative).
-        np.testing.assert_allclose(got[topic], want[topic], rtol=1e-13, atol=0)
+        scale = float(np.max(np.abs(want[topic][:, 1:])))
+        np.testing.assert_array_equal(got[topic][:, 0], want[topic][:, 0])
+        np.testing.assert_allclose(got[topic], want[topic], rtol=0, atol=1e-13 * scale)
 
 
 def test_story_of_the_sample_bags(tmp_path: Path) -> None:
