@@ -69,6 +69,9 @@ class WheelsetParams:
     gear_mass: float = 350.0  # M_c [kg]
     gear_inertia: float = 17.0  # J_c [kg m^2]
     gear_position: float = 0.52  # c [m] from x = 0
+    wheel_polar_inertia: float = 48.82  # [kg m^2] about the axle, each wheel (docs/rotation.md)
+    gear_polar_inertia: float = 17.0  # [kg m^2] about the axle (docs/rotation.md)
+    wheel_radius: float = 0.625  # rolling radius [m] (1.25 m wheel): spin = speed / radius
 
     def __post_init__(self) -> None:
         if not isinstance(self.id, str) or not self.id:
@@ -81,9 +84,22 @@ class WheelsetParams:
             object.__setattr__(
                 self, f.name, finite_number(f"wheelset.{f.name}", getattr(self, f.name))
             )
-        for name in ("axle_length", "axle_diameter", "youngs_modulus", "density", "wheel_mass"):
+        for name in (
+            "axle_length",
+            "axle_diameter",
+            "youngs_modulus",
+            "density",
+            "wheel_mass",
+            "wheel_radius",
+        ):
             _positive(f"wheelset.{name}", getattr(self, name))
-        for name in ("wheel_inertia", "gear_mass", "gear_inertia"):
+        for name in (
+            "wheel_inertia",
+            "gear_mass",
+            "gear_inertia",
+            "wheel_polar_inertia",
+            "gear_polar_inertia",
+        ):
             _non_negative(f"wheelset.{name}", getattr(self, name))
         length = self.axle_length
         if not 0.0 <= self.wheel_position <= length:

@@ -14,6 +14,9 @@
       gear_mass: 350.0          # M_c [kg] (0 = no gear)
       gear_inertia: 17.0        # J_c [kg m^2]
       gear_position: 0.52       # c [m], from x = 0
+      wheel_polar_inertia: 48.82  # [kg m^2] about the axle, each wheel (docs/rotation.md)
+      gear_polar_inertia: 17.0  # [kg m^2] about the axle (docs/rotation.md)
+      wheel_radius: 0.625       # rolling radius [m] (1.25 m wheel)
     model:
       elastic_modes: 2          # 2 = the paper's model; more = converged
       damping_ratio: 0.02       # modal viscous damping of the elastic modes
