@@ -187,3 +187,34 @@ def test_bending_moment_frf_at_zero_frequency_is_the_static_inertia_relief_momen
         h = m.moment_frf([0.0], x, "symmetric")[0]
     np.testing.assert_allclose(h.real, m.bending_moment_profile(x, "symmetric").real, rtol=1e-12)
     np.testing.assert_array_equal(h.imag, 0.0)
+
+
+def _module_imports(path):
+    """Modules a source file imports at module level (relative ones resolved in its package)."""
+    import ast
+
+    out = set()
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.ImportFrom):
+            out.add(("." * node.level) + (node.module or ""))
+        elif isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+    return out
+
+
+def test_fe_and_modal_do_not_import_each_other():
+    """Both build on model.base; fe never imports modal (modal may use fe for build_model)."""
+    import inspect
+    from pathlib import Path
+
+    import wheelset_monitor.model.fe as fe
+    import wheelset_monitor.model.modal as modal
+
+    fe_src = Path(inspect.getfile(fe)).read_text()
+    assert "modal" not in {m.lstrip(".") for m in _module_imports(Path(inspect.getfile(fe)))}
+    assert "from .modal" not in fe_src  # not even inside a function
+    assert ".base" in _module_imports(Path(inspect.getfile(modal)))
+    from wheelset_monitor.model import WheelsetModel, build_model
+
+    assert isinstance(build_model(PAPER, fe_elements=20), WheelsetModel)
+    assert isinstance(build_model(PAPER), AssumedModesModel)

@@ -35,7 +35,7 @@ from scipy.linalg import cho_factor, cho_solve, eigh
 
 from ..config.params import ModelParams, WheelsetParams
 from ..errors import ParameterError
-from .modal import WheelsetModel, normalise_modes
+from .base import WheelsetModel, normalise_modes
 
 __all__ = [
     "MAX_ELEMENTS",
