@@ -1,6 +1,8 @@
 # Two commands do all setup on a fresh machine:
 #   make demo   - create .venv, install, run the main job on the bundled bags
 #   make test   - create .venv, install, run lint, type checks and the whole test suite
+#                 (which includes test/system/test_packaging.py: `pip install .` into a fresh
+#                 venv without the ROS wheels, then model, synth and replay from it)
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -11,7 +13,7 @@ export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
 export PYTHONDONTWRITEBYTECODE := 1
 export MPLBACKEND := Agg
 
-.PHONY: demo test lint typecheck unit bench clean
+.PHONY: demo test lint typecheck unit package bench clean
 
 $(STAMP): requirements.txt requirements-dev.txt setup.py
 	$(PYTHON) -m venv $(VENV)
@@ -30,8 +32,14 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
+# pytest exits 5 when it collected no tests: that is a failure, said in words.
 unit: $(STAMP)
-	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
+	@rc=0; $(BIN)/python -m pytest -q $(PYTEST_ARGS) || rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "error: pytest collected no tests" >&2; exit 1; fi; exit $$rc
+
+# The non-editable install without ROS alone (also part of `make test`).
+package: $(STAMP)
+	$(BIN)/python -m pytest -q test/system/test_packaging.py
 
 test: lint typecheck unit
 

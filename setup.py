@@ -16,14 +16,26 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob(f"{PACKAGE}/config/*.yaml")),
     ],
-    install_requires=["numpy>=1.26", "scipy>=1.11", "PyYAML>=6", "rosbags>=0.11,<0.12"],
+    # matplotlib is a dependency, not an extra: replay writes its plots by default and the
+    # plots are how a user sees why a flag was raised. rclpy and the message packages come
+    # from ROS (colcon/apt) or from the PyPI wheels of the "ros" extra; model, synth and
+    # replay run without them.
+    install_requires=[
+        "numpy>=1.26",
+        "scipy>=1.11",
+        "PyYAML>=6",
+        "rosbags>=0.11,<0.12",
+        "matplotlib>=3.8",
+    ],
+    extras_require={
+        "ros": ["ros-jazzy-rclpy[fastrtps]>=7.1", "ros-jazzy-common-interfaces>=5.3"],
+    },
     python_requires=">=3.10",
     zip_safe=False,
     maintainer="wheelset_monitor developers",
     maintainer_email="dev@wheelset-monitor.invalid",
     description="Online monitoring of the bending vibration of railway driving wheelsets",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "wheelset-monitor = wheelset_monitor.cli.main:main",

@@ -42,7 +42,7 @@ from ..config.params import (
     ModelParams,
     WheelsetParams,
     apply_overrides,
-    default_config_path,
+    default_parameters,
     load_parameter_file,
     split_sections,
 )
@@ -140,8 +140,7 @@ class PipelineParams:
 
 
 def _flat(path: str | None, node: str, overrides: Sequence[str]) -> dict[str, Any]:
-    p = path if path is not None else default_config_path()
-    flat = load_parameter_file(p, node) if path is not None or Path(p).is_file() else {}
+    flat = load_parameter_file(path, node) if path is not None else default_parameters(node)
     return apply_overrides(flat, list(overrides))
 
 

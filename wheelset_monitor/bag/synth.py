@@ -30,7 +30,7 @@ import numpy as np
 
 from ..config.params import (
     apply_overrides,
-    default_config_path,
+    default_parameters,
     load_parameter_file,
     split_sections,
 )
@@ -178,8 +178,8 @@ def _snr(text: str) -> float | None:
 
 def build_synth_model(args: argparse.Namespace) -> WheelsetModel:
     """The model of the parameters (file + overrides), assumed modes or FE (with losses)."""
-    path = args.params or default_config_path()
-    flat = apply_overrides(load_parameter_file(path), list(args.set))
+    flat = load_parameter_file(args.params) if args.params else default_parameters()
+    flat = apply_overrides(flat, list(args.set))
     ws, mp = split_sections(flat)
     losses = parse_stiffness_loss(args.stiffness_loss)
     if losses or args.fe is not None:

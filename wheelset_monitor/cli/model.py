@@ -20,7 +20,7 @@ from ..config.params import (
     ModelParams,
     WheelsetParams,
     apply_overrides,
-    default_config_path,
+    default_parameters,
     load_parameter_file,
     parse_override,
     split_sections,
@@ -95,11 +95,7 @@ def load_params(
 
     Only ``wheelset.*`` and ``model.*`` keys may be overridden; anything else is an error.
     """
-    if params_file is not None:
-        flat = load_parameter_file(params_file)
-    else:
-        path = default_config_path()
-        flat = load_parameter_file(path) if path.is_file() else {}
+    flat = load_parameter_file(params_file) if params_file is not None else default_parameters()
     for text in overrides:
         key, _ = parse_override(text)
         if not key.startswith(("wheelset.", "model.")):

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import math
 import re
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
@@ -25,6 +26,7 @@ __all__ = [
     "WheelsetParams",
     "apply_overrides",
     "default_config_path",
+    "default_parameters",
     "finite_number",
     "flatten",
     "load_parameter_file",
@@ -339,6 +341,28 @@ def default_config_path() -> Path:
     except Exception:
         pass
     return Path(__file__).resolve().parent / "wheelset_060ea.yaml"
+
+
+_FALLBACK_SAID: set[str] = set()
+
+
+def default_parameters(node_name: str | None = None) -> dict[str, Any]:
+    """The default parameter file's values, flat (as :func:`load_parameter_file`).
+
+    The file is :func:`default_config_path`, found the same way for every verb. If it is
+    missing (a broken install), the built-in defaults apply and one line on stderr says so.
+    """
+    path = default_config_path()
+    if path.is_file():
+        return load_parameter_file(path, node_name)
+    if str(path) not in _FALLBACK_SAID:
+        _FALLBACK_SAID.add(str(path))
+        print(
+            f"warning: default parameter file {path} not found: using the built-in defaults "
+            "(the paper's 060EA wheelset)",
+            file=sys.stderr,
+        )
+    return {}
 
 
 def with_changes(params: WheelsetParams, **changes: Any) -> WheelsetParams:
