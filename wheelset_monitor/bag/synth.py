@@ -110,6 +110,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--compress", action="store_true", help="zstd chunk compression (mcap only)"
     )
     parser.add_argument("--namespace", default="", metavar="NS", help="topic namespace (none)")
+    parser.add_argument(
+        "--temperature",
+        type=float,
+        metavar="C",
+        help="axle temperature [deg C]: the model's E(T), and a 1 Hz 'temperature' topic",
+    )
 
 
 def parse_shift(items: Sequence[str], model: WheelsetModel) -> dict[int, float]:
@@ -181,6 +187,13 @@ def build_synth_model(args: argparse.Namespace) -> WheelsetModel:
     flat = load_parameter_file(args.params) if args.params else default_parameters()
     flat = apply_overrides(flat, list(args.set))
     ws, mp = split_sections(flat)
+    if getattr(args, "temperature", None) is not None:  # E(T); E is given at 20 C
+        from ..config.params import with_changes
+        from ..model.simulate import youngs_modulus_at
+
+        ws = with_changes(
+            ws, youngs_modulus=youngs_modulus_at(ws.youngs_modulus, args.temperature)
+        )
     losses = parse_stiffness_loss(args.stiffness_loss)
     if losses or args.fe is not None:
         from ..model.fe import FiniteElementModel
@@ -227,6 +240,7 @@ def write_run(
 
     with BagWriter(path, options.storage, compress=options.compress) as bag:
         bag._writer.set_custom_data("wheelset_monitor.synth", json.dumps(custom))
+        conditions = _ConditionWriter(bag, run, options.namespace, custom.get("temperature_c"))
         t, q, a = run.t, run.forces, run.accelerations
         n = t.size
         count = 0
@@ -242,13 +256,14 @@ def write_run(
             for i0 in range(0, n, options.batch_size):
                 sl = slice(i0, min(n, i0 + options.batch_size))
                 log = _ns(float(t[sl][-1]))
+                count += conditions.until(log)
                 for topic, vals in ((ft, q), (at, a)):
                     msg = Arr(layout=Layout(dim=[], data_offset=0), data=np.empty(0))
                     fill_batch_layout(msg, t[sl].size, "t,left,right", Dim)
                     msg.data = batch_data(t[sl], vals[sl, 0], vals[sl, 1])
                     bag.write(topic, log, msg)
                     count += 1
-            return count
+            return count + conditions.until(None)
         Wrench, Imu = msg_type(WRENCH), msg_type(IMU)
         Header, Time = msg_type("std_msgs/msg/Header"), msg_type("builtin_interfaces/msg/Time")
         Vec, Wr = msg_type("geometry_msgs/msg/Vector3"), msg_type("geometry_msgs/msg/Wrench")
@@ -267,6 +282,7 @@ def write_run(
         for i in range(n):
             sec, nsec = seconds_to_stamp_parts(float(t[i]))
             log = sec * 1_000_000_000 + nsec
+            count += conditions.until(log)
             for k, side in enumerate(("left", "right")):
                 hdr = Header(stamp=Time(sec=sec, nanosec=nsec), frame_id=frames[side])
                 w = Wrench(
@@ -285,7 +301,40 @@ def write_run(
                 )
                 bag.write(topics[f"accel_{side}"], log, m)
                 count += 2
-        return count
+        return count + conditions.until(None)
+
+
+class _ConditionWriter:
+    """The ``temperature`` topic (sensor_msgs/Temperature [deg C]) at 1 Hz over the run, written
+    in log-time order between the data messages; nothing when ``temperature_c`` is None."""
+
+    TYPE = "sensor_msgs/msg/Temperature"
+
+    def __init__(self, bag: BagWriter, run: SimulatedRun, namespace: str, temperature_c: Any):
+        self.bag = bag
+        ns = namespace.strip("/")
+        self.topic = f"/{ns}/temperature" if ns else "/temperature"
+        self.value = None if temperature_c is None else float(temperature_c)
+        t0 = float(run.t[0]) if run.t.size else 0.0
+        n = math.floor(float(run.t[-1]) - t0) + 1 if self.value is not None else 0
+        self.stamps = [t0 + k for k in range(n)]
+        self.i = 0
+        self.types = (msg_type(self.TYPE), msg_type("std_msgs/msg/Header"))
+        self.time = msg_type("builtin_interfaces/msg/Time")
+        if n:
+            bag.add_topic(self.topic, self.TYPE)
+
+    def until(self, log_ns: int | None) -> int:
+        """Write the messages stamped at or before ``log_ns`` (all when None); their count."""
+        (Msg, Header), Time = self.types, self.time
+        start = self.i
+        while self.i < len(self.stamps) and (log_ns is None or _ns(self.stamps[self.i]) <= log_ns):
+            sec, nsec = seconds_to_stamp_parts(self.stamps[self.i])
+            hdr = Header(stamp=Time(sec=sec, nanosec=nsec), frame_id="axle")
+            self.bag.write(self.topic, _ns(self.stamps[self.i]), Msg(
+                header=hdr, temperature=self.value, variance=0.0))  # fmt: skip
+            self.i += 1
+        return self.i - start
 
 
 def synthesise(args: argparse.Namespace) -> tuple[SimulatedRun, dict[str, Any]]:
@@ -312,6 +361,7 @@ def synthesise(args: argparse.Namespace) -> tuple[SimulatedRun, dict[str, Any]]:
         "samples": int(run.t.size),
         "sample_rate_hz": spec.sample_rate_hz,
         "seed": spec.seed,
+        "temperature_c": getattr(args, "temperature", None),
     }
     return run, custom
 
