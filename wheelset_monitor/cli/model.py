@@ -84,7 +84,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--plot",
         metavar="FILE.png",
-        help="write the paper's receptance figures 3, 5-9 (model vs FE reference) to FILE.png",
+        help="write the paper's receptance figures 3, 5-9 (model vs FE reference) to FILE.png "
+        "(with --campbell: the Campbell diagram)",
+    )
+    parser.add_argument(
+        "--speed",
+        metavar="V",
+        type=float,
+        help="vehicle speed [m/s]: natural frequencies of the turning wheelset (both whirls of "
+        "each mode; docs/rotation.md)",
+    )
+    parser.add_argument(
+        "--campbell",
+        metavar="VMAX",
+        type=float,
+        help="Campbell diagram from 0 to VMAX [m/s]: table (and --plot FILE.png)",
     )
 
 
@@ -226,18 +240,162 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(
             "--timoshenko: needs the finite-element model (--fe N or --converged)"
         )
+    speed, vmax = _check_speeds(getattr(args, "speed", None), getattr(args, "campbell", None))
     wheelset, options = load_params(args.params, args.overrides, args.elastic_modes)
     model = build_model(wheelset, options, fe_elements=fe, timoshenko=args.timoshenko)
     report = model_report(model, args.fmin, args.fmax)
+    rotor = None
+    if speed is not None or vmax is not None:
+        from ..model.rotor import RotatingWheelset
+
+        rotor = RotatingWheelset(model)
+    if rotor is not None and speed is not None:
+        report.update(rotation_report(rotor, speed, args.fmax))
+    if rotor is not None and vmax is not None:
+        report["campbell"] = campbell_report(rotor, vmax, args.fmax)
     if args.plot:
-        _plot(args.plot, wheelset, options, fe, args.timoshenko, args.fmin, args.fmax)
+        if rotor is not None and vmax is not None:
+            plot_campbell(args.plot, report["campbell"], describe_title(report))
+        else:
+            _plot(args.plot, wheelset, options, fe, args.timoshenko, args.fmin, args.fmax)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         print(format_table(model, report))
+        print(format_rotation(report))
         if args.plot:
             print(f"\nplot written to {args.plot}")
     return 0
+
+
+def _check_speeds(speed: float | None, vmax: float | None) -> tuple[float | None, float | None]:
+    if speed is not None and not (math.isfinite(speed) and speed >= 0.0):
+        raise ParameterError(f"--speed: expected a speed >= 0 in m/s, got {speed}")
+    if vmax is not None and not (math.isfinite(vmax) and vmax > 0.0):
+        raise ParameterError(f"--campbell: expected a top speed > 0 in m/s, got {vmax}")
+    return speed, vmax
+
+
+def rotation_report(rotor: Any, speed_mps: float, fmax: float) -> dict[str, Any]:
+    """At ``speed_mps``: ``natural_frequencies_hz`` with both whirls of each mode (ascending, up
+    to ``fmax``) and a ``rotation`` entry with the pairs (the receptance entries stay those of
+    the wheelset at rest)."""
+    wf = rotor.whirl_frequencies(speed_mps)
+    keep = [i for i in range(wf.at_rest_hz.size) if wf.backward_hz[i] <= fmax]
+    modes = [
+        {
+            "name": f"mode_{i + 1}",
+            "at_rest_hz": round(float(wf.at_rest_hz[i]), 4),
+            "backward_hz": round(float(wf.backward_hz[i]), 4),
+            "forward_hz": round(float(wf.forward_hz[i]), 4),
+            "geometric_mean_hz": round(float(wf.geometric_mean_hz[i]), 4),
+        }
+        for i in keep
+    ]
+    return {
+        "natural_frequencies_hz": [round(float(f), 4) for f in wf.all_hz() if f <= fmax],
+        "rotation": {
+            "speed_mps": speed_mps,
+            "speed_kmh": round(3.6 * speed_mps, 3),
+            "spin_rad_s": round(wf.spin_rad_s, 4),
+            "wheel_radius_m": rotor.wheelset_radius_m,
+            "nutation_hz": round(wf.nutation_hz, 4),
+            "modes": modes,
+            "receptance_at_speed_mps": 0.0,
+        },
+    }
+
+
+def campbell_report(rotor: Any, vmax: float, fmax: float, points: int = 31) -> dict[str, Any]:
+    """Whirl frequencies of the modes below ``fmax`` at ``points`` speeds from 0 to ``vmax``."""
+    n = int(sum(1 for f in rotor.base.natural_frequencies_hz if f <= fmax)) or 1
+    speeds, bw, fw = rotor.campbell([vmax * i / (points - 1) for i in range(points)], n)
+    return {
+        "speeds_mps": [round(float(v), 4) for v in speeds],
+        "modes": [
+            {
+                "name": f"mode_{i + 1}",
+                "backward_hz": [round(float(f), 4) for f in bw[:, i]],
+                "forward_hz": [round(float(f), 4) for f in fw[:, i]],
+            }
+            for i in range(n)
+        ],
+    }
+
+
+def describe_title(report: dict[str, Any]) -> str:
+    info = report["model"]
+    if info["kind"] == "finite-element":
+        return f"finite elements ({info['elements']}, {info['beam']})"
+    return f"assumed modes ({info['elastic_modes']} elastic)"
+
+
+def format_rotation(report: dict[str, Any]) -> str:
+    """Text of the ``rotation`` and ``campbell`` entries (empty when neither is there)."""
+    lines: list[str] = []
+    rot = report.get("rotation")
+    if rot is not None:
+        lines += [
+            "",
+            f"at {rot['speed_mps']:g} m/s ({rot['speed_kmh']:g} km/h; wheel radius "
+            f"{rot['wheel_radius_m']:g} m, spin {rot['spin_rad_s']:.2f} rad/s): "
+            f"whirls up to the band's top [Hz]: {_fmt(report['natural_frequencies_hz'])}",
+            f"{'mode':<8}{'at rest':>10}{'backward':>10}{'forward':>10}{'sqrt(b f)':>11}",
+        ]
+        for m in rot["modes"]:
+            lines.append(
+                f"{m['name']:<8}{m['at_rest_hz']:>10.2f}{m['backward_hz']:>10.2f}"
+                f"{m['forward_hz']:>10.2f}{m['geometric_mean_hz']:>11.3f}"
+            )
+        lines.append(
+            f"rigid-body nutation {rot['nutation_hz']:.2f} Hz; the receptance table above is "
+            "that of the wheelset at rest"
+        )
+    camp = report.get("campbell")
+    if camp is not None:
+        names = [m["name"] for m in camp["modes"]]
+        head = "".join(f"{n + ' b':>11}{n + ' f':>11}" for n in names)
+        lines += ["", "Campbell diagram [Hz]:", f"{'V [m/s]':>8}{'[km/h]':>8}{head}"]
+        step = max(1, (len(camp["speeds_mps"]) - 1) // 10)
+        for i in range(0, len(camp["speeds_mps"]), step):
+            v = camp["speeds_mps"][i]
+            row = "".join(
+                f"{m['backward_hz'][i]:>11.2f}{m['forward_hz'][i]:>11.2f}" for m in camp["modes"]
+            )
+            lines.append(f"{v:>8.1f}{3.6 * v:>8.0f}{row}")
+    return "\n".join(lines)
+
+
+def plot_campbell(path: str, campbell: dict[str, Any], title: str) -> None:
+    """The Campbell diagram (both whirls of every mode against speed) as a PNG."""
+    out = Path(path)
+    if out.suffix.lower() != ".png":
+        raise ParameterError(f"--plot {path}: expected a .png file name")
+    if not out.parent.is_dir():
+        raise ParameterError(f"--plot {path}: directory {out.parent} does not exist")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    v = [3.6 * s for s in campbell["speeds_mps"]]
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for i, m in enumerate(campbell["modes"]):
+        c = f"C{i}"
+        ax.plot(v, m["backward_hz"], "--", color=c, label=f"{m['name']} backward")
+        ax.plot(v, m["forward_hz"], "-", color=c, label=f"{m['name']} forward")
+    ax.set_xlabel("vehicle speed [km/h]")
+    ax.set_ylabel("frequency [Hz]")
+    ax.set_title(f"Campbell diagram, {title}")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    try:
+        fig.savefig(out, dpi=110)
+    except OSError as err:
+        raise ParameterError(f"--plot {path}: cannot be written ({err.strerror})") from err
+    finally:
+        plt.close(fig)
 
 
 def _plot(
