@@ -68,7 +68,7 @@ __all__ = [
     "window_correlation_factor",
 ]
 
-BaselineSource = Literal["model", "parameters", "report"]
+BaselineSource = Literal["model", "parameters", "report", "compensated"]
 OK, WARN, ERROR = 0, 1, 2
 LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", 3: "STALE"}
 
@@ -495,7 +495,8 @@ class ResonanceTracker:
 @dataclass(frozen=True)
 class Baseline:
     """Baseline of one mode: ``frequency_hz`` [Hz], ``sigma_hz`` [Hz] (0 = exact) and where it
-    came from (``source``: "model", "parameters" or "report")."""
+    came from (``source``: "model", "parameters", "report" or "compensated": the expected
+    frequency at the run's conditions, :mod:`.baseline`)."""
 
     frequency_hz: float
     sigma_hz: float = 0.0
@@ -508,9 +509,10 @@ class Baseline:
             raise ParameterError(f"parameter monitor.baseline_hz: must be > 0, got {f}")
         if not s >= 0.0:
             raise ParameterError(f"parameter monitor.baseline_sigma_hz: must be >= 0, got {s}")
-        if self.source not in ("model", "parameters", "report"):
+        if self.source not in ("model", "parameters", "report", "compensated"):
             raise ParameterError(
-                f"parameter monitor.baseline_source: expected model, parameters or report, got "
+                f"parameter monitor.baseline_source: expected model, parameters, report or "
+                f"compensated, got "
                 f"{self.source!r}"
             )
         object.__setattr__(self, "frequency_hz", f)
