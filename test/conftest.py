@@ -1,14 +1,26 @@
-"""Shared test setup: DDS on loopback only, a distinct domain per test process, rclpy contexts."""
+"""Shared test setup: DDS on loopback only, a ROS domain of this run's own, rclpy contexts.
+
+The domain: ``ROS_DOMAIN_ID`` when the user set it (never overridden); otherwise a free one in
+0-101 (the range the ROS 2 documentation calls safe on Linux: higher IDs reach into the ephemeral
+port range), claimed with an exclusive ``flock`` on a per-domain file held for the life of this
+process, so that concurrent test runs (and pytest-xdist workers) on this machine never share one.
+Nodes of the harnesses also run in a namespace unique to the process (``helpers.RUN_NS``), so
+that a run on the same domain (a user's fixed ``ROS_DOMAIN_ID``) cannot feed another's nodes.
+"""
 
 from __future__ import annotations
 
 import os
+import sys
 
-# Before anything imports rclpy: no DDS traffic may leave loopback, and parallel test processes
-# must not see each other.
+# Before anything imports rclpy: no DDS traffic may leave loopback.
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+sys.path.insert(0, os.path.dirname(__file__))
+from helpers import claim_ros_domain
+
+os.environ["ROS_DOMAIN_ID"] = str(claim_ros_domain())
 
 from collections.abc import Iterator
 from typing import Any

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
+import secrets
 import shutil
 import subprocess
 import sys
@@ -15,6 +17,52 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 REAL_BAGS = REPO.parent / "shared" / "real-bags"
+
+#: The ROS 2 docs' safe domain IDs on Linux (above 101 the ports reach the ephemeral range).
+SAFE_DOMAINS = range(102)
+_DOMAIN_LOCKS: list[Any] = []
+
+#: A namespace of this test process's own for the node harnesses (instead of a bare /axle_1):
+#: two runs that share a domain (a user's fixed ROS_DOMAIN_ID) cannot feed each other's nodes.
+RUN_NS = f"/axle_1_{os.getpid()}_{secrets.token_hex(3)}"
+
+
+def claim_ros_domain(lock_dir: Path | None = None) -> int:
+    """``ROS_DOMAIN_ID`` if set (validated), else a free domain in 0-101 held by a file lock.
+
+    The lock (``flock`` on ``<tmp>/wheelset_monitor_ros_domains/<id>.lock``) is held until this
+    process exits; the kernel drops it when the process dies, so a crashed run frees its domain.
+    Domains are tried from 101 downwards (people who set an ID by hand mostly pick small ones).
+    """
+    given = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    if given:
+        if not given.isdigit() or int(given) > 232:
+            raise RuntimeError(f"ROS_DOMAIN_ID={given!r}: expected an integer 0-232")
+        return int(given)
+    lock_dir = lock_dir or Path(os.environ.get("TMPDIR", "/tmp")) / "wheelset_monitor_ros_domains"
+    lock_dir.mkdir(parents=True, exist_ok=True)
+    for domain in reversed(SAFE_DOMAINS):
+        fh = open(lock_dir / f"{domain}.lock", "a+")  # noqa: SIM115 (held for the process)
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.close()
+            continue
+        _DOMAIN_LOCKS.append(fh)
+        return domain
+    raise RuntimeError(f"no free ROS domain in 0-101 (all locked in {lock_dir})")
+
+
+def in_ci() -> bool:
+    """True under a CI run (``CI`` set to a true value, as CI services do)."""
+    return os.environ.get("CI", "").strip().lower() in ("1", "true", "yes", "on")
+
+
+def missing_fixture(reason: str) -> None:
+    """Skip for a developer; under ``CI`` a missing fixture (real bags, colcon) FAILS."""
+    if in_ci():
+        pytest.fail(f"{reason} (CI is set: a missing fixture is a failure, not a skip)")
+    pytest.skip(reason)
 
 
 def console_script(name: str, module: str) -> list[str]:
@@ -68,8 +116,8 @@ def assert_clean_error(proc: subprocess.CompletedProcess[str], *needles: str) ->
 
 def real_bag(tmp_path: Path, name: str) -> Path:
     """A copy (writable: sqlite may want -shm/-wal files) of a bag of shared/real-bags."""
-    if not REAL_BAGS.is_dir():
-        pytest.skip(f"real rosbag2 bags not found at {REAL_BAGS} (shared/ beside the repo)")
+    if not (REAL_BAGS / name).is_dir():
+        missing_fixture(f"real rosbag2 bag {name} not found in {REAL_BAGS} (beside the repo)")
     dst = tmp_path / name
     shutil.copytree(REAL_BAGS / name, dst)
     for p in [dst, *dst.iterdir()]:

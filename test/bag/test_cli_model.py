@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import missing_fixture
 
 from wheelset_monitor import cli
 
@@ -77,10 +78,22 @@ def test_no_gear_by_overrides(capsys):
 
 @pytest.mark.parametrize("option", [["--fe", "200"], ["--converged"]])
 def test_fe_gives_the_fe_column(capsys, option):
+    # Against the exact transfer-matrix solution (model/exact.py), not numbers this code printed:
+    # 200 elements are within 1e-6 Hz of it; the report rounds to 1e-4 Hz.
+    from wheelset_monitor.config.params import WheelsetParams
+    from wheelset_monitor.model.exact import ExactBeamModel
+
+    ws = WheelsetParams()
+    exact = ExactBeamModel(ws)
     rep = run_json(capsys, *option)
-    np.testing.assert_allclose(rep["natural_frequencies_hz"], [87.35, 177.82], atol=0.01)
-    np.testing.assert_allclose(lists(rep, "symmetric", "left")[1], [83.68, 179.93], atol=0.01)
-    np.testing.assert_allclose(lists(rep, "antisymmetric", "left")[1], [87.12, 173.15], atol=0.01)
+    np.testing.assert_allclose(
+        rep["natural_frequencies_hz"], exact.natural_frequencies_hz(300.0), atol=2e-4
+    )
+    for load in ("symmetric", "antisymmetric"):
+        for wheel, x in (("left", ws.left_wheel_x), ("right", ws.right_wheel_x)):
+            res, anti = exact.resonances(x, load, 10.0, 300.0)
+            np.testing.assert_allclose(lists(rep, load, wheel)[0], res, atol=2e-4)
+            np.testing.assert_allclose(lists(rep, load, wheel)[1], anti, atol=2e-4)
     assert rep["model"] == {"kind": "finite-element", "elements": 200, "beam": "euler-bernoulli"}
 
 
@@ -225,7 +238,7 @@ def test_bad_usage_exits_2(capsys, argv):
 def _script() -> str:
     found = SCRIPT if SCRIPT.is_file() else shutil.which("wheelset-monitor")
     if not found:
-        pytest.skip("the wheelset-monitor console script is not installed (pip install -e .)")
+        missing_fixture("the wheelset-monitor console script is not installed (pip install -e .)")
     return str(found)
 
 

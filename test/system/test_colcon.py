@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import shutil
@@ -10,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers import missing_fixture
 
 ROOT = Path(__file__).resolve().parents[2]
 SOURCES = ["setup.py", "setup.cfg", "package.xml", "resource", "wheelset_monitor"]
@@ -18,8 +20,9 @@ EXECUTABLES = ["wheelset-monitor", "deflection_node", "frf_monitor_node"]
 
 @pytest.fixture(scope="module")
 def colcon_install(tmp_path_factory) -> Path:
-    pytest.importorskip("colcon_core", reason="colcon-core is not installed")
-    pytest.importorskip("colcon_ros", reason="colcon-ros is not installed")
+    for module, dist in (("colcon_core", "colcon-core"), ("colcon_ros", "colcon-ros")):
+        if importlib.util.find_spec(module) is None:
+            missing_fixture(f"{dist} is not installed")
     ws = tmp_path_factory.mktemp("colcon_ws")
     pkg = ws / "src" / "wheelset_monitor"
     pkg.mkdir(parents=True)

@@ -165,11 +165,19 @@ CASES = [
 @pytest.mark.parametrize(("layout", "load"), CASES)
 def test_fe_receptance_roots_match_exact(layout, load):
     ws = LAYOUTS[layout]
-    res, anti = exact(layout).resonances(ws.left_wheel_x, load, 10.0, 300.0)
-    got = fe(layout, 50).resonances(ws.left_wheel_x, load, 10.0, 300.0)
-    # 50 Hermite elements: measured within 2e-5 Hz of the exact roots (h^4 convergence).
-    np.testing.assert_allclose(got.resonances_hz, res, atol=1e-4)
-    np.testing.assert_allclose(got.antiresonances_hz, anti, atol=1e-4)
+    for x in (ws.left_wheel_x, ws.right_wheel_x, 0.0, 0.8):
+        res, anti = exact(layout).resonances(x, load, 10.0, 300.0)
+        got = fe(layout, 50).resonances(x, load, 10.0, 300.0)
+        # 50 Hermite elements: measured within 2e-5 Hz of the exact roots (h^4 convergence).
+        np.testing.assert_allclose(got.resonances_hz, res, atol=1e-4)
+        np.testing.assert_allclose(got.antiresonances_hz, anti, atol=1e-4)
+    # The receptance itself (off the roots), to the FE's accuracy.
+    f = np.array([20.0, 60.0, 120.0, 250.0])
+    np.testing.assert_allclose(
+        exact(layout).receptance(f, ws.right_wheel_x, load),
+        fe(layout, 50).frf(f, [ws.right_wheel_x], load, damped=False)[:, 0].real,
+        rtol=1e-5,
+    )
 
 
 @pytest.mark.parametrize("layout", ["paper", "no_gear", "centred"])

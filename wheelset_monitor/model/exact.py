@@ -118,8 +118,8 @@ class ExactBeamModel:
 
     def _sweep(
         self, omega: NDArray[np.float64], x: float | None, load: tuple[float, float]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """Total transfer matrix G (n,4,4), the load response h (n,4), the matrix P from 0 to x.
+    ) -> tuple[NDArray[np.float64], ...]:
+        """Transfer matrix G (n,4,4) and load response h (n,4) to x = l; P and h at x.
 
         A body at the output station x acts after it (w is continuous; only w'', w''' jump).
         """
@@ -128,6 +128,7 @@ class ExactBeamModel:
         G = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
         h = np.zeros((n, 4))
         P = G.copy()
+        hx = h.copy()
         loads = {round(self.left_x, 12): load[0], round(self.right_x, 12): load[1]}
         stations = self._stations(x)
         for i, s in enumerate(stations):
@@ -137,6 +138,7 @@ class ExactBeamModel:
                 h = np.einsum("nij,nj->ni", F, h)
             if x is not None and abs(s - x) < 1e-12:
                 P = G.copy()
+                hx = h.copy()
             for bx, mass, inertia in self.bodies:
                 if abs(bx - s) < 1e-12:
                     Pt = self._point(b, mass, inertia)
@@ -147,11 +149,11 @@ class ExactBeamModel:
                 # Unit force Q, scaled state: jump of w'''/b^3 by Q / (EI b^3). The common
                 # factor 1 / (EI b^3) (positive) is left out: it changes no root or sign.
                 h[:, 3] += q
-        return G, h, P
+        return G, h, P, hx
 
     def determinant(self, omega: NDArray[np.float64]) -> NDArray[np.float64]:
         """D(omega): determinant of the free-end conditions (roots: natural frequencies)."""
-        G, _, _ = self._sweep(np.atleast_1d(np.asarray(omega, dtype=float)), None, (0.0, 0.0))
+        G, _, _, _ = self._sweep(np.atleast_1d(np.asarray(omega, dtype=float)), None, (0.0, 0.0))
         return np.asarray(G[:, 2, 0] * G[:, 3, 1] - G[:, 2, 1] * G[:, 3, 0])
 
     def numerator(
@@ -159,12 +161,13 @@ class ExactBeamModel:
     ) -> NDArray[np.float64]:
         """N(omega) with receptance w(x) / Q = N / (EI b^3 D) (roots: antiresonances)."""
         q = _LOADS[load] if isinstance(load, str) else (float(load[0]), float(load[1]))
-        G, h, P = self._sweep(np.atleast_1d(np.asarray(omega, dtype=float)), x, q)
+        G, h, P, hx = self._sweep(np.atleast_1d(np.asarray(omega, dtype=float)), x, q)
         a, bb, c, d = G[:, 2, 0], G[:, 2, 1], G[:, 3, 0], G[:, 3, 1]
         # u = [w0, w0'/b] = -adj(G23) h23 / D; w(x) = P[0, 0] u0 + P[0, 1] u1.
         u0 = -(d * h[:, 2] - bb * h[:, 3])
         u1 = -(-c * h[:, 2] + a * h[:, 3])
-        return np.asarray(P[:, 0, 0] * u0 + P[:, 0, 1] * u1)
+        # hx[0]: what the loads before x add to w(x) (times D, the common denominator).
+        return np.asarray(P[:, 0, 0] * u0 + P[:, 0, 1] * u1 + hx[:, 0] * (a * d - bb * c))
 
     def receptance(
         self, freqs_hz: NDArray[np.float64], x: float, load: str | tuple[float, float]
@@ -228,7 +231,7 @@ class ExactBeamModel:
         """Shape at a natural frequency: the body values and the energies (Gauss quadrature)."""
         omega = np.array([2 * np.pi * frequency_hz])
         b = float(self._beta(omega)[0])
-        G, _, _ = self._sweep(omega, None, (0.0, 0.0))
+        G, _, _, _ = self._sweep(omega, None, (0.0, 0.0))
         A = G[0, 2:4, 0:2]
         # Null vector of the 2x2 end conditions (the row with the larger norm).
         r = A[0] if np.linalg.norm(A[0]) >= np.linalg.norm(A[1]) else A[1]
