@@ -8,7 +8,7 @@ KEY=VALUE``) and fed the same samples in the same order, so the numbers are the 
 
 Outputs in ``DIR``:
 
-- ``report.json`` (interface.md): status, the modes (frequency, sigma, damping, baseline,
+- ``report.json`` (docs/interface.md): status, the modes (frequency, sigma, damping, baseline,
   shift, status), the elastic deflection's rms and peak at the wheels and the gear, the input
   (duration, samples, rejected).
 - ``bag``: the derived topics, in the input's storage format (``--storage`` to change):

@@ -6,7 +6,7 @@ broadband dynamic forces, accelerometer noise at a given SNR, and optionally a r
 (``--shift mode_1=-0.5%``: a frequency scale of that mode, shape kept) and/or a local loss of
 bending stiffness (``--stiffness-loss X0:X1:FACTOR``, finite-element model only).
 
-Topics and messages are those of ``interface.md`` under ``--namespace`` (default none):
+Topics and messages are those of ``docs/interface.md`` under ``--namespace`` (default none):
 per-sample ``contact_force/left|right`` (WrenchStamped, ``wrench.force.z``) and
 ``acceleration/left|right`` (Imu, ``linear_acceleration.z``), or batches ``contact_force/batch``
 and ``acceleration/batch`` (Float64MultiArray N x 3 ``t,left,right``). A per-sample message is
@@ -115,6 +115,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         metavar="C",
         help="axle temperature [deg C]: the model's E(T), and a 1 Hz 'temperature' topic",
+    )
+    parser.add_argument(
+        "--speed",
+        type=float,
+        metavar="V",
+        help="vehicle speed [m/s]: the turning wheelset (whirl pairs; docs/rotation.md), and a "
+        "10 Hz 'vehicle/twist' topic (TwistStamped, twist.linear.x)",
     )
 
 
@@ -240,7 +247,10 @@ def write_run(
 
     with BagWriter(path, options.storage, compress=options.compress) as bag:
         bag._writer.set_custom_data("wheelset_monitor.synth", json.dumps(custom))
-        conditions = _ConditionWriter(bag, run, options.namespace, custom.get("temperature_c"))
+        conditions = _Conditions(
+            _ConditionWriter(bag, run, options.namespace, custom.get("temperature_c")),
+            _TwistWriter(bag, run, options.namespace, custom.get("speed_mps")),
+        )
         t, q, a = run.t, run.forces, run.accelerations
         n = t.size
         count = 0
@@ -337,9 +347,58 @@ class _ConditionWriter:
         return self.i - start
 
 
+class _TwistWriter:
+    """The ``vehicle/twist`` topic (geometry_msgs/TwistStamped, ``twist.linear.x`` = speed
+    [m/s]) at :attr:`RATE_HZ` over the run, in log-time order; nothing when ``speed_mps`` is
+    None."""
+
+    TYPE = "geometry_msgs/msg/TwistStamped"
+    RATE_HZ = 10.0
+
+    def __init__(self, bag: BagWriter, run: SimulatedRun, namespace: str, speed_mps: Any):
+        self.bag = bag
+        ns = namespace.strip("/")
+        self.topic = f"/{ns}/vehicle/twist" if ns else "/vehicle/twist"
+        self.value = None if speed_mps is None else float(speed_mps)
+        t0 = float(run.t[0]) if run.t.size else 0.0
+        span = float(run.t[-1]) - t0 if run.t.size else 0.0
+        n = math.floor(span * self.RATE_HZ) + 1 if self.value is not None else 0
+        self.stamps = [t0 + k / self.RATE_HZ for k in range(n)]
+        self.i = 0
+        if n:
+            bag.add_topic(self.topic, self.TYPE)
+
+    def until(self, log_ns: int | None) -> int:
+        """Write the messages stamped at or before ``log_ns`` (all when None); their count."""
+        Msg, Header = msg_type(self.TYPE), msg_type("std_msgs/msg/Header")
+        Time, Twist = msg_type("builtin_interfaces/msg/Time"), msg_type("geometry_msgs/msg/Twist")
+        Vec = msg_type("geometry_msgs/msg/Vector3")
+        start = self.i
+        while self.i < len(self.stamps) and (log_ns is None or _ns(self.stamps[self.i]) <= log_ns):
+            sec, nsec = seconds_to_stamp_parts(self.stamps[self.i])
+            hdr = Header(stamp=Time(sec=sec, nanosec=nsec), frame_id="base_link")
+            tw = Twist(linear=Vec(x=self.value, y=0.0, z=0.0), angular=Vec(x=0.0, y=0.0, z=0.0))
+            self.bag.write(self.topic, _ns(self.stamps[self.i]), Msg(header=hdr, twist=tw))
+            self.i += 1
+        return self.i - start
+
+
+class _Conditions:
+    """Several condition writers, each written up to the same log time."""
+
+    def __init__(self, *writers: _ConditionWriter | _TwistWriter) -> None:
+        self.writers = writers
+
+    def until(self, log_ns: int | None) -> int:
+        return sum(w.until(log_ns) for w in self.writers)
+
+
 def synthesise(args: argparse.Namespace) -> tuple[SimulatedRun, dict[str, Any]]:
     """Model + spec from the arguments, simulated; also the JSON record of what was done."""
     model = build_synth_model(args)
+    speed = getattr(args, "speed", None)
+    if speed is not None and not (math.isfinite(speed) and speed >= 0.0):
+        raise ParameterError(f"--speed: expected a vehicle speed >= 0 in m/s, got {speed}")
     spec = SimulationSpec(
         duration_s=args.duration,
         sample_rate_hz=args.rate,
@@ -351,6 +410,7 @@ def synthesise(args: argparse.Namespace) -> tuple[SimulatedRun, dict[str, Any]]:
         seed=args.seed,
         mode_scale=parse_shift(args.shift, model),
         start_time_s=args.start_time,
+        speed_mps=getattr(args, "speed", None) or 0.0,
     )
     run = simulate(model, spec)
     custom = {
@@ -362,6 +422,8 @@ def synthesise(args: argparse.Namespace) -> tuple[SimulatedRun, dict[str, Any]]:
         "sample_rate_hz": spec.sample_rate_hz,
         "seed": spec.seed,
         "temperature_c": getattr(args, "temperature", None),
+        "speed_mps": getattr(args, "speed", None),
+        "whirl_hz": None if run.whirl_hz is None else run.whirl_hz[:4].round(6).tolist(),
     }
     return run, custom
 
@@ -377,6 +439,8 @@ def run(args: argparse.Namespace) -> int:
     sim, custom = synthesise(args)
     count = write_run(args.output, sim, options, custom)
     freqs = ", ".join(f"{f:.3f}" for f in sim.natural_frequencies_hz[:2])
+    if sim.whirl_hz is not None:
+        freqs += " at rest; at speed " + ", ".join(f"{b:.3f}/{f:.3f}" for b, f in sim.whirl_hz[:2])
     print(
         f"wrote {args.output}: {count} messages, {sim.t.size} samples at {args.rate:g} Hz "
         f"({options.format}, {options.storage}); elastic modes {freqs} Hz",

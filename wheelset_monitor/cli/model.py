@@ -80,7 +80,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--fmin", metavar="HZ", type=float, default=10.0, help="default 10")
     parser.add_argument("--fmax", metavar="HZ", type=float, default=300.0, help="default 300")
-    parser.add_argument("--json", action="store_true", help="print JSON (interface.md)")
+    parser.add_argument("--json", action="store_true", help="print JSON (docs/interface.md)")
     parser.add_argument(
         "--plot",
         metavar="FILE.png",
@@ -145,7 +145,7 @@ def describe(model: WheelsetModel) -> dict[str, Any]:
 
 
 def model_report(model: WheelsetModel, fmin: float = 10.0, fmax: float = 300.0) -> dict[str, Any]:
-    """The JSON structure of interface.md, plus the additive keys ``model`` and ``band_hz``."""
+    """The JSON structure of docs/interface.md, plus the additive keys ``model`` and ``band_hz``."""
     _check_band(fmin, fmax)
     ws = model.wheelset
     stations = {"left": ws.left_wheel_x, "right": ws.right_wheel_x}

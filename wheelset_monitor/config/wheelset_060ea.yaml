@@ -1,4 +1,5 @@
-# The 060EA electric locomotive driving wheelset of the paper (shared/seed), SI units.
+# The 060EA electric locomotive driving wheelset of the paper "On the bending vibration of a train driving
+# wheelset", SI units.
 # Exponents carry a sign (2.1e+11): PyYAML reads 2.1e11 as a string.
 /**:
   ros__parameters:

@@ -249,6 +249,71 @@ class RotatingWheelset:
         return vs, bw, fw
 
     # --- responses --------------------------------------------------------------------------
+    @property
+    def mode_matrix(self) -> NDArray[np.float64]:
+        """The kept at-rest modes (n_dof x n), the coordinates of :meth:`modal_response`: the
+        base's mass-normalised modes, its two rigid ones as translation + rotation."""
+        return self._basis[0]
+
+    def modal_response(
+        self,
+        freqs_hz: ArrayLike,
+        forces: ArrayLike,
+        speed_mps: float,
+        mode_scale: Mapping[int, float] | None = None,
+        mode_damping: Mapping[int, float] | None = None,
+        chunk: int = 8192,
+    ) -> NDArray[np.complex128]:
+        """Vertical modal coordinates (n_freq, n, k) of generalised vertical forces ``forces``
+        (n_freq, n, k) (``mode_matrix.T @ B @ Q`` per frequency), in :attr:`mode_matrix`.
+
+        ``(P_+^-1 + P_-^-1) / 2`` solved frequency by frequency (in chunks). The translation
+        mode (no slope, no gyroscopic coupling) is taken in closed form; at f = 0 the rigid modes
+        contribute nothing (as in :func:`model.simulate.modal_frf_matrix`).
+        """
+        v = _speed(speed_mps)
+        f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
+        w = 2.0 * math.pi * f
+        rhs_all = np.asarray(forces, dtype=complex)
+        g = self._basis[2]
+        om, zr = self._omega_zeta(mode_scale, mode_damping)
+        if rhs_all.shape[:2] != (f.size, om.size) or rhs_all.ndim != 3:
+            raise ParameterError(
+                f"rotor forces: expected shape ({f.size}, {om.size}, k), got {rhs_all.shape}"
+            )
+        spin = spin_rad_s(v, self.wheelset_radius_m)
+        nr = self.base.N_RIGID
+        # Translation (column 0 of a free-free model) in closed form; the rest solved.
+        t0 = 1 if nr >= 1 else 0
+        gg = spin * g[t0:, t0:]
+        lam = om[t0:] ** 2
+        dmp = 2.0 * zr[t0:] * om[t0:]
+        n = lam.size
+        q = np.zeros(rhs_all.shape, dtype=complex)
+        eye = np.eye(n)
+        for i0 in range(0, f.size, chunk):
+            ww = w[i0 : i0 + chunk]
+            rhs = rhs_all[i0 : i0 + chunk, t0:]
+            diag = lam[None, :] - ww[:, None] ** 2 + 1j * ww[:, None] * dmp[None, :]
+            base = diag[:, :, None] * eye[None, :, :]
+            zero = ww == 0.0
+            if nr == 2 and np.any(zero):
+                # f = 0: the rigid tilt is singular; its static response is left out.
+                base[zero, 0, 0] = 1.0
+            if spin == 0.0:
+                sol = rhs / base.diagonal(axis1=1, axis2=2)[..., None]
+            else:
+                gw = ww[:, None, None] * gg[None, :, :]
+                sol = 0.5 * (np.linalg.solve(base + gw, rhs) + np.linalg.solve(base - gw, rhs))
+            if nr == 2 and np.any(zero):
+                sol[zero, 0, :] = 0.0
+            q[i0 : i0 + chunk, t0:] = sol
+            if t0:
+                with np.errstate(divide="ignore"):
+                    trans = np.where(zero, 0.0, -1.0 / np.where(zero, 1.0, ww) ** 2)
+                q[i0 : i0 + chunk, 0] = trans[:, None] * rhs_all[i0 : i0 + chunk, 0]
+        return q
+
     def frf_matrix(
         self,
         freqs_hz: ArrayLike,
@@ -259,52 +324,18 @@ class RotatingWheelset:
         mode_damping: Mapping[int, float] | None = None,
         chunk: int = 8192,
     ) -> NDArray[np.complex128]:
-        """Vertical FRF (n_freq, n_x, 2) from the vertical forces (Q1, Q2) to w at ``x``.
-
-        ``H_z = (P_+^-1 + P_-^-1) / 2`` solved frequency by frequency (in chunks). The
-        translation mode (no slope, no gyroscopic coupling) is taken in closed form; at f = 0
-        the rigid modes contribute nothing (as in :func:`model.simulate.modal_frf_matrix`).
-        ``kind`` receptance, mobility, accelerance: times 1, i w, -w^2.
-        """
-        v = _speed(speed_mps)
+        """Vertical FRF (n_freq, n_x, 2) from the vertical forces (Q1, Q2) to w at ``x``
+        (:meth:`modal_response` of unit forces). ``kind`` receptance, mobility, accelerance:
+        times 1, i w, -w^2."""
         f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
-        w = 2.0 * math.pi * f
         xs = np.atleast_1d(np.asarray(x, dtype=float))
-        phi, _, g = self._basis
-        om, zr = self._omega_zeta(mode_scale, mode_damping)
-        spin = spin_rad_s(v, self.wheelset_radius_m)
-        b = self.base
-        out = b.output_rows(xs, 0) @ phi  # (nx, n)
-        gen = phi.T @ b.input_matrix  # (n, 2)
-        nr = b.N_RIGID
-        # Translation (column 0 of a free-free model) in closed form; the rest solved.
-        t0 = 1 if nr >= 1 else 0
-        out_t, gen_t = out[:, :t0], gen[:t0]
-        o, gn, gg = out[:, t0:], gen[t0:], spin * g[t0:, t0:]
-        lam = om[t0:] ** 2
-        dmp = 2.0 * zr[t0:] * om[t0:]
-        n = lam.size
-        h = np.empty((f.size, xs.size, 2), dtype=complex)
-        eye = np.eye(n)
-        for i0 in range(0, f.size, chunk):
-            ww = w[i0 : i0 + chunk]
-            base = (lam[None, :] - ww[:, None] ** 2 + 1j * ww[:, None] * dmp[None, :])[
-                :, :, None
-            ] * eye[None, :, :]
-            gw = ww[:, None, None] * gg[None, :, :]
-            rhs = np.broadcast_to(gn, (ww.size, n, 2))
-            zero = ww == 0.0
-            if nr == 2 and np.any(zero):
-                # f = 0: the rigid tilt is singular; its static response is left out.
-                base[zero, nr - 2, nr - 2] = 1.0
-            sol = 0.5 * (np.linalg.solve(base + gw, rhs) + np.linalg.solve(base - gw, rhs))
-            if nr == 2 and np.any(zero):
-                sol[zero, nr - 2, :] = 0.0
-            hh = np.einsum("xn,fnj->fxj", o, sol)
-            with np.errstate(divide="ignore"):
-                trans = np.where(zero, 0.0, -1.0 / np.where(zero, 1.0, ww) ** 2)
-            hh += trans[:, None, None] * (out_t @ gen_t)[None, :, :]
-            h[i0 : i0 + chunk] = hh
+        phi = self._basis[0]
+        out = self.base.output_rows(xs, 0) @ phi  # (nx, n)
+        gen = phi.T @ self.base.input_matrix  # (n, 2)
+        rhs = np.broadcast_to(gen.astype(complex), (f.size, *gen.shape))
+        q = self.modal_response(f, rhs, speed_mps, mode_scale, mode_damping, chunk)
+        h = np.einsum("xn,fnj->fxj", out, q)
+        w = 2.0 * math.pi * f
         if kind == "receptance":
             return h
         if kind == "mobility":

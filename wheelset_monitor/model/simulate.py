@@ -6,7 +6,7 @@ spectra is the exact steady-state response (no transient, no leakage in the simu
 Responses come from modal superposition of the model's modes, with optional per-mode frequency
 scale factors (a resonance shift that keeps the mode shapes) and damping overrides.
 
-Conventions (interface.md): Q1 loads the left wheel (x = a), Q2 the right (x = l - a), forces and
+Conventions (docs/interface.md): Q1 loads the left wheel (x = a), Q2 the right (x = l - a), forces and
 responses positive up, SI units, time in seconds.
 
 The mean (static) force is taken as balanced by gravity: the rigid-body response to it is left
@@ -87,6 +87,9 @@ class SimulationSpec:
       mode_1 by 0.5 % keeping its shape.
     - ``mode_damping``: {elastic mode number: damping ratio} overriding the model's.
     - ``start_time_s`` [s]: time of the first sample.
+    - ``speed_mps`` [m/s]: vehicle speed; > 0 simulates the turning wheelset
+      (:class:`model.rotor.RotatingWheelset`: gyroscopic whirl pairs, vertical forces and
+      responses in the fixed frame); 0 is the wheelset at rest, exactly as without it.
     """
 
     duration_s: float = 60.0
@@ -100,6 +103,7 @@ class SimulationSpec:
     mode_scale: Mapping[int, float] = field(default_factory=dict)
     mode_damping: Mapping[int, float] = field(default_factory=dict)
     start_time_s: float = 0.0
+    speed_mps: float = 0.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -109,8 +113,13 @@ class SimulationSpec:
             "force_rms_n",
             "force_correlation",
             "start_time_s",
+            "speed_mps",
         ):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
+        if not self.speed_mps >= 0.0:
+            raise ParameterError(
+                f"parameter simulation.speed_mps: must be >= 0 (m/s), got {self.speed_mps!r}"
+            )
         if not self.duration_s > 0.0:
             raise ParameterError(
                 f"parameter simulation.duration_s: must be > 0, got {self.duration_s!r}"
@@ -215,6 +224,8 @@ class SimulatedRun:
     natural_frequencies_hz: NDArray[np.float64]
     damping_ratios: NDArray[np.float64]
     stations_x: NDArray[np.float64]
+    #: At speed: (n_elastic, 2) backward and forward whirl [Hz] of each simulated mode.
+    whirl_hz: NDArray[np.float64] | None = None
 
     @property
     def sample_rate_hz(self) -> float:
@@ -389,6 +400,17 @@ def simulate(
     inv = 1.0 / den
     qm = (inv.real * g_re - inv.imag * g_im) + 1j * (inv.real * g_im + inv.imag * g_re)
     phi = model.mode_matrix
+    whirl = None
+    if spec.speed_mps > 0.0:  # the turning wheelset: its own modal coordinates
+        from .rotor import RotatingWheelset
+
+        rotor = RotatingWheelset(model)
+        phi = rotor.mode_matrix
+        gen_r = phi.T @ model.input_matrix
+        qm = rotor.modal_response(freqs, (fspec @ gen_r.T)[:, :, None], spec.speed_mps, ms, md)
+        qm = qm[:, :, 0]
+        wf = rotor.whirl_frequencies(spec.speed_mps, ms)
+        whirl = np.stack([wf.backward_hz, wf.forward_hz], axis=1)
 
     def response(
         x: NDArray[np.float64],
@@ -435,4 +457,5 @@ def simulate(
         natural_frequencies_hz=wr[model.N_RIGID :] / (2.0 * np.pi),
         damping_ratios=zr[model.N_RIGID :],
         stations_x=stations,
+        whirl_hz=whirl,
     )

@@ -16,7 +16,7 @@ API::
     pipe.frf()          # FrfEstimate (the current averaged FRF) or None
     pipe.mode_statuses()  # [{"name", "level", "message", "values": {key: str}}] for diagnostics
     pipe.input_values()   # {key: str}: samples, segments, gaps, rejected, ... (data time)
-    pipe.report_modes()   # report.json "modes" list (interface.md)
+    pipe.report_modes()   # report.json "modes" list (docs/interface.md)
     pipe.level            # worst mode level
 
 Samples must be aligned rows (the node pairs channels with :class:`SampleAligner`). Rows with a
@@ -528,7 +528,7 @@ class FrfMonitorPipeline:
         return vals
 
     def report_modes(self) -> list[dict[str, Any]]:
-        """The ``modes`` list of report.json (interface.md); unknown numbers are None.
+        """The ``modes`` list of report.json (docs/interface.md); unknown numbers are None.
 
         A mode never estimated (too little usable data for a Welch segment and a fit) has
         ``"status": "STALE"`` (the level the node's diagnostics give "no estimate") and a

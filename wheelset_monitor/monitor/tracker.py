@@ -520,7 +520,7 @@ class Baseline:
 
 
 def baselines_from_report(path: str | Path, names: Sequence[str]) -> dict[str, Baseline]:
-    """Baselines from a commissioning ``report.json`` (interface.md): ``frequency_hz`` and, if
+    """Baselines from a commissioning ``report.json`` (docs/interface.md): ``frequency_hz`` and, if
     present, ``sigma_hz`` of each mode in ``names``. Raises :class:`InputError` naming the file
     and the field at fault."""
     p = Path(path)

@@ -117,7 +117,7 @@ PARAMETERS: list[ParamSpec] = [
     ParamSpec(
         "diagnostics_period_s",
         1.0,
-        "period of /diagnostics [s] (node clock), in (0, 1]: interface.md asks for at least "
+        "period of /diagnostics [s] (node clock), in (0, 1]: docs/interface.md asks for at least "
         "one a second",
         _diagnostics_period,
     ),
