@@ -145,7 +145,7 @@ def describe(model: WheelsetModel) -> dict[str, Any]:
 
 
 def model_report(model: WheelsetModel, fmin: float = 10.0, fmax: float = 300.0) -> dict[str, Any]:
-    """The JSON structure of docs/interface.md, plus the additive keys ``model`` and ``band_hz``."""
+    """The JSON of docs/interface.md, plus the additive keys ``model`` and ``band_hz``."""
     _check_band(fmin, fmax)
     ws = model.wheelset
     stations = {"left": ws.left_wheel_x, "right": ws.right_wheel_x}

@@ -6,8 +6,8 @@ spectra is the exact steady-state response (no transient, no leakage in the simu
 Responses come from modal superposition of the model's modes, with optional per-mode frequency
 scale factors (a resonance shift that keeps the mode shapes) and damping overrides.
 
-Conventions (docs/interface.md): Q1 loads the left wheel (x = a), Q2 the right (x = l - a), forces and
-responses positive up, SI units, time in seconds.
+Conventions (docs/interface.md): Q1 loads the left wheel (x = a), Q2 the right (x = l - a),
+forces and responses positive up, SI units, time in seconds.
 
 The mean (static) force is taken as balanced by gravity: the rigid-body response to it is left
 out, while the elastic deflection under it is the inertia-relief solution

@@ -9,8 +9,8 @@ the last one, and on for ``--tail`` seconds at real time, 2 s by default, so tha
 ``--rate R`` plays R times real time; ``--rate 0`` (or ``--max-rate``) as fast as delivery
 allows: messages go out in bursts of ``--burst``, each burst waits until every subscriber has
 acknowledged it, and the message rate is capped at ``--max-msg-rate`` (4000 msg/s, what a
-Python subscriber takes without loss, docs/performance.md), since an acknowledgement means "received
-by DDS", not "processed by the node". To make acknowledgements quick, play's own Fast DDS
+Python subscriber takes without loss, docs/performance.md), since an acknowledgement means
+"received by DDS", not "processed by the node". To make acknowledgements quick, play's own Fast DDS
 writers get a 10 ms heartbeat period (an XML profile in ``FASTRTPS_DEFAULT_PROFILES_FILE``,
 unless the user has set one); with the default 3 s period every small burst would wait 3 s.
 
