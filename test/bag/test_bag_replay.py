@@ -13,7 +13,7 @@ from helpers import assert_clean_error, real_bag, run_cli
 
 from wheelset_monitor.bag.io import ARRAY, BagReader, BagWriter, msg_type
 from wheelset_monitor.config.params import WheelsetParams
-from wheelset_monitor.deflection.integrator import DeflectionPipeline, batch_labels
+from wheelset_monitor.deflection import DeflectionPipeline, batch_labels
 from wheelset_monitor.model.modal import build_model
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
 from wheelset_monitor.monitor.pipeline import FrfMonitorParams, FrfMonitorPipeline

@@ -13,7 +13,7 @@ import pytest
 from helpers import spin_until
 
 from wheelset_monitor.config.params import WheelsetParams, default_config_path
-from wheelset_monitor.deflection.integrator import (
+from wheelset_monitor.deflection import (
     DeflectionOptions,
     DeflectionPipeline,
     batch_labels,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from wheelset_monitor.config.params import ModelParams, WheelsetParams
-from wheelset_monitor.deflection.integrator import (
+from wheelset_monitor.deflection import (
     DeflectionOptions,
     DeflectionPipeline,
     IntegratorOptions,
@@ -209,12 +209,13 @@ def test_duplicates_and_out_of_order_rejected(where):
     t, q1, q2, _, eta = _clean()
     ins = [where, where] if where else [1, 1]
     tt = np.insert(t, ins, [t[ins[0] - 1 if where else 0], t[max(ins[0] - 3, 0)] - 1e-5])
-    a = np.insert(q1, ins, [9e9, -9e9])
-    b = np.insert(q2, ins, [9e9, -9e9])
+    a = np.insert(q1, ins, [1.5e6, -1.5e6])
+    b = np.insert(q2, ins, [1.5e6, -1.5e6])
     it = ModalIntegrator(MODEL)
     tr, got, _ = it.process(tt, a, b)
     assert it.counts["duplicate"] == 1
-    assert it.counts["out_of_order"] == 1
+    # (at the start the earlier time is t[0] - 1e-5 < 0: no ROS stamp can carry it)
+    assert it.counts["stamp_range" if where <= 3 else "out_of_order"] == 1
     np.testing.assert_array_equal(tr, t)
     np.testing.assert_allclose(got, eta, rtol=0, atol=1e-12 * np.abs(eta).max())
 
@@ -368,8 +369,8 @@ def test_stale_old_samples_are_rejected_without_a_reset(stale, chunked):
     at = 2500
     old = slice(0, stale)  # 1.25 s in the past, garbage forces
     tt = np.concatenate([t[:at], t[old], t[at:]])
-    a = np.concatenate([q1[:at], np.full(stale, 9e9), q1[at:]])
-    b = np.concatenate([q2[:at], np.full(stale, -9e9), q2[at:]])
+    a = np.concatenate([q1[:at], np.full(stale, 1.5e6), q1[at:]])
+    b = np.concatenate([q2[:at], np.full(stale, -1.5e6), q2[at:]])
     it = ModalIntegrator(MODEL)
     if chunked:  # the stale samples as their own call, the rest in pieces
         cuts = [0, 1000, at, at + stale, at + stale + 7, tt.size]
@@ -412,9 +413,9 @@ def test_looped_record_is_held_until_confirmed_then_output_in_full():
 def test_the_public_sosfilt_gives_the_same_numbers_as_its_kernel(monkeypatch):
     """The integrator calls scipy's sosfilt loop without its wrapper when that private kernel
     checks out, else sosfilt itself: both give the same numbers, bit for bit."""
-    import wheelset_monitor.deflection.integrator as integ
+    import wheelset_monitor.deflection.kernel as integ
 
-    assert integ._SOSFILT is not None  # this scipy (pinned) has the kernel as expected
+    assert integ.SOSFILT is not None  # this scipy (pinned) has the kernel as expected
     rng = np.random.default_rng(7)
     t = 1.7e9 + np.arange(5000) / 2000.0
     q1, q2 = 1e5 + 5e3 * rng.standard_normal((2, t.size))
@@ -428,7 +429,7 @@ def test_the_public_sosfilt_gives_the_same_numbers_as_its_kernel(monkeypatch):
         return np.hstack([p[1] for p in parts]), np.hstack([p[2] for p in parts])
 
     fast = run()
-    monkeypatch.setattr(integ, "_SOSFILT", None)
+    monkeypatch.setattr(integ, "SOSFILT", None)
     public = run()
     np.testing.assert_array_equal(fast[0], public[0])
     np.testing.assert_array_equal(fast[1], public[1])

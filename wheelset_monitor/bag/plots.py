@@ -117,7 +117,7 @@ def plot_modes(run: Any, path: Path) -> Path | None:
 
 
 def plot_deflection(run: Any, path: Path) -> Path | None:
-    from ..deflection.integrator import STATIONS
+    from ..deflection import STATIONS
 
     t, lo, hi = run.env.series()
     if t.size == 0:

@@ -233,7 +233,7 @@ class _Stats:
             self.peak = np.maximum(self.peak, np.max(np.abs(v), axis=0))
 
     def as_dict(self) -> dict[str, dict[str, float | None]]:
-        from ..deflection.integrator import STATIONS
+        from ..deflection import STATIONS
 
         out: dict[str, dict[str, float | None]] = {}
         for i, name in enumerate(STATIONS):
@@ -275,7 +275,7 @@ class _Replay:
         t1: float,
         sample_rate_hz: float | None,
     ) -> None:
-        from ..deflection.integrator import DeflectionPipeline, batch_labels
+        from ..deflection import DeflectionPipeline, batch_labels
         from ..monitor.pipeline import FrfMonitorPipeline
         from ..ros.frf_monitor_node import _tolerance, monitor_params
 
@@ -408,7 +408,7 @@ class _Replay:
         self._profile(out)
 
     def _deflection_samples(self, out: Any) -> None:
-        from ..deflection.integrator import STATIONS
+        from ..deflection import STATIONS
 
         if len(out) == 0:
             return

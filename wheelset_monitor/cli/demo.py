@@ -199,7 +199,7 @@ def live_run(bag: Path, params: Path, out: Path, rate: float) -> dict[str, Any] 
 
 def _live_report(live: dict[str, Any]) -> dict[str, Any]:
     """report.json-like summary of the live run (from /diagnostics and deflection/batch)."""
-    from ..deflection.integrator import STATIONS
+    from ..deflection import STATIONS
 
     modes = []
     worst = 0

@@ -1,21 +1,20 @@
 """Deflection: the wheelset's bending deflection integrated from the contact forces.
 
 Import from here (``from ..deflection import DeflectionPipeline``); the modules behind these names
-may be split or renamed.
+may be split or renamed: ``filters`` (filter design), ``kernel`` (scipy's sosfilt loop, checked),
+``integrator`` (the streaming modal integrator), ``pipeline`` (forces in, deflections out).
 """
 
-from .integrator import (
-    COUNT_REASONS,
+from .filters import fit_numerator
+from .integrator import COUNT_REASONS, IntegratorOptions, ModalIntegrator
+from .pipeline import (
     STATIONS,
     WHEEL_FIELDS,
     DeflectionBlock,
     DeflectionOptions,
     DeflectionPipeline,
     DeflectionProfile,
-    IntegratorOptions,
-    ModalIntegrator,
     batch_labels,
-    fit_numerator,
 )
 
 __all__ = [

@@ -47,16 +47,21 @@ degree in phase at 20 Hz (less above), so the total receptance matches the free-
 
 Bad input
 ---------
-Each block is screened sample by sample against the last accepted sample (reasons counted in
-:attr:`ModalIntegrator.counts`): NaN or Inf (``nonfinite``: rejected, state kept), a repeated time
-(``duplicate``) or a slightly earlier one (``out_of_order``): rejected. A time more than
-``gap_limit_s`` later (``gap``) resets the state. A time more than ``gap_limit_s`` earlier may
-be a new time base (a looped bag) or stale samples (a resent batch, a per-sample copy lagging
-behind a batch topic, an unstamped sample): the samples from it on are *held*
+Every block first passes the time-base guard (:class:`~wheelset_monitor.signals.TimeBaseGuard`,
+its counts merged into :attr:`ModalIntegrator.counts`): NaN or Inf (``nonfinite``), a force
+beyond ``limits.max_abs_force_n`` (``implausible``), a time outside the stamp range
+(``stamp_range``), a repeated time (``duplicate``), a slightly earlier one (``out_of_order``) or
+one closer than ``limits.min_interval_s`` after the last (``too_close``) is rejected and the
+filters never see it: the output is that of a missing sample. A time more than ``gap_limit_s``
+earlier may be a new time base (a looped bag) or stale samples (a resent batch, a per-sample
+copy lagging behind a batch topic, an unstamped sample): the samples from it on are *held*
 (:attr:`ModalIntegrator.held_samples`, no output yet) until either the old time base goes on
 (they were stale: rejected as ``out_of_order``, the state untouched) or they have gone on for
 ``jump_confirm_s`` (``time_jump``: reset, then the held samples are processed as by a fresh
-integrator, so nothing of the new pass is lost; its outputs come out at confirmation). An
+integrator, so nothing of the new pass is lost; its outputs come out at confirmation). A step
+ahead of more than 2.5 intervals is held until the next sample: a stray stamped ahead is then
+rejected, a gap passed on. A time more than ``gap_limit_s`` later (``gap``) resets the state.
+An
 interval of about m sample intervals (m >= 2, within ``interval_tolerance``) is bridged by linear
 interpolation of the force over the m - 1 missing samples (``interpolated``); an interval off
 that grid is jitter (``jitter``: counted, the sample is placed on the nearest grid step); 16
@@ -75,43 +80,26 @@ the design's by more than 1e-5, the filters are re-designed for it with their st
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.signal import sosfilt, sosfilt_zi
+from scipy.signal import sosfilt
 
-from ..config.params import ModelParams, WheelsetParams
 from ..errors import InputError, ParameterError
-from ..model.modal import WheelsetModel, build_model
-from ..signals.timebase import InputHealth, SampleAligner
+from ..model.modal import WheelsetModel
+from ..signals.guard import GuardOptions, SignalLimits, TimeBaseGuard
+from . import kernel
+from .filters import FIR, Design, fit_numerator, make_design
 
 __all__ = [
-    "STATIONS",
-    "WHEEL_FIELDS",
-    "DeflectionBlock",
-    "DeflectionOptions",
-    "DeflectionPipeline",
-    "DeflectionProfile",
+    "COUNT_REASONS",
     "IntegratorOptions",
     "ModalIntegrator",
-    "batch_labels",
     "fit_numerator",
 ]
 
-#: Output stations of the wheel outputs, in column order.
-STATIONS: tuple[str, str, str] = ("left_wheel", "right_wheel", "gear")
-#: The wheel output arrays of :class:`DeflectionBlock`, in the column order of the batch output.
-WHEEL_FIELDS: tuple[str, ...] = (
-    "position",
-    "velocity",
-    "effort",
-    "bending_position",
-    "bending_velocity",
-    "bending_effort",
-)
 #: Integrator counters (see the module docstring).
 COUNT_REASONS: tuple[str, ...] = (
     "nonfinite",
@@ -122,19 +110,20 @@ COUNT_REASONS: tuple[str, ...] = (
     "interval_change",
     "interpolated",
     "jitter",
+    "implausible",
+    "stamp_range",
+    "too_close",
 )
+_OWN_COUNTS = ("gap", "interval_change", "interpolated", "jitter")
 _STREAK = 16  # consecutive off-grid intervals that mean a new sample rate
 _RETUNE = 1e-5  # the refined grid interval differs this much (relative): filters re-designed
-
-_TAPS = 4  # numerator length of every output filter (padded with zeros)
 _CHUNK = 65536  # samples filtered per pass (cache-sized)
-_FIR = _TAPS + 2  # taps of the FIR stage of a chain (a numerator times a partner's denominator)
 _FloatArray = NDArray[np.float64]
 _ComplexArray = NDArray[np.complex128]
-_Response = Callable[[NDArray[np.complex128]], NDArray[np.complex128]]
 
 
-def _check_number(name: str, value: float, lo: float, hi: float = math.inf) -> float:
+def check_number(name: str, value: float, lo: float, hi: float = math.inf) -> float:
+    """``value`` as a float in the open interval (lo, hi), else :class:`ParameterError`."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ParameterError(f"parameter {name}: expected a number, got {value!r}")
     v = float(value)
@@ -153,123 +142,22 @@ class IntegratorOptions:
     rigid_highpass_damping: float = 0.125  # damping ratio of each high-pass section [1]
     band_fraction: float = 0.15  # fitted band, fraction of the sample rate [1]
     jump_confirm_s: float = 1.0  # a jump back resets once the new times go on this long [s]
+    limits: SignalLimits = field(default_factory=SignalLimits)  # plausible forces and stamps
 
     def __post_init__(self) -> None:
-        _check_number("gap_limit_s", self.gap_limit_s, 0.0)
-        _check_number("jump_confirm_s", self.jump_confirm_s, 0.0)
-        _check_number("interval_tolerance", self.interval_tolerance, 0.0, 0.5)
-        _check_number("rigid_highpass_hz", self.rigid_highpass_hz, 0.0, 10.0)
-        _check_number("rigid_highpass_damping", self.rigid_highpass_damping, 0.0, 1.0)
-        _check_number("band_fraction", self.band_fraction, 0.0, 0.45)
-
-
-def fit_numerator(
-    poles_s: Sequence[complex],
-    response: Callable[[NDArray[np.complex128]], NDArray[np.complex128]],
-    interval_s: float,
-    band_hz: float,
-    taps: int,
-    dc_zeros: int = 0,
-    dc_gain: float | None = None,
-    n_grid: int = 400,
-    core: bool = False,
-) -> tuple[_FloatArray, _FloatArray]:
-    """Discrete filter ``b(z) / a(z)`` with the exact poles ``exp(s T)`` of ``poles_s``.
-
-    ``response(s)`` is the continuous transfer function; the numerator
-    ``b(z) = (1 - z^-1)^dc_zeros c(z)``, ``c`` with ``taps`` coefficients, minimises the
-    relative error of ``b / a`` against ``response(j w)`` on ``n_grid`` frequencies in
-    ``(0, band_hz]``; ``dc_gain`` (if given) is imposed at w = 0. Returns ``(b, a)``, powers of
-    ``z^-1`` (with ``core``: ``(c, a)``, the numerator without its DC zeros).
-    """
-    t = float(interval_s)
-    p = np.exp(np.asarray(poles_s, dtype=complex) * t)
-    a = np.real(np.poly(p)) if p.size else np.array([1.0])
-    w = np.linspace(2.0 * np.pi * band_hz / n_grid, 2.0 * np.pi * band_hz, n_grid)
-    z1 = np.exp(-1j * w * t)
-    a_z = np.polyval(a[::-1], z1)
-    target = response(np.asarray(1j * w, dtype=np.complex128)) * a_z / (1.0 - z1) ** dc_zeros
-    basis = z1[:, None] ** np.arange(taps)[None, :]
-    weight = 1.0 / np.abs(target)
-    rows = [basis.real * weight[:, None], basis.imag * weight[:, None]]
-    rhs = [(target * weight).real, (target * weight).imag]
-    if dc_gain is not None:
-        if dc_zeros:
-            raise ValueError("dc_gain needs dc_zeros = 0")
-        big = 1e6 * math.sqrt(n_grid)
-        gain = dc_gain * float(np.sum(a))
-        rows.append(np.full((1, taps), big / abs(gain)))
-        rhs.append(np.array([big * math.copysign(1.0, gain)]))
-    c = np.linalg.lstsq(np.concatenate(rows), np.concatenate(rhs), rcond=None)[0]
-    if core:
-        return c, a
-    b = c
-    for _ in range(dc_zeros):
-        b = np.convolve(b, [1.0, -1.0])
-    return b, a
-
-
-@dataclass(frozen=True)
-class _Chain:
-    """One recursive pass of the filter bank: modes ``lo:hi`` from the complex input Q1 + j Q2.
-
-    The all-pole cascade ``sos`` (second-order sections) runs over ``Q1 + j Q2`` (two real
-    signals in one pass); mode r takes ``y_r = g_r1 Re(v) + g_r2 Im(v)`` of its output ``v`` and
-    the FIR taps ``disp[r - lo]`` (eta) and ``vel[r - lo]`` (eta') over ``y_r``. Each FIR holds
-    the mode's own numerator times the denominators of the other modes in the cascade, so that
-    ``b_r / a_r`` is what mode r sees.
-    """
-
-    lo: int
-    hi: int
-    sos: _FloatArray  # (n_sections, 6)
-    sos_c: _ComplexArray  # the same as complex (for the sosfilt kernel)
-    zi_unit: _FloatArray  # (n_sections, 2): sosfilt state under a unit constant input
-    dc_gain: float  # the cascade's static gain (0 with the rigid high-pass)
-    disp: tuple[_FloatArray, ...]  # per mode, at most _FIR taps (trailing zeros trimmed)
-    vel: tuple[_FloatArray, ...]
-
-
-@dataclass(frozen=True)
-class _Design:
-    """Filters of all modes for one sample interval, as they run (see :class:`_Chain`)."""
-
-    interval_s: float
-    chains: tuple[_Chain, ...]
-
-
-def _pad(b: _FloatArray, taps: int = _TAPS) -> _FloatArray:
-    if b.size > taps:
-        raise AssertionError(f"filter longer than {taps} taps")
-    return np.concatenate([b, np.zeros(taps - b.size)])
-
-
-def _sosfilt_kernel() -> Callable[..., None] | None:
-    """scipy's own sosfilt loop without its Python wrapper, if this scipy has it as expected.
-
-    ``scipy.signal.sosfilt`` spends about 23 of its 25 us per call validating and copying (the
-    live node filters blocks of a few samples, 2 calls each); its Cython loop
-    ``scipy.signal._sosfilt._sosfilt(sos, x, zi)`` filters ``x`` (n, m) and ``zi`` (n, s, 2) in
-    place. It is private, so it is used only if it exists, takes those arguments and gives
-    bit for bit what ``sosfilt`` gives on a test case; otherwise ``sosfilt`` itself is used.
-    """
-    try:
-        from scipy.signal._sosfilt import _sosfilt as kernel
-
-        sos = np.array([[0.5, 0.2, 0.1, 1.0, -1.2, 0.5], [1.0, -0.3, 0.0, 1.0, 0.4, 0.1]])
-        x = np.arange(7) + 1j * np.arange(7)[::-1]
-        zi = np.array([[0.1 + 0.2j, -0.3j], [0.5, 0.25 + 1j]])
-        want, want_zf = sosfilt(sos, x, zi=zi)
-        got, got_zf = x.reshape(1, -1).copy(), zi.reshape(1, 2, 2).copy()
-        kernel(sos.astype(np.complex128), got, got_zf)
-        if np.array_equal(got[0], want) and np.array_equal(got_zf[0], want_zf):
-            return kernel
-    except Exception:  # any failure (missing, other signature): the public function
-        pass
-    return None
-
-
-_SOSFILT = _sosfilt_kernel()
+        check_number("gap_limit_s", self.gap_limit_s, 0.0)
+        check_number("jump_confirm_s", self.jump_confirm_s, 0.0)
+        check_number("interval_tolerance", self.interval_tolerance, 0.0, 0.5)
+        check_number("rigid_highpass_hz", self.rigid_highpass_hz, 1e-3, 10.0)
+        check_number("rigid_highpass_damping", self.rigid_highpass_damping, 0.0, 1.0)
+        check_number("band_fraction", self.band_fraction, 0.0, 0.45)
+        if not isinstance(self.limits, SignalLimits):
+            raise ParameterError(f"integrator limits: expected SignalLimits, got {self.limits!r}")
+        if not self.gap_limit_s > self.limits.min_interval_s:
+            raise ParameterError(
+                f"parameter gap_limit_s: must be above limits.min_interval_s "
+                f"({self.limits.min_interval_s} s), got {self.gap_limit_s!r}"
+            )
 
 
 def _refinement_due(k0: int) -> int:
@@ -291,40 +179,6 @@ def _refined_interval(
     return g_new if abs(g_new - g) <= 0.5 * tol * g else None
 
 
-def _trim(b: _FloatArray) -> _FloatArray:
-    """FIR taps without trailing zeros (each costs time in np.convolve), at most _FIR."""
-    nz = np.flatnonzero(b)
-    out = b[: int(nz[-1]) + 1] if nz.size else b[:1]
-    if out.size > _FIR:
-        raise AssertionError(f"FIR longer than {_FIR} taps")
-    return np.ascontiguousarray(out)
-
-
-def _chain(
-    lo: int, hi: int, sections: list[tuple[_FloatArray, _FloatArray]], disp: list, vel: list
-) -> _Chain:
-    """A :class:`_Chain` of the sections ``(b, a)`` (each b with at most 3 taps)."""
-    sos = np.array([np.concatenate([_pad(b, 3), a]) for b, a in sections])
-    dc = 1.0
-    for b, a in sections:
-        dc *= float(np.sum(b)) / float(np.sum(a))
-    return _Chain(
-        lo,
-        hi,
-        sos,
-        np.ascontiguousarray(sos, dtype=np.complex128),
-        np.asarray(sosfilt_zi(sos), dtype=np.float64),
-        dc,
-        tuple(_trim(np.asarray(b, dtype=float)) for b in disp),
-        tuple(_trim(np.asarray(b, dtype=float)) for b in vel),
-    )
-
-
-def _oscillator_poles(w: float, zeta: float) -> list[complex]:
-    wd = w * math.sqrt(1.0 - zeta * zeta)
-    return [complex(-zeta * w, wd), complex(-zeta * w, -wd)]
-
-
 class ModalIntegrator:
     """Streaming response of the modal coordinates to the wheel forces (Q1, Q2).
 
@@ -344,8 +198,14 @@ class ModalIntegrator:
         self.zeta = np.asarray(model.modal_damping, dtype=float)
         #: (n_modes, 2): modal force per (Q1, Q2).
         self.participation = np.ascontiguousarray(model.mode_matrix.T @ model.input_matrix)
-        self.counts: dict[str, int] = dict.fromkeys(COUNT_REASONS, 0)
+        self._counts: dict[str, int] = dict.fromkeys(_OWN_COUNTS, 0)
         self.resets = 0
+        o = self.options
+        force = o.limits.max_abs_force_n
+        #: Screens every sample before the filters see it (order, strays, jumps, limits).
+        self.guard = TimeBaseGuard(
+            GuardOptions.from_limits(o.limits, o.gap_limit_s, o.jump_confirm_s, (force, force))
+        )
         self._streak: list[float] = []  # consecutive off-grid intervals [s]
         self._last_nominal = -math.inf  # grid time of the last accepted sample [s]
         # The sample grid: anchor time, grid steps from it to the last sample, and its interval
@@ -354,104 +214,39 @@ class ModalIntegrator:
         self._anchor_t = math.nan
         self._anchor_steps = 0
         self._grid_T = math.nan
-        self._designs: dict[float, _Design] = {}
-        self._design: _Design | None = None
+        self._designs: dict[float, Design] = {}
+        self._design: Design | None = None
         self._last_t = -math.inf
         self._last_p: complex | None = None  # forces Q1 + j Q2 of the last accepted sample
-        # Per chain (see _Chain): the sosfilt state of its cascade over Q1 + j Q2, (1, s, 2).
+        # Per chain (see Chain): the sosfilt state of its cascade over Q1 + j Q2, (1, s, 2).
         self._zc: list[_ComplexArray] = []
-        self._hist = np.zeros((self.n_modes, _FIR - 1))  # last y_r (the FIR taps' memory)
-        # Samples (t, q1, q2) of an unconfirmed jump back in time, and their first time.
-        self._held: list[tuple[_FloatArray, _FloatArray, _FloatArray]] = []
-        self._held_first = math.nan
+        self._hist = np.zeros((self.n_modes, FIR - 1))  # last y_r (the FIR taps' memory)
         self._ramp = np.arange(1, 2, dtype=np.float64)  # 1, 2, ... (grown on demand)
         self._dev = np.empty(2)  # work buffer of the fast path
-        self._yext = np.empty((self.n_modes, _FIR))  # work buffers of the filters
-        self._tmp = np.empty(_FIR)
-        self._vbuf = np.empty((1, _FIR), dtype=np.complex128)
+        self._yext = np.empty((self.n_modes, FIR))  # work buffers of the filters
+        self._tmp = np.empty(FIR)
+        self._vbuf = np.empty((1, FIR), dtype=np.complex128)
 
     # --- design -----------------------------------------------------------------------------
-    def design(self, interval_s: float) -> _Design:
+    def design(self, interval_s: float) -> Design:
         """The filters for sample interval ``interval_s`` [s] (cached)."""
         key = float(f"{interval_s:.12g}")
         d = self._designs.get(key)
         if d is None:
-            d = self._make_design(key)
+            o = self.options
+            d = make_design(
+                key,
+                self.omega,
+                self.zeta,
+                self.n_rigid,
+                o.band_fraction,
+                o.rigid_highpass_hz,
+                o.rigid_highpass_damping,
+            )
             if len(self._designs) > 32:
                 self._designs.clear()
             self._designs[key] = d
         return d
-
-    def _make_design(self, t: float) -> _Design:
-        band = self.options.band_fraction / t
-        n = self.n_modes
-        a = np.zeros((n, 3))
-        disp = np.zeros((n, _TAPS))
-        vel = np.zeros((n, _TAPS))
-        wh = 2.0 * np.pi * self.options.rigid_highpass_hz
-        zh = self.options.rigid_highpass_damping
-        ph = _oscillator_poles(wh, zh)
-
-        def osc(w: float, z: float, num_power: int) -> _Response:
-            return lambda s: s**num_power / (s * s + 2.0 * z * w * s + w * w)
-
-        for r in range(n):
-            if r < self.n_rigid:
-                # Output stage of a rigid mode: 1/D (displacement) and s/D (velocity).
-                bd, ar = fit_numerator(ph, osc(wh, zh, 0), t, band, 3, dc_gain=1.0 / wh**2)
-                bv, _ = fit_numerator(ph, osc(wh, zh, 1), t, band, 3, dc_zeros=1)
-            else:
-                w, z = float(self.omega[r]), float(self.zeta[r])
-                if w * t <= math.pi:
-                    poles, taps = _oscillator_poles(w, z), 3
-                else:
-                    # Above the Nyquist frequency the exact poles alias into the band: the
-                    # filter keeps non-oscillating poles and fits the quasi-static response.
-                    poles, taps = [complex(-w), complex(-w)], _TAPS
-                bd, ar = fit_numerator(poles, osc(w, z, 0), t, band, taps, dc_gain=1.0 / w**2)
-                bv, _ = fit_numerator(poles, osc(w, z, 1), t, band, 3, dc_zeros=1)
-            a[r] = ar
-            disp[r] = _pad(bd)
-            vel[r] = _pad(bv)
-        pre_c, pre_a = fit_numerator(ph, osc(wh, zh, 2), t, band, 2, dc_zeros=2, core=True)
-        # The filters as run: the rigid modes in one chain (the high-pass zeros (1 - z^-1)^2
-        # over pre_a, then 1/a; the rest of the high-pass numerator, pre_c, in the FIR), the
-        # elastic modes in pairs (1/a_r, then 1/a_s; each FIR times the partner's a).
-        chains: list[_Chain] = []
-        nr = self.n_rigid
-        if nr:
-            dc2 = np.array([1.0, -2.0, 1.0])
-            chains.append(
-                _chain(
-                    0,
-                    nr,
-                    [(dc2, pre_a), (np.ones(1), a[0])],
-                    [np.convolve(pre_c, disp[r]) for r in range(nr)],
-                    [np.convolve(pre_c, vel[r]) for r in range(nr)],
-                )
-            )
-        for lo in range(nr, n, 2):
-            hi = min(lo + 2, n)
-            group = range(lo, hi)
-            sections = [(np.ones(1), a[r]) for r in group]
-
-            def partners(r: int, group: range = group) -> _FloatArray:
-                out = np.ones(1)
-                for s in group:
-                    if s != r:
-                        out = np.convolve(out, a[s])
-                return out
-
-            chains.append(
-                _chain(
-                    lo,
-                    hi,
-                    sections,
-                    [np.convolve(disp[r], partners(r)) for r in group],
-                    [np.convolve(vel[r], partners(r)) for r in group],
-                )
-            )
-        return _Design(t, tuple(chains))
 
     # --- state --------------------------------------------------------------------------------
     @property
@@ -462,19 +257,33 @@ class ModalIntegrator:
     @property
     def held_samples(self) -> int:
         """Samples held after an unconfirmed jump back in time (see the module docstring)."""
-        return sum(h[0].size for h in self._held)
+        return self.guard.held
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Counters by reason (:data:`COUNT_REASONS`): the guard's rejections, time jumps,
+        gaps, interval changes, interpolated and jittered samples."""
+        g = self.guard.counts
+        own = self._counts
+        return {
+            r: g[r] if r in g else own[r] if r in own else self.guard.jumps
+            for r in COUNT_REASONS
+        }
 
     def reset(self) -> None:
         """Forget the state: the next sample starts again from the steady state.
 
         Held samples of an unconfirmed jump back are dropped too (not counted).
         """
+        self.guard.forget()
+        self._reset_state()
+
+    def _reset_state(self) -> None:
+        """The filters' state forgotten (the time base is the guard's)."""
         self._last_t = -math.inf
         self._last_nominal = -math.inf
         self._streak.clear()
         self._last_p = None
-        self._held = []
-        self._held_first = math.nan
 
     def _steady_state(self, x: complex) -> None:
         """Filter state for the forces ``x`` = Q1 + j Q2 held constant forever."""
@@ -517,40 +326,39 @@ class ModalIntegrator:
         n = self.n_modes
         if ta.size == 0:
             return ta, np.zeros((n, 0)), np.zeros((n, 0))
-        if self._held:
-            return self._process_held(ta, f1, f2)
+        x = np.empty(ta.size, dtype=np.complex128)  # the forces as Q1 + j Q2
+        x.real, x.imag = f1, f2
+        pieces = self.guard.screen(ta, x.view(np.float64).reshape(-1, 2))
+        if len(pieces) == 1 and not pieces[0].reset:
+            p = pieces[0]
+            return self._accepted(p.t, _complex(p.values))
+        empty = np.zeros((n, 0))
+        out: tuple[_FloatArray, _FloatArray, _FloatArray] = (ta[:0], empty, empty)
+        for p in pieces:
+            if p.reset:  # a confirmed jump back: start afresh with its samples
+                self._reset_state()
+                self.resets += 1
+            out = self._join(out, self._accepted(p.t, _complex(p.values)))
+        return out
+
+    def _accepted(
+        self, ta: _FloatArray, x: _ComplexArray
+    ) -> tuple[_FloatArray, _FloatArray, _FloatArray]:
+        """Samples the guard passed on (finite, plausible, strictly increasing)."""
         if (self._last_p is None or self._design is None) and ta.size > 2:
             # Starting: the first two samples set the state and the design, the rest can then
             # take the fast path (the same output as one pass: the filters are block-invariant).
-            head = self._process_block(ta[:2], f1[:2], f2[:2])
-            rest = (ta[2:], f1[2:], f2[2:])
+            head = self._process_block(ta[:2], x[:2])
             if self._last_p is None or self._design is None:
-                return self._join(head, self._process_block(*rest))
-            return self._join(head, self.process(*rest))
+                return self._join(head, self._process_block(ta[2:], x[2:]))
+            return self._join(head, self._accepted(ta[2:], x[2:]))
         if self._last_p is not None and self._design is not None:
             # The usual case first: the block continues the last sample on the grid.
-            x = np.empty(ta.size, dtype=np.complex128)  # the forces as Q1 + j Q2
-            x.real, x.imag = f1, f2
             fast = self._fast_run(ta, x, self._design.interval_s, self.options.interval_tolerance)
             if fast is not None:
                 eta, vel = self._run(*fast)
                 return ta, eta, vel
-        # A jump back by more than the gap limit: the samples before it are processed, those
-        # from it on held until confirmed (a new time base) or refuted (stale samples).
-        gap = self.options.gap_limit_s
-        last = self._last_t if self._last_p is not None else -math.inf
-        t0 = float(ta[0])
-        if t0 >= last - gap and (ta.size == 1 or bool(np.all(ta[1:] > ta[:-1]))):
-            return self._process_block(ta, f1, f2)  # increasing: no jump back possible
-        finite = np.isfinite(ta) & np.isfinite(f1) & np.isfinite(f2)
-        ft = np.where(finite, ta, -np.inf)
-        running = np.maximum.accumulate(np.concatenate(([last], ft[:-1])))
-        jumps = np.flatnonzero(ft < running - gap)
-        if jumps.size:
-            j = int(jumps[0])
-            head = self._process_block(ta[:j], f1[:j], f2[:j])
-            return self._join(head, self._process_held(ta[j:], f1[j:], f2[j:]))
-        return self._process_block(ta, f1, f2)
+        return self._process_block(ta, x)
 
     def _join(
         self,
@@ -563,53 +371,14 @@ class ModalIntegrator:
             return a
         return np.concatenate([a[0], b[0]]), np.hstack([a[1], b[1]]), np.hstack([a[2], b[2]])
 
-    def _process_held(
-        self, t: _FloatArray, f1: _FloatArray, f2: _FloatArray
-    ) -> tuple[_FloatArray, _FloatArray, _FloatArray]:
-        """Samples while a jump back is unconfirmed (``t[0]`` is held or goes on from it)."""
-        n_modes = self.n_modes
-        empty = (np.empty(0), np.zeros((n_modes, 0)), np.zeros((n_modes, 0)))
-        finite = np.isfinite(t) & np.isfinite(f1) & np.isfinite(f2)
-        if not finite.all():
-            self.counts["nonfinite"] += int(t.size - np.count_nonzero(finite))
-            t, f1, f2 = t[finite], f1[finite], f2[finite]
-        n = t.size
-        if n == 0:
-            return empty
-        later = np.flatnonzero(t > self._last_t)
-        cont = int(later[0]) if later.size else n  # the old time base goes on from here
-        first = self._held_first if self._held else float(t[0])
-        span = np.maximum.accumulate(t[:cont]) - first
-        confirmed = np.flatnonzero(span >= self.options.jump_confirm_s)
-        if confirmed.size:  # a new time base: start afresh with the held samples
-            k = int(confirmed[0]) + 1
-            held = [*self._held, (t[:k], f1[:k], f2[:k])]
-            rows = [np.concatenate(parts) for parts in zip(*held, strict=True)]
-            self.reset()
-            self.counts["time_jump"] += 1
-            self.resets += 1
-            out = self.process(rows[0], rows[1], rows[2])
-            return self._join(out, self.process(t[k:], f1[k:], f2[k:])) if k < n else out
-        if cont < n:  # the old time base goes on: the held samples were stale
-            self.counts["out_of_order"] += self.held_samples + cont
-            self._held = []
-            self._held_first = math.nan
-            return self.process(t[cont:], f1[cont:], f2[cont:])
-        if not self._held:
-            self._held_first = first
-        self._held.append((t.copy(), f1.copy(), f2.copy()))
-        return empty
-
     def _process_block(
-        self, ta: _FloatArray, f1: _FloatArray, f2: _FloatArray
+        self, ta: _FloatArray, x: _ComplexArray
     ) -> tuple[_FloatArray, _FloatArray, _FloatArray]:
-        """Samples on the current time base (no jump back beyond the gap limit)."""
+        """Samples passed on by the guard, off the fast path: split into uniform runs."""
         n = self.n_modes
         if ta.size == 0:
             return ta, np.zeros((n, 0)), np.zeros((n, 0))
-        x = np.empty(ta.size, dtype=np.complex128)  # the forces as Q1 + j Q2
-        x.real, x.imag = f1, f2
-        runs = self._runs(ta, f1, f2, x)
+        runs = self._runs(ta, x)
         outs = [self._run(*run) for run in runs]
         if not outs:
             return np.empty(0), np.zeros((n, 0)), np.zeros((n, 0))
@@ -621,49 +390,14 @@ class ModalIntegrator:
             np.hstack([o[1] for o in outs]),
         )
 
-    def _runs(
-        self, t: _FloatArray, f1: _FloatArray, f2: _FloatArray, p: _ComplexArray
-    ) -> list[_Run]:
-        """Screen a block and split it into runs on one uniform grid (vectorised).
-
-        Non-finite samples are dropped first (they do not move the time reference); a backward
-        jump beyond the gap limit splits the block (a safeguard: :meth:`process` takes such
-        jumps out first and holds them); duplicates and out-of-order samples are those not
-        later than every earlier time.
-        """
-        opts = self.options
-        tol = opts.interval_tolerance
+    def _runs(self, t: _FloatArray, p: _ComplexArray) -> list[_Run]:
+        """Split strictly increasing samples into runs on one uniform grid (vectorised)."""
         design_T = self._design.interval_s if self._design is not None else math.nan
-        if self._last_p is not None and self._design is not None:
-            fast = self._fast_run(t, p, design_T, tol)
-            if fast is not None:
-                return [fast]
-        finite = np.isfinite(t) & np.isfinite(f1) & np.isfinite(f2)
-        if not finite.all():
-            self.counts["nonfinite"] += int(t.size - np.count_nonzero(finite))
-            t, p = t[finite], p[finite]
         runs: list[_Run] = []
         have_prev = self._last_p is not None
         last = self._last_t if have_prev else -math.inf
-        T = design_T
-        while t.size:
-            # Split at the first backward jump beyond the gap limit (a looped bag).
-            before = np.maximum.accumulate(np.concatenate([[last], t[:-1]]))
-            jump = np.flatnonzero(t < before - opts.gap_limit_s)
-            cut = int(jump[0]) if jump.size else t.size
-            part_t, part_p = t[:cut], p[:cut]
-            later = part_t > before[:cut]
-            if not later.all():
-                dup = int(np.count_nonzero(part_t == before[:cut]))
-                self.counts["duplicate"] += dup
-                self.counts["out_of_order"] += int(part_t.size - np.count_nonzero(later)) - dup
-                part_t, part_p = part_t[later], part_p[later]
-            last, T, have_prev = self._split_uniform(part_t, part_p, last, T, have_prev, runs, tol)
-            if cut < t.size:
-                self.counts["time_jump"] += 1
-                self.resets += 1
-                have_prev, last = False, -math.inf
-            t, p = t[cut:], p[cut:]
+        tol = self.options.interval_tolerance
+        self._split_uniform(t, p, last, design_T, have_prev, runs, tol)
         return runs
 
     def _fast_run(
@@ -691,8 +425,7 @@ class ModalIntegrator:
         dev += anchor
         np.subtract(t, dev, out=dev)
         np.abs(dev, out=dev)
-        # (NaN anywhere fails both tests; a finite sum means finite forces.)
-        if not (float(dev.max()) <= tol * g and math.isfinite(float(np.sum(p.view(np.float64))))):
+        if not float(dev.max()) <= tol * g:  # (the guard has checked the forces)
             return None
         j = 0  # samples before j are on the grid g (refined up to there)
         while True:
@@ -753,7 +486,7 @@ class ModalIntegrator:
             else:
                 d0 = float(t[i]) - last
                 if d0 > gap:
-                    self.counts["gap"] += 1
+                    self._counts["gap"] += 1
                     self.resets += 1
                     mode = "start"
                 elif not math.isfinite(T):
@@ -799,8 +532,8 @@ class ModalIntegrator:
                     upto = k_ref + 1
                 k_redesign = self._streak_scan(jit, dt, upto)
                 stop = upto if k_redesign is None else k_redesign
-                self.counts["jitter"] += int(np.count_nonzero(jit[:stop]))
-                self.counts["jitter"] += 0 if k_redesign is None else 1
+                self._counts["jitter"] += int(np.count_nonzero(jit[:stop]))
+                self._counts["jitter"] += 0 if k_redesign is None else 1
                 if stop:
                     parts.append(m[:stop].astype(np.intp))
                     prev = float(t[j + stop - 1])
@@ -814,7 +547,7 @@ class ModalIntegrator:
                 if k_redesign is None and abs(self._grid_T - T) > _RETUNE * T:
                     break  # re-tune from the next sample on
                 if k_redesign is not None:
-                    self.counts["interval_change"] += 1
+                    self._counts["interval_change"] += 1
                     next_mode, next_T = "redesign", float(np.median(self._streak))
                     self._streak.clear()
                     break
@@ -822,7 +555,7 @@ class ModalIntegrator:
                     break  # a gap: the next run starts there
             if j > i:
                 steps = np.concatenate(parts)
-                self.counts["interpolated"] += int(np.sum(steps - 1))
+                self._counts["interpolated"] += int(np.sum(steps - 1))
                 uniform = bool(np.all(steps == 1))
                 runs.append(_Run(t[i:j], p[i:j], None if uniform else steps, run_mode, T))
                 last = float(t[j - 1])
@@ -950,12 +683,12 @@ class ModalIntegrator:
         return eta, vel
 
     def _filter_chunk(
-        self, d: _Design, x: _ComplexArray, eta: _FloatArray, vel: _FloatArray
+        self, d: Design, x: _ComplexArray, eta: _FloatArray, vel: _FloatArray
     ) -> None:
         """The filters over ``x`` (m,) from the current state, into ``eta``, ``vel`` (n, m)."""
         m = x.size
         n = self.n_modes
-        k = _FIR - 1
+        k = FIR - 1
         g = self.participation
         # Each chain: one pass of its all-pole cascade over Q1 + j Q2 (sosfilt, carried state),
         # y_r = g_r1 Re(v) + g_r2 Im(v) per mode, then the short FIRs of eta and eta' over y_r.
@@ -970,9 +703,9 @@ class ModalIntegrator:
             self._vbuf = np.empty((1, max(m, 2 * self._vbuf.shape[1])), dtype=np.complex128)
         vbuf = self._vbuf[:, :m]
         for i, c in enumerate(d.chains):
-            if _SOSFILT is not None:  # in place, on a copy of the input
+            if kernel.SOSFILT is not None:  # in place, on a copy of the input
                 np.copyto(vbuf[0], x)
-                _SOSFILT(c.sos_c, vbuf, self._zc[i])
+                kernel.SOSFILT(c.sos_c, vbuf, self._zc[i])
                 v = vbuf[0]
             else:
                 v, zf = sosfilt(c.sos, x, zi=self._zc[i][0])
@@ -1003,239 +736,6 @@ class _Run(NamedTuple):
     interval_s: float
 
 
-# --- the deflection pipeline ------------------------------------------------------------------
-def batch_labels() -> tuple[str, ...]:
-    """Column labels of the deflection batch output: ``t`` then ``<station>.<field>``.
-
-    Stations :data:`STATIONS`, fields :data:`WHEEL_FIELDS` (19 columns).
-    """
-    return ("t", *(f"{s}.{f}" for f in WHEEL_FIELDS for s in STATIONS))
-
-
-@dataclass(frozen=True)
-class DeflectionOptions:
-    """Node-independent options of :class:`DeflectionPipeline` (SI units).
-
-    ``pair_tolerance_s``: left/right samples closer than this in time are paired (keep it below
-    half the sample interval). ``pair_horizon_s``: how long an unpaired sample waits.
-    ``profile_stations``: axle stations x [m] of the profile (empty: ``profile_points`` evenly
-    spaced from 0 to l). ``profile_interval_s``: data-time spacing of the profiles (0: every
-    sample, None: no profiles).
-    """
-
-    integrator: IntegratorOptions = IntegratorOptions()
-    pair_tolerance_s: float = 1e-4
-    pair_horizon_s: float = 0.5
-    profile_stations: tuple[float, ...] = ()
-    profile_points: int = 21
-    profile_interval_s: float | None = 0.05
-
-    def __post_init__(self) -> None:
-        _check_number("pair_tolerance_s", self.pair_tolerance_s, 0.0)
-        _check_number("pair_horizon_s", self.pair_horizon_s, self.pair_tolerance_s)
-        if self.profile_interval_s is not None and self.profile_interval_s != 0.0:
-            _check_number("profile_interval_s", self.profile_interval_s, 0.0)
-        n = self.profile_points
-        if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= 1000:
-            raise ParameterError(f"parameter profile_points: expected 2..1000, got {n!r}")
-        for x in self.profile_stations:
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-                raise ParameterError(
-                    f"parameter profile_stations: expected numbers, got {self.profile_stations!r}"
-                )
-
-
-@dataclass(frozen=True)
-class DeflectionProfile:
-    """Elastic deflection along the axle at some samples.
-
-    ``t`` (m,) [s], ``x`` (S,) [m]; ``position`` [m], ``velocity`` [m/s] and ``effort``
-    (bending moment EI w'') [N m], each (m, S).
-    """
-
-    t: _FloatArray
-    x: _FloatArray
-    position: _FloatArray
-    velocity: _FloatArray
-    effort: _FloatArray
-
-    def __len__(self) -> int:
-        return int(self.t.size)
-
-
-@dataclass(frozen=True)
-class DeflectionBlock:
-    """Outputs of :class:`DeflectionPipeline` for a block of accepted samples.
-
-    ``t`` (n,) [s]; each field of :data:`WHEEL_FIELDS` is (n, 3), columns :data:`STATIONS`:
-    ``position`` total displacement [m] (rigid part high-passed), ``velocity`` [m/s],
-    ``effort`` bending moment EI w'' [N m]; ``bending_*``: the elastic (bending) part only (the
-    bending moment is all elastic). ``profile``: the profiles due in this block.
-    """
-
-    t: _FloatArray
-    position: _FloatArray
-    velocity: _FloatArray
-    effort: _FloatArray
-    bending_position: _FloatArray
-    bending_velocity: _FloatArray
-    bending_effort: _FloatArray
-    profile: DeflectionProfile
-
-    def __len__(self) -> int:
-        return int(self.t.size)
-
-    def columns(self) -> _FloatArray:
-        """(n, 19) matrix in the column order of :func:`batch_labels`."""
-        parts = [self.t[:, None]] + [getattr(self, f) for f in WHEEL_FIELDS]
-        return np.hstack(parts)
-
-
-class DeflectionPipeline:
-    """Forces in, deflections out: the core of the deflection node and of the offline replay.
-
-    Construction: ``DeflectionPipeline(wheelset, model_params, options)`` (or pass a built
-    ``model``). Input, either:
-
-    - ``process(t, q1, q2)``: blocks of paired samples (a batch message, or a bag's batch
-      topic): times [s], left and right wheel forces [N], each (n,);
-    - ``push(channel, t, value)``: separate samples of ``"left"`` or ``"right"`` (per-sample
-      messages), paired by time within ``pair_tolerance_s`` (:class:`SampleAligner`).
-
-    Both return a :class:`DeflectionBlock` (possibly empty). State is carried between calls:
-    the same record gives the same numbers whatever the blocks. Counters: :attr:`health`
-    (per-channel samples, rates, gaps, pairing rejections), :attr:`integrator` ``.counts``
-    (non-finite, duplicate, out-of-order, gaps, resets ...), both in :meth:`key_values`.
-    """
-
-    def __init__(
-        self,
-        wheelset: WheelsetParams,
-        model_params: ModelParams | None = None,
-        options: DeflectionOptions | None = None,
-        model: WheelsetModel | None = None,
-    ) -> None:
-        self.options = options if options is not None else DeflectionOptions()
-        self.model = model if model is not None else build_model(wheelset, model_params)
-        ws = self.model.wheelset
-        opts = self.options
-        self.integrator = ModalIntegrator(self.model, opts.integrator)
-        self.health = InputHealth(["left", "right"], gap_limit_s=opts.integrator.gap_limit_s)
-        self.aligner = SampleAligner(
-            ["left", "right"], opts.pair_tolerance_s, opts.pair_horizon_s, health=self.health
-        )
-        length = ws.axle_length
-        if opts.profile_stations:
-            xs = np.asarray(opts.profile_stations, dtype=float)
-            bad = xs[(xs < 0.0) | (xs > length)]
-            if bad.size:
-                raise ParameterError(
-                    f"parameter profile_stations: station off the axle (0..{length} m), "
-                    f"got {float(bad[0])!r}"
-                )
-        else:
-            xs = np.linspace(0.0, length, opts.profile_points)
-        self.profile_x = xs
-        nr = self.model.N_RIGID
-        phi = self.model.mode_matrix
-        ei = ws.bending_stiffness
-        stations = [ws.left_wheel_x, ws.right_wheel_x, ws.gear_position]
-
-        def rows(x: Sequence[float] | _FloatArray, deriv: int, elastic: bool) -> _FloatArray:
-            r = self.model.output_rows(np.asarray(x, dtype=float), deriv) @ phi
-            if elastic:
-                r[:, :nr] = 0.0
-            return np.ascontiguousarray(r)
-
-        w_tot, w_el = rows(stations, 0, False), rows(stations, 0, True)
-        m_el = ei * rows(stations, 2, True)
-        #: eta -> [position, effort, bending_position] (9, n); eta' -> [velocity, bending_vel].
-        self._c_eta = np.vstack([w_tot, m_el, w_el])
-        self._c_vel = np.vstack([w_tot, w_el])
-        self._p_w = rows(xs, 0, True)
-        self._p_m = ei * rows(xs, 2, True)
-        self._next_profile_k = -math.inf
-
-    # --- input ------------------------------------------------------------------------------
-    def process(self, t: ArrayLike, q1: ArrayLike, q2: ArrayLike) -> DeflectionBlock:
-        """Paired samples: times [s] and left/right forces [N], each (n,)."""
-        tt, eta, vel = self.integrator.process(t, q1, q2)
-        if tt.size:
-            self.health.accepted("left", tt)
-            self.health.accepted("right", tt)
-        return self._outputs(tt, eta, vel)
-
-    def push(self, channel: str, t: ArrayLike, value: ArrayLike) -> DeflectionBlock:
-        """Samples of one wheel (``"left"`` or ``"right"``): times [s] and forces [N]."""
-        rows = self.aligner.push(channel, t, value)
-        if len(rows) == 0:
-            return self._outputs(rows.t, np.zeros((self.integrator.n_modes, 0)), _EMPTY_2D)
-        tt, eta, vel = self.integrator.process(rows.t, rows.values[:, 0], rows.values[:, 1])
-        return self._outputs(tt, eta, vel)
-
-    def reset(self) -> None:
-        """Forget the state (integrator and pairing)."""
-        self.integrator.reset()
-        self.aligner.reset()
-        self._next_profile_k = -math.inf
-
-    def key_values(self) -> list[tuple[str, str]]:
-        """Diagnostics pairs: input health, integrator counters, sample interval."""
-        out = self.health.key_values()
-        out.extend((f"integrator.{k}", str(v)) for k, v in self.integrator.counts.items())
-        out.append(("integrator.resets", str(self.integrator.resets)))
-        out.append(("integrator.held", str(self.integrator.held_samples)))
-        out.append(("aligner.held", str(sum(self.aligner.held.values()))))
-        dt = self.integrator.interval_s
-        out.append(("sample_rate_hz", f"{1.0 / dt:.3f}" if dt else "0"))
-        return out
-
-    @property
-    def rejected_total(self) -> int:
-        """Samples rejected or dropped so far (pairing and integrator)."""
-        c = self.integrator.counts
-        integ = c["nonfinite"] + c["duplicate"] + c["out_of_order"]
-        return self.health.rejected_total + integ
-
-    # --- output -----------------------------------------------------------------------------
-    def _outputs(self, t: _FloatArray, eta: _FloatArray, vel: _FloatArray) -> DeflectionBlock:
-        n = t.size
-        if n == 0:
-            e3 = np.zeros((0, 3))
-            s = self.profile_x.size
-            prof = DeflectionProfile(
-                np.empty(0), self.profile_x, np.zeros((0, s)), np.zeros((0, s)), np.zeros((0, s))
-            )
-            return DeflectionBlock(np.empty(0), e3, e3, e3, e3, e3, e3, prof)
-        ye = (self._c_eta @ eta).T  # (n, 9)
-        yv = (self._c_vel @ vel).T  # (n, 6)
-        return DeflectionBlock(
-            t,
-            ye[:, 0:3],
-            yv[:, 0:3],
-            ye[:, 3:6],
-            ye[:, 6:9],
-            yv[:, 3:6],
-            ye[:, 3:6],
-            self._profile(t, eta, vel),
-        )
-
-    def _profile(self, t: _FloatArray, eta: _FloatArray, vel: _FloatArray) -> DeflectionProfile:
-        dt = self.options.profile_interval_s
-        if dt is None:
-            idx = np.empty(0, dtype=np.intp)
-        elif dt > 0.0:
-            k = np.floor(t / dt)
-            prev = np.concatenate([[self._next_profile_k], k[:-1]])
-            idx = np.flatnonzero(k != prev)
-            if t.size:
-                self._next_profile_k = float(k[-1])
-        else:
-            idx = np.arange(t.size)
-        e, v = eta[:, idx], vel[:, idx]
-        return DeflectionProfile(
-            t[idx], self.profile_x, (self._p_w @ e).T, (self._p_w @ v).T, (self._p_m @ e).T
-        )
-
-
-_EMPTY_2D = np.zeros((0, 0))
+def _complex(v: _FloatArray) -> _ComplexArray:
+    """(m, 2) float rows (Q1, Q2) as the complex forces Q1 + j Q2 (m,), a view if possible."""
+    return np.ascontiguousarray(v).view(np.complex128).reshape(-1)

@@ -35,7 +35,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from ..config.params import WheelsetParams
-from ..deflection.integrator import (
+from ..deflection import (
     STATIONS,
     DeflectionBlock,
     DeflectionOptions,
