@@ -1,6 +1,6 @@
 """Live nodes fed by ``play`` and the offline ``replay`` of the same bag give the same numbers.
 
-The two real node executables run as subprocesses in the namespace /axle_1 with
+The two real node executables run as subprocesses in a namespace unique to the run with
 ``use_sim_time``; ``wheelset-monitor play`` publishes the bag with /clock; a listener in this
 process records ``/diagnostics`` and ``deflection/batch``. Then ``wheelset-monitor replay`` runs
 on the same bag, and the mode estimates and deflections are compared.
@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from helpers import REPO, console_script, run_cli, spin_until, wheelset_monitor_cmd
+from helpers import REPO, RUN_NS, console_script, run_cli, spin_until, wheelset_monitor_cmd
 
 from wheelset_monitor.bag.io import BagReader
 
@@ -25,10 +25,9 @@ DURATION = 36.0
 #: Share of the deflection node's output rows this listener must have received (see below).
 LISTENED_SHARE = 0.95
 SAMPLES = int(DURATION * 2000)
-NS = "/axle_1"
-#: A domain of its own (conftest's are 100-199, shared by parallel test runs of several people):
-#: another run's nodes in /axle_1 on the same domain would feed these nodes.
-DOMAIN = 200 + os.getpid() % 30
+#: A namespace of this run's own: another run's nodes on the same domain (conftest claims a free
+#: one unless the user set ROS_DOMAIN_ID, which is honoured) cannot feed these nodes.
+NS = RUN_NS
 KEYS = ("frequency_hz", "sigma_hz", "damping_ratio", "shift_hz", "shift_percent", "coherence")
 
 
@@ -36,7 +35,6 @@ def _env() -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH")) if p)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = str(DOMAIN)
     return env
 
 
@@ -74,12 +72,12 @@ def _values(status: Any) -> dict[str, str]:
 
 @pytest.fixture
 def domain_context() -> Iterator[Any]:
-    """A fresh rclpy Context on :data:`DOMAIN`."""
+    """A fresh rclpy Context on this run's ROS_DOMAIN_ID (conftest)."""
     import rclpy
     from rclpy.context import Context
 
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN)
+    rclpy.init(context=ctx)
     try:
         yield ctx
     finally:
