@@ -30,7 +30,8 @@ setup(
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]>=7.1", "ros-jazzy-common-interfaces>=5.3"],
         # wheelset-monitor fleet only (a cluster or analysis machine); the nodes and replay
-        # onboard do without ~200 MB (installed) of dask, distributed, pyarrow and their dependencies.
+        # onboard do without ~200 MB (installed) of dask, distributed, pyarrow and their
+        # dependencies.
         "fleet": ["dask[distributed]>=2024.12", "pyarrow>=15"],
     },
     python_requires=">=3.10",
