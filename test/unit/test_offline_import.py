@@ -134,4 +134,8 @@ def test_offline_path_imports_and_runs_without_ros(tmp_path: Path) -> None:
     assert result["loaded"] == []
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert report["input"]["samples"] == 12000
+    # 6 s of data is less than tracker.min_averages needs (16 s): no verdict, so never OK.
+    statuses = [m["status"] for m in report["modes"]]
+    assert statuses == ["STALE", "STALE"], report["modes"]
+    assert report["status"] == "STALE", f"report status {report['status']} with modes {statuses}"
     assert (tmp_path / "out" / "bag" / "metadata.yaml").is_file()
