@@ -532,6 +532,7 @@ class _Replay:
         duration = self.t_last - self.t_first + dt if self.force_samples else 0.0
         return {
             "status": status,
+            "wheelset": {"id": self.params.wheelset.id},
             "modes": modes,
             "deflection": self.stats.as_dict(),
             "input": {
