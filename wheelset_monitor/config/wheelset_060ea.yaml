@@ -1,5 +1,5 @@
-# The 060EA electric locomotive driving wheelset of the paper "On the bending vibration of a train driving
-# wheelset", SI units.
+# The 060EA electric locomotive driving wheelset of the paper "On the bending vibration of a
+# train driving wheelset", SI units.
 # Exponents carry a sign (2.1e+11): PyYAML reads 2.1e11 as a string.
 /**:
   ros__parameters:
@@ -10,7 +10,7 @@
       youngs_modulus: 2.1e+11   # E [Pa]
       density: 7850.0           # rho [kg/m^3]
       wheel_mass: 500.0         # M_r [kg], each wheel
-      wheel_inertia: 48.82      # J_r [kg m^2], each wheel (the paper's value; see README)
+      wheel_inertia: 48.82      # J_r [kg m^2], each wheel (the paper's value; see docs/model.md)
       wheel_position: 0.305     # a [m], from each axle end
       gear_mass: 350.0          # M_c [kg] (0 = no gear)
       gear_inertia: 17.0        # J_c [kg m^2]
