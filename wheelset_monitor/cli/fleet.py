@@ -113,6 +113,12 @@ def run(args: argparse.Namespace) -> int:
         f"wrote {result.out / 'results.parquet'} ({result.rows} rows), "
         f"{len(result.plots)} trend plots, {result.out / 'summary.md'}"
     )
+    tm = result.timings
+    print(
+        f"time: inspect {tm.get('inspect_s', 0.0):.2f} s, cluster start "
+        f"{tm.get('cluster_start_s', 0.0):.2f} s, runs {tm.get('cluster_s', 0.0):.2f} s, "
+        f"outputs {tm.get('outputs_s', 0.0):.2f} s, total {tm.get('total_s', 0.0):.2f} s"
+    )
     for text in result.failures:
         print(f"FAILED {text}")
     if result.failed:

@@ -394,6 +394,7 @@ def run_fleet(opts: FleetOptions) -> FleetResult:
         result.cluster = cluster.describe
         _say(opts, f"fleet: {total} bag x axle runs to do on {cluster.describe}")
         result.timings["cluster_start_s"] = time.perf_counter() - t1
+        t1 = time.perf_counter()
         progress = _Progress(opts.progress, total)
         try:
             from distributed import as_completed
