@@ -170,7 +170,9 @@ def test_synth_then_replay(venv: Path, tmp_path: Path) -> None:
 
 
 def test_play_without_ros_is_one_error_line(venv: Path, tmp_path: Path) -> None:
-    play = _run(venv, "play", str(tmp_path / "no-such-bag"), cwd=tmp_path)
+    bag = tmp_path / "run"
+    assert _run(venv, "synth", "-o", str(bag), "--duration", "1", cwd=tmp_path).returncode == 0
+    play = _run(venv, "play", str(bag), cwd=tmp_path)
     assert play.returncode == 1
     lines = play.stderr.strip().splitlines()
     assert len(lines) == 1, play.stderr
