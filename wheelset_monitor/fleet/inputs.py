@@ -63,8 +63,8 @@ def _bags_under(root: Path) -> list[Path]:
             dirnames[:] = []  # the storage files of a bag are not bags of their own
             continue
         dirnames.sort()
-        out.extend(d / f for f in sorted(filenames) if Path(f).suffix in BAG_SUFFIXES)
-    return out
+        out.extend(d / f for f in filenames if Path(f).suffix in BAG_SUFFIXES)
+    return sorted(out)
 
 
 def expand_inputs(items: Sequence[str]) -> list[BagInput]:
