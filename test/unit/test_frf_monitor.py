@@ -102,7 +102,8 @@ def test_bad_rows_counted_dropouts_split_segments():
     before = pipe.samples
     t2 = t[-10:] + 30.0
     pipe.push(t2[[0, 1, 1, 0, 2]], q[-5:], a[-5:])
-    assert pipe.input_values()["rejected.out_of_order"] == "2"
+    assert pipe.input_values()["rejected.out_of_order"] == "1"
+    assert pipe.input_values()["rejected.duplicate"] == "1"  # (as the aligner counts it)
     assert pipe.samples == before + 3
     # The estimate from the remaining segments is still right.
     est = pipe.estimates

@@ -162,8 +162,14 @@ class DeflectionPipeline:
         opts = self.options
         self.integrator = ModalIntegrator(self.model, opts.integrator)
         self.health = InputHealth(["left", "right"], gap_limit_s=opts.integrator.gap_limit_s)
+        lim = opts.integrator.limits
         self.aligner = SampleAligner(
-            ["left", "right"], opts.pair_tolerance_s, opts.pair_horizon_s, health=self.health
+            ["left", "right"],
+            opts.pair_tolerance_s,
+            opts.pair_horizon_s,
+            health=self.health,
+            value_limits=(lim.max_abs_force_n, lim.max_abs_force_n),
+            limits=lim,
         )
         length = ws.axle_length
         if opts.profile_stations:
@@ -234,8 +240,7 @@ class DeflectionPipeline:
     @property
     def rejected_total(self) -> int:
         """Samples rejected or dropped so far (pairing and integrator)."""
-        c = self.integrator.counts
-        integ = c["nonfinite"] + c["duplicate"] + c["out_of_order"]
+        integ = sum(self.integrator.guard.counts.values())
         return self.health.rejected_total + integ
 
     # --- output -----------------------------------------------------------------------------

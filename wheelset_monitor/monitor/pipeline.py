@@ -45,6 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..config.params import ModelParams, WheelsetParams
 from ..errors import InputError, ParameterError
 from ..model.modal import WheelsetModel, build_model
+from ..signals.guard import GuardOptions, SignalLimits, TimeBaseGuard
 from .frf import FrfConfig, FrfEstimate, FrfEstimator
 from .tracker import (
     LEVEL_NAMES,
@@ -246,7 +247,7 @@ class FrfMonitorPipeline:
     #: A row this much [s] before the latest is a new time base (looped bag): reset.
     RESET_AFTER_S = 1.0
 
-    def __init__(self, params: FrfMonitorParams) -> None:
+    def __init__(self, params: FrfMonitorParams, limits: SignalLimits | None = None) -> None:
         self.params = params
         self.estimator = FrfEstimator(params.frf)
         self.tracker = ResonanceTracker(
@@ -270,9 +271,14 @@ class FrfMonitorPipeline:
         self._next_fit = -math.inf
         self._first_t = math.nan
         self._single_row_run = False
-        #: Rows (t, forces, accelerations) of an unconfirmed jump back in time.
-        self._candidate: list[tuple[NDArray[np.float64], ...]] = []
-        self._candidate_span = (math.inf, -math.inf)
+        # Every row passes the time-base guard first (signals.guard: limits, order, strays,
+        # jumps back held until they span RESET_AFTER_S); rows are (t, Q1, Q2, a_left, a_right).
+        lim = limits if limits is not None else SignalLimits()
+        f, acc = lim.max_abs_force_n, lim.max_abs_accel_mps2
+        back = self.RESET_AFTER_S
+        self.guard = TimeBaseGuard(
+            GuardOptions.from_limits(lim, back, back, (f, f, acc, acc)), self._reject
+        )
 
     # --- input ------------------------------------------------------------------------------
     def push(self, t: ArrayLike, forces: ArrayLike, accelerations: ArrayLike) -> int:
@@ -289,57 +295,14 @@ class FrfMonitorPipeline:
             )
         if n == 0:
             return 0
-        if self._candidate:
-            return self._push_candidate(tt, q, a)
-        # A jump back in time by more than RESET_AFTER_S may be a new time base (a looped bag):
-        # finish the rows before it; the rows from it on are held as a candidate time base.
-        finite_t = np.where(np.isfinite(tt), tt, -np.inf)
-        last = self._last_t if math.isfinite(self._last_t) else -np.inf
-        running = np.maximum.accumulate(np.concatenate(([last], finite_t)))[:-1]
-        jumps = np.flatnonzero(finite_t < running - self.RESET_AFTER_S)
-        if jumps.size:
-            j = int(jumps[0])
-            fits = self._push_rows(tt[:j], q[:j], a[:j]) if j else 0
-            return fits + self._push_candidate(tt[j:], q[j:], a[j:])
-        return self._push_rows(tt, q, a)
-
-    def _push_candidate(
-        self, tt: NDArray[np.float64], q: NDArray[np.float64], a: NDArray[np.float64]
-    ) -> int:
-        """Rows while a jump back in time is unconfirmed (``tt[0]`` is on the candidate base).
-
-        The candidate becomes the time base (reset, then its rows are processed as a fresh
-        pipeline would) once it spans RESET_AFTER_S of data; a row that continues the old time
-        base first means the jump was a few stale rows: they are rejected (``out_of_order``)
-        and nothing is lost.
-        """
-        n = tt.size
-        later = np.flatnonzero(tt > self._last_t)  # NaN-safe: NaN is not later
-        cont = int(later[0]) if later.size else n
-        # Span of the candidate's finite times, row by row (with the rows held before).
-        ft = tt[:cont]
-        lo0, hi0 = self._candidate_span
-        lo = np.minimum.accumulate(np.where(np.isfinite(ft), ft, np.inf))
-        hi = np.maximum.accumulate(np.where(np.isfinite(ft), ft, -np.inf))
-        span = np.maximum(hi, hi0) - np.minimum(lo, lo0)
-        confirmed = np.flatnonzero(span >= self.RESET_AFTER_S)
-        if confirmed.size:  # a new time base: start afresh with the candidate's rows
-            k = int(confirmed[0]) + 1
-            held = [*self._candidate, (tt[:k], q[:k], a[:k])]
-            rows = [np.concatenate(parts) for parts in zip(*held, strict=True)]
-            self.reset()
-            self.resets += 1
-            fits = self._push_rows(rows[0], rows[1], rows[2])
-            return fits + (self.push(tt[k:], q[k:], a[k:]) if k < n else 0)
-        if cont < n:  # the old time base goes on: the candidate was a few stale rows
-            self._reject("out_of_order", sum(c[0].size for c in self._candidate) + cont)
-            self._candidate = []
-            self._candidate_span = (math.inf, -math.inf)
-            return self._push_rows(tt[cont:], q[cont:], a[cont:])
-        self._candidate.append((tt.copy(), q.copy(), a.copy()))
-        if cont:
-            self._candidate_span = (min(lo0, float(lo[-1])), max(hi0, float(hi[-1])))
-        return 0
+        fits = 0
+        for piece in self.guard.screen(tt, np.hstack([q, a])):
+            if piece.reset:  # a confirmed jump back: start afresh with its rows
+                self._forget_state()
+                self.resets += 1
+            v = piece.values
+            fits += self._push_rows(piece.t, v[:, :2], v[:, 2:])
+        return fits
 
     def _push_rows(
         self, tt: NDArray[np.float64], q: NDArray[np.float64], a: NDArray[np.float64]
@@ -429,10 +392,13 @@ class FrfMonitorPipeline:
         self.fits += 1
 
     def reset(self) -> None:
+        """Forget the averages, the verdict levels and the time base."""
+        self._forget_state()
+        self.guard.forget()
+
+    def _forget_state(self) -> None:
         """Forget the averages and the verdict levels (e.g. after a time jump back)."""
         self.estimator.reset()
-        self._candidate = []
-        self._candidate_span = (math.inf, -math.inf)
         self.detector.levels.clear()
         self.estimates, self.verdicts = [], []
         self._last_t = math.nan
@@ -518,7 +484,7 @@ class FrfMonitorPipeline:
             "dropped_partial_segment_samples": str(self.dropped_partial),
             "fits": str(self.fits),
             "resets": str(self.resets),
-            "held_rows": str(sum(c[0].size for c in self._candidate)),
+            "held_rows": str(self.guard.held),
             "averaged_time_s": format_value(est.averaged_time_s),
             "last_t": format_value(self._last_t),
         }

@@ -18,9 +18,9 @@ Per sample (``L`` the time of the last sample passed on, ``dt`` the last interva
   ``L`` the held one was a stray (``out_of_order``); if it goes on from the held one, that was a
   gap and both are passed on;
 - ``t < L - back_s`` may be a new time base (a looped bag) or stale samples (a resent batch, a
-  lagging copy): held, with the samples that go on from it, until they span ``confirm_s`` (then
-  the guard passes them on as a new time base: a *reset* piece) or the stream goes on from ``L``
-  first (they were stale: ``out_of_order``);
+  lagging copy): held, with the samples that go on from it (up to ``L``), until they span
+  ``confirm_s`` (then the guard passes them on as a new time base: a *reset* piece) or the
+  stream goes on from ``L`` first (they were stale: ``out_of_order``);
 - a sample that is neither (a second stray, stale during a hold) is rejected; a stray ahead or a
   jump back again replaces a hold of one sample, a held jump back that jumps back again starts
   over from there.
@@ -418,7 +418,7 @@ class TimeBaseGuard:
             hl = self._held_last
             step = tj - hl
             if self._held_back:
-                if step > 0.0 and tj < last - o.back_s:
+                if step > 0.0 and tj <= last:
                     if step < floor:
                         self._reject("too_close")
                         return i + 1
@@ -427,7 +427,7 @@ class TimeBaseGuard:
                     n = t.size
                     while j < n:
                         s = float(t[j]) - float(t[j - 1])
-                        if not (floor <= s and float(t[j]) < last - o.back_s):
+                        if not (floor <= s and float(t[j]) <= last):
                             break
                         j += 1
                     span = t[i:j] - self._held_first

@@ -7,37 +7,22 @@ A row is formed when every channel has a sample within ``tolerance_s`` of the re
 (the first one); the row is stamped with the reference channel's time. It does what
 message_filters' ApproximateTime would, with counts and reasons for everything it drops.
 
-Rules, per channel:
+Rules, per channel: each channel's samples first pass its own time-base guard
+(:class:`~wheelset_monitor.signals.guard.TimeBaseGuard`, ``back_s`` = ``reset_after_s``), so a
+non-finite or implausible value, a stamp out of range, a duplicate, an out-of-order sample, a stray
+stamped ahead or stale samples are rejected by reason before they can pair (the other channels'
+samples at that time then have no partner and are dropped as ``unmatched``; no other row is
+affected). A jump back by more than ``reset_after_s`` is held by the guard while the other channels
+go on pairing; it is confirmed, and the aligner resets, when every channel holds samples spanning
+at least ``confirm_s`` (all channels jumped back and went on: a looped bag), or when one channel's
+held samples span ``horizon_s`` (a channel fell silent; its partners could not have waited longer).
+A reset drops the pending samples of the old time base (``reset``) and the held samples become the
+channels' new pending samples: nothing of the new pass is lost.
 
-- a non-finite time or value (NaN, Inf) is rejected (reason ``nonfinite``); the good samples of
-  the other channels at that time then have no partner and are dropped as ``unmatched`` once
-  that is certain (every row needs all channels; the other rows are not affected);
-- a time equal to the channel's last accepted time is rejected (``duplicate``), an earlier one
-  (``out_of_order``), unless it is more than ``reset_after_s`` earlier: then the time base may
-  have jumped backwards (a looped bag), or the sample is stale (a resent batch, a backlog of
-  per-sample messages behind a batch topic carrying the same signal, an unstamped sample).
-  The jump is held, not acted on: the channel's samples that go on from the earlier time are
-  *held* (:attr:`SampleAligner.held`) while the other channels go on pairing as before.
-
-  - If the channel's stream goes on after its last accepted time first, the held samples were
-    stale: they are rejected (``out_of_order``) and nothing else changes.
-  - The jump is confirmed, and the aligner resets, when every channel holds samples spanning
-    at least ``confirm_s`` (all channels jumped back and went on: a looped bag), or when one
-    channel's held samples span ``horizon_s`` (a channel fell silent; its partners could not
-    have waited longer). A reset drops the pending samples of the old time base (``reset``)
-    and the held samples become the channels' new pending samples: nothing of the new pass is
-    lost, its rows come out once it is confirmed, exactly as from a fresh aligner.
-  - A jump back that lands within ``reset_after_s`` of the latest time of the other channels
-    means this channel's *own* last sample was the stray one (stamped ahead): its pending
-    samples from that time on are rejected (``out_of_order``) and the channel goes on,
-    without a reset.
-- a sample that can no longer be matched (the other channels have moved past it by more than the
-  tolerance) is dropped (``unmatched``); a sample waiting longer than ``horizon_s`` (in data time,
-  behind the newest sample of any channel) for a partner that never comes is dropped
-  (``expired``), e.g. when one channel has stopped. A sample stamped more than ``horizon_s``
-  after its channel's previous one does not move that clock until the channel goes on from
-  it: a lone stray stamped far ahead (rejected once its channel's next sample comes) expires
-  nobody's waiting samples.
+A sample that can no longer be matched (the other channels have moved past it by more than the
+tolerance) is dropped (``unmatched``); a sample waiting longer than ``horizon_s`` (in data time,
+behind the newest sample of any channel) for a partner that never comes is dropped
+(``expired``), e.g. when one channel has stopped.
 
 The tolerance should be below half the smallest sample interval, so that a sample has at most
 one candidate partner per channel. Push the channels in interleaved pieces spanning less than the
@@ -51,13 +36,14 @@ time; only staleness uses a clock, and the caller passes its time in.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError, ParameterError
+from .guard import GUARD_REASONS, GuardOptions, SignalLimits, TimeBaseGuard
 
 __all__ = [
     "REJECT_REASONS",
@@ -68,15 +54,7 @@ __all__ = [
 ]
 
 #: Reasons a sample can be rejected or dropped, as counted by :class:`InputHealth`.
-REJECT_REASONS: tuple[str, ...] = (
-    "nonfinite",
-    "duplicate",
-    "out_of_order",
-    "unmatched",
-    "expired",
-    "reset",
-    "gap",
-)
+REJECT_REASONS: tuple[str, ...] = (*GUARD_REASONS, "unmatched", "expired", "reset", "gap")
 
 _EMPTY = np.empty(0)
 
@@ -229,6 +207,8 @@ class SampleAligner:
     backward jump larger than this may be a new time base (default: ``horizon_s``);
     ``confirm_s``: how long (data time) every channel must go on from the earlier time before
     the aligner resets (default: half the horizon; 0 < ``confirm_s`` <= ``horizon_s``).
+    ``value_limits``: per channel the largest plausible |value| (default: none);
+    ``limits``: the stamp range and the interval floor (default :class:`SignalLimits`).
     """
 
     def __init__(
@@ -239,6 +219,8 @@ class SampleAligner:
         reset_after_s: float | None = None,
         health: InputHealth | None = None,
         confirm_s: float | None = None,
+        value_limits: Sequence[float] | None = None,
+        limits: SignalLimits | None = None,
     ) -> None:
         if len(channels) < 1 or len(set(channels)) != len(channels):
             raise ParameterError(f"aligner channels: need distinct names, got {list(channels)!r}")
@@ -269,12 +251,23 @@ class SampleAligner:
         # sample within horizon_s of it came before it (one stray stamped far ahead, which the
         # channel's next sample shows up, must not expire the other channels' waiting samples).
         self._vouched: list[float] = [-math.inf] * k
-        # Held samples of an unconfirmed jump back, per channel (pieces, strictly increasing).
-        self._held_t: list[list[NDArray[np.float64]]] = [[] for _ in range(k)]
-        self._held_v: list[list[NDArray[np.float64]]] = [[] for _ in range(k)]
-        self._held_n = [0] * k
-        self._held_first = [math.nan] * k
-        self._held_last = [math.nan] * k
+        lim = limits if limits is not None else SignalLimits()
+        vl = list(value_limits) if value_limits is not None else [math.inf] * k
+        if len(vl) != k:
+            raise ParameterError(f"aligner value_limits: need {k} (one per channel), got {vl!r}")
+        opts = [
+            GuardOptions.from_limits(lim, self.reset_after_s, self.confirm_s, (v,)) for v in vl
+        ]
+        self._guards = [
+            TimeBaseGuard(o, self._rejecter(name))
+            for o, name in zip(opts, self.names, strict=True)
+        ]
+
+    def _rejecter(self, name: str) -> Callable[[str, int], None]:
+        def reject(reason: str, n: int) -> None:
+            self.health.rejected(name, reason, n)
+
+        return reject
 
     @property
     def pending(self) -> dict[str, int]:
@@ -284,18 +277,18 @@ class SampleAligner:
     @property
     def held(self) -> dict[str, int]:
         """Samples held after an unconfirmed jump back in time, per channel."""
-        return {c: self._held_n[i] for i, c in enumerate(self.names)}
+        return {c: self._guards[i].held for i, c in enumerate(self.names)}
 
     def reset(self) -> None:
         """Drop all pending and held samples (counted as ``reset``) and forget the channels'
         last times."""
         for i, c in enumerate(self.names):
-            self.health.rejected(c, "reset", int(self._t[i].size) + self._held_n[i])
+            self.health.rejected(c, "reset", int(self._t[i].size) + self._guards[i].held)
             self._t[i] = _EMPTY
             self._v[i] = _EMPTY
             self._last[i] = -math.inf
             self._vouched[i] = -math.inf
-            self._drop_held(i)
+            self._guards[i].forget()
         self.health.resets += 1
 
     def push(self, channel: str, t: ArrayLike, values: ArrayLike) -> AlignedRows:
@@ -315,19 +308,12 @@ class SampleAligner:
             )
         parts: list[AlignedRows] = []
         if ta.size:
-            good = np.isfinite(ta) & np.isfinite(va)
-            if not good.all():
-                self.health.rejected(channel, "nonfinite", int(ta.size - np.count_nonzero(good)))
-                ta, va = ta[good], va[good]
-        if ta.size:
-            if (
-                not self._held_n[i]
-                and ta[0] > self._last[i]
-                and (ta.size == 1 or bool(np.all(ta[1:] > ta[:-1])))
-            ):
-                self._accept(i, ta, va)  # fast path: strictly increasing, after the last
-            else:
-                self._screen(i, ta, va, parts)
+            need = self.confirm_s if self._others_confirm(i) else self.horizon_s
+            for piece in self._guards[i].screen(ta, va.reshape(-1, 1), confirm_s=need):
+                if piece.reset:  # this channel's jump back is confirmed: a new time base
+                    parts.append(self._match())
+                    self._confirm_reset(i)
+                self._accept(i, piece.t, piece.values[:, 0])
         parts.append(self._match())
         self._expire()
         if len(parts) == 1:
@@ -349,134 +335,27 @@ class SampleAligner:
         else:
             self._vouched[i] = max(self._vouched[i], prev)
 
-    def _hold(self, i: int, t: NDArray[np.float64], v: NDArray[np.float64]) -> None:
-        if not self._held_n[i]:
-            self._held_first[i] = float(t[0])
-        self._held_t[i].append(t)
-        self._held_v[i].append(v)
-        self._held_n[i] += int(t.size)
-        self._held_last[i] = float(t[-1])
-
-    def _drop_held(self, i: int) -> None:
-        self._held_t[i], self._held_v[i] = [], []
-        self._held_n[i] = 0
-        self._held_first[i] = self._held_last[i] = math.nan
-
     def _others_confirm(self, i: int) -> bool:
-        """Every other channel holds samples spanning at least ``confirm_s``."""
+        """Every other channel holds samples of a jump back spanning at least ``confirm_s``."""
         return all(
-            self._held_n[c] and self._held_last[c] - self._held_first[c] >= self.confirm_s
+            self._guards[c].held_back_span >= self.confirm_s
             for c in range(len(self.names))
             if c != i
         )
 
-    def _confirm_reset(self) -> None:
-        """A confirmed jump back: drop the old pending samples, the held ones become pending."""
+    def _confirm_reset(self, i: int) -> None:
+        """Channel ``i``'s jump back is confirmed: drop the old pending samples; the other
+        channels' held samples become their pending ones (their guards take the new base)."""
         for c, name in enumerate(self.names):
             self.health.rejected(name, "reset", int(self._t[c].size))
             self._t[c], self._v[c] = _EMPTY, _EMPTY
             self._last[c] = -math.inf
             self._vouched[c] = -math.inf
-            if self._held_n[c]:
-                ht, hv = np.concatenate(self._held_t[c]), np.concatenate(self._held_v[c])
-                self._drop_held(c)
-                self._accept(c, ht, hv)
+            if c != i:
+                piece = self._guards[c].adopt()
+                if piece is not None:
+                    self._accept(c, piece.t, piece.values[:, 0])
         self.health.resets += 1
-
-    def _ahead_of_others(self, i: int, t: float) -> bool:
-        """``t`` is not behind the other channels: channel ``i``'s own last was stamped ahead."""
-        others = [self._last[c] for c in range(len(self.names)) if c != i]
-        latest = max(others, default=-math.inf)
-        return math.isfinite(latest) and t >= latest - self.reset_after_s
-
-    def _drop_ahead(self, i: int, t: float) -> None:
-        """Reject channel ``i``'s pending samples at or after ``t`` (its stray ahead sample)."""
-        tc = self._t[i]
-        cut = int(np.searchsorted(tc, t, side="left"))
-        self.health.rejected(self.names[i], "out_of_order", int(tc.size - cut))
-        self._t[i], self._v[i] = tc[:cut], self._v[i][:cut]
-        self._last[i] = float(tc[cut - 1]) if cut else -math.inf
-        self._vouched[i] = min(self._vouched[i], self._last[i])
-
-    def _screen(
-        self, i: int, t: NDArray[np.float64], v: NDArray[np.float64], parts: list[AlignedRows]
-    ) -> None:
-        """Finite samples of channel ``i`` off the fast path: accept, hold, reject or reset.
-
-        Runs of samples that go on (from the last accepted time, or from the held samples) are
-        taken at once; the exceptions one by one. Rows completed before a confirmed reset are
-        appended to ``parts``.
-        """
-        name = self.names[i]
-        n = t.size
-        acc: list[NDArray[np.intp]] = []  # index runs accepted on the current time base
-        last = self._last[i]
-
-        def flush() -> None:
-            if acc:
-                idx = np.concatenate(acc)
-                acc.clear()
-                self._accept(i, t[idx], v[idx])
-
-        j = 0
-        while j < n:
-            seg = t[j:]
-            if not self._held_n[i]:
-                prev = np.concatenate(([last], seg[:-1]))
-                bad = np.flatnonzero(~(seg > prev))
-                k = int(bad[0]) if bad.size else seg.size
-                if k:
-                    acc.append(np.arange(j, j + k))
-                    last = float(t[j + k - 1])
-                    j += k
-                    continue
-                tj = float(t[j])
-                if tj == last:
-                    self.health.rejected(name, "duplicate")
-                elif tj >= last - self.reset_after_s:
-                    self.health.rejected(name, "out_of_order")
-                elif self._ahead_of_others(i, tj):
-                    flush()
-                    self._drop_ahead(i, tj)
-                    last = self._last[i]
-                    continue  # sample j goes on from the channel's remaining samples
-                else:
-                    flush()
-                    self._hold(i, t[j : j + 1], v[j : j + 1])
-                j += 1
-                continue
-            # Holding: the run that goes on from the held samples, below the last accepted.
-            held_last = self._held_last[i]
-            prev = np.concatenate(([held_last], seg[:-1]))
-            bad = np.flatnonzero(~((seg > prev) & (seg <= last)))
-            k = int(bad[0]) if bad.size else seg.size
-            if k:
-                span = seg[:k] - self._held_first[i]
-                need = self.confirm_s if self._others_confirm(i) else self.horizon_s
-                conf = np.flatnonzero(span >= need)
-                c = int(conf[0]) + 1 if conf.size else k
-                self._hold(i, t[j : j + c], v[j : j + c])
-                j += c
-                if conf.size:  # confirmed: a new time base
-                    parts.append(self._match())
-                    self._confirm_reset()
-                    last = self._last[i]
-                continue
-            tj = float(t[j])
-            if tj > last:  # the old time base goes on: the held samples were stale
-                self.health.rejected(name, "out_of_order", self._held_n[i])
-                self._drop_held(i)
-                continue
-            if tj == held_last:
-                self.health.rejected(name, "duplicate")
-            elif tj < held_last - self.reset_after_s:  # jumped back again: start over here
-                self.health.rejected(name, "out_of_order", self._held_n[i])
-                self._drop_held(i)
-                self._hold(i, t[j : j + 1], v[j : j + 1])
-            else:
-                self.health.rejected(name, "out_of_order")
-            j += 1
-        flush()
 
     def _match(self) -> AlignedRows:
         k = len(self.names)
