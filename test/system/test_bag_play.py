@@ -66,11 +66,23 @@ def test_play_publishes_every_message_with_clock(
         src = "/contact_force/batch" if fmt == "batch" else "/contact_force/left"
         expected = [reader_msg for _, _, reader_msg in reader.messages([src])]
         start_ns, end_ns = reader.start_ns, reader.end_ns
-    proc = _start_play(bag, "--rate", "0", "--namespace", "axle_7", "--topic", src, "--wait", "20")
+    proc = _start_play(
+        bag, "--rate", "0", "--namespace", "axle_7", "--topic", src, "--wait", "20",
+        "--subscribers", "/clock=1",
+    )  # fmt: skip
+
+    def clock_ns(c: Any) -> int:
+        return int(c.clock.sec) * 10**9 + int(c.clock.nanosec)
+
     try:
         done = spin_until(
             ex,
-            lambda: proc.poll() is not None and len(got[topic]) >= len(expected),
+            lambda: (
+                proc.poll() is not None
+                and len(got[topic]) >= len(expected)
+                and bool(got["/clock"])
+                and clock_ns(got["/clock"][-1]) >= end_ns - 1
+            ),
             timeout_s=60.0,
         )
         _out, err = proc.communicate(timeout=30)
@@ -88,11 +100,12 @@ def test_play_publishes_every_message_with_clock(
     else:
         z = [m.wrench.force.z for m in got[topic]]
         assert z == [m.wrench.force.z for m in expected]
-    clock = [c.clock.sec * 10**9 + c.clock.nanosec for c in got["/clock"]]
-    # The first ticks may go out before this listener's /clock subscription is matched.
-    assert start_ns <= clock[0] <= start_ns + 500_000_000
+    clock = [clock_ns(c) for c in got["/clock"]]
+    # play waited until this listener's /clock subscription was matched: the first tick is the
+    # bag's start, and every tick is there (no loss on a reliable topic).
+    assert clock[0] == start_ns
     assert all(b >= a for a, b in itertools.pairwise(clock))
-    assert clock[-1] >= end_ns - 1
+    assert clock[-1] >= end_ns - 1  # the bag's end: its last message + 1 ns
 
 
 def test_play_topic_selection_and_rename(ros_context: Any, tmp_path: Path) -> None:
@@ -146,10 +159,20 @@ def test_play_loop_until_interrupted(ros_context: Any, tmp_path: Path) -> None:
         ros_context, {"/contact_force/batch": Float64MultiArray, "/clock": Clock}
     )
     proc = _start_play(
-        bag, "--loop", "--max-rate", "--topic", "/contact_force/batch", "--wait", "10"
-    )
+        bag, "--loop", "--max-rate", "--topic", "/contact_force/batch", "--wait", "10",
+        "--subscribers", "/clock=1",
+    )  # fmt: skip
+
+    def restarted() -> bool:
+        # The condition asserted below: a later /clock tick earlier than the one before (the
+        # clock went back to the bag's start), after at least two loops of data.
+        clock = [c.clock.sec * 10**9 + c.clock.nanosec for c in got["/clock"]]
+        return len(got["/contact_force/batch"]) >= 6 and any(
+            b < a for a, b in itertools.pairwise(clock)
+        )
+
     try:
-        looped = spin_until(ex, lambda: len(got["/contact_force/batch"]) >= 9, 60)
+        looped = spin_until(ex, restarted, 60)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=30)
     finally:

@@ -15,7 +15,9 @@ writers get a 10 ms heartbeat period (an XML profile in ``FASTRTPS_DEFAULT_PROFI
 unless the user has set one); with the default 3 s period every small burst would wait 3 s.
 
 Publishers are reliable, keep-last with a deep queue (``--depth``, 10000). Before publishing,
-play waits (at most ``--wait`` s) until every topic has a subscriber; at the end it waits (at
+play waits (at most ``--wait`` s) until every topic has a subscriber (``--subscribers TOPIC=N``:
+N of them; ``/clock=N`` for the clock) and until every subscriber the ROS graph already lists,
+on the data topics and on ``/clock``, is matched; at the end it waits (at
 most ``--wait`` s) until everything is acknowledged, keeps its publishers ``--linger`` s longer
 (1 s: a subscriber loses what it has not taken yet when the writer goes away), then exits
 (``--loop``: starts again, and the clock jumps back to the bag's start).
@@ -76,8 +78,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="TOPIC=N",
-        help="wait (up to --wait) until TOPIC (as played) has N matched subscribers, e.g. two "
-        "nodes on one force topic; repeatable (default: 1 on every topic)",
+        help="wait (up to --wait) until TOPIC (as played, or /clock) has N matched subscribers, "
+        "e.g. two nodes on one force topic; repeatable (default: 1 on every data topic, and "
+        "every subscriber the graph lists, /clock included)",
     )
     parser.add_argument("--depth", type=int, default=10000, help="publisher queue depth (10000)")
     parser.add_argument(
@@ -203,17 +206,29 @@ def play(
             clock_pub = node.create_publisher(Clock, "/clock", qos)
             published = dict.fromkeys(plan.values(), 0)
             need = dict(min_subscribers or {})
+            clock_need = need.pop("/clock", 0)
             for name in need:
                 if name not in plan.values():
                     raise BagError(
                         f"--subscribers: topic {name!r} is not played (played: "
-                        f"{sorted(plan.values())})"
+                        f"{sorted(plan.values(), key=str)} and /clock)"
                     )
+
+            def matched(pub: Any, topic: str, at_least: int) -> bool:
+                # At least N, and every subscription the graph already knows of: the graph can
+                # list a reader before the writer has matched it.
+                return bool(
+                    pub.get_subscription_count() >= max(at_least, node.count_subscribers(topic))
+                )
+
             # Every subscriber must be matched before the first message: a volatile writer
-            # sends only to matched readers, so a node matched late misses the start.
+            # sends only to matched readers, so a node matched late misses the start. That
+            # holds for /clock as for the data (a use_sim_time node or a listener matched late
+            # misses the first ticks): play waits on /clock too.
             _wait_until(
-                lambda: all(
-                    p.get_subscription_count() >= need.get(plan[t], 1) for t, p in pubs.items()
+                lambda: (
+                    all(matched(p, plan[t], need.get(plan[t], 1)) for t, p in pubs.items())
+                    and matched(clock_pub, "/clock", clock_need)
                 ),
                 wait_s,
             )
