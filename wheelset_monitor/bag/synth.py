@@ -117,6 +117,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="axle temperature [deg C]: the model's E(T), and a 1 Hz 'temperature' topic",
     )
     parser.add_argument(
+        "--force-colour",
+        default="0",
+        metavar="P[:P2]",
+        help="dynamic force density ~ (f / 50 Hz)^-P per wheel (left[:right]; 0 = flat)",
+    )
+    parser.add_argument(
+        "--wheel-order",
+        action="append",
+        default=[],
+        metavar="K=AMP",
+        help="a force line [N amplitude] at K x the wheel rotation frequency on each wheel "
+        "(needs --speed or --speed-profile; radius wheelset.wheel_radius)",
+    )
+    parser.add_argument(
+        "--speed-profile",
+        metavar="T:V,...",
+        help="vehicle speed [m/s] at times [s] from the start, linear between: sweeps the "
+        "wheel-order lines and is written on 'vehicle/twist' (the model stays at --speed)",
+    )
+    parser.add_argument(
+        "--no-forces",
+        action="store_true",
+        help="leave the contact-force topics out (accelerations only, as in service)",
+    )
+    parser.add_argument(
         "--speed",
         type=float,
         metavar="V",
@@ -189,6 +214,51 @@ def _snr(text: str) -> float | None:
         raise ParameterError(f"--snr {text!r}: expected a number in dB or 'none'") from None
 
 
+def _colour(text: str) -> tuple[float, float]:
+    try:
+        vals = [float(v) for v in str(text).split(":")]
+    except ValueError:
+        raise ParameterError(f"--force-colour {text!r}: expected P or P_LEFT:P_RIGHT") from None
+    if len(vals) == 1:
+        vals = vals * 2
+    if len(vals) != 2:
+        raise ParameterError(f"--force-colour {text!r}: expected P or P_LEFT:P_RIGHT")
+    return vals[0], vals[1]
+
+
+def _orders(items: Sequence[str]) -> dict[int, float]:
+    out: dict[int, float] = {}
+    for item in items:
+        k, sep, amp = item.partition("=")
+        try:
+            order, value = int(k), float(amp)
+        except ValueError:
+            raise ParameterError(
+                f"--wheel-order {item!r}: expected K=AMPLITUDE (integer order, N)"
+            ) from None
+        if not sep or order < 1 or not (math.isfinite(value) and value >= 0.0):
+            raise ParameterError(f"--wheel-order {item!r}: need an order >= 1 and AMPLITUDE >= 0")
+        out[order] = value
+    return out
+
+
+def _profile(text: str | None) -> tuple[tuple[float, float], ...]:
+    if not text:
+        return ()
+    out = []
+    for part in text.split(","):
+        t, sep, v = part.partition(":")
+        try:
+            out.append((float(t), float(v)))
+        except ValueError:
+            raise ParameterError(
+                f"--speed-profile {text!r}: expected T:V,... (s from the start, m/s)"
+            ) from None
+        if not sep:
+            raise ParameterError(f"--speed-profile {text!r}: expected T:V,...")
+    return tuple(out)
+
+
 def build_synth_model(args: argparse.Namespace) -> WheelsetModel:
     """The model of the parameters (file + overrides), assumed modes or FE (with losses)."""
     flat = load_parameter_file(args.params) if args.params else default_parameters()
@@ -220,6 +290,7 @@ class SynthOptions:
     storage: str = "sqlite3"
     namespace: str = ""
     compress: bool = False
+    forces: bool = True
 
     def __post_init__(self) -> None:
         if self.format not in ("batch", "per-sample"):
@@ -261,13 +332,14 @@ def write_run(
                 _topic(options.namespace, "force_batch"),
                 _topic(options.namespace, "accel_batch"),
             )
-            bag.add_topic(ft, ARRAY)
+            if options.forces:
+                bag.add_topic(ft, ARRAY)
             bag.add_topic(at, ARRAY)
             for i0 in range(0, n, options.batch_size):
                 sl = slice(i0, min(n, i0 + options.batch_size))
                 log = _ns(float(t[sl][-1]))
                 count += conditions.until(log)
-                for topic, vals in ((ft, q), (at, a)):
+                for topic, vals in ((ft, q), (at, a)) if options.forces else ((at, a),):
                     msg = Arr(layout=Layout(dim=[], data_offset=0), data=np.empty(0))
                     fill_batch_layout(msg, t[sl].size, "t,left,right", Dim)
                     msg.data = batch_data(t[sl], vals[sl, 0], vals[sl, 1])
@@ -286,6 +358,8 @@ def write_run(
             role: _topic(options.namespace, role)
             for role in ("force_left", "force_right", "accel_left", "accel_right")
         }
+        if not options.forces:
+            del topics["force_left"], topics["force_right"]
         for role, topic in topics.items():
             bag.add_topic(topic, WRENCH if role.startswith("force") else IMU)
         frames = {"left": "left_wheel", "right": "right_wheel"}
@@ -299,7 +373,9 @@ def write_run(
                     header=hdr,
                     wrench=Wr(force=Vec(x=0.0, y=0.0, z=float(q[i, k])), torque=zero),
                 )
-                bag.write(topics[f"force_{side}"], log, w)
+                if options.forces:
+                    bag.write(topics[f"force_{side}"], log, w)
+                    count += 1
                 m = Imu(
                     header=hdr,
                     orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0),
@@ -310,7 +386,7 @@ def write_run(
                     linear_acceleration_covariance=cov,
                 )
                 bag.write(topics[f"accel_{side}"], log, m)
-                count += 2
+                count += 1
         return count + conditions.until(None)
 
 
@@ -362,8 +438,15 @@ class _TwistWriter:
         self.value = None if speed_mps is None else float(speed_mps)
         t0 = float(run.t[0]) if run.t.size else 0.0
         span = float(run.t[-1]) - t0 if run.t.size else 0.0
-        n = math.floor(span * self.RATE_HZ) + 1 if self.value is not None else 0
+        given = self.value is not None or bool(run.spec.speed_profile)
+        n = math.floor(span * self.RATE_HZ) + 1 if given else 0
         self.stamps = [t0 + k / self.RATE_HZ for k in range(n)]
+        # With a speed profile, each message carries the profile's speed at its stamp.
+        self.speeds = (
+            run.spec.speed_at(np.array(self.stamps) - t0).tolist()
+            if run.spec.speed_profile
+            else [self.value] * n
+        )
         self.i = 0
         if n:
             bag.add_topic(self.topic, self.TYPE)
@@ -377,7 +460,8 @@ class _TwistWriter:
         while self.i < len(self.stamps) and (log_ns is None or _ns(self.stamps[self.i]) <= log_ns):
             sec, nsec = seconds_to_stamp_parts(self.stamps[self.i])
             hdr = Header(stamp=Time(sec=sec, nanosec=nsec), frame_id="base_link")
-            tw = Twist(linear=Vec(x=self.value, y=0.0, z=0.0), angular=Vec(x=0.0, y=0.0, z=0.0))
+            v = float(self.speeds[self.i] or 0.0)
+            tw = Twist(linear=Vec(x=v, y=0.0, z=0.0), angular=Vec(x=0.0, y=0.0, z=0.0))
             self.bag.write(self.topic, _ns(self.stamps[self.i]), Msg(header=hdr, twist=tw))
             self.i += 1
         return self.i - start
@@ -411,7 +495,13 @@ def synthesise(args: argparse.Namespace) -> tuple[SimulatedRun, dict[str, Any]]:
         mode_scale=parse_shift(args.shift, model),
         start_time_s=args.start_time,
         speed_mps=getattr(args, "speed", None) or 0.0,
+        force_colour=_colour(getattr(args, "force_colour", "0")),
+        wheel_orders=_orders(getattr(args, "wheel_order", [])),
+        speed_profile=_profile(getattr(args, "speed_profile", None)),
+        wheel_radius_m=float(model.wheelset.wheel_radius),
     )
+    if spec.wheel_orders and not (spec.speed_profile or spec.speed_mps > 0.0):
+        raise ParameterError("--wheel-order: needs --speed V or --speed-profile T:V,...")
     run = simulate(model, spec)
     custom = {
         "argv": list(sys.argv[1:]),
@@ -424,6 +514,11 @@ def synthesise(args: argparse.Namespace) -> tuple[SimulatedRun, dict[str, Any]]:
         "temperature_c": getattr(args, "temperature", None),
         "speed_mps": getattr(args, "speed", None),
         "whirl_hz": None if run.whirl_hz is None else run.whirl_hz[:4].round(6).tolist(),
+        "force_colour": list(spec.force_colour),
+        "wheel_orders": {str(k): v for k, v in spec.wheel_orders.items()},
+        "speed_profile": [list(p) for p in spec.speed_profile],
+        "wheel_radius_m": spec.wheel_radius_m,
+        "forces": not getattr(args, "no_forces", False),
     }
     return run, custom
 
@@ -435,6 +530,7 @@ def run(args: argparse.Namespace) -> int:
         storage=args.storage,
         namespace=args.namespace,
         compress=args.compress,
+        forces=not getattr(args, "no_forces", False),
     )
     sim, custom = synthesise(args)
     count = write_run(args.output, sim, options, custom)

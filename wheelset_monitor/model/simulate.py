@@ -38,6 +38,7 @@ __all__ = [
     "band_shape",
     "fft_response",
     "modal_frf_matrix",
+    "wheel_order_forces",
     "simulate",
     "youngs_modulus_at",
 ]
@@ -90,6 +91,17 @@ class SimulationSpec:
     - ``speed_mps`` [m/s]: vehicle speed; > 0 simulates the turning wheelset
       (:class:`model.rotor.RotatingWheelset`: gyroscopic whirl pairs, vertical forces and
       responses in the fixed frame); 0 is the wheelset at rest, exactly as without it.
+    - ``force_colour`` (p_left, p_right): the dynamic force density of each wheel falls off as
+      (f / 50 Hz)^-p inside the band (rail roughness; 0 = flat, as without it); the wheels'
+      correlation stays ``force_correlation``.
+    - ``wheel_orders``: {order k: amplitude [N]}: a sinusoidal force at k times the wheel's
+      rotation frequency V / (2 pi wheel_radius_m) on each wheel (out-of-round wheels, gear
+      mesh), independent phases per wheel and order (from their own generator: the random
+      forces and the noise are those of the same seed without lines).
+    - ``speed_profile`` ((t, V), ...): speed [m/s] at times [s] from the first sample, linear
+      between, held outside; drives the wheel-order lines (default: ``speed_mps``). It does not
+      change the structural model (the turning wheelset uses ``speed_mps``).
+    - ``wheel_radius_m`` [m]: rolling radius for the wheel orders.
     """
 
     duration_s: float = 60.0
@@ -104,8 +116,13 @@ class SimulationSpec:
     mode_damping: Mapping[int, float] = field(default_factory=dict)
     start_time_s: float = 0.0
     speed_mps: float = 0.0
+    force_colour: tuple[float, float] = (0.0, 0.0)
+    wheel_orders: Mapping[int, float] = field(default_factory=dict)
+    speed_profile: tuple[tuple[float, float], ...] = ()
+    wheel_radius_m: float = 0.625
 
     def __post_init__(self) -> None:
+        self._check_lines()
         for name in (
             "duration_s",
             "sample_rate_hz",
@@ -189,6 +206,59 @@ class SimulationSpec:
                 )
             out[int(k)] = _finite(f"{name}[{k}]", v)
         return out
+
+    def _check_lines(self) -> None:
+        try:
+            colour = tuple(_finite("force_colour", float(c)) for c in self.force_colour)
+        except (TypeError, ValueError):
+            raise ParameterError(
+                f"parameter simulation.force_colour: expected (p_left, p_right), got "
+                f"{self.force_colour!r}"
+            ) from None
+        if len(colour) != 2 or not all(-6.0 <= c <= 6.0 for c in colour):
+            raise ParameterError(
+                "parameter simulation.force_colour: two slopes in [-6, 6], got "
+                f"{self.force_colour!r}"
+            )
+        object.__setattr__(self, "force_colour", colour)
+        orders = self._modes("wheel_orders", self.wheel_orders)
+        for k, amp in orders.items():
+            if not amp >= 0.0:
+                raise ParameterError(
+                    f"parameter simulation.wheel_orders[{k}]: amplitude must be >= 0 N, got "
+                    f"{amp!r}"
+                )
+        object.__setattr__(self, "wheel_orders", orders)
+        try:
+            prof = tuple((float(t), float(v)) for t, v in self.speed_profile)
+        except (TypeError, ValueError):
+            raise ParameterError(
+                f"parameter simulation.speed_profile: expected ((t, V), ...), got "
+                f"{self.speed_profile!r}"
+            ) from None
+        for t, v in prof:
+            if not (math.isfinite(t) and math.isfinite(v) and v >= 0.0):
+                raise ParameterError(
+                    f"parameter simulation.speed_profile: need finite t and V >= 0, got ({t}, {v})"
+                )
+        if any(b[0] <= a[0] for a, b in zip(prof, prof[1:], strict=False)):
+            raise ParameterError(
+                f"parameter simulation.speed_profile: times must increase, got {prof!r}"
+            )
+        object.__setattr__(self, "speed_profile", prof)
+        r = _finite("wheel_radius_m", self.wheel_radius_m)
+        if not r > 0.0:
+            raise ParameterError(f"parameter simulation.wheel_radius_m: must be > 0, got {r!r}")
+        object.__setattr__(self, "wheel_radius_m", r)
+
+    def speed_at(self, t_rel: ArrayLike) -> NDArray[np.float64]:
+        """Vehicle speed [m/s] at times [s] from the first sample (profile, else speed_mps)."""
+        tt = np.asarray(t_rel, dtype=float)
+        if not self.speed_profile:
+            return np.full(tt.shape, float(self.speed_mps))
+        pt = np.array([p[0] for p in self.speed_profile])
+        pv = np.array([p[1] for p in self.speed_profile])
+        return np.asarray(np.interp(tt, pt, pv))
 
     @property
     def n_samples(self) -> int:
@@ -350,6 +420,24 @@ def band_shape(freqs_hz: ArrayLike, band_hz: tuple[float, float]) -> NDArray[np.
     return np.asarray(low / np.sqrt(1.0 + (f / hi) ** 8))
 
 
+def wheel_order_forces(spec: SimulationSpec) -> NDArray[np.float64]:
+    """The wheel-order line forces (N, 2) [N] of ``spec`` (see :class:`SimulationSpec`): for
+    each order k, A_k cos(k theta(t) + phi_kw), theta the wheel's rotation angle (the integral
+    of V / r, trapezoidal at the sample rate), phases phi uniform from a generator of its own."""
+    n, fs = spec.n_samples, spec.sample_rate_hz
+    t_rel = np.arange(n) / fs
+    omega = spec.speed_at(t_rel) / spec.wheel_radius_m
+    theta = np.concatenate(([0.0], np.cumsum(0.5 * (omega[1:] + omega[:-1]) / fs)))
+    rng = np.random.default_rng([spec.seed, 7])
+    out = np.zeros((n, 2))
+    for k in sorted(spec.wheel_orders):
+        phases = rng.uniform(0.0, 2.0 * np.pi, 2)
+        amp = spec.wheel_orders[k]
+        if amp > 0.0:
+            out += amp * np.cos(k * theta[:, None] + phases[None, :])
+    return out
+
+
 def simulate(
     model: WheelsetModel, spec: SimulationSpec | None = None, *, kinematics: bool = True
 ) -> SimulatedRun:
@@ -378,11 +466,18 @@ def simulate(
     fspec = np.empty((nf, 2), dtype=complex)
     for k in range(2):
         fspec[:, k] = (math.sqrt(rho) * common + math.sqrt(1.0 - rho) * white()) * shape
+        if spec.force_colour[k] != 0.0:  # roughness: density ~ (f / 50 Hz)^-p
+            fb = np.maximum(freqs, spec.force_band_hz[0]) / 50.0
+            fspec[:, k] *= fb ** (-0.5 * spec.force_colour[k])
     dyn = np.fft.irfft(fspec, n=n, axis=0)
     rms = np.sqrt(np.mean(dyn**2, axis=0))
     scale = np.where(rms > 0.0, spec.force_rms_n / np.where(rms > 0.0, rms, 1.0), 0.0)
     fspec *= scale[None, :]
     dyn = dyn * scale[None, :]
+    if any(a > 0.0 for a in spec.wheel_orders.values()):
+        lines = wheel_order_forces(spec)
+        dyn = dyn + lines
+        fspec = fspec + np.fft.rfft(lines, axis=0)
     forces = dyn + spec.static_load_n
 
     ws = model.wheelset

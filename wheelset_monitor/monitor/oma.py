@@ -1,0 +1,995 @@
+"""Output-only (operational) modal tracking: the bending modes from the two wheel accelerations.
+
+Method (``method = "output_only"``): a streaming Welch estimate of the 2 x 2 output spectral
+matrix G(f) = E[Y Y^H] of (a_left, a_right), then, per mode, a weighted nonlinear
+least-squares fit of a single-mode model to the *modal-filtered* spectrum near the mode,
+with the lines of narrow-band excitation (wheel orders, gear mesh) excluded bin by bin.
+
+Estimation of G (:class:`OutputSpectrumEstimator`): segments of ``segment_s`` (hop
+``segment_s (1 - overlap)``), detrended, windowed, rfft; one-sided densities. Averaging is
+linear (offline) or exponential (live), *per frequency line*: a line that a segment marks as
+contaminated by a wheel-order line (from the vehicle speed, below) is left out of that
+segment's contribution, so every line carries its own weight, its own number of independent
+averages n_d(f) (overlap-corrected, Welch 1967) and its clean fraction. Memory is bounded
+(the averages, one segment and at most ``speed_horizon_s`` of pending segments), and the
+result is bit-identical however the stream is chunked.
+
+Wheel-order lines from the speed: with ``wheel_radius_m`` > 0 and speed samples
+(``push_speed``: vehicle speed [m/s], e.g. ``vehicle/twist`` ``twist.linear.x``), the wheel's
+rotation frequency over a segment is f_rot = |v| / (2 pi r); for orders k = 1 ..
+``max_order`` the lines between k min(f_rot) and k max(f_rot) (the sweep inside the segment),
+widened by ``line_guard_lines`` lines each side (the window's main lobe: 2 for Hann), are
+left out of that segment. A completed segment waits until a speed sample at or after its end
+arrived, or until the data ran ``speed_horizon_s`` past it (then the speed known so far is
+used, none when there is none within the horizon: that segment is counted in
+``unknown_speed_segments`` and contributes unmasked).
+
+The fit (:func:`fit_output_mode`): (1) coarse peak = largest interior maximum of the first
+eigenvalue of G over prior (1 -/+ search_fraction), after narrow spikes are set aside (a line
+whose level exceeds ``spike_ratio`` times both its neighbourhoods 3-4 lines away: wider than
+the window's main lobe, narrower than a mode of zeta >= 1 %); (2) modal filter u = principal
+eigenvector of G summed over the half-power band: s(f) = Re(u^H G(f) u) is the spectrum of
+u^H y, where the tracked mode dominates and the other mode is suppressed; (3) fit over
+f_peak (1 -/+ oma.fit_halfwidth zeta_prior):
+
+    s(f) = K * [ |D(w)|^2 (a + b x) ] + c + d x,   D(w) = w^2 / (w_n^2 - w^2 + 2 i zeta w_n w),
+
+x = (w - w_c) / half-width, K * the window's leakage kernel (`tracker.leakage_kernel`:
+removes the leakage bias), a + b x the local colour of the excitation (rail roughness falls
+off with frequency; the cross term of the mode with the correlated non-resonant background is
+|D|^2 times a linear function too, to first order), c + d x the background (other modes,
+sensor noise). (w_n, zeta) by ``scipy.optimize.least_squares`` with the linear parameters
+projected out (variable projection), residuals weighted by the model's standard deviation
+s_model(f) / sqrt(n_d(f)) (a Welch line of a Gaussian process is s chi2_{2 n_d} / (2 n_d);
+iteratively reweighted twice). (4) lines from the data: after a fit, lines whose standardized
+residual exceeds ``line_sigma`` *and* whose excess over the model is more than
+``line_min_ratio`` of the model (a narrow line, not a model misfit of a long average) are
+excluded with ``line_guard_lines`` neighbours each side, and the fit is repeated (up to 3
+times). (5) sigma: (J^T J)^-1 of the whitened residuals, inflated by sqrt(N sum w^4 /
+(sum w^2)^2) (1.39 for Hann: correlated neighbouring lines), as for the FRF fit.
+
+Quality figure: ``coherence`` of the returned estimate is the mode's share of the fitted
+spectrum at f_n (dominance, 0..1), the output-only counterpart of the FRF coherence that the
+shift detector's ``min_coherence`` gate reads.
+
+References: Brincker, Zhang & Andersen (2001), frequency domain decomposition (the eigenvalue
+peak and modal filter); Bendat & Piersol, *Random Data* (2010), ch. 8-9 (Welch statistics);
+pyOMA2's curve-fit FDD fits the first singular value with an unweighted SDOF curve; here the
+fit is weighted by the known statistics of the averaged spectrum, models colour, background
+and leakage, and excludes lines.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import eigh
+from scipy.optimize import least_squares
+from scipy.signal import detrend as sp_detrend
+from scipy.signal import get_window
+
+from ..errors import InputError, ParameterError
+from .tracker import (
+    LeakageKernel,
+    ModeEstimate,
+    ModePrior,
+    TrackerConfig,
+    leakage_kernel,
+    sigma_bound_hz,
+    window_correlation_factor,
+)
+
+__all__ = [
+    "OUTPUT_ONLY",
+    "OmaConfig",
+    "OutputModeEstimate",
+    "OutputOnlyTracker",
+    "OutputSpectrum",
+    "OutputSpectrumEstimator",
+    "fit_output_mode",
+    "wheel_order_mask",
+]
+
+#: The method's name in statuses, reports, plots and baselines.
+OUTPUT_ONLY = "output_only"
+
+Averaging = Literal["exponential", "linear"]
+
+
+def _num(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ParameterError(f"parameter {name}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class OmaConfig:
+    """Settings of the output-only estimator; errors name the parameter.
+
+    Welch settings as the FRF estimator's (``frf.*`` parameters): ``sample_rate_hz`` [Hz],
+    ``segment_s`` [s] (4), ``overlap`` (0.5), ``window`` ("hann"), ``averaging``
+    ("exponential" | "linear"), ``memory_s`` [s] (60), ``detrend`` ("linear"), ``fmin_hz``,
+    ``fmax_hz`` [Hz]. Output-only settings (``oma.*`` parameters):
+
+    - ``wheel_radius_m`` [m] (0 = unknown: no lines from the speed): rolling radius.
+    - ``max_order`` (60): wheel orders k = 1..max_order masked from the speed.
+    - ``line_guard_lines`` (2.0): lines masked each side of a wheel-order line or a detected
+      line (the Hann main lobe is +/- 2 lines).
+    - ``speed_horizon_s`` [s] (2.0): how long a segment waits for the speed covering it.
+    - ``spike_ratio`` (3.0): pre-fit spike test: a line this many times above both
+      neighbourhoods 3-4 lines away is set aside.
+    - ``line_sigma`` (5.0), ``line_min_ratio`` (0.25): post-fit line test (see module doc).
+    - ``min_clean_fraction`` (0.5): lines whose clean weight is below this fraction of the
+      averaged segments are not fitted.
+    - ``fit_halfwidth`` (6.0): half-width of the fit band in units of zeta_prior f (+/- 12 %
+      at zeta 2 %; twice the FRF fit's: the background and the excitation's colour are
+      unknowns here, and a wide band pins them: sigma at 60 s 0.25 Hz with 3, 0.17 with 6).
+    """
+
+    sample_rate_hz: float
+    segment_s: float = 4.0
+    overlap: float = 0.5
+    window: str = "hann"
+    averaging: Averaging = "exponential"
+    memory_s: float = 60.0
+    detrend: Literal["constant", "linear"] = "linear"
+    fmin_hz: float = 1.0
+    fmax_hz: float = 500.0
+    wheel_radius_m: float = 0.0
+    max_order: int = 60
+    line_guard_lines: float = 2.0
+    speed_horizon_s: float = 2.0
+    spike_ratio: float = 3.0
+    line_sigma: float = 5.0
+    line_min_ratio: float = 0.25
+    min_clean_fraction: float = 0.5
+    fit_halfwidth: float = 6.0
+
+    def __post_init__(self) -> None:
+        prefix = {
+            "sample_rate_hz": "",
+            "segment_s": "frf.",
+            "overlap": "frf.",
+            "memory_s": "frf.",
+            "fmin_hz": "frf.",
+            "fmax_hz": "frf.",
+            "wheel_radius_m": "wheelset.",
+        }
+        for name in (
+            "sample_rate_hz",
+            "segment_s",
+            "overlap",
+            "memory_s",
+            "fmin_hz",
+            "fmax_hz",
+            "wheel_radius_m",
+            "line_guard_lines",
+            "speed_horizon_s",
+            "spike_ratio",
+            "line_sigma",
+            "line_min_ratio",
+            "min_clean_fraction",
+            "fit_halfwidth",
+        ):
+            key = prefix.get(name, "oma.") + ("wheel_radius" if name == "wheel_radius_m" else name)
+            object.__setattr__(self, name, _num(key, getattr(self, name)))
+        if not self.sample_rate_hz > 0.0:
+            raise ParameterError(
+                f"parameter sample_rate_hz: must be > 0, got {self.sample_rate_hz}"
+            )
+        if self.nperseg < 16:
+            raise ParameterError(
+                f"parameter frf.segment_s: need >= 16 samples per segment, got {self.segment_s}"
+                f" s at {self.sample_rate_hz} Hz"
+            )
+        if not 0.0 <= self.overlap <= 0.95:
+            raise ParameterError(
+                f"parameter frf.overlap: must be in [0, 0.95], got {self.overlap}"
+            )
+        if self.averaging not in ("exponential", "linear"):
+            raise ParameterError(
+                f"parameter frf.averaging: expected 'exponential' or 'linear', got "
+                f"{self.averaging!r}"
+            )
+        if self.detrend not in ("constant", "linear"):
+            raise ParameterError(
+                f"parameter frf.detrend: expected 'constant' or 'linear', got {self.detrend!r}"
+            )
+        if not self.memory_s >= self.segment_s:
+            raise ParameterError(
+                f"parameter frf.memory_s: must be >= frf.segment_s ({self.segment_s} s), got "
+                f"{self.memory_s}"
+            )
+        if not 0.0 <= self.fmin_hz < self.fmax_hz:
+            raise ParameterError(
+                f"parameter frf.fmin_hz/fmax_hz: need 0 <= fmin < fmax, got {self.fmin_hz}, "
+                f"{self.fmax_hz}"
+            )
+        if not self.wheel_radius_m >= 0.0:
+            raise ParameterError(
+                f"parameter wheelset.wheel_radius: must be >= 0 (0 = unknown), got "
+                f"{self.wheel_radius_m}"
+            )
+        if isinstance(self.max_order, bool) or not isinstance(self.max_order, int):
+            raise ParameterError(
+                f"parameter oma.max_order: expected an integer, got {self.max_order!r}"
+            )
+        if not 1 <= self.max_order <= 10000:
+            raise ParameterError(
+                f"parameter oma.max_order: must be in 1..10000, got {self.max_order}"
+            )
+        for name, lo, hi in (
+            ("line_guard_lines", 0.0, 50.0),
+            ("speed_horizon_s", 0.0, 60.0),
+            ("spike_ratio", 1.0, 1e6),
+            ("line_sigma", 1.0, 1e6),
+            ("line_min_ratio", 0.0, 1e6),
+            ("min_clean_fraction", 0.0, 1.0),
+            ("fit_halfwidth", 1.0, 20.0),
+        ):
+            v = getattr(self, name)
+            if not lo <= v <= hi:
+                raise ParameterError(f"parameter oma.{name}: must be in [{lo}, {hi}], got {v}")
+        try:
+            get_window(self.window, 16)
+        except (ValueError, TypeError) as err:
+            raise ParameterError(f"parameter frf.window: {self.window!r} ({err})") from None
+
+    @property
+    def nperseg(self) -> int:
+        return round(self.segment_s * self.sample_rate_hz)
+
+    @property
+    def hop(self) -> int:
+        return max(1, self.nperseg - round(self.overlap * self.nperseg))
+
+    @property
+    def forgetting_factor(self) -> float:
+        if self.averaging == "linear":
+            return 1.0
+        m = self.memory_s * self.sample_rate_hz / self.hop
+        return (m - 1.0) / (m + 1.0)
+
+
+def wheel_order_mask(
+    freqs_hz: NDArray[np.float64],
+    frot_range_hz: tuple[float, float],
+    max_order: int,
+    guard_hz: float,
+) -> NDArray[np.bool_]:
+    """True at the lines within ``guard_hz`` of [k f_lo, k f_hi] for k = 1..max_order."""
+    lo, hi = frot_range_hz
+    mask = np.zeros(freqs_hz.size, dtype=bool)
+    if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= 0.0 or freqs_hz.size == 0:
+        return mask
+    df = freqs_hz[1] - freqs_hz[0] if freqs_hz.size > 1 else 1.0
+    f0 = float(freqs_hz[0])
+    top = float(freqs_hz[-1])
+    for k in range(1, max_order + 1):
+        a, b = k * lo - guard_hz, k * hi + guard_hz
+        if a > top:
+            break
+        i0 = max(0, math.ceil((a - f0) / df - 1e-9))
+        i1 = min(freqs_hz.size - 1, math.floor((b - f0) / df + 1e-9))
+        if i1 >= i0:
+            mask[i0 : i1 + 1] = True
+    return mask
+
+
+@dataclass(frozen=True)
+class OutputSpectrum:
+    """The averaged output spectral matrix and its per-line statistics.
+
+    ``freqs_hz`` (nf,); ``g`` (nf, 2, 2) one-sided cross-spectral densities of (a_left,
+    a_right) [(m/s^2)^2/Hz]; ``n_d`` (nf,) independent averages per line (0 where every
+    segment was masked); ``clean_fraction`` (nf,) of the averaged weight that was clean;
+    ``n_averages`` of an unmasked line; ``segments``; ``averaged_time_s`` [s]; ``t_end`` [s]
+    end of the newest segment; ``speed_mps`` weighted mean |speed| of the averaged segments
+    (NaN when none was known); ``masked_segments`` segments that masked some line;
+    ``unknown_speed_segments`` segments for which no speed was known (with a radius set).
+    """
+
+    freqs_hz: NDArray[np.float64]
+    g: NDArray[np.complex128]
+    n_d: NDArray[np.float64]
+    clean_fraction: NDArray[np.float64]
+    n_averages: float
+    segments: int
+    averaged_time_s: float
+    t_end: float
+    speed_mps: float
+    masked_segments: int
+    unknown_speed_segments: int
+
+    @property
+    def first_eigenvalue(self) -> NDArray[np.float64]:
+        """Largest eigenvalue of G per line (the first singular value of FDD)."""
+        a = self.g[:, 0, 0].real
+        d = self.g[:, 1, 1].real
+        b = np.abs(self.g[:, 0, 1])
+        return np.asarray(0.5 * (a + d) + np.sqrt(0.25 * (a - d) ** 2 + b**2))
+
+
+def _overlap_factor(window: NDArray[np.float64], n: int, hop: int) -> float:
+    """1 + 2 sum_j c_j^2: variance inflation of overlapped Welch segments (Welch 1967)."""
+    e = float(np.sum(window**2))
+    total = 1.0
+    j = 1
+    while j * hop < n:
+        c = float(np.sum(window[: n - j * hop] * window[j * hop :])) / e
+        total += 2.0 * c * c
+        j += 1
+    return total
+
+
+@dataclass
+class _Pending:
+    t0: float
+    t1: float
+    spec: NDArray[np.complex128]  # (nf, 2)
+
+
+class OutputSpectrumEstimator:
+    """Streaming per-line Welch estimate of the output spectral matrix (module docstring).
+
+    ``push(t, y)`` contiguous samples (split at gaps and call :meth:`discard_partial`),
+    ``push_speed(t, v)`` speed samples in time order, ``estimate()`` the current
+    :class:`OutputSpectrum` (None before the first segment was averaged).
+    """
+
+    #: Speed samples older than this before the oldest pending segment are dropped [s].
+    SPEED_KEEP_S = 5.0
+
+    def __init__(self, config: OmaConfig) -> None:
+        self.config = config
+        n = config.nperseg
+        self._window = np.asarray(get_window(config.window, n, fftbins=True), dtype=float)
+        freqs = np.fft.rfftfreq(n, 1.0 / config.sample_rate_hz)
+        self._keep = np.flatnonzero((freqs >= config.fmin_hz) & (freqs <= config.fmax_hz))
+        if self._keep.size == 0:
+            raise ParameterError(
+                f"parameter frf.fmin_hz/fmax_hz: no line in [{config.fmin_hz}, "
+                f"{config.fmax_hz}] Hz at a spacing of {1.0 / config.segment_s} Hz"
+            )
+        self.freqs_hz: NDArray[np.float64] = np.asarray(freqs[self._keep], dtype=np.float64)
+        self.df = config.sample_rate_hz / n
+        self._scale = 2.0 / (config.sample_rate_hz * float(np.sum(self._window**2)))
+        self._overlap = _overlap_factor(self._window, n, config.hop)
+        self._lam = config.forgetting_factor
+        self._buf = np.empty((n, 3))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything (averages, partial segment, pending segments, speed)."""
+        nf = self._keep.size
+        self._g = np.zeros((nf, 2, 2), dtype=complex)
+        self._w = np.zeros(nf)
+        self._w2 = np.zeros(nf)
+        self._wall = 0.0  # weight of all segments (clean or not)
+        self._wall2 = 0.0
+        self._speed_sum = 0.0
+        self._speed_w = 0.0
+        self.segments = 0
+        self.masked_segments = 0
+        self.unknown_speed_segments = 0
+        self._fill = 0
+        self._t_end = math.nan
+        self._last_t = -math.inf
+        self._pending: list[_Pending] = []
+        self._vt: list[float] = []
+        self._vv: list[float] = []
+
+    def discard_partial(self) -> int:
+        """Drop the buffered partial segment (at a gap); returns the samples dropped."""
+        dropped, self._fill = self._fill, 0
+        return dropped
+
+    @property
+    def samples_to_next_segment(self) -> int:
+        return self.config.nperseg - self._fill
+
+    @property
+    def uses_speed(self) -> bool:
+        return self.config.wheel_radius_m > 0.0
+
+    # --- input --------------------------------------------------------------------------------
+    def push_speed(self, t: ArrayLike, v: ArrayLike) -> int:
+        """Add vehicle speed samples ``t`` (n,) [s], ``v`` (n,) [m/s] (sign ignored). Samples not
+        after the previous one are dropped; returns the number kept. Raises InputError on
+        mismatched shapes or non-finite values (nothing added)."""
+        tt = np.asarray(t, dtype=float).reshape(-1)
+        vv = np.asarray(v, dtype=float).reshape(-1)
+        if tt.shape != vv.shape:
+            raise InputError(f"speed input: expected t (n,), v (n,); got {tt.shape}, {vv.shape}")
+        if not (np.all(np.isfinite(tt)) and np.all(np.isfinite(vv))):
+            raise InputError("speed input: non-finite sample (NaN or inf) in t or speed")
+        kept = 0
+        last = self._vt[-1] if self._vt else -math.inf
+        for ti, vi in zip(tt.tolist(), np.abs(vv).tolist(), strict=True):
+            if ti > last:
+                self._vt.append(ti)
+                self._vv.append(vi)
+                last = ti
+                kept += 1
+        if kept:
+            self._drain()
+        return kept
+
+    def push(self, t: ArrayLike, y: ArrayLike) -> list[float]:
+        """Add contiguous samples ``t`` (n,) [s], ``y`` (n, 2) [m/s^2]; returns the end times of
+        the segments completed by this call (they are averaged now or once their speed is
+        known). Raises InputError on mismatched shapes or non-finite values."""
+        tt = np.asarray(t, dtype=float).reshape(-1)
+        yy = np.asarray(y, dtype=float)
+        n = tt.size
+        if yy.shape != (n, 2):
+            raise InputError(
+                f"output-only input: expected t (n,), y (n, 2); got {tt.shape}, {yy.shape}"
+            )
+        if not (np.all(np.isfinite(tt)) and np.all(np.isfinite(yy))):
+            raise InputError("output-only input: non-finite sample (NaN or inf) in t or outputs")
+        done: list[float] = []
+        nper, hop = self.config.nperseg, self.config.hop
+        i = 0
+        while i < n:
+            k = min(n - i, nper - self._fill)
+            sl = slice(self._fill, self._fill + k)
+            self._buf[sl, 0] = tt[i : i + k]
+            self._buf[sl, 1:3] = yy[i : i + k]
+            self._fill += k
+            i += k
+            if self._fill == nper:
+                seg = self._buf[:, 1:3]
+                z = sp_detrend(seg, axis=0, type=self.config.detrend) * self._window[:, None]
+                spec = np.fft.rfft(z, axis=0)[self._keep]
+                t0, t1 = float(self._buf[0, 0]), float(self._buf[-1, 0])
+                self._pending.append(_Pending(t0, t1, spec))
+                done.append(t1)
+                keep = nper - hop
+                if keep > 0:
+                    self._buf[:keep] = self._buf[hop:]
+                self._fill = keep
+        if n:
+            self._last_t = max(self._last_t, float(tt[-1]))
+            self._drain()
+        return done
+
+    def flush(self) -> int:
+        """Average the segments still waiting for their speed with the speed known so far (at
+        the end of a stream); returns how many."""
+        n = len(self._pending)
+        while self._pending:
+            self._average(self._pending.pop(0))
+        return n
+
+    @property
+    def pending(self) -> int:
+        """Completed segments waiting for their speed."""
+        return len(self._pending)
+
+    def _drain(self) -> None:
+        horizon = self.config.speed_horizon_s
+        while self._pending:
+            p = self._pending[0]
+            if self.uses_speed:
+                have = bool(self._vt) and self._vt[-1] >= p.t1
+                if not have and self._last_t < p.t1 + horizon:
+                    return
+            self._pending.pop(0)
+            self._average(p)
+        self._trim_speed()
+
+    def _trim_speed(self) -> None:
+        if not self._vt:
+            return
+        oldest = self._pending[0].t0 if self._pending else self._last_t - self.config.segment_s
+        cut = oldest - self.SPEED_KEEP_S
+        k = 0
+        while k < len(self._vt) - 1 and self._vt[k + 1] < cut:
+            k += 1
+        if k:
+            del self._vt[:k]
+            del self._vv[:k]
+
+    def _speed_range(self, t0: float, t1: float) -> tuple[float, float] | None:
+        """(min, max) |speed| over [t0, t1] from the samples inside and the bracketing ones."""
+        if not self._vt:
+            return None
+        vt = np.asarray(self._vt)
+        vv = np.asarray(self._vv)
+        horizon = self.config.speed_horizon_s
+        i0 = int(np.searchsorted(vt, t0, side="right")) - 1  # last sample <= t0
+        i1 = int(np.searchsorted(vt, t1, side="left"))  # first sample >= t1
+        lo = max(i0, 0)
+        hi = min(i1, vt.size - 1)
+        sel = slice(lo, hi + 1)
+        ts = vt[sel]
+        if ts.size == 0 or ts[-1] < t0 - horizon or ts[0] > t1 + horizon:
+            return None
+        vals = vv[sel]
+        return float(np.min(vals)), float(np.max(vals))
+
+    def _average(self, p: _Pending) -> None:
+        cfg = self.config
+        nf = self.freqs_hz.size
+        clean = np.ones(nf)
+        speed = math.nan
+        if self.uses_speed:
+            rng = self._speed_range(p.t0, p.t1)
+            if rng is None:
+                self.unknown_speed_segments += 1
+            else:
+                speed = 0.5 * (rng[0] + rng[1])
+                two_pi_r = 2.0 * math.pi * cfg.wheel_radius_m
+                mask = wheel_order_mask(
+                    self.freqs_hz,
+                    (rng[0] / two_pi_r, rng[1] / two_pi_r),
+                    cfg.max_order,
+                    cfg.line_guard_lines * self.df,
+                )
+                if mask.any():
+                    clean[mask] = 0.0
+                    self.masked_segments += 1
+        spec = p.spec
+        g = spec[:, :, None] * spec.conj()[:, None, :] * self._scale
+        lam = self._lam
+        if lam == 1.0:
+            self._g += clean[:, None, None] * g
+            self._w += clean
+            self._w2 += clean
+            self._wall += 1.0
+            self._wall2 += 1.0
+            if math.isfinite(speed):
+                self._speed_sum += speed
+                self._speed_w += 1.0
+        else:
+            a = 1.0 - lam
+            # Every line forgets at the same rate; only clean lines add: a masked line keeps its
+            # average and loses independent averages (n_d) as the memory moves on.
+            self._g *= lam
+            self._g += (a * clean)[:, None, None] * g
+            self._w = lam * self._w + a * clean
+            self._w2 = lam * lam * self._w2 + a * a * clean
+            self._wall = lam * self._wall + a
+            self._wall2 = lam * lam * self._wall2 + a * a
+            self._speed_sum *= lam
+            self._speed_w *= lam
+            if math.isfinite(speed):
+                self._speed_sum += a * speed
+                self._speed_w += a
+        self.segments += 1
+        self._t_end = p.t1
+
+    # --- output -------------------------------------------------------------------------------
+    @property
+    def n_averages(self) -> float:
+        if self._wall2 == 0.0:
+            return 0.0
+        return self._wall**2 / self._wall2 / self._overlap
+
+    @property
+    def averaged_time_s(self) -> float:
+        if self.segments == 0:
+            return 0.0
+        cfg = self.config
+        span = ((self.segments - 1) * cfg.hop + cfg.nperseg) / cfg.sample_rate_hz
+        return span if cfg.averaging == "linear" else min(span, cfg.memory_s)
+
+    def estimate(self) -> OutputSpectrum | None:
+        if self.segments == 0:
+            return None
+        w = self._w
+        safe = np.where(w > 0.0, w, 1.0)
+        g = np.asarray(self._g / safe[:, None, None], dtype=complex)
+        g[w <= 0.0] = np.nan
+        with np.errstate(divide="ignore", invalid="ignore"):
+            n_d = np.where(self._w2 > 0.0, w**2 / np.where(self._w2 > 0, self._w2, 1.0), 0.0)
+        n_d = n_d / self._overlap
+        frac = np.minimum(w / max(self._wall, 1e-300), 1.0)
+        return OutputSpectrum(
+            freqs_hz=self.freqs_hz,
+            g=g,
+            n_d=n_d,
+            clean_fraction=frac,
+            n_averages=self.n_averages,
+            segments=self.segments,
+            averaged_time_s=self.averaged_time_s,
+            t_end=self._t_end,
+            speed_mps=self._speed_sum / self._speed_w if self._speed_w > 0 else math.nan,
+            masked_segments=self.masked_segments,
+            unknown_speed_segments=self.unknown_speed_segments,
+        )
+
+
+# --- the fit ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class OutputModeEstimate(ModeEstimate):
+    """A :class:`~wheelset_monitor.monitor.tracker.ModeEstimate` from the output-only fit, plus
+    ``lines_hz`` (centres of the narrow lines excluded from the fit band: from the speed or
+    the data), ``excluded_points`` (lines not fitted), ``speed_mps`` and ``method``.
+    ``coherence`` is the mode's dominance at f_n (module docstring)."""
+
+    lines_hz: tuple[float, ...] = ()
+    excluded_points: int = 0
+    speed_mps: float = math.nan
+    method: str = OUTPUT_ONLY
+
+
+def _failed(name: str, message: str, spec: OutputSpectrum | None) -> OutputModeEstimate:
+    t = spec.t_end if spec is not None else math.nan
+    avg = spec.averaged_time_s if spec is not None else 0.0
+    v = spec.speed_mps if spec is not None else math.nan
+    return OutputModeEstimate(
+        name, math.nan, math.nan, math.nan, math.nan, math.nan, OUTPUT_ONLY,
+        (math.nan, math.nan), 0, math.nan, avg, t, False, message, speed_mps=v,
+    )  # fmt: skip
+
+
+def _spikes(s: NDArray[np.float64], valid: NDArray[np.bool_], ratio: float) -> NDArray[np.bool_]:
+    """Lines at least ``ratio`` times above both neighbourhoods 3-4 lines away."""
+    n = s.size
+    out = np.zeros(n, dtype=bool)
+    if n < 9:
+        return out
+    x = np.where(valid, s, np.nan)
+    left = np.full(n, np.nan)
+    right = np.full(n, np.nan)
+    with np.errstate(invalid="ignore"):
+        left[4:] = _nanmean(np.stack([x[1:-3], x[0:-4]]))
+        right[:-4] = _nanmean(np.stack([x[3:-1], x[4:]]))
+        side = np.fmax(left, right)
+        out = valid & np.isfinite(side) & (s > ratio * side)
+    return out
+
+
+def _nanmean(stack: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Mean over axis 0 of the finite entries (NaN where none), without warnings."""
+    ok = np.isfinite(stack)
+    cnt = np.count_nonzero(ok, axis=0)
+    tot = np.sum(np.where(ok, stack, 0.0), axis=0)
+    return np.where(cnt > 0, tot / np.maximum(cnt, 1), np.nan)
+
+
+def _grow(mask: NDArray[np.bool_], k: int) -> NDArray[np.bool_]:
+    if k <= 0 or not mask.any():
+        return mask
+    out = mask.copy()
+    for j in range(1, k + 1):
+        out[j:] |= mask[:-j]
+        out[:-j] |= mask[j:]
+    return out
+
+
+def _clusters(f: NDArray[np.float64], mask: NDArray[np.bool_]) -> list[float]:
+    """Centres [Hz] of runs of True."""
+    out: list[float] = []
+    idx = np.flatnonzero(mask)
+    if idx.size == 0:
+        return out
+    start = prev = int(idx[0])
+    for i in [*idx[1:].tolist(), -10]:
+        if i != prev + 1:
+            out.append(float(0.5 * (f[start] + f[prev])))
+            start = i
+        prev = i
+    return out
+
+
+@dataclass
+class _Band:
+    f: NDArray[np.float64]
+    s: NDArray[np.float64]
+    nd: NDArray[np.float64]
+    use: NDArray[np.bool_]
+    centre: float
+    half: float
+
+
+def _fit(
+    band: _Band, zeta0: float, kernel: LeakageKernel | None, window_factor: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float, bool, str]:
+    """Weighted VarPro fit on ``band.use``: (theta, sd, model on the whole band, chi2, ok, msg)."""
+    use = band.use
+    f_all = band.f
+    w_all = 2.0 * np.pi * f_all
+    wc = 2.0 * np.pi * band.centre
+    scale_w = 2.0 * np.pi * band.half
+    if kernel is not None:
+        nu = 2.0 * np.pi * kernel[0][None, :]
+        kw = kernel[1][None, :]
+    s = band.s[use]
+    nd = band.nd[use]
+
+    def basis(theta: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.float64]:
+        wn = 2.0 * np.pi * theta[0]
+        z = theta[1]
+        x = (w - wc) / scale_w
+        if kernel is None:
+            p = w**4 / ((wn**2 - w**2) ** 2 + (2.0 * z * wn * w) ** 2)
+            px = p * x
+        else:
+            wj = w[:, None] + nu
+            pj = wj**4 / ((wn**2 - wj**2) ** 2 + (2.0 * z * wn * wj) ** 2)
+            p = np.sum(kw * pj, axis=1)
+            px = np.sum(kw * pj * ((wj - wc) / scale_w), axis=1)
+        return np.stack([p, px, np.ones_like(w), x], axis=1)
+
+    w_use = w_all[use]
+    sigma = np.maximum(s, 1e-300) / np.sqrt(nd)  # first pass: the data's own level
+    theta = np.array([band.centre, zeta0])
+    lo_b = np.array([band.centre - 0.75 * band.half, 1e-4])
+    hi_b = np.array([band.centre + 0.75 * band.half, 0.3])
+    theta = np.clip(theta, lo_b, hi_b)
+    sol = None
+    coef: NDArray[np.float64] = np.zeros(4)
+    for _ in range(3):
+        inv_sig = 1.0 / sigma
+        rhs = s * inv_sig
+
+        def resid(th: NDArray[np.float64], inv_sig: NDArray[np.float64] = inv_sig,
+                  rhs: NDArray[np.float64] = rhs) -> NDArray[np.float64]:  # fmt: skip
+            a = basis(th, w_use) * inv_sig[:, None]
+            c, *_ = np.linalg.lstsq(a, rhs, rcond=None)
+            return np.asarray(rhs - a @ c)
+
+        try:
+            sol = least_squares(
+                resid,
+                theta,
+                bounds=(lo_b, hi_b),
+                x_scale=np.array([zeta0 * band.centre, zeta0]),
+                method="trf",
+                jac="2-point",
+                xtol=1e-10,
+                ftol=1e-12,
+                gtol=1e-12,
+                max_nfev=200,
+            )
+        except (ValueError, np.linalg.LinAlgError) as err:
+            nan = np.full(2, np.nan)
+            return nan, nan, np.full(f_all.size, np.nan), math.nan, False, f"fit failed ({err})"
+        theta = sol.x
+        a = basis(theta, w_use) * inv_sig[:, None]
+        coef = np.asarray(np.linalg.lstsq(a, rhs, rcond=None)[0], dtype=float)
+        model = basis(theta, w_use) @ coef
+        sigma = np.maximum(np.abs(model), 1e-300) / np.sqrt(nd)
+    assert sol is not None
+    model_all = basis(theta, w_all) @ coef
+    jac = sol.jac
+    dof = max(sol.fun.size - coef.size - 2, 1)
+    chi2 = float(np.sum(sol.fun**2)) / dof
+    try:
+        cov = np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        nan = np.full(2, np.nan)
+        return theta, nan, model_all, chi2, False, "singular fit (no resonance in the band?)"
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * math.sqrt(window_factor)
+    at_bound = bool(np.any(np.isclose(theta, lo_b, rtol=0, atol=1e-9 * np.abs(lo_b) + 1e-12)))
+    at_bound |= bool(np.any(np.isclose(theta, hi_b, rtol=0, atol=1e-9 * np.abs(hi_b) + 1e-12)))
+    ok = bool(sol.success) and not at_bound and bool(np.all(np.isfinite(sd))) and coef[0] > 0
+    msg = ""
+    if not ok:
+        msg = "fit hit a bound" if at_bound else ("no mode term" if coef[0] <= 0 else "fit failed")
+    # Dominance at f_n: the mode term's share of the model there.
+    b0 = basis(theta, np.array([2.0 * np.pi * theta[0]]))[0]
+    total = float(b0 @ coef)
+    mode = float(b0[:2] @ coef[:2])
+    dom = float(np.clip(mode / total, 0.0, 1.0)) if total > 0 else 0.0
+    return np.array([theta[0], theta[1], dom]), sd, model_all, chi2, ok, msg
+
+
+def fit_output_mode(
+    spec: OutputSpectrum,
+    prior: ModePrior,
+    config: TrackerConfig | None = None,
+    oma: OmaConfig | None = None,
+    window_factor: float = 1.0,
+    kernel: LeakageKernel | None = None,
+) -> OutputModeEstimate:
+    """Locate and fit one mode on ``spec`` (module docstring). Never raises on bad data: a
+    failed fit has ``ok=False`` and a message."""
+    cfg = config if config is not None else TrackerConfig()
+    ocfg = oma if oma is not None else OmaConfig(sample_rate_hz=2.0 * float(spec.freqs_hz[-1]))
+    if not spec.n_averages >= cfg.min_averages:
+        return _failed(
+            prior.name, f"no fit: {spec.n_averages:.2f} independent averages < "
+            f"tracker.min_averages {cfg.min_averages:g} ({spec.segments} segments)", spec,
+        )  # fmt: skip
+    f = spec.freqs_hz
+    df = float(f[1] - f[0]) if f.size > 1 else 1.0
+    guard = max(0, math.ceil(ocfg.line_guard_lines - 1e-9))
+    lam1 = spec.first_eigenvalue
+    valid = (
+        (spec.n_d >= cfg.min_averages)
+        & (spec.clean_fraction >= ocfg.min_clean_fraction)
+        & np.isfinite(lam1)
+    )
+    # (1) coarse peak on the first eigenvalue, spikes set aside.
+    lo = prior.frequency_hz * (1 - cfg.search_fraction)
+    hi = prior.frequency_hz * (1 + cfg.search_fraction)
+    sel = np.flatnonzero((f >= lo) & (f <= hi))
+    if sel.size < 9:
+        return _failed(prior.name, "search band has fewer than 9 lines", spec)
+    ext = np.flatnonzero((f >= lo - 6 * df) & (f <= hi + 6 * df))
+    spikes_ext = _grow(_spikes(lam1[ext], valid[ext], ocfg.spike_ratio), guard)
+    good_ext = valid[ext] & ~spikes_ext
+    off = int(sel[0] - ext[0])
+    good = good_ext[off : off + sel.size]
+    if np.count_nonzero(good) < 9:
+        return _failed(prior.name, "too few clean lines in the search band", spec)
+    x = np.where(good, lam1[sel], np.nan)
+    # Light smoothing over the clean lines (3-line moving mean, NaN-aware).
+    with np.errstate(invalid="ignore"):
+        stack = np.stack([np.roll(x, 1), x, np.roll(x, -1)])
+        stack[0, 0] = np.nan
+        stack[2, -1] = np.nan
+        sm = _nanmean(stack)
+    sm = np.where(good, sm, np.nan)
+    inner = (
+        np.flatnonzero(
+            np.isfinite(sm[1:-1])
+            & (np.nan_to_num(sm[1:-1], nan=-np.inf) > np.nan_to_num(sm[:-2], nan=-np.inf))
+            & (np.nan_to_num(sm[1:-1], nan=-np.inf) >= np.nan_to_num(sm[2:], nan=-np.inf))
+        )
+        + 1
+    )
+    if inner.size == 0:
+        return _failed(prior.name, "no resonance peak inside the search band", spec)
+    peak = float(f[sel[inner[np.argmax(sm[inner])]]])
+
+    est: OutputModeEstimate | None = None
+    centre = peak
+    for _attempt in range(2 if cfg.refine else 1):
+        e = _fit_at(spec, prior, cfg, ocfg, window_factor, kernel, centre, valid, guard)
+        if not e.ok:
+            if est is None:
+                est = e
+            break
+        est = e
+        centre = e.frequency_hz
+    assert est is not None
+    return _sanity(est, spec, prior, cfg)
+
+
+def _fit_at(
+    spec: OutputSpectrum,
+    prior: ModePrior,
+    cfg: TrackerConfig,
+    ocfg: OmaConfig,
+    window_factor: float,
+    kernel: LeakageKernel | None,
+    centre: float,
+    valid: NDArray[np.bool_],
+    guard: int,
+) -> OutputModeEstimate:
+    f = spec.freqs_hz
+    zeta0 = prior.damping_ratio
+    half = ocfg.fit_halfwidth * zeta0 * centre
+    sel = np.flatnonzero((f >= centre - half) & (f <= centre + half))
+    if sel.size < cfg.min_points:
+        return _failed(prior.name, f"fit band {centre - half:.2f}-{centre + half:.2f} Hz: "
+                       f"{sel.size} lines", spec)  # fmt: skip
+    g = spec.g[sel]
+    lam1 = spec.first_eigenvalue[sel]
+    use = valid[sel].copy()
+    speed_masked = ~(spec.clean_fraction[sel] >= ocfg.min_clean_fraction)
+    use &= ~_grow(_spikes(lam1, use, ocfg.spike_ratio), guard)
+    # (2) modal filter: of G summed over the half-power band, the direction of the largest
+    # ratio to the band's edges (background), a generalised eigenvector (principal eigenvector
+    # when the edges are not usable).
+    core = use & (np.abs(f[sel] - centre) <= zeta0 * centre)
+    if np.count_nonzero(core) < 3:
+        core = use
+    if np.count_nonzero(use) < cfg.min_points:
+        return _failed(prior.name, f"fit band: {np.count_nonzero(use)} clean lines", spec)
+    gs = np.sum(g[core], axis=0)
+    gs = 0.5 * (gs + gs.conj().T)
+    edge = use & (np.abs(f[sel] - centre) >= 0.6 * half)
+    vec: NDArray[np.complex128]
+    try:
+        if np.count_nonzero(edge) < 4:
+            raise np.linalg.LinAlgError("no usable band edges")
+        ge = np.sum(g[edge], axis=0) / np.count_nonzero(edge) * np.count_nonzero(core)
+        _, vec = eigh(gs, 0.5 * (ge + ge.conj().T))
+    except (np.linalg.LinAlgError, ValueError):
+        _, vec = np.linalg.eigh(gs)
+    u = vec[:, -1] / np.linalg.norm(vec[:, -1])
+    s = np.real(np.einsum("i,fij,j->f", u.conj(), np.nan_to_num(g), u))
+    band = _Band(f[sel], s, np.maximum(spec.n_d[sel], 1e-9), use, centre, half)
+    detected = np.zeros(sel.size, dtype=bool)
+    theta = sd = model = np.full(2, np.nan)
+    chi2, ok, msg = math.nan, False, "not fitted"
+    for _round in range(4):
+        if np.count_nonzero(band.use) < cfg.min_points:
+            return _failed(prior.name, f"fit band: {np.count_nonzero(band.use)} clean lines "
+                           "after line exclusion", spec)  # fmt: skip
+        theta, sd, model, chi2, ok, msg = _fit(band, zeta0, kernel, window_factor)
+        if not np.all(np.isfinite(model)):
+            break
+        # (4) narrow lines from the data: large standardized and relative excess.
+        sig = np.abs(model) / np.sqrt(band.nd)
+        z = (band.s - model) / sig
+        rel = (band.s - model) / np.maximum(np.abs(model), 1e-300)
+        new = band.use & (z > ocfg.line_sigma) & (rel > ocfg.line_min_ratio)
+        if not new.any():
+            break
+        grown = _grow(new, guard)
+        detected |= grown
+        band.use = band.use & ~grown
+    # Everything set aside in the band: masked from the speed, spikes, lines from the data.
+    lines = _clusters(band.f, ~band.use | speed_masked)
+    if not ok:
+        return _failed(prior.name, msg, spec)
+    return OutputModeEstimate(
+        name=prior.name,
+        frequency_hz=float(theta[0]),
+        sigma_hz=float(sd[0]),
+        damping_ratio=float(theta[1]),
+        sigma_damping=float(sd[1]),
+        coherence=float(theta[2]),
+        source=OUTPUT_ONLY,
+        band_hz=(float(band.f[0]), float(band.f[-1])),
+        points=int(np.count_nonzero(band.use)),
+        chi2=chi2,
+        averaged_time_s=spec.averaged_time_s,
+        t=spec.t_end,
+        ok=True,
+        message="",
+        peak_coherence=float(theta[2]),
+        lines_hz=tuple(lines),
+        excluded_points=int(sel.size - np.count_nonzero(band.use)),
+        speed_mps=spec.speed_mps,
+    )
+
+
+def _sanity(
+    e: OutputModeEstimate, spec: OutputSpectrum, prior: ModePrior, cfg: TrackerConfig
+) -> OutputModeEstimate:
+    """As the FRF tracker's: no numbers outside the search band, above max_chi2 or with a sigma
+    below ``sigma_floor_factor`` x the single-resonance bound (dominance as coherence)."""
+    if not e.ok:
+        return e
+    what = f"f {e.frequency_hz:.3f} Hz, sigma_hz {e.sigma_hz:.3g}"
+    lo = prior.frequency_hz * (1 - cfg.search_fraction)
+    hi = prior.frequency_hz * (1 + cfg.search_fraction)
+    if not lo < e.frequency_hz < hi:
+        return _failed(e.name, f"fit rejected: {what} outside the search band {lo:.2f}-"
+                       f"{hi:.2f} Hz", spec)  # fmt: skip
+    if not e.chi2 <= cfg.max_chi2:
+        return _failed(e.name, f"fit rejected: chi2 {e.chi2:.3g} > tracker.max_chi2 "
+                       f"{cfg.max_chi2:g} ({what})", spec)  # fmt: skip
+    bound = sigma_bound_hz(e.frequency_hz, e.damping_ratio, spec.averaged_time_s, e.coherence)
+    floor = cfg.sigma_floor_factor * bound
+    if math.isfinite(floor) and not e.sigma_hz >= floor:
+        return _failed(e.name, f"fit rejected: {what} below {cfg.sigma_floor_factor:g} x the "
+                       f"bound {bound:.3g} Hz", spec)  # fmt: skip
+    return e
+
+
+@dataclass
+class OutputOnlyTracker:
+    """Fits every prior mode on an :class:`OutputSpectrum`; stateless between calls."""
+
+    priors: Sequence[ModePrior]
+    oma: OmaConfig
+    config: TrackerConfig = field(default_factory=TrackerConfig)
+    window_factor: float = field(init=False)
+    kernel: LeakageKernel = field(init=False)
+
+    def __post_init__(self) -> None:
+        if not self.priors:
+            raise ParameterError("tracker: need at least one mode prior")
+        self.priors = tuple(self.priors)
+        self.window_factor = window_correlation_factor(self.oma.window, self.oma.nperseg)
+        self.kernel = leakage_kernel(self.oma.window, self.oma.nperseg, self.oma.sample_rate_hz)
+
+    def update(self, spec: OutputSpectrum) -> list[OutputModeEstimate]:
+        return [
+            fit_output_mode(spec, p, self.config, self.oma, self.window_factor, self.kernel)
+            for p in self.priors
+        ]
