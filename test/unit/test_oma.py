@@ -74,14 +74,17 @@ def test_chunking_exact_and_bounded(model) -> None:  # type: ignore[no-untyped-d
     assert one.pending == many.pending == 1
     assert one.flush() == many.flush() == 1
     a, b = one.estimate(), many.estimate()
-    assert a is not None and b is not None
+    assert a is not None
+    assert b is not None
     assert a.segments == b.segments == 19
     np.testing.assert_array_equal(a.g, b.g)
     np.testing.assert_array_equal(a.n_d, b.n_d)
-    assert a.masked_segments == 19 and a.unknown_speed_segments == 0
-    assert peak_pending <= 2 and peak_speed <= 120
-    # the swept order-9 line (9 x 7.64..9.17 Hz) (all orders up to oma.max_order) is masked where it
-    # was lately
+    assert a.masked_segments == 19
+    assert a.unknown_speed_segments == 0
+    assert peak_pending <= 2
+    assert peak_speed <= 120
+    # the swept order-9 line (9 x 7.64..9.17 Hz; every order up to oma.max_order) is masked
+    # where it was lately
     f = a.freqs_hz
     assert a.clean_fraction[np.argmin(abs(f - 82.2))] < 0.9
     assert a.n_d[np.argmin(abs(f - 82.2))] < 0.9 * a.n_averages
@@ -102,8 +105,8 @@ def test_sigma_is_honest_over_seeds(model) -> None:  # type: ignore[no-untyped-d
     fn = model.natural_frequencies_hz
     rows = []
     for seed in range(50):
-        run = simulate(model, SimulationSpec(duration_s=60.0, seed=1000 + seed,
-                                             force_colour=(1.0, 1.5)), kinematics=False)  # fmt: skip
+        sim = SimulationSpec(duration_s=60.0, seed=1000 + seed, force_colour=(1.0, 1.5))
+        run = simulate(model, sim, kinematics=False)
         est = OutputSpectrumEstimator(cfg)
         est.push(run.t, run.accelerations)
         spec = est.estimate()
@@ -128,8 +131,8 @@ def _line_run(model, seed: int, ratio: float, offset_hz: float = -3.0):  # type:
     f1 = float(model.natural_frequencies_hz[0])
     fl = f1 + offset_hz
     v = 2.0 * math.pi * RADIUS * fl / 9.0
-    base = dict(duration_s=120.0, seed=seed, force_colour=(1.0, 1.5), speed_mps=0.0,
-                speed_profile=((0.0, v),), wheel_radius_m=RADIUS)  # fmt: skip
+    base = {"duration_s": 120.0, "seed": seed, "force_colour": (1.0, 1.5), "speed_mps": 0.0,
+                "speed_profile": ((0.0, v),), "wheel_radius_m": RADIUS}  # fmt: skip
     r0 = simulate(model, SimulationSpec(**base), kinematics=False)  # type: ignore[arg-type]
     probe = simulate(model, SimulationSpec(**base, wheel_orders={9: 500.0}), kinematics=False)  # type: ignore[arg-type]
 
@@ -153,7 +156,8 @@ def test_line_near_mode_1_is_excluded(model) -> None:  # type: ignore[no-untyped
     base = OmaConfig(sample_rate_hz=FS, averaging="linear")
     clean = _fit(model, r0, base)[0]
     found = _fit(model, r1, base)[0]
-    assert clean.ok and found.ok
+    assert clean.ok
+    assert found.ok
     assert abs(found.frequency_hz - clean.frequency_hz) < clean.sigma_hz
     assert any(abs(x - fl) < 0.5 for x in found.lines_hz), found.lines_hz
     off = OmaConfig(sample_rate_hz=FS, averaging="linear", spike_ratio=1e6, line_sigma=1e6)
@@ -162,7 +166,8 @@ def test_line_near_mode_1_is_excluded(model) -> None:  # type: ignore[no-untyped
     by_speed = OmaConfig(sample_rate_hz=FS, averaging="linear", spike_ratio=1e6, line_sigma=1e6,
                          wheel_radius_m=RADIUS)  # fmt: skip
     masked = _fit(model, r1, by_speed, speed=v)[0]
-    assert masked.ok and abs(masked.frequency_hz - clean.frequency_hz) < clean.sigma_hz
+    assert masked.ok
+    assert abs(masked.frequency_hz - clean.frequency_hz) < clean.sigma_hz
     assert any(abs(x - fl) < 0.5 for x in masked.lines_hz), masked.lines_hz
 
 
@@ -175,9 +180,9 @@ def test_bad_input_and_parameters() -> None:
         est.push([0.0], [[math.nan, 0.0]])
     with pytest.raises(InputError, match="speed input"):
         est.push_speed([0.0], [math.inf])
-    with pytest.raises(ParameterError, match="wheelset.wheel_radius"):
+    with pytest.raises(ParameterError, match=r"wheelset\.wheel_radius"):
         OmaConfig(sample_rate_hz=FS, wheel_radius_m=-1.0)
-    with pytest.raises(ParameterError, match="oma.line_sigma"):
+    with pytest.raises(ParameterError, match=r"oma\.line_sigma"):
         OmaConfig(sample_rate_hz=FS, line_sigma=0.5)
-    with pytest.raises(ParameterError, match="oma.max_order"):
+    with pytest.raises(ParameterError, match=r"oma\.max_order"):
         OmaConfig(sample_rate_hz=FS, max_order=0)

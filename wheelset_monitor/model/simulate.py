@@ -19,6 +19,7 @@ independent reference for the deflection node.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -38,8 +39,8 @@ __all__ = [
     "band_shape",
     "fft_response",
     "modal_frf_matrix",
-    "wheel_order_forces",
     "simulate",
+    "wheel_order_forces",
     "youngs_modulus_at",
 ]
 
@@ -239,9 +240,10 @@ class SimulationSpec:
         for t, v in prof:
             if not (math.isfinite(t) and math.isfinite(v) and v >= 0.0):
                 raise ParameterError(
-                    f"parameter simulation.speed_profile: need finite t and V >= 0, got ({t}, {v})"
+                    "parameter simulation.speed_profile: need finite t and V >= 0, got "
+                    f"({t}, {v})"
                 )
-        if any(b[0] <= a[0] for a, b in zip(prof, prof[1:], strict=False)):
+        if any(b[0] <= a[0] for a, b in itertools.pairwise(prof)):
             raise ParameterError(
                 f"parameter simulation.speed_profile: times must increase, got {prof!r}"
             )

@@ -643,8 +643,7 @@ def _spikes(s: NDArray[np.float64], valid: NDArray[np.bool_], ratio: float) -> N
         left[4:] = _nanmean(np.stack([x[1:-3], x[0:-4]]))
         right[:-4] = _nanmean(np.stack([x[3:-1], x[4:]]))
         side = np.fmax(left, right)
-        out = valid & np.isfinite(side) & (s > ratio * side)
-    return out
+        return valid & np.isfinite(side) & (s > ratio * side)
 
 
 def _nanmean(stack: NDArray[np.float64]) -> NDArray[np.float64]:
