@@ -332,11 +332,11 @@ def test_lagging_per_sample_copies_do_not_reset_the_integrator(harness):
         h.spin(lambda: node.published_batch_samples > done)  # noqa: B023
         if i >= lag:
             k = i - lag + copies
-            arrivals = node._arrivals
+            arrivals = node.status.arrivals
             h.send_sample("left", t[k], q1[k])
             h.send_sample("right", t[k], q2[k])
             copies += 1
-            h.spin(lambda: node._arrivals >= arrivals + 2)  # noqa: B023
+            h.spin(lambda: node.status.arrivals >= arrivals + 2)  # noqa: B023
     integ = node.pipeline.integrator
     assert copies >= 15
     assert integ.resets == 0
@@ -354,7 +354,7 @@ def test_runtime_parameter_refused_or_applied(harness):
     client = AsyncParameterClient(harness.peer, harness.node.get_fully_qualified_name())
     assert spin_until(harness.executor, client.services_are_ready, 10.0)
     for name, bad, why in (
-        ("gap_limit_s", -1.0, "must be > 0"),
+        ("gap_limit_s", -1.0, "must be in (0, 10]"),
         ("jump_confirm_s", 0.0, "must be > 0"),
         ("wheelset.wheel_position", 1.5, "wheels overlap"),
         ("profile_stations", [0.0, 9.0], "off the axle"),
@@ -440,7 +440,7 @@ def _run_node(args, tmp_path):
             ["-p", "wheelset.wheel_mass:=-5.0"],
             "parameter wheelset.wheel_mass: must be > 0, got -5.0",
         ),
-        (["-p", "gap_limit_s:=0.0"], "parameter gap_limit_s: must be > 0, got 0.0"),
+        (["-p", "gap_limit_s:=0.0"], "parameter gap_limit_s: must be in (0, 10], got 0.0"),
         (["-p", "profile_stations:=[0.1, 7.5]"], "parameter profile_stations: station off"),
     ],
 )

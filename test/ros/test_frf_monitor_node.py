@@ -278,10 +278,10 @@ def test_only_unusable_messages_make_the_modes_stale(harness):
         k[0] += 1
         t = t0 + (k[0] * 10 + np.arange(10)) / 2000.0
         bad = np.full(10, np.nan)
-        n = h.node._arrivals
+        n = h.node.monitor.arrivals
         h.batch(h.pub_fb, t, run.forces[:10, 0], run.forces[:10, 1])
         h.batch(h.pub_ab, t, bad, bad)
-        assert spin_until(h.executor, lambda: h.node._arrivals >= n + 2, 5.0)
+        assert spin_until(h.executor, lambda: h.node.monitor.arrivals >= n + 2, 5.0)
         mode = h.status("mode_1")
         return mode is not None and mode.level == STALE
 
@@ -320,15 +320,15 @@ def test_lagging_per_sample_copies_are_rejected_and_a_loop_still_resets(harness)
     node = h.node
     for i in range(0, n, 200):  # each batch pair taken, then the lagging copies
         s = slice(i, i + 200)
-        arrivals = node._arrivals
+        arrivals = node.monitor.arrivals
         h.batch(h.pub_fb, run.t[s], q[s, 0], q[s, 1])
         h.batch(h.pub_ab, run.t[s], a[s, 0], a[s, 1])
-        h.spin(lambda: node._arrivals >= arrivals + 2)  # noqa: B023
+        h.spin(lambda: node.monitor.arrivals >= arrivals + 2)  # noqa: B023
         if i >= lag:
-            arrivals = node._arrivals
+            arrivals = node.monitor.arrivals
             per_sample(i - lag + copies // 4)
             copies += 4
-            h.spin(lambda: node._arrivals >= arrivals + 4)  # noqa: B023
+            h.spin(lambda: node.monitor.arrivals >= arrivals + 4)  # noqa: B023
     health = node.aligner.health
     h.spin(lambda: h.node.pipeline.last_t >= run.t[-1] - 1e-9)
     assert copies >= 60
@@ -389,7 +389,7 @@ def test_runtime_parameters_refused_or_applied(harness):
     for name, value, why in (
         ("frf.overlap", 1.5, "[0, 0.95]"),
         ("monitor.warn_sigma", 9.0, "error_sigma"),
-        ("tracker.prior_hz", [90.0], "two"),
+        ("tracker.prior_hz", [90.0], "2 numbers"),
         ("sample_rate_hz", 300.0, "search band"),
     ):
         fut = client.call_async(
@@ -488,11 +488,10 @@ def test_bad_parameter_at_startup_exits_1_with_one_error_line(args, needle, tmp_
 
 def test_params_from_flat_match_node_defaults():
     """The node declares exactly the core's parameters; defaults build the same pipeline."""
+    from wheelset_monitor.monitor.params import SCHEMA
     from wheelset_monitor.monitor.pipeline import PARAMETERS as CORE
-    from wheelset_monitor.ros.frf_monitor_node import PARAMETERS
 
-    names = {p.name for p in PARAMETERS}
-    assert {n for n, _, _ in CORE} <= names
+    assert set(CORE.names) <= set(SCHEMA.names)
     p = FrfMonitorParams.from_flat({})
     assert p.priors[0].frequency_hz == pytest.approx(FN[0])
     assert p.baselines["mode_1"].source == "model"

@@ -1,10 +1,12 @@
-"""``wheelset-monitor replay BAG -o DIR``: the deflection and FRF pipelines on a recorded bag.
+"""The replay engine: the deflection and FRF pipelines on a recorded bag (no ROS needed).
 
-The bag is streamed message by message (bounded memory however long it is) through the same
-core objects as the live nodes: `DeflectionPipeline` (the
-deflection node) and `FrfMonitorPipeline` (the FRF monitor
-node), built from the same parameters (``--params FILE`` with the nodes' sections, ``--set
-KEY=VALUE``) and fed the same samples in the same order, so the numbers are the nodes' numbers.
+:func:`replay_bag` is the stable entry point (``wheelset-monitor replay``, :mod:`..cli.replay`,
+and the fleet call it). The bag is streamed message by message (bounded memory however long it
+is) through the same core objects as the live nodes, built by the same functions from the same
+validated parameters (:func:`~wheelset_monitor.deflection.params.build_deflection`,
+:func:`~wheelset_monitor.monitor.params.build_frf_monitor`; ``--params FILE`` with the nodes'
+sections, ``--set KEY=VALUE``) and fed the same samples in the same order, so the numbers are
+the nodes' numbers; the /diagnostics statuses are the nodes' status objects at data time.
 
 Outputs in ``DIR``:
 
@@ -14,8 +16,8 @@ Outputs in ``DIR``:
 - ``bag``: the derived topics, in the input's storage format (``--storage`` to change):
   ``<ns>/deflection/batch`` (batch input) or ``<ns>/deflection/wheels`` and ``.../bending``
   (per-sample input), ``<ns>/deflection/profile``, ``/diagnostics`` (one array per fit, stamped
-  with data time) and ``<ns>/frf_monitor/frf`` (the final FRF estimate).
-- ``frf.png``, ``modes.png``, ``deflection.png``: plots (see :mod:`.replay_plots`).
+  with data time) and ``<ns>/frf/estimate`` (the final FRF estimate).
+- ``frf.png``, ``modes.png``, ``deflection.png``: plots (see :mod:`.plots`; they need matplotlib).
 
 Bad input: a missing or broken bag, missing topics, wrong types end in :class:`BagError`
 (one ``error:`` line, exit 1). Malformed messages, non-finite values, duplicate or backward
@@ -25,10 +27,8 @@ nodes do: the result covers the good data (a documented partial result).
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -38,33 +38,28 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..config.params import (
-    ModelParams,
-    WheelsetParams,
-    apply_overrides,
-    default_parameters,
-    load_parameter_file,
-    split_sections,
-)
-from ..errors import BagError, ParameterError, WheelsetMonitorError
-from .io import (
-    STORAGES,
-    BagReader,
-    BagWriter,
-    InputTopics,
-    SignalBlock,
-    iter_signal_blocks,
-    msg_type,
-    parse_topic_overrides,
-    select_inputs,
-)
+from ..config.params import apply_overrides, default_parameters, load_parameter_file
+from ..config.schema import refuse_unknown
+from ..deflection import STATIONS, batch_labels
+from ..deflection.params import SCHEMA as DEFLECTION_SCHEMA
+from ..deflection.params import DeflectionSettings, build_deflection, deflection_settings
+from ..deflection.status import joint_state_rows
+from ..errors import BagError
+from ..monitor.params import SCHEMA as MONITOR_SCHEMA
+from ..monitor.params import MonitorSettings, build_frf_monitor, monitor_settings
+from ..monitor.status import FRF_LABELS
+from ..status import LEVEL_NAMES, STALE
+from .io import BagReader, BagWriter, InputTopics, SignalBlock, iter_signal_blocks, select_inputs
+from .messages import BagMessages
+from .progress import Progress
 
 __all__ = [
+    "PipelineParams",
     "ReplayOptions",
     "ReplayResult",
-    "add_arguments",
+    "pipeline_params",
     "replay",
-    "run",
+    "replay_bag",
 ]
 
 #: Node names whose YAML sections apply (as ``load_parameter_file(path, node_name)`` does).
@@ -72,34 +67,10 @@ DEFLECTION_NODE = "deflection"
 FRF_NODE = "frf_monitor"
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("bag", metavar="BAG", help="bag directory or .db3/.mcap file")
-    parser.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
-    parser.add_argument("--params", metavar="FILE", help="parameter YAML (default: 060EA)")
-    parser.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter"
-    )
-    parser.add_argument(
-        "--baseline", metavar="REPORT.json", help="baselines from a commissioning report"
-    )
-    parser.add_argument("--storage", choices=STORAGES, help="of the output bag (input's)")
-    parser.add_argument(
-        "--topic",
-        action="append",
-        default=[],
-        metavar="ROLE=NAME",
-        help="input topic of a role: force_batch, accel_batch, force_left, force_right, "
-        "accel_left, accel_right",
-    )
-    parser.add_argument("--namespace", metavar="NS", help="namespace of the input topics (auto)")
-    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    parser.add_argument("--progress", action="store_true", help="progress bar (also if a TTY)")
-    parser.add_argument("--quiet", action="store_true", help="no summary on stdout")
-
-
 @dataclass(frozen=True)
 class ReplayOptions:
-    """What :func:`replay` does. ``overrides``: ``KEY=VALUE`` items (both pipelines)."""
+    """What :func:`replay` does. ``overrides``: ``KEY=VALUE`` items (both pipelines).
+    ``out_dir`` None in :func:`replay_bag`: nothing is written (the report only)."""
 
     params_file: str | None = None
     overrides: tuple[str, ...] = ()
@@ -113,15 +84,18 @@ class ReplayOptions:
 
 @dataclass
 class ReplayResult:
-    """What a replay produced: the report (dict), the files written, counters, timings [s]."""
+    """What a replay produced: the report (report.json's dict), the files written (None/[]
+    when nothing was written), the inputs, timings [s], messages read, the data time of the
+    first force sample [s] (None without one)."""
 
     report: dict[str, Any]
-    out_dir: Path
-    bag: Path
+    out_dir: Path | None
+    bag: Path | None
     plots: list[Path]
     inputs: InputTopics
     timings: dict[str, float]
     messages: int
+    data_start_s: float | None = None
 
 
 # --- parameters -------------------------------------------------------------------------------
@@ -129,67 +103,48 @@ class ReplayResult:
 
 @dataclass(frozen=True)
 class PipelineParams:
-    """Validated parameters of both pipelines (from the YAML sections and the overrides)."""
+    """Validated parameters of both pipelines (from the YAML sections and the overrides):
+    the deflection node's settings and the FRF monitor's flat values (validated again with
+    the bag's sample rate by :func:`frf_parameter_set`)."""
 
-    wheelset: WheelsetParams
-    model: ModelParams
-    deflection: Any  # DeflectionOptions
-    deflection_values: Mapping[str, Any]
+    deflection: DeflectionSettings
     frf_values: Mapping[str, Any]
     sample_rate_given: bool
+
+    @property
+    def wheelset(self) -> Any:
+        return self.deflection.wheelset
+
+    @property
+    def model(self) -> Any:
+        return self.deflection.model
 
 
 def _flat(path: str | None, node: str, overrides: Sequence[str]) -> dict[str, Any]:
     flat = load_parameter_file(path, node) if path is not None else default_parameters(node)
+    known = (*DEFLECTION_SCHEMA.names, *MONITOR_SCHEMA.names)
+    if path is not None:
+        refuse_unknown(flat, known, f"in {path}")
+    for text in overrides:
+        refuse_unknown([text.split("=", 1)[0].strip()], known, f"in --set {text}")
     return apply_overrides(flat, list(overrides))
 
 
-def node_values(specs: Sequence[Any], flat: Mapping[str, Any]) -> dict[str, Any]:
-    """A node's own parameter values: spec defaults, then ``flat``, each validated."""
-    out: dict[str, Any] = {}
-    for spec in specs:
-        v = flat.get(spec.name, spec.default)
-        out[spec.name] = spec.validator(spec.name, v) if spec.validator else v
-    return out
-
-
 def pipeline_params(options: ReplayOptions) -> PipelineParams:
-    """Parameters of both pipelines, validated as the nodes validate theirs."""
-    from ..ros.common import ParameterSet
-    from ..ros.deflection_node import PARAMETERS as DEFL_PARAMETERS
-    from ..ros.deflection_node import options_from
-    from ..ros.frf_monitor_node import PARAMETERS as FRF_PARAMETERS
-
+    """Parameters of both pipelines, validated as the nodes validate theirs (the same
+    functions, :func:`deflection_settings` and :func:`monitor_settings`)."""
     flat_d = _flat(options.params_file, DEFLECTION_NODE, options.overrides)
     flat_f = _flat(options.params_file, FRF_NODE, options.overrides)
-    known = {s.name for s in DEFL_PARAMETERS} | {s.name for s in FRF_PARAMETERS}
-    for text in options.overrides:
-        key = text.split("=", 1)[0].strip()
-        if not key.startswith(("wheelset.", "model.")) and key not in known:
-            raise ParameterError(
-                f"--set {text}: unknown parameter {key!r} (wheelset.*, model.* or a node "
-                f"parameter: {sorted(known)})"
-            )
-    ws, mp = split_sections(flat_d)
-    values = node_values(DEFL_PARAMETERS, flat_d)
-    defl = options_from(ParameterSet(ws, mp, values))
     if options.baseline:
         flat_f["monitor.baseline_report"] = str(options.baseline)
-    frf_values = node_values(FRF_PARAMETERS, flat_f)
-    return PipelineParams(ws, mp, defl, values, frf_values, "sample_rate_hz" in flat_f)
+    return PipelineParams(deflection_settings(flat_d), flat_f, "sample_rate_hz" in flat_f)
 
 
-def frf_parameter_set(params: PipelineParams, sample_rate_hz: float | None = None) -> Any:
-    """The FRF node's validated ParameterSet (``sample_rate_hz`` replaces the parameter's)."""
-    from ..ros.common import ParameterSet
-    from ..ros.frf_monitor_node import _check
-
-    values = dict(params.frf_values)
-    if sample_rate_hz is not None:
-        values["sample_rate_hz"] = float(sample_rate_hz)
-    pset = ParameterSet(params.wheelset, params.model, values)
-    _check(pset)
-    return pset
+def frf_parameter_set(
+    params: PipelineParams, sample_rate_hz: float | None = None
+) -> MonitorSettings:
+    """The FRF monitor's validated settings (``sample_rate_hz`` replaces the parameter's)."""
+    return monitor_settings(params.frf_values, sample_rate_hz=sample_rate_hz)
 
 
 # --- the run ----------------------------------------------------------------------------------
@@ -242,27 +197,6 @@ class _Stats:
         return out
 
 
-class _FrfInputs:
-    """Pairs forces and accelerations into the FRF pipeline's rows exactly as the FRF node does
-    (:class:`~wheelset_monitor.ros.frf_monitor_node.FrfMonitorNode`): one
-    :class:`SampleAligner` over the four channels; a batch pushes its left, then its right
-    column, and rows go to the pipeline as soon as they are complete."""
-
-    def __init__(self, pipeline: Any, tolerance_s: float, horizon_s: float) -> None:
-        from ..ros.frf_monitor_node import CHANNELS
-        from ..signals.timebase import SampleAligner
-
-        self.pipeline = pipeline
-        self.aligner = SampleAligner(list(CHANNELS), tolerance_s, horizon_s)
-        self.health = self.aligner.health
-
-    def push(self, channel: str, t: NDArray[np.float64], v: NDArray[np.float64]) -> int:
-        rows = self.aligner.push(channel, t, v)
-        if len(rows) == 0:
-            return 0
-        return int(self.pipeline.push(rows.t, rows.values[:, 0:2], rows.values[:, 2:4]))
-
-
 class _Replay:
     """One replay: pipelines, output bag, accumulators (see :func:`replay`)."""
 
@@ -270,23 +204,20 @@ class _Replay:
         self,
         params: PipelineParams,
         inputs: InputTopics,
-        writer: BagWriter,
+        writer: BagWriter | None,
         t0: float,
         t1: float,
         sample_rate_hz: float | None,
     ) -> None:
-        from ..deflection import DeflectionPipeline, batch_labels
-        from ..monitor.pipeline import FrfMonitorPipeline
-        from ..ros.frf_monitor_node import _tolerance, monitor_params
-
         self.params = params
         self.inputs = inputs
         self.writer = writer
-        self.deflection = DeflectionPipeline(params.wheelset, params.model, params.deflection)
-        pset = frf_parameter_set(params, sample_rate_hz)
-        self.frf_params = monitor_params(pset)
-        self.frf = FrfMonitorPipeline(self.frf_params)
-        self.frf_inputs = _FrfInputs(self.frf, _tolerance(pset), float(pset["align_horizon_s"]))
+        self.deflection = build_deflection(params.deflection)
+        self.frf_settings = frf_parameter_set(params, sample_rate_hz)
+        self.frf_params = self.frf_settings.pipeline
+        self.monitor = build_frf_monitor(self.frf_settings)
+        self.frf = self.monitor.pipeline  # the FRF pipeline (plots and report)
+        self.frf_inputs = self.monitor
         self.labels = ",".join(batch_labels())
         ns = inputs.namespace.rstrip("/")
         self.topic_batch = f"{ns}/deflection/batch"
@@ -306,14 +237,7 @@ class _Replay:
         self._buf: dict[tuple[str, str], list[SignalBlock]] = {}
         self._buffered = 0
         self._profile_names = [f"x={x:.4f}" for x in self.deflection.profile_x]
-        self._last_fits = 0
-        t = msg_type
-        self.JointState = t("sensor_msgs/msg/JointState")
-        self.Header = t("std_msgs/msg/Header")
-        self.Time = t("builtin_interfaces/msg/Time")
-        self.Array = t("std_msgs/msg/Float64MultiArray")
-        self.Layout = t("std_msgs/msg/MultiArrayLayout")
-        self.Dim = t("std_msgs/msg/MultiArrayDimension")
+        self.msgs = BagMessages()
 
     # --- input ------------------------------------------------------------------------------
     #: Per-sample messages are gathered per channel and pushed in blocks of this many messages
@@ -322,9 +246,12 @@ class _Replay:
     CHUNK = 512
 
     def feed(self, blk: SignalBlock | str) -> None:
+        """One message of the bag (a ``str``: a message that did not parse, counted)."""
         self.messages += 1
+        self.monitor.arrivals += 1
         if isinstance(blk, str):
             self.rejected_messages += 1
+            self.monitor.count_malformed("bag_messages")
             return
         if blk.side != "both":
             self._buf.setdefault((blk.signal, blk.side), []).append(blk)
@@ -336,13 +263,13 @@ class _Replay:
         if blk.signal == "force":
             out = self.deflection.process(blk.t, blk.values[:, 0], blk.values[:, 1])
             self._deflection_batch(out)
-            fits = self.frf_inputs.push("force_left", blk.t, blk.values[:, 0])
-            fits += self.frf_inputs.push("force_right", blk.t, blk.values[:, 1])
+            fits = self.monitor.push("force_left", blk.t, blk.values[:, 0])
+            fits += self.monitor.push("force_right", blk.t, blk.values[:, 1])
             self._count("left", blk.t)
             self._count("right", blk.t)
         else:
-            fits = self.frf_inputs.push("accel_left", blk.t, blk.values[:, 0])
-            fits += self.frf_inputs.push("accel_right", blk.t, blk.values[:, 1])
+            fits = self.monitor.push("accel_left", blk.t, blk.values[:, 0])
+            fits += self.monitor.push("accel_right", blk.t, blk.values[:, 1])
         if fits:
             self._on_fit()
 
@@ -366,7 +293,7 @@ class _Replay:
             if signal == "force":
                 self._deflection_samples(self.deflection.push(side, t, v))
                 self._count(side, t)
-            fits += self.frf_inputs.push(f"{signal}_{side}", t, v)
+            fits += self.monitor.push(f"{signal}_{side}", t, v)
         if fits:
             self._on_fit()
 
@@ -382,66 +309,42 @@ class _Replay:
         return max(self.force_counts.values())
 
     # --- outputs ----------------------------------------------------------------------------
-    def _stamp(self, t: float) -> tuple[Any, int]:
-        from ..signals.messages import seconds_to_stamp_parts
-
-        sec, nsec = seconds_to_stamp_parts(t)
-        return self.Header(stamp=self.Time(sec=sec, nanosec=nsec), frame_id=""), (
-            sec * 1_000_000_000 + nsec
-        )
-
     def _account(self, out: Any) -> None:
         self.env.add(out.t, np.hstack([out.bending_position, out.position]))
         self.stats.add(out.bending_position)
 
     def _deflection_batch(self, out: Any) -> None:
-        from ..signals.messages import fill_batch_layout
-
         if len(out) == 0:
             return
         self._account(out)
-        _header, log = self._stamp(float(out.t[-1]))
-        msg = self.Array(layout=self.Layout(dim=[], data_offset=0), data=np.empty(0))
-        fill_batch_layout(msg, len(out), self.labels, self.Dim)
-        msg.data = np.ascontiguousarray(out.columns()).reshape(-1)
-        self.writer.write(self.topic_batch, log, msg)
+        if self.writer is None:
+            return
+        _, log = self.msgs.header(float(out.t[-1]))
+        self.writer.write(self.topic_batch, log, self.msgs.table(out.columns(), self.labels))
         self._profile(out)
 
     def _deflection_samples(self, out: Any) -> None:
-        from ..deflection import STATIONS
-
         if len(out) == 0:
             return
         self._account(out)
-        cols = np.ascontiguousarray(out.columns())
+        if self.writer is None:
+            return
         names = list(STATIONS)
-        for row in cols:
-            header, log = self._stamp(float(row[0]))
-            w = self.JointState(
-                header=header, name=names, position=row[1:4], velocity=row[4:7], effort=row[7:10]
+        for t, wheels, bending in joint_state_rows(out):
+            header, log = self.msgs.header(t)
+            self.writer.write(self.topic_wheels, log, self.msgs.joint_state(header, names, wheels))
+            self.writer.write(
+                self.topic_bending, log, self.msgs.joint_state(header, names, bending)
             )
-            b = self.JointState(
-                header=header,
-                name=names,
-                position=row[10:13],
-                velocity=row[13:16],
-                effort=row[16:19],
-            )
-            self.writer.write(self.topic_wheels, log, w)
-            self.writer.write(self.topic_bending, log, b)
         self._profile(out)
 
     def _profile(self, out: Any) -> None:
         prof = out.profile
+        assert self.writer is not None
         for i in range(len(prof)):
-            header, log = self._stamp(float(prof.t[i]))
-            msg = self.JointState(
-                header=header,
-                name=self._profile_names,
-                position=np.ascontiguousarray(prof.position[i]),
-                velocity=np.ascontiguousarray(prof.velocity[i]),
-                effort=np.ascontiguousarray(prof.effort[i]),
-            )
+            header, log = self.msgs.header(float(prof.t[i]))
+            parts = (prof.position[i], prof.velocity[i], prof.effort[i])
+            msg = self.msgs.joint_state(header, self._profile_names, parts)
             self.writer.write(self.topic_profile, log, msg)
 
     def _on_fit(self) -> None:
@@ -459,71 +362,31 @@ class _Replay:
                 ],
             )
         )
-        self.writer.write("/diagnostics", self._stamp(t)[1], self._diagnostics(t))
-
-    def _diagnostics(self, t: float) -> Any:
-        Status = msg_type("diagnostic_msgs/msg/DiagnosticStatus")
-        KeyValue = msg_type("diagnostic_msgs/msg/KeyValue")
-        Array = msg_type("diagnostic_msgs/msg/DiagnosticArray")
-        hw = self.params.wheelset.id
-        status = []
-        for s in self.frf.mode_statuses():
-            status.append(
-                Status(
-                    level=int(s["level"]),
-                    name=f"{self.node_name}: {s['name']}",
-                    message=str(s["message"]),
-                    hardware_id=hw,
-                    values=[KeyValue(key=k, value=v) for k, v in s["values"].items()],
-                )
-            )
-        inputs = {**self.frf.input_values(), "rejected_messages": str(self.rejected_messages)}
-        status.append(
-            Status(
-                level=0,
-                name=f"{self.node_name}: inputs",
-                message="replay",
-                hardware_id=hw,
-                values=[KeyValue(key=k, value=v) for k, v in inputs.items()],
-            )
-        )
-        header, _ = self._stamp(t)
-        return Array(header=header, status=status)
+        # The node's statuses at data time t (the inputs status with its real level).
+        statuses = self.monitor.statuses(t)
+        if self.writer is not None:
+            msg, log = self.msgs.diagnostics(statuses, self.node_name, self.params.wheelset.id, t)
+            self.writer.write("/diagnostics", log, msg)
 
     def write_frf(self) -> None:
         """The final FRF estimate on ``<ns>/frf/estimate``, columns as the FRF node's."""
-        from ..ros.frf_monitor_node import FRF_LABELS
-        from ..signals.messages import fill_batch_layout
-
         est = self.frf.frf()
-        if est is None:
+        if est is None or self.writer is None:
             return
-        cols = [est.freqs_hz]
-        for i in range(2):
-            for j in range(2):
-                h = est.h1[:, i, j]
-                coh = np.where(est.identifiable, est.coherence[:, i, j], math.nan)
-                cols += [np.abs(h), np.angle(h), coh]
-        for i in range(2):
-            h = est.h_sym[:, i]
-            cols += [np.abs(h), np.angle(h), est.coherence_sym[:, i]]
-        data = np.stack(cols, axis=1)
-        msg = self.Array(layout=self.Layout(dim=[], data_offset=0), data=np.empty(0))
-        fill_batch_layout(msg, data.shape[0], FRF_LABELS, self.Dim)
-        msg.data = np.ascontiguousarray(data).reshape(-1)
-        _, log = self._stamp(max(float(est.t_end), 0.0))
-        self.writer.write(self.topic_frf, log, msg)
+        table = self.monitor.frf_table()
+        _, log = self.msgs.header(max(float(est.t_end), 0.0))
+        self.writer.write(self.topic_frf, log, self.msgs.table(table, FRF_LABELS))
 
     # --- report -----------------------------------------------------------------------------
     def report(self) -> dict[str, Any]:
         modes = self.frf.report_modes()
         if not self.frf.estimates:
-            status = "STALE"
+            status = LEVEL_NAMES[STALE]
         else:
-            status = ["OK", "WARN", "ERROR"][min(2, self.frf.level)]
+            status = LEVEL_NAMES[min(2, self.frf.level)]
         detail = {
             "deflection": int(self.deflection.rejected_total),
-            "frf_alignment": int(self.frf_inputs.health.rejected_total),
+            "frf_alignment": int(self.monitor.aligner.health.rejected_total),
             "frf_rows": int(sum(self.frf.rejected.values())),
             "messages": int(self.rejected_messages),
         }
@@ -568,120 +431,96 @@ def _sample_rate(reader: BagReader, inputs: InputTopics) -> float:
     raise BagError(f"bag {reader.path}: not enough force samples to tell the sample rate")
 
 
-class _Progress:
-    """A one-line progress bar on stderr (bag log time), no dependency."""
-
-    def __init__(self, enabled: bool, t0_ns: int, t1_ns: int) -> None:
-        self.enabled = enabled
-        self.t0, self.span = t0_ns, max(1, t1_ns - t0_ns)
-        self.last = 0.0
-        self.start = time.monotonic()
-
-    def update(self, t_ns: int) -> None:
-        now = time.monotonic()
-        if not self.enabled or (now - self.last < 0.2 and self.last > 0.0):
-            return
-        self.last = now
-        frac = min(1.0, max(0.0, (t_ns - self.t0) / self.span))
-        bar = "#" * int(frac * 30)
-        rate = (t_ns - self.t0) * 1e-9 / max(now - self.start, 1e-9)
-        sys.stderr.write(f"\rreplay [{bar:<30}] {100 * frac:5.1f} %  {rate:6.1f} x real time")
-        sys.stderr.flush()
-
-    def done(self) -> None:
-        if self.enabled:
-            self.last = 0.0
-            self.update(self.t0 + self.span)
-            sys.stderr.write("\n")
-            sys.stderr.flush()
-
-
 def replay(bag: str | Path, out_dir: str | Path, options: ReplayOptions) -> ReplayResult:
-    """Replay ``bag`` into ``out_dir`` (see the module docstring)."""
+    """Replay ``bag`` into ``out_dir`` (see the module docstring; :func:`replay_bag`)."""
+    return _run(bag, Path(out_dir), options)
+
+
+def replay_bag(
+    bag_path: str | Path,
+    out_dir: str | Path | None,
+    *,
+    namespace: str | None = None,
+    params: str | None = None,
+    overrides: Sequence[str] = (),
+    baseline: str | None = None,
+    topics: Mapping[str, str] | None = None,
+    storage: str | None = None,
+    plots: bool = False,
+    progress: bool = False,
+) -> ReplayResult:
+    """Replay one wheelset ``namespace`` of one bag; the stable entry point of the engine.
+
+    ``replay_bag(bag_path, out_dir, *, namespace=None, params=None, overrides=(),
+    baseline=None, topics=None, storage=None, plots=False, progress=False) -> ReplayResult``
+
+    - ``bag_path``: bag directory or .db3/.mcap file; ``namespace``: of the input topics
+      (None: the only one in the bag); ``topics``: ``{role: topic}`` overrides (as ``--topic``).
+    - ``params``: a parameter YAML file (the nodes' sections; None: the installed default);
+      ``overrides``: ``KEY=VALUE`` items (as ``--set``); ``baseline``: a report.json giving the
+      baselines (as ``--baseline``). Unknown parameter names are refused (ParameterError).
+    - ``out_dir``: where report.json, the output bag (``storage``: its format, the input's by
+      default) and, with ``plots``, the PNGs go; None: nothing is written, the report only.
+    - Returns :class:`ReplayResult` (``.report``: report.json's dict; ``.data_start_s``).
+      Raises the package's errors only (ParameterError, BagError, InputError).
+    """
+    options = ReplayOptions(
+        params_file=params,
+        overrides=tuple(overrides),
+        baseline=baseline,
+        storage=storage,
+        topics=dict(topics or {}),
+        namespace=namespace,
+        plots=plots,
+        progress=progress,
+    )
+    return _run(bag_path, None if out_dir is None else Path(out_dir), options)
+
+
+def _run(bag: str | Path, out: Path | None, options: ReplayOptions) -> ReplayResult:
     t_start = time.perf_counter()
-    out = Path(out_dir)
     params = pipeline_params(options)
     frf_parameter_set(params)  # bad FRF parameters fail before the bag is opened
     timings: dict[str, float] = {}
+    bag_out: Path | None = None
     with BagReader(bag) as reader:
         inputs = select_inputs(bag, reader.topics, options.namespace, options.topics)
         fs = None if params.sample_rate_given else _sample_rate(reader, inputs)
-        storage = options.storage or reader.storage
-        if out.exists() and not out.is_dir():
-            raise BagError(f"output {out}: exists and is not a directory")
-        out.mkdir(parents=True, exist_ok=True)
-        bag_out = out / "bag"
-        if bag_out.exists():
-            raise BagError(f"output bag {bag_out}: exists already (not overwriting)")
         t0, t1 = reader.start_ns * 1e-9, reader.end_ns * 1e-9
-        progress = _Progress(options.progress, reader.start_ns, reader.end_ns)
-        with BagWriter(bag_out, storage) as writer:
-            run = _Replay(params, inputs, writer, t0, t1, fs)
-            for blk in iter_signal_blocks(reader, inputs):
-                run.feed(blk)
-                if not isinstance(blk, str):
-                    progress.update(blk.log_ns)
-            run.flush()
-            progress.done()
-            run.write_frf()
+        progress = Progress(options.progress, reader.start_ns, reader.end_ns)
+        if out is None:
+            run = _Replay(params, inputs, None, t0, t1, fs)
+            _stream(run, reader, inputs, progress)
+        else:
+            if out.exists() and not out.is_dir():
+                raise BagError(f"output {out}: exists and is not a directory")
+            out.mkdir(parents=True, exist_ok=True)
+            bag_out = out / "bag"
+            if bag_out.exists():
+                raise BagError(f"output bag {bag_out}: exists already (not overwriting)")
+            with BagWriter(bag_out, options.storage or reader.storage) as writer:
+                run = _Replay(params, inputs, writer, t0, t1, fs)
+                _stream(run, reader, inputs, progress)
+                run.write_frf()
     timings["replay_s"] = time.perf_counter() - t_start
     report = run.report()
-    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
     plots: list[Path] = []
-    if options.plots:
-        from .plots import plot_all
+    if out is not None:
+        (out / "report.json").write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+        if options.plots:
+            from .plots import plot_all  # matplotlib: optional (plots.py says so when missing)
 
-        t_plot = time.perf_counter()
-        plots = plot_all(run, out)
-        timings["plots_s"] = time.perf_counter() - t_plot
-    return ReplayResult(report, out, bag_out, plots, inputs, timings, run.messages)
-
-
-def format_summary(result: ReplayResult) -> str:
-    """A few lines for a person: status, modes, deflection, input."""
-    r = result.report
-    lines = [f"status {r['status']}"]
-    for m in r["modes"]:
-        f = m["frequency_hz"]
-        if f is None:
-            lines.append(f"  {m['name']}: no estimate ({m['status']})")
-            continue
-        lines.append(
-            f"  {m['name']}: {f:9.4f} Hz +- {m['sigma_hz']:.4f}  baseline {m['baseline_hz']:.4f}"
-            f" ({m['baseline_source']})  shift {m['shift_hz']:+.4f} Hz "
-            f"({m['shift_percent']:+.3f} %)  {m['status']}"
-        )
-    for name, d in r["deflection"].items():
-        if d["rms_m"] is not None:
-            lines.append(
-                f"  bending {name:12s} rms {d['rms_m'] * 1e6:8.3f} um  peak "
-                f"{d['peak_m'] * 1e6:8.3f} um"
-            )
-    i = r["input"]
-    lines.append(
-        f"  input {i['duration_s']:.3f} s, {i['samples']} samples, {i['rejected']} rejected"
-    )
-    return "\n".join(lines)
+            t_plot = time.perf_counter()
+            plots = plot_all(run, out)
+            timings["plots_s"] = time.perf_counter() - t_plot
+    start = run.t_first if math.isfinite(run.t_first) else None
+    return ReplayResult(report, out, bag_out, plots, inputs, timings, run.messages, start)
 
 
-def run(args: argparse.Namespace) -> int:
-    options = ReplayOptions(
-        params_file=args.params,
-        overrides=tuple(args.set),
-        baseline=args.baseline,
-        storage=args.storage,
-        topics=parse_topic_overrides(args.topic),
-        namespace=args.namespace,
-        plots=not args.no_plots,
-        progress=bool(args.progress or sys.stderr.isatty()),
-    )
-    try:
-        result = replay(args.bag, args.output, options)
-    except WheelsetMonitorError:
-        raise
-    except OSError as err:
-        raise BagError(f"replay of {args.bag}: {err}") from err
-    if not args.quiet:
-        print(format_summary(result))
-        print(f"wrote {result.out_dir / 'report.json'}, {result.bag}, {len(result.plots)} plots")
-    return 0
+def _stream(run: _Replay, reader: BagReader, inputs: InputTopics, progress: Progress) -> None:
+    for blk in iter_signal_blocks(reader, inputs):
+        run.feed(blk)
+        if not isinstance(blk, str):
+            progress.update(blk.log_ns)
+    run.flush()
+    progress.done()

@@ -1,9 +1,11 @@
-"""Frozen, validated parameters of the wheelset and of its model.
+"""Frozen, validated parameters of the wheelset and of its model, and their YAML files.
 
-The keys are those of ``shared/docs/interface.md`` (``wheelset.*`` and ``model.*``), read from a
-ROS 2 parameter YAML file (``/**: ros__parameters: ...``), from ROS parameters, or from
-``--set KEY=VALUE`` overrides. Every invalid value raises :class:`ParameterError` naming the
-parameter and the value.
+The keys (``wheelset.*`` and ``model.*``; see ``docs/parameters.md``) are read from a ROS 2
+parameter YAML file (``/**: ros__parameters: ...``), from ROS parameters, or from ``--set
+KEY=VALUE`` overrides. Each is described once, in :data:`WHEELSET_PARAMETERS` and
+:data:`MODEL_PARAMETERS` (the schema: default, unit, range, description); the dataclasses take
+their defaults and their checks from there. Every invalid value raises :class:`ParameterError`
+naming the parameter and the value.
 """
 
 from __future__ import annotations
@@ -20,8 +22,11 @@ from typing import Any
 import yaml
 
 from ..errors import ParameterError
+from .schema import Param, Schema, did_you_mean, finite_number
 
 __all__ = [
+    "MODEL_PARAMETERS",
+    "WHEELSET_PARAMETERS",
     "ModelParams",
     "WheelsetParams",
     "apply_overrides",
@@ -35,76 +40,204 @@ __all__ = [
     "with_changes",
 ]
 
+_MASS = "heavier than a locomotive"
+_INERTIA = "beyond any wheel or gear"
 
-def finite_number(name: str, value: Any) -> float:
-    """Return ``value`` as a finite float, or raise naming parameter ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"parameter {name}: expected a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ParameterError(f"parameter {name}: must be finite, got {value!r}")
-    return v
+#: ``wheelset.*``: the geometry and inertia of a driving wheelset (the paper's 060EA).
+WHEELSET_PARAMETERS = Schema(
+    (
+        Param("wheelset.id", "060EA-axle-1", "", "hardware_id in diagnostics", kind="text", lo=1),
+        Param(
+            "wheelset.axle_length",
+            2.11,
+            "m",
+            "axle length l",
+            lo=0.3,
+            why_lo="shorter than any rail axle",
+            hi=10.0,
+            why_hi="longer than any rail axle",
+        ),
+        Param(
+            "wheelset.axle_diameter",
+            0.1991,
+            "m",
+            "axle diameter d",
+            lo=0.01,
+            why_lo="thinner than any rail axle",
+            hi=2.0,
+            why_hi="thicker than any rail axle",
+        ),
+        Param(
+            "wheelset.youngs_modulus",
+            2.1e11,
+            "Pa",
+            "Young's modulus E",
+            lo=1e9,
+            why_lo="softer than any axle material",
+            hi=1e13,
+            why_hi="stiffer than any solid",
+        ),
+        Param(
+            "wheelset.density",
+            7850.0,
+            "kg/m^3",
+            "density rho",
+            lo=100.0,
+            why_lo="lighter than any axle material",
+            hi=1e5,
+            why_hi="denser than any metal",
+        ),
+        Param(
+            "wheelset.wheel_mass",
+            500.0,
+            "kg",
+            "mass of each wheel M_r",
+            lo=0.0,
+            lo_open=True,
+            hi=1e5,
+            why_hi=_MASS,
+        ),
+        Param(
+            "wheelset.wheel_inertia",
+            48.82,
+            "kg m^2",
+            "rotary inertia of each wheel J_r",
+            lo=0.0,
+            hi=1e5,
+            why_hi=_INERTIA,
+        ),
+        Param(
+            "wheelset.wheel_position",
+            0.305,
+            "m",
+            "wheel position a from each axle end",
+            lo=0.0,
+            why_lo="wheel off the axle",
+        ),
+        Param(
+            "wheelset.gear_mass",
+            350.0,
+            "kg",
+            "gear mass M_c (0 = no gear)",
+            lo=0.0,
+            hi=1e5,
+            why_hi=_MASS,
+        ),
+        Param(
+            "wheelset.gear_inertia",
+            17.0,
+            "kg m^2",
+            "gear rotary inertia J_c",
+            lo=0.0,
+            hi=1e5,
+            why_hi=_INERTIA,
+        ),
+        Param(
+            "wheelset.gear_position",
+            0.52,
+            "m",
+            "gear position c from x = 0",
+            lo=0.0,
+            why_lo="gear off the axle",
+        ),
+        Param(
+            "wheelset.wheel_polar_inertia",
+            48.82,
+            "kg m^2",
+            "polar inertia of each wheel about the axle (docs/rotation.md)",
+            lo=0.0,
+            hi=1e5,
+            why_hi=_INERTIA,
+        ),
+        Param(
+            "wheelset.gear_polar_inertia",
+            17.0,
+            "kg m^2",
+            "polar inertia of the gear about the axle (docs/rotation.md)",
+            lo=0.0,
+            hi=1e5,
+            why_hi=_INERTIA,
+        ),
+        Param(
+            "wheelset.wheel_radius",
+            0.625,
+            "m",
+            "wheel rolling radius (spin = speed / radius)",
+            lo=0.0,
+            lo_open=True,
+            hi=2.0,
+            why_hi="larger than any rail wheel",
+        ),
+    )
+)
+
+#: ``model.*``: the options of the modal model.
+MODEL_PARAMETERS = Schema(
+    (
+        Param(
+            "model.elastic_modes",
+            2,
+            "",
+            "number of elastic modes (2 = the paper's model)",
+            kind="integer",
+            lo=1,
+            hi=200,
+        ),
+        Param(
+            "model.damping_ratio",
+            0.02,
+            "1",
+            "modal viscous damping ratio of the elastic modes",
+            lo=0.0,
+            hi=1.0,
+            hi_open=True,
+        ),
+    )
+)
 
 
-def _positive(name: str, value: float) -> None:
-    if not value > 0.0:
-        raise ParameterError(f"parameter {name}: must be > 0, got {value!r}")
+def _d(schema: Schema, name: str) -> Any:
+    return schema[name].default
 
 
-def _non_negative(name: str, value: float) -> None:
-    if not value >= 0.0:
-        raise ParameterError(f"parameter {name}: must be >= 0, got {value!r}")
+def _check_fields(obj: Any, schema: Schema, prefix: str) -> None:
+    for f in fields(obj):
+        object.__setattr__(obj, f.name, schema[prefix + f.name].check(getattr(obj, f.name)))
+
+
+def _from_mapping(cls: Any, schema: Schema, prefix: str, values: Mapping[str, Any]) -> Any:
+    known = [f.name for f in fields(cls)]
+    for key in values:
+        if key not in known:
+            raise ParameterError(
+                f"parameter {prefix}{key}: unknown{did_you_mean(prefix + key, schema.names)}"
+            )
+    return cls(**dict(values))
 
 
 @dataclass(frozen=True)
 class WheelsetParams:
-    """Geometry and inertia of a driving wheelset (SI units). Defaults: the paper's 060EA."""
+    """Geometry and inertia of a driving wheelset (SI units; :data:`WHEELSET_PARAMETERS`)."""
 
-    id: str = "060EA-axle-1"
-    axle_length: float = 2.11  # l [m]
-    axle_diameter: float = 0.1991  # d [m]
-    youngs_modulus: float = 2.1e11  # E [Pa]
-    density: float = 7850.0  # rho [kg/m^3]
-    wheel_mass: float = 500.0  # M_r [kg]
-    wheel_inertia: float = 48.82  # J_r [kg m^2]
-    wheel_position: float = 0.305  # a [m] from each end
-    gear_mass: float = 350.0  # M_c [kg]
-    gear_inertia: float = 17.0  # J_c [kg m^2]
-    gear_position: float = 0.52  # c [m] from x = 0
-    wheel_polar_inertia: float = 48.82  # [kg m^2] about the axle, each wheel (docs/rotation.md)
-    gear_polar_inertia: float = 17.0  # [kg m^2] about the axle (docs/rotation.md)
-    wheel_radius: float = 0.625  # rolling radius [m] (1.25 m wheel): spin = speed / radius
+    id: str = _d(WHEELSET_PARAMETERS, "wheelset.id")
+    axle_length: float = _d(WHEELSET_PARAMETERS, "wheelset.axle_length")
+    axle_diameter: float = _d(WHEELSET_PARAMETERS, "wheelset.axle_diameter")
+    youngs_modulus: float = _d(WHEELSET_PARAMETERS, "wheelset.youngs_modulus")
+    density: float = _d(WHEELSET_PARAMETERS, "wheelset.density")
+    wheel_mass: float = _d(WHEELSET_PARAMETERS, "wheelset.wheel_mass")
+    wheel_inertia: float = _d(WHEELSET_PARAMETERS, "wheelset.wheel_inertia")
+    wheel_position: float = _d(WHEELSET_PARAMETERS, "wheelset.wheel_position")
+    gear_mass: float = _d(WHEELSET_PARAMETERS, "wheelset.gear_mass")
+    gear_inertia: float = _d(WHEELSET_PARAMETERS, "wheelset.gear_inertia")
+    gear_position: float = _d(WHEELSET_PARAMETERS, "wheelset.gear_position")
+    wheel_polar_inertia: float = _d(WHEELSET_PARAMETERS, "wheelset.wheel_polar_inertia")
+    gear_polar_inertia: float = _d(WHEELSET_PARAMETERS, "wheelset.gear_polar_inertia")
+    wheel_radius: float = _d(WHEELSET_PARAMETERS, "wheelset.wheel_radius")
 
     def __post_init__(self) -> None:
-        if not isinstance(self.id, str) or not self.id:
-            raise ParameterError(
-                f"parameter wheelset.id: expected a non-empty string, got {self.id!r}"
-            )
-        for f in fields(self):
-            if f.name == "id":
-                continue
-            object.__setattr__(
-                self, f.name, finite_number(f"wheelset.{f.name}", getattr(self, f.name))
-            )
-        for name in (
-            "axle_length",
-            "axle_diameter",
-            "youngs_modulus",
-            "density",
-            "wheel_mass",
-            "wheel_radius",
-        ):
-            _positive(f"wheelset.{name}", getattr(self, name))
-        for name in (
-            "wheel_inertia",
-            "gear_mass",
-            "gear_inertia",
-            "wheel_polar_inertia",
-            "gear_polar_inertia",
-        ):
-            _non_negative(f"wheelset.{name}", getattr(self, name))
+        _check_fields(self, WHEELSET_PARAMETERS, "wheelset.")
         length = self.axle_length
-        if not 0.0 <= self.wheel_position <= length:
+        if not self.wheel_position <= length:
             raise ParameterError(
                 f"parameter wheelset.wheel_position: wheel off the axle (0 <= a <= {length} m), "
                 f"got {self.wheel_position!r}"
@@ -114,7 +247,7 @@ class WheelsetParams:
                 f"parameter wheelset.wheel_position: wheels overlap (a must be < l/2 = "
                 f"{length / 2.0} m), got {self.wheel_position!r}"
             )
-        if not 0.0 <= self.gear_position <= length:
+        if not self.gear_position <= length:
             raise ParameterError(
                 f"parameter wheelset.gear_position: gear off the axle (0 <= c <= {length} m), "
                 f"got {self.gear_position!r}"
@@ -164,38 +297,25 @@ class WheelsetParams:
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> WheelsetParams:
         """Build from ``{"axle_length": ..., ...}`` (keys without the ``wheelset.`` prefix)."""
-        known = {f.name for f in fields(cls)}
-        for key in values:
-            if key not in known:
-                raise ParameterError(f"parameter wheelset.{key}: unknown (known: {sorted(known)})")
-        return cls(**dict(values))
+        result: WheelsetParams = _from_mapping(cls, WHEELSET_PARAMETERS, "wheelset.", values)
+        return result
 
 
 @dataclass(frozen=True)
 class ModelParams:
-    """Options of the model: number of elastic modes and modal damping."""
+    """Options of the model (:data:`MODEL_PARAMETERS`): elastic modes, modal damping."""
 
-    elastic_modes: int = 2
-    damping_ratio: float = 0.02
+    elastic_modes: int = _d(MODEL_PARAMETERS, "model.elastic_modes")
+    damping_ratio: float = _d(MODEL_PARAMETERS, "model.damping_ratio")
 
     def __post_init__(self) -> None:
-        n = self.elastic_modes
-        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 200:
-            raise ParameterError(
-                f"parameter model.elastic_modes: expected an integer in 1..200, got {n!r}"
-            )
-        z = finite_number("model.damping_ratio", self.damping_ratio)
-        if not 0.0 <= z < 1.0:
-            raise ParameterError(f"parameter model.damping_ratio: must be in [0, 1), got {z!r}")
-        object.__setattr__(self, "damping_ratio", z)
+        _check_fields(self, MODEL_PARAMETERS, "model.")
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> ModelParams:
-        known = {f.name for f in fields(cls)}
-        for key in values:
-            if key not in known:
-                raise ParameterError(f"parameter model.{key}: unknown (known: {sorted(known)})")
-        return cls(**dict(values))
+        """Build from ``{"elastic_modes": ..., ...}`` (keys without the ``model.`` prefix)."""
+        result: ModelParams = _from_mapping(cls, MODEL_PARAMETERS, "model.", values)
+        return result
 
 
 class _ParameterLoader(yaml.SafeLoader):

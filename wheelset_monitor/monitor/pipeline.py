@@ -43,12 +43,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..config.params import ModelParams, WheelsetParams
+from ..config.schema import Param, Schema
 from ..errors import InputError, ParameterError
 from ..model.modal import WheelsetModel, build_model
 from ..signals.guard import GuardOptions, SignalLimits, TimeBaseGuard
+from ..status import LEVEL_NAMES, STALE, format_value
 from .frf import FrfConfig, FrfEstimate, FrfEstimator
 from .tracker import (
-    LEVEL_NAMES,
     Baseline,
     DetectorConfig,
     ModeEstimate,
@@ -57,11 +58,11 @@ from .tracker import (
     ResonanceTracker,
     ShiftDetector,
     TrackerConfig,
-    _num,
     baselines_from_report,
 )
 
 __all__ = [
+    "MAX_SEGMENT_SAMPLES",
     "MODE_NAMES",
     "PARAMETERS",
     "FrfMonitorParams",
@@ -73,71 +74,232 @@ __all__ = [
 #: Names of the tracked modes (mode_1 near 90 Hz, mode_2 near 191 Hz for the 060EA).
 MODE_NAMES: tuple[str, str] = ("mode_1", "mode_2")
 
-#: The pipeline's parameters: (dotted name, default, description with unit). ROS parameter
-#: names and YAML keys are the same; the node declares exactly these.
-PARAMETERS: tuple[tuple[str, Any, str], ...] = (
-    ("sample_rate_hz", 2000.0, "nominal sample rate of the aligned inputs [Hz]"),
-    ("frf.segment_s", 4.0, "Welch segment length [s] (line spacing 1/segment_s)"),
-    ("frf.overlap", 0.5, "segment overlap fraction [0, 0.95]"),
-    ("frf.window", "hann", "window name (scipy.signal.get_window)"),
-    ("frf.averaging", "exponential", "'exponential' (live) or 'linear' (all data equally)"),
-    ("frf.memory_s", 60.0, "exponential averaging memory [s]: variance of a linear average"),
-    ("frf.detrend", "linear", "per-segment static-load removal: 'linear' or 'constant'"),
-    ("frf.fmin_hz", 1.0, "lowest FRF line kept [Hz]"),
-    ("frf.fmax_hz", 500.0, "highest FRF line kept [Hz] (clipped to Nyquist)"),
-    ("frf.max_condition", 100.0, "cond(Gxx) above which the 2x2 FRF is not identifiable"),
-    ("tracker.prior_hz", [0.0, 0.0], "priors of mode_1, mode_2 [Hz]; 0 = the model's"),
-    ("tracker.damping_prior", 0.0, "prior damping ratio [1]; 0 = model.damping_ratio"),
-    ("tracker.search_fraction", 0.15, "coarse search band: prior (1 -/+ this)"),
-    ("tracker.fit_halfwidth", 3.0, "fit band half-width in units of zeta f"),
-    ("tracker.min_averages", 6.0, "no fit below this many independent averages n_d"),
-    ("tracker.max_chi2", 10.0, "a fit with a larger reduced chi-square is rejected"),
+_N = "numbers"
+
+
+def _p(name: str, default: Any, unit: str, text: str, **rng: Any) -> Param:
+    return Param(name, default, unit, text, **rng)
+
+
+#: The pipeline's parameters (ROS parameter names and YAML keys are the same; the FRF monitor
+#: node declares these and its own, :mod:`wheelset_monitor.monitor.params`).
+PARAMETERS = Schema(
     (
-        "tracker.sigma_floor_factor",
-        0.1,
-        "a fit with sigma below this x sqrt(B / (3 T SNR_pk)) is rejected",
-    ),
-    ("monitor.update_period_s", 1.0, "refit period [s of data time]"),
-    ("monitor.baseline_hz", [0.0, 0.0], "baseline of mode_1, mode_2 [Hz]; 0 = report/model"),
-    ("monitor.baseline_sigma_hz", [0.0, 0.0], "standard uncertainty of the baselines [Hz]"),
-    ("monitor.baseline_report", "", "commissioning report.json giving the baselines"),
-    ("monitor.warn_sigma", 4.7, "WARN when |shift| >= this many combined sigmas"),
-    ("monitor.error_sigma", 7.0, "ERROR when |shift| >= this many combined sigmas"),
-    (
-        "monitor.min_shift_percent",
-        0.2,
-        "WARN floor of |shift| [%] (ERROR: 2x) vs a measured baseline",
-    ),
-    ("monitor.model_min_shift_percent", 10.0, "the floor [%] when the baseline is the model"),
-    ("monitor.hysteresis_sigma", 1.0, "a level is left this many sigmas below its threshold"),
-    ("monitor.min_coherence", 0.5, "no verdict below this mean coherence in the fit band"),
-    ("monitor.min_averaging_s", 30.0, "no verdict before this much averaged data [s]"),
+        _p(
+            "sample_rate_hz",
+            2000.0,
+            "Hz",
+            "nominal sample rate of the aligned inputs",
+            lo=0.0,
+            lo_open=True,
+            hi=1e5,
+            why_hi="faster than any accelerometer stream here",
+        ),
+        _p(
+            "frf.segment_s",
+            4.0,
+            "s",
+            "Welch segment length (line spacing 1/segment_s)",
+            lo=0.0,
+            lo_open=True,
+            hi=600.0,
+            why_hi="memory: the Welch buffers",
+        ),
+        _p("frf.overlap", 0.5, "1", "segment overlap fraction", lo=0.0, hi=0.95),
+        _p("frf.window", "hann", "", "window name (scipy.signal.get_window)", kind="text", lo=1),
+        _p(
+            "frf.averaging",
+            "exponential",
+            "",
+            "live: exponential; all data equally: linear",
+            kind="text",
+            choices=("exponential", "linear"),
+        ),
+        _p(
+            "frf.memory_s",
+            60.0,
+            "s",
+            "exponential averaging memory: variance of a linear average over this long",
+            lo=0.0,
+            lo_open=True,
+            hi=86400.0,
+            why_hi="longer than a day: the average would never follow a change",
+        ),
+        _p(
+            "frf.detrend",
+            "linear",
+            "",
+            "per-segment static-load removal",
+            kind="text",
+            choices=("linear", "constant"),
+        ),
+        _p("frf.fmin_hz", 1.0, "Hz", "lowest FRF line kept", lo=0.0, hi=1e5),
+        _p(
+            "frf.fmax_hz",
+            500.0,
+            "Hz",
+            "highest FRF line kept (clipped to Nyquist)",
+            lo=0.0,
+            lo_open=True,
+            hi=1e5,
+        ),
+        _p(
+            "frf.max_condition",
+            100.0,
+            "1",
+            "cond(Gxx) above which the 2x2 FRF is not identifiable",
+            lo=1.0,
+            lo_open=True,
+        ),
+        _p(
+            "tracker.prior_hz",
+            (0.0, 0.0),
+            "Hz",
+            "priors of mode_1, mode_2; 0 = the model's",
+            kind=_N,
+            count=2,
+            lo=0.0,
+        ),
+        _p(
+            "tracker.damping_prior",
+            0.0,
+            "1",
+            "prior damping ratio; 0 = model.damping_ratio",
+            lo=0.0,
+            hi=0.5,
+            hi_open=True,
+        ),
+        _p(
+            "tracker.search_fraction",
+            0.15,
+            "1",
+            "coarse search band: prior (1 -/+ this)",
+            lo=0.0,
+            lo_open=True,
+            hi=0.5,
+            hi_open=True,
+        ),
+        _p(
+            "tracker.fit_halfwidth",
+            3.0,
+            "1",
+            "fit band half-width in units of zeta f",
+            lo=0.5,
+            hi=20.0,
+        ),
+        _p(
+            "tracker.min_averages",
+            6.0,
+            "1",
+            "no fit below this many independent averages n_d",
+            lo=1.0,
+        ),
+        _p(
+            "tracker.max_chi2",
+            10.0,
+            "1",
+            "a fit with a larger reduced chi-square is rejected",
+            lo=0.0,
+            lo_open=True,
+        ),
+        _p(
+            "tracker.sigma_floor_factor",
+            0.1,
+            "1",
+            "a fit with sigma below this x sqrt(B / (3 T SNR_pk)) is rejected",
+            lo=0.0,
+            hi=1.0,
+        ),
+        _p(
+            "monitor.update_period_s",
+            1.0,
+            "s",
+            "refit period (data time)",
+            lo=0.0,
+            lo_open=True,
+            hi=3600.0,
+        ),
+        _p(
+            "monitor.baseline_hz",
+            (0.0, 0.0),
+            "Hz",
+            "baseline of mode_1, mode_2; 0 = report/model",
+            kind=_N,
+            count=2,
+            lo=0.0,
+        ),
+        _p(
+            "monitor.baseline_sigma_hz",
+            (0.0, 0.0),
+            "Hz",
+            "standard uncertainty of the baselines",
+            kind=_N,
+            count=2,
+            lo=0.0,
+        ),
+        _p(
+            "monitor.baseline_report",
+            "",
+            "",
+            "commissioning report.json giving the baselines",
+            kind="text",
+        ),
+        _p(
+            "monitor.warn_sigma",
+            4.7,
+            "1",
+            "WARN when |shift| >= this many combined sigmas",
+            lo=0.0,
+        ),
+        _p(
+            "monitor.error_sigma",
+            7.0,
+            "1",
+            "ERROR when |shift| >= this many combined sigmas",
+            lo=0.0,
+        ),
+        _p(
+            "monitor.min_shift_percent",
+            0.2,
+            "%",
+            "WARN floor of |shift| (ERROR: 2x) vs a measured baseline",
+            lo=0.0,
+        ),
+        _p(
+            "monitor.model_min_shift_percent",
+            10.0,
+            "%",
+            "the floor when the baseline is the model",
+            lo=0.0,
+        ),
+        _p(
+            "monitor.hysteresis_sigma",
+            1.0,
+            "1",
+            "a level is left this many sigmas below its threshold",
+            lo=0.0,
+        ),
+        _p(
+            "monitor.min_coherence",
+            0.5,
+            "1",
+            "no verdict below this mean coherence in the fit band",
+            lo=0.0,
+            hi=1.0,
+        ),
+        _p(
+            "monitor.min_averaging_s",
+            30.0,
+            "s",
+            "no verdict before this much averaged data",
+            lo=0.0,
+        ),
+    )
 )
 
-_DEFAULTS = {name: default for name, default, _ in PARAMETERS}
-
-
-def format_value(v: float) -> str:
-    """A KeyValue string for a float: 9 significant digits, "nan" when unknown."""
-    return "nan" if not math.isfinite(v) else f"{v:.9g}"
-
-
-def _pair(name: str, value: Any) -> tuple[float, float]:
-    if isinstance(value, (str, bytes)):
-        raise ParameterError(f"parameter {name}: expected two numbers, got {value!r}")
-    try:
-        vals = [float(v) for v in value]
-    except (TypeError, ValueError):
-        raise ParameterError(f"parameter {name}: expected two numbers, got {value!r}") from None
-    if len(vals) != 2 or not all(math.isfinite(v) and v >= 0.0 for v in vals):
-        raise ParameterError(f"parameter {name}: expected two finite numbers >= 0, got {value!r}")
-    return vals[0], vals[1]
-
-
-def _text(name: str, value: Any) -> str:
-    if not isinstance(value, str):
-        raise ParameterError(f"parameter {name}: expected a string, got {value!r}")
-    return value
+#: Samples of one Welch segment above which the buffers (5 x n doubles, 16 complex spectra of
+#: n / 2 lines) would take more than about 100 MB.
+MAX_SEGMENT_SAMPLES = 2**19
 
 
 @dataclass(frozen=True)
@@ -168,28 +330,33 @@ class FrfMonitorParams:
         """
         ws = wheelset if wheelset is not None else WheelsetParams()
         mp = model if model is not None else ModelParams()
-        v = {**_DEFAULTS, **{k: flat[k] for k in _DEFAULTS if k in flat}}
-        fs = _num("sample_rate_hz", v["sample_rate_hz"])
-        if not fs > 0.0:
-            raise ParameterError(f"parameter sample_rate_hz: must be > 0, got {fs}")
+        v = PARAMETERS.validate(flat)
+        fs = v["sample_rate_hz"]
+        nper = v["frf.segment_s"] * fs
+        if nper > MAX_SEGMENT_SAMPLES:
+            raise ParameterError(
+                f"parameter frf.segment_s: {v['frf.segment_s']:g} s at sample_rate_hz "
+                f"{fs:g} Hz is {nper:.0f} samples per segment, more than {MAX_SEGMENT_SAMPLES} "
+                f"(memory: the Welch buffers)"
+            )
         frf = FrfConfig(
             sample_rate_hz=fs,
-            segment_s=_num("frf.segment_s", v["frf.segment_s"]),
-            overlap=_num("frf.overlap", v["frf.overlap"]),
-            window=_text("frf.window", v["frf.window"]),
-            averaging=_text("frf.averaging", v["frf.averaging"]),  # type: ignore[arg-type]
-            memory_s=_num("frf.memory_s", v["frf.memory_s"]),
-            detrend=_text("frf.detrend", v["frf.detrend"]),  # type: ignore[arg-type]
-            fmin_hz=_num("frf.fmin_hz", v["frf.fmin_hz"]),
-            fmax_hz=_num("frf.fmax_hz", v["frf.fmax_hz"]),
-            max_condition=_num("frf.max_condition", v["frf.max_condition"]),
+            segment_s=v["frf.segment_s"],
+            overlap=v["frf.overlap"],
+            window=v["frf.window"],
+            averaging=v["frf.averaging"],
+            memory_s=v["frf.memory_s"],
+            detrend=v["frf.detrend"],
+            fmin_hz=v["frf.fmin_hz"],
+            fmax_hz=v["frf.fmax_hz"],
+            max_condition=v["frf.max_condition"],
         )
         tracker = TrackerConfig(
-            search_fraction=_num("tracker.search_fraction", v["tracker.search_fraction"]),
-            fit_halfwidth=_num("tracker.fit_halfwidth", v["tracker.fit_halfwidth"]),
-            min_averages=_num("tracker.min_averages", v["tracker.min_averages"]),
-            max_chi2=_num("tracker.max_chi2", v["tracker.max_chi2"]),
-            sigma_floor_factor=_num("tracker.sigma_floor_factor", v["tracker.sigma_floor_factor"]),
+            **{
+                f.name: v[f"tracker.{f.name}"]
+                for f in fields(TrackerConfig)
+                if f"tracker.{f.name}" in v
+            }
         )
         mobj = model_obj if model_obj is not None else build_model(ws, mp)
         fn = mobj.natural_frequencies_hz
@@ -197,8 +364,8 @@ class FrfMonitorParams:
             raise ParameterError(
                 f"parameter model.elastic_modes: need >= 2 elastic modes to track, got {fn.size}"
             )
-        prior_hz = _pair("tracker.prior_hz", v["tracker.prior_hz"])
-        zeta = _num("tracker.damping_prior", v["tracker.damping_prior"])
+        prior_hz = v["tracker.prior_hz"]
+        zeta = v["tracker.damping_prior"]
         zeta = zeta if zeta > 0.0 else (mp.damping_ratio if mp.damping_ratio > 0 else 0.02)
         priors = tuple(
             ModePrior(name, p if p > 0.0 else float(fn[i]), zeta)
@@ -214,9 +381,9 @@ class FrfMonitorParams:
                     f"({lo:.1f}-{hi:.1f} Hz) leaves [{frf.fmin_hz}, {fmax}] Hz (Nyquist of "
                     f"sample_rate_hz {fs} Hz: {fs / 2.0} Hz)"
                 )
-        base_hz = _pair("monitor.baseline_hz", v["monitor.baseline_hz"])
-        base_sig = _pair("monitor.baseline_sigma_hz", v["monitor.baseline_sigma_hz"])
-        report = _text("monitor.baseline_report", v["monitor.baseline_report"])
+        base_hz = v["monitor.baseline_hz"]
+        base_sig = v["monitor.baseline_sigma_hz"]
+        report = v["monitor.baseline_report"]
         try:
             from_report = baselines_from_report(report, MODE_NAMES) if report else {}
         except InputError as err:
@@ -233,9 +400,7 @@ class FrfMonitorParams:
         detector = DetectorConfig(
             **{f.name: v[f"monitor.{f.name}"] for f in fields(DetectorConfig)}
         )
-        upd = _num("monitor.update_period_s", v["monitor.update_period_s"])
-        if not upd > 0.0:
-            raise ParameterError(f"parameter monitor.update_period_s: must be > 0, got {upd}")
+        upd = v["monitor.update_period_s"]
         return cls(ws, mp, frf, tracker, (priors[0], priors[1]), baselines, detector, upd)
 
 
@@ -521,14 +686,14 @@ class FrfMonitorPipeline:
                 "baseline_source": base.source,
                 "shift_hz": num(v.shift_hz) if v else None,
                 "shift_percent": num(v.shift_percent) if v else None,
-                "status": LEVEL_NAMES[v.level] if v else LEVEL_NAMES[3],
+                "status": LEVEL_NAMES[v.level] if v else LEVEL_NAMES[STALE],
             }
             if e is None or v is None:
                 mode["reason"] = self._no_estimate_reason()
             elif mode["frequency_hz"] is None:
                 mode["reason"] = f"no frequency from the latest fit: {e.message or v.message}"
                 if prior.name not in self.detector.levels:  # never a verdict: not "OK"
-                    mode["status"] = LEVEL_NAMES[3]
+                    mode["status"] = LEVEL_NAMES[STALE]
             out.append(mode)
         return out
 

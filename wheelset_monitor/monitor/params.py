@@ -1,0 +1,169 @@
+"""The FRF monitor node's parameters (one table) and the one function that builds its monitor.
+
+:data:`PARAMETERS` are the node's own parameters besides ``wheelset.*``, ``model.*`` and the
+pipeline's (:data:`wheelset_monitor.monitor.pipeline.PARAMETERS`); :data:`SCHEMA` is everything
+the node declares. :func:`monitor_settings` validates a flat mapping of values into
+:class:`MonitorSettings`; :func:`build_frf_monitor` builds the :class:`FrfMonitor` (aligner,
+pipeline, status rules) of those settings. The live node and the offline replay both call
+these two, so they run the same monitor from the same validated values.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..config.params import MODEL_PARAMETERS, WHEELSET_PARAMETERS, split_sections
+from ..config.schema import Param, Schema
+from ..errors import ParameterError, WheelsetMonitorError
+from ..model.modal import WheelsetModel
+from .pipeline import PARAMETERS as PIPELINE_PARAMETERS
+from .pipeline import FrfMonitorParams, FrfMonitorPipeline
+from .status import FrfMonitor
+
+__all__ = ["PARAMETERS", "SCHEMA", "MonitorSettings", "build_frf_monitor", "monitor_settings"]
+
+_FLOOR = "more often costs a core for nothing"
+
+#: The FRF monitor node's own parameters (besides wheelset.*, model.* and the pipeline's).
+PARAMETERS = Schema(
+    (
+        Param(
+            "align_tolerance_s",
+            0.0,
+            "s",
+            "stamps of one sample closer than this pair; 0 = 0.25 / sample_rate_hz",
+            lo=0.0,
+            hi=1.0,
+        ),
+        Param(
+            "align_horizon_s",
+            2.0,
+            "s",
+            "how long an unpaired sample waits (data time; keep it above a batch's duration)",
+            lo=0.0,
+            lo_open=True,
+            hi=600.0,
+            why_hi="memory: samples held that long",
+        ),
+        Param(
+            "diagnostics_period_s",
+            1.0,
+            "s",
+            "period of /diagnostics (node clock)",
+            lo=0.01,
+            hi=1.0,
+            why_lo=_FLOOR,
+            why_hi="/diagnostics at least once a second",
+        ),
+        Param(
+            "frf_period_s",
+            1.0,
+            "s",
+            "period of frf/estimate (node clock)",
+            lo=0.01,
+            hi=3600.0,
+            why_lo=_FLOOR,
+        ),
+        Param(
+            "stale_after_s",
+            3.0,
+            "s",
+            "no input for this long: STALE (node clock)",
+            lo=0.0,
+            lo_open=True,
+            hi=3600.0,
+        ),
+        Param(
+            "qos_depth",
+            10000,
+            "messages",
+            "queue depth of the signal topics",
+            kind="integer",
+            lo=1,
+            hi=1_000_000,
+            read_only=True,
+        ),
+    )
+)
+
+#: Every parameter the FRF monitor node declares.
+SCHEMA = Schema(WHEELSET_PARAMETERS, MODEL_PARAMETERS, PIPELINE_PARAMETERS, PARAMETERS)
+
+
+@dataclass(frozen=True)
+class MonitorSettings:
+    """Validated parameters of the FRF monitor node (``align_tolerance_s`` resolved)."""
+
+    pipeline: FrfMonitorParams
+    align_tolerance_s: float
+    values: Mapping[str, Any]
+
+    def __getitem__(self, name: str) -> Any:
+        return self.values[name]
+
+    @property
+    def wheelset(self) -> Any:
+        return self.pipeline.wheelset
+
+
+def monitor_settings(
+    flat: Mapping[str, Any],
+    *,
+    sample_rate_hz: float | None = None,
+    model: WheelsetModel | None = None,
+) -> MonitorSettings:
+    """Validate ``flat`` (dotted names; missing ones take their defaults, others are ignored).
+
+    ``sample_rate_hz`` replaces the parameter (the replay's rate measured from the bag);
+    ``model``: the built model for the priors (built from ``wheelset.*``/``model.*`` if None).
+    Raises :class:`ParameterError` naming the parameter and the value.
+    """
+    values = SCHEMA.validate(flat)
+    if sample_rate_hz is not None:
+        values["sample_rate_hz"] = SCHEMA["sample_rate_hz"].check(float(sample_rate_hz))
+    ws, mp = split_sections(
+        {k: v for k, v in values.items() if k.startswith(("wheelset.", "model."))}
+    )
+    try:
+        params = FrfMonitorParams.from_flat(values, ws, mp, model)
+    except WheelsetMonitorError:
+        raise
+    except (ArithmeticError, ValueError, MemoryError, np.linalg.LinAlgError) as err:
+        raise ParameterError(
+            f"parameters wheelset.*/model.*: no usable model ({type(err).__name__}: {err})"
+        ) from None
+    fs = float(values["sample_rate_hz"])
+    tol = float(values["align_tolerance_s"]) or 0.25 / fs
+    if not tol < 0.5 / fs:
+        raise ParameterError(
+            f"parameter align_tolerance_s: must be below half the sample interval "
+            f"({0.5 / fs:g} s), got {tol:g}"
+        )
+    if not values["align_horizon_s"] > tol:
+        raise ParameterError(
+            f"parameter align_horizon_s: must be > align_tolerance_s ({tol:g} s), got "
+            f"{values['align_horizon_s']:g}"
+        )
+    return MonitorSettings(params, tol, values)
+
+
+def build_frf_monitor(settings: MonitorSettings) -> FrfMonitor:
+    """The :class:`FrfMonitor` of ``settings`` (the node's and the replay's)."""
+    try:
+        pipeline = FrfMonitorPipeline(settings.pipeline)
+    except WheelsetMonitorError:
+        raise
+    except (ArithmeticError, ValueError, MemoryError) as err:
+        raise ParameterError(
+            f"parameters frf.*/tracker.*: no usable FRF monitor ({type(err).__name__}: {err})"
+        ) from None
+    return FrfMonitor(
+        pipeline,
+        settings.align_tolerance_s,
+        float(settings["align_horizon_s"]),
+        float(settings["stale_after_s"]),
+    )

@@ -1,0 +1,160 @@
+"""The FRF monitor as the node and the replay run it: four channels in, statuses and tables out.
+
+:class:`FrfMonitor` pairs the four per-sample or batch channels (:data:`CHANNELS`) into rows
+with one :class:`SampleAligner`, pushes them into the :class:`FrfMonitorPipeline`, counts
+malformed messages, and applies the status rules: :meth:`FrfMonitor.statuses` gives the
+``mode_1``, ``mode_2`` and ``inputs`` statuses of ``/diagnostics`` for a time ``now`` (the node's
+clock live, data time in the replay). :func:`frf_table` is the ``frf/estimate`` table (columns
+:data:`FRF_LABELS`). Build one with :func:`wheelset_monitor.monitor.params.build_frf_monitor`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InputError
+from ..signals.timebase import SampleAligner
+from ..status import ERROR, OK, STALE, WARN, Activity, Status
+from .frf import FrfEstimate
+from .pipeline import FrfMonitorPipeline
+
+__all__ = ["CHANNELS", "FRF_LABELS", "FrfMonitor", "frf_table"]
+
+#: The aligned channels, in the order of the pipeline's rows (forces Q1, Q2; accelerations).
+CHANNELS: tuple[str, str, str, str] = ("force_left", "force_right", "accel_left", "accel_right")
+
+#: Columns of ``frf/estimate``: per line the frequency [Hz] and, for each H1 path (``h11`` = Q1
+#: -> left, ``h12`` = Q2 -> left, ``h21``, ``h22``) and each symmetric path (``sym_left``,
+#: ``sym_right``: per unit mean wheel force), the accelerance magnitude [m/s^2/N], phase [rad]
+#: and coherence (ordinary for H1, NaN where the 2 x 2 FRF is not identifiable).
+FRF_LABELS: tuple[str, ...] = (
+    "frequency_hz",
+    *(
+        f"{p}_{q}"
+        for p in ("h11", "h12", "h21", "h22", "sym_left", "sym_right")
+        for q in ("mag", "phase", "coh")
+    ),
+)
+
+
+def frf_table(est: FrfEstimate) -> NDArray[np.float64]:
+    """The (lines, 19) table of ``frf/estimate`` (columns :data:`FRF_LABELS`)."""
+    cols = [est.freqs_hz]
+    for i in range(2):
+        for j in range(2):
+            h = est.h1[:, i, j]
+            coh = np.where(est.identifiable, est.coherence[:, i, j], math.nan)
+            cols += [np.abs(h), np.angle(h), coh]
+    for i in range(2):
+        h = est.h_sym[:, i]
+        cols += [np.abs(h), np.angle(h), est.coherence_sym[:, i]]
+    return np.ascontiguousarray(np.stack(cols, axis=1))
+
+
+class FrfMonitor:
+    """Aligner + pipeline + status rules (see the module docstring)."""
+
+    def __init__(
+        self,
+        pipeline: FrfMonitorPipeline,
+        align_tolerance_s: float,
+        align_horizon_s: float,
+        stale_after_s: float,
+    ) -> None:
+        self.pipeline = pipeline
+        self.aligner = SampleAligner(list(CHANNELS), align_tolerance_s, align_horizon_s)
+        self.malformed: dict[str, int] = {}
+        self.arrivals = 0
+        self._input = Activity(stale_after_s)
+        self._rows = Activity(stale_after_s)
+        self._last_rejected = 0
+        self._last_mismatch = 0
+
+    def carry_over(self, old: FrfMonitor) -> None:
+        """Keep ``old``'s input counters (a runtime parameter change restarts the rest)."""
+        after = self._input.stale_after_s
+        self.aligner.health = old.aligner.health
+        self.malformed = old.malformed
+        self.arrivals = old.arrivals
+        self._input, self._rows = old._input, old._rows
+        self._rows.restart()  # the new pipeline counts its rows from 0
+        self._input.stale_after_s = self._rows.stale_after_s = after
+        self._last_rejected = old._last_rejected
+
+    # --- input ------------------------------------------------------------------------------
+    def push(self, channel: str, t: ArrayLike, v: ArrayLike, topic: str | None = None) -> int:
+        """Samples of one channel (``topic``: where they came from, for the malformed count);
+        returns the number of fits made. A malformed input is counted, not raised."""
+        try:
+            rows = self.aligner.push(channel, t, v)
+        except InputError:
+            self.count_malformed(topic or channel)
+            raise
+        if len(rows) == 0:
+            return 0
+        try:
+            return self.pipeline.push(rows.t, rows.values[:, 0:2], rows.values[:, 2:4])
+        except InputError:  # cannot happen with aligned rows
+            self.count_malformed(topic or channel)
+            raise
+
+    def count_malformed(self, where: str) -> None:
+        self.malformed[where] = self.malformed.get(where, 0) + 1
+
+    @property
+    def rejected_total(self) -> int:
+        """Samples and messages rejected so far (alignment, pipeline rows, malformed)."""
+        return (
+            self.aligner.health.rejected_total
+            + sum(self.malformed.values())
+            + sum(self.pipeline.rejected.values())
+        )
+
+    # --- statuses ---------------------------------------------------------------------------
+    def statuses(self, now: float) -> list[Status]:
+        """``mode_1``, ``mode_2``, ``inputs`` at time ``now`` [s] (node clock or data time).
+
+        All STALE when no input arrived for ``stale_after_s``, the modes also when input
+        arrived but gave no usable rows (NaN values, a channel missing) for that long.
+        """
+        stale = self._input.note(self.arrivals, now)
+        unusable = self._rows.note(self.pipeline.samples, now)
+        after = self._input.stale_after_s
+        out: list[Status] = []
+        for st in self.pipeline.mode_statuses():
+            level, text = st["level"], st["message"]
+            if stale:
+                level, text = STALE, f"stale: no input for {after:g} s; last: {text}"
+            elif unusable:
+                level, text = STALE, f"stale: no usable input for {after:g} s; last: {text}"
+            out.append(Status.of(st["name"], level, text, st["values"]))
+        rejected = self.rejected_total
+        pipe = self.pipeline
+        if stale:
+            level, text = STALE, "no input"
+        elif self.malformed and rejected > self._last_rejected:
+            level, text = ERROR, "malformed messages"
+        elif rejected > self._last_rejected:
+            level, text = WARN, f"{rejected - self._last_rejected} samples rejected"
+        elif pipe.rate_mismatch > self._last_mismatch:
+            level, text = WARN, "row spacing differs from 1 / sample_rate_hz"
+        else:
+            level, text = OK, "ok"
+        self._last_rejected = rejected
+        self._last_mismatch = pipe.rate_mismatch
+        values: list[tuple[str, str]] = list(self.aligner.health.key_values())
+        values.append(("held", str(sum(self.aligner.held.values()))))
+        values += [(f"pipeline.{k}", v) for k, v in pipe.input_values().items()]
+        values += [(f"malformed.{k}", str(v)) for k, v in sorted(self.malformed.items())]
+        values.append(("rejected", str(rejected)))
+        out.append(Status.of("inputs", level, text, values))
+        return out
+
+    def frf_table(self) -> Any:
+        """The current ``frf/estimate`` table, or None before the first segment."""
+        est = self.pipeline.frf()
+        return None if est is None else frf_table(est)

@@ -1,0 +1,196 @@
+"""main() of the node scripts: ``--help``/``--version``, init, spin, shutdown; one-line errors.
+
+As in the ros2/examples nodes: ``rclpy.init(args)``, build the node, ``rclpy.spin(node)`` until
+Ctrl-C or an external shutdown, then ``destroy_node`` and ``try_shutdown``. The ROS arguments
+are parsed by rcl itself; what it refuses (a missing or malformed ``--params-file``, a bad
+``-p`` rule, an unknown ROS flag) and what the node's validation refuses are printed as one
+``error: ...`` line on stderr with exit status 1, naming the file or the parameter.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import sys
+import tempfile
+from collections.abc import Callable, Iterator, Sequence
+from typing import TypeVar
+
+import rclpy
+from rclpy.exceptions import NameValidationException, ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from .. import __version__
+from ..config.params import load_parameter_file
+from ..config.schema import Schema
+from ..errors import ParameterError, WheelsetMonitorError
+
+__all__ = ["explain_ros_error", "params_files", "run_node", "usage"]
+
+N = TypeVar("N", bound=Node)
+
+
+def usage(prog: str, summary: str, schema: Schema) -> str:
+    """The ``--help`` text: usage, what the node does, its parameters (from the schema)."""
+    lines = [
+        f"usage: {prog} [--help] [--version] [--ros-args [--params-file FILE] [-p NAME:=VALUE]"
+        " [-r __ns:=/NS] ...]",
+        "",
+        summary.strip(),
+        "",
+        "parameters (docs/parameters.md):",
+    ]
+    lines += [f"  {p.name} = {p.default!r}: {p.help}" for p in schema]
+    return "\n".join(lines)
+
+
+def params_files(argv: Sequence[str]) -> list[str]:
+    """The ``--params-file`` arguments of ``argv`` (for the startup log line)."""
+    return [argv[i + 1] for i, tok in enumerate(argv[:-1]) if tok == "--params-file"]
+
+
+def _one_line(text: str) -> str:
+    """rcl's message on one line, without its C source locations."""
+    text = text.removeprefix("failed to initialize rcl: ")
+    text = re.sub(r", at \S+\.c:\d+", "", text)
+    text = text.replace(". Error: error not set", "")
+    return " ".join(text.split())
+
+
+_OVERRIDE = r"Couldn't parse parameter override rule: '(-p|--param) (.*?)'(?:\. Error: (.*))?$"
+
+
+def explain_ros_error(err: BaseException) -> str:
+    """What rcl refused in the arguments, as one line naming the file or parameter."""
+    text = _one_line(str(err))
+    if type(err).__name__ == "UnknownROSArgsError":
+        names = " ".join(re.findall(r"'([^']*)'", text)) or text
+        return f"unknown ROS arguments: {names}"
+    m = re.match(r"Couldn't parse params file: '--params-file (.*)'\. Error: (.*)", text)
+    if m:
+        path, why = m.groups()
+        load_parameter_file(path, node_name="")  # unreadable, not UTF-8, not YAML: named here
+        return (
+            f"parameter file {path}: {why.rstrip('.')} (expected '<node>: ros__parameters:' "
+            f"sections)"
+        )
+    m = re.match(_OVERRIDE, text)
+    if m:
+        flag, rule, why = m.groups()
+        if ":=" not in rule:
+            return f"parameter override {flag} {rule!r}: expected NAME:=VALUE"
+        name, value = rule.split(":=", 1)
+        if not value.strip():
+            return (
+                f"parameter {name}: empty value in {flag} {rule!r} (an empty string is written "
+                f"{name}:='\"\"')"
+            )
+        return f"parameter {name}: value {value!r} in {flag} {rule} is not valid ({why})"
+    if "trailing --params-file" in text:
+        return "--params-file: no file given"
+    return f"ROS arguments: {text}"
+
+
+@contextlib.contextmanager
+def _stderr_held() -> Iterator[None]:
+    """Hold what rcl writes to file descriptor 2 from C inside the block; drop it on error
+    (the caller prints one line instead of rcl's log line plus the exception)."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no usable fd 2: nothing to hold
+        yield
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        ok = False
+        try:
+            yield
+            ok = True
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            if ok:
+                tmp.seek(0)
+                data = tmp.read()
+                if data:
+                    os.write(2, data)
+
+
+def _user_args(argv: Sequence[str]) -> list[str]:
+    """The arguments outside ``--ros-args ... [--]`` (after the program name)."""
+    out: list[str] = []
+    inside = False
+    for tok in argv[1:]:
+        if tok == "--ros-args":
+            inside = True
+        elif tok == "--" and inside:
+            inside = False
+        elif not inside:
+            out.append(tok)
+    return out
+
+
+def run_node(
+    factory: Callable[[], N],
+    args: Sequence[str] | None,
+    prog: str,
+    summary: str,
+    schema: Schema,
+    started: Callable[[N], str],
+) -> int:
+    """main() of a node script; returns the exit status (see the module docstring).
+
+    Once the node is built, one log line: its namespace, the parameters files, the
+    wheelset's id and ``started(node)`` (the model frequencies).
+    """
+    argv = list(args) if args is not None else list(sys.argv)
+    user = _user_args(argv)
+    if "-h" in user or "--help" in user:
+        print(usage(prog, summary, schema))
+        return 0
+    if "--version" in user:
+        print(f"{prog} (wheelset_monitor) {__version__}")
+        return 0
+    if user:
+        print(f"error: unknown argument {user[0]} (see {prog} --help)", file=sys.stderr)
+        return 1
+    try:
+        with _stderr_held():
+            rclpy.init(args=argv)
+    except RuntimeError as err:  # RCLError, UnknownROSArgsError (rclpy's C extension)
+        try:
+            print(f"error: {explain_ros_error(err)}", file=sys.stderr)
+        except ParameterError as why:
+            print(f"error: {why}", file=sys.stderr)
+        return 1
+    node: N | None = None
+    try:
+        node = factory()
+        files = ", ".join(params_files(argv)) or "none (built-in defaults)"
+        wheelset = node.get_parameter("wheelset.id").value
+        node.get_logger().info(
+            f"started: namespace {node.get_namespace()}, parameters file {files}, wheelset "
+            f"{wheelset}, {started(node)}"
+        )
+        rclpy.spin(node)
+    except WheelsetMonitorError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    except (NameValidationException, ParameterException) as err:
+        print(f"error: {_one_line(str(err))}", file=sys.stderr)
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        # SIGTERM shuts the context down under a spinning executor, which then fails to build
+        # its wait set (RCLError): a normal shutdown, not an error.
+        if rclpy.ok():
+            raise
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
