@@ -265,10 +265,7 @@ class ModalIntegrator:
         gaps, interval changes, interpolated and jittered samples."""
         g = self.guard.counts
         own = self._counts
-        return {
-            r: g[r] if r in g else own[r] if r in own else self.guard.jumps
-            for r in COUNT_REASONS
-        }
+        return {r: g[r] if r in g else own.get(r, self.guard.jumps) for r in COUNT_REASONS}
 
     def reset(self) -> None:
         """Forget the state: the next sample starts again from the steady state.

@@ -1,0 +1,208 @@
+"""Detection of frequency shifts against a baseline (per-mode WARN/ERROR state machine).
+
+Detection (:class:`ShiftDetector`): shift = f - f_baseline, combined uncertainty
+sigma_c = sqrt(sigma^2 + sigma_baseline^2), z = |shift| / sigma_c. WARN when z >= warn_sigma
+and |shift| >= min_shift_percent, ERROR with error_sigma and twice that floor; a level is left
+only when z falls below its threshold minus ``hysteresis_sigma`` (or the shift below 80 % of
+the floor). No verdict (the level is held) before ``min_averaging_s`` of data or when the mean
+coherence in the fit band is below ``min_coherence`` or the fit failed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any, Literal
+
+from ..errors import ParameterError
+
+__all__ = [
+    "ERROR",
+    "LEVEL_NAMES",
+    "OK",
+    "WARN",
+    "Baseline",
+    "BaselineSource",
+    "DetectorConfig",
+    "ModeEstimate",
+    "ModeVerdict",
+    "ShiftDetector",
+]
+
+BaselineSource = Literal["model", "parameters", "report", "compensated"]
+OK, WARN, ERROR = 0, 1, 2
+LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", 3: "STALE"}
+
+
+def _num(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ParameterError(f"parameter {name}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class ModeEstimate:
+    """One fit: undamped natural ``frequency_hz`` [Hz] of the pole, ``sigma_hz`` [Hz] its
+    standard uncertainty, ``damping_ratio`` [1] and ``sigma_damping``, ``coherence`` (mean
+    multiple (or symmetric) coherence over the fit band), ``source`` ("mimo" | "symmetric"),
+    ``band_hz`` of the fit, ``points`` lines used, ``chi2`` reduced chi-square of the fit,
+    ``averaged_time_s`` [s] of the FRF, ``t`` [s] data time of the FRF, ``ok`` and ``message``
+    (why not, when not ok), ``peak_coherence`` the largest coherence in the fit band."""
+
+    name: str
+    frequency_hz: float
+    sigma_hz: float
+    damping_ratio: float
+    sigma_damping: float
+    coherence: float
+    source: str
+    band_hz: tuple[float, float]
+    points: int
+    chi2: float
+    averaged_time_s: float
+    t: float
+    ok: bool
+    message: str = ""
+    peak_coherence: float = math.nan
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """Baseline of one mode: ``frequency_hz`` [Hz], ``sigma_hz`` [Hz] (0 = exact) and where it
+    came from (``source``: "model", "parameters", "report" or "compensated": the expected
+    frequency at the run's conditions, :mod:`.baseline`)."""
+
+    frequency_hz: float
+    sigma_hz: float = 0.0
+    source: BaselineSource = "model"
+
+    def __post_init__(self) -> None:
+        f = _num("monitor.baseline_hz", self.frequency_hz)
+        s = _num("monitor.baseline_sigma_hz", self.sigma_hz)
+        if not f > 0.0:
+            raise ParameterError(f"parameter monitor.baseline_hz: must be > 0, got {f}")
+        if not s >= 0.0:
+            raise ParameterError(f"parameter monitor.baseline_sigma_hz: must be >= 0, got {s}")
+        if self.source not in ("model", "parameters", "report", "compensated"):
+            raise ParameterError(
+                f"parameter monitor.baseline_source: expected model, parameters, report or "
+                f"compensated, got "
+                f"{self.source!r}"
+            )
+        object.__setattr__(self, "frequency_hz", f)
+        object.__setattr__(self, "sigma_hz", s)
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Thresholds of :class:`ShiftDetector` (parameters ``monitor.*``).
+
+    - ``warn_sigma`` (4.7), ``error_sigma`` (7.0): z = |shift| / sigma_c thresholds.
+    - ``min_shift_percent`` (0.2) [%]: relative floor of a WARN (ERROR: twice it) against a
+      measured baseline ("parameters" or "report").
+    - ``model_min_shift_percent`` (10.0) [%]: the floor when the baseline is the model, which is
+      only a prior (a real wheelset differs from its model by 3-9 %): only gross departures are
+      flagged until a commissioning baseline is given.
+    - ``hysteresis_sigma`` (1.0): a level is left when z drops this far below its threshold.
+    - ``min_coherence`` (0.5): no verdict below this mean coherence in the fit band.
+    - ``min_averaging_s`` (30.0) [s]: no verdict before this much averaged data.
+    """
+
+    warn_sigma: float = 4.7
+    error_sigma: float = 7.0
+    min_shift_percent: float = 0.2
+    model_min_shift_percent: float = 10.0
+    hysteresis_sigma: float = 1.0
+    min_coherence: float = 0.5
+    min_averaging_s: float = 30.0
+
+    def __post_init__(self) -> None:
+        for f in (fl.name for fl in fields(self)):
+            v = _num(f"monitor.{f}", getattr(self, f))
+            if v < 0.0:
+                raise ParameterError(f"parameter monitor.{f}: must be >= 0, got {v}")
+            object.__setattr__(self, f, v)
+        if not 0.0 < self.warn_sigma <= self.error_sigma:
+            raise ParameterError(
+                f"parameter monitor.error_sigma: must be >= monitor.warn_sigma "
+                f"({self.warn_sigma}) and > 0, got {self.error_sigma}"
+            )
+        if not self.min_coherence <= 1.0:
+            raise ParameterError(
+                f"parameter monitor.min_coherence: must be in [0, 1], got {self.min_coherence}"
+            )
+        if not self.hysteresis_sigma < self.warn_sigma:
+            raise ParameterError(
+                f"parameter monitor.hysteresis_sigma: must be < monitor.warn_sigma, got "
+                f"{self.hysteresis_sigma}"
+            )
+
+
+@dataclass(frozen=True)
+class ModeVerdict:
+    """The detector's output for one mode: ``level`` (0 OK, 1 WARN, 2 ERROR), ``message``,
+    ``shift_hz`` [Hz], ``shift_percent`` [%], ``z`` (shift in combined sigmas), ``verdict``
+    (False: no new verdict, the level was held)."""
+
+    name: str
+    level: int
+    message: str
+    shift_hz: float
+    shift_percent: float
+    z: float
+    verdict: bool
+
+
+@dataclass
+class ShiftDetector:
+    """Per-mode WARN/ERROR state machine (see the module docstring)."""
+
+    baselines: Mapping[str, Baseline]
+    config: DetectorConfig = field(default_factory=DetectorConfig)
+    levels: dict[str, int] = field(default_factory=dict)
+
+    def floor_percent(self, name: str) -> float:
+        b = self.baselines[name]
+        c = self.config
+        return c.model_min_shift_percent if b.source == "model" else c.min_shift_percent
+
+    def update(self, est: ModeEstimate) -> ModeVerdict:
+        """Judge one estimate and update the level of its mode."""
+        c = self.config
+        base = self.baselines[est.name]
+        prev = self.levels.get(est.name, OK)
+        if not est.ok or not math.isfinite(est.frequency_hz):
+            return ModeVerdict(
+                est.name, prev, f"no verdict: {est.message}", math.nan, math.nan, math.nan, False
+            )
+        shift = est.frequency_hz - base.frequency_hz
+        pct = 100.0 * shift / base.frequency_hz
+        sig_c = math.hypot(est.sigma_hz, base.sigma_hz)
+        z = abs(shift) / sig_c if sig_c > 0 else math.inf
+        if est.averaged_time_s < c.min_averaging_s:
+            msg = f"no verdict: averaging {est.averaged_time_s:.1f} of {c.min_averaging_s:.1f} s"
+            return ModeVerdict(est.name, prev, msg, shift, pct, z, False)
+        if not est.coherence >= c.min_coherence:
+            msg = f"no verdict: coherence {est.coherence:.3f} < {c.min_coherence:.3f}"
+            return ModeVerdict(est.name, prev, msg, shift, pct, z, False)
+        floor = self.floor_percent(est.name)
+        a = abs(pct)
+        h = c.hysteresis_sigma
+        raise_error = z >= c.error_sigma and a >= 2.0 * floor
+        hold_error = prev == ERROR and z >= c.error_sigma - h and a >= 0.8 * 2.0 * floor
+        raise_warn = z >= c.warn_sigma and a >= floor
+        hold_warn = prev >= WARN and z >= c.warn_sigma - h and a >= 0.8 * floor
+        if raise_error or hold_error:
+            level = ERROR
+        elif raise_warn or hold_warn:
+            level = WARN
+        else:
+            level = OK
+        self.levels[est.name] = level
+        words = {OK: "within", WARN: "shift", ERROR: "large shift"}[level]
+        msg = (
+            f"{words}: {shift:+.3f} Hz ({pct:+.3f} %, {z:.1f} sigma) vs {base.source} baseline "
+            f"{base.frequency_hz:.3f} Hz"
+        )
+        return ModeVerdict(est.name, level, msg, shift, pct, z, True)
