@@ -750,6 +750,21 @@ class OperatingConditions:
         e = self.expectations.get(name)
         return e.note if e is not None else ""
 
+    def message(self, name: str, message: str) -> str:
+        """A mode's status message, with the conditions of a compensated verdict."""
+        if self.compensated is None or not message or message.startswith("no verdict"):
+            return message
+        t = self.value("temperature")
+        out = message + (f" at {t:.1f} C" if t is not None else "")
+        note = self.note(name)
+        return f"{out} ({note})" if note else out
+
+    @property
+    def level(self) -> int:
+        """The ratio verdict's level (0 without one)."""
+        v = self.ratio_verdict
+        return v.level if v is not None else 0
+
     def mode_values(self, name: str) -> dict[str, str]:
         """Extra KeyValues of a mode status: the conditions and the baseline's state."""
         out: dict[str, str] = {}

@@ -48,6 +48,7 @@ from ..errors import InputError, ParameterError
 from ..model.modal import WheelsetModel, build_model
 from ..signals.guard import GuardOptions, SignalLimits, TimeBaseGuard
 from ..status import LEVEL_NAMES, STALE, format_value
+from .baseline import CompensatedBaseline, OperatingConditions, load_baseline
 from .frf import FrfConfig, FrfEstimate, FrfEstimator
 from .tracker import (
     Baseline,
@@ -58,7 +59,6 @@ from .tracker import (
     ResonanceTracker,
     ShiftDetector,
     TrackerConfig,
-    baselines_from_report,
 )
 
 __all__ = [
@@ -314,6 +314,8 @@ class FrfMonitorParams:
     baselines: Mapping[str, Baseline]
     detector: DetectorConfig
     update_period_s: float
+    #: A temperature-compensated baseline (monitor.baseline_report), or None.
+    compensated: CompensatedBaseline | None = None
 
     @classmethod
     def from_flat(
@@ -385,9 +387,18 @@ class FrfMonitorParams:
         base_sig = v["monitor.baseline_sigma_hz"]
         report = v["monitor.baseline_report"]
         try:
-            from_report = baselines_from_report(report, MODE_NAMES) if report else {}
+            loaded = load_baseline(report, MODE_NAMES) if report else {}
         except InputError as err:
             raise ParameterError(f"parameter monitor.baseline_report: {err}") from err
+        # A report gives fixed baselines; a compensated baseline (monitor.baseline) the
+        # expected frequency at the conditions of each fit (here: without conditions).
+        compensated = loaded if isinstance(loaded, CompensatedBaseline) else None
+        from_report = loaded if isinstance(loaded, dict) else loaded.baselines_at(None)[0]
+        if compensated is not None and compensated.wheelset_id != ws.id:
+            raise ParameterError(
+                f"parameter monitor.baseline_report: {report} is the baseline of wheelset "
+                f"{compensated.wheelset_id!r}, not of wheelset.id {ws.id!r}"
+            )
         baselines: dict[str, Baseline] = {}
         for i, name in enumerate(MODE_NAMES):
             if base_hz[i] > 0.0:
@@ -401,7 +412,9 @@ class FrfMonitorParams:
             **{f.name: v[f"monitor.{f.name}"] for f in fields(DetectorConfig)}
         )
         upd = v["monitor.update_period_s"]
-        return cls(ws, mp, frf, tracker, (priors[0], priors[1]), baselines, detector, upd)
+        return cls(
+            ws, mp, frf, tracker, (priors[0], priors[1]), baselines, detector, upd, compensated
+        )
 
 
 class FrfMonitorPipeline:
@@ -423,6 +436,15 @@ class FrfMonitorPipeline:
             params.frf.sample_rate_hz,
         )
         self.detector = ShiftDetector(params.baselines, params.detector)
+        #: Temperature and speed, the compensated baseline and the ratio test (issue 12).
+        self.conditions = OperatingConditions(
+            params.frf.segment_s,
+            params.frf.forgetting_factor,
+            params.detector,
+            params.baselines,
+            params.compensated,
+        )
+        self.detector.baselines = self.conditions.current
         self.estimates: list[ModeEstimate] = []
         self.verdicts: list[ModeVerdict] = []
         self.samples = 0
@@ -468,6 +490,12 @@ class FrfMonitorPipeline:
             v = piece.values
             fits += self._push_rows(piece.t, v[:, :2], v[:, 2:])
         return fits
+
+    def push_condition(self, name: str, t: ArrayLike, values: ArrayLike) -> int:
+        """Operating-condition samples: ``name`` "temperature" [deg C] or "speed" [m/s], ``t``
+        their stamps [s]; averaged over the data of each estimate. Returns how many were
+        rejected (not finite, out of range: counted in the input values)."""
+        return self.conditions.push(name, t, values)
 
     def _push_rows(
         self, tt: NDArray[np.float64], q: NDArray[np.float64], a: NDArray[np.float64]
@@ -542,6 +570,7 @@ class FrfMonitorPipeline:
             done = self.estimator.push(t[i : i + k], q[i : i + k], a[i : i + k])
             i += k
             for t_end in done:
+                self.conditions.segment(t_end)
                 if t_end >= self._next_fit:
                     self._fit()
                     fits += 1
@@ -553,7 +582,9 @@ class FrfMonitorPipeline:
         if est is None:
             return
         self.estimates = self.tracker.update(est)
+        self.conditions.before_verdicts(self.detector)
         self.verdicts = [self.detector.update(e) for e in self.estimates]
+        self.conditions.after_verdicts(self.estimates)
         self.fits += 1
 
     def reset(self) -> None:
@@ -564,6 +595,7 @@ class FrfMonitorPipeline:
     def _forget_state(self) -> None:
         """Forget the averages and the verdict levels (e.g. after a time jump back)."""
         self.estimator.reset()
+        self.conditions.reset()
         self.detector.levels.clear()
         self.estimates, self.verdicts = [], []
         self._last_t = math.nan
@@ -581,8 +613,8 @@ class FrfMonitorPipeline:
 
     @property
     def level(self) -> int:
-        """Worst level over the modes (0 OK, 1 WARN, 2 ERROR)."""
-        return max((v.level for v in self.verdicts), default=0)
+        """Worst level over the modes and the ratio test (0 OK, 1 WARN, 2 ERROR)."""
+        return max([v.level for v in self.verdicts] + [self.conditions.level])
 
     def mode_statuses(self) -> list[dict[str, Any]]:
         """One dict per mode: ``name`` (mode_1 ...), ``level`` (int), ``message``, ``values``
@@ -594,7 +626,7 @@ class FrfMonitorPipeline:
         by_ver = {v.name: v for v in self.verdicts}
         for prior in self.params.priors:
             name = prior.name
-            base = self.params.baselines[name]
+            base = self.detector.baselines[name]
             e, v = by_est.get(name), by_ver.get(name)
             if e is None or v is None:
                 level, msg = 0, "waiting for data"
@@ -604,7 +636,7 @@ class FrfMonitorPipeline:
                 vals |= {"damping_ratio": "nan", "coherence": "nan"}
                 extra: dict[str, str] = {"frf_source": "", "averaged_time_s": "0"}
             else:
-                level, msg = v.level, v.message
+                level, msg = v.level, self.conditions.message(name, v.message)
                 vals = {
                     "frequency_hz": format_value(e.frequency_hz),
                     "shift_hz": format_value(v.shift_hz),
@@ -634,6 +666,7 @@ class FrfMonitorPipeline:
                 "baseline_sigma_hz": format_value(base.sigma_hz),
                 "prior_hz": format_value(prior.frequency_hz),
                 **extra,
+                **self.conditions.mode_values(name),
             }
             out.append({"name": name, "level": level, "message": msg, "values": values})
         return out
@@ -656,7 +689,7 @@ class FrfMonitorPipeline:
         for reason in sorted(self.rejected):
             vals[f"rejected.{reason}"] = str(self.rejected[reason])
         vals["rejected_rows"] = str(sum(self.rejected.values()))
-        return vals
+        return vals | self.conditions.input_values()
 
     def report_modes(self) -> list[dict[str, Any]]:
         """The ``modes`` list of report.json (docs/interface.md); unknown numbers are None.
@@ -675,7 +708,7 @@ class FrfMonitorPipeline:
         by_est = {e.name: e for e in self.estimates}
         by_ver = {v.name: v for v in self.verdicts}
         for prior in self.params.priors:
-            base = self.params.baselines[prior.name]
+            base = self.detector.baselines[prior.name]
             e, v = by_est.get(prior.name), by_ver.get(prior.name)
             mode: dict[str, Any] = {
                 "name": prior.name,
@@ -687,6 +720,7 @@ class FrfMonitorPipeline:
                 "shift_hz": num(v.shift_hz) if v else None,
                 "shift_percent": num(v.shift_percent) if v else None,
                 "status": LEVEL_NAMES[v.level] if v else LEVEL_NAMES[STALE],
+                **self.conditions.report_values(),
             }
             if e is None or v is None:
                 mode["reason"] = self._no_estimate_reason()
@@ -696,6 +730,15 @@ class FrfMonitorPipeline:
                     mode["status"] = LEVEL_NAMES[STALE]
             out.append(mode)
         return out
+
+    def ratio_status(self) -> dict[str, Any] | None:
+        """The status of the ratio test mode_2 / mode_1 (as a mode status: name "ratio"), or
+        None without a ratio baseline (a report with sigmas, or a compensated baseline)."""
+        return self.conditions.ratio_status()
+
+    def report_ratio(self) -> dict[str, Any] | None:
+        """report.json's ``ratio`` entry (None without a ratio baseline)."""
+        return self.conditions.ratio_report()
 
     def _no_estimate_reason(self) -> str:
         cfg = self.params.frf
