@@ -102,6 +102,11 @@ class FrfMonitor:
             self.count_malformed(topic or channel)
             raise
 
+    def push_condition(self, name: str, t: ArrayLike, v: ArrayLike) -> int:
+        """Operating-condition samples (``name`` "temperature" [deg C] or "speed" [m/s]) for the
+        pipeline; returns how many were rejected (counted there, never raised)."""
+        return self.pipeline.push_condition(name, t, v)
+
     def count_malformed(self, where: str) -> None:
         self.malformed[where] = self.malformed.get(where, 0) + 1
 
@@ -116,7 +121,8 @@ class FrfMonitor:
 
     # --- statuses ---------------------------------------------------------------------------
     def statuses(self, now: float) -> list[Status]:
-        """``mode_1``, ``mode_2``, ``inputs`` at time ``now`` [s] (node clock or data time).
+        """``mode_1``, ``mode_2``, (``ratio``,) ``inputs`` at time ``now`` [s] (node clock or
+        data time); ``ratio`` (mode_2 / mode_1) when the baseline gives one.
 
         All STALE when no input arrived for ``stale_after_s``, the modes also when input
         arrived but gave no usable rows (NaN values, a channel missing) for that long.
@@ -132,6 +138,14 @@ class FrfMonitor:
             elif unusable:
                 level, text = STALE, f"stale: no usable input for {after:g} s; last: {text}"
             out.append(Status.of(st["name"], level, text, st["values"]))
+        ratio = self.pipeline.ratio_status()  # f2 / f1 against its baseline (issue 12)
+        if ratio is not None:
+            level, text = ratio["level"], ratio["message"]
+            if stale or unusable:
+                level, text = STALE, f"stale: no usable input for {after:g} s; last: {text}"
+            elif not ratio["verdict"]:
+                level = STALE
+            out.append(Status.of("ratio", level, text, ratio["values"]))
         rejected = self.rejected_total
         pipe = self.pipeline
         if stale:

@@ -5,6 +5,9 @@ Subscribes ``contact_force/left|right`` (WrenchStamped, ``wrench.force.z`` [N]),
 ``acceleration/batch`` (Float64MultiArray N x 3 ``t,left,right``), mixed freely; publishes
 ``/diagnostics`` every ``diagnostics_period_s`` (``<node>: mode_1``, ``mode_2``, ``inputs``) and
 ``frf/estimate`` (N x 19, columns FRF_LABELS) every ``frf_period_s`` when it changed.
+Optional conditions: ``temperature`` (sensor_msgs/Temperature [deg C]) and ``vehicle/twist``
+(TwistStamped ``twist.linear.x`` [m/s]), reported with each estimate and used by a compensated
+baseline (docs/baselines.md; then a ``ratio`` status too).
 Processing runs on the samples' stamps; only staleness uses the node's clock. Parameters:
 docs/parameters.md. A thin adapter: the monitor, its parameters and status rules are
 :mod:`wheelset_monitor.monitor`'s, as in the replay.
@@ -17,9 +20,10 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import TwistStamped, WrenchStamped
 from rclpy.node import Node
-from sensor_msgs.msg import Imu
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu, Temperature
 from std_msgs.msg import Float64MultiArray
 
 from ..errors import InputError
@@ -56,6 +60,14 @@ class FrfMonitorNode(Node):
         for kind, topic in (("force", "contact_force/batch"), ("accel", "acceleration/batch")):
             resolved = self.resolve_topic_name(topic)
             self.create_subscription(Float64MultiArray, topic, self._batch(kind, resolved), qos)
+        # Operating conditions, optional (docs/baselines.md): best effort matches any publisher.
+        cond_qos = QoSProfile(
+            reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=100
+        )
+        self.create_subscription(
+            Temperature, "temperature", self._condition("temperature"), cond_qos
+        )
+        self.create_subscription(TwistStamped, "vehicle/twist", self._condition("speed"), cond_qos)
         self._diag_timer = self.create_timer(s["diagnostics_period_s"], self._publish_diagnostics)
         self._frf_timer = self.create_timer(s["frf_period_s"], self._publish_frf)
 
@@ -112,6 +124,21 @@ class FrfMonitorNode(Node):
             self.monitor.arrivals += 1
             t = stamp_to_seconds(msg.header.stamp)
             self._feed(channel, [t], [msg.linear_acceleration.z])
+
+        return cb
+
+    def _condition(self, name: str) -> Callable[[Any], None]:
+        """``temperature`` (Temperature.temperature [deg C]) or ``speed`` (TwistStamped
+        twist.linear.x [m/s]) samples for the monitor; bad values are counted there."""
+
+        def cb(msg: Any) -> None:
+            try:
+                t = stamp_to_seconds(msg.header.stamp)
+                v = float(msg.temperature if name == "temperature" else msg.twist.linear.x)
+            except (AttributeError, TypeError, ValueError):
+                self.monitor.count_malformed(name)
+                return
+            self.monitor.push_condition(name, [t], [v])
 
         return cb
 
