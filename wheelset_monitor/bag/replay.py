@@ -380,10 +380,13 @@ class _Replay:
     # --- report -----------------------------------------------------------------------------
     def report(self) -> dict[str, Any]:
         modes = self.frf.report_modes()
-        if not self.frf.estimates:
-            status = LEVEL_NAMES[STALE]
-        else:
-            status = LEVEL_NAMES[min(2, self.frf.level)]
+        # The worst of the modes' statuses: a flag first, then a mode without a verdict (STALE,
+        # never OK), OK only when every mode has an OK verdict.
+        names = {str(m.get("status")) for m in modes}
+        status = next(
+            (s for s in ("ERROR", "WARN", LEVEL_NAMES[STALE]) if s in names),
+            "OK" if self.frf.estimates and names else LEVEL_NAMES[STALE],
+        )
         detail = {
             "deflection": int(self.deflection.rejected_total),
             "frf_alignment": int(self.monitor.aligner.health.rejected_total),

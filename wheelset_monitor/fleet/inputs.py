@@ -21,7 +21,7 @@ from typing import Any
 
 from ..config.params import (
     apply_overrides,
-    default_config_path,
+    default_parameters,
     load_parameter_file,
     parse_override,
 )
@@ -259,8 +259,7 @@ class ParameterLayers:
     def _base(self) -> dict[str, Any]:
         if self.params_file is not None:
             return load_parameter_file(self.params_file, NODES[1])
-        p = default_config_path()
-        return load_parameter_file(p, NODES[1]) if p.is_file() else {}
+        return default_parameters(NODES[1])  # says so on stderr if it falls back
 
     def for_axle(self, namespace: str) -> AxleParams:
         """The parameters of the axle in ``namespace`` (``/axle_1``; ``/`` the root)."""
