@@ -6,6 +6,7 @@ be split or renamed.
 
 from .frf import FrfConfig, FrfEstimate, FrfEstimator, kind_factor
 from .pipeline import FrfMonitorParams, FrfMonitorPipeline
+from .report import read_json_file
 from .tracker import (
     ERROR,
     LEVEL_NAMES,
@@ -48,6 +49,7 @@ __all__ = [
     "fit_mode",
     "kind_factor",
     "leakage_kernel",
+    "read_json_file",
     "sigma_bound_hz",
     "window_correlation_factor",
 ]

@@ -266,6 +266,9 @@ class FrfEstimator:
         self._fill = 0
         self._t_end = math.nan
 
+    #: Segments whose spectra overflowed, left out of the averages.
+    rejected_segments = 0
+
     def discard_partial(self) -> int:
         """Drop the buffered partial segment (at a gap in the stream); returns samples dropped."""
         dropped = self._fill
@@ -319,6 +322,11 @@ class FrfEstimator:
         z = sp_detrend(seg, axis=0, type=self.config.detrend) * self._window[:, None]
         spec = np.fft.rfft(z, axis=0)[self._keep]  # (nf, 4): Q1, Q2, a_l, a_r
         g = spec[:, :, None] * spec.conj()[:, None, :] * self._scale
+        if not math.isfinite(float(np.sum(np.abs(g)))):
+            # (Not reached with plausible inputs.) An overflowing segment never enters the
+            # averages: it counts as missing data.
+            self.rejected_segments += 1
+            return
         lam = self._lam
         if lam == 1.0:
             self._g += g

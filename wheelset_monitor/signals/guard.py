@@ -10,9 +10,10 @@ Per sample (``L`` the time of the last sample passed on, ``dt`` the last interva
 
 - a non-finite time or value is rejected (reason ``nonfinite``); a value beyond its channel's
   limit (``implausible``); a time outside ``[stamp_min_s, stamp_max_s]`` (``stamp_range``);
-- ``t == L`` is a ``duplicate``; ``L - back_s <= t < L`` is ``out_of_order``; ``0 < t - L <
-  min_interval_s`` is ``too_close`` (a burst of stamps nanoseconds apart never reaches a filter
-  design);
+- ``t == L`` is a ``duplicate``; ``L - back_s <= t < L`` is ``out_of_order``; ``0 < t - L``
+  below ``min_interval_s`` or below ``dt / ahead_factor`` is ``too_close`` (a burst of stamps
+  nano- or microseconds apart never reaches a filter design or moves a grid; a rate that
+  rises more than ``ahead_factor`` times at once loses a sample or two and is followed);
 - ``t > L + ahead`` (``ahead`` = ``ahead_factor`` intervals, at most ``back_s``) may be a gap or a
   stray stamped ahead: the sample is *held* until the next one tells. If the stream goes on from
   ``L`` the held one was a stray (``out_of_order``); if it goes on from the held one, that was a
@@ -260,6 +261,11 @@ class TimeBaseGuard:
         self._last = float(t[-1])
         return Piece(t, v, reset)
 
+    def _floor(self) -> float:
+        """A step below this from the last sample is too close (a burst of stamps)."""
+        floor = self.options.min_interval_s
+        return max(floor, self._dt / self.options.ahead_factor) if self._dt > 0 else floor
+
     def _ahead(self) -> float:
         """A step beyond this from the last sample is held (a gap or a stray ahead)."""
         back = self.options.back_s
@@ -358,7 +364,7 @@ class TimeBaseGuard:
             return 1  # the first sample of a time base
         d0 = float(t[0]) - last
         ahead = self._ahead()
-        if not (floor <= d0 <= ahead):
+        if not (self._floor() <= d0 <= ahead):
             return 0
         n = t.size
         if n == 1:
@@ -368,12 +374,14 @@ class TimeBaseGuard:
         d = np.subtract(t[1:], t[:-1], out=self._dbuf[: n - 1])
         dmin, dmax = float(d.min()), float(d.max())
         f = self.options.ahead_factor
-        # Sufficient for the whole block: every step at least the floor and at most f times
-        # the smallest step (so at most f times its predecessor), and within back_s.
-        if dmin >= floor and dmax <= f * min(dmin, d0) and dmax <= self.options.back_s:
+        # Sufficient for the whole block: every step at least the floor, at most f times the
+        # smallest step (so within a factor f of its predecessor, either way) and the first
+        # step, and within back_s.
+        back = self.options.back_s
+        if dmin >= floor and dmax <= f * min(dmin, d0) and dmax <= back and f * dmin >= d0:
             return n
         prev = np.concatenate(([d0], d[:-1]))
-        ok = (d >= floor) & (d <= np.minimum(f * prev, self.options.back_s))
+        ok = (d >= np.maximum(floor, prev / f)) & (d <= np.minimum(f * prev, back))
         bad = np.flatnonzero(~ok)
         return 1 + (int(bad[0]) if bad.size else d.size)
 
@@ -405,7 +413,7 @@ class TimeBaseGuard:
         ahead = self._ahead()
         d = tj - last
         one = (t[i : i + 1], v[i : i + 1])
-        if d > 0.0 and d < floor:
+        if d > 0.0 and d < self._floor():
             self._reject("too_close")
             return i + 1
         if 0.0 < d <= ahead:  # the stream goes on from L: anything held was stray or stale
