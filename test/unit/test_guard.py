@@ -331,3 +331,42 @@ def test_aligner_rows_are_ordered_finite_and_every_sample_accounted(events, orde
         h = al.health.channels[name]
         waiting = al.pending[name] + al.held[name]
         assert rt.size + h.rejected_total + waiting == t.size, name
+
+
+_FRF_PARAMS = None
+
+
+def _frf_params():
+    global _FRF_PARAMS
+    if _FRF_PARAMS is None:
+        from wheelset_monitor.monitor import FrfMonitorParams
+
+        _FRF_PARAMS = FrfMonitorParams.from_flat(
+            {"frf.segment_s": 0.5, "monitor.update_period_s": 0.5}, model_obj=MODEL
+        )
+    return _FRF_PARAMS
+
+
+@settings(max_examples=25, deadline=None)
+@given(events=_EVENTS, chunk=st.integers(1, 400), col=st.integers(0, 3))
+def test_frf_pipeline_never_takes_a_bad_row_and_counts_every_one(events, chunk, col):
+    """Faults in one column of the FRF monitor's rows: no exception but the package's own, the
+    averaged FRF stays finite, every row is accepted, rejected (by reason) or held."""
+    from wheelset_monitor.monitor import FrfMonitorPipeline
+
+    t, v = _stream(events)
+    rng = np.random.default_rng(4)
+    rows = 1e3 * rng.standard_normal((t.size, 4)) + np.array([1e5, 1e5, 0.0, 0.0])
+    rows[:, col] = np.where(np.abs(v) > 1e10, v, rows[:, col]) if col >= 2 else v
+    pipe = FrfMonitorPipeline(_frf_params())
+    try:
+        for i in range(0, t.size, chunk):
+            s = slice(i, i + chunk)
+            pipe.push(t[s], rows[s, :2], rows[s, 2:])
+    except WheelsetMonitorError:
+        pass
+    assert np.all(np.isfinite(pipe.estimator._g))  # the averaged spectra
+    for e in pipe.estimates:
+        assert math.isfinite(e.frequency_hz) or not e.ok
+    vals = pipe.input_values()
+    assert pipe.samples + int(vals["rejected_rows"]) + int(vals["held_rows"]) == t.size
