@@ -287,6 +287,17 @@ def test_unsorted_and_malformed_messages_are_a_partial_result(tmp_path: Path) ->
     assert report["input"]["rejected"] >= step + 1  # the late batch and the NaN sample
     assert report["input"]["samples"] == n
     assert report["modes"][0]["frequency_hz"] is not None
+    # The replay's inputs status follows the nodes' rules (it was always level 0): the
+    # rejections are a WARN or, with the malformed message, an ERROR in their period.
+    with BagReader(tmp_path / "out" / "bag") as reader:
+        levels = [
+            s.level
+            for _, _, arr in reader.messages(["/diagnostics"])
+            for s in arr.status
+            if s.name.endswith(": inputs")
+        ]
+    assert max(levels) >= 1, levels
+    assert 0 in levels, levels  # the periods without rejections are OK
 
 
 def test_per_sample_blocks_give_the_message_by_message_numbers(
@@ -325,3 +336,63 @@ def test_per_sample_blocks_give_the_message_by_message_numbers(
     scale = np.max(np.abs(b), axis=0)  # per column: m, m/s
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * float(scale.max()))
     assert np.all(np.abs(a - b) <= 1e-11 * scale)
+
+
+def test_a_typo_in_replay_params_is_refused_with_did_you_mean(tmp_path: Path) -> None:
+    """Issue 9: ``replay --params`` ignored unknown names while ``--set`` refused them."""
+    params = tmp_path / "p.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    wheelset:\n      gear_mas: 0.0\n")
+    proc = run_cli("replay", tmp_path / "no_bag", "-o", tmp_path / "out", "--params", params)
+    assert_clean_error(proc, "parameter wheelset.gear_mas", "did you mean wheelset.gear_mass?")
+    proc = run_cli("replay", tmp_path / "no_bag", "-o", tmp_path / "out", "--set", "gap_limit=1")
+    assert_clean_error(proc, "parameter gap_limit", "did you mean gap_limit_s?")
+
+
+def test_replay_bag_runs_with_rclpy_blocked_and_its_inputs_status_has_a_level(
+    tmp_path: Path,
+) -> None:
+    """The offline path imports no ROS (rclpy and the message packages made unimportable);
+    the engine's entry point writes the derived bag (or nothing, out_dir None) with the
+    nodes' statuses on /diagnostics."""
+    import subprocess
+    import sys
+
+    from helpers import REPO
+
+    bag = tmp_path / "bag"
+    _synth(bag, "--duration", 12, "--seed", 4)
+    code = f"""
+import sys
+for name in ("rclpy", "rcl_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs",
+             "diagnostic_msgs", "builtin_interfaces"):
+    sys.modules[name] = None  # import fails
+from wheelset_monitor.bag.replay import replay_bag
+r = replay_bag({str(bag)!r}, {str(tmp_path / "out")!r}, overrides={list(GATES_OFF)!r})
+print(r.report["status"], r.report["input"]["samples"], r.bag)
+r2 = replay_bag({str(bag)!r}, None)
+print(r2.out_dir, r2.bag, r2.report["input"]["samples"])
+"""
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=REPO,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    first, second = proc.stdout.splitlines()[-2:]
+    assert first.split()[1] == str(12 * 2000)
+    assert second.split()[:2] == ["None", "None"]
+    assert second.split()[2] == str(12 * 2000)
+    with BagReader(tmp_path / "out" / "bag") as reader:
+        levels = [
+            (s.name.rsplit(": ", 1)[1], s.level)
+            for _, _, arr in reader.messages(["/diagnostics"])
+            for s in arr.status
+        ]
+    names = {n for n, _ in levels}
+    assert names == {"mode_1", "mode_2", "inputs"}
+    inputs = [lv for n, lv in levels if n == "inputs"]
+    assert inputs
+    assert all(lv in (0, 1, 2) for lv in inputs)

@@ -359,6 +359,13 @@ def test_runtime_parameter_refused_or_applied(harness):
         ("wheelset.wheel_position", 1.5, "wheels overlap"),
         ("profile_stations", [0.0, 9.0], "off the axle"),
         ("model.elastic_modes", "two", "integer"),
+        # Issue 9: values that passed validation and then broke the build (the node gave no
+        # reply and exited): refused with the reason, the node keeps running (used below).
+        ("wheelset.gear_mass", 1e300, "heavier than a locomotive"),
+        ("wheelset.axle_diameter", 1e100, "thicker than any rail axle"),
+        ("wheelset.youngs_modulus", 1e-300, "softer than any axle material"),
+        ("rigid_highpass_hz", 1e-300, "hours to settle"),
+        ("diagnostics_period_s", 1e-6, "costs a core"),
     ):
         fut = client.set_parameters([Parameter(name, value=bad)])
         harness.spin(fut.done, 10.0)

@@ -391,6 +391,9 @@ def test_runtime_parameters_refused_or_applied(harness):
         ("monitor.warn_sigma", 9.0, "error_sigma"),
         ("tracker.prior_hz", [90.0], "2 numbers"),
         ("sample_rate_hz", 300.0, "search band"),
+        # Issue 9: MemoryError at build time before; refused with the reason now.
+        ("frf.segment_s", 1e9, "memory"),
+        ("frf.memory_s", 1e9, "longer than a day"),
     ):
         fut = client.call_async(
             SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])

@@ -103,3 +103,99 @@ def test_an_empty_string_value_reaches_the_node_validation(tmp_path):
     """``-p wheelset.id:='""'`` is a valid override (an empty string): the node refuses it."""
     line = _one_error_line(_run("deflection_node", ["-p", 'wheelset.id:=""'], tmp_path))
     assert "parameter wheelset.id: expected a non-empty string, got ''" in line, line
+
+
+def _run_plain(script: str, args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
+    exe = shutil.which(script, path=str(Path(sys.executable).parent))
+    assert exe, f"console script {script} not installed"
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return subprocess.run(
+        [exe, *args], capture_output=True, text=True, timeout=60, env=env, cwd=cwd
+    )
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_a_typo_in_a_params_file_is_refused_with_did_you_mean(script, tmp_path):
+    """``wheelset.gear_mas: 0.0`` used to start the node with the 350 kg gear, no word."""
+    path = tmp_path / "typo.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    wheelset:\n      gear_mas: 0.0\n")
+    line = _one_error_line(_run(script, ["--params-file", str(path)], tmp_path))
+    assert "parameter wheelset.gear_mas" in line, line
+    assert "did you mean wheelset.gear_mass?" in line, line
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_an_unknown_p_override_is_refused_with_did_you_mean(script, tmp_path):
+    line = _one_error_line(_run(script, ["-p", "stale_after:=2.0"], tmp_path))
+    assert "parameter stale_after " in line, line
+    assert "did you mean stale_after_s?" in line, line
+
+
+def test_the_other_nodes_parameters_in_a_shared_file_are_accepted(tmp_path):
+    """A file for both nodes: the deflection node takes it (frf.* belong to the FRF monitor);
+    --help afterwards proves nothing else is needed to test it: it exits on a bad value."""
+    path = tmp_path / "both.yaml"
+    path.write_text(
+        "/**:\n  ros__parameters:\n    frf:\n      segment_s: 2.0\n    gap_limit_s: -1.0\n"
+    )
+    line = _one_error_line(_run("deflection_node", ["--params-file", str(path)], tmp_path))
+    assert "parameter gap_limit_s" in line, line  # got past the name check to the value check
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_help_prints_usage_and_does_not_start_the_node(script, tmp_path):
+    proc = _run_plain(script, ["--help"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith(f"usage: {script}"), proc.stdout
+    assert "wheelset.gear_mass" in proc.stdout  # the parameters, from the schema
+    assert "started:" not in proc.stderr
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_version(script, tmp_path):
+    from wheelset_monitor import __version__
+
+    proc = _run_plain(script, ["--version"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert __version__ in proc.stdout
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_an_unknown_plain_argument_is_one_error_line(script, tmp_path):
+    proc = _run_plain(script, ["--frobnicate"], tmp_path)
+    line = _one_error_line(proc)
+    assert "--frobnicate" in line, line
+    assert "--help" in line, line
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_one_startup_log_line(script, tmp_path):
+    """namespace, parameters file and the model's frequencies, once, then SIGINT: exit 0."""
+    import signal
+
+    from wheelset_monitor.config.params import default_config_path
+
+    exe = shutil.which(script, path=str(Path(sys.executable).parent))
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    cfg = str(default_config_path())
+    proc = subprocess.Popen(
+        [exe, "--ros-args", "--params-file", cfg, "-r", "__ns:=/axle_7"],
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+    )
+    try:
+        assert proc.stderr is not None
+        line = proc.stderr.readline()  # bounded: the node logs this line first, or exits
+    finally:
+        proc.send_signal(signal.SIGINT)
+        rest = proc.communicate(timeout=30)[1]
+    assert "started: namespace /axle_7" in line, (line, rest)
+    assert f"parameters file {cfg}" in line, line
+    assert " Hz" in line, line
+    assert "89.5" in line, line  # mode_1 of the 060EA model
+    assert "started:" not in rest  # once
+    assert proc.returncode == 0, rest

@@ -74,8 +74,11 @@ def test_invalid_wheelset_parameter(changes, match):
         ({"elastic_modes": 2.5}, r"model\.elastic_modes: .* got 2\.5"),
         ({"elastic_modes": True}, r"model\.elastic_modes: .* got True"),
         ({"elastic_modes": "2"}, r"model\.elastic_modes: .* got '2'"),
-        ({"damping_ratio": -0.01}, r"model\.damping_ratio: must be in \[0, 1\), got -0\.01"),
-        ({"damping_ratio": 1.0}, r"model\.damping_ratio: must be in \[0, 1\), got 1\.0"),
+        ({"damping_ratio": -0.01}, r"model\.damping_ratio: must be >= 0, got -0\.01"),
+        (
+            {"damping_ratio": 0.5},
+            r"model\.damping_ratio: must be < 0\.5 \(the tracker.*, got 0\.5",
+        ),
         ({"damping_ratio": math.nan}, r"model\.damping_ratio: must be finite"),
         ({"damping_ratio": "low"}, r"model\.damping_ratio: expected a number, got 'low'"),
     ],
@@ -266,3 +269,127 @@ def test_overrides():
             parse_override(bad)
     with pytest.raises(ParameterError, match=r"wheelset\.gear_position: expected a number"):
         split_sections(apply_overrides({}, ["wheelset.gear_position=near"]))
+
+
+# --- the schema: physical ranges, every accepted value builds, the doc page ----------------------
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "reason"),
+    [
+        ("wheelset.gear_mass", 1e300, "heavier than a locomotive"),
+        ("wheelset.axle_diameter", 1e100, "thicker than any rail axle"),
+        ("wheelset.axle_length", 1e300, "longer than any rail axle"),
+        ("wheelset.youngs_modulus", 1e-300, "softer than any axle material"),
+        ("rigid_highpass_hz", 1e-300, "hours to settle"),
+        ("diagnostics_period_s", 1e-6, "costs a core"),
+        ("frf.segment_s", 1e9, "memory"),
+        ("frf.memory_s", 1e9, "longer than a day"),
+    ],
+)
+def test_values_that_broke_the_pipeline_build_are_refused_with_the_reason(name, value, reason):
+    """Issue 9: these passed validation and then crashed the build (LinAlgError, OverflowError,
+    MemoryError, ZeroDivisionError); the nodes' and the replay's settings refuse them."""
+    from wheelset_monitor.deflection.params import deflection_settings
+    from wheelset_monitor.monitor.params import monitor_settings
+
+    for settings in (deflection_settings, monitor_settings):
+        try:
+            settings({})  # the defaults build
+        except ParameterError as err:  # pragma: no cover - the defaults must build
+            pytest.fail(str(err))
+    build = deflection_settings if name in _deflection_names() else monitor_settings
+    with pytest.raises(ParameterError, match=re.escape(f"parameter {name}: ")) as info:
+        build({name: value})
+    assert reason in str(info.value)
+
+
+def test_a_segment_beyond_the_memory_bound_is_refused():
+    from wheelset_monitor.monitor.params import monitor_settings
+
+    with pytest.raises(ParameterError, match=r"frf\.segment_s: .* samples per segment.*memory"):
+        monitor_settings({"frf.segment_s": 500.0, "frf.memory_s": 600.0, "sample_rate_hz": 5000})
+
+
+def _deflection_names() -> set[str]:
+    from wheelset_monitor.deflection.params import SCHEMA
+
+    return set(SCHEMA.names)
+
+
+def _corners():
+    from wheelset_monitor.config.params import MODEL_PARAMETERS, WHEELSET_PARAMETERS
+
+    for schema in (WHEELSET_PARAMETERS, MODEL_PARAMETERS):
+        for p in schema:
+            if p.kind not in ("number", "integer") or p.name == "model.elastic_modes":
+                continue
+            lo = p.default * 1e-6 if p.lo == 0.0 and p.lo_open else p.lo * (1 + 1e-9)
+            yield p.name, lo
+            if math.isfinite(p.hi):
+                yield p.name, p.hi * (1 - 1e-9)
+
+
+@pytest.mark.parametrize(("name", "value"), list(_corners()))
+def test_every_accepted_corner_builds_a_working_deflection_pipeline(name, value):
+    """At each end of each wheelset/model range the pipeline builds and gives finite outputs
+    (or the value is refused by a rule between parameters, naming it)."""
+    import numpy as np
+
+    from wheelset_monitor.deflection.params import build_deflection, deflection_settings
+
+    if name == "wheelset.axle_length" and value < 1.0:  # the 0.305 m wheels fall off
+        with pytest.raises(ParameterError, match=r"parameter wheelset\.wheel_position"):
+            deflection_settings({name: value})
+        return
+    settings = deflection_settings({name: value})
+    pipe = build_deflection(settings)
+    t = np.arange(400) / 2000.0
+    out = pipe.process(t, np.full(t.size, 1e5), np.full(t.size, 1e5))
+    assert len(out) == t.size
+    assert np.all(np.isfinite(out.columns()))
+
+
+def test_unknown_names_get_a_did_you_mean():
+    from wheelset_monitor.config.schema import refuse_unknown
+
+    with pytest.raises(
+        ParameterError, match=r"wheelset\.gear_mas .*did you mean wheelset\.gear_mass"
+    ):
+        refuse_unknown(["wheelset.gear_mas"], WHEELSET_PARAMETERS_NAMES, "in f.yaml")
+
+
+WHEELSET_PARAMETERS_NAMES = (
+    "wheelset.gear_mass",
+    "wheelset.gear_inertia",
+    "wheelset.wheel_mass",
+)
+
+
+def test_errors_show_values_not_python_reprs():
+    from wheelset_monitor.config.schema import numbers
+
+    with pytest.raises(ParameterError, match=r"expected 2 numbers >= 0, got \[1\.0, 'a'\]"):
+        numbers("tracker.prior_hz", (1.0, "a"), 2, 0.0)
+    with pytest.raises(ParameterError, match=r"expected a number, got a dict"):
+        WheelsetParams(density={"a": 1})
+
+
+def test_a_billion_laughs_file_is_refused_at_once(tmp_path):
+    lines = ["a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1]"]
+    for i in range(1, 9):
+        lines.append(f"{chr(97 + i)}: &{chr(97 + i)} [{', '.join([f'*{chr(96 + i)}'] * 9)}]")
+    p = _write(tmp_path, "/**:\n  ros__parameters:\n" + "".join(f"    {x}\n" for x in lines))
+    with pytest.raises(
+        ParameterError, match=r"not valid YAML at line 4, .*alias \*a: aliases are not supported"
+    ):
+        load_parameter_file(p)
+
+
+def test_the_parameters_page_equals_the_schema():
+    from helpers import REPO
+
+    from wheelset_monitor.cli.params_doc import render
+
+    page = (REPO / "docs" / "parameters.md").read_text(encoding="utf-8")
+    assert page == render(), "docs/parameters.md: run python -m wheelset_monitor.cli.params_doc"

@@ -13,6 +13,7 @@ import sys
 from collections.abc import Callable, Sequence
 from importlib import import_module
 
+from .. import __version__
 from ..errors import WheelsetMonitorError
 
 # verb -> (module, help). Each module defines add_arguments(parser) and run(args) -> int.
@@ -50,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="wheelset-monitor",
         description="Bending vibration of railway driving wheelsets: model, bags, replay.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
     for verb, (module, text) in VERBS.items():
         p = sub.add_parser(verb, help=text, description=text)

@@ -11,6 +11,7 @@ naming the parameter and the value.
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import re
 import sys
@@ -189,8 +190,9 @@ MODEL_PARAMETERS = Schema(
             "1",
             "modal viscous damping ratio of the elastic modes",
             lo=0.0,
-            hi=1.0,
+            hi=0.5,
             hi_open=True,
+            why_hi="the tracker's resonance fit needs a peak: zeta < 0.5",
         ),
     )
 )
@@ -323,8 +325,17 @@ class _ParameterLoader(yaml.SafeLoader):
 
     PyYAML follows YAML 1.1, which needs ``2.1e+11``; ROS 2's own parameter-file parser (and YAML
     1.2) reads ``2.1e11`` as a double, so a file that works with a node works here too. Quoted
-    scalars stay strings.
+    scalars stay strings. Aliases (``*name``) are refused: rcl does not expand them, and a
+    few of them nested expand a short file into billions of values ("billion laughs").
     """
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise yaml.composer.ComposerError(
+                None, None, f"alias *{event.anchor}: aliases are not supported", event.start_mark
+            )
+        return super().compose_node(parent, index)
 
 
 _ParameterLoader.yaml_implicit_resolvers = {
@@ -349,12 +360,18 @@ def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[str, Any]:
-    """Read a ROS 2 parameter YAML file into a flat dotted dict.
+def _read_document(p: Path) -> Mapping[Any, Any]:
+    """The parsed YAML document of parameter file ``p`` (parsed once per file version: the
+    replay and the nodes' checks read the same file for both nodes)."""
+    try:
+        st = p.stat()
+    except OSError as err:
+        raise ParameterError(f"parameter file {p}: cannot be read ({err.strerror})") from err
+    return _parse_document(str(p), st.st_mtime_ns, st.st_size)
 
-    Sections ``/**`` and ``**`` apply to every node; a section named after ``node_name`` (with or
-    without a namespace wildcard ``/**/``) is applied on top, as ROS does.
-    """
+
+@functools.lru_cache(maxsize=16)
+def _parse_document(path: str, _mtime_ns: int, _size: int) -> Mapping[Any, Any]:
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -375,6 +392,17 @@ def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[
         raise ParameterError(f"parameter file {p}: not valid YAML{where} ({problem})") from err
     if not isinstance(doc, Mapping):
         raise ParameterError(f"parameter file {p}: expected a mapping of node sections")
+    return doc
+
+
+def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[str, Any]:
+    """Read a ROS 2 parameter YAML file into a flat dotted dict.
+
+    Sections ``/**`` and ``**`` apply to every node; a section named after ``node_name`` (with or
+    without a namespace wildcard ``/**/``) is applied on top, as ROS does.
+    """
+    p = Path(path)
+    doc = _read_document(p)
     merged: dict[str, Any] = {}
     wildcard = [k for k in doc if str(k).strip("/") in ("**", "")]
     specific = []
@@ -388,12 +416,12 @@ def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[
         # would silently give the built-in defaults instead of the user's values.
         raise ParameterError(
             f"parameter file {p}: no section applies to every node (need '/**'; found "
-            f"{[str(k) for k in doc]})"
+            f"{', '.join(str(k) for k in doc)})"
         )
     for key in wildcard + specific:
         section = doc[key]
         if not isinstance(section, Mapping) or "ros__parameters" not in section:
-            raise ParameterError(f"parameter file {p}: section {key!r} has no ros__parameters")
+            raise ParameterError(f"parameter file {p}: section '{key}' has no ros__parameters")
         params = section["ros__parameters"]
         if not isinstance(params, Mapping):
             raise ParameterError(f"parameter file {p}: {key}.ros__parameters is not a mapping")

@@ -231,7 +231,9 @@ class Param:
     @property
     def reasons(self) -> str:
         """`` (below: why; above: why)`` for the limits that have a reason, or ``""``."""
-        parts = [w for w in (self.why_lo, self.why_hi) if w]
+        parts = [
+            f"{side}: {w}" for side, w in (("below", self.why_lo), ("above", self.why_hi)) if w
+        ]
         return f" ({'; '.join(parts)})" if parts else ""
 
 
@@ -298,6 +300,8 @@ def markdown_table(schema: Iterable[Param]) -> str:
     rows = ["| name | default | unit | range | description |", "|---|---|---|---|---|"]
     for p in schema:
         default = shown(list(p.default) if isinstance(p.default, tuple) else p.default)
+        if isinstance(p.default, float):
+            default = f"{p.default:g}"
         if isinstance(p.default, str):
             default = f'"{p.default}"'
         if p.kind == "numbers" and len(p.default) > 4:

@@ -1,0 +1,79 @@
+"""``docs/parameters.md`` from the parameter schema: ``python -m wheelset_monitor.cli.params_doc``.
+
+Writes the page to stdout (or to the file given). The tables are the schema's (name, default,
+unit, range with the reason of a physical limit, description): a test keeps the page equal to
+the output of :func:`render`.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from ..config.params import MODEL_PARAMETERS, WHEELSET_PARAMETERS
+from ..config.schema import markdown_table
+from ..deflection.params import PARAMETERS as DEFLECTION_PARAMETERS
+from ..monitor.params import PARAMETERS as MONITOR_NODE_PARAMETERS
+from ..monitor.pipeline import PARAMETERS as MONITOR_PIPELINE_PARAMETERS
+
+__all__ = ["main", "render"]
+
+_INTRO = """\
+# Parameters
+
+Generated from the parameter schema (`python -m wheelset_monitor.cli.params_doc
+docs/parameters.md`); a test keeps this page equal to it. Every parameter is a ROS parameter of
+the node that uses it (the same name in a parameter YAML file, `-p NAME:=VALUE`, and
+`wheelset-monitor replay --params FILE` / `--set NAME=VALUE`). Both nodes declare `wheelset.*`
+and `model.*`. A parameters file may hold the parameters of both nodes; a name that is a
+parameter of neither is refused at startup, with the closest known name ("did you mean").
+
+Ranges: `(0, 10]` excludes 0 and includes 10; a limit with a reason in parentheses is a
+physical limit (a value beyond it is refused with that reason). A runtime change
+(`ros2 param set`, a SetParameters call) is validated and built the same way: a value that is
+refused, or a set that does not build a working pipeline, is answered `successful = false`
+with the reason, and the node goes on with its old values. Parameters marked read-only take
+effect at startup only.
+"""
+
+_SECTIONS = (
+    ("Wheelset (`wheelset.*`, both nodes)", WHEELSET_PARAMETERS),
+    ("Model (`model.*`, both nodes)", MODEL_PARAMETERS),
+    ("Deflection node (`deflection`)", DEFLECTION_PARAMETERS),
+    ("FRF monitor pipeline (`frf_monitor`)", MONITOR_PIPELINE_PARAMETERS),
+    ("FRF monitor node (`frf_monitor`)", MONITOR_NODE_PARAMETERS),
+)
+
+_NOTES = """\
+Besides the ranges of each value: the wheels lie on the axle and do not overlap
+(`wheel_position` < `axle_length` / 2), the gear lies on the axle; `frf.memory_s` >=
+`frf.segment_s`; a segment holds at most 524288 samples (`frf.segment_s` x `sample_rate_hz`,
+memory); both modes' search bands lie inside [`frf.fmin_hz`, min(`frf.fmax_hz`, Nyquist)];
+`monitor.error_sigma` >= `monitor.warn_sigma` > `monitor.hysteresis_sigma`;
+`align_tolerance_s` (0: a quarter of the sample interval) is below half the sample interval;
+profile stations lie on the axle.
+"""
+
+
+def render() -> str:
+    """The page (Markdown)."""
+    parts = [_INTRO]
+    for title, schema in _SECTIONS:
+        parts.append(f"## {title}\n\n{markdown_table(schema)}")
+    parts.append(f"## Rules between parameters\n\n{_NOTES}")
+    return "\n".join(parts)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    text = render()
+    if args:
+        Path(args[0]).write_text(text, encoding="utf-8")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
