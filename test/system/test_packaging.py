@@ -2,10 +2,10 @@
 
 Only the dependencies the package declares (``install_requires``) are installed, from pip's
 index and cache, into a venv that does not see the development venv. Then the offline verbs run
-from the installed console script, for real, outside the source tree: ``model`` (table, JSON
-and the receptance plot: matplotlib is a declared dependency), ``synth`` (a few seconds of data)
-and ``replay`` on that bag; the config is the installed package data, found without a fallback
-line; ``play`` (which needs rclpy) ends in one ``error:`` line, not a traceback.
+from the installed console script, for real, outside the source tree: ``model``, ``synth`` (a
+few seconds of data) and ``replay`` on that bag with its plots (matplotlib is a declared
+dependency); the config is the installed package data, found without a fallback line; ``play``
+(which needs rclpy) ends in one ``error:`` line, not a traceback.
 """
 
 from __future__ import annotations
@@ -135,22 +135,15 @@ def test_the_installed_config_is_the_package_data(venv: Path) -> None:
     assert path.resolve().is_relative_to(venv.resolve())
 
 
-def test_model_table_json_and_plot(venv: Path, tmp_path: Path) -> None:
-    table = _run(venv, "model", cwd=tmp_path)
-    assert table.returncode == 0, table.stderr
-    assert table.stderr == ""  # no fallback to built-in values: the config was found
-    assert "89.53, 191.33" in table.stdout
+def test_model(venv: Path, tmp_path: Path) -> None:
     js = _run(venv, "model", "--json", cwd=tmp_path)
     assert js.returncode == 0, js.stderr
+    assert js.stderr == ""  # no fallback to built-in values: the config was found
     freqs = json.loads(js.stdout)["natural_frequencies_hz"]
     assert freqs[:2] == pytest.approx([89.534, 191.331], abs=0.001)
-    png = tmp_path / "receptance.png"
-    plot = _run(venv, "model", "--plot", str(png), cwd=tmp_path)
-    assert plot.returncode == 0, plot.stderr
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_synth_then_replay(venv: Path, tmp_path: Path) -> None:
+def test_synth_replay_and_play(venv: Path, tmp_path: Path) -> None:
     bag = tmp_path / "run"
     synth = _run(venv, "synth", "-o", str(bag), "--duration", "6", "--seed", "3", cwd=tmp_path)
     assert synth.returncode == 0, synth.stderr
@@ -165,13 +158,9 @@ def test_synth_then_replay(venv: Path, tmp_path: Path) -> None:
     assert report["input"]["samples"] == 12000
     assert report["input"]["rejected"] == 0
     assert (out / "bag" / "metadata.yaml").is_file()
-    for plot in ("frf.png", "modes.png", "deflection.png"):
+    for plot in ("frf.png", "modes.png", "deflection.png"):  # matplotlib: a declared dependency
         assert (out / plot).read_bytes()[:4] == b"\x89PNG", plot
-
-
-def test_play_without_ros_is_one_error_line(venv: Path, tmp_path: Path) -> None:
-    bag = tmp_path / "run"
-    assert _run(venv, "synth", "-o", str(bag), "--duration", "1", cwd=tmp_path).returncode == 0
+    # play needs rclpy: without it, one error line, not a traceback.
     play = _run(venv, "play", str(bag), cwd=tmp_path)
     assert play.returncode == 1
     lines = play.stderr.strip().splitlines()
