@@ -186,3 +186,68 @@ def test_bad_input_and_parameters() -> None:
         OmaConfig(sample_rate_hz=FS, line_sigma=0.5)
     with pytest.raises(ParameterError, match=r"oma\.max_order"):
         OmaConfig(sample_rate_hz=FS, max_order=0)
+
+
+def _pipeline(model, baselines=None, method=None, period=1.0, **kw):  # type: ignore[no-untyped-def]
+    from wheelset_monitor.monitor.oma import OutputOnlyPipeline
+    from wheelset_monitor.monitor.tracker import Baseline, DetectorConfig, TrackerConfig
+
+    pri = _priors(model)
+    base = baselines or {p.name: Baseline(p.frequency_hz, 0.0, "model") for p in pri}
+    cfg = OmaConfig(sample_rate_hz=FS, averaging="linear", **kw)
+    return OutputOnlyPipeline(cfg, pri, TrackerConfig(), base, DetectorConfig(), period, method)
+
+
+def test_pipeline_chunking_statuses_and_method(model) -> None:  # type: ignore[no-untyped-def]
+    """The pipeline gives the same estimates however the rows come; every status and report
+    entry names the method; a baseline of the FRF method gives no verdict, and says why."""
+    from wheelset_monitor.monitor.tracker import Baseline
+
+    run = simulate(model, SimulationSpec(duration_s=24.0, seed=9), kinematics=False)
+    whole = _pipeline(model, period=4.0)
+    whole.push(run.t, run.accelerations)
+    parts = _pipeline(model, period=4.0)
+    for i in range(0, run.t.size, 777):
+        parts.push(run.t[i : i + 777], run.accelerations[i : i + 777])
+    assert whole.fits == parts.fits > 0
+    assert [e.frequency_hz for e in whole.estimates] == [e.frequency_hz for e in parts.estimates]
+    for st in whole.mode_statuses():
+        assert st["values"]["method"] == "output_only"
+    modes = whole.report_modes()
+    assert all(m["method"] == "output_only" for m in modes)
+    # bad rows are counted, not raised
+    whole.push([run.t[-1] + 1.0, run.t[-1] + 2.0], [[math.nan, 0.0], [0.0, 0.0]])
+    assert whole.rejected["nonfinite"] == 1
+    frf_base = {m["name"]: Baseline(m["frequency_hz"], m["sigma_hz"], "report") for m in modes}
+    other = _pipeline(model, frf_base, method="frf", period=1e6)
+    other.push(run.t, run.accelerations)
+    rep = other.report_modes()
+    assert all(m["status"] == "STALE" for m in rep)
+    assert all("like with like" in m["reason"] for m in rep)
+
+
+def test_detection_one_percent_drop(model) -> None:  # type: ignore[no-untyped-def]
+    """Issue 11's detection case on a deterministic small set (the Monte Carlo of 100 + 100
+    trials is bench/bench_oma.py --detect): 300 s runs against a 300 s output-only
+    commissioning run of another seed: healthy runs are OK, a 1 % drop of mode_1 is ERROR."""
+    from wheelset_monitor.monitor.tracker import Baseline
+
+    def run_pipe(seed: int, scale=None, baselines=None):  # type: ignore[no-untyped-def]
+        sim = SimulationSpec(duration_s=300.0, seed=seed, force_colour=(1.0, 1.5),
+                             mode_scale=scale or {})  # fmt: skip
+        r = simulate(model, sim, kinematics=False)
+        # one fit at the end (flush) is the verdict of the run: period beyond the run
+        p = _pipeline(model, baselines, method="output_only" if baselines else None, period=1e6)
+        p.push(r.t, r.accelerations)
+        p.flush()
+        return p
+
+    levels = {"healthy": [], "shifted": []}
+    for k in range(3):
+        comm = run_pipe(5000 + k)
+        base = {m["name"]: Baseline(m["frequency_hz"], m["sigma_hz"], "report")
+                for m in comm.report_modes()}  # fmt: skip
+        levels["healthy"].append(run_pipe(6000 + k, None, base).level)
+        levels["shifted"].append(run_pipe(7000 + k, {1: 0.99}, base).level)
+    assert levels["healthy"] == [0, 0, 0]
+    assert levels["shifted"] == [2, 2, 2]
