@@ -3,6 +3,7 @@ precedence of the parameter layers, the expansion of inputs, the content hash.""
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -139,3 +140,61 @@ def test_expand_inputs_and_content_hash(tmp_path: Path) -> None:
     assert content_hash(a.resolve()) == content_hash(b.resolve())
     (b / "a.db3").write_bytes(b"x" * 9 + b"y")
     assert content_hash(a.resolve()) != content_hash(b.resolve())
+
+
+def _treport(path: Path, f1: float, f2: float, temp: float) -> Path:
+    modes = [
+        {"name": n, "frequency_hz": f, "sigma_hz": 0.02, "temperature_c": temp, "method": "frf"}
+        for n, f in (("mode_1", f1), ("mode_2", f2))
+    ]
+    path.write_text(json.dumps({"wheelset": {"id": "W1"}, "modes": modes}), encoding="utf-8")
+    return path
+
+
+def test_commissioning_with_temperatures_is_compensated(tmp_path: Path) -> None:
+    """Two or more commissioning runs that recorded the temperature: the compensated baseline
+    of wheelset-monitor baseline; the baseline sigma of a run is its prediction sigma there."""
+    from wheelset_monitor.fleet.baseline import (
+        compensated_commissioning,
+        is_compensated,
+        mode_sigmas,
+    )
+    from wheelset_monitor.monitor.baseline import CompensatedBaseline
+
+    # frequencies falling 0.013 %/K, as steel's E(T) makes them
+    paths = [
+        _treport(
+            tmp_path / f"r{i}.json",
+            89.5 * (1 - 1.3e-4 * (t - 20)),
+            191.3 * (1 - 1.3e-4 * (t - 20)),
+            t,
+        )
+        for i, t in enumerate((0.0, 20.0, 30.0))
+    ]
+    doc = compensated_commissioning(paths, ["a", "b", "c"])
+    assert doc is not None
+    assert doc["runs"] == ["a", "b", "c"]
+    text = json.dumps(doc)
+    assert is_compensated(text)
+    cb = CompensatedBaseline.from_dict(doc)
+    assert cb.expected("mode_1", 20.0).value == pytest.approx(89.5, abs=0.01)
+    run = {"modes": [{"name": "mode_1", "temperature_c": -5.0}, {"name": "mode_2"}]}
+    sig = mode_sigmas(text, run)
+    assert sig["mode_1"] == cb.expected("mode_1", -5.0).sigma
+    assert sig["mode_2"] == cb.expected("mode_2", None).sigma
+    # one run, or a run without a temperature: no compensated baseline
+    assert compensated_commissioning(paths[:1], ["a"]) is None
+    bare = tmp_path / "bare.json"
+    bare.write_text(
+        json.dumps(
+            {
+                "wheelset": {"id": "W1"},
+                "modes": [
+                    {"name": n, "frequency_hz": 90.0, "sigma_hz": 0.02}
+                    for n in ("mode_1", "mode_2")
+                ],
+            }
+        ),
+        encoding="utf-8",
+    )
+    assert compensated_commissioning([paths[0], bare], ["a", "x"]) is None

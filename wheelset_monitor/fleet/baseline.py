@@ -2,12 +2,20 @@
 (``--baseline DIR``: ``DIR/<wheelset.id>.json``), or from each axle's first runs
 (``--commissioning N``).
 
-A commissioning baseline of a mode is the weighted mean of the N runs' frequencies (weights
-1/sigma^2); its sigma is the standard error of that mean, scaled up by the Birge ratio
-sqrt(chi^2 / (n - 1)) when the runs scatter more than their sigmas say (never down). It is
-written as ``OUT/baselines/<axle>.json`` in the form of a report (``modes``: ``name``,
-``frequency_hz``, ``sigma_hz``), which replay's ``--baseline`` reads, and kept for later runs:
-new bags, even older ones, do not move an axle's baseline (delete the file to commission again).
+A commissioning baseline is built from the axle's N commissioning reports:
+
+- when there are at least two and each recorded the axle's temperature, it is the
+  temperature-compensated baseline of ``wheelset-monitor baseline``
+  (:func:`~wheelset_monitor.monitor.baseline.fit_baseline`): later runs are judged against the
+  frequency expected at their temperature;
+- otherwise, per mode, the weighted mean of the runs' frequencies (weights 1/sigma^2); its sigma
+  is the standard error of that mean, scaled up by the Birge ratio sqrt(chi^2 / (n - 1)) when
+  the runs scatter more than their sigmas say (never down), in the form of a report
+  (``modes``: ``name``, ``frequency_hz``, ``sigma_hz``).
+
+Either is written as ``OUT/baselines/<axle>.json`` (which replay's ``--baseline`` reads) and kept
+for later runs: new bags, even older ones, do not move an axle's baseline (delete the file to
+commission again).
 """
 
 from __future__ import annotations
@@ -20,7 +28,13 @@ from typing import Any
 
 from ..errors import InputError
 
-__all__ = ["baseline_sigmas", "commissioning_baseline"]
+__all__ = [
+    "baseline_sigmas",
+    "commissioning_baseline",
+    "compensated_commissioning",
+    "is_compensated",
+    "mode_sigmas",
+]
 
 
 def commissioning_baseline(
@@ -61,14 +75,66 @@ def commissioning_baseline(
     return {"source": "commissioning", "runs": list(runs), "modes": modes}
 
 
-def baseline_sigmas(text: str | None, where: str) -> dict[str, float]:
-    """mode -> sigma_hz of a baseline file's modes (for z where the report does not give it)."""
-    if text is None:
-        return {}
+def _doc(text: str, where: str) -> Any:
     try:
-        doc = json.loads(text)
+        return json.loads(text)
     except json.JSONDecodeError as err:
         raise InputError(f"baseline {where}: not valid JSON ({err})") from err
+
+
+def is_compensated(text: str | None) -> bool:
+    """Whether a baseline file's text is a compensated baseline (not a report)."""
+    from ..monitor.baseline import BASELINE_FORMAT
+
+    if text is None:
+        return False
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError:
+        return False
+    return isinstance(doc, Mapping) and doc.get("format") == BASELINE_FORMAT
+
+
+def mode_sigmas(text: str | None, report: Mapping[str, Any]) -> dict[str, float]:
+    """mode -> standard uncertainty [Hz] of the baseline a run was judged against: a report's
+    ``sigma_hz``; a compensated baseline's prediction sigma at the run's conditions."""
+    if text is None:
+        return {}
+    if not is_compensated(text):
+        return baseline_sigmas(text, "baseline")
+    from ..monitor.baseline import CompensatedBaseline
+
+    cb = CompensatedBaseline.from_dict(_doc(text, "baseline"))
+    out = {}
+    for m in report.get("modes", []):
+        name = str(m.get("name"))
+        if name in cb.fits:
+            out[name] = cb.expected(name, m.get("temperature_c"), m.get("speed_mps")).sigma
+    return out
+
+
+def compensated_commissioning(paths: Sequence[Path], runs: Sequence[str]) -> dict[str, Any] | None:
+    """The compensated baseline of the commissioning reports at ``paths``, or None when they
+    do not support one (fewer than two, or a report without a temperature)."""
+    from ..monitor.baseline import fit_baseline, read_report
+
+    if len(paths) < 2:
+        return None
+    try:
+        reports = [read_report(p) for p in paths]
+        doc = fit_baseline(reports).to_dict()
+    except InputError:
+        return None
+    doc["runs"] = list(runs)
+    return doc
+
+
+def baseline_sigmas(text: str | None, where: str) -> dict[str, float]:
+    """mode -> sigma_hz of a report-shaped baseline file's modes (for z: the report does not
+    give the baseline's sigma); {} for a compensated baseline (its sigma depends on the run)."""
+    if text is None or is_compensated(text):
+        return {}
+    doc = _doc(text, where)
     out: dict[str, float] = {}
     modes = doc.get("modes") if isinstance(doc, Mapping) else None
     if not isinstance(modes, list):

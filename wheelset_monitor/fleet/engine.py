@@ -3,8 +3,10 @@
 :func:`replay_axle` runs one wheelset namespace of one bag through the same core objects, with
 the same parameters and in the same order as ``wheelset-monitor replay`` does, and returns its
 report; nothing else of the fleet touches the engine, so that a change of the engine's entry
-point is a change here only. The derived bag and the plots of ``replay`` are not written (a
-fleet wants the numbers; ``replay`` on one bag gives the rest).
+point is a change here only. The engine's entry point is
+:func:`~wheelset_monitor.bag.replay.replay_bag`, called without an output directory: the
+derived bag and the plots of ``replay`` are not written (a fleet wants the numbers; ``replay``
+on one bag gives the rest).
 
 Also here: what the fleet needs to know of a bag before it is processed (its wheelset
 namespaces, its data start), through :mod:`..bag.io`.
@@ -12,13 +14,12 @@ namespaces, its data start), through :mod:`..bag.io`.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..bag.io import BagReader, iter_signal_blocks, select_inputs
+from ..bag.io import BagReader
 from ..errors import BagError
 
 __all__ = ["BagInfo", "EngineResult", "bag_namespaces", "check_params", "replay_axle"]
@@ -33,16 +34,6 @@ class EngineResult:
     messages: int
 
 
-class _NoBag:
-    """Stands in for the derived bag's writer: the fleet keeps the report only."""
-
-    def write(self, topic: str, t_ns: int, msg: Any) -> None:
-        pass
-
-    def write_raw(self, topic: str, msgtype: str, t_ns: int, raw: Any) -> None:
-        pass
-
-
 def replay_axle(
     bag: str | Path,
     namespace: str,
@@ -52,27 +43,12 @@ def replay_axle(
 ) -> EngineResult:
     """Replay namespace ``namespace`` of ``bag`` (``replay BAG --namespace NS --params FILE
     --set ... --baseline FILE``) and return the report. Raises the engine's errors."""
-    from ..bag import replay as engine
+    from ..bag.replay import replay_bag
 
-    options = engine.ReplayOptions(
-        params_file=params_file,
-        overrides=overrides,
-        baseline=baseline,
-        namespace=namespace,
-        plots=False,
+    res = replay_bag(
+        bag, None, namespace=namespace, params=params_file, overrides=overrides, baseline=baseline
     )
-    params = engine.pipeline_params(options)
-    engine.frf_parameter_set(params)
-    with BagReader(bag) as reader:
-        inputs = select_inputs(bag, reader.topics, namespace, {})
-        fs = None if params.sample_rate_given else engine._sample_rate(reader, inputs)
-        t0, t1 = reader.start_ns * 1e-9, reader.end_ns * 1e-9
-        run = engine._Replay(params, inputs, _NoBag(), t0, t1, fs)  # type: ignore[arg-type]
-        for blk in iter_signal_blocks(reader, inputs):
-            run.feed(blk)
-        run.flush()
-    start = run.t_first if math.isfinite(run.t_first) else None
-    return EngineResult(run.report(), start, run.messages)
+    return EngineResult(res.report, res.data_start_s, res.messages)
 
 
 @dataclass(frozen=True)
@@ -104,7 +80,6 @@ def bag_namespaces(bag: str | Path) -> BagInfo:
 
 def check_params(params_file: str | None, overrides: tuple[str, ...]) -> None:
     """Validate an axle's parameters as replay does (raises the engine's ParameterError)."""
-    from ..bag import replay as engine
+    from ..bag.replay import ReplayOptions, frf_parameter_set, pipeline_params
 
-    options = engine.ReplayOptions(params_file=params_file, overrides=overrides)
-    engine.frf_parameter_set(engine.pipeline_params(options))
+    frf_parameter_set(pipeline_params(ReplayOptions(params_file=params_file, overrides=overrides)))

@@ -30,7 +30,13 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from ..errors import WheelsetMonitorError
-from .baseline import baseline_file_for, baseline_sigmas, commissioning_baseline
+from .baseline import (
+    baseline_file_for,
+    baseline_sigmas,
+    commissioning_baseline,
+    compensated_commissioning,
+    is_compensated,
+)
 from .engine import bag_namespaces, check_params
 from .inputs import AxleParams, HashCache, ParameterLayers, expand_inputs
 from .table import axle_slug, error_row, write_parquet
@@ -264,7 +270,7 @@ def _resolve_baseline(opts: FleetOptions, ax: _Axle) -> None:
             text = f.read_text(encoding="utf-8")
             doc = json.loads(text)
             ax.commissioning_keys = set(doc.get("runs", []))
-            if doc.get("modes"):
+            if doc.get("modes") or is_compensated(text):
                 ax.baseline_text, ax.baseline_label = text, "commissioning"
 
 
@@ -284,7 +290,6 @@ def _task(ax: _Axle, key: str, bag: str, h: str, params_text: str | None, comm: 
         params_text=params_text,
         overrides=ax.params.overrides,
         baseline_text=base,
-        baseline_sigma=baseline_sigmas(base, "baseline") if base else {},
         config=_config(ax, comm),
         commissioning=comm,
         baseline_label=None if comm else ax.baseline_label,
@@ -473,21 +478,25 @@ def _commission(
 ) -> list[AxleTask]:
     """Build the axle's baseline from its finished commissioning runs, write it, and return
     its waiting runs with that baseline (the model's if no commissioning run estimated)."""
-    reports = []
+    reports, paths = [], []
     keys = sorted(ax.commissioning_keys)
     for key in keys:
         f = opts.out / "runs" / key / "report.json"
         rows = done.get(key) or []
         if rows and all(r.get("error") is None for r in rows) and f.is_file():
             reports.append(json.loads(f.read_text(encoding="utf-8")))
-    doc = commissioning_baseline(reports, keys, MODE_NAMES)
-    if len(doc["modes"]) == len(MODE_NAMES) and ax.commissioning_file is not None:
+            paths.append(f)
+    doc = compensated_commissioning(paths, keys) or commissioning_baseline(
+        reports, keys, MODE_NAMES
+    )
+    complete = is_compensated(json.dumps(doc)) or len(doc["modes"]) == len(MODE_NAMES)
+    if complete and ax.commissioning_file is not None:
         ax.commissioning_file.parent.mkdir(parents=True, exist_ok=True)
         text = dumps(doc)
         ax.commissioning_file.write_text(text, encoding="utf-8")
         ax.baseline_text, ax.baseline_label = text, "commissioning"
     else:
-        missing = sorted(set(MODE_NAMES) - {m["name"] for m in doc["modes"]})
+        missing = sorted(set(MODE_NAMES) - {m["name"] for m in doc.get("modes", [])})
         ax.baseline_note = (
             f"no estimate of {', '.join(missing)} in the commissioning runs "
             f"({len(reports)} of {len(keys)} succeeded): the model's baseline"
@@ -499,7 +508,6 @@ def _commission(
             replace(
                 task,
                 baseline_text=base,
-                baseline_sigma=baseline_sigmas(base, "baseline") if base else {},
                 config=_config(ax, False),
                 baseline_label=ax.baseline_label,
             )

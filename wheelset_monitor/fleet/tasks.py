@@ -13,7 +13,7 @@ import json
 import socket
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +34,6 @@ class AxleTask:
     params_text: str | None
     overrides: tuple[str, ...]
     baseline_text: str | None
-    baseline_sigma: dict[str, float] = field(default_factory=dict)
     config: str = ""
     commissioning: bool = False
     #: The table's baseline_source when the baseline is not the report's word for it.
@@ -75,6 +74,7 @@ def _worker_address() -> str:
 
 def process_axle(task: AxleTask) -> AxleOutcome:
     """Replay ``task`` (on a worker) and return its rows."""
+    from .baseline import mode_sigmas
     from .engine import replay_axle
     from .table import error_row, rows_from_report
 
@@ -94,7 +94,8 @@ def process_axle(task: AxleTask) -> AxleOutcome:
             res = replay_axle(task.bag, task.namespace, params_file, task.overrides, baseline)
         report = res.report
         elapsed = time.perf_counter() - t0
-        rows = rows_from_report(report, task.base_columns(), res.data_start_s, task.baseline_sigma)
+        sigmas = mode_sigmas(task.baseline_text, report)
+        rows = rows_from_report(report, task.base_columns(), res.data_start_s, sigmas)
         if not rows:
             raise WheelsetMonitorError(f"bag {task.bag}: the report has no modes")
         for r in rows:
