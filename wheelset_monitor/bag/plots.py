@@ -15,24 +15,36 @@ from typing import Any
 
 import numpy as np
 
+from ..deflection import STATIONS
+from ..errors import BagError
+
 __all__ = ["plot_all"]
 
 _COLOURS = ("tab:blue", "tab:red", "tab:green")
 
 
-def _figure(rows: int, height: float = 3.2) -> tuple[Any, Any]:
-    import matplotlib
-
+def _pyplot() -> Any:
+    """matplotlib.pyplot on the Agg backend, or one clear error when it is not installed."""
+    try:
+        import matplotlib
+    except ModuleNotFoundError:
+        raise BagError(
+            "the plots need matplotlib, not installed (pip install matplotlib, or --no-plots)"
+        ) from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def _figure(rows: int, height: float = 3.2) -> tuple[Any, Any]:
+    plt = _pyplot()
     fig, axes = plt.subplots(rows, 1, figsize=(10, height * rows), squeeze=False)
     return fig, axes[:, 0]
 
 
 def _save(fig: Any, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -81,6 +93,15 @@ def plot_frf(run: Any, path: Path) -> Path | None:
     return _save(fig, path)
 
 
+def _conditions(run: Any) -> str:
+    """ ", at -20.0 °C, 22.2 m/s": the averaged conditions of the latest estimate."""
+    vals = run.frf.conditions.report_values()
+    parts = [f"{vals['temperature_c']:.1f} °C" if vals.get("temperature_c") is not None else ""]
+    parts.append(f"{vals['speed_mps']:.1f} m/s" if vals.get("speed_mps") is not None else "")
+    text = ", ".join(p for p in parts if p)
+    return f", at {text}" if text else ""
+
+
 def plot_modes(run: Any, path: Path) -> Path | None:
     if not run.tracks:
         return None
@@ -91,12 +112,15 @@ def plot_modes(run: Any, path: Path) -> Path | None:
         f = np.array([tr[1][i][0] for tr in run.tracks])
         s = np.array([tr[1][i][1] for tr in run.tracks])
         lvl = np.array([tr[1][i][3] for tr in run.tracks])
-        base = run.frf.params.baselines[name]
+        base = run.frf.detector.baselines[name]  # at the latest fit's conditions
         ax.fill_between(t, f - 2 * s, f + 2 * s, color=_COLOURS[0], alpha=0.25, lw=0)
         ax.plot(t, f, color=_COLOURS[0], lw=1.2, label=f"{name} (±2σ band)")
         ax.axhline(
             base.frequency_hz, color="k", ls="--", lw=1.0, label=f"baseline ({base.source})"
         )
+        if base.source == "compensated":  # expected at the run's temperature (baselines.md)
+            lo, hi = base.frequency_hz - 2 * base.sigma_hz, base.frequency_hz + 2 * base.sigma_hz
+            ax.axhspan(lo, hi, color="k", alpha=0.08, lw=0, label="expected ±2σ")
         for level, colour, text in ((1, "orange", "WARN"), (2, "red", "ERROR")):
             m = lvl == level
             if m.any():
@@ -111,14 +135,12 @@ def plot_modes(run: Any, path: Path) -> Path | None:
         ax.set_ylabel("frequency [Hz]")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=8)
-    axes[0].set_title("tracked natural frequencies over data time")
+    axes[0].set_title("tracked natural frequencies over data time" + _conditions(run))
     axes[-1].set_xlabel("time [s]")
     return _save(fig, path)
 
 
 def plot_deflection(run: Any, path: Path) -> Path | None:
-    from ..deflection import STATIONS
-
     t, lo, hi = run.env.series()
     if t.size == 0:
         return None

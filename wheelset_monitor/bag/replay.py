@@ -49,6 +49,7 @@ from ..monitor.params import SCHEMA as MONITOR_SCHEMA
 from ..monitor.params import MonitorSettings, build_frf_monitor, monitor_settings
 from ..monitor.status import FRF_LABELS
 from ..status import LEVEL_NAMES, STALE
+from .conditions import ConditionSamples, read_conditions
 from .io import BagReader, BagWriter, InputTopics, SignalBlock, iter_signal_blocks, select_inputs
 from .messages import BagMessages
 from .progress import Progress
@@ -188,8 +189,6 @@ class _Stats:
             self.peak = np.maximum(self.peak, np.max(np.abs(v), axis=0))
 
     def as_dict(self) -> dict[str, dict[str, float | None]]:
-        from ..deflection import STATIONS
-
         out: dict[str, dict[str, float | None]] = {}
         for i, name in enumerate(STATIONS):
             rms = math.sqrt(self.sum2[i] / self.n) if self.n else None
@@ -238,6 +237,8 @@ class _Replay:
         self._buffered = 0
         self._profile_names = [f"x={x:.4f}" for x in self.deflection.profile_x]
         self.msgs = BagMessages()
+        #: The temperature and vehicle/twist topics (read before the data; issue 12).
+        self.conditions = ConditionSamples()
 
     # --- input ------------------------------------------------------------------------------
     #: Per-sample messages are gathered per channel and pushed in blocks of this many messages
@@ -387,6 +388,10 @@ class _Replay:
             (s for s in ("ERROR", "WARN", LEVEL_NAMES[STALE]) if s in names),
             "OK" if self.frf.estimates and names else LEVEL_NAMES[STALE],
         )
+        ratio = self.frf.report_ratio()  # f2 / f1 against its baseline, when there is one
+        worse = ("OK", "STALE", "WARN", "ERROR")
+        if ratio is not None and worse.index(ratio["status"]) > worse.index(status):
+            status = ratio["status"]
         detail = {
             "deflection": int(self.deflection.rejected_total),
             "frf_alignment": int(self.monitor.aligner.health.rejected_total),
@@ -400,6 +405,7 @@ class _Replay:
             "status": status,
             "wheelset": {"id": self.params.wheelset.id},
             "modes": modes,
+            **({"ratio": ratio} if ratio is not None else {}),
             "deflection": self.stats.as_dict(),
             "input": {
                 "duration_s": duration,
@@ -410,6 +416,7 @@ class _Replay:
                 "frf_rows": int(self.frf.samples),
                 "topics": dict(self.inputs.names),
                 "format": {"force": self.inputs.force, "accel": self.inputs.accel},
+                "conditions": self.conditions.as_dict(),
             },
         }
 
@@ -521,6 +528,8 @@ def _run(bag: str | Path, out: Path | None, options: ReplayOptions) -> ReplayRes
 
 
 def _stream(run: _Replay, reader: BagReader, inputs: InputTopics, progress: Progress) -> None:
+    run.conditions = read_conditions(reader, inputs.namespace)
+    run.conditions.push_to(run.monitor)
     for blk in iter_signal_blocks(reader, inputs):
         run.feed(blk)
         if not isinstance(blk, str):

@@ -777,11 +777,18 @@ class OperatingConditions:
             out["baseline_note"] = self.note(name)
         return out
 
-    def report_values(self) -> dict[str, Any]:
-        """Extra keys of each report.json mode: temperature_c, speed_mps when present."""
-        return {
-            CONDITIONS[ch][0]: self.value(ch) for ch in CONDITIONS if self.channels[ch].present
-        }
+    def report_values(self, name: str | None = None) -> dict[str, Any]:
+        """Extra keys of each report.json mode: temperature_c, speed_mps when present; with a
+        compensated baseline, the mode's baseline_sigma_hz and baseline_note."""
+        out: dict[str, Any] = {}
+        for ch in CONDITIONS:
+            if self.channels[ch].present:
+                v = self.value(ch)
+                out[CONDITIONS[ch][0]] = None if v is None else round(v, 9)
+        if self.compensated is not None and name is not None and name in self.current:
+            out["baseline_sigma_hz"] = self.current[name].sigma_hz
+            out["baseline_note"] = self.note(name)
+        return out
 
     def input_values(self) -> dict[str, str]:
         out: dict[str, str] = {}

@@ -720,7 +720,7 @@ class FrfMonitorPipeline:
                 "shift_hz": num(v.shift_hz) if v else None,
                 "shift_percent": num(v.shift_percent) if v else None,
                 "status": LEVEL_NAMES[v.level] if v else LEVEL_NAMES[STALE],
-                **self.conditions.report_values(),
+                **self.conditions.report_values(prior.name),
             }
             if e is None or v is None:
                 mode["reason"] = self._no_estimate_reason()
