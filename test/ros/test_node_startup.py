@@ -90,6 +90,8 @@ def test_empty_parameter_value_is_one_error_line(script, tmp_path):
         (["-p", "tracker.prior_hz:=[90.0, abc]"], ["tracker.prior_hz:=[90.0, abc]"]),
         (["--params-file"], ["--params-file", "no file"]),
         (["--no-such-flag"], ["--no-such-flag"]),
+        # Issue 9: an 18-line RCLError before.
+        (["-r", "__ns:=/ax/"], ["__ns:=/ax/", "invalid node namespace"]),
     ],
 )
 def test_other_bad_ros_arguments_are_one_error_line(args, needles, tmp_path):

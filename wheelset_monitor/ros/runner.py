@@ -14,6 +14,7 @@ import os
 import re
 import sys
 import tempfile
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from typing import TypeVar
 
@@ -54,7 +55,7 @@ def params_files(argv: Sequence[str]) -> list[str]:
 def _one_line(text: str) -> str:
     """rcl's message on one line, without its C source locations."""
     text = text.removeprefix("failed to initialize rcl: ")
-    text = re.sub(r", at \S+\.c:\d+", "", text)
+    text = re.sub(r", at \S+\.(?:c|cpp):\d+", "", text)
     text = text.replace(". Error: error not set", "")
     return " ".join(text.split())
 
@@ -168,7 +169,19 @@ def run_node(
         return 1
     node: N | None = None
     try:
-        node = factory()
+        with warnings.catch_warnings():  # rclpy warns of its own cleanup after an RCLError
+            warnings.simplefilter("ignore", RuntimeWarning)
+            try:
+                node = factory()
+            except RuntimeError as err:  # RCLError: e.g. an invalid namespace from -r __ns:=
+                if type(err).__name__ != "RCLError":
+                    raise
+                remaps = " ".join(a for a in argv if a.startswith(("__ns:=", "__node:=")))
+                given = f" (given: {remaps})" if remaps else ""
+                print(
+                    f"error: cannot create the node{given}: {_one_line(str(err))}", file=sys.stderr
+                )
+                return 1
         files = ", ".join(params_files(argv)) or "none (built-in defaults)"
         wheelset = node.get_parameter("wheelset.id").value
         node.get_logger().info(
