@@ -442,3 +442,28 @@ def test_bad_parameter_one_error_line(bags: dict[str, Path], tmp_path: Path) -> 
     assert len(lines) == 1, proc.stderr
     assert "monitor.warn_sigma" in lines[0]
     assert "Traceback" not in proc.stderr
+
+
+def test_worker_needs_no_rclpy(bags: dict[str, Path]) -> None:
+    """A worker's task (the fleet's whole per-axle path) in a process where importing rclpy or
+    any ROS message package fails."""
+    code = f"""
+import sys
+for m in ("rclpy", "rcl_interfaces", "builtin_interfaces", "std_msgs", "sensor_msgs",
+          "geometry_msgs", "diagnostic_msgs", "rosgraph_msgs"):
+    sys.modules[m] = None  # import fails
+from wheelset_monitor.fleet.engine import check_params
+from wheelset_monitor.fleet.tasks import AxleTask, process_axle
+check_params(None, ())
+task = AxleTask("k", {str(bags["a1_d1"])!r}, "h", "/axle_1", "id", None, (), None)
+out = process_axle(task)
+assert out.error is None, out.error
+print(len(out.rows), out.rows[0]["frequency_hz"])
+"""
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=_env(), timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    n, f = proc.stdout.split()
+    assert n == "2"
+    assert 80.0 < float(f) < 100.0
