@@ -80,8 +80,6 @@ SPEED_PRIOR_SIGMA_PER_MPS = 1e-3
 DEFAULT_TEMPERATURE_SIGMA_K = 1.0
 #: The speed term needs this many reports with a speed, spanning this much [m/s].
 SPEED_MIN_REPORTS, SPEED_MIN_SPAN_MPS = 4, 5.0
-#: Largest report or baseline file read [bytes].
-MAX_FILE_BYTES = 16 * 1024 * 1024
 #: Mode names and the ratio quantity.
 MODES: tuple[str, str] = ("mode_1", "mode_2")
 RATIO = "ratio"
@@ -198,15 +196,10 @@ class ConditionAverager:
 
 # --- commissioning reports ----------------------------------------------------------------------
 def _read_json(path: Path, what: str) -> Any:
-    try:
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise InputError(f"{what} {path}: {size} bytes, more than {MAX_FILE_BYTES}")
-        return json.loads(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise InputError(f"{what} {path}: cannot be read ({err.strerror})") from err
-    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as err:
-        raise InputError(f"{what} {path}: not valid JSON ({err})") from err
+    """A JSON file read with the report reader's limits (size, depth, number length)."""
+    from .report import read_json_file
+
+    return read_json_file(path, what)
 
 
 def _number(x: Any) -> float | None:

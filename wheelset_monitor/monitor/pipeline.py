@@ -241,7 +241,7 @@ PARAMETERS = Schema(
             "monitor.baseline_report",
             "",
             "",
-            "commissioning report.json giving the baselines",
+            "commissioning report.json, or a compensated baseline (docs/baselines.md)",
             kind="text",
         ),
         _p(
