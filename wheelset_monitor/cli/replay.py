@@ -24,7 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter"
     )
     parser.add_argument(
-        "--baseline", metavar="REPORT.json", help="baselines from a commissioning report"
+        "--baseline",
+        metavar="FILE",
+        help="a commissioning report.json, or a compensated BASELINE.json (docs/baselines.md)",
     )
     parser.add_argument("--storage", choices=STORAGES, help="of the output bag (input's)")
     parser.add_argument(
