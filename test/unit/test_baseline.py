@@ -251,3 +251,41 @@ def test_ratio_unchanged_by_uniform_e_changed_by_local_loss() -> None:
     oc.after_verdicts(_estimates(*local))
     assert oc.ratio_verdict.level == 2, oc.ratio_verdict
     assert oc.ratio_report()["status"] == "ERROR"
+
+
+def test_speed_term_only_where_the_reports_support_it() -> None:
+    """A speed effect of +0.002 Hz per m/s on mode_1 is fitted when four or more reports with
+    speeds spanning 5 m/s exist; with three, or speeds all alike, there is no speed term."""
+    rng = np.random.default_rng(11)
+    kappa = 0.002
+
+    def with_speed(temps: list[float], speeds: list[float]) -> list[CommissioningReport]:
+        out = []
+        for i, (t, v) in enumerate(zip(temps, speeds, strict=True)):
+            modes = {
+                n: (
+                    truth(f, t) + (kappa * v if n == "mode_1" else 0.0) + rng.normal(0, s),
+                    s,
+                    t,
+                    v,
+                )
+                for n, f, s in zip(("mode_1", "mode_2"), F20, SIG, strict=True)
+            }
+            out.append(CommissioningReport(f"s{i}", "axle-1", "frf", modes))
+        return out
+
+    temps = [-10.0, 0.0, 10.0, 20.0, 30.0, 5.0]
+    b = fit_baseline(with_speed(temps, [0.0, 20.0, 40.0, 10.0, 30.0, 25.0]), 0.0)
+    f1 = b.fits["mode_1"]
+    assert f1.terms == ("q0", "beta", "kappa")
+    assert abs(f1.coefficients[2] - kappa) < 3.0 * f1.sigma_of("kappa")
+    assert f1.sigma_of("kappa") < 0.35 * kappa  # the data determine it (> 2.8 sigma)
+    assert b.speed_range_mps == (0.0, 40.0)
+    e = b.expected("mode_1", 10.0, 20.0)
+    assert abs(e.value - (truth(F20[0], 10.0) + kappa * 20.0)) < 3.0 * e.sigma
+    assert "no speed" in b.expected("mode_1", 10.0, None).note
+    assert "extrapolated beyond" in b.expected("mode_1", 10.0, 60.0).note
+    few = fit_baseline(with_speed(temps[:3], [0.0, 20.0, 40.0]), 0.0)
+    assert few.fits["mode_1"].terms == ("q0", "beta")
+    alike = fit_baseline(with_speed(temps, [20.0, 21.0, 22.0, 20.0, 21.0, 22.0]), 0.0)
+    assert alike.fits["mode_1"].terms == ("q0", "beta")
