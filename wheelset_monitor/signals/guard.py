@@ -6,18 +6,19 @@ sees them, and passes on only samples that are finite, within their physical lim
 floor. The integrator, the FRF monitor pipeline and each channel of the :class:`SampleAligner`
 use it, so that the rules below hold the same everywhere.
 
-Per sample (``L`` the time of the last sample passed on, ``dt`` the last interval):
+Per sample (``L`` the time of the last sample passed on):
 
 - a non-finite time or value is rejected (reason ``nonfinite``); a value beyond its channel's
   limit (``implausible``); a time outside ``[stamp_min_s, stamp_max_s]`` (``stamp_range``);
 - ``t == L`` is a ``duplicate``; ``L - back_s <= t < L`` is ``out_of_order``; ``0 < t - L``
-  below ``min_interval_s`` or below ``dt / ahead_factor`` is ``too_close`` (a burst of stamps
-  nano- or microseconds apart never reaches a filter design or moves a grid; a rate that
-  rises more than ``ahead_factor`` times at once loses a sample or two and is followed);
-- ``t > L + ahead`` (``ahead`` = ``ahead_factor`` intervals, at most ``back_s``) may be a gap or a
-  stray stamped ahead: the sample is *held* until the next one tells. If the stream goes on from
-  ``L`` the held one was a stray (``out_of_order``); if it goes on from the held one, that was a
-  gap and both are passed on;
+  below ``min_interval_s`` or below a quarter of the typical interval ``dt`` (a running mean
+  over about 8 samples) is ``too_close`` (a burst of stamps nano- or microseconds apart never
+  reaches a filter design or moves a grid; a rate that rises more than 4 times at once loses a
+  sample or two and is followed);
+- ``t > L + ahead`` (``ahead`` = ``ahead_factor`` times ``dt``, at most ``back_s``) may be a gap
+  or a stray stamped ahead: the sample is *held* until the next one tells. If the stream goes on
+  from ``L`` the held one was a stray (``out_of_order``); if it goes on from the held one, that
+  was a gap and both are passed on;
 - ``t < L - back_s`` may be a new time base (a looped bag) or stale samples (a resent batch, a
   lagging copy): held, with the samples that go on from it (up to ``L``), until they span
   ``confirm_s`` (then the guard passes them on as a new time base: a *reset* piece) or the
@@ -65,6 +66,8 @@ GUARD_REASONS: tuple[str, ...] = (
 )
 
 _FloatArray = NDArray[np.float64]
+_BURST = 0.25  # a step below this fraction of the typical interval is too close
+_MEAN_OVER = 8  # samples of the running mean interval
 
 
 def _positive(name: str, value: float, allow_inf: bool = False) -> float:
@@ -190,7 +193,7 @@ class TimeBaseGuard:
         )
         self._dbuf = np.empty(0)  # work buffer of the interval check
         self._last = -math.inf  # time of the last sample passed on
-        self._dt = math.nan  # the last interval passed on
+        self._dt = math.nan  # the typical interval: a running mean of those passed on
         # Held samples: their times and values (lists of pieces), the direction of the hold.
         self._held_t: list[_FloatArray] = []
         self._held_v: list[_FloatArray] = []
@@ -209,6 +212,11 @@ class TimeBaseGuard:
     def held(self) -> int:
         """Samples held (a possible jump back or a step ahead not yet told apart)."""
         return self._held_n
+
+    @property
+    def holds_back(self) -> bool:
+        """Samples of a possible jump back are held."""
+        return bool(self._held_n and self._held_back)
 
     @property
     def held_back_span(self) -> float:
@@ -257,14 +265,14 @@ class TimeBaseGuard:
         t = np.concatenate(self._held_t) if len(self._held_t) > 1 else self._held_t[0]
         v = np.concatenate(self._held_v) if len(self._held_v) > 1 else self._held_v[0]
         self._drop_held()
-        self._dt = float(t[-1] - t[-2]) if t.size > 1 else math.nan
+        self._dt = float(t[-1] - t[0]) / (t.size - 1) if t.size > 1 else math.nan
         self._last = float(t[-1])
         return Piece(t, v, reset)
 
     def _floor(self) -> float:
         """A step below this from the last sample is too close (a burst of stamps)."""
         floor = self.options.min_interval_s
-        return max(floor, self._dt / self.options.ahead_factor) if self._dt > 0 else floor
+        return max(floor, _BURST * self._dt) if self._dt > 0 else floor
 
     def _ahead(self) -> float:
         """A step beyond this from the last sample is held (a gap or a stray ahead)."""
@@ -359,12 +367,11 @@ class TimeBaseGuard:
     def _run(self, t: _FloatArray) -> int:
         """Length of the prefix of ``t`` that goes on from the last sample (nothing held)."""
         last = self._last
-        floor = self.options.min_interval_s
         if last == -math.inf:
             return 1  # the first sample of a time base
         d0 = float(t[0]) - last
-        ahead = self._ahead()
-        if not (self._floor() <= d0 <= ahead):
+        lo, hi = self._floor(), self._ahead()
+        if not (lo <= d0 <= hi):
             return 0
         n = t.size
         if n == 1:
@@ -372,25 +379,20 @@ class TimeBaseGuard:
         if self._dbuf.size < n - 1:
             self._dbuf = np.empty(max(n - 1, 2 * self._dbuf.size))
         d = np.subtract(t[1:], t[:-1], out=self._dbuf[: n - 1])
-        dmin, dmax = float(d.min()), float(d.max())
-        f = self.options.ahead_factor
-        # Sufficient for the whole block: every step at least the floor, at most f times the
-        # smallest step (so within a factor f of its predecessor, either way) and the first
-        # step, and within back_s.
-        back = self.options.back_s
-        if dmin >= floor and dmax <= f * min(dmin, d0) and dmax <= back and f * dmin >= d0:
+        if float(d.min()) >= lo and float(d.max()) <= hi:  # (NaN fails both)
             return n
-        prev = np.concatenate(([d0], d[:-1]))
-        ok = (d >= np.maximum(floor, prev / f)) & (d <= np.minimum(f * prev, back))
-        bad = np.flatnonzero(~ok)
+        bad = np.flatnonzero(~((d >= lo) & (d <= hi)))
         return 1 + (int(bad[0]) if bad.size else d.size)
 
     def _pass(self, t: _FloatArray, i: int, j: int, out: list[Piece | tuple[int, int]]) -> None:
         """Pass on samples i:j (they go on from the last one)."""
-        if j - i > 1:
-            self._dt = float(t[j - 1] - t[j - 2])
-        elif self._last > -math.inf:
-            self._dt = float(t[i]) - self._last
+        if self._last > -math.inf:
+            m = j - i
+            mean = (float(t[j - 1]) - self._last) / m
+            if m >= _MEAN_OVER or not self._dt > 0:
+                self._dt = mean
+            else:
+                self._dt += (mean - self._dt) * (m / _MEAN_OVER)
         self._last = float(t[j - 1])
         if out and isinstance(out[-1], tuple) and out[-1][1] == i:
             out[-1] = (out[-1][0], j)

@@ -312,7 +312,7 @@ class SampleAligner:
             for piece in self._guards[i].screen(ta, va.reshape(-1, 1), confirm_s=need):
                 if piece.reset:  # this channel's jump back is confirmed: a new time base
                     parts.append(self._match())
-                    self._confirm_reset(i)
+                    self._confirm_reset(i, float(piece.t[0]))
                 self._accept(i, piece.t, piece.values[:, 0])
         parts.append(self._match())
         self._expire()
@@ -343,16 +343,22 @@ class SampleAligner:
             if c != i
         )
 
-    def _confirm_reset(self, i: int) -> None:
-        """Channel ``i``'s jump back is confirmed: drop the old pending samples; the other
-        channels' held samples become their pending ones (their guards take the new base)."""
+    def _confirm_reset(self, i: int, new_t: float) -> None:
+        """Channel ``i``'s jump back to ``new_t`` is confirmed: drop the old pending samples;
+        the other channels' held samples become their pending ones (their guards take the new
+        base); a channel already on the new base (within ``reset_after_s``) keeps its own."""
         for c, name in enumerate(self.names):
+            g = self._guards[c]
+            if c != i and not g.holds_back and abs(g.last_t - new_t) <= self.reset_after_s:
+                continue  # it confirmed this jump itself before
             self.health.rejected(name, "reset", int(self._t[c].size))
             self._t[c], self._v[c] = _EMPTY, _EMPTY
             self._last[c] = -math.inf
             self._vouched[c] = -math.inf
             if c != i:
-                piece = self._guards[c].adopt()
+                if g.held and not g.holds_back:
+                    self.health.rejected(name, "reset", g.held)  # a step ahead, undecided
+                piece = g.adopt()
                 if piece is not None:
                     self._accept(c, piece.t, piece.values[:, 0])
         self.health.resets += 1
