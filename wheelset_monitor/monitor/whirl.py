@@ -1,0 +1,491 @@
+"""Fitting a bending mode of the turning wheelset as its whirl pair (docs/rotation.md).
+
+At speed each bending mode is a backward and a forward whirl, split by the gyroscopic moments
+(:mod:`model.rotor`). The vertical FRF from the vertical wheel forces has both as poles, with
+about half the residue each. :func:`fit_whirl_pair` fits them together on the running FRF
+estimate, with the tracker's local model and weighting (:mod:`monitor.tracker`: accelerance,
+complex residue per path and pole, constant and linear residual terms, whitened by the FRF's
+error covariance, the window's leakage kernel, variable projection):
+
+    H_p(w) = A_p d(w; w_b, z_b) + B_p d(w; w_f, z_f) + C_p + D_p (w - w_c) / w_c,
+    d(w; w_n, z) = w^2 / (w_n^2 - w^2 + 2 i z w_n w),
+
+with one damping ratio for both whirls (z_b = z_f: exact for one mode with non-rotating
+viscous damping, whose whirls' decay rates are in the ratio of their frequencies).
+
+- **Resolved** pair (the model's split at this speed >= ``resolve_factor`` half-power
+  bandwidths 2 zeta f): both frequencies free (centre, split, zeta).
+- **Unresolved**: one peak, broadened by the pair: the split is the model's at this speed and
+  only its geometric mean is free (g, zeta): fb, ff = sqrt(g^2 + s^2 / 4) -/+ s / 2.
+
+The reported ``frequency_hz`` is the **at-rest equivalent** sqrt(fb ff) / rho(V), with
+rho(V) = sqrt(fb_m ff_m) / f_m the model's ratio of the pair's geometric mean to the at-rest
+frequency at this speed (mode_1: within 5e-5 of 1 up to 300 km/h; mode_2: 1 + 6e-4 at
+300 km/h), so runs at any speed compare with one baseline.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+
+from ..config.params import ModelParams, WheelsetParams
+from ..errors import ParameterError
+from .frf import FrfEstimate
+from .tracker import (
+    LeakageKernel,
+    ModeEstimate,
+    ModePrior,
+    ResonanceTracker,
+    TrackerConfig,
+    fit_mode,
+    sigma_bound_hz,
+)
+
+__all__ = [
+    "DEFAULT_RESOLVE_FACTOR",
+    "EQUAL_RESIDUE_FACTOR",
+    "WhirlEstimate",
+    "WhirlPrior",
+    "WhirlTracker",
+    "fit_whirl_pair",
+    "track_mode",
+    "whirl_priors",
+    "whirl_report",
+    "whirl_values",
+]
+
+#: The pair counts as resolved when the model's split is at least this many half-power
+#: bandwidths (2 zeta f): below it the free split is poorly determined (docs/rotation.md).
+DEFAULT_RESOLVE_FACTOR = 1.0
+#: Below this many half-power bandwidths the unresolved pair's two residues are taken equal.
+EQUAL_RESIDUE_FACTOR = 0.5
+
+
+@dataclass(frozen=True)
+class WhirlPrior:
+    """The model's whirl pair of one mode at ``speed_mps`` [m/s]: ``at_rest_hz``,
+    ``backward_hz``, ``forward_hz`` [Hz] (undamped)."""
+
+    speed_mps: float
+    at_rest_hz: float
+    backward_hz: float
+    forward_hz: float
+
+    def __post_init__(self) -> None:
+        vals = (self.speed_mps, self.at_rest_hz, self.backward_hz, self.forward_hz)
+        if not all(math.isfinite(v) for v in vals) or not (
+            self.speed_mps >= 0.0 and 0.0 < self.backward_hz <= self.forward_hz
+        ):
+            raise ParameterError(f"whirl prior: invalid pair {vals!r}")
+
+    @property
+    def split_hz(self) -> float:
+        return self.forward_hz - self.backward_hz
+
+    @property
+    def ratio(self) -> float:
+        """rho = sqrt(fb ff) / f_at_rest of the model at this speed."""
+        return math.sqrt(self.backward_hz * self.forward_hz) / self.at_rest_hz
+
+
+def whirl_priors(rotor: object, speed_mps: float, n_modes: int = 2) -> list[WhirlPrior]:
+    """The pairs of the first ``n_modes`` modes of a :class:`model.rotor.RotatingWheelset`."""
+    wf = rotor.whirl_frequencies(speed_mps)  # type: ignore[attr-defined]
+    return [
+        WhirlPrior(
+            float(speed_mps),
+            float(wf.at_rest_hz[i]),
+            float(wf.backward_hz[i]),
+            float(wf.forward_hz[i]),
+        )
+        for i in range(n_modes)
+    ]
+
+
+@dataclass(frozen=True)
+class WhirlEstimate(ModeEstimate):
+    """A :class:`ModeEstimate` of a turning mode: ``frequency_hz`` / ``sigma_hz`` are the
+    at-rest equivalent; ``backward_hz``, ``forward_hz`` [Hz] the fitted whirls (unresolved:
+    from the fitted geometric mean and the model's split), ``sigma_split_hz`` (NaN when the
+    split is the model's), ``speed_mps`` [m/s], ``resolved``, ``ratio`` rho(V) used."""
+
+    backward_hz: float = math.nan
+    forward_hz: float = math.nan
+    sigma_split_hz: float = math.nan
+    speed_mps: float = math.nan
+    resolved: bool = False
+    ratio: float = math.nan
+
+
+def _failed(name: str, message: str, est: FrfEstimate | None, pair: WhirlPrior) -> WhirlEstimate:
+    t = est.t_end if est is not None else math.nan
+    avg = est.averaged_time_s if est is not None else 0.0
+    nan = math.nan
+    return WhirlEstimate(
+        name, nan, nan, nan, nan, nan, "", (nan, nan), 0, nan, avg, t, False, message,
+        speed_mps=pair.speed_mps, ratio=pair.ratio,
+    )  # fmt: skip
+
+
+def _paths(
+    est: FrfEstimate, sel: NDArray[np.intp], force_symmetric: bool
+) -> tuple[NDArray[np.complex128], NDArray[np.complex128], NDArray[np.float64], str]:
+    """(H (m, P) accelerance, its error covariance (m, P, P), coherence (m,), source): the four
+    H1 paths where the 2 x 2 FRF is identifiable over ``sel``, else the symmetric FRF."""
+    if not force_symmetric and bool(np.all(est.identifiable[sel])):
+        h, cov = est.h1_as("accelerance")
+        return h[sel], cov[sel], np.mean(est.multiple_coherence[sel], axis=1), "mimo"
+    hs, cs = est.h_sym_as("accelerance")
+    return hs[sel], cs[sel], np.mean(est.coherence_sym[sel], axis=1), "symmetric"
+
+
+def _coarse_peak(est: FrfEstimate, centre_hz: float, cfg: TrackerConfig) -> float | None:
+    """The largest interior maximum of I = sum_p |H_p|^2 (3-line smooth) over
+    centre (1 -/+ search_fraction): one whirl of a resolved pair, the peak of an unresolved one."""
+    f = est.freqs_hz
+    lo = centre_hz * (1 - cfg.search_fraction)
+    hi = centre_hz * (1 + cfg.search_fraction)
+    sel = np.flatnonzero((f >= lo) & (f <= hi))
+    if sel.size < 5:
+        return None
+    h, _, _, _ = _paths(est, sel, False)
+    ind = np.sum(np.abs(h) ** 2, axis=1)
+    if not np.all(np.isfinite(ind)):
+        return None
+    sm = np.convolve(ind, np.ones(3) / 3.0, mode="same")
+    interior = np.flatnonzero((sm[1:-1] > sm[:-2]) & (sm[1:-1] >= sm[2:])) + 1
+    if interior.size == 0:
+        return None
+    return float(f[sel[interior[np.argmax(sm[interior])]]])
+
+
+def _fit_pair(
+    est: FrfEstimate,
+    name: str,
+    centre_hz: float,
+    zeta0: float,
+    pair: WhirlPrior,
+    resolved: bool,
+    cfg: TrackerConfig,
+    window_factor: float,
+    force_symmetric: bool,
+    kernel: LeakageKernel | None,
+    free_residues: bool,
+) -> WhirlEstimate:
+    f = est.freqs_hz
+    s_m = pair.split_hz
+    half = cfg.fit_halfwidth * zeta0 * centre_hz
+    band = (centre_hz - s_m / 2 - half, centre_hz + s_m / 2 + half)
+    sel = np.flatnonzero((f >= band[0]) & (f <= band[1]))
+    if sel.size < cfg.min_points:
+        return _failed(
+            name, f"fit band {band[0]:.2f}-{band[1]:.2f} Hz: {sel.size} lines", est, pair
+        )
+    h, cov, coh, source = _paths(est, sel, force_symmetric)
+    if not (np.all(np.isfinite(h)) and np.all(np.isfinite(cov))):
+        return _failed(name, "FRF not finite in the fit band", est, pair)
+    m, npath = h.shape
+    eye = np.eye(npath)
+    ridge = 1e-12 * np.real(np.einsum("fpp->f", cov))[:, None, None] * eye
+    try:
+        chol = np.linalg.cholesky(cov + ridge)
+    except np.linalg.LinAlgError:
+        return _failed(name, "FRF error covariance not positive definite", est, pair)
+    wmat = np.linalg.inv(chol) * math.sqrt(2.0)
+    w = 2.0 * np.pi * f[sel]
+    wc = 2.0 * np.pi * centre_hz
+    scale_w = 2.0 * np.pi * (half + s_m / 2)
+    hw = np.einsum("fqp,fp->fq", wmat, h)
+    rhs = np.concatenate([hw.real.reshape(-1), hw.imag.reshape(-1)])
+    slope = (w - wc) / scale_w
+    if kernel is not None:
+        wj = w[:, None] + 2.0 * np.pi * kernel[0][None, :]
+        kj = kernel[1][None, :]
+
+    def whirls(theta: NDArray[np.float64]) -> tuple[float, float, float]:
+        """(fb, ff, g) [Hz] of the parameters."""
+        if resolved:
+            c, s = float(theta[0]), float(theta[1])
+            fb, ff = c - s / 2, c + s / 2
+            return fb, ff, math.sqrt(max(fb * ff, 0.0))
+        g = float(theta[0])
+        c = math.sqrt(g * g + s_m * s_m / 4)
+        return c - s_m / 2, c + s_m / 2, g
+
+    def term(fn: float, z: float) -> NDArray[np.complex128]:
+        wn = 2.0 * np.pi * fn
+        if kernel is None:
+            return np.asarray(w**2 / (wn**2 - w**2 + 2j * z * wn * w))
+        return np.asarray(np.sum(kj * (wj**2 / (wn**2 - wj**2 + 2j * z * wn * wj)), axis=1))
+
+    def solve(theta: NDArray[np.float64]) -> NDArray[np.float64]:
+        fb, ff, g = whirls(theta)
+        z = float(theta[-1])
+        tb, tf = term(fb, z), term(ff, z)
+        if free_residues:
+            b = np.stack([tb, tf, np.ones(m), slope + 0j], axis=1)
+        else:  # one broadened peak: the whirls' residues equal (accelerance weights g / f)
+            b = np.stack([(g / fb) * tb + (g / ff) * tf, np.ones(m), slope + 0j], axis=1)
+        cols = (wmat[:, :, :, None] * b[:, None, None, :]).reshape(m * npath, -1)
+        a_mat = np.block([[cols.real, -cols.imag], [cols.imag, cols.real]])
+        sol = np.linalg.solve(a_mat.T @ a_mat, a_mat.T @ rhs)
+        return np.asarray(rhs - a_mat @ sol)
+
+    inner = (band[0] + 0.25 * half, band[1] - 0.25 * half)
+    if resolved:
+        x0 = np.array([centre_hz, s_m, zeta0])
+        lo_b = np.array([inner[0] + s_m / 2, 0.3 * s_m, 1e-4])
+        hi_b = np.array([inner[1] - s_m / 2, 2.5 * s_m, 0.3])
+        x_scale = np.array([zeta0 * centre_hz, zeta0 * centre_hz, zeta0])
+    else:
+        g0 = math.sqrt(max(centre_hz**2 - s_m**2 / 4, 1e-12))
+        x0 = np.array([g0, zeta0])
+        lo_b = np.array([inner[0] + s_m / 2, 1e-4])
+        hi_b = np.array([inner[1] - s_m / 2, 0.3])
+        x_scale = np.array([zeta0 * centre_hz, zeta0])
+    if not np.all(lo_b < hi_b):
+        return _failed(name, "fit band too narrow for the pair", est, pair)
+    x0 = np.clip(x0, lo_b, hi_b)
+    try:
+        sol = least_squares(
+            solve, x0, bounds=(lo_b, hi_b), x_scale=x_scale, method="trf", jac="2-point",
+            xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=300,
+        )  # fmt: skip
+    except (ValueError, np.linalg.LinAlgError) as err:
+        return _failed(name, f"fit failed ({err})", est, pair)
+    n_lin = (8 if free_residues else 6) * npath
+    dof = max(sol.fun.size - n_lin - sol.x.size, 1)
+    chi2 = float(np.sum(sol.fun**2)) / dof
+    try:
+        pcov = np.linalg.inv(sol.jac.T @ sol.jac) * window_factor
+    except np.linalg.LinAlgError:
+        return _failed(name, "singular fit (no resonance in the band?)", est, pair)
+    fb, ff, g = whirls(sol.x)
+    rho = pair.ratio
+    if resolved:
+        # f0 = sqrt(fb ff) / rho with fb = c - s/2, ff = c + s/2: d f0 / d(c, s).
+        grad = np.array([(fb + ff) / (2 * g), (fb - ff) / (4 * g)]) / rho
+        var = float(grad @ pcov[:2, :2] @ grad)
+        sd_split = math.sqrt(max(float(pcov[1, 1]), 0.0))
+    else:
+        var = float(pcov[0, 0]) / rho**2
+        sd_split = math.nan
+    sd_f = math.sqrt(max(var, 0.0))
+    sd_z = math.sqrt(max(float(pcov[-1, -1]), 0.0))
+    at_bound = bool(np.any(np.isclose(sol.x, lo_b, rtol=0, atol=1e-9 * np.abs(lo_b) + 1e-12)))
+    at_bound |= bool(np.any(np.isclose(sol.x, hi_b, rtol=0, atol=1e-9 * np.abs(hi_b) + 1e-12)))
+    ok = bool(sol.success) and not at_bound and math.isfinite(sd_f)
+    msg = "" if ok else ("fit hit a bound" if at_bound else f"fit: {sol.message}")
+    return WhirlEstimate(
+        name=name,
+        frequency_hz=g / rho,
+        sigma_hz=sd_f,
+        damping_ratio=float(sol.x[-1]),
+        sigma_damping=sd_z,
+        coherence=float(np.mean(coh)),
+        source=source,
+        band_hz=(float(f[sel[0]]), float(f[sel[-1]])),
+        points=int(sel.size),
+        chi2=chi2,
+        averaged_time_s=est.averaged_time_s,
+        t=est.t_end,
+        ok=ok,
+        message=msg,
+        peak_coherence=float(np.max(coh)),
+        backward_hz=fb,
+        forward_hz=ff,
+        sigma_split_hz=sd_split,
+        speed_mps=pair.speed_mps,
+        resolved=resolved,
+        ratio=rho,
+    )
+
+
+def _sanity(
+    e: WhirlEstimate, est: FrfEstimate, prior: ModePrior, cfg: TrackerConfig, pair: WhirlPrior
+) -> WhirlEstimate:
+    """The tracker's rejections (search band, chi2, sigma floor) for the at-rest equivalent."""
+    what = f"f {e.frequency_hz:.3f} Hz, sigma_hz {e.sigma_hz:.3g}"
+    if not e.ok:
+        if math.isnan(e.frequency_hz):
+            return e
+        return _failed(e.name, f"{e.message} ({what})", est, pair)
+    lo = prior.frequency_hz * (1 - cfg.search_fraction)
+    hi = prior.frequency_hz * (1 + cfg.search_fraction)
+    if not lo < e.frequency_hz < hi:
+        return _failed(
+            e.name, f"fit rejected: {what} outside the search band {lo:.2f}-{hi:.2f} Hz", est,
+            pair,
+        )  # fmt: skip
+    if not e.chi2 <= cfg.max_chi2:
+        return _failed(
+            e.name, f"fit rejected: chi2 {e.chi2:.3g} > tracker.max_chi2 {cfg.max_chi2:g} "
+            f"({what})", est, pair,
+        )  # fmt: skip
+    bound = sigma_bound_hz(e.frequency_hz, e.damping_ratio, est.averaged_time_s, e.peak_coherence)
+    floor = cfg.sigma_floor_factor * bound
+    if math.isfinite(floor) and not e.sigma_hz >= floor:
+        return _failed(
+            e.name, f"fit rejected: {what} below {cfg.sigma_floor_factor:g} x the bound "
+            f"{bound:.3g} Hz for {est.averaged_time_s:.1f} s of data", est, pair,
+        )  # fmt: skip
+    return e
+
+
+def fit_whirl_pair(
+    est: FrfEstimate,
+    prior: ModePrior,
+    pair: WhirlPrior,
+    config: TrackerConfig | None = None,
+    window_factor: float = 1.0,
+    force_symmetric: bool = False,
+    kernel: LeakageKernel | None = None,
+    resolve_factor: float = DEFAULT_RESOLVE_FACTOR,
+) -> WhirlEstimate:
+    """Locate and fit one mode as its whirl pair (module docstring). ``prior`` is the at-rest
+    prior of the mode (the tracker's), ``pair`` the model's pair at the data's mean speed. Never
+    raises on bad data: a failed fit has ``ok=False`` and a message."""
+    cfg = config if config is not None else TrackerConfig()
+    if not est.n_averages >= cfg.min_averages:
+        return _failed(
+            prior.name, f"no fit: {est.n_averages:.2f} independent averages < "
+            f"tracker.min_averages {cfg.min_averages:g} ({est.segments} segments)", est, pair,
+        )  # fmt: skip
+    s_m = pair.split_hz
+    g_prior = prior.frequency_hz * pair.ratio
+    c_prior = math.sqrt(g_prior**2 + s_m**2 / 4)
+    resolved = s_m >= resolve_factor * 2.0 * prior.damping_ratio * prior.frequency_hz
+    peak = _coarse_peak(est, c_prior, cfg)
+    if peak is None:
+        return _failed(prior.name, "no resonance peak inside the search band", est, pair)
+    bw = 2.0 * prior.damping_ratio * prior.frequency_hz
+    free = resolved or s_m >= EQUAL_RESIDUE_FACTOR * bw
+    args = (pair, resolved, cfg, window_factor, force_symmetric, kernel, free)
+    # The peak is one whirl (which one the data say) or the pair's centre: start from each
+    # and keep the best fit.
+    fits = [
+        _fit_pair(est, prior.name, c, prior.damping_ratio, *args)
+        for c in (peak - s_m / 2, peak, peak + s_m / 2)
+    ]
+    good = [e for e in fits if e.ok]
+    first = min(good, key=lambda e: e.chi2) if good else fits[1]
+    if cfg.refine and first.ok:
+        c1 = 0.5 * (first.backward_hz + first.forward_hz)
+        second = _fit_pair(est, prior.name, c1, prior.damping_ratio, *args)
+        if second.ok:
+            first = second
+    return _sanity(first, est, prior, cfg, pair)
+
+
+def track_mode(
+    est: FrfEstimate,
+    prior: ModePrior,
+    pair: WhirlPrior | None,
+    config: TrackerConfig | None = None,
+    window_factor: float = 1.0,
+    force_symmetric: bool = False,
+    kernel: LeakageKernel | None = None,
+    resolve_factor: float = DEFAULT_RESOLVE_FACTOR,
+) -> ModeEstimate:
+    """:func:`fit_whirl_pair` at speed; the tracker's :func:`fit_mode`, unchanged, without a
+    speed or at speed 0."""
+    if pair is None or pair.speed_mps == 0.0 or pair.split_hz == 0.0:
+        return fit_mode(est, prior, config, window_factor, force_symmetric, kernel)
+    return fit_whirl_pair(
+        est, prior, pair, config, window_factor, force_symmetric, kernel, resolve_factor
+    )
+
+
+class WhirlTracker:
+    """The tracker at speed: each mode of ``tracker`` (a :class:`ResonanceTracker`) fitted as
+    its whirl pair (:func:`fit_whirl_pair`) with the pairs of the model of ``wheelset`` /
+    ``model`` (:class:`model.rotor.RotatingWheelset`) at the given speed; without a speed or at
+    speed 0 exactly ``tracker.update``."""
+
+    #: Pairs are computed for the speed rounded to this [m/s] (0.01 m/s moves a pair < 1e-4 Hz).
+    SPEED_STEP = 0.01
+
+    def __init__(
+        self,
+        tracker: ResonanceTracker,
+        wheelset: WheelsetParams,
+        model: ModelParams,
+        resolve_factor: float = DEFAULT_RESOLVE_FACTOR,
+    ) -> None:
+        self.tracker = tracker
+        self.wheelset = wheelset
+        self.model = model
+        self.resolve_factor = resolve_factor
+        self._rotor: Any = None
+        self._pairs: dict[float, list[WhirlPrior]] = {}
+
+    def pairs(self, speed_mps: float) -> list[WhirlPrior]:
+        """The model's pairs of the tracked modes at ``speed_mps`` (cached)."""
+        v = round(float(speed_mps) / self.SPEED_STEP) * self.SPEED_STEP
+        if v not in self._pairs:
+            if self._rotor is None:
+                from ..model import build_model
+                from ..model.rotor import RotatingWheelset
+
+                self._rotor = RotatingWheelset(build_model(self.wheelset, self.model))
+            if len(self._pairs) > 256:
+                self._pairs.clear()
+            self._pairs[v] = whirl_priors(self._rotor, v, len(self.tracker.priors))
+        return self._pairs[v]
+
+    def update(
+        self, est: FrfEstimate, speed_mps: float | None, force_symmetric: bool = False
+    ) -> list[ModeEstimate]:
+        """One estimate per prior, in prior order (at speed: :class:`WhirlEstimate`)."""
+        if speed_mps is None or not math.isfinite(speed_mps) or speed_mps <= 0.0:
+            return self.tracker.update(est, force_symmetric)
+        t = self.tracker
+        return [
+            track_mode(
+                est, p, pair, t.config, t.window_factor, force_symmetric, t.kernel,
+                self.resolve_factor,
+            )
+            for p, pair in zip(t.priors, self.pairs(speed_mps), strict=True)
+        ]  # fmt: skip
+
+
+def _num(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def whirl_values(e: ModeEstimate | None) -> dict[str, str]:
+    """Extra KeyValues of a mode status at speed: ``backward_hz``, ``forward_hz``,
+    ``whirl_fit`` ("pair": split fitted; "broadened": the model's split), ``split_hz``; nothing
+    for an estimate at rest."""
+    if not isinstance(e, WhirlEstimate):
+        return {}
+
+    def fmt(x: float) -> str:
+        return f"{x:.6g}" if math.isfinite(x) else "nan"
+
+    return {
+        "backward_hz": fmt(e.backward_hz),
+        "forward_hz": fmt(e.forward_hz),
+        "split_hz": fmt(e.forward_hz - e.backward_hz),
+        "whirl_fit": "pair" if e.resolved else "broadened",
+    }
+
+
+def whirl_report(e: ModeEstimate | None) -> dict[str, Any]:
+    """Extra keys of a report.json mode at speed (as :func:`whirl_values`, numbers or None)."""
+    if not isinstance(e, WhirlEstimate):
+        return {}
+    return {
+        "backward_hz": _num(e.backward_hz),
+        "forward_hz": _num(e.forward_hz),
+        "split_hz": _num(e.forward_hz - e.backward_hz),
+        "sigma_split_hz": _num(e.sigma_split_hz),
+        "whirl_fit": "pair" if e.resolved else "broadened",
+        "at_rest_ratio": _num(e.ratio),
+    }
