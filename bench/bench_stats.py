@@ -157,6 +157,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--from-jsonl", type=Path, help="summarise a (partial) earlier run only")
     args = ap.parse_args(argv)
     rows: list[dict[str, Any]] = []
+    # What one Monte Carlo sample costs (was a timing assert in the unit suite): simulate 60 s
+    # at 2 kHz beside scipy.signal.lsim of the same modal state space on the same forces.
+    from scipy.signal import lsim
+
+    spec = SimulationSpec(snr_db=None, seed=1)
+    simulate(MODEL, spec, kinematics=False)
+    t0 = time.perf_counter()
+    run = simulate(MODEL, spec, kinematics=False)
+    t_sim = time.perf_counter() - t0
+    n = MODEL.n_dof
+    minv = np.linalg.inv(MODEL.mass_matrix)
+    a_ss = np.block(
+        [[np.zeros((n, n)), np.eye(n)], [-minv @ MODEL.stiffness_matrix, np.zeros((n, n))]]
+    )
+    b_ss = np.vstack([np.zeros((n, 2)), minv @ MODEL.input_matrix])
+    c_ss = np.hstack([np.eye(n), np.zeros((n, n))])
+    t0 = time.perf_counter()
+    lsim((a_ss, b_ss, c_ss, np.zeros((n, 2))), run.forces - run.forces.mean(0), run.t - run.t[0])
+    t_lsim = time.perf_counter() - t0
+    print(
+        f"simulate 60 s at 2 kHz: {1e3 * t_sim:.1f} ms; scipy.signal.lsim of the undamped modal "
+        f"state space on the same forces: {1e3 * t_lsim:.1f} ms ({t_lsim / t_sim:.1f}x)",
+        file=sys.stderr,
+    )
     if args.from_jsonl:
         rows = [json.loads(line) for line in args.from_jsonl.read_text().splitlines() if line]
     else:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from scipy.signal import csd, welch
@@ -110,12 +108,7 @@ def test_static_deflection_is_inertia_relief_and_fft_response_agrees():
     np.testing.assert_allclose(el, run2.elastic_displacement, rtol=1e-9, atol=1e-15)
 
 
-def test_fast_enough_for_monte_carlo():
-    simulate(MODEL, SimulationSpec(duration_s=1.0))
-    t0 = time.perf_counter()
-    simulate(MODEL, SimulationSpec(duration_s=60.0))
-    # A few tens of ms at most on a loaded 2-core machine (a few ms unloaded).
-    assert time.perf_counter() - t0 < 0.5
+# The cost of simulate() is measured in bench/bench_stats.py (a timing is not a unit test).
 
 
 @pytest.mark.parametrize(
