@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
+from .. import status as _status
 from ..errors import ParameterError
 
 __all__ = [
@@ -31,8 +32,9 @@ __all__ = [
 ]
 
 BaselineSource = Literal["model", "parameters", "report", "compensated"]
-OK, WARN, ERROR = 0, 1, 2
-LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", 3: "STALE"}
+# The levels are defined once, in wheelset_monitor.status (re-exported here as before).
+OK, WARN, ERROR = _status.OK, _status.WARN, _status.ERROR
+LEVEL_NAMES = _status.LEVEL_NAMES
 
 
 def _num(name: str, value: Any) -> float:
