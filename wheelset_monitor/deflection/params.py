@@ -20,6 +20,7 @@ import numpy as np
 from ..config.params import MODEL_PARAMETERS, WHEELSET_PARAMETERS, split_sections
 from ..config.schema import Param, Schema
 from ..errors import ParameterError, WheelsetMonitorError
+from ..signals.guard import SignalLimits
 from . import DeflectionOptions, DeflectionPipeline, IntegratorOptions
 
 __all__ = ["PARAMETERS", "SCHEMA", "DeflectionSettings", "build_deflection", "deflection_settings"]
@@ -141,6 +142,39 @@ PARAMETERS = Schema(
             hi=3600.0,
         ),
         Param(
+            "limits.max_abs_force_n",
+            2e6,
+            "N",
+            "a wheel force of larger magnitude is rejected (implausible)",
+            lo=0.0,
+            lo_open=True,
+            hi=1e12,
+        ),
+        Param(
+            "limits.min_interval_s",
+            2e-5,
+            "s",
+            "a stamp closer than this to the last is rejected (too_close)",
+            lo=1e-9,
+            hi=1e-3,
+        ),
+        Param(
+            "limits.stamp_min_s",
+            0.0,
+            "s",
+            "earlier stamps are rejected (stamp_range)",
+            lo=-(2.0**31),
+            hi=2.0**31,
+        ),
+        Param(
+            "limits.stamp_max_s",
+            float(2**31 - 1),
+            "s",
+            "later stamps are rejected (stamp_range)",
+            lo=-(2.0**31),
+            hi=2.0**31,
+        ),
+        Param(
             "qos_depth",
             10000,
             "messages",
@@ -187,6 +221,12 @@ def deflection_settings(flat: Mapping[str, Any]) -> DeflectionSettings:
             jump_confirm_s=values["jump_confirm_s"],
             rigid_highpass_hz=values["rigid_highpass_hz"],
             rigid_highpass_damping=values["rigid_highpass_damping"],
+            limits=SignalLimits(
+                max_abs_force_n=values["limits.max_abs_force_n"],
+                min_interval_s=values["limits.min_interval_s"],
+                stamp_min_s=values["limits.stamp_min_s"],
+                stamp_max_s=values["limits.stamp_max_s"],
+            ),
         ),
         pair_tolerance_s=values["pair_tolerance_s"],
         pair_horizon_s=values["pair_horizon_s"],
