@@ -393,3 +393,11 @@ def test_the_parameters_page_equals_the_schema():
 
     page = (REPO / "docs" / "parameters.md").read_text(encoding="utf-8")
     assert page == render(), "docs/parameters.md: run python -m wheelset_monitor.cli.params_doc"
+
+
+def test_the_shipped_file_sets_every_wheelset_and_model_parameter_to_its_default():
+    from wheelset_monitor.config.params import MODEL_PARAMETERS, WHEELSET_PARAMETERS
+
+    flat = load_parameter_file(default_config_path())
+    want = {p.name: p.default for s in (WHEELSET_PARAMETERS, MODEL_PARAMETERS) for p in s}
+    assert flat == want
