@@ -69,7 +69,7 @@ def koma_ssi(y: np.ndarray, i: int, order: int) -> list[tuple[float, float]]:
     from koma.oma import covssi
 
     with contextlib.redirect_stdout(io.StringIO()):
-        lam, _phi, orders = covssi(y, FS, i, [order], showinfo=False)
+        lam, _phi, _orders = covssi(y, FS, i, [order], showinfo=False)
     lam = np.asarray(lam)
     out = []
     for p in PRIORS:
@@ -155,9 +155,11 @@ def compare(seeds: int, duration: float, ssi_i: int, ssi_order: int) -> None:
             z = arr[:, 0, 2]
             zz = z[np.isfinite(z)]
             if zz.size > 1:
-                print(f"  {'':28s} zeta_1 bias {np.mean(zz) - 0.02:+.5f} sd {np.std(zz, ddof=1):.5f}")
+                zb, zs = np.mean(zz) - 0.02, np.std(zz, ddof=1)
+                print(f"  {'':28s} zeta_1 bias {zb:+.5f} sd {zs:.5f}")
     ratio = cost["koma"] / cost["ours"]
-    print(f"  cost: koma covssi / ours = {ratio:.2f}, FDD / ours = {cost['fdd'] / cost['ours']:.2f}"
+    fdd = cost["fdd"] / cost["ours"]
+    print(f"  cost: koma covssi / ours = {ratio:.2f}, FDD / ours = {fdd:.2f}"
           f", FRF / ours = {cost['frf'] / cost['ours']:.2f}; ours "
           f"{duration / cost['ours']:.0f}x real time")  # fmt: skip
 
@@ -197,7 +199,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--duration", type=float, default=300.0)
-    ap.add_argument("--ssi-i", type=int, default=200, help="koma covssi block rows (200: 100 ms of lags)")
+    ap.add_argument("--ssi-i", type=int, default=200, help="koma covssi block rows (200)")
     ap.add_argument("--ssi-order", type=int, default=40, help="koma covssi model order (40)")
     ap.add_argument("--detect", action="store_true", help="the detection Monte Carlo")
     ap.add_argument("--healthy", type=int, default=100)

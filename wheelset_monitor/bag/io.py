@@ -253,7 +253,8 @@ def _describe(err: BaseException) -> str:
 
 @dataclass(frozen=True)
 class InputTopics:
-    """The topics a replay reads. ``force``/``accel``: "batch" or "per-sample".
+    """The topics a replay reads. ``force``/``accel``: "batch" or "per-sample" (``force``
+    "none": accelerations only, for the output-only method).
 
     ``names``: role -> absolute topic name (roles of :data:`ROLES` that are used).
     """
@@ -353,7 +354,8 @@ def select_inputs(
                     f"bag {bag}: topic {names[role]}: wrong message type {have} (expected {want})"
                 )
             chosen[role] = names[role]
-    missing = [s for s in _SIGNALS if s not in modes]
+    # Accelerations alone are enough: the output-only method (issue 11); force "none".
+    missing = [s for s in _SIGNALS if s not in modes and not (s == "force" and "accel" in modes)]
     if missing:
         expected = []
         for signal in missing:
@@ -364,7 +366,7 @@ def select_inputs(
             f"bag {bag}: missing input topics: expected {'; and '.join(expected)}. "
             f"Found: {_listing(found)}. Use --namespace NS or --topic ROLE=NAME for other names."
         )
-    return InputTopics(namespace, modes["force"], modes["accel"], chosen)
+    return InputTopics(namespace, modes.get("force", "none"), modes["accel"], chosen)
 
 
 @dataclass(frozen=True)

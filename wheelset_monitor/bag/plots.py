@@ -83,7 +83,7 @@ def plot_frf(run: Any, path: Path) -> Path | None:
             )
     ax_mag.set_ylabel("|accelerance| [m/s² per N]")
     ax_mag.set_title(
-        f"FRF per unit mean wheel force ({est.averaged_time_s:.0f} s averaged); "
+        f"method frf: FRF per unit mean wheel force ({est.averaged_time_s:.0f} s averaged); "
         "solid: tracked resonance, dashed: baseline"
     )
     ax_mag.legend(loc="lower right")
@@ -135,7 +135,10 @@ def plot_modes(run: Any, path: Path) -> Path | None:
         ax.set_ylabel("frequency [Hz]")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=8)
-    axes[0].set_title("tracked natural frequencies over data time" + _conditions(run))
+    method = getattr(getattr(run, "monitor", None), "method_name", "frf")
+    axes[0].set_title(
+        f"tracked natural frequencies over data time (method {method})" + _conditions(run)
+    )
     axes[-1].set_xlabel("time [s]")
     return _save(fig, path)
 

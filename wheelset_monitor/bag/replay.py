@@ -271,6 +271,7 @@ class _Replay:
         else:
             fits = self.monitor.push("accel_left", blk.t, blk.values[:, 0])
             fits += self.monitor.push("accel_right", blk.t, blk.values[:, 1])
+            self._span(blk.t)
         if fits:
             self._on_fit()
 
@@ -294,9 +295,17 @@ class _Replay:
             if signal == "force":
                 self._deflection_samples(self.deflection.push(side, t, v))
                 self._count(side, t)
+            else:
+                self._span(t)
             fits += self.monitor.push(f"{signal}_{side}", t, v)
         if fits:
             self._on_fit()
+
+    def _span(self, t: NDArray[np.float64]) -> None:
+        """Without forces (output-only), the accelerations give the data's time span."""
+        if self.inputs.force == "none" and t.size:
+            self.t_first = min(self.t_first, float(t.min()))
+            self.t_last = max(self.t_last, float(t.max()))
 
     def _count(self, side: str, t: NDArray[np.float64]) -> None:
         self.force_counts[side] += t.size
@@ -349,11 +358,12 @@ class _Replay:
             self.writer.write(self.topic_profile, log, msg)
 
     def _on_fit(self) -> None:
-        est = self.frf.estimates
+        active = self.monitor.active  # the FRF or the output-only pipeline (issue 11)
+        est = active.estimates
         if not est:
             return
         t = float(est[0].t)
-        levels = {v.name: v.level for v in self.frf.verdicts}
+        levels = {v.name: v.level for v in active.verdicts}
         self.tracks.append(
             (
                 t,
@@ -380,27 +390,31 @@ class _Replay:
 
     # --- report -----------------------------------------------------------------------------
     def report(self) -> dict[str, Any]:
-        modes = self.frf.report_modes()
+        modes = self.monitor.report_modes()  # each names its method
         # The worst of the modes' statuses: a flag first, then a mode without a verdict (STALE,
         # never OK), OK only when every mode has an OK verdict.
         names = {str(m.get("status")) for m in modes}
         status = next(
             (s for s in ("ERROR", "WARN", LEVEL_NAMES[STALE]) if s in names),
-            "OK" if self.frf.estimates and names else LEVEL_NAMES[STALE],
+            "OK" if self.monitor.active.estimates and names else LEVEL_NAMES[STALE],
         )
-        ratio = self.frf.report_ratio()  # f2 / f1 against its baseline, when there is one
+        ratio = None if self.monitor.output_only else self.frf.report_ratio()  # f2 / f1 (FRF)
         worse = ("OK", "STALE", "WARN", "ERROR")
         if ratio is not None and worse.index(ratio["status"]) > worse.index(status):
             status = ratio["status"]
+        mon = self.monitor  # output-only: its own aligner of the two accelerations
+        aligner = mon.oma_aligner if mon.output_only else mon.aligner
         detail = {
             "deflection": int(self.deflection.rejected_total),
-            "frf_alignment": int(self.monitor.aligner.health.rejected_total),
-            "frf_rows": int(sum(self.frf.rejected.values())),
+            "frf_alignment": int(aligner.health.rejected_total),
+            "frf_rows": int(sum(self.monitor.active.rejected.values())),
             "messages": int(self.rejected_messages),
         }
         rejected = sum(detail.values())
         dt = 1.0 / self.frf_params.frf.sample_rate_hz
-        duration = self.t_last - self.t_first + dt if self.force_samples else 0.0
+        samples = self.force_samples or (self.monitor.active.samples if self.monitor.output_only
+                                         else 0)  # fmt: skip
+        duration = self.t_last - self.t_first + dt if samples else 0.0
         return {
             "status": status,
             "wheelset": {"id": self.params.wheelset.id},
@@ -409,7 +423,7 @@ class _Replay:
             "deflection": self.stats.as_dict(),
             "input": {
                 "duration_s": duration,
-                "samples": int(self.force_samples),
+                "samples": int(samples),
                 "rejected": int(rejected),
                 "rejected_messages": int(self.rejected_messages),
                 "rejected_by": detail,
@@ -430,7 +444,7 @@ def _sample_rate(reader: BagReader, inputs: InputTopics) -> float:
     """Sample rate [Hz] of the force input, from the first messages."""
     stamps: list[float] = []
     for blk in iter_signal_blocks(reader, inputs):
-        if isinstance(blk, str) or blk.signal != "force":
+        if isinstance(blk, str) or blk.signal != ("accel" if inputs.force == "none" else "force"):
             continue
         if blk.side == "both" and blk.t.size >= 2:
             return _round_rate(float(1.0 / np.median(np.diff(blk.t))))
@@ -535,4 +549,6 @@ def _stream(run: _Replay, reader: BagReader, inputs: InputTopics, progress: Prog
         if not isinstance(blk, str):
             progress.update(blk.log_ns)
     run.flush()
+    if run.monitor.flush():  # the output-only method's final fit on all the data
+        run._on_fit()
     progress.done()

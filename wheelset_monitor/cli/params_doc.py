@@ -14,6 +14,7 @@ from pathlib import Path
 from ..config.params import MODEL_PARAMETERS, WHEELSET_PARAMETERS
 from ..config.schema import markdown_table
 from ..deflection.params import PARAMETERS as DEFLECTION_PARAMETERS
+from ..monitor.oma import PARAMETERS as OUTPUT_ONLY_PARAMETERS
 from ..monitor.params import PARAMETERS as MONITOR_NODE_PARAMETERS
 from ..monitor.pipeline import PARAMETERS as MONITOR_PIPELINE_PARAMETERS
 
@@ -43,6 +44,7 @@ _SECTIONS = (
     ("Deflection node (`deflection`)", DEFLECTION_PARAMETERS),
     ("FRF monitor pipeline (`frf_monitor`)", MONITOR_PIPELINE_PARAMETERS),
     ("FRF monitor node (`frf_monitor`)", MONITOR_NODE_PARAMETERS),
+    ("Output-only method (`frf_monitor`; docs/output-only.md)", OUTPUT_ONLY_PARAMETERS),
 )
 
 _NOTES = """\

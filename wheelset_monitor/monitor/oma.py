@@ -74,6 +74,7 @@ from scipy.optimize import least_squares
 from scipy.signal import detrend as sp_detrend
 from scipy.signal import get_window
 
+from ..config.schema import Param, Schema
 from ..errors import InputError, ParameterError
 from .tracker import (
     LEVEL_NAMES,
@@ -1012,19 +1013,36 @@ class OutputOnlyTracker:
 
 
 # --- the streaming pipeline (node and replay) -------------------------------------------------
-#: Output-only parameters (dotted name, default, description with unit); the Welch settings are
-#: the ``frf.*`` ones and ``wheelset.wheel_radius`` gives the rolling radius.
-PARAMETERS: tuple[tuple[str, Any, str], ...] = (
-    ("monitor.method", "auto", "auto (forces present: frf, else output_only) | frf | output_only"),
-    ("oma.fit_halfwidth", 6.0, "output-only fit band half-width in units of zeta f"),
-    ("oma.max_order", 60, "wheel orders masked from the speed (1..max_order)"),
-    ("oma.line_guard_lines", 2.0, "lines masked each side of a wheel-order or detected line"),
-    ("oma.speed_horizon_s", 2.0, "how long a segment waits for the speed covering it [s]"),
-    ("oma.spike_ratio", 3.0, "pre-fit spike test: x above both neighbourhoods 3-4 lines away"),
-    ("oma.line_sigma", 5.0, "post-fit line test: standardized residual above this ..."),
-    ("oma.line_min_ratio", 0.25, "... and excess over the model above this fraction"),
-    ("oma.min_clean_fraction", 0.5, "lines clean in less of the average are not fitted"),
-)
+#: Output-only parameters; the Welch settings are the ``frf.*`` ones and
+#: ``wheelset.wheel_radius`` gives the rolling radius (docs/output-only.md).
+PARAMETERS = Schema(
+    (
+        Param(
+            "monitor.method",
+            "auto",
+            "",
+            "estimation method: auto (forces present: frf, else output_only), frf, output_only",
+            kind="text",
+            choices=("auto", "frf", "output_only"),
+        ),
+        Param("oma.fit_halfwidth", 6.0, "", "output-only fit band half-width in units of "
+              "zeta f", lo=1.0, hi=20.0),
+        Param("oma.max_order", 60, "", "wheel orders masked from the speed (1..max_order)",
+              kind="integer", lo=1, hi=10000),
+        Param("oma.line_guard_lines", 2.0, "lines", "masked each side of a wheel-order or "
+              "detected line", lo=0.0, hi=50.0),
+        Param("oma.speed_horizon_s", 2.0, "s", "how long a segment waits for the speed "
+              "covering it (data time)", lo=0.0, hi=60.0),
+        Param("oma.spike_ratio", 3.0, "", "pre-fit spike test: this many times above both "
+              "neighbourhoods 3-4 lines away", lo=1.0, hi=1e6),
+        Param("oma.line_sigma", 5.0, "", "post-fit line test: standardized residual above "
+              "this (and oma.line_min_ratio)", lo=1.0, hi=1e6),
+        Param("oma.line_min_ratio", 0.25, "", "post-fit line test: excess over the model "
+              "above this fraction of it", lo=0.0, hi=1e6),
+        Param("oma.min_clean_fraction", 0.5, "", "lines clean in less of the average than "
+              "this are not fitted", lo=0.0, hi=1.0),
+    )
+)  # fmt: skip
 
 METHODS = ("auto", "frf", OUTPUT_ONLY)
 
@@ -1047,9 +1065,7 @@ def oma_config(
     """An :class:`OmaConfig` from the FRF's Welch settings (``welch``: segment_s, overlap,
     window, averaging, memory_s, detrend, fmin_hz, fmax_hz), the ``oma.*`` keys of ``flat``
     (defaults from :data:`PARAMETERS`) and the wheel radius [m] (0: unknown)."""
-    v = {name: default for name, default, _ in PARAMETERS} | {
-        k: flat[k] for k, _, _ in PARAMETERS if k in flat
-    }
+    v = PARAMETERS.defaults() | {k: flat[k] for k in PARAMETERS.names if k in flat}
     check_method(v["monitor.method"])
     return OmaConfig(
         sample_rate_hz=sample_rate_hz,
@@ -1067,7 +1083,7 @@ def oma_config(
                 "fmax_hz",
             )
         },
-        **{k[4:]: v[k] for k, _, _ in PARAMETERS if k.startswith("oma.")},
+        **{k[4:]: v[k] for k in PARAMETERS.names if k.startswith("oma.")},
     )
 
 
@@ -1079,10 +1095,12 @@ def report_method(path: str) -> str:
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return "frf"
-    modes = doc.get("modes") if isinstance(doc, Mapping) else None
+    if not isinstance(doc, Mapping):
+        return "frf"
+    if "method" in doc:  # a compensated baseline (docs/baselines.md) says it once
+        return str(doc["method"])
+    modes = doc.get("modes")
     methods = {str(m.get("method", "frf")) for m in modes or [] if isinstance(m, Mapping)}
-    if isinstance(doc, Mapping) and "method" in doc and not methods:
-        methods = {str(doc["method"])}
     return methods.pop() if len(methods) == 1 else "frf"
 
 

@@ -20,6 +20,8 @@ from ..config.params import MODEL_PARAMETERS, WHEELSET_PARAMETERS, split_section
 from ..config.schema import Param, Schema
 from ..errors import ParameterError, WheelsetMonitorError
 from ..model.modal import WheelsetModel
+from .oma import PARAMETERS as OMA_PARAMETERS
+from .oma import OutputOnlyPipeline, oma_config, report_method
 from .pipeline import PARAMETERS as PIPELINE_PARAMETERS
 from .pipeline import FrfMonitorParams, FrfMonitorPipeline
 from .status import FrfMonitor
@@ -91,7 +93,9 @@ PARAMETERS = Schema(
 )
 
 #: Every parameter the FRF monitor node declares.
-SCHEMA = Schema(WHEELSET_PARAMETERS, MODEL_PARAMETERS, PIPELINE_PARAMETERS, PARAMETERS)
+SCHEMA = Schema(
+    WHEELSET_PARAMETERS, MODEL_PARAMETERS, PIPELINE_PARAMETERS, PARAMETERS, OMA_PARAMETERS
+)
 
 
 @dataclass(frozen=True)
@@ -148,7 +152,20 @@ def monitor_settings(
             f"parameter align_horizon_s: must be > align_tolerance_s ({tol:g} s), got "
             f"{values['align_horizon_s']:g}"
         )
-    return MonitorSettings(params, tol, values)
+    settings = MonitorSettings(params, tol, values)
+    _output_only_config(settings)  # oma.* and the Welch settings together (issue 11)
+    return settings
+
+
+def _output_only_config(settings: MonitorSettings) -> Any:
+    frf = settings.pipeline.frf
+    welch = {
+        k: getattr(frf, k)
+        for k in ("segment_s", "overlap", "window", "averaging", "memory_s", "detrend",
+                  "fmin_hz", "fmax_hz")
+    }  # fmt: skip
+    radius = float(getattr(settings.pipeline.wheelset, "wheel_radius", 0.0))
+    return oma_config(frf.sample_rate_hz, welch, settings.values, radius)
 
 
 def build_frf_monitor(settings: MonitorSettings) -> FrfMonitor:
@@ -161,9 +178,23 @@ def build_frf_monitor(settings: MonitorSettings) -> FrfMonitor:
         raise ParameterError(
             f"parameters frf.*/tracker.*: no usable FRF monitor ({type(err).__name__}: {err})"
         ) from None
+    # The output-only method (issue 11): forced, or in "auto" until forces are seen.
+    method = str(settings["monitor.method"])
+    report = str(settings["monitor.baseline_report"] or "")
+    baseline_method = report_method(report) if report else None
+    oma = None
+    if method != "frf":
+        p = settings.pipeline
+        oma = OutputOnlyPipeline(
+            _output_only_config(settings), p.priors, p.tracker, p.baselines, p.detector,
+            p.update_period_s, baseline_method,
+        )  # fmt: skip
     return FrfMonitor(
         pipeline,
         settings.align_tolerance_s,
         float(settings["align_horizon_s"]),
         float(settings["stale_after_s"]),
+        oma=oma,
+        method=method,
+        baseline_method=baseline_method,
     )

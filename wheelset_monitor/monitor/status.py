@@ -20,6 +20,7 @@ from ..errors import InputError
 from ..signals.timebase import SampleAligner
 from ..status import ERROR, OK, STALE, WARN, Activity, Status
 from .frf import FrfEstimate
+from .oma import OUTPUT_ONLY, OutputOnlyPipeline
 from .pipeline import FrfMonitorPipeline
 
 __all__ = ["CHANNELS", "FRF_LABELS", "FrfMonitor", "frf_table"]
@@ -64,9 +65,22 @@ class FrfMonitor:
         align_tolerance_s: float,
         align_horizon_s: float,
         stale_after_s: float,
+        *,
+        oma: OutputOnlyPipeline | None = None,
+        method: str = "frf",
+        baseline_method: str | None = None,
     ) -> None:
         self.pipeline = pipeline
         self.aligner = SampleAligner(list(CHANNELS), align_tolerance_s, align_horizon_s)
+        #: The output-only method (issue 11): ``method`` "output_only" always, "auto" until the
+        #: first force sample; its own aligner pairs the two accelerations.
+        self.oma = oma
+        self.method = method
+        self.baseline_method = baseline_method
+        self.forces_seen = False
+        self.oma_aligner = SampleAligner(
+            ["accel_left", "accel_right"], align_tolerance_s, align_horizon_s
+        )
         self.malformed: dict[str, int] = {}
         self.arrivals = 0
         self._input = Activity(stale_after_s)
@@ -78,6 +92,7 @@ class FrfMonitor:
         """Keep ``old``'s input counters (a runtime parameter change restarts the rest)."""
         after = self._input.stale_after_s
         self.aligner.health = old.aligner.health
+        self.oma_aligner.health = old.oma_aligner.health
         self.malformed = old.malformed
         self.arrivals = old.arrivals
         self._input, self._rows = old._input, old._rows
@@ -89,15 +104,29 @@ class FrfMonitor:
     def push(self, channel: str, t: ArrayLike, v: ArrayLike, topic: str | None = None) -> int:
         """Samples of one channel (``topic``: where they came from, for the malformed count);
         returns the number of fits made. A malformed input is counted, not raised."""
+        fits = 0
+        is_force = channel.startswith("force")
+        if self.oma is not None and not is_force and self.output_only:
+            try:
+                pair = self.oma_aligner.push(channel, t, v)
+            except InputError:
+                self.count_malformed(topic or channel)
+                raise
+            if len(pair):
+                fits += self.oma.push(pair.t, pair.values)
+        if self.method == OUTPUT_ONLY:
+            return fits  # forces, if any, are not used
+        if is_force and np.size(t):
+            self.forces_seen = True
         try:
             rows = self.aligner.push(channel, t, v)
         except InputError:
             self.count_malformed(topic or channel)
             raise
         if len(rows) == 0:
-            return 0
+            return fits
         try:
-            return self.pipeline.push(rows.t, rows.values[:, 0:2], rows.values[:, 2:4])
+            return fits + self.pipeline.push(rows.t, rows.values[:, 0:2], rows.values[:, 2:4])
         except InputError:  # cannot happen with aligned rows
             self.count_malformed(topic or channel)
             raise
@@ -105,7 +134,54 @@ class FrfMonitor:
     def push_condition(self, name: str, t: ArrayLike, v: ArrayLike) -> int:
         """Operating-condition samples (``name`` "temperature" [deg C] or "speed" [m/s]) for the
         pipeline; returns how many were rejected (counted there, never raised)."""
+        if name == "speed" and self.oma is not None and self.output_only:
+            try:
+                self.oma.push_speed(t, v)
+            except InputError:
+                self.count_malformed("speed")
         return self.pipeline.push_condition(name, t, v)
+
+    @property
+    def output_only(self) -> bool:
+        """Whether the output-only method is the one that reports (forced, or "auto" with no
+        force sample so far)."""
+        return self.oma is not None and (self.method == OUTPUT_ONLY or not self.forces_seen)
+
+    @property
+    def active(self) -> Any:
+        """The pipeline that reports: the output-only one or the FRF one."""
+        return self.oma if self.output_only else self.pipeline
+
+    @property
+    def method_name(self) -> str:
+        return OUTPUT_ONLY if self.output_only else "frf"
+
+    def flush(self) -> int:
+        """At the end of a stream (replay): the output-only pipeline's final fit."""
+        return self.oma.flush() if self.oma is not None and self.output_only else 0
+
+    def _unlike(self) -> str | None:
+        """Why the active method's verdicts cannot be given, or None."""
+        b = self.baseline_method
+        if b is None or b == self.method_name:
+            return None
+        return (
+            f"no verdict: the baseline report is of method {b!r}, this estimate is "
+            f"{self.method_name!r} (a verdict compares like with like)"
+        )
+
+    def report_modes(self) -> list[dict[str, Any]]:
+        """report.json ``modes`` of the reporting method, each with ``method``."""
+        if self.output_only:
+            assert self.oma is not None
+            return self.oma.report_modes()
+        modes = self.pipeline.report_modes()
+        why = self._unlike()
+        for m in modes:
+            m["method"] = "frf"
+            if why is not None:
+                m["status"], m["reason"] = "STALE", why
+        return modes
 
     def count_malformed(self, where: str) -> None:
         self.malformed[where] = self.malformed.get(where, 0) + 1
@@ -113,6 +189,13 @@ class FrfMonitor:
     @property
     def rejected_total(self) -> int:
         """Samples and messages rejected so far (alignment, pipeline rows, malformed)."""
+        if self.output_only:
+            assert self.oma is not None
+            return (
+                self.oma_aligner.health.rejected_total
+                + sum(self.malformed.values())
+                + sum(self.oma.rejected.values())
+            )
         return (
             self.aligner.health.rejected_total
             + sum(self.malformed.values())
@@ -127,12 +210,18 @@ class FrfMonitor:
         All STALE when no input arrived for ``stale_after_s``, the modes also when input
         arrived but gave no usable rows (NaN values, a channel missing) for that long.
         """
+        if self.output_only:
+            return self._output_only_statuses(now)
         stale = self._input.note(self.arrivals, now)
         unusable = self._rows.note(self.pipeline.samples, now)
         after = self._input.stale_after_s
         out: list[Status] = []
+        why = self._unlike()
         for st in self.pipeline.mode_statuses():
             level, text = st["level"], st["message"]
+            st["values"] = {**st["values"], "method": "frf"}
+            if why is not None:
+                level, text = STALE, why
             if stale:
                 level, text = STALE, f"stale: no input for {after:g} s; last: {text}"
             elif unusable:
@@ -163,6 +252,39 @@ class FrfMonitor:
         values: list[tuple[str, str]] = list(self.aligner.health.key_values())
         values.append(("held", str(sum(self.aligner.held.values()))))
         values += [(f"pipeline.{k}", v) for k, v in pipe.input_values().items()]
+        values += [(f"malformed.{k}", str(v)) for k, v in sorted(self.malformed.items())]
+        values.append(("rejected", str(rejected)))
+        out.append(Status.of("inputs", level, text, values))
+        return out
+
+    def _output_only_statuses(self, now: float) -> list[Status]:
+        """The statuses of the output-only method (the same rules; no ``ratio``)."""
+        oma = self.oma
+        assert oma is not None
+        stale = self._input.note(self.arrivals, now)
+        unusable = self._rows.note(oma.samples, now)
+        after = self._input.stale_after_s
+        out: list[Status] = []
+        for st in oma.mode_statuses():
+            level, text = st["level"], st["message"]
+            if stale:
+                level, text = STALE, f"stale: no input for {after:g} s; last: {text}"
+            elif unusable:
+                level, text = STALE, f"stale: no usable input for {after:g} s; last: {text}"
+            out.append(Status.of(st["name"], level, text, st["values"]))
+        rejected = self.rejected_total
+        if stale:
+            level, text = STALE, "no input"
+        elif self.malformed and rejected > self._last_rejected:
+            level, text = ERROR, "malformed messages"
+        elif rejected > self._last_rejected:
+            level, text = WARN, f"{rejected - self._last_rejected} samples rejected"
+        else:
+            level, text = OK, "ok (output-only: accelerations alone)"
+        self._last_rejected = rejected
+        values: list[tuple[str, str]] = list(self.oma_aligner.health.key_values())
+        values.append(("held", str(sum(self.oma_aligner.held.values()))))
+        values += [(f"pipeline.{k}", v) for k, v in oma.input_values().items()]
         values += [(f"malformed.{k}", str(v)) for k, v in sorted(self.malformed.items())]
         values.append(("rejected", str(rejected)))
         out.append(Status.of("inputs", level, text, values))

@@ -1,0 +1,108 @@
+"""The FRF monitor node with accelerations only (issue 11): output-only statuses over Fast DDS."""
+
+from __future__ import annotations
+
+import pytest
+from helpers import spin_until
+
+from wheelset_monitor.config.params import WheelsetParams
+from wheelset_monitor.model.modal import AssumedModesModel
+from wheelset_monitor.model.simulate import SimulationSpec, simulate
+from wheelset_monitor.signals.messages import batch_data, fill_batch_layout
+
+WS = WheelsetParams()
+MODEL = AssumedModesModel(WS)
+FN = [float(f) for f in MODEL.natural_frequencies_hz[:2]]
+FAST = {
+    "frf.memory_s": 20.0,
+    "monitor.min_averaging_s": 16.0,
+    "monitor.update_period_s": 4.0,
+    "diagnostics_period_s": 0.2,
+    "stale_after_s": 30.0,
+}
+
+
+def kv(status):  # type: ignore[no-untyped-def]
+    return {v.key: v.value for v in status.values}
+
+
+def test_accelerations_only_give_output_only_estimates(ros_context) -> None:  # type: ignore[no-untyped-def]
+    """No force topic at all: the node is not STALE once data came, every mode status names
+    method output_only with a frequency near the model's, and the speed is taken from
+    vehicle/twist."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64MultiArray
+
+    from wheelset_monitor.ros.common import signal_qos
+    from wheelset_monitor.ros.frf_monitor_node import FrfMonitorNode
+
+    params = [Parameter(k, value=v) for k, v in FAST.items()]
+    node = FrfMonitorNode(context=ros_context, parameter_overrides=params, namespace="/axle_1")
+    peer = Node("peer", context=ros_context, namespace="/axle_1")
+    pub = peer.create_publisher(Float64MultiArray, "acceleration/batch", signal_qos(1000))
+    twist = peer.create_publisher(TwistStamped, "vehicle/twist", 100)
+    diag: list = []
+    peer.create_subscription(DiagnosticArray, "/diagnostics", diag.append, 100)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    ex.add_node(peer)
+    try:
+        assert spin_until(
+            ex,
+            lambda: (
+                pub.get_subscription_count() > 0
+                and twist.get_subscription_count() > 0
+                and node.pub_diag.get_subscription_count() > 0
+            ),
+            10.0,
+        )
+        run = simulate(MODEL, SimulationSpec(duration_s=24.0, seed=4, start_time_s=100.0),
+                       kinematics=False)  # fmt: skip
+        for i in range(0, run.t.size, 1000):
+            t = run.t[i : i + 1000]
+            for k in range(0, t.size, 100):  # twist at 20 Hz, ahead of the accelerations
+                msg = TwistStamped()
+                sec = int(t[k])
+                msg.header.stamp.sec, msg.header.stamp.nanosec = sec, round((t[k] - sec) * 1e9)
+                msg.twist.linear.x = 30.0
+                twist.publish(msg)
+            arr = Float64MultiArray()
+            fill_batch_layout(arr, t.size, "t,left,right")
+            a = run.accelerations[i : i + 1000]
+            arr.data = batch_data(t, a[:, 0], a[:, 1]).tolist()
+            pub.publish(arr)
+            ex.spin_once(timeout_sec=0.0)
+        last = float(run.t[-1])
+        assert spin_until(ex, lambda: node.monitor.active.last_t >= last - 1e-9, 30.0)
+        assert node.monitor.output_only
+
+        def newest(suffix: str):  # type: ignore[no-untyped-def]
+            for arr in reversed(diag):
+                for st in arr.status:
+                    if st.name == f"/axle_1/frf_monitor: {suffix}":
+                        return st
+            return None
+
+        def estimated() -> bool:
+            st = newest("mode_1")
+            return st is not None and kv(st).get("frequency_hz", "nan") != "nan"
+
+        assert spin_until(ex, estimated, 30.0)
+        for k, name in enumerate(("mode_1", "mode_2")):
+            st = newest(name)
+            values = kv(st)
+            assert values["method"] == "output_only"
+            assert abs(float(values["frequency_hz"]) - FN[k]) < 2.0, values
+            assert st.level != 3, st.message
+        assert float(kv(newest("mode_1"))["speed_mps"]) == pytest.approx(30.0)
+        inputs = newest("inputs")
+        assert kv(inputs)["pipeline.method"] == "output_only"
+        assert inputs.level == 0, inputs.message
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        peer.destroy_node()
