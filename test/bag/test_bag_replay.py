@@ -74,8 +74,10 @@ def healthy(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dict[
 def test_report_structure_and_plots(healthy: tuple[Path, Path, dict[str, Any]]) -> None:
     _, out, report = healthy
     assert set(report) >= {"status", "modes", "deflection", "input"}
-    assert report["status"] in ("OK", "WARN", "ERROR", "STALE")
+    # A healthy bag of the paper's model against the model baseline: OK, and each mode OK.
+    assert report["status"] == "OK"
     assert [m["name"] for m in report["modes"]] == ["mode_1", "mode_2"]
+    assert [m["status"] for m in report["modes"]] == ["OK", "OK"]
     for m in report["modes"]:
         assert set(m) >= REPORT_KEYS
         assert m["baseline_source"] == "model"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -10,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import spin_until
+from helpers import RUN_NS, spin_until
 
 from wheelset_monitor.config.params import WheelsetParams, default_config_path
 from wheelset_monitor.model.modal import AssumedModesModel
@@ -49,8 +50,8 @@ class Harness:
         from wheelset_monitor.ros.frf_monitor_node import FrfMonitorNode
 
         params = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
-        self.node = FrfMonitorNode(context=ctx, parameter_overrides=params, namespace="/axle_1")
-        self.peer = Node("peer", context=ctx, namespace="/axle_1")
+        self.node = FrfMonitorNode(context=ctx, parameter_overrides=params, namespace=RUN_NS)
+        self.peer = Node("peer", context=ctx, namespace=RUN_NS)
         qos = signal_qos(20000)
         self.pub_f = {
             s: self.peer.create_publisher(WrenchStamped, f"contact_force/{s}", qos)
@@ -107,7 +108,7 @@ class Harness:
 
     def status(self, suffix, fresh_after=0):
         """The newest DiagnosticStatus named '<fq name>: suffix' (received after index)."""
-        name = f"/axle_1/frf_monitor: {suffix}"
+        name = f"{RUN_NS}/frf_monitor: {suffix}"
         for arr in reversed(self.diag[fresh_after:]):
             for st in arr.status:
                 if st.name == name:
@@ -252,7 +253,7 @@ def test_bad_inputs_counted_and_good_data_kept(harness):
     h.spin(lambda: h.node.pipeline.last_t >= run.t[-1] - 1e-9)
     st = h.wait_status("inputs", lambda s: kv(s).get("pipeline.rows") == str(n - 1))
     values = kv(st)
-    assert values["malformed./axle_1/acceleration/batch"] == "1"
+    assert values[f"malformed.{RUN_NS}/acceleration/batch"] == "1"
     assert values["force_left.rejected.nonfinite"] == "1"
     assert int(values["rejected"]) >= 2
     # The NaN splits the stream: the partial segment before it is dropped, averaging goes on.
@@ -359,7 +360,11 @@ def test_unequal_rates_and_one_channel_missing(harness):
     h.spin(lambda: h.node.pipeline.samples >= run.t.size // 2 - 2)
     st = h.wait_status("inputs", lambda s: int(kv(s)["pipeline.rate_mismatch"]) > 0)
     assert st.level == WARN
-    assert "sample_rate_hz" in st.message or "rejected" in st.message
+    # Both happen (unmatched force samples are rejected, rows come at 1 kHz): the status names
+    # the one of this period, rejections first, in its exact words.
+    assert re.fullmatch(
+        r"\d+ samples rejected|row spacing differs from 1 / sample_rate_hz", st.message
+    ), st.message
     assert int(kv(st)["force_left.rejected.unmatched"]) > 1000
     assert h.node.pipeline.frf() is None  # no segment from rows at the wrong rate
     # One channel missing (no right acceleration): no rows; the waiting samples expire.
@@ -384,7 +389,7 @@ def test_runtime_parameters_refused_or_applied(harness):
     from rclpy.parameter import Parameter
 
     h = harness
-    client = h.peer.create_client(SetParameters, "/axle_1/frf_monitor/set_parameters")
+    client = h.peer.create_client(SetParameters, f"{RUN_NS}/frf_monitor/set_parameters")
     h.spin(client.service_is_ready)
     for name, value, why in (
         ("frf.overlap", 1.5, "[0, 0.95]"),
@@ -404,6 +409,13 @@ def test_runtime_parameters_refused_or_applied(harness):
         assert name in res.reason
         assert why in res.reason
     assert h.node.get_parameter("frf.overlap").value == 0.5
+    # Data in the averages before the accepted change ...
+    run = simulate(MODEL, SimulationSpec(duration_s=6.0, seed=9), kinematics=False)
+    h.publish_run(run, block=500)
+    before = h.node.pipeline
+    assert before.samples == run.t.size
+    assert before.frf() is not None
+    assert before.estimator.estimate() is not None
     fut = client.call_async(
         SetParameters.Request(
             parameters=[Parameter("monitor.warn_sigma", value=5.0).to_parameter_msg()]
@@ -412,6 +424,16 @@ def test_runtime_parameters_refused_or_applied(harness):
     h.spin(fut.done)
     assert fut.result().results[0].successful
     assert h.node.pipeline.params.detector.warn_sigma == 5.0
+    # ... restarts them (README: "an accepted runtime parameter change restarts the averages"):
+    # a new pipeline with no samples and no FRF, then the next data averaged from scratch.
+    assert h.node.pipeline is not before
+    assert h.node.pipeline.samples == 0
+    assert h.node.pipeline.frf() is None
+    later = simulate(
+        MODEL, SimulationSpec(duration_s=4.5, seed=10, start_time_s=20.0), kinematics=False
+    )
+    h.publish_run(later, block=500)
+    assert h.node.pipeline.samples == later.t.size
 
 
 def test_use_sim_time_staleness_follows_clock(ros_context):
@@ -490,11 +512,17 @@ def test_bad_parameter_at_startup_exits_1_with_one_error_line(args, needle, tmp_
 
 
 def test_params_from_flat_match_node_defaults():
-    """The node declares exactly the core's parameters; defaults build the same pipeline."""
+    """The node declares the core's parameters, and beyond them only the model's and its own
+    (node-level); defaults build the same pipeline."""
     from wheelset_monitor.monitor.params import SCHEMA
     from wheelset_monitor.monitor.pipeline import PARAMETERS as CORE
 
     assert set(CORE.names) <= set(SCHEMA.names)
+    extra = set(SCHEMA.names) - set(CORE.names)
+    node_level = {"align_horizon_s", "align_tolerance_s", "diagnostics_period_s"}
+    node_level |= {"frf_period_s", "qos_depth", "stale_after_s", "monitor.method"}
+    outside = {n for n in extra if n.split(".")[0] not in ("wheelset", "model", "oma")}
+    assert outside == node_level, outside ^ node_level
     p = FrfMonitorParams.from_flat({})
     assert p.priors[0].frequency_hz == pytest.approx(FN[0])
     assert p.baselines["mode_1"].source == "model"

@@ -177,8 +177,10 @@ def test_identical_forces_track_on_the_symmetric_frf():
     # mode_2 is nearly antisymmetric: the symmetric load excites it weakly (gear off centre), so
     # it is tracked with a larger sigma or reported as not ok -- never as a confident wrong value.
     m2 = est[1]
-    if m2.ok:
-        assert abs(m2.frequency_hz - FN[1]) < 6 * m2.sigma_hz + 0.1
+    # (Measured on this seed: tracked, 0.89 sigma off, on the symmetric FRF.)
+    assert m2.ok, m2.message
+    assert m2.source == "symmetric"
+    assert abs(m2.frequency_hz - FN[1]) < 3.3 * m2.sigma_hz
 
 
 # --- detector logic --------------------------------------------------------------------------
