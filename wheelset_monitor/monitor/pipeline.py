@@ -60,6 +60,7 @@ from .tracker import (
     ShiftDetector,
     TrackerConfig,
 )
+from .whirl import WhirlTracker, whirl_report, whirl_values
 
 __all__ = [
     "MAX_SEGMENT_SAMPLES",
@@ -435,6 +436,8 @@ class FrfMonitorPipeline:
             params.frf.nperseg,
             params.frf.sample_rate_hz,
         )
+        #: At speed (vehicle/twist): each mode fitted as its whirl pair (issue 14).
+        self.whirl = WhirlTracker(self.tracker, params.wheelset, params.model)
         self.detector = ShiftDetector(params.baselines, params.detector)
         #: Temperature and speed, the compensated baseline and the ratio test (issue 12).
         self.conditions = OperatingConditions(
@@ -581,7 +584,7 @@ class FrfMonitorPipeline:
         est = self.estimator.estimate()
         if est is None:
             return
-        self.estimates = self.tracker.update(est)
+        self.estimates = self.whirl.update(est, self.conditions.value("speed"))
         self.conditions.before_verdicts(self.detector)
         self.verdicts = [self.detector.update(e) for e in self.estimates]
         self.conditions.after_verdicts(self.estimates)
@@ -653,6 +656,7 @@ class FrfMonitorPipeline:
                     "chi2": format_value(e.chi2),
                     "data_time_s": format_value(e.t),
                     "verdict": "yes" if v.verdict else "held",
+                    **whirl_values(e),
                 }
             values = {
                 "frequency_hz": vals["frequency_hz"],
@@ -721,6 +725,7 @@ class FrfMonitorPipeline:
                 "shift_percent": num(v.shift_percent) if v else None,
                 "status": LEVEL_NAMES[v.level] if v else LEVEL_NAMES[STALE],
                 **self.conditions.report_values(prior.name),
+                **whirl_report(e),
             }
             if e is None or v is None:
                 mode["reason"] = self._no_estimate_reason()
