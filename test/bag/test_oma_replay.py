@@ -27,7 +27,10 @@ def bags(tmp_path_factory):  # type: ignore[no-untyped-def]
 
 def _replay(d: Path, bag: Path, name: str, *args: str):  # type: ignore[no-untyped-def]
     out = d / f"out_{name}"
-    proc = run_cli("replay", bag, "-o", out, "--quiet", *args)
+    # one fit at the first segment and one on all the data at the end: the numbers of the
+    # report at a fraction of the cost of a fit every second
+    period = ("--set", "monitor.update_period_s=3600")
+    proc = run_cli("replay", bag, "-o", out, "--quiet", *period, *args)
     assert proc.returncode == 0, proc.stderr
     return json.loads((out / "report.json").read_text())
 

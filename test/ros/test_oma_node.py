@@ -97,11 +97,11 @@ def test_accelerations_only_give_output_only_estimates(ros_context) -> None:  # 
             values = kv(st)
             assert values["method"] == "output_only"
             assert abs(float(values["frequency_hz"]) - FN[k]) < 2.0, values
-            assert st.level != 3, st.message
+            assert st.level != b"\x03", st.message
         assert float(kv(newest("mode_1"))["speed_mps"]) == pytest.approx(30.0)
         inputs = newest("inputs")
         assert kv(inputs)["pipeline.method"] == "output_only"
-        assert inputs.level == 0, inputs.message
+        assert inputs.level == b"\x00", inputs.message
     finally:
         ex.shutdown()
         node.destroy_node()
