@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from helpers import spin_until
 
@@ -102,6 +103,19 @@ def test_accelerations_only_give_output_only_estimates(ros_context) -> None:  # 
         inputs = newest("inputs")
         assert kv(inputs)["pipeline.method"] == "output_only"
         assert inputs.level == b"\x00", inputs.message
+        # Live = offline: the monitor the replay builds, fed the same samples, ends with the
+        # same estimates bit for bit (speed and accelerations in another interleaving).
+        from wheelset_monitor.monitor.params import build_frf_monitor, monitor_settings
+
+        offline = build_frf_monitor(monitor_settings(FAST))
+        offline.push_condition("speed", run.t[::100], np.full(run.t[::100].size, 30.0))
+        for i in range(0, run.t.size, 1000):
+            a = run.accelerations[i : i + 1000]
+            offline.push("accel_left", run.t[i : i + 1000], a[:, 0])
+            offline.push("accel_right", run.t[i : i + 1000], a[:, 1])
+        live = node.monitor.active.estimates
+        assert [e.frequency_hz for e in offline.active.estimates] == [e.frequency_hz for e in live]
+        assert offline.active.fits == node.monitor.active.fits
     finally:
         ex.shutdown()
         node.destroy_node()
