@@ -289,7 +289,9 @@ def parse_topic_overrides(items: Sequence[str] | None) -> dict[str, str]:
 def _join(namespace: str, rel: str) -> str:
     if rel.startswith("/"):
         return rel
-    return f"{namespace.rstrip('/')}/{rel}" if namespace.strip("/") else f"/{rel}"
+    # "ns_a", "/ns_a" and "/ns_a/" name the same namespace (synth and play take it without
+    # the leading slash too).
+    return f"/{namespace.strip('/')}/{rel}" if namespace.strip("/") else f"/{rel}"
 
 
 def _namespaces(found: Mapping[str, TopicSummary]) -> list[str]:
