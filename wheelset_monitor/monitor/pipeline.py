@@ -702,7 +702,9 @@ class FrfMonitorPipeline:
         ``"status": "STALE"`` (the level the node's diagnostics give "no estimate") and a
         ``"reason"``; so does, with the level of its last verdict (STALE if it never had one,
         e.g. fewer averages than ``tracker.min_averages`` so far), a mode whose latest fit
-        gave no frequency. Estimated modes have no ``reason`` key.
+        gave no frequency, and a mode fitted but without a verdict yet (less than
+        ``monitor.min_averaging_s`` of data, low coherence). Modes with a verdict have no
+        ``reason`` key.
         """
 
         def num(x: float) -> float | None:
@@ -733,6 +735,9 @@ class FrfMonitorPipeline:
                 mode["reason"] = f"no frequency from the latest fit: {e.message or v.message}"
                 if prior.name not in self.detector.levels:  # never a verdict: not "OK"
                     mode["status"] = LEVEL_NAMES[STALE]
+            elif prior.name not in self.detector.levels:  # fitted, but never a verdict yet
+                mode["status"] = LEVEL_NAMES[STALE]
+                mode["reason"] = v.message  # e.g. "no verdict: averaging 22.0 of 30.0 s"
             out.append(mode)
         return out
 
