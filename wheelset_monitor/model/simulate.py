@@ -240,8 +240,7 @@ class SimulationSpec:
         for t, v in prof:
             if not (math.isfinite(t) and math.isfinite(v) and v >= 0.0):
                 raise ParameterError(
-                    "parameter simulation.speed_profile: need finite t and V >= 0, got "
-                    f"({t}, {v})"
+                    f"parameter simulation.speed_profile: need finite t and V >= 0, got ({t}, {v})"
                 )
         if any(b[0] <= a[0] for a, b in itertools.pairwise(prof)):
             raise ParameterError(
