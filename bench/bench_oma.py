@@ -171,6 +171,9 @@ def detect(healthy: int, shifted: int, duration: float, commissioning: float) ->
     sig: dict[str, list[float]] = {"mode_1": [], "mode_2": []}
     trials = [("healthy", None)] * healthy + [("mode_1 -1 %", 1)] * shifted
     trials += [("mode_2 -1 %", 2)] * shifted
+    print(f"detection: {duration:g} s runs against output-only commissioning runs of "
+          f"{commissioning:g} s (WARN 4.7 sigma / 0.2 %, ERROR 7 sigma / 0.4 %)",
+          flush=True)  # fmt: skip
     for n, (kind, mode) in enumerate(trials):
         base_run = run_of(20000 + 2 * n, commissioning)
         base = ours(base_run, cfg, tracker)
@@ -180,15 +183,15 @@ def detect(healthy: int, shifted: int, duration: float, commissioning: float) ->
         est = ours(run, cfg, tracker)
         worst = max(det.update(e).level if e.ok else 3 for e in est)
         levels[kind].append(worst)
+        done = n + 1 == len(trials) or trials[n + 1][0] != kind
+        if done:  # each kind's line as soon as it is complete (the run is long)
+            a = np.array(levels[kind])
+            print(f"  {kind:12s} {a.size:4d} trials: OK {np.sum(a == 0):4d}  WARN "
+                  f"{np.sum(a == 1):4d}  ERROR {np.sum(a == 2):4d}  no fit {np.sum(a == 3):3d}",
+                  flush=True)  # fmt: skip
         if kind == "healthy":
             for e in est:
                 sig[e.name].append(e.sigma_hz)
-    print(f"detection: {duration:g} s runs against output-only commissioning runs of "
-          f"{commissioning:g} s (WARN 4.7 sigma / 0.2 %, ERROR 7 sigma / 0.4 %)")  # fmt: skip
-    for kind, lv in levels.items():
-        a = np.array(lv)
-        print(f"  {kind:12s} {a.size:4d} trials: OK {np.sum(a == 0):4d}  WARN {np.sum(a == 1):4d}"
-              f"  ERROR {np.sum(a == 2):4d}  no fit {np.sum(a == 3):3d}")  # fmt: skip
     for name, s in sig.items():
         if s:
             sm = float(np.sqrt(np.mean(np.square(s))))
