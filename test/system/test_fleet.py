@@ -42,6 +42,9 @@ NUMERIC = (
     "shift_percent",
 )
 WAIT_S = 60.0
+#: The options of the fleet runs over the fixture's folder: commissioning from each axle's
+#: first run, and /axle_2's own wheelset.id.
+FLEET_ARGS = ("--commissioning", "1", "--axle-set", "/axle_2:wheelset.id=LOCO7-A2", *SETS)
 
 
 def _synth(path: Path, *args: Any) -> None:
@@ -219,16 +222,7 @@ def first(
     bags: dict[str, Path], cluster: Cluster, tmp_path_factory: pytest.TempPathFactory
 ) -> tuple[Path, subprocess.CompletedProcess[str], list[dict[str, Any]]]:
     out = tmp_path_factory.mktemp("fleet-out") / "out"
-    proc = _fleet(
-        bags["a1_d1"].parent,
-        "-o",
-        out,
-        "--scheduler",
-        cluster.address,
-        "--commissioning",
-        1,
-        *SETS,
-    )
+    proc = _fleet(bags["a1_d1"].parent, "-o", out, "--scheduler", cluster.address, *FLEET_ARGS)
     return out, proc, read_parquet(out / "results.parquet")
 
 
@@ -267,7 +261,7 @@ def test_table_equals_replay_per_bag(
         (bags["a1_d1"], "/axle_1"): (),
         (bags["a1_d2"], "/axle_1"): ("--baseline", out / "baselines" / "axle_1.json"),
         (bags["both"], "/axle_1"): ("--baseline", out / "baselines" / "axle_1.json"),
-        (bags["both"], "/axle_2"): (),
+        (bags["both"], "/axle_2"): ("--set", "wheelset.id=LOCO7-A2"),
     }
     for i, ((bag, ns), extra) in enumerate(refs.items()):
         report = _replay(bag, ns, tmp_path / f"ref{i}", *extra)
@@ -280,7 +274,8 @@ def test_table_equals_replay_per_bag(
             assert row["status"] == m["status"]
             assert _close(row["duration_s"], report["input"]["duration_s"])
             assert row["method"] == m.get("method", "frf")
-            assert row["commissioning"] == (not extra)
+            assert row["commissioning"] == (ns == "/axle_2" or not extra)
+            assert row["wheelset_id"] == ("LOCO7-A2" if ns == "/axle_2" else "060EA-axle-1")
         # the run's report.json is replay's report
         stored = json.loads((out / mine["mode_1"]["report"]).read_text())
         assert [m["frequency_hz"] for m in stored["modes"]] == [
@@ -350,10 +345,8 @@ def test_rerun_skips_done_and_adds_new(
         out,
         "--scheduler",
         cluster.address,
-        "--commissioning",
-        1,
         "--no-plots",
-        *SETS,
+        *FLEET_ARGS,
     )
     assert proc.returncode == 1, proc.stderr
     assert "5 bag x axle runs, 1 duplicate bags: 1 processed, 4 done before, 3 failed" in (

@@ -198,3 +198,19 @@ def test_commissioning_with_temperatures_is_compensated(tmp_path: Path) -> None:
         encoding="utf-8",
     )
     assert compensated_commissioning([paths[0], bare], ["a", "x"]) is None
+
+
+def test_baseline_file_per_wheelset_id(tmp_path: Path) -> None:
+    from wheelset_monitor.fleet.baseline import baseline_file_for
+
+    one = _treport(tmp_path / "one.json", 90.0, 191.0, 20.0)
+    assert baseline_file_for(one, "any") == (one, None)
+    d = tmp_path / "dir"
+    d.mkdir()
+    mine = _treport(d / "LOCO7-A1.json", 90.0, 191.0, 20.0)
+    assert baseline_file_for(d, "LOCO7-A1") == (mine, None)
+    path, note = baseline_file_for(d, "LOCO7-A2")
+    assert path is None
+    assert note is not None
+    assert "LOCO7-A2.json" in note
+    assert baseline_file_for(None, "x") == (None, None)
