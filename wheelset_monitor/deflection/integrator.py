@@ -325,10 +325,11 @@ class ModalIntegrator:
             return ta, np.zeros((n, 0)), np.zeros((n, 0))
         x = np.empty(ta.size, dtype=np.complex128)  # the forces as Q1 + j Q2
         x.real, x.imag = f1, f2
-        pieces = self.guard.screen(ta, x.view(np.float64).reshape(-1, 2))
+        rows = x.view(np.float64).reshape(-1, 2)
+        pieces = self.guard.screen(ta, rows)
         if len(pieces) == 1 and not pieces[0].reset:
-            p = pieces[0]
-            return self._accepted(p.t, _complex(p.values))
+            p = pieces[0]  # (usually the whole block, as given)
+            return self._accepted(p.t, x if p.values is rows else _complex(p.values))
         empty = np.zeros((n, 0))
         out: tuple[_FloatArray, _FloatArray, _FloatArray] = (ta[:0], empty, empty)
         for p in pieces:

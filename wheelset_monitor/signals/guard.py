@@ -68,6 +68,7 @@ GUARD_REASONS: tuple[str, ...] = (
 _FloatArray = NDArray[np.float64]
 _BURST = 0.25  # a step below this fraction of the typical interval is too close
 _MEAN_OVER = 8  # samples of the running mean interval
+_SMALL = 16  # blocks up to this size are checked with plain floats
 
 
 def _positive(name: str, value: float, allow_inf: bool = False) -> float:
@@ -333,6 +334,8 @@ class TimeBaseGuard:
         if self._one_limit:
             flat = v.reshape(-1)
             bound = float(lim[0])
+            if flat.size <= _SMALL:  # (a few samples: plain floats are faster)
+                return all(-bound <= x <= bound for x in flat.tolist())  # NaN fails
             return bool(flat.max() <= bound) and bool(flat.min() >= -bound)
         for c in range(v.shape[1]):
             col = v[:, c]
@@ -376,6 +379,12 @@ class TimeBaseGuard:
         n = t.size
         if n == 1:
             return 1
+        if n <= _SMALL:
+            tl = t.tolist()
+            for k in range(1, n):
+                if not (lo <= tl[k] - tl[k - 1] <= hi):
+                    return k
+            return n
         if self._dbuf.size < n - 1:
             self._dbuf = np.empty(max(n - 1, 2 * self._dbuf.size))
         d = np.subtract(t[1:], t[:-1], out=self._dbuf[: n - 1])
