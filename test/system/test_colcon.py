@@ -14,6 +14,7 @@ import pytest
 from helpers import missing_fixture
 
 ROOT = Path(__file__).resolve().parents[2]
+REPO_SRC = ROOT / "wheelset_monitor"
 SOURCES = ["setup.py", "setup.cfg", "package.xml", "resource", "wheelset_monitor"]
 EXECUTABLES = ["wheelset-monitor", "deflection_node", "frf_monitor_node"]
 
@@ -102,3 +103,51 @@ def test_installed_cli_runs_from_the_install_space(colcon_install):
     assert Path(config) == colcon_install / "share" / "wheelset_monitor" / "config" / (
         "wheelset_060ea.yaml"
     )
+
+
+@pytest.mark.parametrize(
+    ("exe", "topic"),
+    [("deflection_node", "deflection/batch"), ("frf_monitor_node", "frf/estimate")],
+)
+def test_installed_node_executables_start(colcon_install, ros_context, exe, topic):
+    # The installed node, from the install space, joins the graph in this run's namespace and
+    # stops cleanly on SIGINT.
+    import signal
+
+    from helpers import RUN_NS, spin_until
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    site = next((colcon_install / "lib").glob("python3*/site-packages"))
+    env = dict(
+        os.environ,
+        PYTHONPATH=str(site),
+        AMENT_PREFIX_PATH=str(colcon_install),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+    )
+    path = colcon_install / "lib" / "wheelset_monitor" / exe
+    proc = subprocess.Popen(
+        [str(path), "--ros-args", "-r", f"__ns:={RUN_NS}"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    node = Node("colcon_probe", context=ros_context)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    try:
+        want = f"{RUN_NS}/{topic}"
+        up = spin_until(ex, lambda: node.count_publishers(want) == 1, 60.0)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        node.destroy_node()
+    assert up, err
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err
+    # The installed package, not the source tree, ran (PYTHONPATH is the install space only).
+    assert str(REPO_SRC) not in out + err
