@@ -117,9 +117,10 @@ def _run_plain(script: str, args: list[str], cwd: Path) -> subprocess.CompletedP
     )
 
 
-@pytest.mark.parametrize("script", SCRIPTS)
-def test_a_typo_in_a_params_file_is_refused_with_did_you_mean(script, tmp_path):
-    """``wheelset.gear_mas: 0.0`` used to start the node with the 350 kg gear, no word."""
+def test_a_typo_in_a_params_file_is_refused_with_did_you_mean(tmp_path):
+    """``wheelset.gear_mas: 0.0`` used to start the node with the 350 kg gear, no word (one
+    script here, the other below with -p: both go through ros.parameters.NodeParameters)."""
+    script = "deflection_node"
     path = tmp_path / "typo.yaml"
     path.write_text("/**:\n  ros__parameters:\n    wheelset:\n      gear_mas: 0.0\n")
     line = _one_error_line(_run(script, ["--params-file", str(path)], tmp_path))
@@ -127,8 +128,8 @@ def test_a_typo_in_a_params_file_is_refused_with_did_you_mean(script, tmp_path):
     assert "did you mean wheelset.gear_mass?" in line, line
 
 
-@pytest.mark.parametrize("script", SCRIPTS)
-def test_an_unknown_p_override_is_refused_with_did_you_mean(script, tmp_path):
+def test_an_unknown_p_override_is_refused_with_did_you_mean(tmp_path):
+    script = "frf_monitor_node"
     line = _one_error_line(_run(script, ["-p", "stale_after:=2.0"], tmp_path))
     assert "parameter stale_after " in line, line
     assert "did you mean stale_after_s?" in line, line
