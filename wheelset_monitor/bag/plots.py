@@ -69,6 +69,9 @@ def plot_frf(run: Any, path: Path) -> Path | None:
             if m["frequency_hz"] is not None:
                 ax.axvline(m["frequency_hz"], color="k", lw=0.8)
             ax.axvline(m["baseline_hz"], color="0.5", lw=0.8, ls="--")
+            for key in ("backward_hz", "forward_hz"):  # at speed: the whirl pair (rotation.md)
+                if m.get(key) is not None:
+                    ax.axvline(m[key], color="k", lw=0.8, ls=":")
         ax.set_xlim(lo, hi)
         ax.grid(True, which="both", alpha=0.3)
     ymax = ax_mag.get_ylim()[1]
@@ -85,6 +88,11 @@ def plot_frf(run: Any, path: Path) -> Path | None:
     ax_mag.set_title(
         f"method frf: FRF per unit mean wheel force ({est.averaged_time_s:.0f} s averaged); "
         "solid: tracked resonance, dashed: baseline"
+        + (
+            "; dotted: whirl pair (solid: at-rest equivalent)"
+            if any(m.get("backward_hz") is not None for m in report.values())
+            else ""
+        )
     )
     ax_mag.legend(loc="lower right")
     ax_coh.set_ylim(0, 1.02)
