@@ -133,7 +133,7 @@ def test_static_load_and_noise_ten_minutes_no_drift():
         # Total displacement, decimated to 10 Hz (the rigid part lives below 1 Hz).
         tot.append(blk.position[:: int(fs) // 10])
         if k == 0:
-            prof = blk.profile
+            prof, q_first = blk.profile, q[:, 0]
     want = MODEL.static_elastic_profile(X3, (static, static))
     np.testing.assert_allclose(np.mean(el_means[1:], axis=0), want, rtol=2e-3)
     # The total displacement: the rigid part (a free body under white noise, seen through the
@@ -146,10 +146,11 @@ def test_static_load_and_noise_ten_minutes_no_drift():
     assert np.all(np.abs(slope) * 600.0 < rms)
     first, last = np.sqrt(np.mean(tot[1] ** 2, 0)), np.sqrt(np.mean(tot[-1] ** 2, 0))
     assert np.all(last < 3.0 * first)
-    # The profile at t = 0 starts in the steady state under the first sample's force.
-    np.testing.assert_allclose(
-        prof.position[0], MODEL.static_elastic_profile(prof.x, (static, static)), rtol=0.2
-    )
+    # The profile at t = 0 starts in the steady state under the first sample's force (the
+    # first sample's, not the mean load: 5 kN of noise is 5 % of it).
+    first = MODEL.static_elastic_profile(prof.x, (q_first[0], q_first[1]))
+    # Measured: equal to 2e-16 of the peak (it is set from that force), was rtol 0.2.
+    np.testing.assert_allclose(prof.position[0], first, rtol=0, atol=1e-12 * np.abs(first).max())
 
 
 def test_random_forces_against_fft_convolution():
@@ -251,7 +252,9 @@ def test_missing_samples_bridged_and_interval_change_redesigns():
     it = ModalIntegrator(MODEL)
     _, got, _ = it.process(t[keep], q1[keep], q2[keep])
     assert it.counts["interpolated"] == 2
-    assert np.abs(got - eta[:, keep]).max() < 0.1 * np.abs(eta).max()
+    # Measured 0.17 % of the peak (deterministic input): 3x that (was 10 %).
+    err = np.abs(got - eta[:, keep]).max() / np.abs(eta).max()
+    assert err < 0.005, err
     # The rate changes from 2 kHz to 2.5 kHz: re-designed after 16 intervals, counted.
     it2 = ModalIntegrator(MODEL)
     it2.process(t[:100], q1[:100], q2[:100])
