@@ -15,9 +15,9 @@ Prints the verdict counts per temperature, the false-alarm rates (WARN or ERROR 
 run) with their 95 % upper bound, the detection rates, and the distribution of z on healthy
 runs (its standard deviation should be at most 1: the sigmas are honest).
 
-Run: ``python bench/bench_baseline.py [--seeds N] [--commissioning-sets K]`` (about 1 s per
-run; the defaults 12 seeds x 13 temperatures x 3 cases + 3 x 6 commissioning runs take about
-10 min on one core).
+Run: ``python bench/bench_baseline.py [--seeds N] [--commissioning-sets K]`` (2-4 s per run:
+``--seeds 6 --commissioning-sets 2``, 480 runs, took 28 min on a shared 2-core machine; the
+defaults, 12 x 3, about three times that). Results: docs/baselines.md.
 """
 
 from __future__ import annotations
