@@ -14,8 +14,13 @@ topic and the value.
 
 from __future__ import annotations
 
+import contextlib
 import heapq
+import os
+import shutil
 import sqlite3
+import struct
+import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,7 +48,9 @@ __all__ = [
     "iter_signal_blocks",
     "parse_topic_overrides",
     "select_inputs",
+    "staged_path",
     "typestore",
+    "write_text_atomic",
 ]
 
 Storage = Literal["sqlite3", "mcap"]
@@ -417,21 +424,69 @@ def iter_signal_blocks(reader: BagReader, inputs: InputTopics) -> Iterator[Signa
 # --- writing ----------------------------------------------------------------------------------
 
 
+#: Exceptions of the storage back ends while writing: full disk (sqlite3.OperationalError,
+#: OSError ENOSPC/EFBIG), values CDR or SQLite cannot hold (struct.error, OverflowError).
+_WRITE_ERRORS = (struct.error, OverflowError, ValueError, sqlite3.Error, OSError)
+
+#: Largest log time a bag can hold (int64 nanoseconds in both storages).
+MAX_LOG_NS = 2**63 - 1
+
+
+def _partial_prefix(path: Path) -> str:
+    return f".{path.name}.partial-"
+
+
+def remove_stale_partials(path: Path) -> None:
+    """Remove ``.NAME.partial-PID-*`` siblings of ``path`` left by processes that are gone."""
+    prefix = _partial_prefix(path)
+    try:
+        siblings = list(path.parent.iterdir())
+    except OSError:
+        return
+    for sib in siblings:
+        if not sib.name.startswith(prefix):
+            continue
+        try:
+            pid = int(sib.name[len(prefix) :].split("-", 1)[0])
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            shutil.rmtree(sib, ignore_errors=True)
+        except (ValueError, PermissionError, OSError):
+            continue
+
+
 class BagWriter:
     """A new bag (context manager) in ``storage`` "sqlite3" or "mcap", Jazzy types, version 9.
 
     ``compress``: zstd chunk compression (mcap only; ignored for sqlite3). Messages are rosbags
     message objects (:meth:`write`) or CDR bytes (:meth:`write_raw`).
+
+    The bag is written under a temporary name beside ``path`` (``.NAME.partial-PID-*``) and moved
+    into place when it is closed after a successful run, so a killed or failed run leaves
+    nothing at ``path`` (the next run is not refused, and no reader sees a bag without its
+    metadata); leftovers of processes that are gone are removed by the next writer. Every
+    storage failure (full disk, a value the storage cannot hold) raises :class:`BagError`
+    naming the file.
     """
 
-    def __init__(self, path: str | Path, storage: str = "sqlite3", compress: bool = False) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        storage: str = "sqlite3",
+        compress: bool = False,
+        deferred: bool = False,
+    ) -> None:
         if storage not in STORAGES:
             raise BagError(f"--storage: expected one of {list(STORAGES)}, got {storage!r}")
         self.path = Path(path)
         self.storage = storage
         self.compress = compress
+        #: deferred: close() finishes the bag but leaves it under its temporary name until
+        #: :meth:`commit` (a caller moving several outputs into place together).
+        self.deferred = deferred
         self._writer: Any = None
         self._conns: dict[str, Any] = {}
+        self._tmp: Path | None = None
 
     def __enter__(self) -> BagWriter:
         self.open()
@@ -443,7 +498,10 @@ class BagWriter:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
-        self.close()
+        if exc_type is None:
+            self.close()
+        else:
+            self.discard()
 
     def open(self) -> None:
         from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
@@ -452,25 +510,56 @@ class BagWriter:
             raise BagError(f"output bag {self.path}: exists already (not overwriting)")
         plugin = StoragePlugin.MCAP if self.storage == "mcap" else StoragePlugin.SQLITE3
         try:
-            writer = Writer(self.path, version=9, storage_plugin=plugin)
+            remove_stale_partials(self.path)
+            self._tmp = Path(
+                tempfile.mkdtemp(
+                    prefix=f"{_partial_prefix(self.path)}{os.getpid()}-", dir=self.path.parent
+                )
+            )
+            writer = Writer(self._tmp / self.path.name, version=9, storage_plugin=plugin)
             if self.compress and self.storage == "mcap":
                 writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
             writer.open()
         except Exception as err:
+            self.discard()
             raise BagError(
                 f"output bag {self.path}: cannot be created ({_describe(err)})"
             ) from err
         self._writer = writer
 
     def close(self) -> None:
-        if self._writer is not None:
-            writer, self._writer = self._writer, None
-            try:
+        """Finish the bag and move it into place (on failure nothing is left at ``path``)."""
+        if self._writer is None:
+            return
+        writer, self._writer = self._writer, None
+        try:
+            writer.close()
+        except Exception as err:
+            self.discard()
+            raise BagError(f"output bag {self.path}: cannot be closed ({_describe(err)})") from err
+        if not self.deferred:
+            self.commit()
+
+    def commit(self) -> None:
+        """Move the finished bag into place."""
+        if self._tmp is None:
+            return
+        try:
+            os.rename(self._tmp / self.path.name, self.path)
+        except OSError as err:
+            self.discard()
+            raise BagError(f"output bag {self.path}: cannot be moved into place ({err})") from err
+        self.discard()
+
+    def discard(self) -> None:
+        """Drop the bag written so far (after a failure): nothing is left behind."""
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            with contextlib.suppress(Exception):  # the bag is being thrown away
                 writer.close()
-            except Exception as err:
-                raise BagError(
-                    f"output bag {self.path}: cannot be closed ({_describe(err)})"
-                ) from err
+        if self._tmp is not None:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
 
     def add_topic(self, topic: str, msgtype: str) -> None:
         if topic in self._conns:
@@ -486,12 +575,43 @@ class BagWriter:
     def write(self, topic: str, t_ns: int, msg: Any) -> None:
         """Serialise ``msg`` (a rosbags message object) and write it at log time ``t_ns``."""
         self.add_topic(topic, msg.__msgtype__)
-        raw = typestore().serialize_cdr(msg, msg.__msgtype__)
-        self._writer.write(self._conns[topic], int(t_ns), raw)
+        try:
+            raw = typestore().serialize_cdr(msg, msg.__msgtype__)
+        except _WRITE_ERRORS as err:
+            raise BagError(
+                f"output bag {self.path}: a {msg.__msgtype__} message on {topic} cannot be "
+                f"written ({_describe(err)}; stamps must lie in 0 .. 2147483647 s)"
+            ) from err
+        self.write_raw(topic, msg.__msgtype__, t_ns, raw)
 
     def write_raw(self, topic: str, msgtype: str, t_ns: int, raw: bytes | memoryview) -> None:
         self.add_topic(topic, msgtype)
-        self._writer.write(self._conns[topic], int(t_ns), raw)
+        try:
+            t = int(t_ns)
+            if not 0 <= t <= MAX_LOG_NS:
+                raise OverflowError(f"log time {float(t):.6g} ns is outside 0 .. 2^63-1 ns")
+            self._writer.write(self._conns[topic], t, raw)
+        except _WRITE_ERRORS as err:
+            raise BagError(
+                f"output bag {self.path}: a message on {topic} cannot be written "
+                f"({_describe(err)})"
+            ) from err
+
+
+def staged_path(path: Path) -> Path:
+    """The temporary name beside ``path`` a file is written under before :func:`os.replace`."""
+    return path.with_name(f"{_partial_prefix(path)}{os.getpid()}{path.suffix}")
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary name (a killed run leaves no half file)."""
+    tmp = staged_path(path)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def msg_type(name: str) -> Any:

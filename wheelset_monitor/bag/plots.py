@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,7 @@ import numpy as np
 
 from ..deflection import STATIONS
 from ..errors import BagError
+from .io import staged_path
 
 __all__ = ["plot_all"]
 
@@ -46,8 +48,13 @@ def _figure(rows: int, height: float = 3.2) -> tuple[Any, Any]:
 def _save(fig: Any, path: Path) -> Path:
     plt = _pyplot()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    tmp = staged_path(path)  # a killed run leaves no half-written plot under the final name
+    try:
+        fig.savefig(tmp, dpi=110, format=path.suffix.lstrip(".") or "png")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+        plt.close(fig)
     return path
 
 

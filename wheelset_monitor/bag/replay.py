@@ -50,7 +50,15 @@ from ..monitor.params import MonitorSettings, build_frf_monitor, monitor_setting
 from ..monitor.status import FRF_LABELS
 from ..status import LEVEL_NAMES, STALE
 from .conditions import ConditionSamples, read_conditions
-from .io import BagReader, BagWriter, InputTopics, SignalBlock, iter_signal_blocks, select_inputs
+from .io import (
+    BagReader,
+    BagWriter,
+    InputTopics,
+    SignalBlock,
+    iter_signal_blocks,
+    select_inputs,
+    write_text_atomic,
+)
 from .messages import BagMessages
 from .progress import Progress
 
@@ -522,21 +530,30 @@ def _run(bag: str | Path, out: Path | None, options: ReplayOptions) -> ReplayRes
             bag_out = out / "bag"
             if bag_out.exists():
                 raise BagError(f"output bag {bag_out}: exists already (not overwriting)")
-            with BagWriter(bag_out, options.storage or reader.storage) as writer:
+            # deferred: the bag is moved into place after the report and plots, so a killed or
+            # failed run leaves no output bag that would make the next run refuse
+            staged = BagWriter(bag_out, options.storage or reader.storage, deferred=True)
+            with staged as writer:
                 run = _Replay(params, inputs, writer, t0, t1, fs)
                 _stream(run, reader, inputs, progress)
                 run.write_frf()
     timings["replay_s"] = time.perf_counter() - t_start
-    report = run.report()
     plots: list[Path] = []
-    if out is not None:
-        (out / "report.json").write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
-        if options.plots:
-            from .plots import plot_all  # matplotlib: optional (plots.py says so when missing)
+    try:
+        report = run.report()
+        if out is not None:
+            write_text_atomic(out / "report.json", json.dumps(report, indent=2) + "\n")
+            if options.plots:
+                from .plots import plot_all  # matplotlib: optional (plots.py says so if missing)
 
-            t_plot = time.perf_counter()
-            plots = plot_all(run, out)
-            timings["plots_s"] = time.perf_counter() - t_plot
+                t_plot = time.perf_counter()
+                plots = plot_all(run, out)
+                timings["plots_s"] = time.perf_counter() - t_plot
+            staged.commit()
+    except BaseException:
+        if out is not None:
+            staged.discard()
+        raise
     start = run.t_first if math.isfinite(run.t_first) else None
     return ReplayResult(report, out, bag_out, plots, inputs, timings, run.messages, start)
 

@@ -477,9 +477,25 @@ class _Conditions:
         return sum(w.until(log_ns) for w in self.writers)
 
 
+#: builtin_interfaces/Time.sec is an int32: stamps from 2^31 s on cannot be written.
+STAMP_LIMIT_S = 2**31
+
+
 def synthesise(args: argparse.Namespace) -> tuple[SimulatedRun, dict[str, Any]]:
     """Model + spec from the arguments, simulated; also the JSON record of what was done."""
     model = build_synth_model(args)
+    start, duration = float(args.start_time), float(args.duration)
+    if not (
+        math.isfinite(start)
+        and math.isfinite(duration)
+        and start >= 0.0
+        and start + max(duration, 0.0) < STAMP_LIMIT_S
+    ):
+        raise ParameterError(
+            f"--start-time {args.start_time:.12g}: the run's stamps ({start:.12g} .. "
+            f"{start + duration:.12g} s) must lie in 0 .. {STAMP_LIMIT_S - 1} s "
+            "(a ROS stamp's seconds are a 32-bit integer)"
+        )
     speed = getattr(args, "speed", None)
     if speed is not None and not (math.isfinite(speed) and speed >= 0.0):
         raise ParameterError(f"--speed: expected a vehicle speed >= 0 in m/s, got {speed}")
