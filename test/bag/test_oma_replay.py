@@ -27,9 +27,9 @@ def bags(tmp_path_factory):  # type: ignore[no-untyped-def]
 
 def _replay(d: Path, bag: Path, name: str, *args: str):  # type: ignore[no-untyped-def]
     out = d / f"out_{name}"
-    # one fit at the first segment and one on all the data at the end: the numbers of the
-    # report at a fraction of the cost of a fit every second
-    period = ("--set", "monitor.update_period_s=3600")
+    # fits at 20 s of data time (the bags start at 100 s: 104 and 120 s), and the output-only
+    # one on all the data at the end: the report's numbers for a fraction of the cost
+    period = ("--set", "monitor.update_period_s=20")
     proc = run_cli("replay", bag, "-o", out, "--quiet", *period, *args)
     assert proc.returncode == 0, proc.stderr
     return json.loads((out / "report.json").read_text())
