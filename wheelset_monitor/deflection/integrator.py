@@ -326,7 +326,31 @@ class ModalIntegrator:
         x = np.empty(ta.size, dtype=np.complex128)  # the forces as Q1 + j Q2
         x.real, x.imag = f1, f2
         rows = x.view(np.float64).reshape(-1, 2)
-        pieces = self.guard.screen(ta, rows)
+        guard = self.guard
+        if (
+            self._last_p is not None
+            and self._design is not None
+            and not guard.held
+            and guard.last_t == self._last_t
+        ):
+            # The usual case first: a block on the grid from the last sample, with steps the
+            # guard would pass anyway (checked by the grid test itself), and plausible forces.
+            tol = self.options.interval_tolerance
+            lo, hi = guard.step_bounds()
+            g = self._grid_T
+            if (
+                g * (1 - 2 * tol) * (1 - tol) >= lo
+                and g * (1 + 2 * tol) * (1 + tol) <= hi
+                and lo <= float(ta[0]) - self._last_t <= hi  # (the steps after: on the grid)
+                and float(ta[-1]) <= guard.options.stamp_max_s
+                and guard.values_ok(rows)
+            ):
+                fast = self._fast_run(ta, x, self._design.interval_s, tol)
+                if fast is not None:
+                    guard.advance(ta)
+                    eta, vel = self._run(*fast)
+                    return ta, eta, vel
+        pieces = guard.screen(ta, rows)
         if len(pieces) == 1 and not pieces[0].reset:
             p = pieces[0]  # (usually the whole block, as given)
             return self._accepted(p.t, x if p.values is rows else _complex(p.values))

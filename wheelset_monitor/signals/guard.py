@@ -293,7 +293,25 @@ class TimeBaseGuard:
         if n == 0:
             return []
         o = self.options
-        if (
+        if n <= _SMALL and not self._held_n and self._last > -math.inf:
+            # A few samples (the live nodes' blocks): the usual case checked with plain floats.
+            tl = t.tolist()
+            if o.stamp_min_s <= tl[0] and tl[-1] <= o.stamp_max_s and self._values_ok(values):
+                lo, hi = self._floor(), self._ahead()
+                prev = last = self._last
+                for x in tl:
+                    if not lo <= x - prev <= hi:  # (NaN fails)
+                        break
+                    prev = x
+                else:
+                    mean = (prev - last) / n
+                    dt = self._dt
+                    self._dt = mean if not dt > 0 else dt + (mean - dt) * (n / _MEAN_OVER)
+                    if n >= _MEAN_OVER:
+                        self._dt = mean
+                    self._last = prev
+                    return [Piece(t, values)]
+        elif (
             not self._held_n
             and self._last > -math.inf
             and float(t[0]) >= o.stamp_min_s
@@ -324,6 +342,24 @@ class TimeBaseGuard:
             i = self._one(t, values, i, confirm, out)
         return _pieces(t, values, out)
 
+    def step_bounds(self) -> tuple[float, float]:
+        """(lo, hi): a step from the last sample within them goes on from it (nothing held)."""
+        return self._floor(), self._ahead()
+
+    def advance(self, t: _FloatArray) -> None:
+        """Take ``t`` as passed on without screening it: for a caller that has checked the
+        samples itself (finite, plausible values, every step within :meth:`step_bounds`)."""
+        n = t.size
+        last = float(t[-1])
+        mean = (last - self._last) / n
+        dt = self._dt
+        self._dt = mean if (n >= _MEAN_OVER or not dt > 0) else dt + (mean - dt) * (n / _MEAN_OVER)
+        self._last = last
+
+    def values_ok(self, v: _FloatArray) -> bool:
+        """Every value finite and within its limit."""
+        return self._values_ok(v)
+
     def _values_ok(self, v: _FloatArray) -> bool:
         """Every value finite and within its limit (a few reductions; NaN fails them all)."""
         lim = self._limits
@@ -334,7 +370,7 @@ class TimeBaseGuard:
         if self._one_limit:
             flat = v.reshape(-1)
             bound = float(lim[0])
-            if flat.size <= _SMALL:  # (a few samples: plain floats are faster)
+            if flat.size <= 4 * _SMALL:  # (a few samples: plain floats are faster)
                 return all(-bound <= x <= bound for x in flat.tolist())  # NaN fails
             return bool(flat.max() <= bound) and bool(flat.min() >= -bound)
         for c in range(v.shape[1]):
