@@ -48,6 +48,7 @@ def test_accelerations_only_replay_is_output_only(bags) -> None:  # type: ignore
         assert m["frequency_hz"] is not None
         assert 36.0 <= m["speed_mps"] <= 38.0
     assert (d / "out_accel" / "modes.png").is_file()
+    assert (d / "out_accel" / "output_only.png").is_file()
     frf = _replay(d, b["both"], "both")
     assert [m["method"] for m in frf["modes"]] == ["frf", "frf"]
     forced = _replay(d, b["both"], "forced", "--set", "monitor.method=output_only")

@@ -177,10 +177,40 @@ def plot_deflection(run: Any, path: Path) -> Path | None:
     return _save(fig, path)
 
 
+def plot_output_only(run: Any, path: Path) -> Path | None:
+    """method output_only: the first eigenvalue of the output spectral matrix, the fitted
+    modes and the lines left out of the fit (issue 11); None when the method did not run."""
+    mon = getattr(run, "monitor", None)
+    if mon is None or not mon.output_only or mon.oma is None:
+        return None
+    spec = mon.oma.spectrum()
+    if spec is None:
+        return None
+    fig, (ax,) = _figure(1, 4.0)
+    f = spec.freqs_hz
+    sel = (f >= 10.0) & (f <= min(400.0, float(f[-1])))
+    ax.semilogy(f[sel], spec.first_eigenvalue[sel], lw=0.8, label="first eigenvalue of G")
+    for m in mon.oma.report_modes():
+        if m["frequency_hz"] is not None:
+            ax.axvline(m["frequency_hz"], color="C1", lw=1.0)
+            ax.text(m["frequency_hz"], ax.get_ylim()[1], f" {m['name']} {m['frequency_hz']:.2f} "
+                    f"Hz\n {m['status']}", va="top", fontsize=8)  # fmt: skip
+        for x in m.get("lines_hz", []):
+            ax.axvline(x, color="C3", lw=0.8, ls=":")
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("[(m/s²)²/Hz]")
+    ax.set_title(
+        f"method output_only: output spectral matrix ({spec.averaged_time_s:.0f} s averaged); "
+        "solid: fitted mode, dotted: lines left out"
+    )
+    return _save(fig, path)
+
+
 def plot_all(run: Any, out_dir: Path) -> list[Path]:
-    """Write the three plots into ``out_dir``; returns the files written."""
+    """Write the plots into ``out_dir``; returns the files written."""
     made = [
         plot_frf(run, out_dir / "frf.png"),
+        plot_output_only(run, out_dir / "output_only.png"),
         plot_modes(run, out_dir / "modes.png"),
         plot_deflection(run, out_dir / "deflection.png"),
     ]
