@@ -128,7 +128,9 @@ def test_no_false_alarm_on_100_healthy_seeds(healthy_20db, commissioning):
     for baselines in (truth, commissioning):
         flagged = 0
         for row, sig in zip(healthy_20db["freq"], healthy_20db["sigma"], strict=True):
-            det = ShiftDetector(baselines)
+            # The floor off: with it (0.2 % = 13-20 sigma) this could not fail; the z gate alone
+            # (4.7: 2.6e-6 per verdict) is what is tested (see also test_statistics.py).
+            det = ShiftDetector(baselines, DetectorConfig(min_shift_percent=0.0))
             for name, f, s in zip(NAMES, row, sig, strict=True):
                 v = det.update(_estimate(name, f, s))
                 assert v.verdict
