@@ -12,6 +12,7 @@ from wheelset_monitor.errors import InputError, ParameterError
 from wheelset_monitor.model.modal import AssumedModesModel
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
 from wheelset_monitor.monitor.pipeline import FrfMonitorParams, FrfMonitorPipeline
+from wheelset_monitor.status import STALE
 
 MODEL = AssumedModesModel(WheelsetParams())
 FN = [float(f) for f in MODEL.natural_frequencies_hz[:2]]
@@ -61,7 +62,7 @@ def test_no_verdict_before_min_averaging():
     pipe = FrfMonitorPipeline(params)
     _feed(pipe, _run(1, 20.0))
     st = pipe.mode_statuses()[0]
-    assert st["level"] == 0
+    assert st["level"] == STALE  # no verdict is never OK (issue 9)
     assert st["values"]["verdict"] == "held"
     assert "averaging" in st["message"]
     _feed(pipe, _run(2, 16.0, start_time_s=20.0))
@@ -260,7 +261,7 @@ def test_six_seconds_live_publish_no_frequency_and_say_why(seed):
         for st in pipe.mode_statuses():
             assert st["values"]["frequency_hz"] == "nan"
             assert st["values"]["sigma_hz"] == "nan"
-            assert st["level"] == 0
+            assert st["level"] == STALE  # a NaN estimate, no verdict: never OK (issue 9)
             assert st["values"]["verdict"] == "held"
             assert f"{n_d:.2f} independent averages < tracker.min_averages 6" in st["message"]
         for m in pipe.report_modes():

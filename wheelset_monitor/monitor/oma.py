@@ -76,6 +76,7 @@ from scipy.signal import get_window
 
 from ..config.schema import Param, Schema
 from ..errors import InputError, ParameterError
+from ..status import STALE
 from .tracker import (
     LEVEL_NAMES,
     Baseline,
@@ -1310,8 +1311,10 @@ class OutputOnlyPipeline:
                     "verdict": "yes" if v.verdict else "held",
                 }
                 level, msg = v.level, v.message
+                if prior.name not in self.detector.levels or not math.isfinite(e.frequency_hz):
+                    level = STALE  # never a verdict, or a NaN estimate: not OK (issue 9)
             else:
-                level, msg = 0, "waiting for data"
+                level, msg = STALE, "waiting for data"
             out.append({"name": prior.name, "level": level, "message": msg, "values": values})
         return out
 

@@ -631,8 +631,8 @@ class FrfMonitorPipeline:
             name = prior.name
             base = self.detector.baselines[name]
             e, v = by_est.get(name), by_ver.get(name)
-            if e is None or v is None:
-                level, msg = 0, "waiting for data"
+            if e is None or v is None:  # no verdict is never OK (issue 9): STALE with why
+                level, msg = STALE, "waiting for data"
                 vals = dict.fromkeys(
                     ("frequency_hz", "shift_hz", "shift_percent", "sigma_hz"), "nan"
                 )
@@ -640,6 +640,8 @@ class FrfMonitorPipeline:
                 extra: dict[str, str] = {"frf_source": "", "averaged_time_s": "0"}
             else:
                 level, msg = v.level, self.conditions.message(name, v.message)
+                if name not in self.detector.levels or not math.isfinite(e.frequency_hz):
+                    level = STALE  # never a verdict, or a NaN estimate: not OK (issue 9)
                 vals = {
                     "frequency_hz": format_value(e.frequency_hz),
                     "shift_hz": format_value(v.shift_hz),
