@@ -34,8 +34,9 @@ Detection: :mod:`wheelset_monitor.monitor.detector`; baseline reports:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -249,7 +250,12 @@ def _fit_band(
     window_factor: float,
     force_symmetric: bool,
     kernel: LeakageKernel | None = None,
+    reference: bool = False,
 ) -> ModeEstimate:
+    """Fit one mode over the band centred on ``centre_hz``. ``reference``: the dense real
+    residual with scipy's finite-difference Jacobian (the former path, for the tests);
+    otherwise the same residual from the per-line normal equations with the exact
+    Golub-Pereyra Jacobian (:class:`_VarPro`)."""
     f = est.freqs_hz
     half = cfg.fit_halfwidth * zeta0 * centre_hz
     band = (centre_hz - half, centre_hz + half)
@@ -280,19 +286,23 @@ def _fit_band(
         # The window-smoothed mode term: sum_j K_j d(w + nu_j).
         wj = w[:, None] + 2.0 * np.pi * kernel[0][None, :]  # (m, J)
         kj = kernel[1][None, :]
+    else:
+        wj = w[:, None]
+        kj = np.ones((1, 1))
+    wj2 = wj**2
+
+    def mode_term(theta: NDArray[np.float64]) -> NDArray[np.complex128]:
+        wn = 2.0 * np.pi * theta[0]
+        den = wn**2 - wj2 + 2j * theta[1] * wn * wj
+        return np.asarray(np.sum(kj * (wj2 / den), axis=1))
 
     def solve(theta: NDArray[np.float64]) -> NDArray[np.float64]:
-        wn = 2.0 * np.pi * theta[0]
-        z = theta[1]
-        if kernel is None:
-            d = w**2 / (wn**2 - w**2 + 2j * z * wn * w)
-        else:
-            d = np.sum(kj * (wj**2 / (wn**2 - wj**2 + 2j * z * wn * wj)), axis=1)
+        # The dense real form of the projected residual (the reference of `_VarPro`).
+        d = mode_term(theta)
         b = np.stack([d, np.ones_like(d), slope + 0j], axis=1)  # (m, 3)
         # Column (p, k) of the whitened design: W_f[:, p] b_k(f); rows (f, q).
         cols = (wmat[:, :, :, None] * b[:, None, None, :]).reshape(m * npath, npath * 3)
         a_mat = np.block([[cols.real, -cols.imag], [cols.imag, cols.real]])
-        # Normal equations (24 x 24 at most; columns are well scaled): 20x cheaper than lstsq.
         sol = np.linalg.solve(a_mat.T @ a_mat, a_mat.T @ rhs)
         return np.asarray(rhs - a_mat @ sol)
 
@@ -300,14 +310,20 @@ def _fit_band(
     lo_b = np.array([band[0] + 0.25 * half, 1e-4])
     hi_b = np.array([band[1] - 0.25 * half, 0.3])
     x0 = np.clip(x0, lo_b, hi_b)
+    if reference:
+        fun: Callable[[NDArray[np.float64]], NDArray[np.float64]] = solve
+        jac_arg: Any = "2-point"
+    else:
+        vp = _VarPro(wmat, h, hw, slope, wj, wj2, kj)
+        fun, jac_arg = vp.residual, vp.jacobian
     try:
         sol = least_squares(
-            solve,
+            fun,
             x0,
             bounds=(lo_b, hi_b),
             x_scale=np.array([zeta0 * centre_hz, zeta0]),
             method="trf",
-            jac="2-point",
+            jac=jac_arg,
             xtol=1e-10,
             ftol=1e-12,
             gtol=1e-12,
@@ -346,6 +362,113 @@ def _fit_band(
         message=msg,
         peak_coherence=float(np.max(coh)),
     )
+
+
+class _VarPro:
+    """The variable-projection residual of `_fit_band` and its exact Jacobian, in complex form.
+
+    Whitened data y_f = W_f h_f, design G: rows (f, q), columns (p, k), G = W_f[q, p] b_k(f)
+    with b = (d(theta), 1, s). The linear parameters c (3P complex) solve the normal equations
+    N c = G^H y with N[(p, k), (p', k')] = sum_f Q_f[p, p'] conj(b_k) b_k', Q_f = W_f^H W_f
+    (only the blocks with d depend on theta), G^H y = sum_f conj(b_k) Q_f h_f. The residual
+    e = y - G c is returned as (Re e, Im e) in the row order of the dense real form: the real
+    block form of a complex least-squares problem is the same problem. Jacobian (Golub &
+    Pereyra 1973, exact): de/dtheta_k = -P_perp dG_k c - G N^-1 dG_k^H e with dG_k = W_f[q, p]
+    d'_k(f) in the d column only, i.e. -v_k + G N^-1 (G^H v_k - dG_k^H e), v_k = W_f a d'_k.
+    """
+
+    def __init__(
+        self,
+        wmat: NDArray[Any],
+        h: NDArray[np.complex128],
+        hw: NDArray[np.complex128],
+        slope: NDArray[np.float64],
+        wj: NDArray[np.float64],
+        wj2: NDArray[np.float64],
+        kj: NDArray[np.float64],
+    ) -> None:
+        m, npath = h.shape
+        self.m, self.npath = m, npath
+        self.wmat, self.hw, self.slope = wmat, hw, slope
+        self.wj, self.wj2, self.kj = wj, wj2, kj
+        q = np.einsum("fqp,fqr->fpr", wmat.conj(), wmat)  # Q_f = W_f^H W_f (m, P, P)
+        self.q = q
+        self.qflat = q.reshape(m, npath * npath)
+        self.u = np.einsum("fpr,fr->fp", q, h)  # Q_f h_f
+        # Constant blocks of N (k, k' in {1, s}) and of G^H y.
+        nmat = np.zeros((3, npath, 3, npath), dtype=complex)
+        s1 = np.ones(m)
+        for i, bi in ((1, s1), (2, slope)):
+            for j, bj in ((1, s1), (2, slope)):
+                nmat[i, :, j, :] = np.tensordot(bi * bj, q, axes=1)
+        self.nmat = nmat
+        ghy = np.zeros((3, npath), dtype=complex)
+        ghy[1] = self.u.sum(axis=0)
+        ghy[2] = slope @ self.u
+        self.ghy = ghy
+        self._theta: NDArray[np.float64] | None = None
+
+    def _update(self, theta: NDArray[np.float64]) -> None:
+        if self._theta is not None and np.array_equal(theta, self._theta):
+            return
+        wn = 2.0 * np.pi * theta[0]
+        z = theta[1]
+        den = wn**2 - self.wj2 + 2j * z * wn * self.wj
+        kw = self.kj * self.wj2
+        d = np.sum(kw / den, axis=1)
+        # d'(wn) = -K w^2 (2 wn + 2i z w) / den^2, d'(zeta) = -K w^2 2i wn w / den^2.
+        g = kw / den**2
+        dd = np.stack(
+            [
+                -2.0 * np.pi * np.sum(g * (2.0 * wn + 2j * z * self.wj), axis=1),
+                -np.sum(g * (2j * wn * self.wj), axis=1),
+            ]
+        )  # (2, m)
+        npath = self.npath
+        nmat = self.nmat.copy()
+        dc = d.conj()
+        nmat[0, :, 0, :] = (np.abs(d) ** 2 @ self.qflat).reshape(npath, npath)
+        nmat[0, :, 1, :] = (dc @ self.qflat).reshape(npath, npath)
+        nmat[0, :, 2, :] = ((dc * self.slope) @ self.qflat).reshape(npath, npath)
+        nmat[1, :, 0, :] = nmat[0, :, 1, :].conj().T
+        nmat[2, :, 0, :] = nmat[0, :, 2, :].conj().T
+        ghy = self.ghy.copy()
+        ghy[0] = dc @ self.u
+        n2 = nmat.reshape(3 * npath, 3 * npath)
+        c = np.linalg.solve(n2, ghy.reshape(-1)).reshape(3, npath)
+        model = d[:, None] * c[0] + c[1] + self.slope[:, None] * c[2]  # (m, P)
+        e = self.hw - np.einsum("fqp,fp->fq", self.wmat, model)
+        self._theta = theta.copy()
+        self.d, self.dd, self.n2, self.c, self.e = d, dd, n2, c, e
+
+    def residual(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
+        self._update(theta)
+        return np.concatenate([self.e.real.reshape(-1), self.e.imag.reshape(-1)])
+
+    def jacobian(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
+        self._update(theta)
+        npath, m = self.npath, self.m
+        d, dd, c, e = self.d, self.dd, self.c, self.e
+        qa = self.q @ c[0]  # Q_f a (m, P)
+        whe = np.einsum("fqp,fq->fp", self.wmat.conj(), e)  # W_f^H e_f (m, P)
+        ddc = dd.conj()
+        rhs = np.zeros((3, 2, npath), dtype=complex)  # G^H v_k - dG_k^H e
+        # G^H v_k [(p, j)] = sum_f conj(b_j) d'_k (Q_f a)[p]; dG_k^H e [(p, 0)] = sum_f
+        # conj(d'_k) (W_f^H e_f)[p].
+        rhs[0] = (dd * d.conj()) @ qa - ddc @ whe
+        rhs[1] = dd @ qa
+        rhs[2] = (dd * self.slope) @ qa
+        z = np.linalg.solve(self.n2, rhs.transpose(0, 2, 1).reshape(3 * npath, 2))
+        z = z.reshape(3, npath, 2)
+        # G z = W_f (d z_0 + z_1 + s z_2); v_k = W_f a d'_k.
+        inner = (
+            d[:, None, None] * z[0][None]
+            + z[1][None]
+            + self.slope[:, None, None] * z[2][None]
+            - c[0][None, :, None] * dd.T[:, None, :]
+        )  # (m, P, 2)
+        jc = np.einsum("fqp,fpk->fqk", self.wmat, inner).reshape(m * npath, 2)
+        return np.concatenate([jc.real, jc.imag], axis=0)
 
 
 #: Largest peak SNR gamma^2 / (1 - gamma^2) credited to the data by the sigma floor.
