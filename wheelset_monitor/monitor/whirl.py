@@ -16,7 +16,9 @@ viscous damping, whose whirls' decay rates are in the ratio of their frequencies
 - **Resolved** pair (the model's split at this speed >= ``resolve_factor`` half-power
   bandwidths 2 zeta f): both frequencies free (centre, split, zeta).
 - **Unresolved**: one peak, broadened by the pair: the split is the model's at this speed and
-  only its geometric mean is free (g, zeta): fb, ff = sqrt(g^2 + s^2 / 4) -/+ s / 2.
+  only its geometric mean is free (g, zeta): fb, ff = sqrt(g^2 + s^2 / 4) -/+ s / 2; below
+  ``EQUAL_RESIDUE_FACTOR`` bandwidths the two residues are also taken equal (free residues of two
+  nearly coincident poles trade for a frequency shift).
 
 The reported ``frequency_hz`` is the **at-rest equivalent** sqrt(fb ff) / rho(V), with
 rho(V) = sqrt(fb_m ff_m) / f_m the model's ratio of the pair's geometric mean to the at-rest
