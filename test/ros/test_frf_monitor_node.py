@@ -521,6 +521,7 @@ def test_params_from_flat_match_node_defaults():
     extra = set(SCHEMA.names) - set(CORE.names)
     node_level = {"align_horizon_s", "align_tolerance_s", "diagnostics_period_s"}
     node_level |= {"frf_period_s", "qos_depth", "stale_after_s", "monitor.method"}
+    node_level |= {"monitor.state_file", "monitor.state_period_s"}
     outside = {n for n in extra if n.split(".")[0] not in ("wheelset", "model", "oma")}
     assert outside == node_level, outside ^ node_level
     p = FrfMonitorParams.from_flat({})

@@ -80,6 +80,24 @@ PARAMETERS = Schema(
             hi=3600.0,
         ),
         Param(
+            "monitor.state_file",
+            "",
+            "",
+            "file the FRF state (averages, last estimates, raised levels) is kept in and resumed "
+            "from after a restart of the same wheelset and parameters; empty = off",
+            kind="text",
+            read_only=True,
+        ),
+        Param(
+            "monitor.state_period_s",
+            10.0,
+            "s",
+            "period of writing the state file (node clock; also written at shutdown)",
+            lo=0.1,
+            hi=3600.0,
+            why_lo="a file write that often costs disk and a core for nothing",
+        ),
+        Param(
             "qos_depth",
             10000,
             "messages",

@@ -183,6 +183,13 @@ class FrfMonitor:
                 m["status"], m["reason"] = "STALE", why
         return modes
 
+    def mark_input(self, now: float) -> None:
+        """Count input as seen at ``now`` (a resumed state's verdicts stand until stale)."""
+        self._input.note(self.arrivals, now)
+        self._input.last = now
+        self._rows.note(self.pipeline.samples, now)
+        self._rows.last = now
+
     def count_malformed(self, where: str) -> None:
         self.malformed[where] = self.malformed.get(where, 0) + 1
 

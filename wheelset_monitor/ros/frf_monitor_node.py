@@ -28,6 +28,7 @@ from std_msgs.msg import Float64MultiArray
 
 from ..errors import InputError
 from ..monitor.params import SCHEMA, MonitorSettings, build_frf_monitor, monitor_settings
+from ..monitor.state import restore_state, save_state
 from ..monitor.status import CHANNELS, FRF_LABELS
 from ..signals import fill_batch_layout, parse_batch, stamp_to_seconds, to_float64_sequence
 from .common import diagnostic_array, signal_qos
@@ -70,6 +71,36 @@ class FrfMonitorNode(Node):
         self.create_subscription(TwistStamped, "vehicle/twist", self._condition("speed"), cond_qos)
         self._diag_timer = self.create_timer(s["diagnostics_period_s"], self._publish_diagnostics)
         self._frf_timer = self.create_timer(s["frf_period_s"], self._publish_frf)
+        self._resume_state()
+
+    # --- the state file (monitor.state_file; monitor.state) -----------------------------------
+    def _resume_state(self) -> None:
+        s = self.params.current
+        self._state_path = str(s["monitor.state_file"])
+        if not self._state_path:
+            return
+        resumed, text = restore_state(self.monitor, self._state_path, s.wheelset.id, s.values)
+        if resumed:  # the restored verdicts stand until stale_after_s without input
+            self.monitor.mark_input(self.get_clock().now().nanoseconds * 1e-9)
+        self.get_logger().info(text)
+        self._state_timer = self.create_timer(s["monitor.state_period_s"], self.save_state)
+
+    def save_state(self) -> None:
+        """Write the state file now (periodically, and when the node is destroyed)."""
+        if not self._state_path:
+            return
+        s = self.params.current
+        try:
+            save_state(self.monitor, self._state_path, s.wheelset.id, s.values)
+        except OSError as err:
+            self.get_logger().error(
+                f"state file {self._state_path}: cannot be written ({err.strerror})",
+                throttle_duration_sec=10.0,
+            )
+
+    def destroy_node(self) -> None:
+        self.save_state()
+        super().destroy_node()
 
     # The monitor's parts, as the tests and tools look at them.
     @property

@@ -1,0 +1,183 @@
+"""The FRF monitor's state file: averages, last estimates and raised levels survive a restart.
+
+:func:`save_state` writes the FRF pipeline's averaged spectral matrix (with its weight and
+segment count), the last estimates and verdicts, the detector's levels (so a raised ERROR and
+its hysteresis go on) and the data-time counters into one ``.npz`` file (numpy, no pickle),
+through a temporary name and :func:`os.replace` (a kill -9 while writing leaves the previous
+file). :func:`restore_state` loads it into a freshly built monitor when it was written for the
+same wheelset (``wheelset.id``) and the same pipeline parameters (a fingerprint of them);
+otherwise it says why it does not resume and the monitor starts afresh. Not kept: a partly
+filled segment, the aligner's pending samples, the operating-condition averages and the
+output-only method's spectra (they refill within a segment or a fit period).
+
+The file is read with a size limit and only as a regular file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import stat
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ParameterError
+from .detector import ModeEstimate, ModeVerdict
+from .whirl import WhirlEstimate
+
+__all__ = ["NODE_ONLY", "fingerprint", "restore_state", "save_state"]
+
+VERSION = 1
+MAX_BYTES = 64 * 1024 * 1024
+
+#: Parameters that do not change what the pipeline computes (a state survives their change).
+NODE_ONLY = frozenset(
+    {
+        "diagnostics_period_s",
+        "frf_period_s",
+        "stale_after_s",
+        "qos_depth",
+        "monitor.state_file",
+        "monitor.state_period_s",
+    }
+)
+
+_ESTIMATES: dict[str, type[ModeEstimate]] = {
+    "ModeEstimate": ModeEstimate,
+    "WhirlEstimate": WhirlEstimate,
+}
+
+
+def fingerprint(values: Mapping[str, Any]) -> str:
+    """A hash of the parameters that shape the pipeline (every one but :data:`NODE_ONLY`)."""
+    kept = {k: values[k] for k in sorted(values) if k not in NODE_ONLY}
+    text = json.dumps(kept, sort_keys=True, default=str)
+    return hashlib.blake2b(text.encode(), digest_size=16).hexdigest()
+
+
+def _plain(obj: Any) -> Any:
+    if isinstance(obj, (tuple, list)):
+        return [_plain(x) for x in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return obj
+
+
+def _estimate_dict(e: ModeEstimate) -> dict[str, Any]:
+    d = {f.name: _plain(getattr(e, f.name)) for f in dataclasses.fields(e)}
+    d["__kind__"] = type(e).__name__
+    return d
+
+
+def _estimate(d: dict[str, Any]) -> ModeEstimate:
+    cls = _ESTIMATES[str(d.pop("__kind__"))]
+    kw: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        v = d[f.name]
+        kw[f.name] = tuple(v) if isinstance(v, list) else v
+    return cls(**kw)
+
+
+def save_state(
+    monitor: Any, path: str | Path, wheelset_id: str, values: Mapping[str, Any]
+) -> None:
+    """Write ``monitor``'s FRF state to ``path`` atomically (see the module docstring)."""
+    path = Path(path)
+    pipe = monitor.pipeline
+    est = pipe.estimator
+    meta = {
+        "version": VERSION,
+        "wheelset_id": wheelset_id,
+        "fingerprint": fingerprint(values),
+        "wsum": float(est._wsum),
+        "segments": int(est.segments),
+        "t_end": float(est._t_end),
+        "samples": int(pipe.samples),
+        "fits": int(pipe.fits),
+        "last_t": float(pipe._last_t),
+        "first_t": float(pipe._first_t),
+        "next_fit": float(pipe._next_fit) if math.isfinite(pipe._next_fit) else None,
+        "levels": {k: int(v) for k, v in pipe.detector.levels.items()},
+        "estimates": [_estimate_dict(e) for e in pipe.estimates],
+        "verdicts": [dataclasses.asdict(v) for v in pipe.verdicts],
+        "forces_seen": bool(monitor.forces_seen),
+    }
+    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}.npz")
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, g=est._g, meta=np.array(json.dumps(meta)))
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def restore_state(
+    monitor: Any, path: str | Path, wheelset_id: str, values: Mapping[str, Any]
+) -> tuple[bool, str]:
+    """Load ``path`` into ``monitor`` (freshly built); returns (resumed, what happened)."""
+    path = Path(path)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return False, f"state file {path}: none yet, starting afresh"
+    except OSError as err:
+        raise ParameterError(f"parameter monitor.state_file: {path}: {err.strerror}") from err
+    if not stat.S_ISREG(st.st_mode):
+        raise ParameterError(f"parameter monitor.state_file: {path} is not a regular file")
+    if st.st_size > MAX_BYTES:
+        return False, f"state file {path}: {st.st_size} bytes > {MAX_BYTES}, not resumed"
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            g = np.array(data["g"])
+            meta = json.loads(str(data["meta"]))
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+        return False, f"state file {path}: unreadable ({err}), not resumed"
+    if meta.get("version") != VERSION:
+        return False, f"state file {path}: version {meta.get('version')!r}, not resumed"
+    if meta.get("wheelset_id") != wheelset_id:
+        return False, (
+            f"state file {path}: written for wheelset {meta.get('wheelset_id')!r}, this is "
+            f"{wheelset_id!r}; not resumed"
+        )
+    if meta.get("fingerprint") != fingerprint(values):
+        return False, f"state file {path}: written with other parameters, not resumed"
+    pipe = monitor.pipeline
+    est = pipe.estimator
+    if g.shape != est._g.shape or not np.all(np.isfinite(g)):
+        return False, f"state file {path}: averages of another shape or not finite, not resumed"
+    try:
+        estimates = [_estimate(dict(d)) for d in meta["estimates"]]
+        verdicts = [ModeVerdict(**v) for v in meta["verdicts"]]
+        levels = {str(k): int(v) for k, v in meta["levels"].items()}
+    except (KeyError, TypeError, ValueError) as err:
+        return False, f"state file {path}: malformed ({err}), not resumed"
+    est._g = g.astype(complex)
+    est._wsum = float(meta["wsum"])
+    est.segments = int(meta["segments"])
+    est._t_end = float(meta["t_end"])
+    pipe.samples = int(meta["samples"])
+    pipe.fits = int(meta["fits"])
+    pipe._last_t = float(meta["last_t"])
+    pipe._first_t = float(meta["first_t"])
+    pipe._next_fit = -math.inf if meta["next_fit"] is None else float(meta["next_fit"])
+    pipe.detector.levels.clear()
+    pipe.detector.levels.update(levels)
+    pipe.estimates, pipe.verdicts = estimates, verdicts
+    monitor.forces_seen = bool(meta.get("forces_seen", False)) or monitor.forces_seen
+    raised = ", ".join(f"{k} {('OK', 'WARN', 'ERROR', 'STALE')[v]}" for k, v in levels.items())
+    return True, (
+        f"state file {path}: resumed {est.segments} segments up to t = {est._t_end:.3f} s"
+        + (f", levels {raised}" if raised else "")
+    )
