@@ -316,19 +316,28 @@ def _fit_band(
     else:
         vp = _VarPro(wmat, h, hw, slope, wj, wj2, kj)
         fun, jac_arg = vp.residual, vp.jacobian
+    x_scale = np.array([zeta0 * centre_hz, zeta0])
+    tols: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 200}
     try:
-        sol = least_squares(
-            fun,
-            x0,
-            bounds=(lo_b, hi_b),
-            x_scale=np.array([zeta0 * centre_hz, zeta0]),
-            method="trf",
-            jac=jac_arg,
-            xtol=1e-10,
-            ftol=1e-12,
-            gtol=1e-12,
-            max_nfev=200,
-        )
+        sol = None
+        if not reference:
+            # Levenberg-Marquardt (MINPACK) without bounds first: a fraction of the cost of
+            # the bounded trust-region method per iteration. Its minimum counts only when it
+            # lies inside the bounds, clear of them; otherwise the bounded fit decides.
+            lm = least_squares(fun, x0, x_scale=x_scale, method="lm", jac=jac_arg, **tols)
+            margin = 1e-6 * (hi_b - lo_b)
+            if lm.success and bool(np.all((lm.x > lo_b + margin) & (lm.x < hi_b - margin))):
+                sol = lm
+        if sol is None:
+            sol = least_squares(
+                fun,
+                x0,
+                bounds=(lo_b, hi_b),
+                x_scale=x_scale,
+                method="trf",
+                jac=jac_arg,
+                **tols,
+            )
     except (ValueError, np.linalg.LinAlgError) as err:
         return _failed(name, f"fit failed ({err})", est)
     jac = sol.jac
