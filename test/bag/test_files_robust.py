@@ -47,6 +47,16 @@ def test_synth_unrepresentable_start_time(tmp_path: Path, start: str) -> None:
     assert _leftovers(tmp_path) == []
 
 
+def test_writer_creates_parents_and_leaves_only_the_bag(tmp_path: Path) -> None:
+    path = tmp_path / "a" / "b" / "bag"
+    with BagWriter(path, "mcap") as w:
+        stamp = msg_type("builtin_interfaces/msg/Time")(sec=1, nanosec=0)
+        w.write("/h", 5, msg_type("std_msgs/msg/Header")(stamp=stamp, frame_id="x"))
+    assert _leftovers(path.parent) == ["bag"]
+    with BagReader(path) as r:
+        assert r.message_count == 1
+
+
 def test_writer_refuses_unrepresentable_values(tmp_path: Path) -> None:
     """A stamp at 2^31 s (CDR int32) or a log time past 2^63 ns (SQLite INTEGER): BagError."""
     header = msg_type("std_msgs/msg/Header")

@@ -510,6 +510,7 @@ class BagWriter:
             raise BagError(f"output bag {self.path}: exists already (not overwriting)")
         plugin = StoragePlugin.MCAP if self.storage == "mcap" else StoragePlugin.SQLITE3
         try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)  # as rosbags' Writer does
             remove_stale_partials(self.path)
             self._tmp = Path(
                 tempfile.mkdtemp(
