@@ -47,7 +47,9 @@ ROS_MODULES = frozenset(
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every verb; with ``only``, just that verb's module is imported (the
+    others keep their name and help): a verb pays only for the imports it uses."""
     parser = argparse.ArgumentParser(
         prog="wheelset-monitor",
         description="Bending vibration of railway driving wheelsets: model, bags, replay.",
@@ -56,6 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
     for verb, (module, text) in VERBS.items():
         p = sub.add_parser(verb, help=text, description=text)
+        if only is not None and verb != only:
+            continue
         try:
             mod = import_module(module)
         except ModuleNotFoundError as err:
@@ -78,7 +82,9 @@ def _missing(verb: str) -> Callable[[argparse.Namespace], int]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``wheelset-monitor``; returns the exit status."""
-    args = build_parser().parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    verb = next((w for w in words if not w.startswith("-")), "")
+    args = build_parser(verb if verb in VERBS else "").parse_args(words)
     try:
         status = int(args.func(args))
         sys.stdout.flush()

@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import TYPE_CHECKING
 
 from ..bag.io import STORAGES, parse_topic_overrides
-from ..bag.replay import ReplayResult, replay_bag
 from ..errors import BagError, WheelsetMonitorError
+
+if TYPE_CHECKING:  # the engine (scipy, the pipelines) is imported by run() only
+    from ..bag.replay import ReplayResult
 
 __all__ = ["add_arguments", "format_summary", "run"]
 
@@ -71,6 +74,8 @@ def format_summary(result: ReplayResult) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..bag.replay import replay_bag
+
     try:
         result = replay_bag(
             args.bag,
