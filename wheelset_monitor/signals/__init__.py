@@ -1,9 +1,10 @@
-"""Signals: time-base screening, alignment of channels, input health, ROS message <-> numpy.
+"""Signals: the time-base guard, alignment of channels, input health, ROS message <-> numpy.
 
 Import from here (``from ..signals import SampleAligner``); the modules behind these names may be
 split or renamed. ``messages`` imports no ROS package at module level.
 """
 
+from .guard import GUARD_REASONS, GuardOptions, Piece, SignalLimits, TimeBaseGuard
 from .messages import (
     BATCH_LABELS,
     batch_data,
@@ -21,11 +22,16 @@ from .timebase import REJECT_REASONS, AlignedRows, ChannelHealth, InputHealth, S
 
 __all__ = [
     "BATCH_LABELS",
+    "GUARD_REASONS",
     "REJECT_REASONS",
     "AlignedRows",
     "ChannelHealth",
+    "GuardOptions",
     "InputHealth",
+    "Piece",
     "SampleAligner",
+    "SignalLimits",
+    "TimeBaseGuard",
     "batch_data",
     "columns_data",
     "fill_batch_layout",
