@@ -270,8 +270,9 @@ def test_only_unusable_messages_make_the_modes_stale(harness):
     h = harness
     run = simulate(MODEL, SimulationSpec(duration_s=5.0, seed=6), kinematics=False)
     h.publish_run(run)
-    st = h.wait_status("mode_1", lambda s: s.level != STALE)
-    assert "stale" not in st.message
+    # 5 s of data: no verdict yet, so STALE (never OK) with its reason, but not "stale" input
+    st = h.wait_status("mode_1", lambda s: "stale" not in s.message)
+    assert st.level == STALE, st.message
     t0 = float(run.t[-1])
     k = [0]
 
@@ -284,7 +285,7 @@ def test_only_unusable_messages_make_the_modes_stale(harness):
         h.batch(h.pub_ab, t, bad, bad)
         assert spin_until(h.executor, lambda: h.node.monitor.arrivals >= n + 2, 5.0)
         mode = h.status("mode_1")
-        return mode is not None and mode.level == STALE
+        return mode is not None and mode.level == STALE and "no usable input" in mode.message
 
     h.spin(nan_batch_then_check, timeout=15.0)
     assert "no usable input" in h.status("mode_1").message
