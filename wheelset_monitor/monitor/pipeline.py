@@ -464,6 +464,8 @@ class FrfMonitorPipeline:
         # Every row passes the time-base guard first (signals.guard: limits, order, strays,
         # jumps back held until they span RESET_AFTER_S); rows are (t, Q1, Q2, a_left, a_right).
         lim = limits if limits is not None else SignalLimits()
+        #: Physical limits of the inputs (also for the per-sample aligner in front).
+        self.limits = lim
         f, acc = lim.max_abs_force_n, lim.max_abs_accel_mps2
         back = self.RESET_AFTER_S
         self.guard = TimeBaseGuard(

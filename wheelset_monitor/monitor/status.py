@@ -71,7 +71,15 @@ class FrfMonitor:
         baseline_method: str | None = None,
     ) -> None:
         self.pipeline = pipeline
-        self.aligner = SampleAligner(list(CHANNELS), align_tolerance_s, align_horizon_s)
+        lim = pipeline.limits
+        f, a = lim.max_abs_force_n, lim.max_abs_accel_mps2
+        self.aligner = SampleAligner(
+            list(CHANNELS),
+            align_tolerance_s,
+            align_horizon_s,
+            value_limits=(f, f, a, a),
+            limits=lim,
+        )
         #: The output-only method (issue 11): ``method`` "output_only" always, "auto" until the
         #: first force sample; its own aligner pairs the two accelerations.
         self.oma = oma
@@ -79,7 +87,11 @@ class FrfMonitor:
         self.baseline_method = baseline_method
         self.forces_seen = False
         self.oma_aligner = SampleAligner(
-            ["accel_left", "accel_right"], align_tolerance_s, align_horizon_s
+            ["accel_left", "accel_right"],
+            align_tolerance_s,
+            align_horizon_s,
+            value_limits=(a, a),
+            limits=lim,
         )
         self.malformed: dict[str, int] = {}
         self.arrivals = 0
