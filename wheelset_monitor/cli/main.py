@@ -26,6 +26,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "replay": ("wheelset_monitor.cli.replay", "run the deflection and FRF pipelines on a bag"),
     "play": ("wheelset_monitor.ros.play", "publish a bag on live topics with /clock"),
     "watch": ("wheelset_monitor.ros.watch", "the monitor's /diagnostics live as a table"),
+    "run": ("wheelset_monitor.ros.run", "every wheelset's nodes in one process (--namespace ...)"),
     "baseline": ("wheelset_monitor.cli.baseline", "temperature-compensated baseline from reports"),
     "fleet": ("wheelset_monitor.cli.fleet", "every bag x axle on a Dask cluster: table, trends"),
 }
