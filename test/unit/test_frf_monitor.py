@@ -65,6 +65,9 @@ def test_no_verdict_before_min_averaging():
     assert st["level"] == STALE  # no verdict is never OK (issue 9)
     assert st["values"]["verdict"] == "held"
     assert "averaging" in st["message"]
+    rep = pipe.report_modes()[0]  # 20 s, 5 % off: report.json says STALE and why, not OK
+    assert rep["status"] == "STALE"
+    assert "no verdict: averaging" in rep["reason"]
     _feed(pipe, _run(2, 16.0, start_time_s=20.0))
     assert pipe.mode_statuses()[0]["level"] == 2  # 5 % off a measured baseline
 
