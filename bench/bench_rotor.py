@@ -81,7 +81,7 @@ def ross_whirls(ws: WheelsetParams, speeds_kmh: tuple[int, ...], elements: int =
     out = {}
     for v in speeds_kmh:
         spin = kmh(v) / ws.wheel_radius
-        modal = rotor.run_modal(speed=spin, num_modes=40)
+        modal = rotor.run_modal(speed=spin, num_modes=40, sparse=False)
         wn = np.asarray(modal.wn) / (2 * np.pi)
         wd = np.asarray(modal.whirl_direction())
         lateral = np.array([sh.mode_type == "Lateral" for sh in modal.shapes])
