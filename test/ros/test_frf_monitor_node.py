@@ -151,7 +151,8 @@ def test_batches_ok_then_shift_flagged_then_stale(harness):
     values = kv(st)
     for key in ("frequency_hz", "baseline_hz", "shift_hz", "shift_percent", "sigma_hz"):
         assert key in values
-    assert abs(float(values["frequency_hz"]) - FN[0]) < 0.2
+    # Within 3.3 of its own sigma (test_statistics: sigma_hz is honest) of the simulated value.
+    assert abs(float(values["frequency_hz"]) - FN[0]) < 3.3 * float(values["sigma_hz"])
     assert float(values["baseline_hz"]) == pytest.approx(FN[0])
     assert 0.0 < float(values["sigma_hz"]) < 0.1
     assert 0.01 < float(values["damping_ratio"]) < 0.03
@@ -186,7 +187,14 @@ def test_batches_ok_then_shift_flagged_then_stale(harness):
     )
     h.publish_run(shifted)
     st = h.wait_status("mode_1", lambda s: s.level in (WARN, ERROR))
-    assert float(kv(st)["shift_percent"]) < -1.0
+    # Once all 40 s are in (20 s memory: the healthy data's weight is down to about 2 %), the
+    # shift is the simulated -2 %, within 3.3 sigma and that remaining weight (0.05 %).
+    end = float(shifted.t[-1])
+    st = h.wait_status("mode_1", lambda s: float(kv(s)["data_time_s"]) >= end - 2.0)
+    assert st.level == ERROR, st.message
+    pct = float(kv(st)["shift_percent"])
+    sigma_pct = 100.0 * float(kv(st)["sigma_hz"]) / FN[0]
+    assert abs(pct + 2.0) < 3.3 * sigma_pct + 0.05, (pct, sigma_pct)
     assert h.status("mode_2").level == OK
 
     # Inputs stop: every status goes STALE on the node clock.
