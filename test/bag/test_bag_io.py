@@ -285,7 +285,9 @@ def test_bare_storage_file_reads_like_the_directory(tmp_path: Path) -> None:
 
 
 def test_synth_fe_and_stiffness_loss(tmp_path: Path) -> None:
-    """--fe N uses the FE reference; a local EI loss lowers mode 1 (independent FE model)."""
+    """--fe N uses the FE reference (the intact bag's frequencies checked against the exact
+    transfer-matrix model, which shares no code with the FE); a local EI loss lowers mode 1
+    (the same FE code in this process: a plumbing check, not an independent one)."""
     import yaml
 
     from wheelset_monitor.model.fe import FiniteElementModel
@@ -307,5 +309,9 @@ def test_synth_fe_and_stiffness_loss(tmp_path: Path) -> None:
         WheelsetParams(), elements=60, stiffness_loss=[(0.9, 1.1, 0.5)]
     ).natural_frequencies_hz
     assert truth(fe)[:2] == pytest.approx(list(intact[:2]), rel=1e-12)
+    from wheelset_monitor.model.exact import ExactBeamModel
+
+    exact = ExactBeamModel(WheelsetParams()).natural_frequencies_hz(300.0)
+    np.testing.assert_allclose(truth(fe)[:2], exact, rtol=0, atol=1e-4)  # 60 elements: 1e-5
     assert truth(loss)[:2] == pytest.approx(list(cracked[:2]), rel=1e-12)
     assert truth(loss)[0] < 0.99 * truth(fe)[0]
