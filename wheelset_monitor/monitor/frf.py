@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -42,15 +41,13 @@ from scipy.signal import get_window
 
 from ..errors import InputError, ParameterError
 from ..model.modal import FrfKind
+from .welch import WELCH_NUMBERS, WelchConfig
 
 __all__ = ["FrfConfig", "FrfEstimate", "FrfEstimator", "kind_factor"]
 
-Averaging = Literal["exponential", "linear"]
-Detrend = Literal["constant", "linear"]
-
 
 @dataclass(frozen=True)
-class FrfConfig:
+class FrfConfig(WelchConfig):
     """Settings of :class:`FrfEstimator`; every field is validated (errors name ``frf.<field>``).
 
     - ``sample_rate_hz`` [Hz]: sample rate of the aligned stream.
@@ -67,89 +64,19 @@ class FrfConfig:
     - ``max_condition`` (100): cond(Gxx) above which the 2 x 2 FRF counts as not identifiable.
     """
 
-    sample_rate_hz: float
-    segment_s: float = 4.0
-    overlap: float = 0.5
-    window: str = "hann"
-    averaging: Averaging = "exponential"
-    memory_s: float = 60.0
-    detrend: Detrend = "linear"
-    fmin_hz: float = 1.0
-    fmax_hz: float = 500.0
     max_condition: float = 100.0
 
     def __post_init__(self) -> None:
-        for name in (
-            "sample_rate_hz",
-            "segment_s",
-            "overlap",
-            "memory_s",
-            "fmin_hz",
-            "fmax_hz",
-            "max_condition",
-        ):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ParameterError(f"parameter frf.{name}: expected a finite number, got {v!r}")
-            object.__setattr__(self, name, float(v))
-        if not self.sample_rate_hz > 0.0:
-            raise ParameterError(
-                f"parameter frf.sample_rate_hz: must be > 0, got {self.sample_rate_hz!r}"
-            )
-        if self.nperseg < 16:
-            raise ParameterError(
-                f"parameter frf.segment_s: need >= 16 samples per segment, got {self.segment_s!r}"
-                f" s at {self.sample_rate_hz} Hz"
-            )
-        if not 0.0 <= self.overlap <= 0.95:
-            raise ParameterError(
-                f"parameter frf.overlap: must be in [0, 0.95], got {self.overlap}"
-            )
-        if self.averaging not in ("exponential", "linear"):
-            raise ParameterError(
-                f"parameter frf.averaging: expected 'exponential' or 'linear', got "
-                f"{self.averaging!r}"
-            )
-        if self.detrend not in ("constant", "linear"):
-            raise ParameterError(
-                f"parameter frf.detrend: expected 'constant' or 'linear', got {self.detrend!r}"
-            )
-        if not self.memory_s >= self.segment_s:
-            raise ParameterError(
-                f"parameter frf.memory_s: must be >= frf.segment_s ({self.segment_s} s), got "
-                f"{self.memory_s!r}"
-            )
-        if not 0.0 <= self.fmin_hz < self.fmax_hz:
-            raise ParameterError(
-                f"parameter frf.fmin_hz/fmax_hz: need 0 <= fmin < fmax, got {self.fmin_hz!r}, "
-                f"{self.fmax_hz!r}"
-            )
+        rate = "frf.sample_rate_hz"
+        self._set_numbers(
+            {"sample_rate_hz": rate, **WELCH_NUMBERS, "max_condition": "frf.max_condition"}
+        )
+        self._check_welch(rate)
         if not self.max_condition > 1.0:
             raise ParameterError(
                 f"parameter frf.max_condition: must be > 1, got {self.max_condition!r}"
             )
-        try:
-            get_window(self.window, 16)
-        except (ValueError, TypeError) as err:
-            raise ParameterError(f"parameter frf.window: {self.window!r} ({err})") from None
-
-    @property
-    def nperseg(self) -> int:
-        """Samples per segment."""
-        return round(self.segment_s * self.sample_rate_hz)
-
-    @property
-    def hop(self) -> int:
-        """Samples between segment starts (>= 1)."""
-        return max(1, self.nperseg - round(self.overlap * self.nperseg))
-
-    @property
-    def forgetting_factor(self) -> float:
-        """lambda of the exponential average (1 for linear averaging)."""
-        if self.averaging == "linear":
-            return 1.0
-        m = self.memory_s * self.sample_rate_hz / self.hop
-        return (m - 1.0) / (m + 1.0)
+        self._check_window()
 
 
 def kind_factor(freqs_hz: ArrayLike, kind: FrfKind) -> NDArray[np.complex128]:

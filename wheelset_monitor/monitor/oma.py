@@ -65,7 +65,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -91,6 +91,7 @@ from .tracker import (
     sigma_bound_hz,
     window_correlation_factor,
 )
+from .welch import WELCH_NUMBERS, WelchConfig
 
 __all__ = [
     "METHODS",
@@ -112,17 +113,9 @@ __all__ = [
 #: The method's name in statuses, reports, plots and baselines.
 OUTPUT_ONLY = "output_only"
 
-Averaging = Literal["exponential", "linear"]
-
-
-def _num(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ParameterError(f"parameter {name}: expected a finite number, got {value!r}")
-    return float(value)
-
 
 @dataclass(frozen=True)
-class OmaConfig:
+class OmaConfig(WelchConfig):
     """Settings of the output-only estimator; errors name the parameter.
 
     Welch settings as the FRF estimator's (``frf.*`` parameters): ``sample_rate_hz`` [Hz],
@@ -145,15 +138,6 @@ class OmaConfig:
       unknowns here, and a wide band pins them: sigma at 60 s 0.25 Hz with 3, 0.17 with 6).
     """
 
-    sample_rate_hz: float
-    segment_s: float = 4.0
-    overlap: float = 0.5
-    window: str = "hann"
-    averaging: Averaging = "exponential"
-    memory_s: float = 60.0
-    detrend: Literal["constant", "linear"] = "linear"
-    fmin_hz: float = 1.0
-    fmax_hz: float = 500.0
     wheel_radius_m: float = 0.0
     max_order: int = 60
     line_guard_lines: float = 2.0
@@ -165,65 +149,26 @@ class OmaConfig:
     fit_halfwidth: float = 6.0
 
     def __post_init__(self) -> None:
-        prefix = {
-            "sample_rate_hz": "",
-            "segment_s": "frf.",
-            "overlap": "frf.",
-            "memory_s": "frf.",
-            "fmin_hz": "frf.",
-            "fmax_hz": "frf.",
-            "wheel_radius_m": "wheelset.",
-        }
-        for name in (
-            "sample_rate_hz",
-            "segment_s",
-            "overlap",
-            "memory_s",
-            "fmin_hz",
-            "fmax_hz",
-            "wheel_radius_m",
-            "line_guard_lines",
-            "speed_horizon_s",
-            "spike_ratio",
-            "line_sigma",
-            "line_min_ratio",
-            "min_clean_fraction",
-            "fit_halfwidth",
-        ):
-            key = prefix.get(name, "oma.") + ("wheel_radius" if name == "wheel_radius_m" else name)
-            object.__setattr__(self, name, _num(key, getattr(self, name)))
-        if not self.sample_rate_hz > 0.0:
-            raise ParameterError(
-                f"parameter sample_rate_hz: must be > 0, got {self.sample_rate_hz}"
-            )
-        if self.nperseg < 16:
-            raise ParameterError(
-                f"parameter frf.segment_s: need >= 16 samples per segment, got {self.segment_s}"
-                f" s at {self.sample_rate_hz} Hz"
-            )
-        if not 0.0 <= self.overlap <= 0.95:
-            raise ParameterError(
-                f"parameter frf.overlap: must be in [0, 0.95], got {self.overlap}"
-            )
-        if self.averaging not in ("exponential", "linear"):
-            raise ParameterError(
-                f"parameter frf.averaging: expected 'exponential' or 'linear', got "
-                f"{self.averaging!r}"
-            )
-        if self.detrend not in ("constant", "linear"):
-            raise ParameterError(
-                f"parameter frf.detrend: expected 'constant' or 'linear', got {self.detrend!r}"
-            )
-        if not self.memory_s >= self.segment_s:
-            raise ParameterError(
-                f"parameter frf.memory_s: must be >= frf.segment_s ({self.segment_s} s), got "
-                f"{self.memory_s}"
-            )
-        if not 0.0 <= self.fmin_hz < self.fmax_hz:
-            raise ParameterError(
-                f"parameter frf.fmin_hz/fmax_hz: need 0 <= fmin < fmax, got {self.fmin_hz}, "
-                f"{self.fmax_hz}"
-            )
+        self._set_numbers(
+            {
+                "sample_rate_hz": "sample_rate_hz",
+                **WELCH_NUMBERS,
+                "wheel_radius_m": "wheelset.wheel_radius",
+                **{
+                    name: f"oma.{name}"
+                    for name in (
+                        "line_guard_lines",
+                        "speed_horizon_s",
+                        "spike_ratio",
+                        "line_sigma",
+                        "line_min_ratio",
+                        "min_clean_fraction",
+                        "fit_halfwidth",
+                    )
+                },
+            }
+        )
+        self._check_welch("sample_rate_hz")
         if not self.wheel_radius_m >= 0.0:
             raise ParameterError(
                 f"parameter wheelset.wheel_radius: must be >= 0 (0 = unknown), got "
@@ -249,25 +194,7 @@ class OmaConfig:
             v = getattr(self, name)
             if not lo <= v <= hi:
                 raise ParameterError(f"parameter oma.{name}: must be in [{lo}, {hi}], got {v}")
-        try:
-            get_window(self.window, 16)
-        except (ValueError, TypeError) as err:
-            raise ParameterError(f"parameter frf.window: {self.window!r} ({err})") from None
-
-    @property
-    def nperseg(self) -> int:
-        return round(self.segment_s * self.sample_rate_hz)
-
-    @property
-    def hop(self) -> int:
-        return max(1, self.nperseg - round(self.overlap * self.nperseg))
-
-    @property
-    def forgetting_factor(self) -> float:
-        if self.averaging == "linear":
-            return 1.0
-        m = self.memory_s * self.sample_rate_hz / self.hop
-        return (m - 1.0) / (m + 1.0)
+        self._check_window()
 
 
 def wheel_order_mask(
