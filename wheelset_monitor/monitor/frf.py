@@ -36,12 +36,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.signal import detrend as sp_detrend
-from scipy.signal import get_window
 
 from ..errors import InputError, ParameterError
 from ..model.modal import FrfKind
-from .welch import WELCH_NUMBERS, WelchConfig
+from .welch import WELCH_NUMBERS, WelchConfig, WelchSegments
 
 __all__ = ["FrfConfig", "FrfEstimate", "FrfEstimator", "kind_factor"]
 
@@ -154,34 +152,13 @@ class FrfEstimator:
 
     def __init__(self, config: FrfConfig) -> None:
         self.config = config
-        n = config.nperseg
-        self._window = np.asarray(get_window(config.window, n, fftbins=True), dtype=float)
-        freqs = np.fft.rfftfreq(n, 1.0 / config.sample_rate_hz)
-        self._keep = np.flatnonzero((freqs >= config.fmin_hz) & (freqs <= config.fmax_hz))
-        if self._keep.size == 0:
-            raise ParameterError(
-                f"parameter frf.fmin_hz/fmax_hz: no line in [{config.fmin_hz}, "
-                f"{config.fmax_hz}] Hz at a spacing of {1.0 / config.segment_s} Hz"
-            )
-        self.freqs_hz: NDArray[np.float64] = np.asarray(freqs[self._keep], dtype=np.float64)
-        # One-sided density scaling (as scipy.signal.csd with scaling="density").
-        self._scale = 2.0 / (config.sample_rate_hz * float(np.sum(self._window**2)))
-        self._overlap_factor = self._welch_overlap_factor()
+        self._seg = WelchSegments(config, 4)  # Q1, Q2, a_l, a_r
+        self._keep = self._seg.keep
+        self.freqs_hz: NDArray[np.float64] = self._seg.freqs_hz
+        self._scale = self._seg.scale
+        self._overlap_factor = self._seg.overlap_factor
         self._lam = config.forgetting_factor
-        self._buf = np.empty((n, 5))
         self.reset()
-
-    def _welch_overlap_factor(self) -> float:
-        """1 + 2 sum_j c_j: variance inflation of overlapped segments (Welch 1967, eq. 7)."""
-        w, n, hop = self._window, self.config.nperseg, self.config.hop
-        e = float(np.sum(w**2))
-        total = 1.0
-        j = 1
-        while j * hop < n:
-            c = float(np.sum(w[: n - j * hop] * w[j * hop :])) / e
-            total += 2.0 * c * c
-            j += 1
-        return total
 
     def reset(self) -> None:
         """Forget everything (averages and the partial segment)."""
@@ -190,7 +167,7 @@ class FrfEstimator:
         self._wsum = 0.0
         self._w2sum = 0.0
         self.segments = 0
-        self._fill = 0
+        self._seg.fill = 0
         self._t_end = math.nan
 
     #: Segments whose spectra overflowed, left out of the averages.
@@ -198,14 +175,12 @@ class FrfEstimator:
 
     def discard_partial(self) -> int:
         """Drop the buffered partial segment (at a gap in the stream); returns samples dropped."""
-        dropped = self._fill
-        self._fill = 0
-        return dropped
+        return self._seg.discard_partial()
 
     @property
     def samples_to_next_segment(self) -> int:
         """Samples still needed to complete the next segment."""
-        return self.config.nperseg - self._fill
+        return self._seg.samples_to_next_segment
 
     def push(self, t: ArrayLike, x: ArrayLike, y: ArrayLike) -> list[float]:
         """Add contiguous samples: ``t`` (n,) [s], ``x`` (n, 2) forces [N], ``y`` (n, 2) [m/s^2].
@@ -225,29 +200,14 @@ class FrfEstimator:
         if not (np.all(np.isfinite(tt)) and np.all(np.isfinite(xx)) and np.all(np.isfinite(yy))):
             raise InputError("frf input: non-finite sample (NaN or inf) in t, forces or outputs")
         done: list[float] = []
-        nper, hop = self.config.nperseg, self.config.hop
-        i = 0
-        while i < n:
-            k = min(n - i, nper - self._fill)
-            sl = slice(self._fill, self._fill + k)
-            self._buf[sl, 0] = tt[i : i + k]
-            self._buf[sl, 1:3] = xx[i : i + k]
-            self._buf[sl, 3:5] = yy[i : i + k]
-            self._fill += k
-            i += k
-            if self._fill == nper:
-                self._process(self._buf[:, 1:5])
-                self._t_end = float(self._buf[-1, 0])
-                done.append(self._t_end)
-                keep = nper - hop
-                if keep > 0:
-                    self._buf[:keep] = self._buf[hop:]
-                self._fill = keep
+        for buf in self._seg.push(tt, xx, yy):
+            self._process(buf[:, 1:5])
+            self._t_end = float(buf[-1, 0])
+            done.append(self._t_end)
         return done
 
     def _process(self, seg: NDArray[np.float64]) -> None:
-        z = sp_detrend(seg, axis=0, type=self.config.detrend) * self._window[:, None]
-        spec = np.fft.rfft(z, axis=0)[self._keep]  # (nf, 4): Q1, Q2, a_l, a_r
+        spec = self._seg.spectrum(seg)  # (nf, 4): Q1, Q2, a_l, a_r
         g = spec[:, :, None] * spec.conj()[:, None, :] * self._scale
         if not math.isfinite(float(np.sum(np.abs(g)))):
             # (Not reached with plausible inputs.) An overflowing segment never enters the
@@ -276,11 +236,7 @@ class FrfEstimator:
     @property
     def averaged_time_s(self) -> float:
         """Data time spanned by the average [s] (capped at memory_s when exponential)."""
-        if self.segments == 0:
-            return 0.0
-        cfg = self.config
-        span = ((self.segments - 1) * cfg.hop + cfg.nperseg) / cfg.sample_rate_hz
-        return span if cfg.averaging == "linear" else min(span, cfg.memory_s)
+        return self._seg.averaged_time_s(self.segments)
 
     def estimate(self) -> FrfEstimate | None:
         """The current estimate, or None before the first complete segment."""

@@ -71,8 +71,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import eigh
 from scipy.optimize import least_squares
-from scipy.signal import detrend as sp_detrend
-from scipy.signal import get_window
 
 from ..config.schema import Param, Schema
 from ..errors import InputError, ParameterError
@@ -91,7 +89,7 @@ from .tracker import (
     sigma_bound_hz,
     window_correlation_factor,
 )
-from .welch import WELCH_NUMBERS, WelchConfig
+from .welch import WELCH_NUMBERS, WelchConfig, WelchSegments
 
 __all__ = [
     "METHODS",
@@ -256,18 +254,6 @@ class OutputSpectrum:
         return np.asarray(0.5 * (a + d) + np.sqrt(0.25 * (a - d) ** 2 + b**2))
 
 
-def _overlap_factor(window: NDArray[np.float64], n: int, hop: int) -> float:
-    """1 + 2 sum_j c_j^2: variance inflation of overlapped Welch segments (Welch 1967)."""
-    e = float(np.sum(window**2))
-    total = 1.0
-    j = 1
-    while j * hop < n:
-        c = float(np.sum(window[: n - j * hop] * window[j * hop :])) / e
-        total += 2.0 * c * c
-        j += 1
-    return total
-
-
 @dataclass
 class _Pending:
     t0: float
@@ -288,21 +274,13 @@ class OutputSpectrumEstimator:
 
     def __init__(self, config: OmaConfig) -> None:
         self.config = config
-        n = config.nperseg
-        self._window = np.asarray(get_window(config.window, n, fftbins=True), dtype=float)
-        freqs = np.fft.rfftfreq(n, 1.0 / config.sample_rate_hz)
-        self._keep = np.flatnonzero((freqs >= config.fmin_hz) & (freqs <= config.fmax_hz))
-        if self._keep.size == 0:
-            raise ParameterError(
-                f"parameter frf.fmin_hz/fmax_hz: no line in [{config.fmin_hz}, "
-                f"{config.fmax_hz}] Hz at a spacing of {1.0 / config.segment_s} Hz"
-            )
-        self.freqs_hz: NDArray[np.float64] = np.asarray(freqs[self._keep], dtype=np.float64)
-        self.df = config.sample_rate_hz / n
-        self._scale = 2.0 / (config.sample_rate_hz * float(np.sum(self._window**2)))
-        self._overlap = _overlap_factor(self._window, n, config.hop)
+        self._seg = WelchSegments(config, 2)  # a_l, a_r
+        self._keep = self._seg.keep
+        self.freqs_hz: NDArray[np.float64] = self._seg.freqs_hz
+        self.df = config.sample_rate_hz / config.nperseg
+        self._scale = self._seg.scale
+        self._overlap = self._seg.overlap_factor
         self._lam = config.forgetting_factor
-        self._buf = np.empty((n, 3))
         #: Called with the end time [s] of each segment right after it was averaged (the
         #: pipeline fits there: the same states whatever the chunking).
         self.on_segment: Callable[[float], None] | None = None
@@ -321,7 +299,7 @@ class OutputSpectrumEstimator:
         self.segments = 0
         self.masked_segments = 0
         self.unknown_speed_segments = 0
-        self._fill = 0
+        self._seg.fill = 0
         self._t_end = math.nan
         self._last_t = -math.inf
         self._pending: list[_Pending] = []
@@ -330,12 +308,11 @@ class OutputSpectrumEstimator:
 
     def discard_partial(self) -> int:
         """Drop the buffered partial segment (at a gap); returns the samples dropped."""
-        dropped, self._fill = self._fill, 0
-        return dropped
+        return self._seg.discard_partial()
 
     @property
     def samples_to_next_segment(self) -> int:
-        return self.config.nperseg - self._fill
+        return self._seg.samples_to_next_segment
 
     @property
     def uses_speed(self) -> bool:
@@ -378,26 +355,10 @@ class OutputSpectrumEstimator:
         if not (np.all(np.isfinite(tt)) and np.all(np.isfinite(yy))):
             raise InputError("output-only input: non-finite sample (NaN or inf) in t or outputs")
         done: list[float] = []
-        nper, hop = self.config.nperseg, self.config.hop
-        i = 0
-        while i < n:
-            k = min(n - i, nper - self._fill)
-            sl = slice(self._fill, self._fill + k)
-            self._buf[sl, 0] = tt[i : i + k]
-            self._buf[sl, 1:3] = yy[i : i + k]
-            self._fill += k
-            i += k
-            if self._fill == nper:
-                seg = self._buf[:, 1:3]
-                z = sp_detrend(seg, axis=0, type=self.config.detrend) * self._window[:, None]
-                spec = np.fft.rfft(z, axis=0)[self._keep]
-                t0, t1 = float(self._buf[0, 0]), float(self._buf[-1, 0])
-                self._pending.append(_Pending(t0, t1, spec))
-                done.append(t1)
-                keep = nper - hop
-                if keep > 0:
-                    self._buf[:keep] = self._buf[hop:]
-                self._fill = keep
+        for buf in self._seg.push(tt, yy):
+            t0, t1 = float(buf[0, 0]), float(buf[-1, 0])
+            self._pending.append(_Pending(t0, t1, self._seg.spectrum(buf[:, 1:3])))
+            done.append(t1)
         if n:
             self._last_t = max(self._last_t, float(tt[-1]))
             self._drain()
@@ -520,11 +481,7 @@ class OutputSpectrumEstimator:
 
     @property
     def averaged_time_s(self) -> float:
-        if self.segments == 0:
-            return 0.0
-        cfg = self.config
-        span = ((self.segments - 1) * cfg.hop + cfg.nperseg) / cfg.sample_rate_hz
-        return span if cfg.averaging == "linear" else min(span, cfg.memory_s)
+        return self._seg.averaged_time_s(self.segments)
 
     def estimate(self) -> OutputSpectrum | None:
         if self.segments == 0:

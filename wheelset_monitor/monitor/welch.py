@@ -3,21 +3,35 @@
 :class:`WelchConfig` holds the segment, overlap, window, averaging, memory, detrend and band
 settings, checks them (errors name ``frf.<field>``) and derives the segment length, the hop and
 the exponential forgetting factor; :class:`~.frf.FrfConfig` and :class:`~.oma.OmaConfig`
-extend it with their own settings.
+extend it with their own settings. :class:`WelchSegments` is the streaming part both
+estimators share: the window, the kept lines, the density scale, Welch's overlap factor, and
+the buffering of a contiguous stream into overlapping segments (bit-identical however the
+stream is chunked).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
+import numpy as np
+from numpy.typing import NDArray
+from scipy.signal import detrend as sp_detrend
 from scipy.signal import get_window
 
 from ..errors import ParameterError
 
-__all__ = ["WELCH_NUMBERS", "Averaging", "Detrend", "WelchConfig", "finite_param"]
+__all__ = [
+    "WELCH_NUMBERS",
+    "Averaging",
+    "Detrend",
+    "WelchConfig",
+    "WelchSegments",
+    "finite_param",
+    "overlap_factor",
+]
 
 Averaging = Literal["exponential", "linear"]
 Detrend = Literal["constant", "linear"]
@@ -115,3 +129,92 @@ class WelchConfig:
             return 1.0
         m = self.memory_s * self.sample_rate_hz / self.hop
         return (m - 1.0) / (m + 1.0)
+
+
+def overlap_factor(window: NDArray[np.float64], n: int, hop: int) -> float:
+    """1 + 2 sum_j c_j^2: variance inflation of overlapped Welch segments (Welch 1967, eq. 7)."""
+    e = float(np.sum(window**2))
+    total = 1.0
+    j = 1
+    while j * hop < n:
+        c = float(np.sum(window[: n - j * hop] * window[j * hop :])) / e
+        total += 2.0 * c * c
+        j += 1
+    return total
+
+
+class WelchSegments:
+    """Segments of a contiguous stream of ``channels`` signals, and their spectra.
+
+    ``window`` (nperseg,), ``keep`` the rfft lines in [fmin_hz, fmax_hz], ``freqs_hz`` theirs,
+    ``scale`` the one-sided density factor (as scipy.signal.csd with scaling="density"),
+    ``overlap_factor``; :meth:`push` buffers samples (column 0 the times) and yields each
+    completed segment; ``fill`` samples of the next one are buffered.
+    """
+
+    def __init__(self, config: WelchConfig, channels: int) -> None:
+        self.config = config
+        n = config.nperseg
+        self.window = np.asarray(get_window(config.window, n, fftbins=True), dtype=float)
+        freqs = np.fft.rfftfreq(n, 1.0 / config.sample_rate_hz)
+        self.keep = np.flatnonzero((freqs >= config.fmin_hz) & (freqs <= config.fmax_hz))
+        if self.keep.size == 0:
+            raise ParameterError(
+                f"parameter frf.fmin_hz/fmax_hz: no line in [{config.fmin_hz}, "
+                f"{config.fmax_hz}] Hz at a spacing of {1.0 / config.segment_s} Hz"
+            )
+        self.freqs_hz: NDArray[np.float64] = np.asarray(freqs[self.keep], dtype=np.float64)
+        self.scale = 2.0 / (config.sample_rate_hz * float(np.sum(self.window**2)))
+        self.overlap_factor = overlap_factor(self.window, n, config.hop)
+        self._buf = np.empty((n, 1 + channels))
+        self.fill = 0
+
+    def discard_partial(self) -> int:
+        """Drop the buffered partial segment (at a gap in the stream); returns samples dropped."""
+        dropped, self.fill = self.fill, 0
+        return dropped
+
+    @property
+    def samples_to_next_segment(self) -> int:
+        """Samples still needed to complete the next segment."""
+        return self.config.nperseg - self.fill
+
+    def push(
+        self, t: NDArray[np.float64], *columns: NDArray[np.float64]
+    ) -> Iterator[NDArray[np.float64]]:
+        """Buffer ``t`` (n,) and the blocks ``columns`` (n, c_k) side by side; yield the buffer
+        (nperseg, 1 + channels) at each completed segment (valid until the next step)."""
+        nper, hop = self.config.nperseg, self.config.hop
+        buf = self._buf
+        n = t.size
+        i = 0
+        while i < n:
+            k = min(n - i, nper - self.fill)
+            rows = slice(self.fill, self.fill + k)
+            buf[rows, 0] = t[i : i + k]
+            c = 1
+            for col in columns:
+                buf[rows, c : c + col.shape[1]] = col[i : i + k]
+                c += col.shape[1]
+            self.fill += k
+            i += k
+            if self.fill == nper:
+                yield buf
+                keep = nper - hop
+                if keep > 0:
+                    buf[:keep] = buf[hop:]
+                self.fill = keep
+
+    def spectrum(self, seg: NDArray[np.float64]) -> NDArray[np.complex128]:
+        """rfft of the detrended, windowed segment (nperseg, c) at the kept lines: (nf, c)."""
+        z = sp_detrend(seg, axis=0, type=self.config.detrend) * self.window[:, None]
+        return np.asarray(np.fft.rfft(z, axis=0)[self.keep])
+
+    def averaged_time_s(self, segments: int) -> float:
+        """Data time spanned by ``segments`` averaged segments [s] (capped at memory_s when
+        exponential)."""
+        if segments == 0:
+            return 0.0
+        cfg = self.config
+        span = ((segments - 1) * cfg.hop + cfg.nperseg) / cfg.sample_rate_hz
+        return span if cfg.averaging == "linear" else min(span, cfg.memory_s)
