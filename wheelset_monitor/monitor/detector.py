@@ -13,10 +13,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, Literal
+from typing import Literal
 
 from .. import status as _status
 from ..errors import ParameterError
+from .welch import finite_param as _num
 
 __all__ = [
     "ERROR",
@@ -35,12 +36,6 @@ BaselineSource = Literal["model", "parameters", "report", "compensated"]
 # The levels are defined once, in wheelset_monitor.status (re-exported here as before).
 OK, WARN, ERROR = _status.OK, _status.WARN, _status.ERROR
 LEVEL_NAMES = _status.LEVEL_NAMES
-
-
-def _num(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ParameterError(f"parameter {name}: expected a finite number, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True)
