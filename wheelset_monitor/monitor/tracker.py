@@ -219,12 +219,13 @@ def _paths(
     return hs[sel], cs[sel], np.mean(est.coherence_sym[sel], axis=1), "symmetric"
 
 
-def _coarse_peak(est: FrfEstimate, prior: ModePrior, cfg: TrackerConfig) -> float | None:
+def _coarse_peak(est: FrfEstimate, centre_hz: float, cfg: TrackerConfig) -> float | None:
+    """The largest interior maximum of I = sum_p |H_p|^2 (3-line smooth) over
+    centre (1 -/+ search_fraction) (also the whirl tracker's: one whirl of a resolved pair,
+    the peak of an unresolved one)."""
     f = est.freqs_hz
-    lo, hi = (
-        prior.frequency_hz * (1 - cfg.search_fraction),
-        prior.frequency_hz * (1 + cfg.search_fraction),
-    )
+    lo = centre_hz * (1 - cfg.search_fraction)
+    hi = centre_hz * (1 + cfg.search_fraction)
     sel = np.flatnonzero((f >= lo) & (f <= hi))
     if sel.size < 5:
         return None
@@ -556,7 +557,7 @@ def fit_mode(
             prior.name, f"no fit: {est.n_averages:.2f} independent averages < "
             f"tracker.min_averages {cfg.min_averages:g} ({est.segments} segments)", est,
         )  # fmt: skip
-    peak = _coarse_peak(est, prior, cfg)
+    peak = _coarse_peak(est, prior.frequency_hz, cfg)
     if peak is None:
         return _failed(prior.name, "no resonance peak inside the search band", est)
     # The accelerance peak of a damped mode sits near f_n; start the fit there.

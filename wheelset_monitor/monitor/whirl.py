@@ -45,6 +45,8 @@ from .tracker import (
     ModePrior,
     ResonanceTracker,
     TrackerConfig,
+    _coarse_peak,
+    _paths,
     fit_mode,
     sigma_bound_hz,
 )
@@ -133,38 +135,6 @@ def _failed(name: str, message: str, est: FrfEstimate | None, pair: WhirlPrior) 
         name, nan, nan, nan, nan, nan, "", (nan, nan), 0, nan, avg, t, False, message,
         speed_mps=pair.speed_mps, ratio=pair.ratio,
     )  # fmt: skip
-
-
-def _paths(
-    est: FrfEstimate, sel: NDArray[np.intp], force_symmetric: bool
-) -> tuple[NDArray[np.complex128], NDArray[np.complex128], NDArray[np.float64], str]:
-    """(H (m, P) accelerance, its error covariance (m, P, P), coherence (m,), source): the four
-    H1 paths where the 2 x 2 FRF is identifiable over ``sel``, else the symmetric FRF."""
-    if not force_symmetric and bool(np.all(est.identifiable[sel])):
-        h, cov = est.h1_as("accelerance")
-        return h[sel], cov[sel], np.mean(est.multiple_coherence[sel], axis=1), "mimo"
-    hs, cs = est.h_sym_as("accelerance")
-    return hs[sel], cs[sel], np.mean(est.coherence_sym[sel], axis=1), "symmetric"
-
-
-def _coarse_peak(est: FrfEstimate, centre_hz: float, cfg: TrackerConfig) -> float | None:
-    """The largest interior maximum of I = sum_p |H_p|^2 (3-line smooth) over
-    centre (1 -/+ search_fraction): one whirl of a resolved pair, the peak of an unresolved one."""
-    f = est.freqs_hz
-    lo = centre_hz * (1 - cfg.search_fraction)
-    hi = centre_hz * (1 + cfg.search_fraction)
-    sel = np.flatnonzero((f >= lo) & (f <= hi))
-    if sel.size < 5:
-        return None
-    h, _, _, _ = _paths(est, sel, False)
-    ind = np.sum(np.abs(h) ** 2, axis=1)
-    if not np.all(np.isfinite(ind)):
-        return None
-    sm = np.convolve(ind, np.ones(3) / 3.0, mode="same")
-    interior = np.flatnonzero((sm[1:-1] > sm[:-2]) & (sm[1:-1] >= sm[2:])) + 1
-    if interior.size == 0:
-        return None
-    return float(f[sel[interior[np.argmax(sm[interior])]]])
 
 
 def _fit_pair(
