@@ -27,6 +27,7 @@ from .schema import Param, Schema, did_you_mean, finite_number
 
 __all__ = [
     "MODEL_PARAMETERS",
+    "QOS_DEPTH",
     "WHEELSET_PARAMETERS",
     "ModelParams",
     "WheelsetParams",
@@ -40,6 +41,18 @@ __all__ = [
     "split_sections",
     "with_changes",
 ]
+
+#: ``qos_depth``: the queue depth of the signal topics (a parameter of both nodes).
+QOS_DEPTH = Param(
+    "qos_depth",
+    10000,
+    "messages",
+    "queue depth of the signal topics",
+    kind="integer",
+    lo=1,
+    hi=1_000_000,
+    read_only=True,
+)
 
 _MASS = "heavier than a locomotive"
 _INERTIA = "beyond any wheel or gear"

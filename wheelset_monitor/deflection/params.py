@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config.params import MODEL_PARAMETERS, WHEELSET_PARAMETERS, split_sections
+from ..config.params import MODEL_PARAMETERS, QOS_DEPTH, WHEELSET_PARAMETERS, split_sections
 from ..config.schema import Param, Schema
 from ..errors import ParameterError, WheelsetMonitorError
 from ..signals.guard import SignalLimits
@@ -174,16 +174,7 @@ PARAMETERS = Schema(
             lo=-(2.0**31),
             hi=2.0**31,
         ),
-        Param(
-            "qos_depth",
-            10000,
-            "messages",
-            "queue depth of the signal topics",
-            kind="integer",
-            lo=1,
-            hi=1_000_000,
-            read_only=True,
-        ),
+        QOS_DEPTH,
     )
 )
 

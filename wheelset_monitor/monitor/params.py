@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config.params import MODEL_PARAMETERS, WHEELSET_PARAMETERS, split_sections
+from ..config.params import MODEL_PARAMETERS, QOS_DEPTH, WHEELSET_PARAMETERS, split_sections
 from ..config.schema import Param, Schema
 from ..errors import ParameterError, WheelsetMonitorError
 from ..model.modal import WheelsetModel
@@ -97,16 +97,7 @@ PARAMETERS = Schema(
             hi=3600.0,
             why_lo="a file write that often costs disk and a core for nothing",
         ),
-        Param(
-            "qos_depth",
-            10000,
-            "messages",
-            "queue depth of the signal topics",
-            kind="integer",
-            lo=1,
-            hi=1_000_000,
-            read_only=True,
-        ),
+        QOS_DEPTH,
     )
 )
 
