@@ -89,7 +89,7 @@ from .tracker import (
     sigma_bound_hz,
     window_correlation_factor,
 )
-from .welch import WELCH_NUMBERS, WelchConfig, WelchSegments
+from .welch import WELCH_FIELDS, WELCH_NUMBERS, WelchConfig, WelchSegments
 
 __all__ = [
     "METHODS",
@@ -955,19 +955,7 @@ def oma_config(
     return OmaConfig(
         sample_rate_hz=sample_rate_hz,
         wheel_radius_m=wheel_radius_m,
-        **{
-            k: welch[k]
-            for k in (
-                "segment_s",
-                "overlap",
-                "window",
-                "averaging",
-                "memory_s",
-                "detrend",
-                "fmin_hz",
-                "fmax_hz",
-            )
-        },
+        **{k: welch[k] for k in WELCH_FIELDS},
         **{k[4:]: v[k] for k in PARAMETERS.names if k.startswith("oma.")},
     )
 

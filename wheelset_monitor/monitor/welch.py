@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Literal
 
 import numpy as np
@@ -24,6 +24,7 @@ from scipy.signal import get_window
 from ..errors import ParameterError
 
 __all__ = [
+    "WELCH_FIELDS",
     "WELCH_NUMBERS",
     "Averaging",
     "Detrend",
@@ -129,6 +130,10 @@ class WelchConfig:
             return 1.0
         m = self.memory_s * self.sample_rate_hz / self.hop
         return (m - 1.0) / (m + 1.0)
+
+
+#: The Welch settings besides the sample rate (``frf.<name>`` parameters), in field order.
+WELCH_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(WelchConfig))[1:]
 
 
 def overlap_factor(window: NDArray[np.float64], n: int, hop: int) -> float:
