@@ -62,7 +62,7 @@ def test_fast_fit_equals_the_finite_difference_fit(
     est = estimates[case]
     prior = ModePrior(f"mode_{mode + 1}", float(FN[mode]), ZETA)
     cfg = TrackerConfig()
-    peak = _coarse_peak(est, prior, cfg)
+    peak = _coarse_peak(est, prior.frequency_hz, cfg)
     assert peak is not None
     kernel = KERNEL if use_kernel else None
     # The first fit from the coarse peak and the refined one from a centre off the peak.
