@@ -254,27 +254,39 @@ class FrfMonitor:
             elif not ratio["verdict"]:
                 level = STALE
             out.append(Status.of("ratio", level, text, ratio["values"]))
-        rejected = self.rejected_total
         pipe = self.pipeline
+        if pipe.rate_mismatch > self._last_mismatch:
+            fine = WARN, "row spacing differs from 1 / sample_rate_hz"
+        else:
+            fine = OK, "ok"
+        self._last_mismatch = pipe.rate_mismatch
+        out.append(self._inputs_status(stale, fine, self.aligner, pipe.input_values()))
+        return out
+
+    def _inputs_status(
+        self,
+        stale: bool,
+        fine: tuple[int, str],
+        aligner: SampleAligner,
+        input_values: dict[str, str],
+    ) -> Status:
+        """``inputs``: no input, malformed messages, rejected samples, else ``fine``."""
+        rejected = self.rejected_total
         if stale:
             level, text = STALE, "no input"
         elif self.malformed and rejected > self._last_rejected:
             level, text = ERROR, "malformed messages"
         elif rejected > self._last_rejected:
             level, text = WARN, f"{rejected - self._last_rejected} samples rejected"
-        elif pipe.rate_mismatch > self._last_mismatch:
-            level, text = WARN, "row spacing differs from 1 / sample_rate_hz"
         else:
-            level, text = OK, "ok"
+            level, text = fine
         self._last_rejected = rejected
-        self._last_mismatch = pipe.rate_mismatch
-        values: list[tuple[str, str]] = list(self.aligner.health.key_values())
-        values.append(("held", str(sum(self.aligner.held.values()))))
-        values += [(f"pipeline.{k}", v) for k, v in pipe.input_values().items()]
+        values: list[tuple[str, str]] = list(aligner.health.key_values())
+        values.append(("held", str(sum(aligner.held.values()))))
+        values += [(f"pipeline.{k}", v) for k, v in input_values.items()]
         values += [(f"malformed.{k}", str(v)) for k, v in sorted(self.malformed.items())]
         values.append(("rejected", str(rejected)))
-        out.append(Status.of("inputs", level, text, values))
-        return out
+        return Status.of("inputs", level, text, values)
 
     def _output_only_statuses(self, now: float) -> list[Status]:
         """The statuses of the output-only method (the same rules; no ``ratio``)."""
@@ -291,22 +303,8 @@ class FrfMonitor:
             elif unusable:
                 level, text = STALE, f"stale: no usable input for {after:g} s; last: {text}"
             out.append(Status.of(st["name"], level, text, st["values"]))
-        rejected = self.rejected_total
-        if stale:
-            level, text = STALE, "no input"
-        elif self.malformed and rejected > self._last_rejected:
-            level, text = ERROR, "malformed messages"
-        elif rejected > self._last_rejected:
-            level, text = WARN, f"{rejected - self._last_rejected} samples rejected"
-        else:
-            level, text = OK, "ok (output-only: accelerations alone)"
-        self._last_rejected = rejected
-        values: list[tuple[str, str]] = list(self.oma_aligner.health.key_values())
-        values.append(("held", str(sum(self.oma_aligner.held.values()))))
-        values += [(f"pipeline.{k}", v) for k, v in oma.input_values().items()]
-        values += [(f"malformed.{k}", str(v)) for k, v in sorted(self.malformed.items())]
-        values.append(("rejected", str(rejected)))
-        out.append(Status.of("inputs", level, text, values))
+        fine = OK, "ok (output-only: accelerations alone)"
+        out.append(self._inputs_status(stale, fine, self.oma_aligner, oma.input_values()))
         return out
 
     def frf_table(self) -> Any:
