@@ -19,7 +19,8 @@ import numpy as np
 
 from ..config.params import MODEL_PARAMETERS, QOS_DEPTH, WHEELSET_PARAMETERS, split_sections
 from ..config.schema import Param, Schema
-from ..errors import ParameterError, WheelsetMonitorError
+from ..errors import ParameterError
+from ..model.base import usable_model
 from ..signals.guard import SignalLimits
 from . import DeflectionOptions, DeflectionPipeline, IntegratorOptions
 
@@ -233,14 +234,8 @@ def build_deflection(settings: DeflectionSettings) -> DeflectionPipeline:
     Values that pass every range but still give no usable model (a numerical failure of the
     modal analysis) raise :class:`ParameterError` with the reason, never another exception.
     """
-    try:
+    with usable_model():
         pipe = DeflectionPipeline(settings.wheelset, settings.model, settings.options)
-    except WheelsetMonitorError:
-        raise
-    except (ArithmeticError, ValueError, MemoryError, np.linalg.LinAlgError) as err:
-        raise ParameterError(
-            f"parameters wheelset.*/model.*: no usable model ({type(err).__name__}: {err})"
-        ) from None
     f = pipe.model.natural_frequencies_hz
     if not np.all(np.isfinite(f)) or not all(math.isfinite(x) for x in pipe.profile_x):
         raise ParameterError(

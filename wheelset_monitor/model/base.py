@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import itertools
 from abc import ABC, abstractmethod
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Literal
@@ -24,7 +26,7 @@ from scipy.linalg import eigh
 from scipy.optimize import brentq
 
 from ..config.params import ModelParams, WheelsetParams
-from ..errors import ParameterError
+from ..errors import ParameterError, WheelsetMonitorError
 
 __all__ = [
     "LOAD_CASES",
@@ -34,6 +36,7 @@ __all__ = [
     "WheelsetModel",
     "load_vector",
     "normalise_modes",
+    "usable_model",
 ]
 
 FrfKind = Literal["receptance", "mobility", "accelerance"]
@@ -48,6 +51,21 @@ LOAD_CASES: dict[str, tuple[float, float]] = {
 
 #: A mode whose participation is below this fraction of the largest is "not excited".
 PARTICIPATION_TOL = 1e-6
+
+
+@contextmanager
+def usable_model() -> Iterator[None]:
+    """Raise a numerical failure inside the block (values that pass every range but give no
+    usable model) as a :class:`ParameterError` naming ``wheelset.*/model.*``; the package's
+    own errors pass unchanged."""
+    try:
+        yield
+    except WheelsetMonitorError:
+        raise
+    except (ArithmeticError, ValueError, MemoryError, np.linalg.LinAlgError) as err:
+        raise ParameterError(
+            f"parameters wheelset.*/model.*: no usable model ({type(err).__name__}: {err})"
+        ) from None
 
 
 def load_vector(load: str | tuple[float, float] | ArrayLike) -> NDArray[np.float64]:

@@ -14,11 +14,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from ..config.params import MODEL_PARAMETERS, QOS_DEPTH, WHEELSET_PARAMETERS, split_sections
 from ..config.schema import Param, Schema
 from ..errors import ParameterError, WheelsetMonitorError
+from ..model.base import usable_model
 from ..model.modal import WheelsetModel
 from .oma import PARAMETERS as OMA_PARAMETERS
 from .oma import OutputOnlyPipeline, oma_config, report_method
@@ -141,14 +140,8 @@ def monitor_settings(
     ws, mp = split_sections(
         {k: v for k, v in values.items() if k.startswith(("wheelset.", "model."))}
     )
-    try:
+    with usable_model():
         params = FrfMonitorParams.from_flat(values, ws, mp, model)
-    except WheelsetMonitorError:
-        raise
-    except (ArithmeticError, ValueError, MemoryError, np.linalg.LinAlgError) as err:
-        raise ParameterError(
-            f"parameters wheelset.*/model.*: no usable model ({type(err).__name__}: {err})"
-        ) from None
     fs = float(values["sample_rate_hz"])
     tol = float(values["align_tolerance_s"]) or 0.25 / fs
     if not tol < 0.5 / fs:
