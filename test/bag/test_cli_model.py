@@ -136,9 +136,9 @@ def test_params_file(capsys, tmp_path):
 
 
 def test_missing_default_config_falls_back_to_the_built_in_defaults(capsys, monkeypatch, tmp_path):
-    import wheelset_monitor.cli.model as cli_model
+    import wheelset_monitor.config.params as params_mod
 
-    monkeypatch.setattr(cli_model, "default_config_path", lambda: tmp_path / "absent.yaml")
+    monkeypatch.setattr(params_mod, "default_config_path", lambda: tmp_path / "absent.yaml")
     rep = run_json(capsys)
     np.testing.assert_allclose(rep["natural_frequencies_hz"], [89.53, 191.33], atol=0.005)
 
@@ -181,7 +181,10 @@ def _error_line(err: str) -> str:
 @pytest.mark.parametrize(
     ("argv", "expected"),
     [
-        (["--set", "wheelset.axle_length=-2"], "wheelset.axle_length: must be > 0, got -2"),
+        (
+            ["--set", "wheelset.axle_length=-2"],
+            "wheelset.axle_length: must be >= 0.3 m (shorter than any rail axle), got -2",
+        ),
         (["--set", "wheelset.gear_position=3"], "wheelset.gear_position: gear off the axle"),
         (["--set", "wheelset.wheel_position=1.2"], "wheelset.wheel_position: wheels overlap"),
         (["--set", "wheelset.density=heavy"], "wheelset.density: expected a number, got 'heavy'"),
@@ -261,7 +264,10 @@ def test_console_script_json():
 @pytest.mark.parametrize(
     ("argv", "expected"),
     [
-        (["--set", "wheelset.axle_diameter=0"], "wheelset.axle_diameter: must be > 0, got 0"),
+        (
+            ["--set", "wheelset.axle_diameter=0"],
+            "wheelset.axle_diameter: must be >= 0.01 m (thinner than any rail axle), got 0",
+        ),
         (["--params", "/nonexistent/params.yaml"], "parameter file /nonexistent/params.yaml"),
         (["--fmin", "200", "--fmax", "100"], "--fmin/--fmax"),
     ],
