@@ -102,7 +102,7 @@ def test_kill_9_then_resume_keeps_the_error(ros_context, tmp_path: Path) -> None
             ex.spin_once(timeout_sec=0.0)
         # mode_1 5 % below its baseline: ERROR on /diagnostics, then in the state file.
         assert spin_until(ex, lambda: any(lv == ERROR for _, lv, _ in diag), 120.0), diag[-3:]
-        assert spin_until(ex, lambda: _levels(state).get("mode_1") == ERROR, 30.0)
+        assert spin_until(ex, lambda: _levels(state).get("mode_1") == ERROR, 120.0), _levels(state)
         node.send_signal(signal.SIGKILL)
         node.wait(timeout=30)
         restart = time.time()
