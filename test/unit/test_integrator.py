@@ -85,12 +85,18 @@ def test_sampled_sinusoids_match_the_continuous_frf(fs, freqs, load):
         _assert_match(got["bending_position"], el, 0.01, 1.0, f"w_el {f} Hz")
 
 
-def test_hold_errors_would_fail_the_same_check():
-    """The check above can fail: a first-order hold is off by several % at 250 Hz, 2 kHz."""
-    f, fs = 250.0, 2000.0
-    x = np.pi * f / fs
-    foh_gain = (np.sin(x) / x) ** 2  # triangle-hold reconstruction of a sampled sinusoid
-    assert abs(foh_gain - 1.0) > 0.04
+def test_the_frf_check_can_fail():
+    """The check above tells a right response from a wrong one: the pipeline's own response
+    at 190 Hz (next to mode_2) fails it against the model's FRF taken 0.5 % higher in
+    frequency, the size of the shift the monitor exists to find."""
+    load = next(iter(LOADS))
+    pipe = DeflectionPipeline(WS, options=DeflectionOptions(profile_interval_s=1.0))
+    got = _tone_response(pipe, 2000.0, 190.0, LOADS[load])
+    right = MODEL.frf([190.0], X3, LOADS[load])[0]
+    _assert_match(got["position"], right, 0.01, 1.0, "right")
+    wrong = MODEL.frf([190.0 * 1.005], X3, LOADS[load])[0]
+    with pytest.raises(AssertionError, match="error"):
+        _assert_match(got["position"], wrong, 0.01, 1.0, "0.5 % off")
 
 
 def _random_forces(n, fs, seed=3, static=0.0):
