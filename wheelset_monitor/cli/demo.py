@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from ..status import LEVEL_NAMES
+
 REPO = Path(__file__).resolve().parents[2]
 NS = "/axle_1"
 STORY = ("commissioning", "later", "shifted")
@@ -223,7 +225,7 @@ def _live_report(live: dict[str, Any]) -> dict[str, Any]:
                 "baseline_source": v["baseline_source"],
                 "shift_hz": num("shift_hz"),
                 "shift_percent": num("shift_percent"),
-                "status": ["OK", "WARN", "ERROR", "STALE"][level],
+                "status": LEVEL_NAMES[level],
             }
         )
     bending = live["rows"][:, 10:13]
@@ -235,7 +237,7 @@ def _live_report(live: dict[str, Any]) -> dict[str, Any]:
         for i, name in enumerate(STATIONS)
     }
     return {
-        "status": ["OK", "WARN", "ERROR", "STALE"][worst],
+        "status": LEVEL_NAMES[worst],
         "modes": modes,
         "deflection": deflection,
         "input": {"duration_s": live["samples"] / 2000.0, "samples": live["samples"]},

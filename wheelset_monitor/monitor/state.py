@@ -29,10 +29,11 @@ from typing import Any
 import numpy as np
 
 from ..errors import ParameterError
+from ..status import LEVEL_NAMES
 from .detector import ModeEstimate, ModeVerdict
 from .whirl import WhirlEstimate
 
-__all__ = ["NODE_ONLY", "fingerprint", "restore_state", "save_state"]
+__all__ = ["NODE_ONLY", "StateFile", "fingerprint", "restore_state", "save_state"]
 
 VERSION = 1
 MAX_BYTES = 64 * 1024 * 1024
@@ -176,8 +177,33 @@ def restore_state(
     pipe.detector.levels.update(levels)
     pipe.estimates, pipe.verdicts = estimates, verdicts
     monitor.forces_seen = bool(meta.get("forces_seen", False)) or monitor.forces_seen
-    raised = ", ".join(f"{k} {('OK', 'WARN', 'ERROR', 'STALE')[v]}" for k, v in levels.items())
+    raised = ", ".join(f"{k} {LEVEL_NAMES[v]}" for k, v in levels.items())
     return True, (
         f"state file {path}: resumed {est.segments} segments up to t = {est._t_end:.3f} s"
         + (f", levels {raised}" if raised else "")
     )
+
+
+class StateFile:
+    """The state file of one monitor as its node uses it (``monitor.state_file``, empty = off;
+    written every ``monitor.state_period_s`` and at shutdown)."""
+
+    def __init__(self, settings: Any) -> None:
+        self.path = str(settings["monitor.state_file"])
+        self.period_s = float(settings["monitor.state_period_s"])
+
+    def resume(self, monitor: Any, settings: Any, now_s: float) -> str:
+        """Restore into ``monitor``; the restored verdicts stand until stale_after_s passes
+        without input from ``now_s`` on. Returns what happened (a log line)."""
+        resumed, text = restore_state(monitor, self.path, settings.wheelset.id, settings.values)
+        if resumed:
+            monitor.mark_input(now_s)
+        return text
+
+    def save(self, monitor: Any, settings: Any) -> str | None:
+        """Write the file now; None, or why it could not be written."""
+        try:
+            save_state(monitor, self.path, settings.wheelset.id, settings.values)
+        except OSError as err:
+            return f"state file {self.path}: cannot be written ({err.strerror})"
+        return None

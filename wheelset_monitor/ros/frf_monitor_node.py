@@ -6,11 +6,9 @@ Subscribes ``contact_force/left|right`` (WrenchStamped, ``wrench.force.z`` [N]),
 ``/diagnostics`` every ``diagnostics_period_s`` (``<node>: mode_1``, ``mode_2``, ``inputs``) and
 ``frf/estimate`` (N x 19, columns FRF_LABELS) every ``frf_period_s`` when it changed.
 Optional conditions: ``temperature`` (sensor_msgs/Temperature [deg C]) and ``vehicle/twist``
-(TwistStamped ``twist.linear.x`` [m/s]), reported with each estimate and used by a compensated
-baseline (docs/baselines.md; then a ``ratio`` status too).
-Processing runs on the samples' stamps; only staleness uses the node's clock. Parameters:
-docs/parameters.md. A thin adapter: the monitor, its parameters and status rules are
-:mod:`wheelset_monitor.monitor`'s, as in the replay.
+(TwistStamped ``twist.linear.x`` [m/s]). Processing runs on the samples' stamps; only staleness
+uses the node's clock. Topics and parameters: docs/interface.md, docs/parameters.md. The monitor,
+its parameters, status rules and state file are :mod:`wheelset_monitor.monitor`'s, as in replay.
 """
 
 from __future__ import annotations
@@ -28,7 +26,7 @@ from std_msgs.msg import Float64MultiArray
 
 from ..errors import InputError
 from ..monitor.params import SCHEMA, MonitorSettings, build_frf_monitor, monitor_settings
-from ..monitor.state import restore_state, save_state
+from ..monitor.state import StateFile
 from ..monitor.status import CHANNELS, FRF_LABELS
 from ..signals import fill_batch_layout, parse_batch, stamp_to_seconds, to_float64_sequence
 from .common import diagnostic_array, signal_qos
@@ -71,32 +69,16 @@ class FrfMonitorNode(Node):
         self.create_subscription(TwistStamped, "vehicle/twist", self._condition("speed"), cond_qos)
         self._diag_timer = self.create_timer(s["diagnostics_period_s"], self._publish_diagnostics)
         self._frf_timer = self.create_timer(s["frf_period_s"], self._publish_frf)
-        self._resume_state()
-
-    # --- the state file (monitor.state_file; monitor.state) -----------------------------------
-    def _resume_state(self) -> None:
-        s = self.params.current
-        self._state_path = str(s["monitor.state_file"])
-        if not self._state_path:
-            return
-        resumed, text = restore_state(self.monitor, self._state_path, s.wheelset.id, s.values)
-        if resumed:  # the restored verdicts stand until stale_after_s without input
-            self.monitor.mark_input(self.get_clock().now().nanoseconds * 1e-9)
-        self.get_logger().info(text)
-        self._state_timer = self.create_timer(s["monitor.state_period_s"], self.save_state)
+        self._state = StateFile(s)
+        if self._state.path:
+            now_s = self.get_clock().now().nanoseconds * 1e-9
+            self.get_logger().info(self._state.resume(self.monitor, s, now_s))
+            self._state_timer = self.create_timer(self._state.period_s, self.save_state)
 
     def save_state(self) -> None:
         """Write the state file now (periodically, and when the node is destroyed)."""
-        if not self._state_path:
-            return
-        s = self.params.current
-        try:
-            save_state(self.monitor, self._state_path, s.wheelset.id, s.values)
-        except OSError as err:
-            self.get_logger().error(
-                f"state file {self._state_path}: cannot be written ({err.strerror})",
-                throttle_duration_sec=10.0,
-            )
+        if self._state.path and (err := self._state.save(self.monitor, self.params.current)):
+            self.get_logger().error(err, throttle_duration_sec=10.0)
 
     def destroy_node(self) -> None:
         self.save_state()
@@ -110,10 +92,6 @@ class FrfMonitorNode(Node):
     @property
     def aligner(self) -> Any:
         return self.monitor.aligner
-
-    @property
-    def malformed(self) -> dict[str, int]:
-        return self.monitor.malformed
 
     def _apply(self, s: MonitorSettings) -> None:
         """An accepted runtime change: a new pipeline and aligner (averages restart)."""
