@@ -135,3 +135,26 @@ def spin_until(
             return False
         executor.spin_once(timeout_sec=step_s)
     return True
+
+
+def deliver_probe(
+    executor: Any,
+    send: Callable[[int], None],
+    received: Callable[[], bool],
+    timeout_s: float = 90.0,
+    retry_s: float = 2.0,
+) -> int:
+    """Send probe ``k`` = 0, 1, ... every ``retry_s`` s (spinning between) until ``received()``.
+
+    Discovery is not symmetric: a publisher can see a subscription in another process before
+    that subscription has matched the publisher, and a reliable volatile reader drops what it is
+    sent before then. A test that must lose nothing first proves the path with a probe the far
+    side reports. Returns the number of probes sent; fails the test after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    k = 0
+    while time.monotonic() < deadline:
+        send(k)
+        k += 1
+        if spin_until(executor, received, min(retry_s, max(deadline - time.monotonic(), 0.0))):
+            return k
+    raise AssertionError(f"no probe arrived in {timeout_s:.0f} s ({k} sent)")

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from helpers import spin_until, wheelset_monitor_cmd
+from helpers import deliver_probe, spin_until, wheelset_monitor_cmd
 
 pytest.importorskip("rclpy")
 
@@ -56,17 +56,28 @@ def test_two_wheelsets_in_one_process(ros_context: Any, tmp_path: Path, sig: int
             return expected <= have and all(p.get_subscription_count() > 0 for p in pubs.values())
 
         assert spin_until(executor, all_nodes, 120.0), proc.poll()
-        t = np.arange(200) / 2000.0
-        for k, pub in enumerate(pubs.values()):
-            msg = Float64MultiArray()
-            fill_batch_layout(msg, t.size, "t,left,right")
-            q = np.full(t.size, 1.0e5 * (k + 1))
-            msg.data = batch_data(t, q, q).tolist()
-            pub.publish(msg)
 
-        def rows(ns: str) -> int:
-            return sum(len(m.data) // 19 for m in got[ns])
+        def send(t: np.ndarray) -> None:
+            for k, pub in enumerate(pubs.values()):
+                msg = Float64MultiArray()
+                fill_batch_layout(msg, t.size, "t,left,right")
+                q = np.full(t.size, 1.0e5 * (k + 1))
+                msg.data = batch_data(t, q, q).tolist()
+                pub.publish(msg)
 
+        def rows(ns: str) -> int:  # output rows of the data proper (the probes are before 10 s)
+            return sum(
+                int(np.count_nonzero(np.asarray(m.data).reshape(-1, 19)[:, 0] >= 10.0))
+                for m in got[ns]
+            )
+
+        # One-row probes at t = 0, 0.5 ms, ... until both axles answered one; the data at 10 s.
+        deliver_probe(
+            executor,
+            lambda k: send(np.array([k * 0.0005])),
+            lambda: all(len(b) > 0 for b in got.values()),
+        )
+        send(10.0 + np.arange(200) / 2000.0)
         assert spin_until(
             executor, lambda: rows("/axle_1") >= 200 and rows("/axle_2") >= 200, 60.0
         )

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import RUN_NS, spin_until
+from helpers import RUN_NS, deliver_probe, spin_until
 
 from wheelset_monitor.config.params import WheelsetParams
 from wheelset_monitor.model.modal import AssumedModesModel
@@ -71,9 +71,13 @@ def test_kill_9_then_resume_keeps_the_error(ros_context, tmp_path: Path) -> None
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(peer)
     diag: list[tuple[float, int, str]] = []  # (stamp, level of mode_1, message)
+    rows = [0]  # the node's accepted rows (its inputs status)
 
     def on_diag(msg: DiagnosticArray) -> None:
         for st in msg.status:
+            if st.name == f"{NS}/frf_monitor: inputs":
+                kv = {v.key: v.value for v in st.values}
+                rows[0] = max(rows[0], int(kv.get("pipeline.rows", "0")))
             if st.name == f"{NS}/frf_monitor: mode_1":
                 stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
                 diag.append((stamp, level_int(st.level), st.message))
@@ -92,13 +96,19 @@ def test_kill_9_then_resume_keeps_the_error(ros_context, tmp_path: Path) -> None
         run = simulate(
             AssumedModesModel(WS), SimulationSpec(duration_s=20.0, seed=3), kinematics=False
         )
-        for i in range(0, run.t.size, 1000):
+
+        def send(i: int) -> None:
             s = slice(i, i + 1000)
             for pub, v in ((pub_f, run.forces[s]), (pub_a, run.accelerations[s])):
                 msg = Float64MultiArray()
                 fill_batch_layout(msg, v.shape[0], "t,left,right")
                 msg.data = batch_data(run.t[s], v[:, 0], v[:, 1]).tolist()
                 pub.publish(msg)
+
+        # The first batch until the node counts its rows (a resent one is rejected as a repeat).
+        deliver_probe(ex, lambda _k: send(0), lambda: rows[0] > 0)
+        for i in range(1000, run.t.size, 1000):
+            send(i)
             ex.spin_once(timeout_sec=0.0)
         # mode_1 5 % below its baseline: ERROR on /diagnostics, then in the state file.
         assert spin_until(ex, lambda: any(lv == ERROR for _, lv, _ in diag), 120.0), diag[-3:]
