@@ -56,3 +56,27 @@ def test_every_verb_says_when_it_falls_back(
 def test_no_fallback_line_when_the_config_is_found(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["model"]) == 0
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("node", ["deflection", "frf_monitor"])
+def test_a_node_without_a_parameter_file_runs_the_shipped_values(node: str) -> None:
+    """The nodes declare their parameters from the schema; replay and the fleet read the
+    shipped file. Every value of the file equals the schema default, so a node started without
+    ``--params-file`` (e.g. from a colcon install) runs what replay runs on the same data."""
+    from wheelset_monitor.deflection.params import SCHEMA as DEFLECTION
+    from wheelset_monitor.monitor.params import SCHEMA as MONITOR
+
+    schema = DEFLECTION if node == "deflection" else MONITOR
+    flat = params.default_parameters(node)
+    assert flat, "the shipped file has no values for this node"
+    differ = {
+        k: (v, schema[k].default)
+        for k, v in flat.items()
+        if (list(v) if isinstance(v, (list, tuple)) else v)
+        != (
+            list(schema[k].default)
+            if isinstance(schema[k].default, (list, tuple))
+            else schema[k].default
+        )
+    }
+    assert differ == {}

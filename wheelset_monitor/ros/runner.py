@@ -182,7 +182,7 @@ def run_node(
                     f"error: cannot create the node{given}: {_one_line(str(err))}", file=sys.stderr
                 )
                 return 1
-        files = ", ".join(params_files(argv)) or "none (built-in defaults)"
+        files = ", ".join(params_files(argv)) or "none (defaults = wheelset_060ea.yaml)"
         wheelset = node.get_parameter("wheelset.id").value
         node.get_logger().info(
             f"started: namespace {node.get_namespace()}, parameters file {files}, wheelset "
