@@ -407,6 +407,67 @@ def test_killed_worker_work_is_retried(
             assert _close(r[col], want[col]), (col, r, want)
 
 
+def _set_allowed_failures(cluster: Cluster, n: int) -> int:
+    """Set the running scheduler's ``allowed_failures``; returns the value it had."""
+
+    def swap(dask_scheduler: Any, n: int = n) -> int:
+        old = int(dask_scheduler.allowed_failures)
+        dask_scheduler.allowed_failures = n
+        return old
+
+    return int(cluster.client.run_on_scheduler(swap))
+
+
+def test_a_run_whose_workers_keep_dying_is_a_lost_row(
+    bags: dict[str, Path], cluster: Cluster, tmp_path: Path
+) -> None:
+    """More worker deaths on one run than the scheduler's allowed_failures (0 here, 3 by
+    default; the fleet's retries are for errors a task raises, not for deaths): the run becomes
+    a FAILED row 'lost on the cluster' naming the bag, and the fleet exits 1 with one error line.
+    A real SIGKILL of the worker that processes it."""
+    out = tmp_path / "out"
+    cmd = [*wheelset_monitor_cmd(), "fleet", str(bags["a1_d2"]), "-o", str(out), "--no-plots"]
+    cmd += ["--scheduler", cluster.address, *SETS]
+    old = _set_allowed_failures(cluster, 0)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=_env())
+    kills: list[int] = []
+    try:
+        deadline = time.monotonic() + 2 * WAIT_S
+        while time.monotonic() < deadline and proc.poll() is None:
+            busy = [w for w, keys in cluster.client.processing().items() if keys]
+            # a worker just killed is listed until the scheduler notices: skip it
+            pids = (
+                cluster.client.run(os.getpid, workers=busy[:1], on_error="ignore") if busy else {}
+            )
+            if pids:
+                pid = next(iter(pids.values()))
+                if pid not in kills:
+                    os.kill(pid, signal.SIGKILL)
+                    kills.append(pid)
+                    continue
+            time.sleep(0.02)  # a bounded poll of the scheduler's state
+        _stdout, stderr = proc.communicate(timeout=240)
+    finally:
+        _set_allowed_failures(cluster, old)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    text = stderr.decode()
+    assert proc.returncode == 1, text
+    assert len(kills) == 1, kills  # allowed_failures 0: the first death loses the run
+    errors = [ln for ln in text.splitlines() if ln.startswith("error:")]
+    assert len(errors) == 1, text
+    assert "Traceback" not in text
+    got = read_parquet(out / "results.parquet")
+    assert len(got) == 1  # the bag's one axle: a FAILED row naming the cause
+    for r in got:
+        assert r["status"] == "FAILED", r
+        assert "lost on the cluster" in r["error"], r
+        assert "KilledWorker" in r["error"], r
+        assert str(bags["a1_d2"]) in r["error"], r
+    cluster.wait_for_workers(2)  # the nannies restarted the killed workers
+
+
 def test_local_cluster_memory_limit_and_workers(
     bags: dict[str, Path],
     first: tuple[Path, subprocess.CompletedProcess[str], list[dict[str, Any]]],
