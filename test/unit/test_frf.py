@@ -10,7 +10,7 @@ from wheelset_monitor.config.params import WheelsetParams
 from wheelset_monitor.errors import InputError, ParameterError
 from wheelset_monitor.model.modal import AssumedModesModel
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
-from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimator, kind_factor
+from wheelset_monitor.monitor.frf import LINE_FIELDS, FrfConfig, FrfEstimator, kind_factor
 
 MODEL = AssumedModesModel(WheelsetParams())
 WHEELS = [MODEL.wheelset.left_wheel_x, MODEL.wheelset.right_wheel_x]
@@ -191,3 +191,21 @@ def test_bad_config_names_the_parameter(kwargs, match):
     base = {"sample_rate_hz": 2000.0} | kwargs
     with pytest.raises(ParameterError, match=match):
         FrfConfig(**base)
+
+
+def test_lines_asked_for_are_the_whole_estimate_bit_for_bit(run60):
+    """The fits read only their bands (FrfEstimate.at): lines computed piecemeal, in any
+    order and with repeats, equal the whole band's computation exactly, also where Gxx is
+    singular (identical forces: H1 NaN, the symmetric FRF finite)."""
+    same = simulate(MODEL, SimulationSpec(duration_s=20.0, seed=4, force_correlation=1.0),
+                    kinematics=False)  # fmt: skip
+    for run in (run60, same):
+        whole, parts = _linear(run), _linear(run)
+        nf = whole.freqs_hz.size
+        rng = np.random.default_rng(1)
+        for sel in (np.arange(300, 420), np.arange(350, 380), rng.choice(nf, 200)):
+            for name in LINE_FIELDS:
+                np.testing.assert_array_equal(parts.at(name, sel), getattr(whole, name)[sel])
+        for name in LINE_FIELDS:  # the rest of the lines on first full read
+            np.testing.assert_array_equal(getattr(parts, name), getattr(whole, name))
+    assert not np.any(_linear(same).identifiable)

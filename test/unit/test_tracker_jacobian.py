@@ -95,7 +95,7 @@ def test_the_analytic_jacobian_is_the_derivative_of_the_residual(
     import wheelset_monitor.monitor.tracker as tr
 
     captured: dict[str, object] = {}
-    real_ls = tr.least_squares
+    real_ls, real_lm = tr.least_squares, tr.leastsq
 
     def spy(fun, x0, **kw):  # type: ignore[no-untyped-def]
         captured.setdefault("fun" if callable(kw["jac"]) else "ref", fun)
@@ -103,14 +103,19 @@ def test_the_analytic_jacobian_is_the_derivative_of_the_residual(
             captured["jac"] = kw["jac"]
         return real_ls(fun, x0, **kw)
 
+    def spy_lm(fun, x0, Dfun, **kw):  # type: ignore[no-untyped-def]
+        captured.setdefault("fun", fun)
+        captured.setdefault("jac", Dfun)
+        return real_lm(fun, x0, Dfun=Dfun, **kw)
+
     est = estimates["20s-0dB"]
     args = (est, "mode_1", float(FN[0]), ZETA, TrackerConfig(), WF, False, KERNEL)
-    tr.least_squares = spy
+    tr.least_squares, tr.leastsq = spy, spy_lm
     try:
         _fit_band(*args)
         _fit_band(*args, reference=True)
     finally:
-        tr.least_squares = real_ls
+        tr.least_squares, tr.leastsq = real_ls, real_lm
     fun, jac, ref = captured["fun"], captured["jac"], captured["ref"]
     for theta in (np.array([FN[0] * 0.99, 0.015]), np.array([FN[0] * 1.01, 0.03])):
         r_new = fun(theta)  # type: ignore[operator]

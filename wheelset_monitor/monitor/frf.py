@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -41,7 +42,7 @@ from ..errors import InputError, ParameterError
 from ..model.modal import FrfKind
 from .welch import WELCH_NUMBERS, WelchConfig, WelchSegments
 
-__all__ = ["FrfConfig", "FrfEstimate", "FrfEstimator", "kind_factor"]
+__all__ = ["LINE_FIELDS", "FrfConfig", "FrfEstimate", "FrfEstimator", "kind_factor"]
 
 
 @dataclass(frozen=True)
@@ -90,7 +91,70 @@ def kind_factor(freqs_hz: ArrayLike, kind: FrfKind) -> NDArray[np.complex128]:
     raise ParameterError(f"FRF kind {kind!r}: expected receptance, mobility or accelerance")
 
 
-@dataclass(frozen=True)
+#: The per-line fields of :class:`FrfEstimate`, in its documented order.
+LINE_FIELDS: tuple[str, ...] = (
+    "h1", "h2", "coherence", "multiple_coherence", "input_coherence", "condition",
+    "identifiable", "var_h1", "cov_h1", "h_sym", "coherence_sym", "var_sym", "cov_sym",
+)  # fmt: skip
+
+
+def _line_estimates(
+    g: NDArray[np.complex128], n_d: float, max_condition: float
+) -> dict[str, NDArray[Any]]:
+    """The per-line fields of :class:`FrfEstimate` from averaged spectral matrices g (n, 4, 4)
+    (Q1, Q2, a_l, a_r). Every line is computed on its own (stacked LAPACK calls and
+    elementwise operations), so a subset of lines gives the same numbers, bit for bit, as the
+    whole band."""
+    gxx, gyx, gyy = g[:, 0:2, 0:2], g[:, 2:4, 0:2], g[:, 2:4, 2:4]
+    pxx = np.real(np.einsum("fii->fi", gxx))
+    pyy = np.real(np.einsum("fii->fi", gyy))
+    tiny = np.finfo(float).tiny
+    eig = np.linalg.eigvalsh(gxx)  # ascending, (nf, 2)
+    with np.errstate(over="ignore", divide="ignore"):
+        cond = np.where(eig[:, 0] > tiny, eig[:, 1] / np.maximum(eig[:, 0], tiny), np.inf)
+    ok = cond <= max_condition
+    input_coh = np.abs(gxx[:, 0, 1]) ** 2 / np.maximum(pxx[:, 0] * pxx[:, 1], tiny)
+    coh = np.abs(gyx) ** 2 / np.maximum(pyy[:, :, None] * pxx[:, None, :], tiny)
+    nf = g.shape[0]
+    h1 = np.full((nf, 2, 2), np.nan + 0j)
+    h2 = np.full((nf, 2, 2), np.nan + 0j)
+    mcoh = np.full((nf, 2), np.nan)
+    var = np.full((nf, 2, 2), np.nan)
+    cov = np.full((nf, 4, 4), np.nan + 0j)
+    if np.any(ok):
+        inv = np.linalg.inv(gxx[ok])
+        h = gyx[ok] @ inv
+        h1[ok] = h
+        gxy = np.conj(np.swapaxes(gyx[ok], 1, 2))
+        det = np.abs(np.linalg.det(gxy))
+        good = det > tiny
+        h2_ok = np.full(h.shape, np.nan + 0j)
+        if np.any(good):
+            h2_ok[good] = gyy[ok][good] @ np.linalg.inv(gxy[good])
+        h2[ok] = h2_ok
+        explained = np.real(np.einsum("fij,fji->fi", h, gxy))
+        m = np.clip(explained / np.maximum(pyy[ok], tiny), 0.0, 1.0)
+        mcoh[ok] = m
+        gnn = gyy[ok] - h @ gxy  # residual output spectral matrix (nf, 2, 2)
+        c = np.einsum("fik,flj->fijkl", gnn, inv) / max(n_d, 1.0)
+        cov[ok] = c.reshape(-1, 4, 4)
+        var[ok] = np.real(np.einsum("fijij->fij", c))
+    guu = 0.25 * (pxx[:, 0] + pxx[:, 1] + 2.0 * np.real(gxx[:, 0, 1]))
+    gyu = 0.5 * (gyx[:, :, 0] + gyx[:, :, 1])
+    guu_safe = np.maximum(guu, tiny)
+    h_sym = gyu / guu_safe[:, None]
+    coh_sym = np.clip(np.abs(gyu) ** 2 / np.maximum(guu[:, None] * pyy, tiny), 0.0, 1.0)
+    gnn_sym = gyy - gyu[:, :, None] * gyu.conj()[:, None, :] / guu_safe[:, None, None]
+    cov_sym = gnn_sym / guu_safe[:, None, None] / max(n_d, 1.0)
+    var_sym = np.real(np.einsum("fii->fi", cov_sym))
+    return {
+        "h1": h1, "h2": h2, "coherence": coh, "multiple_coherence": mcoh,
+        "input_coherence": input_coh, "condition": cond, "identifiable": ok, "var_h1": var,
+        "cov_h1": cov, "h_sym": h_sym, "coherence_sym": coh_sym, "var_sym": var_sym,
+        "cov_sym": cov_sym,
+    }  # fmt: skip
+
+
 class FrfEstimate:
     """The current estimate, in accelerance [m/s^2/N] (see :meth:`h1_as` for other forms).
 
@@ -109,26 +173,117 @@ class FrfEstimate:
     - ``n_averages``: independent averages n_d (overlap-corrected), ``segments``: segments used,
       ``averaged_time_s`` [s]: data time the average spans (linear) or its memory (exponential),
       ``t_end`` [s]: time of the last sample of the newest segment.
+
+    The per-line fields are computed when first read, and :meth:`lines` computes only the
+    lines asked for (the resonance fits read about 400 of 2000): the numbers are the same,
+    bit for bit, however the lines were asked for.
     """
 
     freqs_hz: NDArray[np.float64]
-    h1: NDArray[np.complex128]
-    h2: NDArray[np.complex128]
-    coherence: NDArray[np.float64]
-    multiple_coherence: NDArray[np.float64]
-    input_coherence: NDArray[np.float64]
-    condition: NDArray[np.float64]
-    identifiable: NDArray[np.bool_]
-    var_h1: NDArray[np.float64]
-    cov_h1: NDArray[np.complex128]
-    h_sym: NDArray[np.complex128]
-    coherence_sym: NDArray[np.float64]
-    var_sym: NDArray[np.float64]
-    cov_sym: NDArray[np.complex128]
     n_averages: float
     segments: int
     averaged_time_s: float
     t_end: float
+
+    def __init__(
+        self,
+        freqs_hz: NDArray[np.float64],
+        g: NDArray[np.complex128],
+        n_averages: float,
+        segments: int,
+        averaged_time_s: float,
+        t_end: float,
+        max_condition: float,
+    ) -> None:
+        self.freqs_hz = freqs_hz
+        self.n_averages = n_averages
+        self.segments = segments
+        self.averaged_time_s = averaged_time_s
+        self.t_end = t_end
+        self._g = g  # averaged spectral matrices (nf, 4, 4), owned by this estimate
+        self._max_condition = max_condition
+        self._done = np.zeros(freqs_hz.size, dtype=bool)
+        self._all = False
+        self._arrays: dict[str, NDArray[Any]] = {}
+
+    def lines(self, sel: NDArray[np.intp]) -> None:
+        """Compute the per-line fields at the line indices ``sel`` (if not done yet)."""
+        if self._all:
+            return
+        need = sel[~self._done[sel]]
+        if need.size == 0:
+            return
+        part = _line_estimates(self._g[need], self.n_averages, self._max_condition)
+        if not self._arrays:
+            nf = self.freqs_hz.size
+            self._arrays = {k: np.empty((nf, *v.shape[1:]), v.dtype) for k, v in part.items()}
+        for k, v in part.items():
+            self._arrays[k][need] = v
+        self._done[need] = True
+
+    def _field(self, name: str) -> NDArray[Any]:
+        if not self._all:
+            self.lines(np.arange(self.freqs_hz.size))
+            self._all = True
+        return self._arrays[name]
+
+    def at(self, name: str, sel: NDArray[np.intp]) -> NDArray[Any]:
+        """Field ``name`` (one of :data:`LINE_FIELDS`) at the lines ``sel``, computing only
+        those."""
+        self.lines(sel)
+        return self._arrays[name][sel]
+
+    @property
+    def h1(self) -> NDArray[np.complex128]:
+        return self._field("h1")
+
+    @property
+    def h2(self) -> NDArray[np.complex128]:
+        return self._field("h2")
+
+    @property
+    def coherence(self) -> NDArray[np.float64]:
+        return self._field("coherence")
+
+    @property
+    def multiple_coherence(self) -> NDArray[np.float64]:
+        return self._field("multiple_coherence")
+
+    @property
+    def input_coherence(self) -> NDArray[np.float64]:
+        return self._field("input_coherence")
+
+    @property
+    def condition(self) -> NDArray[np.float64]:
+        return self._field("condition")
+
+    @property
+    def identifiable(self) -> NDArray[np.bool_]:
+        return self._field("identifiable")
+
+    @property
+    def var_h1(self) -> NDArray[np.float64]:
+        return self._field("var_h1")
+
+    @property
+    def cov_h1(self) -> NDArray[np.complex128]:
+        return self._field("cov_h1")
+
+    @property
+    def h_sym(self) -> NDArray[np.complex128]:
+        return self._field("h_sym")
+
+    @property
+    def coherence_sym(self) -> NDArray[np.float64]:
+        return self._field("coherence_sym")
+
+    @property
+    def var_sym(self) -> NDArray[np.float64]:
+        return self._field("var_sym")
+
+    @property
+    def cov_sym(self) -> NDArray[np.complex128]:
+        return self._field("cov_sym")
 
     def h1_as(self, kind: FrfKind) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
         """(vec H1 (nf, 4), cov_h1 (nf, 4, 4)) in ``kind`` form."""
@@ -163,7 +318,7 @@ class FrfEstimator:
     def reset(self) -> None:
         """Forget everything (averages and the partial segment)."""
         nf = self._keep.size
-        self._g = np.zeros((nf, 4, 4), dtype=complex)
+        self._g: NDArray[np.complex128] = np.zeros((nf, 4, 4), dtype=complex)
         self._wsum = 0.0
         self._w2sum = 0.0
         self.segments = 0
@@ -239,70 +394,16 @@ class FrfEstimator:
         return self._seg.averaged_time_s(self.segments)
 
     def estimate(self) -> FrfEstimate | None:
-        """The current estimate, or None before the first complete segment."""
+        """The current estimate, or None before the first complete segment (its per-line
+        fields are computed when read)."""
         if self.segments == 0:
             return None
-        g = self._g / self._wsum
-        gxx, gyx, gyy = g[:, 0:2, 0:2], g[:, 2:4, 0:2], g[:, 2:4, 2:4]
-        pxx = np.real(np.einsum("fii->fi", gxx))
-        pyy = np.real(np.einsum("fii->fi", gyy))
-        tiny = np.finfo(float).tiny
-        eig = np.linalg.eigvalsh(gxx)  # ascending, (nf, 2)
-        with np.errstate(over="ignore", divide="ignore"):
-            cond = np.where(eig[:, 0] > tiny, eig[:, 1] / np.maximum(eig[:, 0], tiny), np.inf)
-        ok = cond <= self.config.max_condition
-        input_coh = np.abs(gxx[:, 0, 1]) ** 2 / np.maximum(pxx[:, 0] * pxx[:, 1], tiny)
-        coh = np.abs(gyx) ** 2 / np.maximum(pyy[:, :, None] * pxx[:, None, :], tiny)
-        nf = self.freqs_hz.size
-        h1 = np.full((nf, 2, 2), np.nan + 0j)
-        h2 = np.full((nf, 2, 2), np.nan + 0j)
-        mcoh = np.full((nf, 2), np.nan)
-        var = np.full((nf, 2, 2), np.nan)
-        cov = np.full((nf, 4, 4), np.nan + 0j)
-        n_d = self.n_averages
-        if np.any(ok):
-            inv = np.linalg.inv(gxx[ok])
-            h = gyx[ok] @ inv
-            h1[ok] = h
-            gxy = np.conj(np.swapaxes(gyx[ok], 1, 2))
-            det = np.abs(np.linalg.det(gxy))
-            good = det > tiny
-            h2_ok = np.full(h.shape, np.nan + 0j)
-            if np.any(good):
-                h2_ok[good] = gyy[ok][good] @ np.linalg.inv(gxy[good])
-            h2[ok] = h2_ok
-            explained = np.real(np.einsum("fij,fji->fi", h, gxy))
-            m = np.clip(explained / np.maximum(pyy[ok], tiny), 0.0, 1.0)
-            mcoh[ok] = m
-            gnn = gyy[ok] - h @ gxy  # residual output spectral matrix (nf, 2, 2)
-            c = np.einsum("fik,flj->fijkl", gnn, inv) / max(n_d, 1.0)
-            cov[ok] = c.reshape(-1, 4, 4)
-            var[ok] = np.real(np.einsum("fijij->fij", c))
-        guu = 0.25 * (pxx[:, 0] + pxx[:, 1] + 2.0 * np.real(gxx[:, 0, 1]))
-        gyu = 0.5 * (gyx[:, :, 0] + gyx[:, :, 1])
-        guu_safe = np.maximum(guu, tiny)
-        h_sym = gyu / guu_safe[:, None]
-        coh_sym = np.clip(np.abs(gyu) ** 2 / np.maximum(guu[:, None] * pyy, tiny), 0.0, 1.0)
-        gnn_sym = gyy - gyu[:, :, None] * gyu.conj()[:, None, :] / guu_safe[:, None, None]
-        cov_sym = gnn_sym / guu_safe[:, None, None] / max(n_d, 1.0)
-        var_sym = np.real(np.einsum("fii->fi", cov_sym))
         return FrfEstimate(
-            freqs_hz=self.freqs_hz,
-            h1=h1,
-            h2=h2,
-            coherence=coh,
-            multiple_coherence=mcoh,
-            input_coherence=input_coh,
-            condition=cond,
-            identifiable=ok,
-            var_h1=var,
-            cov_h1=cov,
-            h_sym=h_sym,
-            coherence_sym=coh_sym,
-            var_sym=var_sym,
-            cov_sym=cov_sym,
-            n_averages=n_d,
-            segments=self.segments,
-            averaged_time_s=self.averaged_time_s,
-            t_end=self._t_end,
+            self.freqs_hz,
+            self._g / self._wsum,
+            self.n_averages,
+            self.segments,
+            self.averaged_time_s,
+            self._t_end,
+            self.config.max_condition,
         )

@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, leastsq
 from scipy.signal import get_window
 
 from ..errors import ParameterError
@@ -211,12 +211,13 @@ def _paths(
     est: FrfEstimate, sel: NDArray[np.intp], force_symmetric: bool
 ) -> tuple[NDArray[np.complex128], NDArray[np.complex128], NDArray[np.float64], str]:
     """(H (m, P) accelerance, its error covariance (m, P, P), coherence (m,), source)."""
-    if not force_symmetric and bool(np.all(est.identifiable[sel])):
-        h, cov = est.h1_as("accelerance")
-        coh = np.mean(est.multiple_coherence[sel], axis=1)
-        return h[sel], cov[sel], coh, "mimo"
-    hs, cs = est.h_sym_as("accelerance")
-    return hs[sel], cs[sel], np.mean(est.coherence_sym[sel], axis=1), "symmetric"
+    # Only the lines of ``sel`` are computed (FrfEstimate.at); in accelerance, as estimated.
+    if not force_symmetric and bool(np.all(est.at("identifiable", sel))):
+        h = est.at("h1", sel).reshape(-1, 4)
+        coh = np.mean(est.at("multiple_coherence", sel), axis=1)
+        return h, est.at("cov_h1", sel), coh, "mimo"
+    hs, cs = est.at("h_sym", sel), est.at("cov_sym", sel)
+    return hs, cs, np.mean(est.at("coherence_sym", sel), axis=1), "symmetric"
 
 
 def _coarse_peak(est: FrfEstimate, centre_hz: float, cfg: TrackerConfig) -> float | None:
@@ -252,11 +253,13 @@ def _fit_band(
     force_symmetric: bool,
     kernel: LeakageKernel | None = None,
     reference: bool = False,
+    start: tuple[float, float] | None = None,
 ) -> ModeEstimate:
     """Fit one mode over the band centred on ``centre_hz``. ``reference``: the dense real
     residual with scipy's finite-difference Jacobian (the former path, for the tests);
     otherwise the same residual from the per-line normal equations with the exact
-    Golub-Pereyra Jacobian (:class:`_VarPro`)."""
+    Golub-Pereyra Jacobian (:class:`_VarPro`). ``start``: (f [Hz], zeta) to start the
+    iterations from (default: the band's centre and ``zeta0``)."""
     f = est.freqs_hz
     half = cfg.fit_halfwidth * zeta0 * centre_hz
     band = (centre_hz - half, centre_hz + half)
@@ -307,7 +310,7 @@ def _fit_band(
         sol = np.linalg.solve(a_mat.T @ a_mat, a_mat.T @ rhs)
         return np.asarray(rhs - a_mat @ sol)
 
-    x0 = np.array([centre_hz, zeta0])
+    x0 = np.array([centre_hz, zeta0] if start is None else start)
     lo_b = np.array([band[0] + 0.25 * half, 1e-4])
     hi_b = np.array([band[1] - 0.25 * half, 0.3])
     x0 = np.clip(x0, lo_b, hi_b)
@@ -320,12 +323,14 @@ def _fit_band(
     x_scale = np.array([zeta0 * centre_hz, zeta0])
     tols: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 200}
     try:
-        sol = None
+        sol: Any = None
         if not reference:
-            # Levenberg-Marquardt (MINPACK) without bounds first: a fraction of the cost of
-            # the bounded trust-region method per iteration. Its minimum counts only when it
-            # lies inside the bounds, clear of them; otherwise the bounded fit decides.
-            lm = least_squares(fun, x0, x_scale=x_scale, method="lm", jac=jac_arg, **tols)
+            # Levenberg-Marquardt (MINPACK lmder through scipy's leastsq, the routine
+            # least_squares(method="lm") calls, without its wrapper) without bounds first: a
+            # fraction of the cost of the bounded trust-region method per iteration. Its
+            # minimum counts only when it lies inside the bounds, clear of them; otherwise the
+            # bounded fit decides.
+            lm = _minpack_lm(fun, jac_arg, x0, x_scale, tols)
             margin = 1e-6 * (hi_b - lo_b)
             if lm.success and bool(np.all((lm.x > lo_b + margin) & (lm.x < hi_b - margin))):
                 sol = lm
@@ -374,6 +379,37 @@ def _fit_band(
     )
 
 
+@dataclass(frozen=True)
+class _LmResult:
+    """What `_fit_band` reads of a fit (the fields of scipy's OptimizeResult it uses)."""
+
+    x: NDArray[np.float64]
+    fun: NDArray[np.float64]
+    jac: NDArray[np.float64]
+    success: bool
+    message: str
+
+
+def _minpack_lm(
+    fun: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    jac: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    x0: NDArray[np.float64],
+    x_scale: NDArray[np.float64],
+    tols: dict[str, Any],
+) -> _LmResult:
+    """``least_squares(fun, x0, jac=jac, x_scale=x_scale, method="lm", **tols)`` through
+    scipy's ``leastsq`` (the same MINPACK lmder call with the same arguments: diag =
+    1 / x_scale, factor 100; the residual and Jacobian at the solution as least_squares
+    returns them), without least_squares' wrapper."""
+    x, _, info, mesg, ier = leastsq(
+        fun, x0, Dfun=jac, full_output=True, col_deriv=False, ftol=tols["ftol"],
+        xtol=tols["xtol"], gtol=tols["gtol"], maxfev=tols["max_nfev"], factor=100.0,
+        diag=1.0 / x_scale,
+    )  # fmt: skip
+    x = np.asarray(x, dtype=float)
+    return _LmResult(x, np.asarray(info["fvec"]), jac(x), ier in (1, 2, 3, 4), str(mesg))
+
+
 class _VarPro:
     """The variable-projection residual of `_fit_band` and its exact Jacobian, in complex form.
 
@@ -417,6 +453,7 @@ class _VarPro:
         ghy[2] = slope @ self.u
         self.ghy = ghy
         self._theta: NDArray[np.float64] | None = None
+        self._jac: NDArray[np.float64] | None = None
 
     def _update(self, theta: NDArray[np.float64]) -> None:
         if self._theta is not None and np.array_equal(theta, self._theta):
@@ -449,6 +486,7 @@ class _VarPro:
         model = d[:, None] * c[0] + c[1] + self.slope[:, None] * c[2]  # (m, P)
         e = self.hw - np.einsum("fqp,fp->fq", self.wmat, model)
         self._theta = theta.copy()
+        self._jac = None
         self.d, self.dd, self.n2, self.c, self.e = d, dd, n2, c, e
 
     def residual(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -457,6 +495,8 @@ class _VarPro:
 
     def jacobian(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
         self._update(theta)
+        if self._jac is not None:
+            return self._jac
         npath, m = self.npath, self.m
         d, dd, c, e = self.d, self.dd, self.c, self.e
         qa = self.q @ c[0]  # Q_f a (m, P)
@@ -478,7 +518,8 @@ class _VarPro:
             - c[0][None, :, None] * dd.T[:, None, :]
         )  # (m, P, 2)
         jc = np.einsum("fqp,fpk->fqk", self.wmat, inner).reshape(m * npath, 2)
-        return np.concatenate([jc.real, jc.imag], axis=0)
+        self._jac = np.concatenate([jc.real, jc.imag], axis=0)
+        return self._jac
 
 
 #: Largest peak SNR gamma^2 / (1 - gamma^2) credited to the data by the sigma floor.
