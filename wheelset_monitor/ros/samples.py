@@ -10,6 +10,7 @@ stamp.
 from __future__ import annotations
 
 import itertools
+import time
 from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
@@ -37,12 +38,16 @@ class SampleTaker:
             for side in sides
         }
         self.stamps: dict[float, tuple[int, int]] = {}
+        # Set to a list to record, per taken message: (side, time, source and received
+        # timestamps [ns, system clock], taken [s, system clock]) (the latency benchmark).
+        self.trace: list[tuple[str, float, int, int, float]] | None = None
 
     def take(self, side: str, limit: int) -> tuple[list[float], list[float]]:
         """Up to ``limit`` queued messages of one side: (times [s], forces [N])."""
         sub = self.subs[side]
         ts: list[float] = []
         vs: list[float] = []
+        infos: list[dict[str, int]] = []
         with sub.handle:
             for _ in range(limit):
                 info = sub.handle.take_message(sub.msg_type, False)
@@ -53,6 +58,11 @@ class SampleTaker:
                 self.stamps[t] = (stamp.sec, stamp.nanosec)
                 ts.append(t)
                 vs.append(info[0].wrench.force.z)
+                infos.append(info[1])
+        if self.trace is not None:
+            now = time.time()
+            for t, m in zip(ts, infos, strict=True):
+                self.trace.append((side, t, m["source_timestamp"], m["received_timestamp"], now))
         if len(self.stamps) > _STAMPS_KEPT:  # those of rejected samples: forget the oldest
             for key in list(itertools.islice(self.stamps, len(self.stamps) // 2)):
                 del self.stamps[key]
