@@ -73,6 +73,44 @@ def test_four_channels():
     np.testing.assert_array_equal(got_v, t[:, None] * np.arange(1, 5)[None, :])
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_equal_stamps_pair_as_the_general_search_does(seed):
+    """Channels stamped alike take a shortcut in the matching: the rows, the pending samples
+    and every count are those of the general search (forced here by moving the accelerations'
+    stamps by 1e-9 s, well within the tolerance), on blocks with bad values, duplicates,
+    backward steps and a channel that falls behind."""
+    rng = np.random.default_rng(seed)
+    names = ["force_left", "force_right", "accel_left", "accel_right"]
+    t = 100.0 + np.arange(4000) * DT
+    v = rng.normal(size=(t.size, 4))
+    v[rng.choice(t.size, 20, replace=False), rng.integers(0, 4, 20)] = np.nan
+    cuts = np.sort(rng.choice(np.arange(1, t.size), 60, replace=False))
+    blocks = np.split(np.arange(t.size), cuts)
+    al = SampleAligner(names, DT / 4, horizon_s=0.5)
+    moved = SampleAligner(names, DT / 4, horizon_s=0.5)
+    got, want = [], []
+    for k, idx in enumerate(blocks):
+        if k % 7 == 3:  # a resent piece: duplicates and samples behind the last
+            idx = np.concatenate([idx[: idx.size // 2], idx[: idx.size // 2]])
+        order = names if k % 5 else names[::-1]
+        for name in order:
+            col = names.index(name)
+            if k % 11 == 5 and col == 3:
+                continue  # this channel misses a block: the others' samples go unmatched
+            tt = t[idx] + (1e-9 if col >= 2 else 0.0)
+            got.append(al.push(name, t[idx], v[idx, col]))
+            want.append(moved.push(name, tt, v[idx, col]))
+    gt, gv = _collect(got)
+    wt, wv = _collect(want)
+    assert gt.size > 3000
+    np.testing.assert_array_equal(gt, wt)
+    np.testing.assert_array_equal(gv, wv)
+    assert al.pending == moved.pending
+    for name in names:
+        assert al.health.channels[name].rejected == moved.health.channels[name].rejected
+    assert al.health.rejected_total > 0
+
+
 def test_rejections_are_counted_by_reason_and_good_data_kept():
     al = SampleAligner(["left", "right"], DT / 4, horizon_s=0.5)
     t = np.arange(10) * DT

@@ -114,7 +114,7 @@ class InputHealth:
         else:
             first_gap = 0.0
         if t.size > 1:
-            d = np.diff(t)
+            d = t[1:] - t[:-1]  # (np.diff, without its wrapper's cost per block)
             gmax = max(first_gap, float(d.max()))
             ngaps = int(np.count_nonzero(d > self.gap_limit_s)) if self.gap_limit_s else 0
         else:
@@ -370,6 +370,16 @@ class SampleAligner:
         tol = self.tolerance_s
         ref = self._t[0]
         n0 = ref.size
+        if all(tc.size == n0 and (tc is ref or np.array_equal(tc, ref)) for tc in self._t[1:]):
+            # Every channel holds samples at exactly the reference times (a batch message of
+            # both wheels, or forces and accelerations stamped alike): every sample pairs with
+            # the one at its own time and nothing is left; the rows the search below would give.
+            vals = np.empty((n0, k))
+            for c in range(k):
+                vals[:, c] = self._v[c]
+                self._t[c] = _EMPTY
+                self._v[c] = _EMPTY
+            return AlignedRows(ref.copy(), vals)
         matched = np.ones(n0, dtype=bool)
         decided = np.ones(n0, dtype=bool)
         near_idx: list[NDArray[np.intp]] = []
