@@ -23,13 +23,13 @@ from std_msgs.msg import Float64MultiArray
 
 from ..deflection import STATIONS, DeflectionBlock, batch_labels
 from ..deflection.params import SCHEMA, DeflectionSettings, build_deflection, deflection_settings
-from ..deflection.status import DeflectionStatus, joint_state_rows
+from ..deflection.status import DeflectionStatus
 from ..errors import InputError
 from ..signals import fill_batch_layout, parse_batch, seconds_to_stamp_parts, to_float64_sequence
 from .common import diagnostic_array, signal_qos
 from .parameters import NodeParameters
 from .runner import run_node
-from .samples import SampleTaker
+from .samples import JointStateRows, SampleTaker
 
 __all__ = ["NODE_NAME", "DeflectionNode", "main"]
 
@@ -63,10 +63,7 @@ class DeflectionNode(Node):
             Float64MultiArray, "contact_force/batch", self._on_batch, qos
         )
         self._batch_topic = self.resolve_topic_name("contact_force/batch")
-        self._wheels, self._bending = (
-            JointState(name=list(STATIONS)),
-            JointState(name=list(STATIONS)),
-        )
+        self._rows = JointStateRows(STATIONS)  # deflection/wheels and /bending, serialized
         self._profile_msg = JointState(name=[f"x={x:.4f}" for x in self.pipeline.profile_x])
         self._diag_timer = self.create_timer(s["diagnostics_period_s"], self._publish_diagnostics)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -140,16 +137,15 @@ class DeflectionNode(Node):
     def _publish_samples(self, blk: DeflectionBlock) -> None:
         if not len(blk):
             return
-        w, b = self._wheels, self._bending
         stamps = self._samples.stamps
         prof_parts = [stamps.get(float(t)) for t in blk.profile.t]
-        for t, wheels, bending in joint_state_rows(blk):
-            parts = stamps.pop(t, None)
-            sec, nsec = parts if parts is not None else seconds_to_stamp_parts(t)
-            w.header.stamp.sec = b.header.stamp.sec = sec
-            w.header.stamp.nanosec = b.header.stamp.nanosec = nsec
-            w.position, w.velocity, w.effort = wheels
-            b.position, b.velocity, b.effort = bending
+        cols = blk.columns()
+        parts = [
+            stamps.pop(t) if t in stamps else seconds_to_stamp_parts(t)
+            for t in cols[:, 0].tolist()
+        ]
+        wheels = self._rows.rows(parts, cols[:, 1:10])
+        for w, b in zip(wheels, self._rows.rows(parts, cols[:, 10:19]), strict=True):
             self.pub_wheels.publish(w)
             self.pub_bending.publish(b)
         self.published_samples += len(blk)

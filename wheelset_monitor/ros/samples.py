@@ -1,24 +1,52 @@
-"""Per-sample WrenchStamped input taken in blocks, with the exact stamps kept for the outputs.
+"""Per-sample messages in blocks: WrenchStamped input taken serialized, JointState output
+serialized a block at a time, the exact input stamps kept for the outputs.
 
-The subscriptions live on a helper node that no executor spins: the owner's timer takes their
-queued messages directly (one wake-up per period instead of an executor round, about 100 us,
-per message). The exact ``(sec, nanosec)`` of each taken stamp is remembered by its float time,
-because a float holds ROS time near 1.8e9 s only to 0.24 us and the outputs carry the input's
-stamp.
+The subscriptions live on a helper node that no executor spins: the owner takes their queued
+messages directly, in blocks (one wake-up per block instead of an executor round, about 100 us,
+per message). A message is taken serialized and only ``header.stamp`` and ``wrench.force.z`` are
+read from its CDR bytes (about 3 us instead of 25-50 us for a Python message; any encoding other
+than plain little-endian CDR goes through rclpy's deserializer). The exact ``(sec, nanosec)`` of
+each taken stamp is remembered by its float time, because a float holds ROS time near 1.8e9 s
+only to 0.24 us and the outputs carry the input's stamp.
+
+:class:`JointStateRows` serializes JointState messages with fixed names a block at a time: rclpy
+serializes one template, and each row is the template with the stamp and the values written at
+their offsets (found from the template), published as bytes (``Publisher.publish`` takes a
+serialized message) instead of a Python message per sample (about 20 us instead of 50 us each).
 """
 
 from __future__ import annotations
 
 import itertools
+import struct
 import time
+from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
 
-__all__ = ["SampleTaker"]
+__all__ = ["JointStateRows", "SampleTaker", "wrench_fields"]
 
 _STAMPS_KEPT = 100_000  # exact input stamps remembered (about 25 s at 2 kHz)
+_CDR_LE = b"\x00\x01"  # encapsulation of plain little-endian CDR
+_HEAD = struct.Struct("<iII")  # stamp.sec, stamp.nanosec, frame_id length
+_DOUBLE = struct.Struct("<d")
+
+
+def wrench_fields(raw: bytes) -> tuple[int, int, float]:
+    """``(stamp.sec, stamp.nanosec, wrench.force.z)`` of a serialized WrenchStamped."""
+    if raw[:2] == _CDR_LE and len(raw) >= 16:
+        sec, nsec, n = _HEAD.unpack_from(raw, 4)
+        off = 16 + n  # after frame_id; the doubles are aligned to 8 from the end of the
+        off += -(off - 4) % 8  # 4-byte encapsulation header; force.z is the third
+        if off + 24 <= len(raw):
+            return sec, nsec, _DOUBLE.unpack_from(raw, off + 16)[0]
+    msg = deserialize_message(raw, WrenchStamped)
+    return msg.header.stamp.sec, msg.header.stamp.nanosec, msg.wrench.force.z
 
 
 class SampleTaker:
@@ -33,7 +61,7 @@ class SampleTaker:
         )
         self.subs = {
             side: self.node.create_subscription(
-                WrenchStamped, f"contact_force/{side}", lambda _: None, qos
+                WrenchStamped, f"contact_force/{side}", lambda _: None, qos, raw=True
             )
             for side in sides
         }
@@ -50,14 +78,14 @@ class SampleTaker:
         infos: list[dict[str, int]] = []
         with sub.handle:
             for _ in range(limit):
-                info = sub.handle.take_message(sub.msg_type, False)
+                info = sub.handle.take_message(sub.msg_type, True)
                 if info is None:
                     break
-                stamp = info[0].header.stamp
-                t = stamp.sec + stamp.nanosec * 1e-9
-                self.stamps[t] = (stamp.sec, stamp.nanosec)
+                sec, nsec, force = wrench_fields(info[0])
+                t = sec + nsec * 1e-9
+                self.stamps[t] = (sec, nsec)
                 ts.append(t)
-                vs.append(info[0].wrench.force.z)
+                vs.append(force)
                 infos.append(info[1])
         if self.trace is not None:
             now = time.time()
@@ -70,3 +98,45 @@ class SampleTaker:
 
     def destroy(self) -> None:
         self.node.destroy_node()
+
+
+class JointStateRows:
+    """Serialized ``sensor_msgs/JointState`` messages named ``names``, one per row of values."""
+
+    def __init__(self, names: Sequence[str]) -> None:
+        k = len(names)
+        marks = [1.0 + (i + 1) * 2.0**-40 for i in range(3 * k)]  # distinct, exact doubles
+        msg = JointState(name=list(names))
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 0x1234567, 0x7654321
+        msg.position, msg.velocity, msg.effort = marks[:k], marks[k : 2 * k], marks[2 * k :]
+        raw = serialize_message(msg)
+        order = "<" if raw[1] & 1 else ">"  # the host's CDR byte order
+        ints = np.array([0x1234567, 0x7654321], dtype=f"{order}i4").tobytes()
+        heads = [raw.find(ints[i : i + 4]) for i in (0, 4)]
+        offsets = [raw.find(np.array(marks[i * k], f"{order}f8").tobytes()) for i in range(3)]
+        self.names = ["sec", "nanosec", "position", "velocity", "effort"]
+        self._dtype = np.dtype(
+            {
+                "names": self.names,
+                "formats": [f"{order}i4", f"{order}u4"] + [(f"{order}f8", (k,))] * 3,
+                "offsets": heads + offsets,
+                "itemsize": len(raw),
+            }
+        )
+        if -1 in heads + offsets or deserialize_message(raw, JointState) != msg:
+            raise RuntimeError("JointState template: fields not found")
+        self._template = np.frombuffer(raw, np.uint8)
+        self.width = k
+
+    def rows(self, stamps: Sequence[tuple[int, int]], values: np.ndarray) -> list[bytes]:
+        """One serialized message per row: ``stamps`` (sec, nanosec), ``values`` n x 3k
+        (position, velocity, effort of each name)."""
+        n, size, k = len(stamps), self._template.size, self.width
+        buf = np.tile(self._template, (n, 1))
+        rec = buf.view(self._dtype).reshape(n)
+        if n:
+            rec["sec"], rec["nanosec"] = np.asarray(stamps, dtype=np.int64).T
+            for i, field in enumerate(self.names[2:]):
+                rec[field] = values[:, i * k : (i + 1) * k]
+        raw = buf.tobytes()
+        return [raw[i * size : (i + 1) * size] for i in range(n)]

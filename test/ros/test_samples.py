@@ -1,0 +1,51 @@
+"""Serialized per-sample messages: the fields read from and written into CDR bytes are exactly
+those of rclpy's own (de)serializer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import WrenchStamped
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+
+from wheelset_monitor.ros.samples import JointStateRows, wrench_fields
+
+NAMES = ["left_wheel", "right_wheel", "gear"]
+
+
+@pytest.mark.parametrize("frame_id", ["", "a", "abc", "abcd", "wheel_left", "x" * 13])
+def test_wrench_fields_are_rclpys_for_any_frame_id(frame_id):
+    rng = np.random.default_rng(len(frame_id))
+    for _ in range(20):
+        msg = WrenchStamped()
+        msg.header.frame_id = frame_id
+        msg.header.stamp.sec = int(rng.integers(0, 2**31 - 1))
+        msg.header.stamp.nanosec = int(rng.integers(0, 10**9))
+        msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = rng.standard_normal(3) * 1e5
+        msg.wrench.torque.z = 1.0
+        got = wrench_fields(serialize_message(msg))
+        assert got == (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.wrench.force.z)
+
+
+def test_joint_state_rows_equal_messages_built_field_by_field():
+    rows = JointStateRows(NAMES)
+    rng = np.random.default_rng(7)
+    values = rng.standard_normal((50, 9)) * np.logspace(-9, 6, 9)
+    values[3, 4] = np.nan
+    stamps = [(1_797_000_000 + i, int(rng.integers(0, 10**9))) for i in range(50)]
+    out = rows.rows(stamps, values)
+    assert len(out) == 50
+    for i, raw in enumerate(out):
+        ref = JointState(name=NAMES)
+        ref.header.stamp.sec, ref.header.stamp.nanosec = stamps[i]
+        ref.position = values[i, 0:3].tolist()
+        ref.velocity = values[i, 3:6].tolist()
+        ref.effort = values[i, 6:9].tolist()
+        got = deserialize_message(raw, JointState)
+        for field, cols in (("position", slice(0, 3)), ("velocity", slice(3, 6))):
+            assert np.asarray(getattr(got, field)).tobytes() == values[i, cols].tobytes()
+        assert np.asarray(got.effort).tobytes() == values[i, 6:9].tobytes()  # bit for bit
+        if i != 3:  # NaN != NaN
+            assert got == ref
+    assert rows.rows([], np.zeros((0, 9))) == []
