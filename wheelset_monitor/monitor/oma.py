@@ -90,6 +90,15 @@ from .tracker import (
     window_correlation_factor,
 )
 from .welch import WELCH_FIELDS, WELCH_NUMBERS, WelchConfig, WelchSegments
+from .whirl import (
+    DEFAULT_RESOLVE_FACTOR,
+    PairShape,
+    WhirlEstimate,
+    WhirlPrior,
+    at_speed,
+    whirl_report,
+    whirl_values,
+)
 
 __all__ = [
     "METHODS",
@@ -101,6 +110,7 @@ __all__ = [
     "OutputOnlyTracker",
     "OutputSpectrum",
     "OutputSpectrumEstimator",
+    "OutputWhirlEstimate",
     "check_method",
     "fit_output_mode",
     "oma_config",
@@ -424,12 +434,13 @@ class OutputSpectrumEstimator:
         nf = self.freqs_hz.size
         clean = np.ones(nf)
         speed = math.nan
+        rng = self._speed_range(p.t0, p.t1)
+        if rng is not None:  # the mean speed (the whirl fit's) also without a radius
+            speed = 0.5 * (rng[0] + rng[1])
         if self.uses_speed:
-            rng = self._speed_range(p.t0, p.t1)
             if rng is None:
                 self.unknown_speed_segments += 1
             else:
-                speed = 0.5 * (rng[0] + rng[1])
                 two_pi_r = 2.0 * math.pi * cfg.wheel_radius_m
                 mask = wheel_order_mask(
                     self.freqs_hz,
@@ -523,14 +534,24 @@ class OutputModeEstimate(ModeEstimate):
     method: str = OUTPUT_ONLY
 
 
-def _failed(name: str, message: str, spec: OutputSpectrum | None) -> OutputModeEstimate:
+@dataclass(frozen=True)
+class OutputWhirlEstimate(OutputModeEstimate, WhirlEstimate):
+    """An output-only estimate of a turning mode fitted as its whirl pair: ``frequency_hz`` /
+    ``sigma_hz`` the at-rest equivalent, ``backward_hz``, ``forward_hz``, ``sigma_split_hz``,
+    ``resolved``, ``ratio`` as the FRF fit's (:class:`monitor.whirl.WhirlEstimate`)."""
+
+
+def _failed(
+    name: str, message: str, spec: OutputSpectrum | None, pair: WhirlPrior | None = None
+) -> OutputModeEstimate:
     t = spec.t_end if spec is not None else math.nan
     avg = spec.averaged_time_s if spec is not None else 0.0
     v = spec.speed_mps if spec is not None else math.nan
-    return OutputModeEstimate(
-        name, math.nan, math.nan, math.nan, math.nan, math.nan, OUTPUT_ONLY,
-        (math.nan, math.nan), 0, math.nan, avg, t, False, message, speed_mps=v,
-    )  # fmt: skip
+    nan = math.nan
+    args = (name, nan, nan, nan, nan, nan, OUTPUT_ONLY, (nan, nan), 0, nan, avg, t, False, message)
+    if pair is not None:
+        return OutputWhirlEstimate(*args, speed_mps=v, ratio=pair.ratio)
+    return OutputModeEstimate(*args, speed_mps=v)
 
 
 def _spikes(s: NDArray[np.float64], valid: NDArray[np.bool_], ratio: float) -> NDArray[np.bool_]:
@@ -592,10 +613,59 @@ class _Band:
     half: float
 
 
+@dataclass
+class _Fit:
+    theta: NDArray[np.float64]  # (f_n, zeta) or the pair's parameters (PairShape)
+    cov: NDArray[np.float64]  # their covariance, times the window's correlation factor
+    sd: NDArray[np.float64]  # sqrt of its diagonal
+    model: NDArray[np.float64]  # on the whole band
+    chi2: float
+    ok: bool
+    message: str
+    dominance: float
+
+
+#: Bounds of the log of the forward whirl's residue relative to the backward one's.
+_LOG_RATIO_BOUND = 1.5
+
+
+def _n_pair(shape: PairShape) -> int:
+    """Nonlinear parameters of the pair's shape (the residue ratio's log after them when
+    free)."""
+    return (3 if shape.resolved else 2) + (1 if shape.free_residues else 0)
+
+
+def _mode_terms(
+    theta: NDArray[np.float64], w: NDArray[np.float64], shape: PairShape | None
+) -> NDArray[np.float64]:
+    """|D(w)|^2 of one mode; for the whirl pair of ``shape`` (..., 2): |D|^2 and Re D of
+    D = (d_b + r d_f) / 2, r = 1 (equal residues: an unresolved pair) or r = exp(theta[-1])
+    (``free_residues``). The pair's spectrum is S |D + R|^2: |D|^2 and the interference
+    2 Re(D conj(R)) with the smooth background R, whose Im part is nearly |D|^2 again."""
+    if shape is None:
+        wn = 2.0 * np.pi * theta[0]
+        z = theta[1]
+        return np.asarray(w**4 / ((wn**2 - w**2) ** 2 + (2.0 * z * wn * w) ** 2))
+    fb, ff, _ = shape.whirls(theta)
+    r = math.exp(float(theta[-1])) if shape.free_residues else 1.0
+    z = float(theta[-2] if shape.free_residues else theta[-1])
+    wb, wf = 2.0 * np.pi * fb, 2.0 * np.pi * ff
+    d = 0.5 * (
+        w**2 / (wb**2 - w**2 + 2j * z * wb * w) + r * w**2 / (wf**2 - w**2 + 2j * z * wf * w)
+    )
+    return np.stack([d.real**2 + d.imag**2, d.real], axis=-1)
+
+
 def _fit(
-    band: _Band, zeta0: float, kernel: LeakageKernel | None, window_factor: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float, bool, str]:
-    """Weighted VarPro fit on ``band.use``: (theta, sd, model on the whole band, chi2, ok, msg)."""
+    band: _Band,
+    zeta0: float,
+    kernel: LeakageKernel | None,
+    window_factor: float,
+    shape: PairShape | None = None,
+    passes: int = 3,
+) -> _Fit:
+    """Weighted VarPro fit on ``band.use`` of one mode (``shape`` None: theta (f_n, zeta)) or
+    of its whirl pair (theta of ``shape``)."""
     use = band.use
     f_all = band.f
     w_all = 2.0 * np.pi * f_all
@@ -608,28 +678,46 @@ def _fit(
     nd = band.nd[use]
 
     def basis(theta: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.float64]:
-        wn = 2.0 * np.pi * theta[0]
-        z = theta[1]
         x = (w - wc) / scale_w
+        if shape is not None:  # a pair: |D|^2, Re D, 1, x
+            if kernel is None:
+                t = _mode_terms(theta, w, shape)
+            else:
+                t = np.sum(kw[:, :, None] * _mode_terms(theta, w[:, None] + nu, shape), axis=1)
+            return np.stack([t[:, 0], t[:, 1], np.ones_like(w), x], axis=1)
         if kernel is None:
-            p = w**4 / ((wn**2 - w**2) ** 2 + (2.0 * z * wn * w) ** 2)
+            p = _mode_terms(theta, w, shape)
             px = p * x
         else:
             wj = w[:, None] + nu
-            pj = wj**4 / ((wn**2 - wj**2) ** 2 + (2.0 * z * wn * wj) ** 2)
+            pj = _mode_terms(theta, wj, shape)
             p = np.sum(kw * pj, axis=1)
             px = np.sum(kw * pj * ((wj - wc) / scale_w), axis=1)
         return np.stack([p, px, np.ones_like(w), x], axis=1)
 
     w_use = w_all[use]
     sigma = np.maximum(s, 1e-300) / np.sqrt(nd)  # first pass: the data's own level
-    theta = np.array([band.centre, zeta0])
-    lo_b = np.array([band.centre - 0.75 * band.half, 1e-4])
-    hi_b = np.array([band.centre + 0.75 * band.half, 0.3])
-    theta = np.clip(theta, lo_b, hi_b)
+    nan2 = np.full(2, np.nan)
+    if shape is None:
+        theta = np.array([band.centre, zeta0])
+        lo_b = np.array([band.centre - 0.75 * band.half, 1e-4])
+        hi_b = np.array([band.centre + 0.75 * band.half, 0.3])
+        theta = np.clip(theta, lo_b, hi_b)
+        x_scale = np.array([zeta0 * band.centre, zeta0])
+    else:
+        edge = band.half - shape.split_hz / 2  # the single mode's half-width
+        inner = (band.centre - band.half + 0.25 * edge, band.centre + band.half - 0.25 * edge)
+        theta, lo_b, hi_b, x_scale = shape.start(band.centre, zeta0, inner)
+        if shape.free_residues:
+            lim = _LOG_RATIO_BOUND
+            theta, lo_b = np.append(theta, 0.0), np.append(lo_b, -lim)
+            hi_b, x_scale = np.append(hi_b, lim), np.append(x_scale, 0.1)
+        if not np.all(lo_b < hi_b):
+            return _Fit(theta, np.diag(nan2), nan2, np.full(f_all.size, np.nan), math.nan,
+                        False, "fit band too narrow for the pair", 0.0)  # fmt: skip
     sol = None
     coef: NDArray[np.float64] = np.zeros(4)
-    for _ in range(3):
+    for _ in range(passes):
         inv_sig = 1.0 / sigma
         rhs = s * inv_sig
 
@@ -644,7 +732,7 @@ def _fit(
                 resid,
                 theta,
                 bounds=(lo_b, hi_b),
-                x_scale=np.array([zeta0 * band.centre, zeta0]),
+                x_scale=x_scale,
                 method="trf",
                 jac="2-point",
                 xtol=1e-10,
@@ -653,8 +741,8 @@ def _fit(
                 max_nfev=200,
             )
         except (ValueError, np.linalg.LinAlgError) as err:
-            nan = np.full(2, np.nan)
-            return nan, nan, np.full(f_all.size, np.nan), math.nan, False, f"fit failed ({err})"
+            return _Fit(theta, np.diag(nan2), nan2, np.full(f_all.size, np.nan), math.nan,
+                        False, f"fit failed ({err})", 0.0)  # fmt: skip
         theta = sol.x
         a = basis(theta, w_use) * inv_sig[:, None]
         coef = np.asarray(np.linalg.lstsq(a, rhs, rcond=None)[0], dtype=float)
@@ -663,26 +751,30 @@ def _fit(
     assert sol is not None
     model_all = basis(theta, w_all) @ coef
     jac = sol.jac
-    dof = max(sol.fun.size - coef.size - 2, 1)
+    dof = max(sol.fun.size - coef.size - theta.size, 1)
     chi2 = float(np.sum(sol.fun**2)) / dof
     try:
         cov = np.linalg.inv(jac.T @ jac)
     except np.linalg.LinAlgError:
-        nan = np.full(2, np.nan)
-        return theta, nan, model_all, chi2, False, "singular fit (no resonance in the band?)"
+        return _Fit(theta, np.diag(nan2), nan2, model_all, chi2, False,
+                    "singular fit (no resonance in the band?)", 0.0)  # fmt: skip
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * math.sqrt(window_factor)
     at_bound = bool(np.any(np.isclose(theta, lo_b, rtol=0, atol=1e-9 * np.abs(lo_b) + 1e-12)))
     at_bound |= bool(np.any(np.isclose(theta, hi_b, rtol=0, atol=1e-9 * np.abs(hi_b) + 1e-12)))
-    ok = bool(sol.success) and not at_bound and bool(np.all(np.isfinite(sd))) and coef[0] > 0
+    # Dominance at f_n (a pair: the mean over its whirls): the mode term's share of the model.
+    at = [float(theta[0])] if shape is None else list(shape.whirls(theta)[:2])
+    b0 = basis(theta, 2.0 * np.pi * np.asarray(at))
+    total = b0 @ coef
+    n_mode = coef.size - 2  # all but the background's (1, x)
+    mode = b0[:, :n_mode] @ coef[:n_mode]
+    positive = coef[0] > 0 if shape is None else bool(np.all(mode > 0) and coef[0] > 0)
+    ok = bool(sol.success) and not at_bound and bool(np.all(np.isfinite(sd))) and positive
     msg = ""
     if not ok:
-        msg = "fit hit a bound" if at_bound else ("no mode term" if coef[0] <= 0 else "fit failed")
-    # Dominance at f_n: the mode term's share of the model there.
-    b0 = basis(theta, np.array([2.0 * np.pi * theta[0]]))[0]
-    total = float(b0 @ coef)
-    mode = float(b0[:2] @ coef[:2])
-    dom = float(np.clip(mode / total, 0.0, 1.0)) if total > 0 else 0.0
-    return np.array([theta[0], theta[1], dom]), sd, model_all, chi2, ok, msg
+        msg = "fit hit a bound" if at_bound else ("no mode term" if not positive else "fit failed")
+    dom = float(np.mean(np.where(total > 0, np.clip(mode / np.where(total > 0, total, 1.0),
+                                                    0.0, 1.0), 0.0)))  # fmt: skip
+    return _Fit(theta, cov * window_factor, sd, model_all, chi2, ok, msg, dom)
 
 
 def fit_output_mode(
@@ -692,15 +784,24 @@ def fit_output_mode(
     oma: OmaConfig | None = None,
     window_factor: float = 1.0,
     kernel: LeakageKernel | None = None,
+    pair: WhirlPrior | None = None,
+    resolve_factor: float = DEFAULT_RESOLVE_FACTOR,
 ) -> OutputModeEstimate:
-    """Locate and fit one mode on ``spec`` (module docstring). Never raises on bad data: a
-    failed fit has ``ok=False`` and a message."""
+    """Locate and fit one mode on ``spec`` (module docstring); with ``pair`` (the model's whirl
+    pair at the spectrum's mean speed, split > 0) as its whirl pair (:class:`OutputWhirlEstimate`,
+    docs/rotation.md). Never raises on bad data: a failed fit has ``ok=False`` and a message."""
     cfg = config if config is not None else TrackerConfig()
+    shape = None
+    if pair is not None and pair.split_hz > 0.0:
+        # The residue ratio is free where the pair is resolved; an unresolved pair is one
+        # broadened peak of equal residues (docs/rotation.md).
+        choice = PairShape.choose(prior, pair, resolve_factor)
+        shape = PairShape(choice.pair, choice.resolved, choice.resolved)
     ocfg = oma if oma is not None else OmaConfig(sample_rate_hz=2.0 * float(spec.freqs_hz[-1]))
     if not spec.n_averages >= cfg.min_averages:
         return _failed(
             prior.name, f"no fit: {spec.n_averages:.2f} independent averages < "
-            f"tracker.min_averages {cfg.min_averages:g} ({spec.segments} segments)", spec,
+            f"tracker.min_averages {cfg.min_averages:g} ({spec.segments} segments)", spec, pair,
         )  # fmt: skip
     f = spec.freqs_hz
     df = float(f[1] - f[0]) if f.size > 1 else 1.0
@@ -712,18 +813,19 @@ def fit_output_mode(
         & np.isfinite(lam1)
     )
     # (1) coarse peak on the first eigenvalue, spikes set aside.
-    lo = prior.frequency_hz * (1 - cfg.search_fraction)
-    hi = prior.frequency_hz * (1 + cfg.search_fraction)
+    centre0 = prior.frequency_hz if shape is None else shape.centre_prior_hz(prior)
+    lo = centre0 * (1 - cfg.search_fraction)
+    hi = centre0 * (1 + cfg.search_fraction)
     sel = np.flatnonzero((f >= lo) & (f <= hi))
     if sel.size < 9:
-        return _failed(prior.name, "search band has fewer than 9 lines", spec)
+        return _failed(prior.name, "search band has fewer than 9 lines", spec, pair)
     ext = np.flatnonzero((f >= lo - 6 * df) & (f <= hi + 6 * df))
     spikes_ext = _grow(_spikes(lam1[ext], valid[ext], ocfg.spike_ratio), guard)
     good_ext = valid[ext] & ~spikes_ext
     off = int(sel[0] - ext[0])
     good = good_ext[off : off + sel.size]
     if np.count_nonzero(good) < 9:
-        return _failed(prior.name, "too few clean lines in the search band", spec)
+        return _failed(prior.name, "too few clean lines in the search band", spec, pair)
     x = np.where(good, lam1[sel], np.nan)
     # Light smoothing over the clean lines (3-line moving mean, NaN-aware).
     with np.errstate(invalid="ignore"):
@@ -741,8 +843,23 @@ def fit_output_mode(
         + 1
     )
     if inner.size == 0:
-        return _failed(prior.name, "no resonance peak inside the search band", spec)
+        return _failed(prior.name, "no resonance peak inside the search band", spec, pair)
     peak = float(f[sel[inner[np.argmax(sm[inner])]]])
+
+    if shape is not None:
+        # As the FRF's whirl fit: the peak is one whirl or the pair's centre; start from each
+        # and from the prior's centre (a pair's flat top loses the coarse peak to the noise
+        # more often than one mode's peak does) with a quick fit (one pass, no line search),
+        # keep the best, and fit centred on it.
+        args = (spec, prior, cfg, ocfg, window_factor, kernel)
+        starts = [*shape.starts(peak), centre0]
+        fits = [_fit_at(*args, c, valid, guard, shape, quick=True) for c in starts]
+        good_fits = [e for e in fits if e.ok and isinstance(e, OutputWhirlEstimate)]
+        if not good_fits:
+            return _sanity(fits[1], spec, prior, cfg, pair)
+        best = min(good_fits, key=lambda e: e.chi2)
+        c1 = 0.5 * (best.backward_hz + best.forward_hz)
+        return _sanity(_fit_at(*args, c1, valid, guard, shape), spec, prior, cfg, pair)
 
     est: OutputModeEstimate | None = None
     centre = peak
@@ -768,14 +885,18 @@ def _fit_at(
     centre: float,
     valid: NDArray[np.bool_],
     guard: int,
+    shape: PairShape | None = None,
+    quick: bool = False,
 ) -> OutputModeEstimate:
     f = spec.freqs_hz
     zeta0 = prior.damping_ratio
-    half = ocfg.fit_halfwidth * zeta0 * centre
+    pair = shape.pair if shape is not None else None
+    s2 = shape.split_hz / 2 if shape is not None else 0.0  # a pair widens the band by its split
+    half = ocfg.fit_halfwidth * zeta0 * centre + s2
     sel = np.flatnonzero((f >= centre - half) & (f <= centre + half))
     if sel.size < cfg.min_points:
         return _failed(prior.name, f"fit band {centre - half:.2f}-{centre + half:.2f} Hz: "
-                       f"{sel.size} lines", spec)  # fmt: skip
+                       f"{sel.size} lines", spec, pair)  # fmt: skip
     g = spec.g[sel]
     lam1 = spec.first_eigenvalue[sel]
     use = valid[sel].copy()
@@ -784,14 +905,14 @@ def _fit_at(
     # (2) modal filter: of G summed over the half-power band, the direction of the largest
     # ratio to the band's edges (background), a generalised eigenvector (principal eigenvector
     # when the edges are not usable).
-    core = use & (np.abs(f[sel] - centre) <= zeta0 * centre)
+    core = use & (np.abs(f[sel] - centre) <= zeta0 * centre + s2)
     if np.count_nonzero(core) < 3:
         core = use
     if np.count_nonzero(use) < cfg.min_points:
-        return _failed(prior.name, f"fit band: {np.count_nonzero(use)} clean lines", spec)
+        return _failed(prior.name, f"fit band: {np.count_nonzero(use)} clean lines", spec, pair)
     gs = np.sum(g[core], axis=0)
     gs = 0.5 * (gs + gs.conj().T)
-    edge = use & (np.abs(f[sel] - centre) >= 0.6 * half)
+    edge = use & (np.abs(f[sel] - centre) >= 0.6 * (half - s2) + s2)
     vec: NDArray[np.complex128]
     try:
         if np.count_nonzero(edge) < 4:
@@ -804,13 +925,13 @@ def _fit_at(
     s = np.real(np.einsum("i,fij,j->f", u.conj(), np.nan_to_num(g), u))
     band = _Band(f[sel], s, np.maximum(spec.n_d[sel], 1e-9), use, centre, half)
     detected = np.zeros(sel.size, dtype=bool)
-    theta = sd = model = np.full(2, np.nan)
-    chi2, ok, msg = math.nan, False, "not fitted"
-    for _round in range(4):
+    fit: _Fit | None = None
+    for _round in range(1 if quick else 4):
         if np.count_nonzero(band.use) < cfg.min_points:
             return _failed(prior.name, f"fit band: {np.count_nonzero(band.use)} clean lines "
-                           "after line exclusion", spec)  # fmt: skip
-        theta, sd, model, chi2, ok, msg = _fit(band, zeta0, kernel, window_factor)
+                           "after line exclusion", spec, pair)  # fmt: skip
+        fit = _fit(band, zeta0, kernel, window_factor, shape, 1 if quick else 3)
+        model = fit.model
         if not np.all(np.isfinite(model)):
             break
         # (4) narrow lines from the data: large standardized and relative excess.
@@ -825,32 +946,46 @@ def _fit_at(
         band.use = band.use & ~grown
     # Everything set aside in the band: masked from the speed, spikes, lines from the data.
     lines = _clusters(band.f, ~band.use | speed_masked)
-    if not ok:
-        return _failed(prior.name, msg, spec)
-    return OutputModeEstimate(
-        name=prior.name,
-        frequency_hz=float(theta[0]),
-        sigma_hz=float(sd[0]),
-        damping_ratio=float(theta[1]),
-        sigma_damping=float(sd[1]),
-        coherence=float(theta[2]),
-        source=OUTPUT_ONLY,
-        band_hz=(float(band.f[0]), float(band.f[-1])),
-        points=int(np.count_nonzero(band.use)),
-        chi2=chi2,
-        averaged_time_s=spec.averaged_time_s,
-        t=spec.t_end,
-        ok=True,
-        message="",
-        peak_coherence=float(theta[2]),
-        lines_hz=tuple(lines),
-        excluded_points=int(sel.size - np.count_nonzero(band.use)),
-        speed_mps=spec.speed_mps,
-    )
+    assert fit is not None
+    free = int(shape is not None and shape.free_residues)
+    if not fit.ok:
+        return _failed(prior.name, fit.message, spec, pair)
+    common: dict[str, Any] = {
+        "name": prior.name,
+        "damping_ratio": float(fit.theta[1 if shape is None else _n_pair(shape) - 1 - free]),
+        "sigma_damping": float(fit.sd[1 if shape is None else _n_pair(shape) - 1 - free]),
+        "coherence": fit.dominance,
+        "source": OUTPUT_ONLY,
+        "band_hz": (float(band.f[0]), float(band.f[-1])),
+        "points": int(np.count_nonzero(band.use)),
+        "chi2": fit.chi2,
+        "averaged_time_s": spec.averaged_time_s,
+        "t": spec.t_end,
+        "ok": True,
+        "message": "",
+        "peak_coherence": fit.dominance,
+        "lines_hz": tuple(lines),
+        "excluded_points": int(sel.size - np.count_nonzero(band.use)),
+        "speed_mps": spec.speed_mps,
+    }
+    if shape is None:
+        return OutputModeEstimate(
+            frequency_hz=float(fit.theta[0]), sigma_hz=float(fit.sd[0]), **common
+        )
+    fb, ff, _ = shape.whirls(fit.theta)
+    f0, sd_f, sd_split = shape.at_rest(fit.theta, fit.cov)
+    return OutputWhirlEstimate(
+        frequency_hz=f0, sigma_hz=sd_f, backward_hz=fb, forward_hz=ff,
+        sigma_split_hz=sd_split, resolved=shape.resolved, ratio=shape.pair.ratio, **common,
+    )  # fmt: skip
 
 
 def _sanity(
-    e: OutputModeEstimate, spec: OutputSpectrum, prior: ModePrior, cfg: TrackerConfig
+    e: OutputModeEstimate,
+    spec: OutputSpectrum,
+    prior: ModePrior,
+    cfg: TrackerConfig,
+    pair: WhirlPrior | None = None,
 ) -> OutputModeEstimate:
     """As the FRF tracker's: no numbers outside the search band, above max_chi2 or with a sigma
     below ``sigma_floor_factor`` x the single-resonance bound (dominance as coherence)."""
@@ -861,25 +996,29 @@ def _sanity(
     hi = prior.frequency_hz * (1 + cfg.search_fraction)
     if not lo < e.frequency_hz < hi:
         return _failed(e.name, f"fit rejected: {what} outside the search band {lo:.2f}-"
-                       f"{hi:.2f} Hz", spec)  # fmt: skip
+                       f"{hi:.2f} Hz", spec, pair)  # fmt: skip
     if not e.chi2 <= cfg.max_chi2:
         return _failed(e.name, f"fit rejected: chi2 {e.chi2:.3g} > tracker.max_chi2 "
-                       f"{cfg.max_chi2:g} ({what})", spec)  # fmt: skip
+                       f"{cfg.max_chi2:g} ({what})", spec, pair)  # fmt: skip
     bound = sigma_bound_hz(e.frequency_hz, e.damping_ratio, spec.averaged_time_s, e.coherence)
     floor = cfg.sigma_floor_factor * bound
     if math.isfinite(floor) and not e.sigma_hz >= floor:
         return _failed(e.name, f"fit rejected: {what} below {cfg.sigma_floor_factor:g} x the "
-                       f"bound {bound:.3g} Hz", spec)  # fmt: skip
+                       f"bound {bound:.3g} Hz", spec, pair)  # fmt: skip
     return e
 
 
 @dataclass
 class OutputOnlyTracker:
-    """Fits every prior mode on an :class:`OutputSpectrum`; stateless between calls."""
+    """Fits every prior mode on an :class:`OutputSpectrum`; stateless between calls. With
+    ``pairs`` (the model's whirl pairs by speed, :class:`monitor.whirl.ModelPairs`) and a mean
+    speed > 0 in the spectrum, each mode is fitted as its whirl pair (docs/rotation.md)."""
 
     priors: Sequence[ModePrior]
     oma: OmaConfig
     config: TrackerConfig = field(default_factory=TrackerConfig)
+    pairs: Callable[[float], Sequence[WhirlPrior]] | None = None
+    resolve_factor: float = DEFAULT_RESOLVE_FACTOR
     window_factor: float = field(init=False)
     kernel: LeakageKernel = field(init=False)
 
@@ -891,10 +1030,17 @@ class OutputOnlyTracker:
         self.kernel = leakage_kernel(self.oma.window, self.oma.nperseg, self.oma.sample_rate_hz)
 
     def update(self, spec: OutputSpectrum) -> list[OutputModeEstimate]:
+        if self.pairs is not None and at_speed(spec.speed_mps):
+            pairs: Sequence[WhirlPrior | None] = self.pairs(spec.speed_mps)
+        else:
+            pairs = [None] * len(self.priors)
         return [
-            fit_output_mode(spec, p, self.config, self.oma, self.window_factor, self.kernel)
-            for p in self.priors
-        ]
+            fit_output_mode(
+                spec, p, self.config, self.oma, self.window_factor, self.kernel, pair,
+                self.resolve_factor,
+            )
+            for p, pair in zip(self.priors, pairs, strict=True)
+        ]  # fmt: skip
 
 
 # --- the streaming pipeline (node and replay) -------------------------------------------------
@@ -1007,6 +1153,7 @@ class OutputOnlyPipeline:
         detector: DetectorConfig,
         update_period_s: float = 1.0,
         baseline_method: str | None = None,
+        pairs: Callable[[float], Sequence[WhirlPrior]] | None = None,
     ) -> None:
         self.oma = oma
         self.priors = tuple(priors)
@@ -1015,7 +1162,7 @@ class OutputOnlyPipeline:
         self.estimator = OutputSpectrumEstimator(oma)
         self.estimator.on_segment = self._on_segment
         self._new_fits = 0
-        self.tracker = OutputOnlyTracker(self.priors, oma, tracker)
+        self.tracker = OutputOnlyTracker(self.priors, oma, tracker, pairs)
         self.detector = ShiftDetector(self.baselines, detector)
         self.update_period_s = float(update_period_s)
         self.estimates: list[OutputModeEstimate] = []
@@ -1181,6 +1328,7 @@ class OutputOnlyPipeline:
                     "lines_hz": " ".join(f"{x:.2f}" for x in e.lines_hz),
                     "speed_mps": _fmt(e.speed_mps),
                     "verdict": "yes" if v.verdict else "held",
+                    **whirl_values(e),
                 }
                 level, msg = v.level, v.message
                 if prior.name not in self.detector.levels or not math.isfinite(e.frequency_hz):
@@ -1239,6 +1387,7 @@ class OutputOnlyPipeline:
             }
             if e is not None and math.isfinite(e.speed_mps):
                 mode["speed_mps"] = e.speed_mps
+            mode |= whirl_report(e)
             if e is None or v is None:
                 mode["reason"] = (
                     f"no estimate: {self.samples} rows, {self.estimator.segments} segments"

@@ -189,7 +189,7 @@ def build_frf_monitor(settings: MonitorSettings) -> FrfMonitor:
         p = settings.pipeline
         oma = OutputOnlyPipeline(
             _output_only_config(settings), p.priors, p.tracker, p.baselines, p.detector,
-            p.update_period_s, baseline_method,
+            p.update_period_s, baseline_method, pipeline.whirl.model_pairs,
         )  # fmt: skip
     return FrfMonitor(
         pipeline,

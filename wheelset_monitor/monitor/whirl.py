@@ -54,9 +54,12 @@ from .tracker import (
 __all__ = [
     "DEFAULT_RESOLVE_FACTOR",
     "EQUAL_RESIDUE_FACTOR",
+    "ModelPairs",
+    "PairShape",
     "WhirlEstimate",
     "WhirlPrior",
     "WhirlTracker",
+    "at_speed",
     "fit_whirl_pair",
     "track_mode",
     "whirl_priors",
@@ -112,6 +115,127 @@ def whirl_priors(rotor: object, speed_mps: float, n_modes: int = 2) -> list[Whir
     ]
 
 
+def at_speed(speed_mps: float | None) -> bool:
+    """Whether a mean speed [m/s] calls for the whirl fit (known, finite and > 0)."""
+    return speed_mps is not None and math.isfinite(speed_mps) and speed_mps > 0.0
+
+
+@dataclass(frozen=True)
+class PairShape:
+    """How one mode's pair is parameterised in a fit (module docstring; shared by the FRF fit
+    here and the output-only fit, :mod:`monitor.oma`).
+
+    ``resolved``: the parameters are (centre c, split s, zeta), fb, ff = c -/+ s / 2; else
+    (geometric mean g, zeta) with the model's split. ``free_residues``: the FRF fit's two
+    residues are free (resolved, or the split at least ``EQUAL_RESIDUE_FACTOR`` bandwidths).
+    """
+
+    pair: WhirlPrior
+    resolved: bool
+    free_residues: bool
+
+    @classmethod
+    def choose(
+        cls, prior: ModePrior, pair: WhirlPrior, resolve_factor: float = DEFAULT_RESOLVE_FACTOR
+    ) -> PairShape:
+        """The shape for ``prior`` (at rest) and the model's ``pair`` at this speed."""
+        s_m = pair.split_hz
+        bw = 2.0 * prior.damping_ratio * prior.frequency_hz
+        resolved = s_m >= resolve_factor * bw
+        return cls(pair, resolved, resolved or s_m >= EQUAL_RESIDUE_FACTOR * bw)
+
+    @property
+    def split_hz(self) -> float:
+        """The model's split [Hz]."""
+        return self.pair.split_hz
+
+    def centre_prior_hz(self, prior: ModePrior) -> float:
+        """The pair's expected centre (fb + ff) / 2 [Hz] for the at-rest ``prior``."""
+        g_prior = prior.frequency_hz * self.pair.ratio
+        return math.sqrt(g_prior**2 + self.split_hz**2 / 4)
+
+    def starts(self, peak_hz: float) -> tuple[float, float, float]:
+        """Centres to start from: the peak is one whirl (which one the data say) or the
+        pair's centre."""
+        s_m = self.split_hz
+        return (peak_hz - s_m / 2, peak_hz, peak_hz + s_m / 2)
+
+    def whirls(self, theta: NDArray[np.float64]) -> tuple[float, float, float]:
+        """(fb, ff, g) [Hz] of the parameters."""
+        if self.resolved:
+            c, s = float(theta[0]), float(theta[1])
+            fb, ff = c - s / 2, c + s / 2
+            return fb, ff, math.sqrt(max(fb * ff, 0.0))
+        s_m = self.split_hz
+        g = float(theta[0])
+        c = math.sqrt(g * g + s_m * s_m / 4)
+        return c - s_m / 2, c + s_m / 2, g
+
+    def start(
+        self, centre_hz: float, zeta0: float, inner: tuple[float, float]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """(x0, lower, upper, x_scale) of a fit centred at ``centre_hz`` whose whirls stay in
+        ``inner`` [Hz] (x0 clipped into the bounds; check lower < upper)."""
+        s_m = self.split_hz
+        if self.resolved:
+            x0 = np.array([centre_hz, s_m, zeta0])
+            lo_b = np.array([inner[0] + s_m / 2, 0.3 * s_m, 1e-4])
+            hi_b = np.array([inner[1] - s_m / 2, 2.5 * s_m, 0.3])
+            x_scale = np.array([zeta0 * centre_hz, zeta0 * centre_hz, zeta0])
+        else:
+            g0 = math.sqrt(max(centre_hz**2 - s_m**2 / 4, 1e-12))
+            x0 = np.array([g0, zeta0])
+            lo_b = np.array([inner[0] + s_m / 2, 1e-4])
+            hi_b = np.array([inner[1] - s_m / 2, 0.3])
+            x_scale = np.array([zeta0 * centre_hz, zeta0])
+        return np.clip(x0, lo_b, np.maximum(lo_b, hi_b)), lo_b, hi_b, x_scale
+
+    def at_rest(
+        self, theta: NDArray[np.float64], pcov: NDArray[np.float64]
+    ) -> tuple[float, float, float]:
+        """(at-rest equivalent sqrt(fb ff) / rho, its sigma, sigma of the split (NaN when the
+        split is the model's)) [Hz] of the parameters and their covariance."""
+        fb, ff, g = self.whirls(theta)
+        rho = self.pair.ratio
+        if self.resolved:
+            # f0 = sqrt(fb ff) / rho with fb = c - s/2, ff = c + s/2: d f0 / d(c, s).
+            grad = np.array([(fb + ff) / (2 * g), (fb - ff) / (4 * g)]) / rho
+            var = float(grad @ pcov[:2, :2] @ grad)
+            sd_split = math.sqrt(max(float(pcov[1, 1]), 0.0))
+        else:
+            var = float(pcov[0, 0]) / rho**2
+            sd_split = math.nan
+        return g / rho, math.sqrt(max(var, 0.0)), sd_split
+
+
+class ModelPairs:
+    """The model's pairs of the first ``n_modes`` modes of ``wheelset`` / ``model``
+    (:class:`model.rotor.RotatingWheelset`, built on first use) by speed, cached."""
+
+    #: Pairs are computed for the speed rounded to this [m/s] (0.01 m/s moves a pair < 1e-4 Hz).
+    SPEED_STEP = 0.01
+
+    def __init__(self, wheelset: WheelsetParams, model: ModelParams, n_modes: int) -> None:
+        self.wheelset = wheelset
+        self.model = model
+        self.n_modes = int(n_modes)
+        self._rotor: Any = None
+        self._pairs: dict[float, list[WhirlPrior]] = {}
+
+    def __call__(self, speed_mps: float) -> list[WhirlPrior]:
+        v = round(float(speed_mps) / self.SPEED_STEP) * self.SPEED_STEP
+        if v not in self._pairs:
+            if self._rotor is None:
+                from ..model import build_model
+                from ..model.rotor import RotatingWheelset
+
+                self._rotor = RotatingWheelset(build_model(self.wheelset, self.model))
+            if len(self._pairs) > 256:
+                self._pairs.clear()
+            self._pairs[v] = whirl_priors(self._rotor, v, self.n_modes)
+        return self._pairs[v]
+
+
 @dataclass(frozen=True)
 class WhirlEstimate(ModeEstimate):
     """A :class:`ModeEstimate` of a turning mode: ``frequency_hz`` / ``sigma_hz`` are the
@@ -142,15 +266,14 @@ def _fit_pair(
     name: str,
     centre_hz: float,
     zeta0: float,
-    pair: WhirlPrior,
-    resolved: bool,
+    shape: PairShape,
     cfg: TrackerConfig,
     window_factor: float,
     force_symmetric: bool,
     kernel: LeakageKernel | None,
-    free_residues: bool,
 ) -> WhirlEstimate:
     f = est.freqs_hz
+    pair, resolved, free_residues = shape.pair, shape.resolved, shape.free_residues
     s_m = pair.split_hz
     half = cfg.fit_halfwidth * zeta0 * centre_hz
     band = (centre_hz - s_m / 2 - half, centre_hz + s_m / 2 + half)
@@ -180,15 +303,7 @@ def _fit_pair(
         wj = w[:, None] + 2.0 * np.pi * kernel[0][None, :]
         kj = kernel[1][None, :]
 
-    def whirls(theta: NDArray[np.float64]) -> tuple[float, float, float]:
-        """(fb, ff, g) [Hz] of the parameters."""
-        if resolved:
-            c, s = float(theta[0]), float(theta[1])
-            fb, ff = c - s / 2, c + s / 2
-            return fb, ff, math.sqrt(max(fb * ff, 0.0))
-        g = float(theta[0])
-        c = math.sqrt(g * g + s_m * s_m / 4)
-        return c - s_m / 2, c + s_m / 2, g
+    whirls = shape.whirls
 
     def term(fn: float, z: float) -> NDArray[np.complex128]:
         wn = 2.0 * np.pi * fn
@@ -210,20 +325,9 @@ def _fit_pair(
         return np.asarray(rhs - a_mat @ sol)
 
     inner = (band[0] + 0.25 * half, band[1] - 0.25 * half)
-    if resolved:
-        x0 = np.array([centre_hz, s_m, zeta0])
-        lo_b = np.array([inner[0] + s_m / 2, 0.3 * s_m, 1e-4])
-        hi_b = np.array([inner[1] - s_m / 2, 2.5 * s_m, 0.3])
-        x_scale = np.array([zeta0 * centre_hz, zeta0 * centre_hz, zeta0])
-    else:
-        g0 = math.sqrt(max(centre_hz**2 - s_m**2 / 4, 1e-12))
-        x0 = np.array([g0, zeta0])
-        lo_b = np.array([inner[0] + s_m / 2, 1e-4])
-        hi_b = np.array([inner[1] - s_m / 2, 0.3])
-        x_scale = np.array([zeta0 * centre_hz, zeta0])
+    x0, lo_b, hi_b, x_scale = shape.start(centre_hz, zeta0, inner)
     if not np.all(lo_b < hi_b):
         return _failed(name, "fit band too narrow for the pair", est, pair)
-    x0 = np.clip(x0, lo_b, hi_b)
     try:
         sol = least_squares(
             solve, x0, bounds=(lo_b, hi_b), x_scale=x_scale, method="trf", jac="2-point",
@@ -238,17 +342,8 @@ def _fit_pair(
         pcov = np.linalg.inv(sol.jac.T @ sol.jac) * window_factor
     except np.linalg.LinAlgError:
         return _failed(name, "singular fit (no resonance in the band?)", est, pair)
-    fb, ff, g = whirls(sol.x)
-    rho = pair.ratio
-    if resolved:
-        # f0 = sqrt(fb ff) / rho with fb = c - s/2, ff = c + s/2: d f0 / d(c, s).
-        grad = np.array([(fb + ff) / (2 * g), (fb - ff) / (4 * g)]) / rho
-        var = float(grad @ pcov[:2, :2] @ grad)
-        sd_split = math.sqrt(max(float(pcov[1, 1]), 0.0))
-    else:
-        var = float(pcov[0, 0]) / rho**2
-        sd_split = math.nan
-    sd_f = math.sqrt(max(var, 0.0))
+    fb, ff, _ = whirls(sol.x)
+    f0, sd_f, sd_split = shape.at_rest(sol.x, pcov)
     sd_z = math.sqrt(max(float(pcov[-1, -1]), 0.0))
     at_bound = bool(np.any(np.isclose(sol.x, lo_b, rtol=0, atol=1e-9 * np.abs(lo_b) + 1e-12)))
     at_bound |= bool(np.any(np.isclose(sol.x, hi_b, rtol=0, atol=1e-9 * np.abs(hi_b) + 1e-12)))
@@ -256,7 +351,7 @@ def _fit_pair(
     msg = "" if ok else ("fit hit a bound" if at_bound else f"fit: {sol.message}")
     return WhirlEstimate(
         name=name,
-        frequency_hz=g / rho,
+        frequency_hz=f0,
         sigma_hz=sd_f,
         damping_ratio=float(sol.x[-1]),
         sigma_damping=sd_z,
@@ -275,7 +370,7 @@ def _fit_pair(
         sigma_split_hz=sd_split,
         speed_mps=pair.speed_mps,
         resolved=resolved,
-        ratio=rho,
+        ratio=pair.ratio,
     )
 
 
@@ -329,22 +424,14 @@ def fit_whirl_pair(
             prior.name, f"no fit: {est.n_averages:.2f} independent averages < "
             f"tracker.min_averages {cfg.min_averages:g} ({est.segments} segments)", est, pair,
         )  # fmt: skip
-    s_m = pair.split_hz
-    g_prior = prior.frequency_hz * pair.ratio
-    c_prior = math.sqrt(g_prior**2 + s_m**2 / 4)
-    resolved = s_m >= resolve_factor * 2.0 * prior.damping_ratio * prior.frequency_hz
-    peak = _coarse_peak(est, c_prior, cfg)
+    shape = PairShape.choose(prior, pair, resolve_factor)
+    peak = _coarse_peak(est, shape.centre_prior_hz(prior), cfg)
     if peak is None:
         return _failed(prior.name, "no resonance peak inside the search band", est, pair)
-    bw = 2.0 * prior.damping_ratio * prior.frequency_hz
-    free = resolved or s_m >= EQUAL_RESIDUE_FACTOR * bw
-    args = (pair, resolved, cfg, window_factor, force_symmetric, kernel, free)
+    args = (shape, cfg, window_factor, force_symmetric, kernel)
     # The peak is one whirl (which one the data say) or the pair's centre: start from each
     # and keep the best fit.
-    fits = [
-        _fit_pair(est, prior.name, c, prior.damping_ratio, *args)
-        for c in (peak - s_m / 2, peak, peak + s_m / 2)
-    ]
+    fits = [_fit_pair(est, prior.name, c, prior.damping_ratio, *args) for c in shape.starts(peak)]
     good = [e for e in fits if e.ok]
     first = min(good, key=lambda e: e.chi2) if good else fits[1]
     if cfg.refine and first.ok:
@@ -380,8 +467,7 @@ class WhirlTracker:
     ``model`` (:class:`model.rotor.RotatingWheelset`) at the given speed; without a speed or at
     speed 0 exactly ``tracker.update``."""
 
-    #: Pairs are computed for the speed rounded to this [m/s] (0.01 m/s moves a pair < 1e-4 Hz).
-    SPEED_STEP = 0.01
+    SPEED_STEP = ModelPairs.SPEED_STEP
 
     def __init__(
         self,
@@ -394,28 +480,18 @@ class WhirlTracker:
         self.wheelset = wheelset
         self.model = model
         self.resolve_factor = resolve_factor
-        self._rotor: Any = None
-        self._pairs: dict[float, list[WhirlPrior]] = {}
+        #: The model's pairs by speed (also the output-only tracker's, monitor.oma).
+        self.model_pairs = ModelPairs(wheelset, model, len(tracker.priors))
 
     def pairs(self, speed_mps: float) -> list[WhirlPrior]:
         """The model's pairs of the tracked modes at ``speed_mps`` (cached)."""
-        v = round(float(speed_mps) / self.SPEED_STEP) * self.SPEED_STEP
-        if v not in self._pairs:
-            if self._rotor is None:
-                from ..model import build_model
-                from ..model.rotor import RotatingWheelset
-
-                self._rotor = RotatingWheelset(build_model(self.wheelset, self.model))
-            if len(self._pairs) > 256:
-                self._pairs.clear()
-            self._pairs[v] = whirl_priors(self._rotor, v, len(self.tracker.priors))
-        return self._pairs[v]
+        return self.model_pairs(speed_mps)
 
     def update(
         self, est: FrfEstimate, speed_mps: float | None, force_symmetric: bool = False
     ) -> list[ModeEstimate]:
         """One estimate per prior, in prior order (at speed: :class:`WhirlEstimate`)."""
-        if speed_mps is None or not math.isfinite(speed_mps) or speed_mps <= 0.0:
+        if speed_mps is None or not at_speed(speed_mps):
             return self.tracker.update(est, force_symmetric)
         t = self.tracker
         return [
