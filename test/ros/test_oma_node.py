@@ -30,7 +30,8 @@ def kv(status):  # type: ignore[no-untyped-def]
 def test_accelerations_only_give_output_only_estimates(ros_context) -> None:  # type: ignore[no-untyped-def]
     """No force topic at all: the node is not STALE once data came, every mode status names
     method output_only with a frequency near the model's, and the speed is taken from
-    vehicle/twist."""
+    vehicle/twist: the turning wheelset at that speed (issue 14), each mode fitted as its
+    whirl pair, reported as the at-rest equivalent with both whirls."""
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import TwistStamped
     from rclpy.executors import SingleThreadedExecutor
@@ -61,8 +62,9 @@ def test_accelerations_only_give_output_only_estimates(ros_context) -> None:  # 
             ),
             10.0,
         )
-        run = simulate(MODEL, SimulationSpec(duration_s=24.0, seed=4, start_time_s=100.0),
-                       kinematics=False)  # fmt: skip
+        run = simulate(MODEL, SimulationSpec(duration_s=24.0, seed=4, start_time_s=100.0,
+                                             speed_mps=30.0), kinematics=False)  # fmt: skip
+        assert run.whirl_hz is not None
         for i in range(0, run.t.size, 1000):
             t = run.t[i : i + 1000]
             for k in range(0, t.size, 100):  # twist at 20 Hz, ahead of the accelerations
@@ -97,8 +99,17 @@ def test_accelerations_only_give_output_only_estimates(ros_context) -> None:  # 
             st = newest(name)
             values = kv(st)
             assert values["method"] == "output_only"
-            assert abs(float(values["frequency_hz"]) - FN[k]) < 2.0, values
+            err = float(values["frequency_hz"]) - FN[k]
+            assert abs(err) < 4.0 * float(values["sigma_hz"]), values
             assert st.level != b"\x03", st.message
+            assert float(values["speed_mps"]) == pytest.approx(30.0)
+            b, f = run.whirl_hz[k]  # the whirls move with the at-rest equivalent
+            tol = 4.0 * float(values["sigma_hz"]) + 0.2
+            assert float(values["backward_hz"]) == pytest.approx(b, abs=tol), values
+            assert float(values["forward_hz"]) == pytest.approx(f, abs=tol), values
+        # 108 km/h: mode_1's pair is resolved, mode_2's is one broadened peak
+        assert kv(newest("mode_1"))["whirl_fit"] == "pair"
+        assert kv(newest("mode_2"))["whirl_fit"] == "broadened"
         assert float(kv(newest("mode_1"))["speed_mps"]) == pytest.approx(30.0)
         inputs = newest("inputs")
         assert kv(inputs)["pipeline.method"] == "output_only"

@@ -1,0 +1,172 @@
+"""Whirl-pair tracking at speed, many seeds: bias, scatter against the reported sigma, verdicts.
+
+For the FRF method (monitor.whirl) and the output-only method (monitor.oma with the model's
+pairs) on simulated runs of the turning wheelset (model.simulate at speed: the 4-DOF model,
+default forces, 20 dB), per speed: the at-rest equivalent's bias and scatter over the seeds,
+the root-mean-square reported sigma, their ratio (with its 90 % range from the number of
+seeds), how the pair was fitted (pair / broadened), failed fits. With ``--detect``: every
+healthy run at each speed judged against a commissioning run (another seed) at every other
+speed (WARN/ERROR counted), and a 1 % drop of mode_1 at each speed against the commissioning
+run at the first speed (levels: 2 = ERROR). The numbers are in docs/rotation.md.
+
+    python bench/bench_whirl_sigma.py --method frf --seeds 40
+    python bench/bench_whirl_sigma.py --method oma --seeds 40 --duration 60
+    python bench/bench_whirl_sigma.py --method oma --seeds 10 --duration 300 --detect
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from typing import Any
+
+import numpy as np
+from scipy.stats import chi2 as chi2_dist
+
+from wheelset_monitor.config.params import ModelParams, WheelsetParams
+from wheelset_monitor.model.modal import build_model
+from wheelset_monitor.model.rotor import kmh
+from wheelset_monitor.model.simulate import SimulationSpec, simulate
+from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimator
+from wheelset_monitor.monitor.oma import OmaConfig, OutputOnlyTracker, OutputSpectrumEstimator
+from wheelset_monitor.monitor.tracker import (
+    Baseline,
+    ModeEstimate,
+    ModePrior,
+    ResonanceTracker,
+    ShiftDetector,
+)
+from wheelset_monitor.monitor.whirl import ModelPairs, WhirlTracker
+
+WS, MP = WheelsetParams(), ModelParams()
+MODEL = build_model(WS, MP)
+FN = MODEL.natural_frequencies_hz[:2]
+PRIORS = [ModePrior(f"mode_{i + 1}", float(FN[i]), 0.02) for i in range(2)]
+
+
+class Method:
+    """One method's estimates of one simulated run."""
+
+    def __init__(self, name: str, duration_s: float) -> None:
+        self.name = name
+        self.duration_s = duration_s
+        if name == "frf":
+            self.cfg = FrfConfig(2000.0, averaging="linear")
+            tr = ResonanceTracker(PRIORS, nperseg=self.cfg.nperseg, sample_rate_hz=2000.0)
+            self.whirl = WhirlTracker(tr, WS, MP)
+        else:
+            self.ocfg = OmaConfig(sample_rate_hz=2000.0, averaging="linear", wheel_radius_m=0.625)
+            self.oma = OutputOnlyTracker(PRIORS, self.ocfg, pairs=ModelPairs(WS, MP, 2))
+
+    def estimate(self, vk: float, seed: int, scale: dict[int, float] | None = None) -> list[Any]:
+        spec = SimulationSpec(
+            seed=seed, speed_mps=kmh(vk), mode_scale=scale or {}, duration_s=self.duration_s
+        )
+        run = simulate(MODEL, spec, kinematics=False)
+        if self.name == "frf":
+            est = FrfEstimator(self.cfg)
+            est.push(run.t, run.forces, run.accelerations)
+            e = est.estimate()
+            assert e is not None
+            return self.whirl.update(e, kmh(vk) if vk > 0 else None)
+        o = OutputSpectrumEstimator(self.ocfg)
+        if vk > 0:
+            ts = run.t[::200]
+            o.push_speed(ts, np.full(ts.size, kmh(vk)))
+        o.push(run.t, run.accelerations)
+        o.flush()
+        spec_o = o.estimate()
+        assert spec_o is not None
+        return self.oma.update(spec_o)
+
+
+def _ratio_range(n: int) -> tuple[float, float]:
+    """90 % range of sd_hat / sd for n Gaussian samples."""
+    lo = math.sqrt(chi2_dist.ppf(0.05, n - 1) / (n - 1))
+    hi = math.sqrt(chi2_dist.ppf(0.95, n - 1) / (n - 1))
+    return lo, hi
+
+
+def _as_mode(name: str, f: float, sig: float) -> ModeEstimate:
+    nan = math.nan
+    return ModeEstimate(name, f, sig, 0.02, nan, 0.99, "bench", (nan, nan), 40, 1.0, 60.0, 0.0,
+                        bool(np.isfinite(f)))  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--method", choices=("frf", "oma"), default="frf")
+    ap.add_argument("--seeds", type=int, default=40)
+    ap.add_argument("--duration", type=float, default=60.0, help="run length [s]")
+    ap.add_argument("--speeds", default="0,20,30,40,50,60,80,100,120,140,160", help="km/h")
+    ap.add_argument("--detect", action="store_true", help="cross-speed verdicts, 1 %% drop")
+    args = ap.parse_args()
+    speeds = [float(v) for v in args.speeds.split(",")]
+    m = Method(args.method, args.duration)
+    lo, hi = _ratio_range(args.seeds)
+    print(
+        f"method {args.method}: {args.seeds} seeds x {args.duration:g} s, 20 dB, 4-DOF model "
+        f"(truth {FN[0]:.3f} / {FN[1]:.3f} Hz); ratio = scatter / rms sigma (90 % range of a "
+        f"{args.seeds}-seed ratio: {lo:.2f}-{hi:.2f})"
+    )
+    print("speed | mode: bias scatter sigma ratio fit failed")
+    results: dict[float, np.ndarray] = {}
+    t0 = time.perf_counter()
+    for vk in speeds:
+        rows, kinds = [], []
+        for s in range(args.seeds):
+            ests = m.estimate(vk, 10_000 * int(vk) + s)
+            rows.append([[e.frequency_hz if e.ok else math.nan, e.sigma_hz] for e in ests])
+            kinds.append([getattr(e, "resolved", None) for e in ests])
+        a = np.array(rows, dtype=float)
+        results[vk] = a
+        cells = []
+        for k in range(2):
+            ok = np.isfinite(a[:, k, 0])
+            err = a[ok, k, 0] - FN[k]
+            sig = float(np.sqrt(np.mean(a[ok, k, 1] ** 2)))
+            sd = float(np.std(err, ddof=1))
+            kk = {x[k] for x in kinds}
+            fit = "rest" if kk == {None} else "/".join(
+                sorted("pair" if x else "broad" for x in kk if x is not None)
+            )  # fmt: skip
+            cells.append(
+                f"mode_{k + 1}: {np.mean(err):+.3f} {sd:.3f} {sig:.3f} {sd / sig:4.2f} "
+                f"{fit:>5} {int((~ok).sum())}"
+            )
+        print(f"{vk:4.0f} km/h | " + " | ".join(cells), flush=True)
+    print(f"({time.perf_counter() - t0:.0f} s)")
+    if not args.detect:
+        return
+    flagged = checked = 0
+    for vc in speeds:
+        com = m.estimate(vc, 999)
+        base = {e.name: Baseline(e.frequency_hz, e.sigma_hz, "report") for e in com}
+        for vk in speeds:
+            if vk == vc:
+                continue
+            for row in results[vk]:
+                det = ShiftDetector(base)
+                for name, (f, sig) in zip(("mode_1", "mode_2"), row, strict=True):
+                    if not math.isfinite(f):
+                        continue
+                    checked += 1
+                    flagged += det.update(_as_mode(name, f, sig)).level > 0
+    print(f"healthy runs vs commissioning at another speed: {flagged} WARN/ERROR of {checked}")
+    com = m.estimate(speeds[0], 999)
+    base = {e.name: Baseline(e.frequency_hz, e.sigma_hz, "report") for e in com}
+    levels = []
+    for vk in speeds:
+        levels.append([])
+        for s in range(3):
+            e = m.estimate(vk, 77 + s, {1: 0.99})[0]
+            levels[-1].append(ShiftDetector(base).update(e).level)
+    print(
+        f"1 % drop of mode_1 (3 seeds) at {', '.join(f'{v:g}' for v in speeds)} km/h against "
+        f"commissioning at {speeds[0]:g} km/h: levels {levels} (2 = ERROR)"
+    )
+
+
+if __name__ == "__main__":
+    main()
