@@ -290,3 +290,37 @@ def test_sanity_settings_are_parameters():
     assert low.params.tracker.min_averages == 4.0
     _feed(low, run)
     assert any(e.ok for e in low.estimates), [e.message for e in low.estimates]
+
+
+def test_fits_started_from_the_previous_update_equal_fits_from_the_peak():
+    """The pipeline starts each update's two fits (the band centred on the coarse peak, then
+    on its result) from the previous update's estimate and the first fit's instead of the
+    band centres and the prior damping: at every update, also while a 1 % drop of mode_1
+    moves into the 20 s average, the numbers equal those of the fits started as before
+    (fit_mode without a previous estimate) to 1e-4 of their sigma."""
+    from wheelset_monitor.monitor.tracker import fit_mode
+
+    params = FrfMonitorParams.from_flat({"frf.memory_s": 20.0, "monitor.min_averaging_s": 10.0})
+    pipe = FrfMonitorPipeline(params)
+    tr = pipe.tracker
+    compared = 0
+    for run in (_run(41, 30.0), _run(42, 30.0, {1: 0.99}, start_time_s=30.0)):
+        for i in range(0, run.t.size, 2000):
+            s = slice(i, i + 2000)
+            if not pipe.push(run.t[s], run.forces[s], run.accelerations[s]):
+                continue
+            est = pipe.frf()
+            for e, prior in zip(pipe.estimates, params.priors, strict=True):
+                ref = fit_mode(est, prior, tr.config, tr.window_factor, False, tr.kernel)
+                assert e.ok == ref.ok, (e.message, ref.message)
+                if not ref.ok:
+                    continue
+                compared += 1
+                assert (e.band_hz, e.points, e.source) == (ref.band_hz, ref.points, ref.source)
+                assert abs(e.frequency_hz - ref.frequency_hz) <= 1e-4 * ref.sigma_hz
+                assert abs(e.damping_ratio - ref.damping_ratio) <= 1e-4 * ref.sigma_damping
+                assert e.sigma_hz == pytest.approx(ref.sigma_hz, rel=1e-6)
+                assert e.chi2 == pytest.approx(ref.chi2, rel=1e-9)
+    assert compared >= 40
+    assert tr.starts["warm"] >= compared - 4
+    assert pipe.input_values()["fits_warm"] == str(tr.starts["warm"])

@@ -586,6 +586,8 @@ class FrfMonitorPipeline:
         est = self.estimator.estimate()
         if est is None:
             return
+        # Each mode's fit starts from its previous estimate when that is close (tracker).
+        self.tracker.previous = {e.name: e for e in self.estimates}
         self.estimates = self.whirl.update(est, self.conditions.value("speed"))
         self.conditions.before_verdicts(self.detector)
         self.verdicts = [self.detector.update(e) for e in self.estimates]
@@ -689,6 +691,10 @@ class FrfMonitorPipeline:
             "rate_mismatch": str(self.rate_mismatch),
             "dropped_partial_segment_samples": str(self.dropped_partial),
             "fits": str(self.fits),
+            # How the mode fits started: from the previous update's estimate, or from the
+            # coarse peak (then refined); tracker.fit_mode.
+            "fits_warm": str(self.tracker.starts["warm"]),
+            "fits_from_peak": str(self.tracker.starts["peak"]),
             "resets": str(self.resets),
             "held_rows": str(self.guard.held),
             "averaged_time_s": format_value(est.averaged_time_s),

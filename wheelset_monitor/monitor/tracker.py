@@ -64,6 +64,7 @@ __all__ = [
     "ERROR",
     "LEVEL_NAMES",
     "OK",
+    "WARM_START_FRACTION",
     "WARN",
     "Baseline",
     "BaselineSource",
@@ -198,6 +199,12 @@ def leakage_kernel(window: str, nperseg: int, sample_rate_hz: float) -> LeakageK
     return offsets.astype(float), weights.astype(float)
 
 
+#: Stopping tolerances of the fit (scipy least_squares' xtol, ftol, gtol; max_nfev).
+TOLERANCES: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 200}
+#: Those of a fit started from the previous update's estimate.
+WARM_TOLERANCES: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 200}
+
+
 def _failed(name: str, message: str, est: FrfEstimate | None) -> ModeEstimate:
     t = est.t_end if est is not None else math.nan
     avg = est.averaged_time_s if est is not None else 0.0
@@ -243,6 +250,57 @@ def _coarse_peak(est: FrfEstimate, centre_hz: float, cfg: TrackerConfig) -> floa
     return float(f[sel[best]])
 
 
+#: (H (m, P), its error covariance (m, P, P), coherence (m,), source, whitening W (m, P, P),
+#: whitened data W h (m, P)) of a fit band.
+_Whitened = tuple[
+    NDArray[np.complex128], NDArray[np.complex128], NDArray[np.float64], str,
+    NDArray[np.complex128], NDArray[np.complex128],
+]  # fmt: skip
+
+
+def _whitened(est: FrfEstimate, sel: NDArray[np.intp], force_symmetric: bool) -> _Whitened | str:
+    """The FRF of the lines ``sel`` and its whitening, or why it cannot be fitted."""
+    h, cov, coh, source = _paths(est, sel, force_symmetric)
+    if not (np.all(np.isfinite(h)) and np.all(np.isfinite(cov))):
+        return "FRF not finite in the fit band"
+    # Whitening: e = L^-1 (h - model) with cov = L L^H, times sqrt(2) so that the real and
+    # imaginary parts of e have unit variance (circular complex errors). Line by line.
+    eye = np.eye(h.shape[1])
+    ridge = 1e-12 * np.real(np.einsum("fpp->f", cov))[:, None, None] * eye
+    try:
+        chol = np.linalg.cholesky(cov + ridge)
+    except np.linalg.LinAlgError:
+        return "FRF error covariance not positive definite"
+    wmat = np.asarray(np.linalg.inv(chol) * math.sqrt(2.0), dtype=complex)  # (m, P, P)
+    hw = np.asarray(np.einsum("fqp,fp->fq", wmat, h), dtype=complex)  # (m, P) whitened data
+    return h, cov, coh, source, wmat, hw
+
+
+class _BandData:
+    """`_whitened` of a mode's search band, computed once for the fits of one update; the
+    fits take their lines from it when the band holds them and the path (MIMO or symmetric)
+    is the one `_paths` would choose for them."""
+
+    def __init__(self, est: FrfEstimate, lines: NDArray[np.intp], force_symmetric: bool) -> None:
+        self.pos = np.full(est.freqs_hz.size, -1)
+        self.pos[lines] = np.arange(lines.size)
+        part = _whitened(est, lines, force_symmetric) if lines.size else "no lines"
+        self.part = None if isinstance(part, str) else part
+        # A symmetric search band (some line not identifiable) may hold an identifiable band.
+        self.ident = None
+        if self.part is not None and self.part[3] == "symmetric" and not force_symmetric:
+            self.ident = est.at("identifiable", lines)
+
+    def sub(self, sel: NDArray[np.intp]) -> _Whitened | None:
+        if self.part is None or sel.size == 0:
+            return None
+        idx = self.pos[sel]
+        if bool(np.any(idx < 0)) or (self.ident is not None and bool(np.all(self.ident[idx]))):
+            return None
+        h, cov, coh, source, wmat, hw = self.part
+        return h[idx], cov[idx], coh[idx], source, wmat[idx], hw[idx]
+
+
 def _fit_band(
     est: FrfEstimate,
     name: str,
@@ -254,59 +312,48 @@ def _fit_band(
     kernel: LeakageKernel | None = None,
     reference: bool = False,
     start: tuple[float, float] | None = None,
+    data: _BandData | None = None,
 ) -> ModeEstimate:
     """Fit one mode over the band centred on ``centre_hz``. ``reference``: the dense real
     residual with scipy's finite-difference Jacobian (the former path, for the tests);
     otherwise the same residual from the per-line normal equations with the exact
     Golub-Pereyra Jacobian (:class:`_VarPro`). ``start``: (f [Hz], zeta) to start the
-    iterations from (default: the band's centre and ``zeta0``)."""
+    iterations from (default: the band's centre and ``zeta0``). ``data``: the whitened FRF of
+    lines around the band (`_BandData`, the same numbers per line), else computed here."""
     f = est.freqs_hz
     half = cfg.fit_halfwidth * zeta0 * centre_hz
     band = (centre_hz - half, centre_hz + half)
     sel = np.flatnonzero((f >= band[0]) & (f <= band[1]))
     if sel.size < cfg.min_points:
         return _failed(name, f"fit band {band[0]:.2f}-{band[1]:.2f} Hz: {sel.size} lines", est)
-    h, cov, coh, source = _paths(est, sel, force_symmetric)
-    if not (np.all(np.isfinite(h)) and np.all(np.isfinite(cov))):
-        return _failed(name, "FRF not finite in the fit band", est)
+    part = data.sub(sel) if data is not None else None
+    if part is None:
+        part_or_why = _whitened(est, sel, force_symmetric)
+        if isinstance(part_or_why, str):
+            return _failed(name, part_or_why, est)
+        part = part_or_why
+    h, _, coh, source, wmat, hw = part
     m, npath = h.shape
-    # Whitening: e = L^-1 (h - model) with cov = L L^H, times sqrt(2) so that the real and
-    # imaginary parts of e have unit variance (circular complex errors).
-    eye = np.eye(npath)
-    ridge = 1e-12 * np.real(np.einsum("fpp->f", cov))[:, None, None] * eye
-    try:
-        chol = np.linalg.cholesky(cov + ridge)
-    except np.linalg.LinAlgError:
-        return _failed(name, "FRF error covariance not positive definite", est)
-    wmat = np.linalg.inv(chol) * math.sqrt(2.0)  # (m, P, P)
     w = 2.0 * np.pi * f[sel]
     wc = 2.0 * np.pi * centre_hz
     scale_w = 2.0 * np.pi * half
-    hw = np.einsum("fqp,fp->fq", wmat, h)  # (m, P) whitened data
-    rhs = np.concatenate([hw.real.reshape(-1), hw.imag.reshape(-1)])
     slope = (w - wc) / scale_w
-
-    if kernel is not None:
-        # The window-smoothed mode term: sum_j K_j d(w + nu_j).
-        wj = w[:, None] + 2.0 * np.pi * kernel[0][None, :]  # (m, J)
-        kj = kernel[1][None, :]
-    else:
-        wj = w[:, None]
-        kj = np.ones((1, 1))
-    wj2 = wj**2
-
-    def mode_term(theta: NDArray[np.float64]) -> NDArray[np.complex128]:
-        wn = 2.0 * np.pi * theta[0]
-        den = wn**2 - wj2 + 2j * theta[1] * wn * wj
-        return np.asarray(np.sum(kj * (wj2 / den), axis=1))
 
     def solve(theta: NDArray[np.float64]) -> NDArray[np.float64]:
         # The dense real form of the projected residual (the reference of `_VarPro`).
-        d = mode_term(theta)
+        if kernel is not None:
+            # The window-smoothed mode term: sum_j K_j d(w + nu_j).
+            wj = w[:, None] + 2.0 * np.pi * kernel[0][None, :]  # (m, J)
+            kj = kernel[1][None, :]
+        else:
+            wj, kj = w[:, None], np.ones((1, 1))
+        wn = 2.0 * np.pi * theta[0]
+        d = np.sum(kj * (wj**2 / (wn**2 - wj**2 + 2j * theta[1] * wn * wj)), axis=1)
         b = np.stack([d, np.ones_like(d), slope + 0j], axis=1)  # (m, 3)
         # Column (p, k) of the whitened design: W_f[:, p] b_k(f); rows (f, q).
         cols = (wmat[:, :, :, None] * b[:, None, None, :]).reshape(m * npath, npath * 3)
         a_mat = np.block([[cols.real, -cols.imag], [cols.imag, cols.real]])
+        rhs = np.concatenate([hw.real.reshape(-1), hw.imag.reshape(-1)])
         sol = np.linalg.solve(a_mat.T @ a_mat, a_mat.T @ rhs)
         return np.asarray(rhs - a_mat @ sol)
 
@@ -318,10 +365,10 @@ def _fit_band(
         fun: Callable[[NDArray[np.float64]], NDArray[np.float64]] = solve
         jac_arg: Any = "2-point"
     else:
-        vp = _VarPro(wmat, h, hw, slope, wj, wj2, kj)
+        vp = _VarPro(wmat, h, hw, slope, _ModeTerm(w, kernel))
         fun, jac_arg = vp.residual, vp.jacobian
     x_scale = np.array([zeta0 * centre_hz, zeta0])
-    tols: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 200}
+    tols: dict[str, Any] = dict(TOLERANCES if start is None else WARM_TOLERANCES)
     try:
         sol: Any = None
         if not reference:
@@ -410,6 +457,79 @@ def _minpack_lm(
     return _LmResult(x, np.asarray(info["fvec"]), jac(x), ier in (1, 2, 3, 4), str(mesg))
 
 
+class _ModeTerm:
+    """The mode term d(w) = sum_j K_j (w + nu_j)^2 / (w_n^2 - (w + nu_j)^2 + 2i zeta w_n (w +
+    nu_j)) at the lines w (m,) [rad/s] and its derivatives in (f_n [Hz], zeta) (``kernel``
+    None: K = 1, nu = 0).
+
+    The leakage kernel's offsets are a uniform grid whose step divides the line spacing (1/8
+    line): every w + nu_j is then a point of one fine grid, and the terms are evaluated once
+    per grid point (8 m + 57 points instead of 65 m) and summed per line with the kernel's
+    weights (a strided window of the grid, one matrix product). The same sums, in another
+    order: equal to rounding.
+    """
+
+    def __init__(self, w: NDArray[np.float64], kernel: LeakageKernel | None) -> None:
+        self.stride = 0
+        if kernel is None:
+            self.wj, self.kj = w[:, None], np.ones((1, 1))
+            self.wj2 = self.wj**2
+            return
+        offsets, weights = kernel
+        nj = offsets.size
+        step = (offsets[-1] - offsets[0]) / (nj - 1) if nj > 1 else 0.0
+        ratio = (w[1] - w[0]) / (2.0 * np.pi * step) if w.size > 1 and step > 0.0 else 0.0
+        stride = round(ratio)
+        grid_ok = (
+            stride >= 1
+            and abs(ratio - stride) <= 1e-9 * ratio
+            and bool(np.allclose(offsets, offsets[0] + step * np.arange(nj), rtol=0,
+                                 atol=1e-9 * step))
+            and bool(np.allclose(np.diff(w), w[1] - w[0], rtol=1e-9, atol=0.0))
+        )  # fmt: skip
+        if not grid_ok:
+            self.wj = w[:, None] + 2.0 * np.pi * offsets[None, :]
+            self.kj = weights[None, :]
+            self.wj2 = self.wj**2
+            return
+        self.stride = stride
+        k = np.arange(stride * (w.size - 1) + nj)
+        self.wg = w[0] + 2.0 * np.pi * (offsets[0] + step * k)  # the fine grid [rad/s]
+        self.wg2 = self.wg**2
+        self.weights = weights.astype(complex)
+        # The terms on the grid (d, d'(f_n), d'(zeta)), and each line's window of them.
+        self._buf = np.empty((3, k.size), dtype=complex)
+        win = np.lib.stride_tricks.sliding_window_view(self._buf, nj, axis=-1)
+        self._win = win[:, ::stride, :]  # (3, m, J)
+
+    def __call__(
+        self, fn: float, z: float
+    ) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+        """(d (m,), [d d/d f_n, d d/d zeta] (2, m))."""
+        wn = 2.0 * np.pi * fn
+        # d'(wn) = -K w^2 (2 wn + 2i z w) / den^2, d'(zeta) = -K w^2 2i wn w / den^2.
+        if self.stride:
+            wg, buf = self.wg, self._buf
+            den = (wn**2 - self.wg2) + (2j * z * wn) * wg
+            np.divide(self.wg2, den, out=buf[0])
+            g = buf[0] / den
+            np.multiply(g, (-4.0 * np.pi * wn) + (-4j * np.pi * z) * wg, out=buf[1])
+            np.multiply(g, (-2j * wn) * wg, out=buf[2])
+            out = np.asarray(self._win @ self.weights)  # sum_j K_j term(w_l + nu_j): (3, m)
+            return out[0], out[1:]
+        den = wn**2 - self.wj2 + 2j * z * wn * self.wj
+        kw = self.kj * self.wj2
+        d = np.sum(kw / den, axis=1)
+        g = kw / den**2
+        dd = np.stack(
+            [
+                -2.0 * np.pi * np.sum(g * (2.0 * wn + 2j * z * self.wj), axis=1),
+                -np.sum(g * (2j * wn * self.wj), axis=1),
+            ]
+        )  # (2, m)
+        return np.asarray(d), dd
+
+
 class _VarPro:
     """The variable-projection residual of `_fit_band` and its exact Jacobian, in complex form.
 
@@ -429,14 +549,12 @@ class _VarPro:
         h: NDArray[np.complex128],
         hw: NDArray[np.complex128],
         slope: NDArray[np.float64],
-        wj: NDArray[np.float64],
-        wj2: NDArray[np.float64],
-        kj: NDArray[np.float64],
+        term: _ModeTerm,
     ) -> None:
         m, npath = h.shape
         self.m, self.npath = m, npath
         self.wmat, self.hw, self.slope = wmat, hw, slope
-        self.wj, self.wj2, self.kj = wj, wj2, kj
+        self.term = term
         q = np.einsum("fqp,fqr->fpr", wmat.conj(), wmat)  # Q_f = W_f^H W_f (m, P, P)
         self.q = q
         self.qflat = q.reshape(m, npath * npath)
@@ -458,19 +576,7 @@ class _VarPro:
     def _update(self, theta: NDArray[np.float64]) -> None:
         if self._theta is not None and np.array_equal(theta, self._theta):
             return
-        wn = 2.0 * np.pi * theta[0]
-        z = theta[1]
-        den = wn**2 - self.wj2 + 2j * z * wn * self.wj
-        kw = self.kj * self.wj2
-        d = np.sum(kw / den, axis=1)
-        # d'(wn) = -K w^2 (2 wn + 2i z w) / den^2, d'(zeta) = -K w^2 2i wn w / den^2.
-        g = kw / den**2
-        dd = np.stack(
-            [
-                -2.0 * np.pi * np.sum(g * (2.0 * wn + 2j * z * self.wj), axis=1),
-                -np.sum(g * (2j * wn * self.wj), axis=1),
-            ]
-        )  # (2, m)
+        d, dd = self.term(float(theta[0]), float(theta[1]))
         npath = self.npath
         nmat = self.nmat.copy()
         dc = d.conj()
@@ -581,6 +687,81 @@ def _sanity(
     return e
 
 
+#: A previous estimate starts the fit when it lies within this fraction of the fit band's
+#: half-width from the coarse peak (the fit's bounds keep this margin from the band's edges).
+WARM_START_FRACTION = 0.25
+
+
+def _band_lines(est: FrfEstimate, centre_hz: float, zeta0: float, cfg: TrackerConfig) -> Any:
+    """The line indices of the fit band centred on ``centre_hz`` (as `_fit_band` selects)."""
+    f = est.freqs_hz
+    half = cfg.fit_halfwidth * zeta0 * centre_hz
+    return np.flatnonzero((f >= centre_hz - half) & (f <= centre_hz + half))
+
+
+def _track(
+    est: FrfEstimate,
+    prior: ModePrior,
+    cfg: TrackerConfig,
+    window_factor: float,
+    force_symmetric: bool,
+    kernel: LeakageKernel | None,
+    previous: ModeEstimate | None,
+) -> tuple[ModeEstimate, str]:
+    """:func:`fit_mode`, and how its iterations started: "warm" (from ``previous``), "peak"
+    (from the band centres) or "" (no fit)."""
+    if not est.n_averages >= cfg.min_averages:
+        return _failed(
+            prior.name, f"no fit: {est.n_averages:.2f} independent averages < "
+            f"tracker.min_averages {cfg.min_averages:g} ({est.segments} segments)", est,
+        ), ""  # fmt: skip
+    peak = _coarse_peak(est, prior.frequency_hz, cfg)
+    if peak is None:
+        return _failed(prior.name, "no resonance peak inside the search band", est), ""
+    zeta0 = prior.damping_ratio
+    f = est.freqs_hz
+    lo, hi = (
+        prior.frequency_hz * (1 - cfg.search_fraction),
+        prior.frequency_hz * (1 + cfg.search_fraction),
+    )
+    data = _BandData(est, np.flatnonzero((f >= lo) & (f <= hi)), force_symmetric)
+    kw: dict[str, Any] = {"data": data}
+    args = (cfg, window_factor, force_symmetric, kernel)
+    how = "peak"
+    start: tuple[float, float] | None = None
+    if (
+        cfg.refine
+        and previous is not None
+        and previous.ok
+        and previous.name == prior.name
+        and abs(previous.frequency_hz - peak)
+        <= WARM_START_FRACTION * cfg.fit_halfwidth * zeta0 * peak
+        and 0.0 < previous.damping_ratio < 0.3
+    ):
+        # The same two fits as from the peak (the band centred on the peak, then on its
+        # result), each started from the nearest known solution instead of the band's centre
+        # and the prior damping: the previous update's estimate, then the first fit's. The
+        # same minima, in fewer iterations.
+        start, how = (previous.frequency_hz, previous.damping_ratio), "warm"
+    # The accelerance peak of a damped mode sits near f_n; the first band is centred there.
+    first = _fit_band(est, prior.name, peak, zeta0, *args, start=start, **kw)
+    if not first.ok and start is not None:  # as from the peak, then
+        first = _fit_band(est, prior.name, peak, zeta0, *args, **kw)
+        how = "peak"
+    if cfg.refine and first.ok:
+        f1 = first.frequency_hz
+        if how == "warm" and np.array_equal(
+            _band_lines(est, f1, zeta0, cfg), _band_lines(est, peak, zeta0, cfg)
+        ):
+            # Re-centring keeps the lines: the refined fit's minimum is this one.
+            return _sanity(first, est, prior, cfg, first.peak_coherence), how
+        s2 = (f1, first.damping_ratio) if how == "warm" else None
+        second = _fit_band(est, prior.name, f1, zeta0, *args, start=s2, **kw)
+        if second.ok:
+            first = second
+    return _sanity(first, est, prior, cfg, first.peak_coherence), how
+
+
 def fit_mode(
     est: FrfEstimate,
     prior: ModePrior,
@@ -588,35 +769,25 @@ def fit_mode(
     window_factor: float = 1.0,
     force_symmetric: bool = False,
     kernel: LeakageKernel | None = None,
+    previous: ModeEstimate | None = None,
 ) -> ModeEstimate:
     """Locate and fit one mode on ``est`` (see the module docstring). Never raises on bad data:
     a failed fit is a :class:`ModeEstimate` with ``ok=False`` and a message. ``kernel``
-    (:func:`leakage_kernel`): fit the window-smoothed model (no leakage bias)."""
+    (:func:`leakage_kernel`): fit the window-smoothed model (no leakage bias).
+
+    ``previous``: this mode's estimate from the previous FRF update. When it is a good fit
+    within ``WARM_START_FRACTION`` of the fit band's half-width from the coarse peak, the
+    iterations of the first fit (on the band centred on the peak) start from it, and those of
+    the refined fit from the first fit's result, instead of from the band's centre and the
+    prior damping; when re-centring keeps the band's lines the first fit is the result. The
+    same bands and minima, to the fits' tolerance, in fewer iterations."""
     cfg = config if config is not None else TrackerConfig()
-    if not est.n_averages >= cfg.min_averages:
-        return _failed(
-            prior.name, f"no fit: {est.n_averages:.2f} independent averages < "
-            f"tracker.min_averages {cfg.min_averages:g} ({est.segments} segments)", est,
-        )  # fmt: skip
-    peak = _coarse_peak(est, prior.frequency_hz, cfg)
-    if peak is None:
-        return _failed(prior.name, "no resonance peak inside the search band", est)
-    # The accelerance peak of a damped mode sits near f_n; start the fit there.
-    first = _fit_band(
-        est, prior.name, peak, prior.damping_ratio, cfg, window_factor, force_symmetric, kernel
-    )
-    if cfg.refine and first.ok:
-        second = _fit_band(
-            est, prior.name, first.frequency_hz, prior.damping_ratio, cfg, window_factor,
-            force_symmetric, kernel,
-        )  # fmt: skip
-        if second.ok:
-            first = second
-    return _sanity(first, est, prior, cfg, first.peak_coherence)
+    return _track(est, prior, cfg, window_factor, force_symmetric, kernel, previous)[0]
 
 
 class ResonanceTracker:
-    """Fits every prior mode on an FRF estimate; stateless between calls (deterministic)."""
+    """Fits every prior mode on an FRF estimate; deterministic: the result depends only on the
+    estimate and :attr:`previous`."""
 
     def __init__(
         self,
@@ -635,10 +806,22 @@ class ResonanceTracker:
         self.kernel = (
             leakage_kernel(window, nperseg, sample_rate_hz) if sample_rate_hz is not None else None
         )
+        #: The estimates of the previous FRF update by mode name (the pipeline sets them
+        #: before each update; empty: every fit starts from the coarse peak).
+        self.previous: dict[str, ModeEstimate] = {}
+        #: Fits made by how they started: "warm" (from :attr:`previous`), "peak".
+        self.starts = {"warm": 0, "peak": 0}
 
     def update(self, est: FrfEstimate, force_symmetric: bool = False) -> list[ModeEstimate]:
-        """One :class:`ModeEstimate` per prior, in prior order."""
-        return [
-            fit_mode(est, p, self.config, self.window_factor, force_symmetric, self.kernel)
-            for p in self.priors
-        ]
+        """One :class:`ModeEstimate` per prior, in prior order; each fit starts from its
+        mode's estimate in :attr:`previous` when that qualifies (:func:`fit_mode`)."""
+        out = []
+        for p in self.priors:
+            e, how = _track(
+                est, p, self.config, self.window_factor, force_symmetric, self.kernel,
+                self.previous.get(p.name),
+            )  # fmt: skip
+            if how:
+                self.starts[how] += 1
+            out.append(e)
+        return out
