@@ -159,8 +159,23 @@ def traced_node(out_path: str) -> None:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
+    from wheelset_monitor.ros import samples
     from wheelset_monitor.ros.deflection_node import DeflectionNode
 
+    profile = os.environ.get("BENCH_PROFILE")  # a file: cProfile stats of the input thread
+    if profile:
+        import cProfile
+
+        run = samples.SampleTaker._run
+
+        def profiled(*args: Any) -> None:
+            prof = cProfile.Profile()
+            try:
+                prof.runcall(run, *args)
+            finally:
+                prof.dump_stats(profile)
+
+        samples.SampleTaker._run = profiled  # type: ignore[method-assign]
     rclpy.init(args=["deflection_node", *_node_ros_args()])
     node = DeflectionNode()
     rec = _instrument(node)

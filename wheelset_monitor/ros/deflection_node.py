@@ -12,11 +12,11 @@ parameters and its status rules are :mod:`wheelset_monitor.deflection`'s, as in 
 from __future__ import annotations
 
 import sys
+import threading
 from collections.abc import Sequence
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -66,8 +66,8 @@ class DeflectionNode(Node):
         self._rows = JointStateRows(STATIONS)  # deflection/wheels and /bending, serialized
         self._profile_msg = JointState(name=[f"x={x:.4f}" for x in self.pipeline.profile_x])
         self._diag_timer = self.create_timer(s["diagnostics_period_s"], self._publish_diagnostics)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._flush_timer = self.create_timer(s["flush_period_s"], self.flush, clock=steady)
+        self._lock = threading.Lock()  # the pipeline: the input thread against the executor's
+        self._samples.start(self.flush, s["flush_period_s"])
 
     @property
     def malformed(self) -> dict[str, int]:
@@ -75,10 +75,11 @@ class DeflectionNode(Node):
 
     def _apply(self, s: DeflectionSettings) -> None:
         """An accepted runtime change: a new pipeline (state restarts), counters kept."""
-        old, pipe = self.pipeline, build_deflection(s)
-        pipe.health = pipe.aligner.health = old.health
-        old.health.gap_limit_s = pipe.options.integrator.gap_limit_s
-        self.pipeline = pipe
+        with self._lock:
+            old, pipe = self.pipeline, build_deflection(s)
+            pipe.health = pipe.aligner.health = old.health
+            old.health.gap_limit_s = pipe.options.integrator.gap_limit_s
+            self.pipeline = pipe
         self.status.stale_after_s = s["stale_after_s"]
         self._profile_msg = JointState(name=[f"x={x:.4f}" for x in pipe.profile_x])
         if s["diagnostics_period_s"] != self.params.current["diagnostics_period_s"]:
@@ -91,15 +92,16 @@ class DeflectionNode(Node):
     def flush(self) -> None:
         """Run the queued per-sample input through the pipeline, both sides in alternating
         pieces of ``_FLUSH_CHUNK`` (neither runs ahead by more than the pairing horizon)."""
-        more = True
-        while more:
-            more = False
-            for side in ("left", "right"):
-                ts, vs = self._samples.take(side, _FLUSH_CHUNK)
-                if ts:
-                    more = more or len(ts) == _FLUSH_CHUNK
-                    self.status.arrivals += 1
-                    self._publish_samples(self.pipeline.push(side, ts, vs))
+        with self._lock:
+            more = True
+            while more:
+                more = False
+                for side in ("left", "right"):
+                    ts, vs = self._samples.take(side, _FLUSH_CHUNK)
+                    if ts:
+                        more = more or len(ts) == _FLUSH_CHUNK
+                        self.status.arrivals += 1
+                        self._publish_samples(self.pipeline.push(side, ts, vs))
 
     def destroy_node(self) -> None:
         self._samples.destroy()
@@ -118,21 +120,22 @@ class DeflectionNode(Node):
         self._process_batch(msg)
 
     def _process_batch(self, msg: Float64MultiArray) -> None:
-        self.status.arrivals += 1
-        try:
-            t, left, right = parse_batch(msg, self._batch_topic)
-        except InputError as err:
-            self.status.count_malformed(self._batch_topic)
-            self.get_logger().warning(str(err), throttle_duration_sec=1.0)
-            return
-        blk = self.pipeline.process(t, left, right)
-        if len(blk):
-            out = Float64MultiArray()
-            fill_batch_layout(out, len(blk), self._labels)
-            out.data = to_float64_sequence(blk.columns().reshape(-1))
-            self.pub_batch.publish(out)
-            self.published_batch_samples += len(blk)
-            self._publish_profile(blk)
+        with self._lock:
+            self.status.arrivals += 1
+            try:
+                t, left, right = parse_batch(msg, self._batch_topic)
+            except InputError as err:
+                self.status.count_malformed(self._batch_topic)
+                self.get_logger().warning(str(err), throttle_duration_sec=1.0)
+                return
+            blk = self.pipeline.process(t, left, right)
+            if len(blk):
+                out = Float64MultiArray()
+                fill_batch_layout(out, len(blk), self._labels)
+                out.data = to_float64_sequence(blk.columns().reshape(-1))
+                self.pub_batch.publish(out)
+                self.published_batch_samples += len(blk)
+                self._publish_profile(blk)
 
     def _publish_samples(self, blk: DeflectionBlock) -> None:
         if not len(blk):
@@ -163,14 +166,15 @@ class DeflectionNode(Node):
             self.pub_profile.publish(msg)
 
     def _publish_diagnostics(self) -> None:
-        now = self.get_clock().now()
-        published = {
-            "wheels": self.published_samples,
-            "batch_samples": self.published_batch_samples,
-        }
-        st = self.status.inputs(self.pipeline, now.nanoseconds * 1e-9, published)
-        fq, hw = self.get_fully_qualified_name(), self.params.current.wheelset.id
-        self.pub_diag.publish(diagnostic_array([st], fq, hw, now.to_msg()))
+        with self._lock:
+            now = self.get_clock().now()
+            published = {
+                "wheels": self.published_samples,
+                "batch_samples": self.published_batch_samples,
+            }
+            st = self.status.inputs(self.pipeline, now.nanoseconds * 1e-9, published)
+            fq, hw = self.get_fully_qualified_name(), self.params.current.wheelset.id
+            self.pub_diag.publish(diagnostic_array([st], fq, hw, now.to_msg()))
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -17,14 +17,19 @@ serialized message) instead of a Python message per sample (about 20 us instead 
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import struct
+import threading
 import time
-from collections.abc import Sequence
+import traceback
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
+from rclpy.guard_condition import GuardCondition
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
@@ -96,7 +101,53 @@ class SampleTaker:
                 del self.stamps[key]
         return ts, vs
 
+    def start(self, flush: Callable[[], None], min_period_s: float) -> None:
+        """Call ``flush`` from a thread of this taker when input arrives, at most once every
+        ``min_period_s`` (steady clock): the thread sleeps in the middleware's wait (no executor
+        round, and no wake-up while no input comes)."""
+        self._stop = GuardCondition(None, None, context=self.node.context)
+        args = (flush, min_period_s)
+        self._thread = threading.Thread(target=self._run, args=args, daemon=True)
+        self._thread.start()
+
+    def _run(self, flush: Callable[[], None], min_period_s: float) -> None:
+        subs, ctx, stop = list(self.subs.values()), self.node.context, self._stop
+        wait_set = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, ctx.handle)
+        last = -float("inf")
+        while ctx.ok():
+            try:
+                with contextlib.ExitStack() as handles:
+                    for handle in (*(sub.handle for sub in subs), stop.handle, ctx.handle):
+                        handles.enter_context(handle)
+                    wait_set.clear_entities()
+                    for sub in subs:
+                        wait_set.add_subscription(sub.handle)
+                    wait_set.add_guard_condition(stop.handle)
+                    wait_set.wait(200_000_000)  # [ns]; the GIL is released while waiting
+                    if wait_set.get_ready_entities("guard_condition"):
+                        return
+                    if not wait_set.get_ready_entities("subscription"):
+                        continue
+            except Exception:
+                if ctx.ok():
+                    raise
+                return  # shut down while waiting
+            pause = last + min_period_s - time.monotonic()
+            if pause > 0.0:
+                time.sleep(pause)  # the rate limit: input arriving meanwhile joins this block
+            last = time.monotonic()
+            try:
+                flush()
+            except Exception:  # a failed block must not stop the input thread
+                log = self.node.get_logger()
+                log.error(f"flush failed:\n{traceback.format_exc()}", throttle_duration_sec=1.0)
+
     def destroy(self) -> None:
+        thread = getattr(self, "_thread", None)
+        if thread is not None:
+            self._stop.trigger()
+            thread.join(timeout=5.0)
+            self._stop.destroy()
         self.node.destroy_node()
 
 
