@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import BagError, InputError
-from ..signals.messages import imu_accel_z, parse_batch, wrench_force_z
+from ..signals.messages import BATCH_LABELS, imu_accel_z, parse_columns, wrench_force_z
 
 __all__ = [
     "ARRAY",
@@ -409,10 +409,9 @@ def iter_signal_blocks(reader: BagReader, inputs: InputTopics) -> Iterator[Signa
         signal = "force" if role.startswith("force") else "accel"
         try:
             if role.endswith("batch"):
-                t, left, right = parse_batch(msg, topic)
-                yield SignalBlock(
-                    signal, "both", topic, t_ns, t, np.stack([left, right], axis=1), msg
-                )
+                rows = parse_columns(msg, topic, BATCH_LABELS)  # (N, 3): t, left, right
+                # (left, right) as a view of the rows (no copy), as parse_batch checks them.
+                yield SignalBlock(signal, "both", topic, t_ns, rows[:, 0], rows[:, 1:3], msg)
             else:
                 tt, v = wrench_force_z(msg) if signal == "force" else imu_accel_z(msg)
                 side = role.rsplit("_", 1)[1]

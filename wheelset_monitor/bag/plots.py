@@ -25,36 +25,46 @@ __all__ = ["plot_all"]
 _COLOURS = ("tab:blue", "tab:red", "tab:green")
 
 
-def _pyplot() -> Any:
-    """matplotlib.pyplot on the Agg backend, or one clear error when it is not installed."""
+def _figure_class() -> Any:
+    """matplotlib's Figure with an Agg canvas, or one clear error when it is not installed.
+
+    No pyplot: a figure drawn straight onto its own Agg canvas is not registered with a GUI
+    backend and needs no closing (and pyplot's import is not paid for).
+    """
     try:
-        import matplotlib
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
     except ModuleNotFoundError:
         raise BagError(
             "the plots need matplotlib, not installed (pip install matplotlib, or --no-plots)"
         ) from None
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    return plt
+    def make(**kw: Any) -> Any:
+        fig = Figure(**kw)
+        FigureCanvasAgg(fig)
+        return fig
+
+    return make
 
 
 def _figure(rows: int, height: float = 3.2) -> tuple[Any, Any]:
-    plt = _pyplot()
-    fig, axes = plt.subplots(rows, 1, figsize=(10, height * rows), squeeze=False)
+    fig = _figure_class()(figsize=(10, height * rows))
+    axes = fig.subplots(rows, 1, squeeze=False)
     return fig, axes[:, 0]
 
 
 def _save(fig: Any, path: Path) -> Path:
-    plt = _pyplot()
     fig.tight_layout()
     tmp = staged_path(path)  # a killed run leaves no half-written plot under the final name
     try:
-        fig.savefig(tmp, dpi=110, format=path.suffix.lstrip(".") or "png")
+        fmt = path.suffix.lstrip(".") or "png"
+        # zlib level 1: the same pixels as the default level 6, in a third of the encoding time
+        # (the file is about 10 % larger).
+        extra = {"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}
+        fig.savefig(tmp, dpi=110, format=fmt, **extra)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
-        plt.close(fig)
     return path
 
 

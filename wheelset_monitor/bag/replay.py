@@ -173,6 +173,15 @@ class _Envelope:
         if t.size == 0:
             return
         k = np.clip(((t - self.t0) / self.span * self.width).astype(int), 0, self.width - 1)
+        step = k[1:] != k[:-1]
+        if bool(np.all(k[1:] >= k[:-1])):
+            # Times in order (the usual case): each bucket's samples are one run, reduced per
+            # run (the same min/max as the scatter below, at a fraction of its cost).
+            starts = np.flatnonzero(np.concatenate(([True], step)))
+            kk = k[starts]
+            self.lo[kk] = np.minimum(self.lo[kk], np.minimum.reduceat(v, starts, axis=0))
+            self.hi[kk] = np.maximum(self.hi[kk], np.maximum.reduceat(v, starts, axis=0))
+            return
         np.minimum.at(self.lo, k, v)
         np.maximum.at(self.hi, k, v)
 
