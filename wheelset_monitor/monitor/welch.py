@@ -18,7 +18,6 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import detrend as sp_detrend
 from scipy.signal import get_window
 
 from ..errors import ParameterError
@@ -169,6 +168,15 @@ class WelchSegments:
                 f"{config.fmax_hz}] Hz at a spacing of {1.0 / config.segment_s} Hz"
             )
         self.freqs_hz: NDArray[np.float64] = np.asarray(freqs[self.keep], dtype=np.float64)
+        self._lines = slice(int(self.keep[0]), int(self.keep[-1]) + 1)  # keep is a range
+        # Detrending by projection: the least-squares mean (and line) of a segment in an
+        # orthonormal basis of the trend (the fit scipy.signal.detrend makes), removed from the
+        # segment's spectrum as the spectra of the windowed basis functions times its
+        # coefficients (the rfft is linear): the same spectrum to rounding, without a
+        # least-squares solve and a second pass over the segment.
+        cols = [np.ones(n)] if config.detrend == "constant" else [np.ones(n), np.arange(n) / n]
+        self._trend = np.asarray(np.linalg.qr(np.stack(cols, axis=1))[0], dtype=float)
+        self._trend_spec = np.fft.rfft(self._trend * self.window[:, None], axis=0)[self._lines]
         self.scale = 2.0 / (config.sample_rate_hz * float(np.sum(self.window**2)))
         self.overlap_factor = overlap_factor(self.window, n, config.hop)
         self._buf = np.empty((n, 1 + channels))
@@ -212,8 +220,9 @@ class WelchSegments:
 
     def spectrum(self, seg: NDArray[np.float64]) -> NDArray[np.complex128]:
         """rfft of the detrended, windowed segment (nperseg, c) at the kept lines: (nf, c)."""
-        z = sp_detrend(seg, axis=0, type=self.config.detrend) * self.window[:, None]
-        return np.asarray(np.fft.rfft(z, axis=0)[self.keep])
+        coef = self._trend.T @ seg  # (k, c): the segment's trend in the orthonormal basis
+        spec = np.fft.rfft(seg * self.window[:, None], axis=0)[self._lines]
+        return np.asarray(spec - self._trend_spec @ coef)
 
     def averaged_time_s(self, segments: int) -> float:
         """Data time spanned by ``segments`` averaged segments [s] (capped at memory_s when
