@@ -321,8 +321,11 @@ def _fit_pair(
             b = np.stack([(g / fb) * tb + (g / ff) * tf, np.ones(m), slope + 0j], axis=1)
         cols = (wmat[:, :, :, None] * b[:, None, None, :]).reshape(m * npath, -1)
         a_mat = np.block([[cols.real, -cols.imag], [cols.imag, cols.real]])
-        sol = np.linalg.solve(a_mat.T @ a_mat, a_mat.T @ rhs)
-        return np.asarray(rhs - a_mat @ sol)
+        # Small products by einsum, not BLAS: a threaded BLAS on a busy machine spends 10-20x
+        # longer in these (2 x 268 x 16) products than the arithmetic takes.
+        normal = np.einsum("ki,kj->ij", a_mat, a_mat)
+        sol = np.linalg.solve(normal, np.einsum("ki,k->i", a_mat, rhs))
+        return np.asarray(rhs - np.einsum("ki,i->k", a_mat, sol))
 
     inner = (band[0] + 0.25 * half, band[1] - 0.25 * half)
     x0, lo_b, hi_b, x_scale = shape.start(centre_hz, zeta0, inner)
