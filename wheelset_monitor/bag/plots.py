@@ -205,13 +205,20 @@ def plot_output_only(run: Any, path: Path) -> Path | None:
             ax.axvline(m["frequency_hz"], color="C1", lw=1.0)
             ax.text(m["frequency_hz"], ax.get_ylim()[1], f" {m['name']} {m['frequency_hz']:.2f} "
                     f"Hz\n {m['status']}", va="top", fontsize=8)  # fmt: skip
+        for key in ("backward_hz", "forward_hz"):  # at speed: the whirl pair (rotation.md)
+            if m.get(key) is not None:
+                ax.axvline(m[key], color="C1", lw=0.8, ls="--")
         for x in m.get("lines_hz", []):
             ax.axvline(x, color="C3", lw=0.8, ls=":")
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel("[(m/s²)²/Hz]")
+    pair = any(m.get("backward_hz") is not None for m in mon.oma.report_modes())
     ax.set_title(
         f"method output_only: output spectral matrix ({spec.averaged_time_s:.0f} s averaged); "
-        "solid: fitted mode, dotted: lines left out"
+        "solid: fitted mode"
+        + (" (at-rest equivalent), dashed: whirl pair" if pair else "")
+        + ", dotted: lines left out",
+        **({"fontsize": 9} if pair else {}),
     )
     return _save(fig, path)
 
