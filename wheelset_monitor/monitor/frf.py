@@ -109,11 +109,17 @@ def _line_estimates(
     pxx = np.real(np.einsum("fii->fi", gxx))
     pyy = np.real(np.einsum("fii->fi", gyy))
     tiny = np.finfo(float).tiny
-    eig = np.linalg.eigvalsh(gxx)  # ascending, (nf, 2)
-    with np.errstate(over="ignore", divide="ignore"):
-        cond = np.where(eig[:, 0] > tiny, eig[:, 1] / np.maximum(eig[:, 0], tiny), np.inf)
+    # Gxx = [[a, b], [b*, c]] (Hermitian 2 x 2): eigenvalues, determinant and inverse in
+    # closed form (the smaller eigenvalue as det / larger, which keeps its precision).
+    a, c, b = pxx[:, 0], pxx[:, 1], gxx[:, 0, 1]
+    b2 = b.real**2 + b.imag**2
+    det_xx = a * c - b2
+    lmax = 0.5 * (a + c) + np.sqrt((0.5 * (a - c)) ** 2 + b2)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        lmin = np.where(lmax > tiny, det_xx / np.maximum(lmax, tiny), 0.0)
+        cond = np.where(lmin > tiny, lmax / np.maximum(lmin, tiny), np.inf)
     ok = cond <= max_condition
-    input_coh = np.abs(gxx[:, 0, 1]) ** 2 / np.maximum(pxx[:, 0] * pxx[:, 1], tiny)
+    input_coh = b2 / np.maximum(a * c, tiny)
     coh = np.abs(gyx) ** 2 / np.maximum(pyy[:, :, None] * pxx[:, None, :], tiny)
     nf = g.shape[0]
     h1 = np.full((nf, 2, 2), np.nan + 0j)
@@ -122,23 +128,32 @@ def _line_estimates(
     var = np.full((nf, 2, 2), np.nan)
     cov = np.full((nf, 4, 4), np.nan + 0j)
     if np.any(ok):
-        inv = np.linalg.inv(gxx[ok])
-        h = gyx[ok] @ inv
+        inv = np.empty((int(np.count_nonzero(ok)), 2, 2), dtype=complex)
+        dk = det_xx[ok]
+        inv[:, 0, 0], inv[:, 1, 1] = c[ok] / dk, a[ok] / dk
+        inv[:, 0, 1], inv[:, 1, 0] = -b[ok] / dk, -b[ok].conj() / dk
+        gyx_ok = gyx[ok]
+        h = gyx_ok @ inv
         h1[ok] = h
-        gxy = np.conj(np.swapaxes(gyx[ok], 1, 2))
-        det = np.abs(np.linalg.det(gxy))
-        good = det > tiny
+        gxy = np.conj(np.swapaxes(gyx_ok, 1, 2))
+        # H2 = Gyy Gxy^-1 (2 x 2 inverse in closed form) where Gxy is not singular.
+        det_xy = gxy[:, 0, 0] * gxy[:, 1, 1] - gxy[:, 0, 1] * gxy[:, 1, 0]
+        good = np.abs(det_xy) > tiny
         h2_ok = np.full(h.shape, np.nan + 0j)
         if np.any(good):
-            h2_ok[good] = gyy[ok][good] @ np.linalg.inv(gxy[good])
+            gg, dg = gxy[good], det_xy[good]
+            inv_xy = np.empty(gg.shape, dtype=complex)
+            inv_xy[:, 0, 0], inv_xy[:, 1, 1] = gg[:, 1, 1] / dg, gg[:, 0, 0] / dg
+            inv_xy[:, 0, 1], inv_xy[:, 1, 0] = -gg[:, 0, 1] / dg, -gg[:, 1, 0] / dg
+            h2_ok[good] = gyy[ok][good] @ inv_xy
         h2[ok] = h2_ok
         explained = np.real(np.einsum("fij,fji->fi", h, gxy))
         m = np.clip(explained / np.maximum(pyy[ok], tiny), 0.0, 1.0)
         mcoh[ok] = m
         gnn = gyy[ok] - h @ gxy  # residual output spectral matrix (nf, 2, 2)
-        c = np.einsum("fik,flj->fijkl", gnn, inv) / max(n_d, 1.0)
-        cov[ok] = c.reshape(-1, 4, 4)
-        var[ok] = np.real(np.einsum("fijij->fij", c))
+        cv = np.einsum("fik,flj->fijkl", gnn, inv) / max(n_d, 1.0)
+        cov[ok] = cv.reshape(-1, 4, 4)
+        var[ok] = np.real(np.einsum("fijij->fij", cv))
     guu = 0.25 * (pxx[:, 0] + pxx[:, 1] + 2.0 * np.real(gxx[:, 0, 1]))
     gyu = 0.5 * (gyx[:, :, 0] + gyx[:, :, 1])
     guu_safe = np.maximum(guu, tiny)

@@ -201,8 +201,9 @@ def leakage_kernel(window: str, nperseg: int, sample_rate_hz: float) -> LeakageK
 
 #: Stopping tolerances of the fit (scipy least_squares' xtol, ftol, gtol; max_nfev).
 TOLERANCES: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 200}
-#: Those of a fit started from the previous update's estimate.
-WARM_TOLERANCES: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 200}
+#: Those of the first fit started from the previous update's estimate, which only places the
+#: band of the second (its error stays below ~xtol f_n; `_warm_fits`).
+SCOUT_TOLERANCES: dict[str, Any] = {"xtol": 1e-6, "ftol": 1e-8, "gtol": 1e-12, "max_nfev": 200}
 
 
 def _failed(name: str, message: str, est: FrfEstimate | None) -> ModeEstimate:
@@ -313,13 +314,15 @@ def _fit_band(
     reference: bool = False,
     start: tuple[float, float] | None = None,
     data: _BandData | None = None,
+    tols: dict[str, Any] | None = None,
 ) -> ModeEstimate:
     """Fit one mode over the band centred on ``centre_hz``. ``reference``: the dense real
     residual with scipy's finite-difference Jacobian (the former path, for the tests);
     otherwise the same residual from the per-line normal equations with the exact
     Golub-Pereyra Jacobian (:class:`_VarPro`). ``start``: (f [Hz], zeta) to start the
     iterations from (default: the band's centre and ``zeta0``). ``data``: the whitened FRF of
-    lines around the band (`_BandData`, the same numbers per line), else computed here."""
+    lines around the band (`_BandData`, the same numbers per line), else computed here.
+    ``tols``: stopping tolerances (default :data:`TOLERANCES`)."""
     f = est.freqs_hz
     half = cfg.fit_halfwidth * zeta0 * centre_hz
     band = (centre_hz - half, centre_hz + half)
@@ -368,7 +371,7 @@ def _fit_band(
         vp = _VarPro(wmat, h, hw, slope, _ModeTerm(w, kernel))
         fun, jac_arg = vp.residual, vp.jacobian
     x_scale = np.array([zeta0 * centre_hz, zeta0])
-    tols: dict[str, Any] = dict(TOLERANCES if start is None else WARM_TOLERANCES)
+    tols = dict(TOLERANCES if tols is None else tols)
     try:
         sol: Any = None
         if not reference:
@@ -570,6 +573,8 @@ class _VarPro:
         ghy[1] = self.u.sum(axis=0)
         ghy[2] = slope @ self.u
         self.ghy = ghy
+        self.wmat_c = wmat.conj()
+        self.basis = np.stack([np.zeros(m), s1, slope], axis=1).astype(complex)  # (m, 3)
         self._theta: NDArray[np.float64] | None = None
         self._jac: NDArray[np.float64] | None = None
 
@@ -578,22 +583,23 @@ class _VarPro:
             return
         d, dd = self.term(float(theta[0]), float(theta[1]))
         npath = self.npath
-        nmat = self.nmat.copy()
+        b = self.basis.copy()  # (m, 3): d, 1, s
+        b[:, 0] = d
         dc = d.conj()
-        nmat[0, :, 0, :] = (np.abs(d) ** 2 @ self.qflat).reshape(npath, npath)
-        nmat[0, :, 1, :] = (dc @ self.qflat).reshape(npath, npath)
-        nmat[0, :, 2, :] = ((dc * self.slope) @ self.qflat).reshape(npath, npath)
-        nmat[1, :, 0, :] = nmat[0, :, 1, :].conj().T
-        nmat[2, :, 0, :] = nmat[0, :, 2, :].conj().T
+        # The theta-dependent blocks N[(0, p), (k, p')] = sum_f conj(d) b_k Q_f[p, p'].
+        blk = ((dc[:, None] * b).T @ self.qflat).reshape(3, npath, npath)
+        nmat = self.nmat.copy()
+        nmat[0] = blk.transpose(1, 0, 2)
+        nmat[1:, :, 0, :] = blk[1:].conj().transpose(0, 2, 1)
         ghy = self.ghy.copy()
         ghy[0] = dc @ self.u
         n2 = nmat.reshape(3 * npath, 3 * npath)
         c = np.linalg.solve(n2, ghy.reshape(-1)).reshape(3, npath)
-        model = d[:, None] * c[0] + c[1] + self.slope[:, None] * c[2]  # (m, P)
+        model = b @ c  # (m, P)
         e = self.hw - np.einsum("fqp,fp->fq", self.wmat, model)
         self._theta = theta.copy()
         self._jac = None
-        self.d, self.dd, self.n2, self.c, self.e = d, dd, n2, c, e
+        self.b, self.dd, self.n2, self.c, self.e = b, dd, n2, c, e
 
     def residual(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
         self._update(theta)
@@ -604,24 +610,17 @@ class _VarPro:
         if self._jac is not None:
             return self._jac
         npath, m = self.npath, self.m
-        d, dd, c, e = self.d, self.dd, self.c, self.e
+        b, dd, c, e = self.b, self.dd, self.c, self.e
         qa = self.q @ c[0]  # Q_f a (m, P)
-        whe = np.einsum("fqp,fq->fp", self.wmat.conj(), e)  # W_f^H e_f (m, P)
-        ddc = dd.conj()
-        rhs = np.zeros((3, 2, npath), dtype=complex)  # G^H v_k - dG_k^H e
-        # G^H v_k [(p, j)] = sum_f conj(b_j) d'_k (Q_f a)[p]; dG_k^H e [(p, 0)] = sum_f
-        # conj(d'_k) (W_f^H e_f)[p].
-        rhs[0] = (dd * d.conj()) @ qa - ddc @ whe
-        rhs[1] = dd @ qa
-        rhs[2] = (dd * self.slope) @ qa
+        whe = np.einsum("fqp,fq->fp", self.wmat_c, e)  # W_f^H e_f (m, P)
+        # G^H v_k - dG_k^H e: G^H v_k [(j, p)] = sum_f conj(b_j) d'_k (Q_f a)[p]; dG_k^H e
+        # [(0, p)] = sum_f conj(d'_k) (W_f^H e_f)[p].
+        rhs = ((b.conj().T[:, None, :] * dd[None]).reshape(6, m) @ qa).reshape(3, 2, npath)
+        rhs[0] -= dd.conj() @ whe
         z = np.linalg.solve(self.n2, rhs.transpose(0, 2, 1).reshape(3 * npath, 2))
-        z = z.reshape(3, npath, 2)
         # G z = W_f (d z_0 + z_1 + s z_2); v_k = W_f a d'_k.
-        inner = (
-            d[:, None, None] * z[0][None]
-            + z[1][None]
-            + self.slope[:, None, None] * z[2][None]
-            - c[0][None, :, None] * dd.T[:, None, :]
+        inner = (b @ z.reshape(3, 2 * npath)).reshape(m, npath, 2) - (
+            c[0][None, :, None] * dd.T[:, None, :]
         )  # (m, P, 2)
         jc = np.einsum("fqp,fpk->fqk", self.wmat, inner).reshape(m * npath, 2)
         self._jac = np.concatenate([jc.real, jc.imag], axis=0)
@@ -725,10 +724,7 @@ def _track(
         prior.frequency_hz * (1 + cfg.search_fraction),
     )
     data = _BandData(est, np.flatnonzero((f >= lo) & (f <= hi)), force_symmetric)
-    kw: dict[str, Any] = {"data": data}
     args = (cfg, window_factor, force_symmetric, kernel)
-    how = "peak"
-    start: tuple[float, float] | None = None
     if (
         cfg.refine
         and previous is not None
@@ -738,28 +734,56 @@ def _track(
         <= WARM_START_FRACTION * cfg.fit_halfwidth * zeta0 * peak
         and 0.0 < previous.damping_ratio < 0.3
     ):
-        # The same two fits as from the peak (the band centred on the peak, then on its
-        # result), each started from the nearest known solution instead of the band's centre
-        # and the prior damping: the previous update's estimate, then the first fit's. The
-        # same minima, in fewer iterations.
-        start, how = (previous.frequency_hz, previous.damping_ratio), "warm"
+        warm = _warm_fits(est, prior, peak, previous, args, data)
+        if warm is not None:
+            return _sanity(warm, est, prior, cfg, warm.peak_coherence), "warm"
     # The accelerance peak of a damped mode sits near f_n; the first band is centred there.
-    first = _fit_band(est, prior.name, peak, zeta0, *args, start=start, **kw)
-    if not first.ok and start is not None:  # as from the peak, then
-        first = _fit_band(est, prior.name, peak, zeta0, *args, **kw)
-        how = "peak"
+    first = _fit_band(est, prior.name, peak, zeta0, *args, data=data)
     if cfg.refine and first.ok:
-        f1 = first.frequency_hz
-        if how == "warm" and np.array_equal(
-            _band_lines(est, f1, zeta0, cfg), _band_lines(est, peak, zeta0, cfg)
-        ):
-            # Re-centring keeps the lines: the refined fit's minimum is this one.
-            return _sanity(first, est, prior, cfg, first.peak_coherence), how
-        s2 = (f1, first.damping_ratio) if how == "warm" else None
-        second = _fit_band(est, prior.name, f1, zeta0, *args, start=s2, **kw)
+        second = _fit_band(est, prior.name, first.frequency_hz, zeta0, *args, data=data)
         if second.ok:
             first = second
-    return _sanity(first, est, prior, cfg, first.peak_coherence), how
+    return _sanity(first, est, prior, cfg, first.peak_coherence), "peak"
+
+
+def _warm_fits(
+    est: FrfEstimate,
+    prior: ModePrior,
+    peak: float,
+    previous: ModeEstimate,
+    args: tuple[TrackerConfig, float, bool, LeakageKernel | None],
+    data: _BandData,
+) -> ModeEstimate | None:
+    """The fits of `_track` from the peak (on the band centred on the peak, then on the band
+    centred on its result), started from known solutions: the first from ``previous``, to
+    the scout's tolerance (it only places the second band: the scout's result is used when
+    the band is the same within 10 x its tolerance around it, else it is converged), the
+    second from the first's result. None when a fit fails (then `_track` fits as from the
+    peak)."""
+    cfg, zeta0, name = args[0], prior.damping_ratio, prior.name
+    scout = _fit_band(
+        est, name, peak, zeta0, *args, start=(previous.frequency_hz, previous.damping_ratio),
+        data=data, tols=SCOUT_TOLERANCES,
+    )  # fmt: skip
+    if not scout.ok:
+        return None
+    f1, z1 = scout.frequency_hz, scout.damping_ratio
+    lines = _band_lines(est, f1, zeta0, cfg)
+    margin = 10.0 * SCOUT_TOLERANCES["xtol"] * f1
+    if not (
+        np.array_equal(_band_lines(est, f1 - margin, zeta0, cfg), lines)
+        and np.array_equal(_band_lines(est, f1 + margin, zeta0, cfg), lines)
+    ):
+        # The first fit's result is near a change of the second band: converge it.
+        first = _fit_band(est, name, peak, zeta0, *args, start=(f1, z1), data=data)
+        if not first.ok:
+            return None
+        f1, z1 = first.frequency_hz, first.damping_ratio
+        lines = _band_lines(est, f1, zeta0, cfg)
+    # Re-centring that keeps the lines refines on the same band: its minimum is the first's.
+    centre = peak if np.array_equal(lines, _band_lines(est, peak, zeta0, cfg)) else f1
+    final = _fit_band(est, name, centre, zeta0, *args, start=(f1, z1), data=data)
+    return final if final.ok else None
 
 
 def fit_mode(
@@ -815,6 +839,12 @@ class ResonanceTracker:
     def update(self, est: FrfEstimate, force_symmetric: bool = False) -> list[ModeEstimate]:
         """One :class:`ModeEstimate` per prior, in prior order; each fit starts from its
         mode's estimate in :attr:`previous` when that qualifies (:func:`fit_mode`)."""
+        # The lines of every mode's search band, computed in one pass (FrfEstimate.lines).
+        f, sf = est.freqs_hz, self.config.search_fraction
+        near = np.zeros(f.size, dtype=bool)
+        for p in self.priors:
+            near |= (f >= p.frequency_hz * (1 - sf)) & (f <= p.frequency_hz * (1 + sf))
+        est.lines(np.flatnonzero(near))
         out = []
         for p in self.priors:
             e, how = _track(
