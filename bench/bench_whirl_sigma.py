@@ -32,7 +32,6 @@ from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimator
 from wheelset_monitor.monitor.oma import OmaConfig, OutputOnlyTracker, OutputSpectrumEstimator
 from wheelset_monitor.monitor.tracker import (
     Baseline,
-    ModeEstimate,
     ModePrior,
     ResonanceTracker,
     ShiftDetector,
@@ -59,10 +58,15 @@ class Method:
             self.ocfg = OmaConfig(sample_rate_hz=2000.0, averaging="linear", wheel_radius_m=0.625)
             self.oma = OutputOnlyTracker(PRIORS, self.ocfg, pairs=ModelPairs(WS, MP, 2))
 
-    def estimate(self, vk: float, seed: int, scale: dict[int, float] | None = None) -> list[Any]:
-        spec = SimulationSpec(
-            seed=seed, speed_mps=kmh(vk), mode_scale=scale or {}, duration_s=self.duration_s
-        )
+    def estimate(
+        self,
+        vk: float,
+        seed: int,
+        scale: dict[int, float] | None = None,
+        duration_s: float | None = None,
+    ) -> list[Any]:
+        dur = duration_s if duration_s is not None else self.duration_s
+        spec = SimulationSpec(seed=seed, speed_mps=kmh(vk), mode_scale=scale or {}, duration_s=dur)
         run = simulate(MODEL, spec, kinematics=False)
         if self.name == "frf":
             est = FrfEstimator(self.cfg)
@@ -88,12 +92,6 @@ def _ratio_range(n: int) -> tuple[float, float]:
     return lo, hi
 
 
-def _as_mode(name: str, f: float, sig: float) -> ModeEstimate:
-    nan = math.nan
-    return ModeEstimate(name, f, sig, 0.02, nan, 0.99, "bench", (nan, nan), 40, 1.0, 60.0, 0.0,
-                        bool(np.isfinite(f)))  # fmt: skip
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--method", choices=("frf", "oma"), default="frf")
@@ -101,6 +99,9 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0, help="run length [s]")
     ap.add_argument("--speeds", default="0,20,30,40,50,60,80,100,120,140,160", help="km/h")
     ap.add_argument("--detect", action="store_true", help="cross-speed verdicts, 1 %% drop")
+    ap.add_argument(
+        "--commission", type=float, default=0.0, help="commissioning run length [s] (--duration)"
+    )
     args = ap.parse_args()
     speeds = [float(v) for v in args.speeds.split(",")]
     m = Method(args.method, args.duration)
@@ -111,16 +112,17 @@ def main() -> None:
         f"{args.seeds}-seed ratio: {lo:.2f}-{hi:.2f})"
     )
     print("speed | mode: bias scatter sigma ratio fit failed")
-    results: dict[float, np.ndarray] = {}
+    results: dict[float, list[list[Any]]] = {}
     t0 = time.perf_counter()
     for vk in speeds:
-        rows, kinds = [], []
+        rows, kinds, runs = [], [], []
         for s in range(args.seeds):
             ests = m.estimate(vk, 10_000 * int(vk) + s)
+            runs.append(ests)
             rows.append([[e.frequency_hz if e.ok else math.nan, e.sigma_hz] for e in ests])
             kinds.append([getattr(e, "resolved", None) for e in ests])
         a = np.array(rows, dtype=float)
-        results[vk] = a
+        results[vk] = runs
         cells = []
         for k in range(2):
             ok = np.isfinite(a[:, k, 0])
@@ -139,32 +141,39 @@ def main() -> None:
     print(f"({time.perf_counter() - t0:.0f} s)")
     if not args.detect:
         return
-    flagged = checked = 0
+    com_s = args.commission or args.duration
+    print(f"commissioning runs of {com_s:g} s (seed 999), checks of {args.duration:g} s")
+    flagged = checked = held = 0
     for vc in speeds:
-        com = m.estimate(vc, 999)
+        com = m.estimate(vc, 999, duration_s=com_s)
         base = {e.name: Baseline(e.frequency_hz, e.sigma_hz, "report") for e in com}
         for vk in speeds:
             if vk == vc:
                 continue
-            for row in results[vk]:
-                det = ShiftDetector(base)
-                for name, (f, sig) in zip(("mode_1", "mode_2"), row, strict=True):
-                    if not math.isfinite(f):
+            for ests in results[vk]:
+                det = ShiftDetector(base)  # the method's own estimates (coherence gate too)
+                for e in ests:
+                    if not e.ok:
                         continue
                     checked += 1
-                    flagged += det.update(_as_mode(name, f, sig)).level > 0
-    print(f"healthy runs vs commissioning at another speed: {flagged} WARN/ERROR of {checked}")
-    com = m.estimate(speeds[0], 999)
+                    v = det.update(e)
+                    flagged += v.level > 0
+                    held += not v.verdict
+    print(
+        f"healthy runs vs commissioning at another speed: {flagged} WARN/ERROR of {checked} "
+        f"({held} without a verdict)"
+    )
+    com = m.estimate(speeds[0], 999, duration_s=com_s)
     base = {e.name: Baseline(e.frequency_hz, e.sigma_hz, "report") for e in com}
     levels = []
     for vk in speeds:
         levels.append([])
         for s in range(3):
             e = m.estimate(vk, 77 + s, {1: 0.99})[0]
-            levels[-1].append(ShiftDetector(base).update(e).level)
+            levels[-1].append(ShiftDetector(base).update(e).level if e.ok else -1)
     print(
         f"1 % drop of mode_1 (3 seeds) at {', '.join(f'{v:g}' for v in speeds)} km/h against "
-        f"commissioning at {speeds[0]:g} km/h: levels {levels} (2 = ERROR)"
+        f"commissioning at {speeds[0]:g} km/h: levels {levels} (2 = ERROR, -1 no fit)"
     )
 
 

@@ -14,7 +14,19 @@ def bags(tmp_path_factory):  # type: ignore[no-untyped-def]
     d = tmp_path_factory.mktemp("oma")
     out = {}
     for name, extra in (
-        ("accel", ["--no-forces", "--speed-profile", "0:36,40:38", "--wheel-order", "9=400"]),
+        # the wheelset turning at the twist's speed (issue 14: at speed each mode is a pair)
+        (
+            "accel",
+            [
+                "--no-forces",
+                "--speed",
+                "37",
+                "--speed-profile",
+                "0:36,40:38",
+                "--wheel-order",
+                "9=400",
+            ],
+        ),
         ("both", []),
     ):
         bag = d / name
