@@ -430,6 +430,7 @@ def source(seconds: float) -> None:
             )
         res.update(sent=n, wall0=g0 + start / FS, sink=out, load=(load0, _load()))
         res["source_late_ms"] = (1e3 * np.percentile(late, 99), 1e3 * late.max())
+        res["late_s"] = late.tolist()  # publish time - due time, per measured sample
         return res
 
     try:
@@ -526,8 +527,8 @@ def _decompose(res: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
 def _report(r: dict[str, dict[str, Any]], seconds: float) -> None:
     print(f"deflection node, per-sample WrenchStamped, 2 kHz x 2 wheels, {seconds:.0f} s each")
     print(
-        f"{'':38s} {'sent':>6s} {'recv':>6s} {'lost':>5s} {'p50 ms':>7s} {'p99 ms':>7s}"
-        f" {'max ms':>7s} {'node CPU':>8s} {'load':>9s}"
+        f"{'':34s} {'sent':>6s} {'recv':>6s} {'lost':>5s} {'p50 ms':>7s} {'p99 ms':>7s}"
+        f" {'max ms':>7s} {'p50/p99 from pub':>16s} {'node CPU':>8s} {'load':>9s}"
     )
     rows = (
         ("floor", "no node: contact_force/left|right"),
@@ -544,19 +545,22 @@ def _report(r: dict[str, dict[str, Any]], seconds: float) -> None:
         ms = 1e3 * (recv - (x["wall0"] + np.arange(int(x["sent"])) / FS))
         got = int(np.isfinite(ms).sum())
         p50, p99 = _pct(ms)
+        q50, q99 = _pct(ms - 1e3 * np.asarray(x["late_s"]))
+        pub = f"{q50:.2f}/{q99:.2f}"
         cpu = f"{x['node_cpu_percent']:.0f} %" if "node_cpu_percent" in x else "-"
         load = f"{x['load'][0]:.1f}-{x['load'][1]:.1f}"
         print(
-            f"{name:38s} {int(x['sent']):6d} {got:6d} {int(x['sent']) - got:5d} {p50:7.2f} "
-            f"{p99:7.2f} {np.nanmax(ms):7.2f} {cpu:>8s} {load:>9s}"
+            f"{name:34s} {int(x['sent']):6d} {got:6d} {int(x['sent']) - got:5d} {p50:7.2f} "
+            f"{p99:7.2f} {np.nanmax(ms):7.2f} {pub:>16s} {cpu:>8s} {load:>9s}"
         )
     lates = ", ".join(
         f"{r[k]['source_late_ms'][0]:.2f}/{r[k]['source_late_ms'][1]:.2f}"
         for k in ("floor", "per-sample", "traced")
     )
     print(
-        f"(source lateness p99/max ms, in the three runs: {lates}; latency = stamp -> the sink's "
-        "middleware receive stamp; floor: the later of the two wheels)"
+        f"(latency = stamp -> the sink's middleware receive stamp; 'from pub': from the source's "
+        f"publish call instead, without the source's own lateness (p99/max ms in the three runs: "
+        f"{lates}); floor: the later of the two wheels)"
     )
     b, d = _decompose(r["traced"])
     total = 1e3 * (b[7] - b[0])

@@ -125,9 +125,9 @@ PARAMETERS = Schema(
         ),
         Param(
             "flush_period_s",
-            0.01,
+            0.005,
             "s",
-            "per-sample input is processed in blocks this often (steady clock)",
+            "per-sample input is processed as it arrives, at most this often (steady clock)",
             lo=1e-3,
             hi=1.0,
             why_lo="more often costs a core for nothing",
