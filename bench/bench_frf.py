@@ -4,7 +4,8 @@ The same 60 s of simulated data (4 channels: Q1, Q2, a_left, a_right; 20 dB; for
 0.5) at 2 kHz and at 10 kHz, measured side by side in this run:
 
 - ours, streaming: ``FrfEstimator`` fed 1 s blocks (exponential averaging), and the whole
-  ``FrfMonitorPipeline`` (estimator + both mode fits after every completed 2 s hop);
+  ``FrfMonitorPipeline`` (estimator + both mode fits after every completed 2 s hop, the
+  default ``monitor.update_period_s`` 1 s; and with fits every 10 s of data);
 - ours, offline: linear averaging of the whole array + one fit of both modes;
 - peer, batch: scipy.signal.csd for the 2 x 2 H1 (Gxx, Gyx; same segments, window, detrend),
   then sdypy-EMA's LSCF poles picked nearest the priors (sdypy-EMA ``Model.get_poles`` +
@@ -43,6 +44,8 @@ from wheelset_monitor.monitor.pipeline import FrfMonitorParams, FrfMonitorPipeli
 from wheelset_monitor.monitor.tracker import ModePrior, ResonanceTracker
 
 DURATION = 60.0
+#: A reporting cadence on data time (monitor.update_period_s) for the third pipeline row.
+REPORT_PERIOD_S = 10.0
 SEGMENT_S = 4.0
 MODEL = AssumedModesModel(WheelsetParams())
 FN = MODEL.natural_frequencies_hz[:2]
@@ -58,8 +61,12 @@ def best_of(fn: Callable[[], Any], repeat: int = 3) -> tuple[float, Any]:
     return best, out
 
 
-def ours_streaming(run: Any, fs: float) -> tuple[float, float, list[tuple[float, float]]]:
-    """(estimator-only cost, full pipeline cost) [CPU s] for the whole run in 1 s blocks."""
+def ours_streaming(
+    run: Any, fs: float
+) -> tuple[float, float, float, list[tuple[float, float]], dict[str, str]]:
+    """(estimator-only cost, full pipeline cost, pipeline cost with a fit every
+    REPORT_PERIOD_S of data) [CPU s] for the whole run in 1 s blocks, the pipeline's last
+    estimates and its input values (how the fits started)."""
     n = round(fs)
 
     def estimator() -> None:
@@ -68,12 +75,12 @@ def ours_streaming(run: Any, fs: float) -> tuple[float, float, list[tuple[float,
             s = slice(i, i + n)
             est.push(run.t[s], run.forces[s], run.accelerations[s])
 
-    params = FrfMonitorParams.from_flat(
-        {"sample_rate_hz": fs, "frf.segment_s": SEGMENT_S, "monitor.baseline_hz": list(FN)}
-    )
+    flat = {"sample_rate_hz": fs, "frf.segment_s": SEGMENT_S, "monitor.baseline_hz": list(FN)}
+    params = FrfMonitorParams.from_flat(flat)
+    slow = FrfMonitorParams.from_flat(flat | {"monitor.update_period_s": REPORT_PERIOD_S})
 
-    def pipeline() -> FrfMonitorPipeline:
-        pipe = FrfMonitorPipeline(params)
+    def pipeline(p: FrfMonitorParams = params) -> FrfMonitorPipeline:
+        pipe = FrfMonitorPipeline(p)
         for i in range(0, run.t.size, n):
             s = slice(i, i + n)
             pipe.push(run.t[s], run.forces[s], run.accelerations[s])
@@ -81,7 +88,9 @@ def ours_streaming(run: Any, fs: float) -> tuple[float, float, list[tuple[float,
 
     t_est, _ = best_of(estimator)
     t_pipe, pipe = best_of(pipeline)
-    return t_est, t_pipe, [(e.frequency_hz, e.sigma_hz) for e in pipe.estimates]
+    t_slow, _ = best_of(lambda: pipeline(slow))
+    est = [(e.frequency_hz, e.sigma_hz) for e in pipe.estimates]
+    return t_est, t_pipe, t_slow, est, pipe.input_values()
 
 
 def ours_offline(run: Any, fs: float) -> tuple[float, list[tuple[float, float]]]:
@@ -190,11 +199,13 @@ def seeds_table(n: int = 10) -> None:
 def main() -> None:
     rows = []
     accuracy = []
+    starts: dict[float, tuple[str, str]] = {}
     for fs in (2000.0, 10000.0):
         band = (5.0, 400.0)
         spec = SimulationSpec(duration_s=DURATION, sample_rate_hz=fs, force_band_hz=band, seed=1)
         run = simulate(MODEL, spec, kinematics=False)
-        t_est, t_pipe, live = ours_streaming(run, fs)
+        t_est, t_pipe, t_slow, live, inputs = ours_streaming(run, fs)
+        starts[fs] = (inputs["fits_warm"], inputs["fits_from_peak"])
         t_off, off = ours_offline(run, fs)
         try:
             t_csd, t_ema, ema = peer_batch(run, fs)
@@ -210,6 +221,7 @@ def main() -> None:
         per = {
             "ours: streaming estimator (1 s blocks)": t_est,
             "ours: streaming pipeline (estimator + fits per hop)": t_pipe,
+            f"ours: streaming pipeline, fits every {REPORT_PERIOD_S:g} s of data": t_slow,
             "ours: offline linear average + 1 fit": t_off,
             "scipy.signal.csd 2x2 H1 (batch)": t_csd,
             "scipy csd + sdypy-EMA LSCF (batch)": t_csd + t_ema,
@@ -224,6 +236,8 @@ def main() -> None:
     print(f"{'rate':>7}  {'method':<52} {'CPU s / s':>10} {'RTF':>9} {'x offline':>10}")
     for fs, name, per_s, rtf, ratio in rows:
         print(f"{fs:7.0f}  {name:<52} {per_s:10.5f} {rtf:9.0f} {ratio:10.2f}")
+    for fs, (warm, peak) in starts.items():
+        print(f"{fs:7.0f}  pipeline mode fits started warm / from the peak: {warm} / {peak}")
     seeds_table()
     print(f"\nEstimates [Hz] (truth: mode_1 {FN[0]:.4f}, mode_2 {FN[1]:.4f})")
     for fs, name, vals in accuracy:

@@ -204,6 +204,10 @@ TOLERANCES: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_
 #: Those of the first fit started from the previous update's estimate, which only places the
 #: band of the second (its error stays below ~xtol f_n; `_warm_fits`).
 SCOUT_TOLERANCES: dict[str, Any] = {"xtol": 1e-6, "ftol": 1e-8, "gtol": 1e-12, "max_nfev": 200}
+#: Those of the fits started from a known solution (the previous update's, the scout's): the
+#: result within ~1e-5 of its sigma of the minimum (the fit from the band centre stops within
+#: ~1e-6 sigma, `TOLERANCES`).
+WARM_TOLERANCES: dict[str, Any] = {"xtol": 1e-8, "ftol": 1e-10, "gtol": 1e-12, "max_nfev": 200}
 
 
 def _failed(name: str, message: str, est: FrfEstimate | None) -> ModeEstimate:
@@ -371,7 +375,7 @@ def _fit_band(
         vp = _VarPro(wmat, h, hw, slope, _ModeTerm(w, kernel))
         fun, jac_arg = vp.residual, vp.jacobian
     x_scale = np.array([zeta0 * centre_hz, zeta0])
-    tols = dict(TOLERANCES if tols is None else tols)
+    tols = TOLERANCES if tols is None else tols
     try:
         sol: Any = None
         if not reference:
@@ -380,7 +384,7 @@ def _fit_band(
             # fraction of the cost of the bounded trust-region method per iteration. Its
             # minimum counts only when it lies inside the bounds, clear of them; otherwise the
             # bounded fit decides.
-            lm = _minpack_lm(fun, jac_arg, x0, x_scale, tols)
+            lm = _minpack_lm(fun, jac_arg, x0, x_scale, tols, tols is not SCOUT_TOLERANCES)
             margin = 1e-6 * (hi_b - lo_b)
             if lm.success and bool(np.all((lm.x > lo_b + margin) & (lm.x < hi_b - margin))):
                 sol = lm
@@ -446,18 +450,26 @@ def _minpack_lm(
     x0: NDArray[np.float64],
     x_scale: NDArray[np.float64],
     tols: dict[str, Any],
+    final_jac: bool = True,
 ) -> _LmResult:
     """``least_squares(fun, x0, jac=jac, x_scale=x_scale, method="lm", **tols)`` through
     scipy's ``leastsq`` (the same MINPACK lmder call with the same arguments: diag =
     1 / x_scale, factor 100; the residual and Jacobian at the solution as least_squares
-    returns them), without least_squares' wrapper."""
+    returns them), without least_squares' wrapper. ``final_jac`` False: J^T J of MINPACK's last
+    Jacobian (one iterate earlier) instead of a new evaluation at the solution."""
     x, _, info, mesg, ier = leastsq(
         fun, x0, Dfun=jac, full_output=True, col_deriv=False, ftol=tols["ftol"],
         xtol=tols["xtol"], gtol=tols["gtol"], maxfev=tols["max_nfev"], factor=100.0,
         diag=1.0 / x_scale,
     )  # fmt: skip
     x = np.asarray(x, dtype=float)
-    return _LmResult(x, np.asarray(info["fvec"]), jac(x), ier in (1, 2, 3, 4), str(mesg))
+    if final_jac:
+        j = jac(x)
+    else:  # R P^T of MINPACK's QR of its last Jacobian: the same J^T J there (no evaluation)
+        n = x.size
+        perm = np.eye(n)[np.asarray(info["ipvt"]) - 1]
+        j = np.triu(np.asarray(info["fjac"]).T[:n, :]) @ perm
+    return _LmResult(x, np.asarray(info["fvec"]), j, ier in (1, 2, 3, 4), str(mesg))
 
 
 class _ModeTerm:
@@ -775,14 +787,18 @@ def _warm_fits(
         and np.array_equal(_band_lines(est, f1 + margin, zeta0, cfg), lines)
     ):
         # The first fit's result is near a change of the second band: converge it.
-        first = _fit_band(est, name, peak, zeta0, *args, start=(f1, z1), data=data)
+        first = _fit_band(
+            est, name, peak, zeta0, *args, start=(f1, z1), data=data, tols=WARM_TOLERANCES
+        )
         if not first.ok:
             return None
         f1, z1 = first.frequency_hz, first.damping_ratio
         lines = _band_lines(est, f1, zeta0, cfg)
     # Re-centring that keeps the lines refines on the same band: its minimum is the first's.
     centre = peak if np.array_equal(lines, _band_lines(est, peak, zeta0, cfg)) else f1
-    final = _fit_band(est, name, centre, zeta0, *args, start=(f1, z1), data=data)
+    final = _fit_band(
+        est, name, centre, zeta0, *args, start=(f1, z1), data=data, tols=WARM_TOLERANCES
+    )
     return final if final.ok else None
 
 
