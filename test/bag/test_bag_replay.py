@@ -398,3 +398,63 @@ print(r2.out_dir, r2.bag, r2.report["input"]["samples"])
     inputs = [lv for n, lv in levels if n == "inputs"]
     assert inputs
     assert all(lv in (0, 1, 2) for lv in inputs)
+
+
+def test_deflection_envelope_is_the_per_sample_min_max() -> None:
+    """The plot's envelope takes a block per bucket run (or whole, within one bucket): the
+    per-bucket minima and maxima of a per-sample scatter (ufunc.at), for blocks of any length,
+    in order, reversed (a time base that jumped back) and outside the bag's span."""
+    from wheelset_monitor.bag.replay import _Envelope
+
+    rng = np.random.default_rng(5)
+    env = _Envelope(100.0, 160.0, 200, 6)
+    lo, hi = np.full((200, 6), np.inf), np.full((200, 6), -np.inf)
+    t = 100.0 + np.arange(120000) / 2000.0
+    blocks = []
+    i = 0
+    while i < t.size:
+        n = int(rng.integers(1, 1500))
+        blocks.append(t[i : i + n])
+        i += n
+    blocks += [t[::-1][:700], np.array([50.0, 99.0]), np.array([170.0, 161.0]), t[9000:9001]]
+    for tb in blocks:
+        v = rng.normal(size=(tb.size, 6))
+        env.add(tb, v)
+        k = np.clip(((tb - 100.0) / 60.0 * 200).astype(int), 0, 199)
+        np.minimum.at(lo, k, v)
+        np.maximum.at(hi, k, v)
+    np.testing.assert_array_equal(env.lo, lo)
+    np.testing.assert_array_equal(env.hi, hi)
+
+
+def test_templated_cdr_bytes_are_rosbags_bytes() -> None:
+    """The output bag's JointState and batch messages come from CDR templates: the bytes
+    rosbags serialises for the same message, for every stamp and size; a stamp beyond int32
+    seconds is left to rosbags (its error), as is a shape seen only once."""
+    from wheelset_monitor.bag.io import typestore
+    from wheelset_monitor.bag.messages import ARRAY, JOINT_STATE, BagMessages
+
+    store = typestore()
+    msgs = BagMessages()
+    rng = np.random.default_rng(2)
+    names = [f"x={x:.4f}" for x in np.linspace(0.0, 2.2, 21)]
+    labels = ",".join(batch_labels())
+    got = 0
+    for t in (0.0, 1.5, 1.8e9 + 0.123456789, 2147483647.25, 100.000000001, 100.9999999996):
+        parts = [rng.normal(size=21) for _ in range(3)]
+        for _ in range(2):  # the second time a shape is seen it is templated
+            raw, log = msgs.joint_state_cdr(t, names, parts)
+            header, want_log = msgs.header(t)
+            want = store.serialize_cdr(msgs.joint_state(header, names, parts), JOINT_STATE)
+            assert log == want_log
+            if raw is not None:
+                assert bytes(raw) == bytes(want)
+                got += 1
+        for rows in (200, 200, 1, 37):
+            data = rng.normal(size=(rows, 19))
+            table = msgs.table_cdr(data, labels)
+            if table is not None:
+                assert bytes(table) == bytes(store.serialize_cdr(msgs.table(data, labels), ARRAY))
+                got += 1
+    assert got >= 12
+    assert msgs.joint_state_cdr(2.0**31, names, parts)[0] is None

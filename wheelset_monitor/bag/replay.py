@@ -59,7 +59,7 @@ from .io import (
     select_inputs,
     write_text_atomic,
 )
-from .messages import BagMessages
+from .messages import ARRAY, JOINT_STATE, BagMessages
 from .progress import Progress
 
 __all__ = [
@@ -172,6 +172,11 @@ class _Envelope:
     def add(self, t: NDArray[np.float64], v: NDArray[np.float64]) -> None:
         if t.size == 0:
             return
+        k0 = self._bucket(float(t.min()))
+        if k0 == self._bucket(float(t.max())):  # the block lies in one bucket (most do)
+            np.minimum(self.lo[k0], v.min(axis=0), out=self.lo[k0])
+            np.maximum(self.hi[k0], v.max(axis=0), out=self.hi[k0])
+            return
         k = np.clip(((t - self.t0) / self.span * self.width).astype(int), 0, self.width - 1)
         step = k[1:] != k[:-1]
         if bool(np.all(k[1:] >= k[:-1])):
@@ -184,6 +189,10 @@ class _Envelope:
             return
         np.minimum.at(self.lo, k, v)
         np.maximum.at(self.hi, k, v)
+
+    def _bucket(self, t: float) -> int:
+        """The bucket of time ``t``: the arithmetic of :meth:`add`'s array expression."""
+        return min(max(int((t - self.t0) / self.span * self.width), 0), self.width - 1)
 
     def series(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         ok = np.isfinite(self.lo[:, 0])
@@ -347,7 +356,12 @@ class _Replay:
         if self.writer is None:
             return
         _, log = self.msgs.header(float(out.t[-1]))
-        self.writer.write(self.topic_batch, log, self.msgs.table(out.columns(), self.labels))
+        data = out.columns()
+        raw = self.msgs.table_cdr(data, self.labels)
+        if raw is None:
+            self.writer.write(self.topic_batch, log, self.msgs.table(data, self.labels))
+        else:
+            self.writer.write_raw(self.topic_batch, ARRAY, log, memoryview(raw))
         self._profile(out)
 
     def _deflection_samples(self, out: Any) -> None:
@@ -358,21 +372,26 @@ class _Replay:
             return
         names = list(STATIONS)
         for t, wheels, bending in joint_state_rows(out):
-            header, log = self.msgs.header(t)
-            self.writer.write(self.topic_wheels, log, self.msgs.joint_state(header, names, wheels))
-            self.writer.write(
-                self.topic_bending, log, self.msgs.joint_state(header, names, bending)
-            )
+            self._joint_state(self.topic_wheels, t, names, wheels)
+            self._joint_state(self.topic_bending, t, names, bending)
         self._profile(out)
+
+    def _joint_state(self, topic: str, t: float, names: list[str], parts: Any) -> None:
+        """A JointState on ``topic`` stamped ``t`` (its CDR bytes from a template if it can)."""
+        assert self.writer is not None
+        arrays = [np.asarray(x, dtype=float) for x in parts]
+        raw, log = self.msgs.joint_state_cdr(t, names, arrays)
+        if raw is None:
+            header, log = self.msgs.header(t)
+            self.writer.write(topic, log, self.msgs.joint_state(header, names, arrays))
+        else:
+            self.writer.write_raw(topic, JOINT_STATE, log, memoryview(raw))
 
     def _profile(self, out: Any) -> None:
         prof = out.profile
-        assert self.writer is not None
         for i in range(len(prof)):
-            header, log = self.msgs.header(float(prof.t[i]))
             parts = (prof.position[i], prof.velocity[i], prof.effort[i])
-            msg = self.msgs.joint_state(header, self._profile_names, parts)
-            self.writer.write(self.topic_profile, log, msg)
+            self._joint_state(self.topic_profile, float(prof.t[i]), self._profile_names, parts)
 
     def _on_fit(self) -> None:
         active = self.monitor.active  # the FRF or the output-only pipeline (issue 11)

@@ -208,8 +208,7 @@ class DeflectionPipeline:
         """Paired samples: times [s] and left/right forces [N], each (n,)."""
         tt, eta, vel = self.integrator.process(t, q1, q2)
         if tt.size:
-            self.health.accepted("left", tt)
-            self.health.accepted("right", tt)
+            self.health.accepted("left", tt, also=("right",))
         return self._outputs(tt, eta, vel)
 
     def push(self, channel: str, t: ArrayLike, value: ArrayLike) -> DeflectionBlock:

@@ -103,20 +103,30 @@ class InputHealth:
                 f"channel {channel!r}: unknown (known: {list(self.channels)})"
             ) from None
 
-    def accepted(self, channel: str, t: NDArray[np.float64]) -> None:
-        """Record accepted samples at increasing times ``t`` [s] (shape (n,))."""
+    def accepted(self, channel: str, t: NDArray[np.float64], also: Sequence[str] = ()) -> None:
+        """Record accepted samples at increasing times ``t`` [s] (shape (n,)) of ``channel``
+        and of the channels ``also`` (e.g. both wheels of a batch: the intervals once)."""
         if t.size == 0:
             return
-        h = self._get(channel)
+        inner: tuple[float, int] | None = None
+        if t.size > 1:
+            d = t[1:] - t[:-1]  # (np.diff, without its wrapper's cost per block)
+            ngaps = int(np.count_nonzero(d > self.gap_limit_s)) if self.gap_limit_s else 0
+            inner = float(d.max()), ngaps
+        for name in (channel, *also):
+            self._accepted(self._get(name), t, inner)
+
+    def _accepted(
+        self, h: ChannelHealth, t: NDArray[np.float64], inner: tuple[float, int] | None
+    ) -> None:
         t0, t1 = float(t[0]), float(t[-1])
         if h.samples and math.isfinite(h.last_t) and t0 > h.last_t:
             first_gap = t0 - h.last_t
         else:
             first_gap = 0.0
-        if t.size > 1:
-            d = t[1:] - t[:-1]  # (np.diff, without its wrapper's cost per block)
-            gmax = max(first_gap, float(d.max()))
-            ngaps = int(np.count_nonzero(d > self.gap_limit_s)) if self.gap_limit_s else 0
+        if inner is not None:
+            gmax = max(first_gap, inner[0])
+            ngaps = inner[1]
         else:
             gmax = first_gap
             ngaps = 0
