@@ -30,6 +30,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str(40 + os.getpid() % 50))
 
 import argparse
+import gc
 import json
 import select
 import shutil
@@ -179,6 +180,16 @@ def traced_node(out_path: str) -> None:
     rclpy.init(args=["deflection_node", *_node_ros_args()])
     node = DeflectionNode()
     rec = _instrument(node)
+    started: dict[int, float] = {}
+
+    def on_gc(phase: str, info: dict[str, int]) -> None:  # collector pauses (time, gen, s)
+        if phase == "start":
+            started[0] = time.perf_counter()
+        else:
+            rec["gc"].append((time.time(), info["generation"], time.perf_counter() - started[0]))
+
+    rec["gc"] = []
+    gc.callbacks.append(on_gc)
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -186,6 +197,7 @@ def traced_node(out_path: str) -> None:
     finally:
         take = np.asarray([(s == "right", t, a, b, c) for s, t, a, b, c in rec["take"]], float)
         out = {"take": take.reshape(-1, 5)}
+        out["gc"] = np.asarray(rec["gc"], float).reshape(-1, 3)
         for key in ("paired", "integrated", "wheels", "bending"):
             pairs = [(t, when) for when, ts in rec[key] for t in ts]
             out[key] = np.asarray(pairs, float).reshape(-1, 2)
@@ -582,6 +594,11 @@ def _report(r: dict[str, dict[str, Any]], seconds: float) -> None:
     takes = z["take"][:, 4]
     m = takes[_grid(z["take"][:, 1], r["traced"]["wall0"], int(r["traced"]["sent"])) >= 0]
     _, sizes = np.unique(m, return_counts=True)
+    pauses = z["gc"]
+    for gen in range(3):
+        d = 1e3 * pauses[pauses[:, 1] == gen, 2]
+        if d.size:
+            print(f"(garbage collector, generation {gen}: {d.size} pauses, max {d.max():.2f} ms)")
     if sizes.size:
         print(
             f"(node: {sizes.size} takes with data, samples per take p50 {np.median(sizes):.0f}, "
