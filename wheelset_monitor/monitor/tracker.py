@@ -410,8 +410,9 @@ def _fit_band(
         return _failed(name, "singular fit (no resonance in the band?)", est)
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * math.sqrt(window_factor)
     fn, zeta = float(sol.x[0]), float(sol.x[1])
-    at_bound = bool(np.any(np.isclose(sol.x, lo_b, rtol=0, atol=1e-9 * np.abs(lo_b) + 1e-12)))
-    at_bound |= bool(np.any(np.isclose(sol.x, hi_b, rtol=0, atol=1e-9 * np.abs(hi_b) + 1e-12)))
+    # Within 1e-9 relative (+ 1e-12) of a bound (np.isclose with rtol 0, without its overhead).
+    at_bound = bool(np.any(np.abs(sol.x - lo_b) <= 1e-9 * np.abs(lo_b) + 1e-12))
+    at_bound |= bool(np.any(np.abs(sol.x - hi_b) <= 1e-9 * np.abs(hi_b) + 1e-12))
     ok = bool(sol.success) and not at_bound and math.isfinite(sd[0])
     msg = "" if ok else ("fit hit a bound" if at_bound else f"fit: {sol.message}")
     return ModeEstimate(
@@ -472,6 +473,26 @@ def _minpack_lm(
     return _LmResult(x, np.asarray(info["fvec"]), j, ier in (1, 2, 3, 4), str(mesg))
 
 
+_GRID_STEPS: dict[int, tuple[NDArray[np.float64], float]] = {}
+
+
+def _grid_step(offsets: NDArray[np.float64]) -> float:
+    """The step of a uniform grid of kernel offsets [Hz], 0 if they are not one (cached per
+    offsets array: a tracker's kernel is fixed)."""
+    hit = _GRID_STEPS.get(id(offsets))
+    if hit is not None and hit[0] is offsets:
+        return hit[1]
+    nj = offsets.size
+    step = float(offsets[-1] - offsets[0]) / (nj - 1) if nj > 1 else 0.0
+    grid = offsets[0] + step * np.arange(nj)
+    if not (step > 0.0 and bool(np.allclose(offsets, grid, rtol=0, atol=1e-9 * step))):
+        step = 0.0
+    if len(_GRID_STEPS) > 64:
+        _GRID_STEPS.clear()
+    _GRID_STEPS[id(offsets)] = (offsets, step)
+    return step
+
+
 class _ModeTerm:
     """The mode term d(w) = sum_j K_j (w + nu_j)^2 / (w_n^2 - (w + nu_j)^2 + 2i zeta w_n (w +
     nu_j)) at the lines w (m,) [rad/s] and its derivatives in (f_n [Hz], zeta) (``kernel``
@@ -492,16 +513,16 @@ class _ModeTerm:
             return
         offsets, weights = kernel
         nj = offsets.size
-        step = (offsets[-1] - offsets[0]) / (nj - 1) if nj > 1 else 0.0
-        ratio = (w[1] - w[0]) / (2.0 * np.pi * step) if w.size > 1 and step > 0.0 else 0.0
+        step = _grid_step(offsets)
+        # The lines are contiguous rfft lines (uniform): their spacing in kernel steps.
+        dw = (w[-1] - w[0]) / (w.size - 1) if w.size > 1 else 0.0
+        ratio = dw / (2.0 * np.pi * step) if step > 0.0 else 0.0
         stride = round(ratio)
         grid_ok = (
             stride >= 1
             and abs(ratio - stride) <= 1e-9 * ratio
-            and bool(np.allclose(offsets, offsets[0] + step * np.arange(nj), rtol=0,
-                                 atol=1e-9 * step))
-            and bool(np.allclose(np.diff(w), w[1] - w[0], rtol=1e-9, atol=0.0))
-        )  # fmt: skip
+            and abs((w[1] - w[0]) - dw) <= 1e-9 * dw
+        )
         if not grid_ok:
             self.wj = w[:, None] + 2.0 * np.pi * offsets[None, :]
             self.kj = weights[None, :]
@@ -577,9 +598,11 @@ class _VarPro:
         # Constant blocks of N (k, k' in {1, s}) and of G^H y.
         nmat = np.zeros((3, npath, 3, npath), dtype=complex)
         s1 = np.ones(m)
-        for i, bi in ((1, s1), (2, slope)):
-            for j, bj in ((1, s1), (2, slope)):
-                nmat[i, :, j, :] = np.tensordot(bi * bj, q, axes=1)
+        # sum_f b_i b_j Q_f for b in (1, s): one product for the four blocks.
+        const = (np.stack([s1, slope, slope, slope * slope]) @ self.qflat).reshape(
+            2, 2, npath, npath
+        )
+        nmat[1:, :, 1:, :] = const.transpose(0, 2, 1, 3)
         self.nmat = nmat
         ghy = np.zeros((3, npath), dtype=complex)
         ghy[1] = self.u.sum(axis=0)
