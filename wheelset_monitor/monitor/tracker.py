@@ -657,7 +657,7 @@ class _VarPro:
         inner = (b @ z.reshape(3, 2 * npath)).reshape(m, npath, 2) - (
             c[0][None, :, None] * dd.T[:, None, :]
         )  # (m, P, 2)
-        jc = np.einsum("fqp,fpk->fqk", self.wmat, inner).reshape(m * npath, 2)
+        jc = (self.wmat @ inner).reshape(m * npath, 2)  # W_f inner_f per line
         self._jac = np.concatenate([jc.real, jc.imag], axis=0)
         return self._jac
 
