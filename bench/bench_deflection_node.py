@@ -195,8 +195,8 @@ def traced_node(out_path: str) -> None:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        take = np.asarray([(s == "right", t, a, b, c) for s, t, a, b, c in rec["take"]], float)
-        out = {"take": take.reshape(-1, 5)}
+        take = np.asarray([(s == "right", *x) for s, *x in rec["take"]], float)
+        out = {"take": take.reshape(-1, 6)}
         out["gc"] = np.asarray(rec["gc"], float).reshape(-1, 3)
         for key in ("paired", "integrated", "wheels", "bending"):
             pairs = [(t, when) for when, ts in rec[key] for t in ts]
@@ -505,7 +505,8 @@ def _sink_latency(res: dict[str, Any]) -> dict[str, Any]:
 STAGES = (
     "source: stamp -> published",
     "transport to the node",
-    "queued until taken",
+    "waiting for the flush",
+    "take loop",
     "pairing",
     "integrator",
     "publish (wheels returned)",
@@ -514,24 +515,25 @@ STAGES = (
 
 
 def _decompose(res: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-    """Boundaries per sample [s]: stamp, source publish, node receive, taken, paired,
-    integrated, wheels published, sink receive (the later of the two wheels at the node)."""
+    """Boundaries per sample [s]: stamp, source publish, node receive, take started, taken,
+    paired, integrated, wheels published, sink receive (the later of the two wheels at the
+    node)."""
     n, wall0 = int(res["sent"]), float(res["wall0"])
     z = np.load(res["trace"])
-    b = np.full((8, n), -np.inf)
+    b = np.full((9, n), -np.inf)
     b[0] = wall0 + np.arange(n) / FS
     take = z["take"]
     k = _grid(take[:, 1], wall0, n)
     ok = k >= 0
-    for row, col in ((1, 2), (2, 3), (3, 4)):
+    for row, col in ((1, 2), (2, 3), (3, 4), (4, 5)):
         scale = 1e-9 if col in (2, 3) else 1.0
         np.maximum.at(b[row], k[ok], take[ok, col] * scale)
-    for row, key in ((4, "paired"), (5, "integrated"), (6, "wheels")):
+    for row, key in ((5, "paired"), (6, "integrated"), (7, "wheels")):
         a = z[key]
         k = _grid(a[:, 0], wall0, n)
         ok = k >= 0
         b[row, k[ok]] = a[ok, 1]
-    b[7] = _sink_latency(res)["wheels"][0]
+    b[8] = _sink_latency(res)["wheels"][0]
     b[~np.isfinite(b)] = np.nan
     return b, np.diff(b, axis=0)
 
@@ -575,7 +577,7 @@ def _report(r: dict[str, dict[str, Any]], seconds: float) -> None:
         f"{lates}); floor: the later of the two wheels)"
     )
     b, d = _decompose(r["traced"])
-    total = 1e3 * (b[7] - b[0])
+    total = 1e3 * (b[8] - b[0])
     ok = np.isfinite(total)
     tail = ok & (total >= np.nanpercentile(total, 99))
     print("\nlatency decomposition (traced node), ms per sample")
@@ -591,7 +593,7 @@ def _report(r: dict[str, dict[str, Any]], seconds: float) -> None:
     p50, p99 = _pct(1e3 * (take - recv))
     print(f"{'(sink: receive -> taken, not in total)':34s} {p50:7.3f} {p99:7.3f}")
     z = np.load(r["traced"]["trace"])
-    takes = z["take"][:, 4]
+    takes = z["take"][:, 5]
     m = takes[_grid(z["take"][:, 1], r["traced"]["wall0"], int(r["traced"]["sent"])) >= 0]
     _, sizes = np.unique(m, return_counts=True)
     pauses = z["gc"]

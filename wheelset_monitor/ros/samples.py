@@ -72,8 +72,9 @@ class SampleTaker:
         }
         self.stamps: dict[float, tuple[int, int]] = {}
         # Set to a list to record, per taken message: (side, time, source and received
-        # timestamps [ns, system clock], taken [s, system clock]) (the latency benchmark).
-        self.trace: list[tuple[str, float, int, int, float]] | None = None
+        # timestamps [ns, system clock], take call started and returned [s, system clock]), for
+        # the latency benchmark.
+        self.trace: list[tuple[str, float, int, int, float, float]] | None = None
 
     def take(self, side: str, limit: int) -> tuple[list[float], list[float]]:
         """Up to ``limit`` queued messages of one side: (times [s], forces [N])."""
@@ -81,6 +82,7 @@ class SampleTaker:
         ts: list[float] = []
         vs: list[float] = []
         infos: list[dict[str, int]] = []
+        started = time.time()
         with sub.handle:
             for _ in range(limit):
                 info = sub.handle.take_message(sub.msg_type, True)
@@ -95,7 +97,8 @@ class SampleTaker:
         if self.trace is not None:
             now = time.time()
             for t, m in zip(ts, infos, strict=True):
-                self.trace.append((side, t, m["source_timestamp"], m["received_timestamp"], now))
+                src, recv = m["source_timestamp"], m["received_timestamp"]
+                self.trace.append((side, t, src, recv, started, now))
         if len(self.stamps) > _STAMPS_KEPT:  # those of rejected samples: forget the oldest
             for key in list(itertools.islice(self.stamps, len(self.stamps) // 2)):
                 del self.stamps[key]
