@@ -398,8 +398,8 @@ def source(seconds: float) -> None:
         wait_matched(pub_r, 1)
         _wait_ready(sink_p)
         q = 1e5 + 5000.0 * rng.standard_normal((2, n))
-        ml, mr = WrenchStamped(), WrenchStamped()
-        ml.wrench.force.z = mr.wrench.force.z = 1e5
+        wrench = _WrenchBytes()
+        fl = fr = 1e5
         t0 = time.perf_counter() + 0.05
         g0 = time.time() + 0.05
         late = np.zeros(n)
@@ -412,16 +412,13 @@ def source(seconds: float) -> None:
             if wait > 0.0:
                 time.sleep(wait)  # pacing (a sensor driver's clock), not a wait for a result
             # Stamped by the sensor's sample clock (a regular grid), as the integrator expects.
-            stamp = seconds_to_stamp_parts(g0 + i / FS)
-            ml.header.stamp.sec, ml.header.stamp.nanosec = stamp
-            mr.header.stamp.sec, mr.header.stamp.nanosec = stamp
+            sec, nsec = seconds_to_stamp_parts(g0 + i / FS)
             k = i - start
             if start >= 0 and k >= 0:
-                ml.wrench.force.z = float(q[0, k])
-                mr.wrench.force.z = float(q[1, k])
+                fl, fr = float(q[0, k]), float(q[1, k])
                 late[k] = time.perf_counter() - due
-            pub_l.publish(ml)
-            pub_r.publish(mr)
+            pub_l.publish(wrench(sec, nsec, fl))
+            pub_r.publish(wrench(sec, nsec, fr))
             if start < 0 and i % 50 == 0 and select.select([sink_p.stdout], [], [], 0)[0]:
                 line = sink_p.stdout.readline()
                 if line.strip() != "GOT":
@@ -470,6 +467,27 @@ def source(seconds: float) -> None:
         print(f"records kept in {tmp}")
     else:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+class _WrenchBytes:
+    """Serialized WrenchStamped messages from a template rclpy serialized (the source publishes
+    bytes: about 20 us per message instead of about 45 us, so it is less often late itself)."""
+
+    def __init__(self) -> None:
+        from geometry_msgs.msg import WrenchStamped
+        from rclpy.serialization import serialize_message
+
+        msg = WrenchStamped()
+        msg.wrench.force.z = 1.2345678e-300
+        self.raw = bytearray(serialize_message(msg))
+        self.z = self.raw.find(struct.pack("<d", 1.2345678e-300))
+        if self.raw[:2] != b"\x00\x01" or self.z < 0:
+            raise RuntimeError("unexpected WrenchStamped serialization")
+
+    def __call__(self, sec: int, nsec: int, force: float) -> bytes:
+        struct.pack_into("<iI", self.raw, 4, sec, nsec)
+        struct.pack_into("<d", self.raw, self.z, force)
+        return bytes(self.raw)
 
 
 def _pct(x: np.ndarray) -> tuple[float, float]:
