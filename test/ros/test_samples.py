@@ -49,3 +49,45 @@ def test_joint_state_rows_equal_messages_built_field_by_field():
         if i != 3:  # NaN != NaN
             assert got == ref
     assert rows.rows([], np.zeros((0, 9))) == []
+
+
+def test_input_thread_processes_arrivals_without_an_executor_and_stops_with_the_node(
+    ros_context,
+):
+    """The node is in no executor: its input thread alone takes, integrates and publishes;
+    destroying the node ends the thread."""
+    from helpers import deliver_probe
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    from wheelset_monitor.ros.common import signal_qos
+    from wheelset_monitor.ros.deflection_node import DeflectionNode
+    from wheelset_monitor.signals.messages import seconds_to_stamp_parts
+
+    node = DeflectionNode(context=ros_context)
+    peer = Node("peer", context=ros_context)
+    qos = signal_qos(1000)
+    pubs = [
+        peer.create_publisher(WrenchStamped, f"contact_force/{s}", qos) for s in ("left", "right")
+    ]
+    got: list[JointState] = []
+    peer.create_subscription(JointState, "deflection/wheels", got.append, qos)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(peer)
+    thread = node._samples._thread
+    assert thread.is_alive()
+
+    def send(k: int) -> None:  # 20 pairs on a 2 kHz grid per probe
+        for i in range(20 * k, 20 * k + 20):
+            msg = WrenchStamped()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = seconds_to_stamp_parts(100 + i / 2000)
+            msg.wrench.force.z = 1e5
+            for pub in pubs:
+                pub.publish(msg)
+
+    deliver_probe(executor, send, lambda: len(got) > 0, timeout_s=60.0, retry_s=0.5)
+    assert node.published_samples >= len(got) > 0
+    assert got[-1].name == ["left_wheel", "right_wheel", "gear"]
+    node.destroy_node()
+    assert not thread.is_alive()
+    peer.destroy_node()
