@@ -369,6 +369,13 @@ class FrfEstimator:
             )
         if not (np.all(np.isfinite(tt)) and np.all(np.isfinite(xx)) and np.all(np.isfinite(yy))):
             raise InputError("frf input: non-finite sample (NaN or inf) in t, forces or outputs")
+        return self.push_checked(tt, xx, yy)
+
+    def push_checked(
+        self, tt: NDArray[np.float64], xx: NDArray[np.float64], yy: NDArray[np.float64]
+    ) -> list[float]:
+        """:meth:`push` of samples already checked (float arrays of the right shapes, finite;
+        the pipeline's rows)."""
         done: list[float] = []
         for buf in self._seg.push(tt, xx, yy):
             self._process(buf[:, 1:5])

@@ -509,6 +509,19 @@ class FrfMonitorPipeline:
         n = tt.size
         if n == 0:
             return 0
+        dt_nom = 1.0 / self.params.frf.sample_rate_hz
+        if not math.isnan(self._last_t):
+            # The common case in one pass: every row finite and at the nominal spacing after
+            # the previous row (no rejection, no gap): one contiguous run, as below.
+            step = np.diff(tt, prepend=self._last_t)
+            if bool(np.all(np.abs(step / dt_nom - 1.0) <= self.GAP_TOLERANCE)) and bool(
+                np.isfinite(q).all() and np.isfinite(a).all()
+            ):
+                self._single_row_run = False
+                fits = self._push_contiguous(tt, q, a)
+                self._last_t = float(tt[-1])
+                self.samples += n
+                return fits
         good = np.isfinite(tt) & np.all(np.isfinite(q), axis=1) & np.all(np.isfinite(a), axis=1)
         fits = 0
         if not good.all():
@@ -533,7 +546,6 @@ class FrfMonitorPipeline:
             ts = tt[idx]
         if idx.size == 0:
             return 0
-        dt_nom = 1.0 / self.params.frf.sample_rate_hz
         prev = np.concatenate(([self._last_t], ts[:-1]))
         dev = np.abs((ts - prev) / dt_nom - 1.0)
         brk = ~(dev <= self.GAP_TOLERANCE)  # True at the first row after a gap (or first row)
@@ -572,7 +584,7 @@ class FrfMonitorPipeline:
         period = self.params.update_period_s
         while i < n:
             k = min(n - i, self.estimator.samples_to_next_segment)
-            done = self.estimator.push(t[i : i + k], q[i : i + k], a[i : i + k])
+            done = self.estimator.push_checked(t[i : i + k], q[i : i + k], a[i : i + k])
             i += k
             for t_end in done:
                 self.conditions.segment(t_end)
