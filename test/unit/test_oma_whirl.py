@@ -74,6 +74,20 @@ def test_fit_model_bias_on_exact_spectra(vk: int) -> None:
         assert not single.ok or abs(single.frequency_hz - FN[0]) > 0.3
 
 
+def test_residue_ratio_freed_when_the_data_ask() -> None:
+    """mode_2 at 100 km/h (broadened, split 0.68 bandwidths, the data's residue ratio 0.86):
+    with a 60 s run's weights r = 1 is kept (its bias, -0.175 Hz, is half a sigma); with 40
+    times more data the free ratio fits significantly better and removes the bias."""
+    short = OutputOnlyTracker(PRIORS, CFG, pairs=PAIRS).update(_exact_spectrum(kmh(100), 25.0))
+    long = OutputOnlyTracker(PRIORS, CFG, pairs=PAIRS).update(_exact_spectrum(kmh(100), 1e3))
+    err = short[1].frequency_hz - FN[1]
+    assert -0.2 < err < -0.1
+    assert abs(err) < 0.6 * short[1].sigma_hz
+    assert abs(long[1].frequency_hz - FN[1]) < 0.05 < long[1].sigma_hz
+    assert not short[1].resolved
+    assert not long[1].resolved
+
+
 def test_no_speed_is_the_method_unchanged() -> None:
     """Without a speed or at speed 0 the tracker with pairs is the one without, exactly."""
     run = simulate(MODEL, SimulationSpec(duration_s=20.0, seed=2), kinematics=False)

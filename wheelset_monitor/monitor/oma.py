@@ -52,6 +52,13 @@ Quality figure: ``coherence`` of the returned estimate is the mode's share of th
 spectrum at f_n (dominance, 0..1), the output-only counterpart of the FRF coherence that the
 shift detector's ``min_coherence`` gate reads.
 
+At speed (``OutputOnlyTracker(pairs=...)`` and a mean speed > 0 in the spectrum) each mode is
+fitted as its whirl pair (docs/rotation.md): s(f) = K * [a |D|^2 + b Re D] + c + d x with
+D = (d_b + r d_f) / 2 (the pair, and its interference with the smooth background); resolved:
+(centre, split, zeta, ln r) free; unresolved: the model's split and r = 1
+(:class:`monitor.whirl.PairShape`); the at-rest equivalent and the pair are reported in an
+:class:`OutputWhirlEstimate`.
+
 References: Brincker, Zhang & Andersen (2001), frequency domain decomposition (the eigenvalue
 peak and modal filter); Bendat & Piersol, *Random Data* (2010), ch. 8-9 (Welch statistics);
 pyOMA2's curve-fit FDD fits the first singular value with an unweighted SDOF curve; here the
@@ -627,6 +634,9 @@ class _Fit:
 
 #: Bounds of the log of the forward whirl's residue relative to the backward one's.
 _LOG_RATIO_BOUND = 1.5
+#: A broadened pair's free residue ratio is used when it lowers the chi-square by more than
+#: this (3 sigma for one parameter; docs/rotation.md).
+RATIO_TEST_CHI2 = 9.0
 
 
 def _n_pair(shape: PairShape) -> int:
@@ -793,10 +803,9 @@ def fit_output_mode(
     cfg = config if config is not None else TrackerConfig()
     shape = None
     if pair is not None and pair.split_hz > 0.0:
-        # The residue ratio is free where the pair is resolved; an unresolved pair is one
-        # broadened peak of equal residues (docs/rotation.md).
-        choice = PairShape.choose(prior, pair, resolve_factor)
-        shape = PairShape(choice.pair, choice.resolved, choice.resolved)
+        # The split free where resolved; the residue ratio free where resolved and, from half
+        # a bandwidth of split on, where the data ask for it (below: equal residues).
+        shape = PairShape.choose(prior, pair, resolve_factor)
     ocfg = oma if oma is not None else OmaConfig(sample_rate_hz=2.0 * float(spec.freqs_hz[-1]))
     if not spec.n_averages >= cfg.min_averages:
         return _failed(
@@ -852,14 +861,27 @@ def fit_output_mode(
         # more often than one mode's peak does) with a quick fit (one pass, no line search),
         # keep the best, and fit centred on it.
         args = (spec, prior, cfg, ocfg, window_factor, kernel)
+        equal = shape if shape.resolved else PairShape(shape.pair, False, False)
         starts = [*shape.starts(peak), centre0]
-        fits = [_fit_at(*args, c, valid, guard, shape, quick=True) for c in starts]
+        fits = [_fit_at(*args, c, valid, guard, equal, quick=True) for c in starts]
         good_fits = [e for e in fits if e.ok and isinstance(e, OutputWhirlEstimate)]
         if not good_fits:
             return _sanity(fits[1], spec, prior, cfg, pair)
         best = min(good_fits, key=lambda e: e.chi2)
         c1 = 0.5 * (best.backward_hz + best.forward_hz)
-        return _sanity(_fit_at(*args, c1, valid, guard, shape), spec, prior, cfg, pair)
+        final = _fit_at(*args, c1, valid, guard, equal)
+        if shape is not equal and shape.free_residues:
+            # Broadened with a split of B/2..B: the free ratio replaces r = 1 only where it
+            # fits significantly better (chi-square drop > RATIO_TEST_CHI2, 3 sigma for one
+            # parameter): the bias of r = 1 (mode_2: up to -0.27 Hz at 100 km/h) stays below
+            # what the data resolve, and the free ratio's up to 2x larger sigma is paid only
+            # when it is needed.
+            free = _fit_at(*args, c1, valid, guard, shape)
+            if free.ok and (
+                not final.ok or _ssq(final, equal) - _ssq(free, shape) > RATIO_TEST_CHI2
+            ):
+                final = free
+        return _sanity(final, spec, prior, cfg, pair)
 
     est: OutputModeEstimate | None = None
     centre = peak
@@ -873,6 +895,11 @@ def fit_output_mode(
         centre = e.frequency_hz
     assert est is not None
     return _sanity(est, spec, prior, cfg)
+
+
+def _ssq(e: OutputModeEstimate, shape: PairShape) -> float:
+    """The weighted sum of squares of a fit (its reduced chi-square times its dof)."""
+    return e.chi2 * max(e.points - 4 - _n_pair(shape), 1)
 
 
 def _fit_at(
