@@ -72,9 +72,9 @@ def _stamp(raw: bytes) -> float:
 def sink(mode: str, expected: int, timeout: float, out_path: str) -> None:
     """Subscribe, count, time; print one JSON line at the end (per-sample: arrays to out_path).
 
-    The sink polls its subscriptions every 0.5 ms and takes all queued messages serialized (no
-    executor: rclpy's executor costs about 100 us per message and would make the sink the
-    bottleneck); latency is taken from the middleware's receive stamp, not from the poll.
+    The sink polls its subscriptions (every 5 ms per-sample, 0.5 ms batch) and takes all queued
+    messages (no executor: rclpy's executor costs about 100 us per message and would make the
+    sink the bottleneck); latency is taken from the middleware's receive stamp, not the poll.
     """
     import rclpy
     from geometry_msgs.msg import WrenchStamped
@@ -108,6 +108,10 @@ def sink(mode: str, expected: int, timeout: float, out_path: str) -> None:
     got = False
     start = np.inf  # per-sample: the first measured stamp (the source writes it to stdin)
     deadline = time.time() + timeout
+    # Per-sample latency is the middleware's receive stamp, so the sink can poll slowly (less
+    # CPU taken from the node on a shared machine); batch throughput needs fast polling.
+    poll = 0.005 if width == 0 else 0.0005
+    cpu0, wall0 = time.process_time(), time.time()
     while count < expected and time.time() < deadline:
         taken = 0
         for key, sub in subs.items():
@@ -139,8 +143,9 @@ def sink(mode: str, expected: int, timeout: float, out_path: str) -> None:
                 measured = {k: sum(x[0] >= start for x in r) for k, r in rec.items()}
             count = min(measured.values())
         if not taken:
-            time.sleep(0.0005)  # poll period of the sink
+            time.sleep(poll)  # poll period of the sink
     res: dict[str, float] = {"count": count, "first": first, "last": last}
+    res["cpu_percent"] = 100.0 * (time.process_time() - cpu0) / (time.time() - wall0)
     if width == 0:
         arrays = {}
         for key, r in rec.items():
@@ -428,11 +433,13 @@ def source(seconds: float) -> None:
                 sink_p.stdin.flush()
             if k == 0:
                 cpu0 = _cpu_seconds(pid) if pid else 0.0
-                t_start = time.perf_counter()
+                t_start, own0 = time.perf_counter(), time.process_time()
             if start < 0 and i > 20 * FS:
                 raise RuntimeError("no data through the path within 20 s")
             i += 1
+        own = 100.0 * (time.process_time() - own0) / (time.perf_counter() - t_start)
         res = _result(sink_p)
+        res["source_cpu_percent"] = own
         if pid:
             res["node_cpu_percent"] = (
                 100.0 * (_cpu_seconds(pid) - cpu0) / (time.perf_counter() - t_start)
@@ -594,6 +601,11 @@ def _report(r: dict[str, dict[str, Any]], seconds: float) -> None:
         f"publish call instead, without the source's own lateness (p99/max ms in the three runs: "
         f"{lates}); floor: the later of the two wheels)"
     )
+    own = ", ".join(
+        f"{r[k]['source_cpu_percent']:.0f} / {r[k]['cpu_percent']:.0f} %"
+        for k in ("floor", "per-sample", "traced")
+    )
+    print(f"(the benchmark's own source / sink CPU in the three runs, of one core: {own})")
     b, d = _decompose(r["traced"])
     total = 1e3 * (b[8] - b[0])
     ok = np.isfinite(total)
@@ -607,6 +619,8 @@ def _report(r: dict[str, dict[str, Any]], seconds: float) -> None:
     print(
         f"{'total: stamp -> sink receive':34s} {p50:7.3f} {p99:7.3f} {np.mean(total[tail]):24.3f}"
     )
+    p50, p99 = _pct(1e3 * (b[7] - b[2])[ok])
+    print(f"{'(the node: receive -> published)':34s} {p50:7.3f} {p99:7.3f}")
     recv, take = _sink_latency(r["traced"])["wheels"]
     p50, p99 = _pct(1e3 * (take - recv))
     print(f"{'(sink: receive -> taken, not in total)':34s} {p50:7.3f} {p99:7.3f}")
