@@ -1,13 +1,14 @@
 """Per-sample messages in blocks: WrenchStamped input taken serialized, JointState output
 serialized a block at a time, the exact input stamps kept for the outputs.
 
-The subscriptions live on a helper node that no executor spins: the owner takes their queued
-messages directly, in blocks (one wake-up per block instead of an executor round, about 100 us,
-per message). A message is taken serialized and only ``header.stamp`` and ``wrench.force.z`` are
-read from its CDR bytes (about 3 us instead of 25-50 us for a Python message; any encoding other
-than plain little-endian CDR goes through rclpy's deserializer). The exact ``(sec, nanosec)`` of
-each taken stamp is remembered by its float time, because a float holds ROS time near 1.8e9 s
-only to 0.24 us and the outputs carry the input's stamp.
+The subscriptions live on a helper node that no executor spins: a thread of the taker waits in
+the middleware's wait set and, when input arrives, calls the owner's flush, which takes all that
+is queued as one block (at most one block per ``min_period_s``; an executor round per message or
+per timer tick would cost 0.1-0.5 ms). A message is taken serialized and only ``header.stamp``
+and ``wrench.force.z`` are read from its CDR bytes (about 3 us instead of 25-50 us for a Python
+message; any encoding other than plain little-endian CDR goes through rclpy's deserializer).
+The exact ``(sec, nanosec)`` of each taken stamp is remembered by its float time, because a
+float holds ROS time near 1.8e9 s only to 0.24 us and the outputs carry the input's stamp.
 
 :class:`JointStateRows` serializes JointState messages with fixed names a block at a time: rclpy
 serializes one template, and each row is the template with the stamp and the values written at
