@@ -401,3 +401,20 @@ def test_the_shipped_file_sets_every_wheelset_and_model_parameter_to_its_default
     flat = load_parameter_file(default_config_path())
     want = {p.name: p.default for s in (WHEELSET_PARAMETERS, MODEL_PARAMETERS) for p in s}
     assert flat == want
+
+
+def test_the_page_generator_has_a_command_line(tmp_path, capsys):
+    """``--help`` prints usage (it once wrote the page to a file named '--help'); a file
+    argument gets the page; an unwritable one is one error line, exit 1."""
+    from wheelset_monitor.cli.params_doc import main, render
+
+    with pytest.raises(SystemExit) as stop:
+        main(["--help"])
+    assert stop.value.code == 0
+    assert "usage: python -m wheelset_monitor.cli.params_doc" in capsys.readouterr().out
+    assert main([str(tmp_path / "p.md")]) == 0
+    assert (tmp_path / "p.md").read_text(encoding="utf-8") == render()
+    assert main([str(tmp_path / "no" / "p.md")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("error: cannot write "), err

@@ -7,6 +7,7 @@ the output of :func:`render`.
 
 from __future__ import annotations
 
+import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -68,12 +69,21 @@ def render() -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = list(sys.argv[1:] if argv is None else argv)
+    ap = argparse.ArgumentParser(
+        prog="python -m wheelset_monitor.cli.params_doc",
+        description="Write docs/parameters.md from the parameter schema.",
+    )
+    ap.add_argument("output", nargs="?", type=Path, help="file to write (default: stdout)")
+    args = ap.parse_args(argv)
     text = render()
-    if args:
-        Path(args[0]).write_text(text, encoding="utf-8")
-    else:
+    if args.output is None:
         sys.stdout.write(text)
+        return 0
+    try:
+        args.output.write_text(text, encoding="utf-8")
+    except OSError as err:
+        print(f"error: cannot write {args.output}: {err.strerror or err}", file=sys.stderr)
+        return 1
     return 0
 
 
