@@ -259,7 +259,8 @@ def _coarse_peak(est: FrfEstimate, centre_hz: float, cfg: TrackerConfig) -> floa
 #: whitened data W h (m, P)) of a fit band.
 _Whitened = tuple[
     NDArray[np.complex128], NDArray[np.complex128], NDArray[np.float64], str,
-    NDArray[np.complex128], NDArray[np.complex128],
+    NDArray[np.complex128], NDArray[np.complex128], NDArray[np.complex128],
+    NDArray[np.complex128],
 ]  # fmt: skip
 
 
@@ -278,13 +279,15 @@ def _whitened(est: FrfEstimate, sel: NDArray[np.intp], force_symmetric: bool) ->
         return "FRF error covariance not positive definite"
     wmat = np.asarray(np.linalg.inv(chol) * math.sqrt(2.0), dtype=complex)  # (m, P, P)
     hw = np.asarray(np.einsum("fqp,fp->fq", wmat, h), dtype=complex)  # (m, P) whitened data
-    return h, cov, coh, source, wmat, hw
+    q = np.asarray(np.einsum("fqp,fqr->fpr", wmat.conj(), wmat), dtype=complex)  # W_f^H W_f
+    u = np.asarray(np.einsum("fpr,fr->fp", q, h), dtype=complex)  # Q_f h_f
+    return h, cov, coh, source, wmat, hw, q, u
 
 
 class _BandData:
-    """`_whitened` of a mode's search band, computed once for the fits of one update; the
-    fits take their lines from it when the band holds them and the path (MIMO or symmetric)
-    is the one `_paths` would choose for them."""
+    """`_whitened` of the lines of a mode's fits in one update (the search band about the
+    coarse peak), computed once; the fits take their lines from it when it holds them and the
+    path (MIMO or symmetric) is the one `_paths` would choose for them."""
 
     def __init__(self, est: FrfEstimate, lines: NDArray[np.intp], force_symmetric: bool) -> None:
         self.pos = np.full(est.freqs_hz.size, -1)
@@ -302,8 +305,9 @@ class _BandData:
         idx = self.pos[sel]
         if bool(np.any(idx < 0)) or (self.ident is not None and bool(np.all(self.ident[idx]))):
             return None
-        h, cov, coh, source, wmat, hw = self.part
-        return h[idx], cov[idx], coh[idx], source, wmat[idx], hw[idx]
+        r = slice(int(idx[0]), int(idx[-1]) + 1)  # sel is a range of lines: so is idx
+        h, cov, coh, source, wmat, hw, q, u = self.part
+        return h[r], cov[r], coh[r], source, wmat[r], hw[r], q[r], u[r]
 
 
 def _fit_band(
@@ -339,7 +343,7 @@ def _fit_band(
         if isinstance(part_or_why, str):
             return _failed(name, part_or_why, est)
         part = part_or_why
-    h, _, coh, source, wmat, hw = part
+    h, _, coh, source, wmat, hw, qf, uf = part
     m, npath = h.shape
     w = 2.0 * np.pi * f[sel]
     wc = 2.0 * np.pi * centre_hz
@@ -372,7 +376,7 @@ def _fit_band(
         fun: Callable[[NDArray[np.float64]], NDArray[np.float64]] = solve
         jac_arg: Any = "2-point"
     else:
-        vp = _VarPro(wmat, h, hw, slope, _ModeTerm(w, kernel))
+        vp = _VarPro(wmat, qf, uf, hw, slope, _ModeTerm(w, kernel))
         fun, jac_arg = vp.residual, vp.jacobian
     x_scale = np.array([zeta0 * centre_hz, zeta0])
     tols = TOLERANCES if tols is None else tols
@@ -582,19 +586,19 @@ class _VarPro:
     def __init__(
         self,
         wmat: NDArray[Any],
-        h: NDArray[np.complex128],
+        q: NDArray[np.complex128],
+        u: NDArray[np.complex128],
         hw: NDArray[np.complex128],
         slope: NDArray[np.float64],
         term: _ModeTerm,
     ) -> None:
-        m, npath = h.shape
+        m, npath = hw.shape
         self.m, self.npath = m, npath
         self.wmat, self.hw, self.slope = wmat, hw, slope
         self.term = term
-        q = np.einsum("fqp,fqr->fpr", wmat.conj(), wmat)  # Q_f = W_f^H W_f (m, P, P)
-        self.q = q
+        self.q = q  # Q_f = W_f^H W_f (m, P, P)
         self.qflat = q.reshape(m, npath * npath)
-        self.u = np.einsum("fpr,fr->fp", q, h)  # Q_f h_f
+        self.u = u  # Q_f h_f
         # Constant blocks of N (k, k' in {1, s}) and of G^H y.
         nmat = np.zeros((3, npath, 3, npath), dtype=complex)
         s1 = np.ones(m)
@@ -758,6 +762,10 @@ def _track(
         prior.frequency_hz * (1 - cfg.search_fraction),
         prior.frequency_hz * (1 + cfg.search_fraction),
     )
+    # The lines the two fits can use: the first band about the peak, the second about a
+    # result inside the first's bounds (a band outside is computed when needed).
+    reach = 2.0 * cfg.fit_halfwidth * zeta0 * peak
+    lo, hi = max(lo, peak - reach), min(hi, peak + reach)
     data = _BandData(est, np.flatnonzero((f >= lo) & (f <= hi)), force_symmetric)
     args = (cfg, window_factor, force_symmetric, kernel)
     if (
