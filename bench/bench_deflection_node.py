@@ -183,6 +183,8 @@ def traced_node(out_path: str) -> None:
 
         samples.SampleTaker._run = profiled  # type: ignore[method-assign]
     rclpy.init(args=["deflection_node", *_node_ros_args()])
+    from wheelset_monitor.ros.runner import freeze_startup_objects
+
     node = DeflectionNode()
     rec = _instrument(node)
     started: dict[int, float] = {}
@@ -195,6 +197,7 @@ def traced_node(out_path: str) -> None:
 
     rec["gc"] = []
     gc.callbacks.append(on_gc)
+    freeze_startup_objects()  # as the console script does before it spins
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -91,3 +91,38 @@ def test_input_thread_processes_arrivals_without_an_executor_and_stops_with_the_
     node.destroy_node()
     assert not thread.is_alive()
     peer.destroy_node()
+
+
+def test_the_per_sample_subscriptions_are_the_nodes_own():
+    """The per-sample subscriptions belong to the node (no helper node in the graph): a renamed
+    node is one node of that name, and a remapping rule addressed to it moves its input."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from wheelset_monitor.ros.deflection_node import DeflectionNode
+
+    ctx = Context()
+    args = ["--ros-args", "-r", "__node:=axle_defl", "-r", "axle_defl:contact_force/left:=/lw"]
+    rclpy.init(args=args, context=ctx)
+    try:
+        node = DeflectionNode(context=ctx)
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        try:
+            assert node.get_name() == "axle_defl"
+            names = [n for n, _ in node.get_node_names_and_namespaces()]
+            assert names.count("axle_defl") == 1, names
+            assert not any(n.startswith("axle_defl_") for n in names), names
+            topics = {s.topic_name for s in node.subscriptions}
+            assert {"/lw", "/contact_force/right", "/contact_force/batch"} <= topics, topics
+            taken = [
+                s for s in node.subscriptions if s.topic_name in ("/lw", "/contact_force/right")
+            ]
+            assert len(taken) == 2
+            assert not any(executor.can_execute(s) for s in taken)  # the input thread's alone
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)

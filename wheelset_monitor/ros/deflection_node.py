@@ -11,7 +11,6 @@ parameters and its status rules are :mod:`wheelset_monitor.deflection`'s, as in 
 
 from __future__ import annotations
 
-import gc
 import sys
 import threading
 from collections.abc import Sequence
@@ -69,8 +68,6 @@ class DeflectionNode(Node):
         self._diag_timer = self.create_timer(s["diagnostics_period_s"], self._publish_diagnostics)
         self._lock = threading.Lock()  # the pipeline: the input thread against the executor's
         self._samples.start(self.flush, s["flush_period_s"])
-        gc.freeze()  # what startup made (rclpy, numpy, scipy, the model) out of the collector's
-        # full passes: one took 40-50 ms, a latency spike of the per-sample output
 
     @property
     def malformed(self) -> dict[str, int]:

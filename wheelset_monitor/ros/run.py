@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import WheelsetMonitorError
     from .deflection_node import DeflectionNode
     from .frf_monitor_node import FrfMonitorNode
-    from .runner import explain_ros_error
+    from .runner import explain_ros_error, freeze_startup_objects
 
     rclpy.init(args=None)  # SIGINT and SIGTERM shut this context down
     nodes: list[Any] = []
@@ -103,6 +103,7 @@ def run(args: argparse.Namespace) -> int:
                 node.get_logger().info(
                     f"started: namespace {ns}, wheelset {node.get_parameter('wheelset.id').value}"
                 )
+        freeze_startup_objects()
         executor.spin()
     except WheelsetMonitorError as err:
         print(f"error: {err}", file=sys.stderr)

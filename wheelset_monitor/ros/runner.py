@@ -10,6 +10,7 @@ are parsed by rcl itself; what it refuses (a missing or malformed ``--params-fil
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import re
 import sys
@@ -134,6 +135,14 @@ def _user_args(argv: Sequence[str]) -> list[str]:
     return out
 
 
+def freeze_startup_objects() -> None:
+    """Keep what startup made (rclpy, numpy, scipy, the models) out of the garbage collector's
+    full passes: one took 40-50 ms in a node process, a latency spike of the per-sample output.
+    Called by the process that owns the nodes (a console script, ``run``), not by a node."""
+    gc.collect()
+    gc.freeze()
+
+
 def run_node(
     factory: Callable[[], N],
     args: Sequence[str] | None,
@@ -188,6 +197,7 @@ def run_node(
             f"started: namespace {node.get_namespace()}, parameters file {files}, wheelset "
             f"{wheelset}, {started(node)}"
         )
+        freeze_startup_objects()
         rclpy.spin(node)
     except WheelsetMonitorError as err:
         print(f"error: {err}", file=sys.stderr)

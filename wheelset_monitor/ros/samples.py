@@ -1,7 +1,8 @@
 """Per-sample messages in blocks: WrenchStamped input taken serialized, JointState output
 serialized a block at a time, the exact input stamps kept for the outputs.
 
-The subscriptions live on a helper node that no executor spins: a thread of the taker waits in
+The subscriptions are the owner node's (its name, namespace and remapping rules apply), in a
+callback group that no executor runs (:class:`TakenByThread`): a thread of the taker waits in
 the middleware's wait set and, when input arrives, calls the owner's flush, which takes all that
 is queued as one block (at most one block per ``min_period_s``; an executor round per message or
 per timer tick would cost 0.1-0.5 ms). A message is taken serialized and only ``header.stamp``
@@ -29,13 +30,14 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
+from rclpy.callback_groups import CallbackGroup
 from rclpy.guard_condition import GuardCondition
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
-__all__ = ["JointStateRows", "SampleTaker", "wrench_fields"]
+__all__ = ["JointStateRows", "SampleTaker", "TakenByThread", "wrench_fields"]
 
 _STAMPS_KEPT = 100_000  # exact input stamps remembered (about 25 s at 2 kHz)
 _CDR_LE = b"\x00\x01"  # encapsulation of plain little-endian CDR
@@ -55,19 +57,35 @@ def wrench_fields(raw: bytes) -> tuple[int, int, float]:
     return msg.header.stamp.sec, msg.header.stamp.nanosec, msg.wrench.force.z
 
 
+class TakenByThread(CallbackGroup):
+    """A callback group no executor runs: its subscriptions are left out of every executor's
+    wait set (``Executor.can_execute``), and the thread of a :class:`SampleTaker` takes them."""
+
+    def can_execute(self, entity: Any) -> bool:
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        return None
+
+
 class SampleTaker:
-    """``contact_force/<side>`` subscriptions of ``owner``'s namespace, taken on demand."""
+    """``contact_force/<side>`` subscriptions of ``owner``, taken on demand (not by callbacks)."""
 
     def __init__(self, owner: Node, sides: tuple[str, ...], qos: Any) -> None:
-        self.node = Node(
-            f"{owner.get_name()}_samples",
-            namespace=owner.get_namespace(),
-            context=owner.context,
-            start_parameter_services=False,
-        )
+        self.node = owner
+        self._group = TakenByThread()
+        self._thread: threading.Thread | None = None
         self.subs = {
-            side: self.node.create_subscription(
-                WrenchStamped, f"contact_force/{side}", lambda _: None, qos, raw=True
+            side: owner.create_subscription(
+                WrenchStamped,
+                f"contact_force/{side}",
+                lambda _: None,
+                qos,
+                raw=True,
+                callback_group=self._group,
             )
             for side in sides
         }
@@ -147,12 +165,15 @@ class SampleTaker:
                 log.error(f"flush failed:\n{traceback.format_exc()}", throttle_duration_sec=1.0)
 
     def destroy(self) -> None:
-        thread = getattr(self, "_thread", None)
+        thread = self._thread
         if thread is not None:
             self._stop.trigger()
             thread.join(timeout=5.0)
             self._stop.destroy()
-        self.node.destroy_node()
+            self._thread = None
+        for sub in self.subs.values():  # the owner's: gone before the owner is
+            self.node.destroy_subscription(sub)
+        self.subs = {}
 
 
 class JointStateRows:
