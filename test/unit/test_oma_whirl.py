@@ -146,9 +146,9 @@ def test_noisy_runs_statuses_and_report() -> None:
 
 def test_one_percent_drop_at_speed_against_another_speed() -> None:
     """A 300 s run at 120 km/h against a 600 s output-only commissioning run at 40 km/h: OK
-    healthy, ERROR with mode_1 1 % lower (at speed the pair fit's sigma is 1.2-1.7 times the
-    at-rest one: docs/rotation.md; bench/bench_whirl_sigma.py --method oma --detect: all
-    speeds, many seeds)."""
+    healthy, ERROR with mode_1 1 % lower (z 7.9: at speed the pair fit's sigma is larger than
+    at rest, and 300 s is the margin: bench/bench_whirl_sigma.py --method oma --detect found 11
+    of 15 such drops ERROR and 4 WARN at 300 s, docs/rotation.md)."""
     _, com = _run(40, 500, 600.0)
     base = {m["name"]: Baseline(m["frequency_hz"], m["sigma_hz"], "report")
             for m in com.report_modes()}  # fmt: skip

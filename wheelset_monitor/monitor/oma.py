@@ -55,7 +55,8 @@ shift detector's ``min_coherence`` gate reads.
 At speed (``OutputOnlyTracker(pairs=...)`` and a mean speed > 0 in the spectrum) each mode is
 fitted as its whirl pair (docs/rotation.md): s(f) = K * [a |D|^2 + b Re D] + c + d x with
 D = (d_b + r d_f) / 2 (the pair, and its interference with the smooth background); resolved:
-(centre, split, zeta, ln r) free; unresolved: the model's split and r = 1
+(centre, split, zeta, ln r) free; unresolved: the model's split and r = 1, or r free when the
+split is at least half a bandwidth and the chi-square drops by more than ``RATIO_TEST_CHI2``
 (:class:`monitor.whirl.PairShape`); the at-rest equivalent and the pair are reported in an
 :class:`OutputWhirlEstimate`.
 
@@ -633,7 +634,7 @@ class _Fit:
 
 
 #: Bounds of the log of the forward whirl's residue relative to the backward one's.
-_LOG_RATIO_BOUND = 1.5
+_LOG_RATIO_BOUND = 0.5
 #: A broadened pair's free residue ratio is used when it lowers the chi-square by more than
 #: this (3 sigma for one parameter; docs/rotation.md).
 RATIO_TEST_CHI2 = 9.0
