@@ -24,6 +24,10 @@ The reported ``frequency_hz`` is the **at-rest equivalent** sqrt(fb ff) / rho(V)
 rho(V) = sqrt(fb_m ff_m) / f_m the model's ratio of the pair's geometric mean to the at-rest
 frequency at this speed (mode_1: within 5e-5 of 1 up to 300 km/h; mode_2: 1 + 6e-4 at
 300 km/h), so runs at any speed compare with one baseline.
+
+:class:`PairShape` (the parameters, bounds, starts and at-rest equivalent of a pair fit) and
+:class:`ModelPairs` (the model's pairs by speed) serve this FRF fit and the output-only one
+(:mod:`monitor.oma`) alike.
 """
 
 from __future__ import annotations
