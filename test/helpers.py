@@ -158,3 +158,140 @@ def deliver_probe(
         if spin_until(executor, received, min(retry_s, max(deadline - time.monotonic(), 0.0))):
             return k
     raise AssertionError(f"no probe arrived in {timeout_s:.0f} s ({k} sent)")
+
+
+def status_values(status: Any) -> dict[str, str]:
+    """A DiagnosticStatus's KeyValues as a dict."""
+    return {v.key: v.value for v in status.values}
+
+
+class FrfNodeHarness:
+    """An FRF monitor node and a peer node in one Context and executor, over real Fast DDS:
+    the peer publishes the node's inputs (per-sample, batch, and the condition topics
+    ``temperature`` and ``vehicle/twist``) and collects ``/diagnostics`` and ``frf/estimate``.
+    The node and the peer share one process, so a matched publisher is a matched path."""
+
+    def __init__(
+        self, ctx: Any, overrides: dict[str, Any] | None = None, namespace: str = RUN_NS
+    ) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import TwistStamped, WrenchStamped
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.parameter import Parameter
+        from sensor_msgs.msg import Imu, Temperature
+        from std_msgs.msg import Float64MultiArray
+
+        from wheelset_monitor.ros.common import signal_qos
+        from wheelset_monitor.ros.frf_monitor_node import FrfMonitorNode
+
+        params = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
+        self.namespace = namespace
+        self.node = FrfMonitorNode(context=ctx, parameter_overrides=params, namespace=namespace)
+        self.peer = Node("peer", context=ctx, namespace=namespace)
+        qos = signal_qos(20000)
+        pub = self.peer.create_publisher
+        self.pub_f = {s: pub(WrenchStamped, f"contact_force/{s}", qos) for s in ("left", "right")}
+        self.pub_a = {s: pub(Imu, f"acceleration/{s}", qos) for s in ("left", "right")}
+        self.pub_fb = pub(Float64MultiArray, "contact_force/batch", qos)
+        self.pub_ab = pub(Float64MultiArray, "acceleration/batch", qos)
+        self.pub_c = {
+            "temperature": pub(Temperature, "temperature", qos),
+            "vehicle/twist": pub(TwistStamped, "vehicle/twist", qos),
+        }
+        self.diag: list[Any] = []
+        self.frf: list[Any] = []
+        self.peer.create_subscription(DiagnosticArray, "/diagnostics", self.diag.append, 100)
+        self.peer.create_subscription(Float64MultiArray, "frf/estimate", self.frf.append, 10)
+        self.executor = SingleThreadedExecutor(context=ctx)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.peer)
+        self.Wrench, self.Imu, self.Array = WrenchStamped, Imu, Float64MultiArray
+        self.Temperature, self.Twist = Temperature, TwistStamped
+        pubs = [*self.pub_f.values(), *self.pub_a.values(), self.pub_fb, self.pub_ab]
+        pubs += list(self.pub_c.values())
+        assert spin_until(
+            self.executor,
+            lambda: (
+                all(p.get_subscription_count() > 0 for p in pubs)
+                and self.node.pub_diag.get_subscription_count() > 0
+                and self.node.pub_frf.get_subscription_count() > 0
+            ),
+            10.0,
+        )
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.peer.destroy_node()
+
+    def spin(self, cond: Callable[[], bool], timeout: float = 20.0) -> None:
+        assert spin_until(self.executor, cond, timeout)
+
+    def batch(self, pub: Any, t: Any, left: Any, right: Any, label: str = "t,left,right") -> None:
+        from wheelset_monitor.signals.messages import batch_data, fill_batch_layout
+
+        msg = self.Array()
+        fill_batch_layout(msg, len(t), label)
+        msg.data = batch_data(t, left, right).tolist()
+        pub.publish(msg)
+
+    def condition(self, topic: str, t: float, value: float) -> None:
+        """One ``temperature`` [deg C] or ``vehicle/twist`` (linear.x [m/s]) message at ``t``."""
+        from wheelset_monitor.signals.messages import seconds_to_stamp_parts
+
+        msg = self.Temperature() if topic == "temperature" else self.Twist()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = seconds_to_stamp_parts(float(t))
+        if topic == "temperature":
+            msg.temperature = value
+        else:
+            msg.twist.linear.x = value
+        self.pub_c[topic].publish(msg)
+
+    def publish_run(
+        self,
+        run: Any,
+        block: int = 1000,
+        forces: bool = True,
+        speed_mps: float | None = None,
+        speed_every: int = 100,
+    ) -> None:
+        """Batches of ``block`` samples (forces unless ``forces`` is False, accelerations),
+        spinning in between; with ``speed_mps`` a ``vehicle/twist`` every ``speed_every``
+        samples, ahead of the block's samples. Returns when the node has taken the last row."""
+        n = run.t.size
+        for i in range(0, n, block):
+            s = slice(i, min(i + block, n))
+            if speed_mps is not None:
+                for t in run.t[s][::speed_every]:
+                    self.condition("vehicle/twist", t, speed_mps)
+            if forces:
+                self.batch(self.pub_fb, run.t[s], run.forces[s, 0], run.forces[s, 1])
+            self.batch(self.pub_ab, run.t[s], run.accelerations[s, 0], run.accelerations[s, 1])
+            self.executor.spin_once(timeout_sec=0.0)
+        last = float(run.t[-1])
+        self.spin(lambda: self.node.monitor.active.last_t >= last - 1e-9, 30.0)
+
+    def status(self, suffix: str, fresh_after: int = 0) -> Any:
+        """The newest DiagnosticStatus named '<fq name>: suffix' (received after index)."""
+        name = f"{self.namespace}/frf_monitor: {suffix}"
+        for arr in reversed(self.diag[fresh_after:]):
+            for st in arr.status:
+                if st.name == name:
+                    return st
+        return None
+
+    def wait_status(self, suffix: str, pred: Callable[[Any], bool], timeout: float = 20.0) -> Any:
+        """The first status named ``suffix`` received from now on for which ``pred`` holds."""
+        start = len(self.diag)
+        found: dict[str, Any] = {}
+
+        def cond() -> bool:
+            st = self.status(suffix, start)
+            if st is not None and pred(st):
+                found["st"] = st
+                return True
+            return False
+
+        self.spin(cond, timeout)
+        return found["st"]

@@ -11,13 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import RUN_NS, spin_until
+from helpers import RUN_NS, FrfNodeHarness, spin_until
 
 from wheelset_monitor.config.params import WheelsetParams, default_config_path
 from wheelset_monitor.model.modal import AssumedModesModel
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
 from wheelset_monitor.monitor.pipeline import FrfMonitorParams, FrfMonitorPipeline
-from wheelset_monitor.signals.messages import batch_data, fill_batch_layout, seconds_to_stamp_parts
+from wheelset_monitor.signals.messages import seconds_to_stamp_parts
 
 WS = WheelsetParams()
 MODEL = AssumedModesModel(WS)
@@ -34,100 +34,7 @@ FAST = {
 }
 
 
-class Harness:
-    """The node under test plus a peer node publishing inputs and collecting outputs."""
-
-    def __init__(self, ctx, overrides=None):
-        from diagnostic_msgs.msg import DiagnosticArray
-        from geometry_msgs.msg import WrenchStamped
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-        from rclpy.parameter import Parameter
-        from sensor_msgs.msg import Imu
-        from std_msgs.msg import Float64MultiArray
-
-        from wheelset_monitor.ros.common import signal_qos
-        from wheelset_monitor.ros.frf_monitor_node import FrfMonitorNode
-
-        params = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
-        self.node = FrfMonitorNode(context=ctx, parameter_overrides=params, namespace=RUN_NS)
-        self.peer = Node("peer", context=ctx, namespace=RUN_NS)
-        qos = signal_qos(20000)
-        self.pub_f = {
-            s: self.peer.create_publisher(WrenchStamped, f"contact_force/{s}", qos)
-            for s in ("left", "right")
-        }
-        self.pub_a = {
-            s: self.peer.create_publisher(Imu, f"acceleration/{s}", qos) for s in ("left", "right")
-        }
-        self.pub_fb = self.peer.create_publisher(Float64MultiArray, "contact_force/batch", qos)
-        self.pub_ab = self.peer.create_publisher(Float64MultiArray, "acceleration/batch", qos)
-        self.diag: list = []
-        self.frf: list = []
-        self.peer.create_subscription(DiagnosticArray, "/diagnostics", self.diag.append, 100)
-        self.peer.create_subscription(Float64MultiArray, "frf/estimate", self.frf.append, 10)
-        self.executor = SingleThreadedExecutor(context=ctx)
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.peer)
-        self.Wrench, self.Imu, self.Array = WrenchStamped, Imu, Float64MultiArray
-        pubs = [*self.pub_f.values(), *self.pub_a.values(), self.pub_fb, self.pub_ab]
-        assert spin_until(
-            self.executor,
-            lambda: (
-                all(p.get_subscription_count() > 0 for p in pubs)
-                and self.node.pub_diag.get_subscription_count() > 0
-                and self.node.pub_frf.get_subscription_count() > 0
-            ),
-            10.0,
-        )
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.peer.destroy_node()
-
-    def spin(self, cond, timeout=20.0):
-        assert spin_until(self.executor, cond, timeout)
-
-    def batch(self, pub, t, left, right, label="t,left,right"):
-        msg = self.Array()
-        fill_batch_layout(msg, len(t), label)
-        msg.data = batch_data(t, left, right).tolist()
-        pub.publish(msg)
-
-    def publish_run(self, run, block=1000):
-        """Force and acceleration batches of ``block`` samples, spinning in between."""
-        n = run.t.size
-        for i in range(0, n, block):
-            s = slice(i, min(i + block, n))
-            self.batch(self.pub_fb, run.t[s], run.forces[s, 0], run.forces[s, 1])
-            self.batch(self.pub_ab, run.t[s], run.accelerations[s, 0], run.accelerations[s, 1])
-            self.executor.spin_once(timeout_sec=0.0)
-        last = float(run.t[-1])
-        self.spin(lambda: self.node.pipeline.last_t >= last - 1e-9)
-
-    def status(self, suffix, fresh_after=0):
-        """The newest DiagnosticStatus named '<fq name>: suffix' (received after index)."""
-        name = f"{RUN_NS}/frf_monitor: {suffix}"
-        for arr in reversed(self.diag[fresh_after:]):
-            for st in arr.status:
-                if st.name == name:
-                    return st
-        return None
-
-    def wait_status(self, suffix, pred, timeout=20.0):
-        start = len(self.diag)
-        found = {}
-
-        def cond():
-            st = self.status(suffix, start)
-            if st is not None and pred(st):
-                found["st"] = st
-                return True
-            return False
-
-        self.spin(cond, timeout)
-        return found["st"]
+Harness = FrfNodeHarness  # the node under test and a peer (test/helpers.py)
 
 
 def kv(status):

@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import spin_until
+from helpers import FrfNodeHarness
+from helpers import status_values as kv
 
 from wheelset_monitor.config.params import ModelParams, WheelsetParams
 from wheelset_monitor.model import build_model
 from wheelset_monitor.model.rotor import kmh
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
-from wheelset_monitor.signals.messages import batch_data, fill_batch_layout, seconds_to_stamp_parts
 
 MODEL = build_model(WheelsetParams(), ModelParams())
 SPEED = kmh(100.0)
@@ -26,73 +26,19 @@ FAST = {
 }
 
 
-def kv(status) -> dict[str, str]:  # type: ignore[no-untyped-def]
-    return {v.key: v.value for v in status.values}
-
-
 def test_frf_node_at_speed_reports_the_pair(ros_context) -> None:  # type: ignore[no-untyped-def]
-    from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import TwistStamped
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-    from rclpy.parameter import Parameter
-    from std_msgs.msg import Float64MultiArray
-
-    from wheelset_monitor.ros.common import signal_qos
-    from wheelset_monitor.ros.frf_monitor_node import FrfMonitorNode
-
-    params = [Parameter(k, value=v) for k, v in FAST.items()]
-    node = FrfMonitorNode(context=ros_context, parameter_overrides=params, namespace="/axle_1")
-    peer = Node("peer", context=ros_context, namespace="/axle_1")
-    qos = signal_qos(1000)
-    pub_f = peer.create_publisher(Float64MultiArray, "contact_force/batch", qos)
-    pub_a = peer.create_publisher(Float64MultiArray, "acceleration/batch", qos)
-    twist = peer.create_publisher(TwistStamped, "vehicle/twist", 100)
-    diag: list = []
-    peer.create_subscription(DiagnosticArray, "/diagnostics", diag.append, 100)
-    ex = SingleThreadedExecutor(context=ros_context)
-    ex.add_node(node)
-    ex.add_node(peer)
+    h = FrfNodeHarness(ros_context, FAST, namespace="/axle_1")
     try:
-        assert spin_until(
-            ex,
-            lambda: (
-                all(p.get_subscription_count() > 0 for p in (pub_f, pub_a, twist))
-                and node.pub_diag.get_subscription_count() > 0
-            ),
-            10.0,
-        )
         spec = SimulationSpec(duration_s=24.0, seed=14, speed_mps=SPEED)
         run = simulate(MODEL, spec, kinematics=False)
         assert run.whirl_hz is not None
-        for i in range(0, run.t.size, 1000):
-            t = run.t[i : i + 1000]
-            for k in range(0, t.size, 100):  # twist at 20 Hz, ahead of the samples
-                msg = TwistStamped()
-                msg.header.stamp.sec, msg.header.stamp.nanosec = seconds_to_stamp_parts(
-                    float(t[k])
-                )
-                msg.twist.linear.x = SPEED
-                twist.publish(msg)
-            for pub, v in ((pub_f, run.forces), (pub_a, run.accelerations)):
-                arr = Float64MultiArray()
-                fill_batch_layout(arr, t.size, "t,left,right")
-                arr.data = batch_data(t, v[i : i + 1000, 0], v[i : i + 1000, 1]).tolist()
-                pub.publish(arr)
-            ex.spin_once(timeout_sec=0.0)
-        last = float(run.t[-1])
-        assert spin_until(ex, lambda: node.pipeline.last_t >= last - 1e-9, 30.0)
-        start = len(diag)
+        h.publish_run(run, speed_mps=SPEED)  # twist at 20 Hz, ahead of the samples
+        start = len(h.diag)
 
         def fresh(suffix: str):  # type: ignore[no-untyped-def]
-            for arr in reversed(diag[start:]):
-                for st in arr.status:
-                    if st.name == f"/axle_1/frf_monitor: {suffix}":
-                        return st
-            return None
+            return h.status(suffix, start)
 
-        assert spin_until(
-            ex,
+        h.spin(
             lambda: all(
                 fresh(n) is not None and kv(fresh(n)).get("verdict") == "yes"
                 for n in ("mode_1", "mode_2")
@@ -116,8 +62,6 @@ def test_frf_node_at_speed_reports_the_pair(ros_context) -> None:  # type: ignor
         # does not (7.7 Hz)
         assert kv(fresh("mode_1"))["whirl_fit"] == "pair"
         assert kv(fresh("mode_2"))["whirl_fit"] == "broadened"
-        assert np.isfinite(node.pipeline.conditions.value("speed"))
+        assert np.isfinite(h.node.pipeline.conditions.value("speed"))
     finally:
-        ex.shutdown()
-        node.destroy_node()
-        peer.destroy_node()
+        h.close()
