@@ -33,6 +33,7 @@ frequency at this speed (mode_1: within 5e-5 of 1 up to 300 km/h; mode_2: 1 + 6e
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,8 +50,12 @@ from .tracker import (
     ModePrior,
     ResonanceTracker,
     TrackerConfig,
+    _BandData,
     _coarse_peak,
+    _minpack_lm,
+    _ModeTerm,
     _paths,
+    _whitened,
     fit_mode,
     sigma_bound_hz,
 )
@@ -265,7 +270,7 @@ def _failed(name: str, message: str, est: FrfEstimate | None, pair: WhirlPrior) 
     )  # fmt: skip
 
 
-def _fit_pair(
+def _fit_pair_reference(
     est: FrfEstimate,
     name: str,
     centre_hz: float,
@@ -381,6 +386,222 @@ def _fit_pair(
     )
 
 
+#: Stopping tolerances of the pair fit (those of the reference fit, `_fit_pair_reference`).
+PAIR_TOLERANCES: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 300}
+
+
+class _PairVarPro:
+    """The projected residual of the pair fit (`_fit_pair_reference`'s, in complex form) and its
+    exact Jacobian (Golub & Pereyra 1973).
+
+    Whitened data y = W_f h_f (rows (f, q)), design G[(f, q), (p, k)] = W_f[q, p] b_k(f) with
+    the columns b = (d_b, d_f, 1, s) (free residues) or ((g / f_b) d_b + (g / f_f) d_f, 1, s);
+    c = N^-1 G^H y, N = G^H G, e = y - G c, returned as (Re e, Im e) in the reference's row
+    order (the real block form of a complex least-squares problem is the same problem). With
+    dG_j the derivative of G (mode columns only): de/dtheta_j = -v_j + G N^-1 (G^H v_j -
+    dG_j^H e), v_j = dG_j c. The mode terms (with the leakage kernel) and their derivatives in
+    (f_n, zeta) come from the tracker's :class:`monitor.tracker._ModeTerm`.
+    """
+
+    def __init__(
+        self,
+        wmat: NDArray[np.complex128],
+        hw: NDArray[np.complex128],
+        slope: NDArray[np.float64],
+        w: NDArray[np.float64],
+        kernel: LeakageKernel | None,
+        shape: PairShape,
+    ) -> None:
+        m, npath = hw.shape
+        self.m, self.npath, self.shape = m, npath, shape
+        self.wmat = wmat
+        self.y = hw.reshape(-1)
+        self.term = _ModeTerm(w, kernel)
+        self.km = 2 if shape.free_residues else 1  # mode columns
+        self.fixed = np.stack([np.ones(m), slope], axis=1).astype(complex)  # (m, 2)
+        self._theta: NDArray[np.float64] | None = None
+        self._jac: NDArray[np.float64] | None = None
+
+    def _design(self, b: NDArray[np.complex128]) -> NDArray[np.complex128]:
+        """G[(f, q), (p, k)] = W_f[q, p] b[f, k] ... for the columns b (m, K)."""
+        m, npath = self.m, self.npath
+        return (self.wmat[:, :, :, None] * b[:, None, None, :]).reshape(m * npath, -1)
+
+    def _update(self, theta: NDArray[np.float64]) -> None:
+        if self._theta is not None and np.array_equal(theta, self._theta):
+            return
+        shape = self.shape
+        fb, ff, g = shape.whirls(theta)
+        z = float(theta[-1])
+        tb, dtb = self.term(fb, z)
+        tf, dtf = self.term(ff, z)
+        nt = theta.size
+        # d(f_b, f_f)/d theta_j (z is the last parameter).
+        if shape.resolved:
+            dfb = np.array([1.0, -0.5, 0.0])
+            dff = np.array([1.0, 0.5, 0.0])
+        else:
+            c = 0.5 * (fb + ff)
+            dfb = dff = np.array([g / c, 0.0])
+        dz = np.zeros(nt)
+        dz[-1] = 1.0
+        # Derivatives of the mode terms (nt, m).
+        db_t = dfb[:, None] * dtb[0][None, :] + dz[:, None] * dtb[1][None, :]
+        df_t = dff[:, None] * dtf[0][None, :] + dz[:, None] * dtf[1][None, :]
+        if shape.free_residues:
+            mode = np.stack([tb, tf], axis=1)  # (m, 2)
+            dmode = np.stack([db_t, df_t], axis=2)  # (nt, m, 2)
+        else:  # unresolved, equal residues: theta = (g, z)
+            rb, rf = g / fb, g / ff
+            drb = np.array([1.0 / fb - g / fb**2 * dfb[0], 0.0])
+            drf = np.array([1.0 / ff - g / ff**2 * dff[0], 0.0])
+            mode = (rb * tb + rf * tf)[:, None]
+            dmode = (
+                drb[:, None] * tb[None, :] + rb * db_t + drf[:, None] * tf[None, :] + rf * df_t
+            )[:, :, None]
+        b = np.concatenate([mode, self.fixed], axis=1)
+        gmat = self._design(b)  # (mP, P K)
+        # Small products by einsum, not BLAS (a threaded BLAS on a busy machine spends 10-20x
+        # longer in these than the arithmetic takes; as the reference).
+        gc = gmat.conj()
+        normal = np.einsum("ki,kj->ij", gc, gmat)
+        coef = np.linalg.solve(normal, np.einsum("ki,k->i", gc, self.y))
+        e = self.y - np.einsum("ki,i->k", gmat, coef)
+        self._theta = theta.copy()
+        self._jac = None
+        self.gmat, self.gc, self.normal, self.coef, self.e, self.dmode = (
+            gmat, gc, normal, coef, e, dmode
+        )  # fmt: skip
+
+    def residual(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
+        self._update(theta)
+        return np.concatenate([self.e.real, self.e.imag])
+
+    def jacobian(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
+        self._update(theta)
+        if self._jac is not None:
+            return self._jac
+        m, npath, km = self.m, self.npath, self.km
+        kk = km + 2
+        nt = theta.size
+        cmode = self.coef.reshape(npath, kk)[:, :km]  # (P, km)
+        # dG_j: W_f[q, p] dmode_j[f, k] in the mode columns (nt, mP, P km).
+        dg = (self.wmat[None, :, :, :, None] * self.dmode[:, :, None, None, :]).reshape(
+            nt, m * npath, npath * km
+        )
+        v = np.einsum("jki,i->jk", dg, cmode.reshape(-1))  # (nt, mP)
+        rhs = np.einsum("jk,ki->ji", v, self.gc)  # G^H v_j as rows (nt, P K)
+        dge = np.einsum("jki,k->ji", dg.conj(), self.e).reshape(nt, npath, km)
+        rhs = rhs.reshape(nt, npath, kk)
+        rhs[:, :, :km] -= dge
+        zsol = np.linalg.solve(self.normal, rhs.reshape(nt, -1).T)  # (P K, nt)
+        jc = np.einsum("ki,ij->jk", self.gmat, zsol) - v  # (nt, mP)
+        self._jac = np.concatenate([jc.real, jc.imag], axis=1).T.copy()
+        return self._jac
+
+
+def _fit_pair(
+    est: FrfEstimate,
+    name: str,
+    centre_hz: float,
+    zeta0: float,
+    shape: PairShape,
+    cfg: TrackerConfig,
+    window_factor: float,
+    force_symmetric: bool,
+    kernel: LeakageKernel | None,
+    start: NDArray[np.float64] | None = None,
+    data: _BandData | None = None,
+    tols: dict[str, Any] | None = None,
+) -> WhirlEstimate:
+    """`_fit_pair_reference` with the exact Jacobian (:class:`_PairVarPro`), Levenberg-Marquardt
+    first (MINPACK through the tracker's `_minpack_lm`; its minimum counts when it lies clear
+    of the bounds, else the bounded trust-region fit decides), the whitened band from ``data``
+    when it holds it. ``start``: the parameters to start from (default: the band's centre and
+    ``zeta0``); ``tols`` the stopping tolerances (default :data:`PAIR_TOLERANCES`)."""
+    f = est.freqs_hz
+    pair, resolved, free_residues = shape.pair, shape.resolved, shape.free_residues
+    s_m = pair.split_hz
+    half = cfg.fit_halfwidth * zeta0 * centre_hz
+    band = (centre_hz - s_m / 2 - half, centre_hz + s_m / 2 + half)
+    sel = np.flatnonzero((f >= band[0]) & (f <= band[1]))
+    if sel.size < cfg.min_points:
+        return _failed(
+            name, f"fit band {band[0]:.2f}-{band[1]:.2f} Hz: {sel.size} lines", est, pair
+        )
+    part = data.sub(sel) if data is not None else None
+    if part is None:
+        part_or_why = _whitened(est, sel, force_symmetric)
+        if isinstance(part_or_why, str):
+            return _failed(name, part_or_why, est, pair)
+        part = part_or_why
+    h, _, coh, source, wmat, hw, _, _ = part
+    npath = h.shape[1]
+    w = 2.0 * np.pi * f[sel]
+    wc = 2.0 * np.pi * centre_hz
+    scale_w = 2.0 * np.pi * (half + s_m / 2)
+    slope = (w - wc) / scale_w
+    inner = (band[0] + 0.25 * half, band[1] - 0.25 * half)
+    x0, lo_b, hi_b, x_scale = shape.start(centre_hz, zeta0, inner)
+    if not np.all(lo_b < hi_b):
+        return _failed(name, "fit band too narrow for the pair", est, pair)
+    if start is not None:
+        x0 = np.clip(np.asarray(start, dtype=float), lo_b, hi_b)
+    vp = _PairVarPro(wmat, hw, slope, w, kernel, shape)
+    tols = PAIR_TOLERANCES if tols is None else tols
+    try:
+        sol: Any = None
+        lm = _minpack_lm(vp.residual, vp.jacobian, x0, x_scale, tols)
+        margin = 1e-6 * (hi_b - lo_b)
+        if lm.success and bool(np.all((lm.x > lo_b + margin) & (lm.x < hi_b - margin))):
+            sol = lm
+        if sol is None:
+            sol = least_squares(
+                vp.residual, x0, bounds=(lo_b, hi_b), x_scale=x_scale, method="trf",
+                jac=vp.jacobian, **tols,
+            )  # fmt: skip
+    except (ValueError, np.linalg.LinAlgError) as err:
+        return _failed(name, f"fit failed ({err})", est, pair)
+    n_lin = (8 if free_residues else 6) * npath
+    dof = max(sol.fun.size - n_lin - sol.x.size, 1)
+    chi2 = float(np.sum(sol.fun**2)) / dof
+    try:
+        pcov = np.linalg.inv(sol.jac.T @ sol.jac) * window_factor
+    except np.linalg.LinAlgError:
+        return _failed(name, "singular fit (no resonance in the band?)", est, pair)
+    x = np.asarray(sol.x, dtype=float)
+    fb, ff, _ = shape.whirls(x)
+    f0, sd_f, sd_split = shape.at_rest(x, pcov)
+    sd_z = math.sqrt(max(float(pcov[-1, -1]), 0.0))
+    at_bound = bool(np.any(np.abs(x - lo_b) <= 1e-9 * np.abs(lo_b) + 1e-12))
+    at_bound |= bool(np.any(np.abs(x - hi_b) <= 1e-9 * np.abs(hi_b) + 1e-12))
+    ok = bool(sol.success) and not at_bound and math.isfinite(sd_f)
+    msg = "" if ok else ("fit hit a bound" if at_bound else f"fit: {sol.message}")
+    return WhirlEstimate(
+        name=name,
+        frequency_hz=f0,
+        sigma_hz=sd_f,
+        damping_ratio=float(x[-1]),
+        sigma_damping=sd_z,
+        coherence=float(np.mean(coh)),
+        source=source,
+        band_hz=(float(f[sel[0]]), float(f[sel[-1]])),
+        points=int(sel.size),
+        chi2=chi2,
+        averaged_time_s=est.averaged_time_s,
+        t=est.t_end,
+        ok=ok,
+        message=msg,
+        peak_coherence=float(np.max(coh)),
+        backward_hz=fb,
+        forward_hz=ff,
+        sigma_split_hz=sd_split,
+        speed_mps=pair.speed_mps,
+        resolved=resolved,
+        ratio=pair.ratio,
+    )
+
+
 def _sanity(
     e: WhirlEstimate, est: FrfEstimate, prior: ModePrior, cfg: TrackerConfig, pair: WhirlPrior
 ) -> WhirlEstimate:
@@ -421,10 +642,13 @@ def fit_whirl_pair(
     force_symmetric: bool = False,
     kernel: LeakageKernel | None = None,
     resolve_factor: float = DEFAULT_RESOLVE_FACTOR,
+    reference: bool = False,
 ) -> WhirlEstimate:
     """Locate and fit one mode as its whirl pair (module docstring). ``prior`` is the at-rest
     prior of the mode (the tracker's), ``pair`` the model's pair at the data's mean speed. Never
-    raises on bad data: a failed fit has ``ok=False`` and a message."""
+    raises on bad data: a failed fit has ``ok=False`` and a message. ``reference``: every fit
+    by `_fit_pair_reference` (scipy's trust-region fit with a finite-difference Jacobian on
+    the dense residual: the former path, for the tests)."""
     cfg = config if config is not None else TrackerConfig()
     if not est.n_averages >= cfg.min_averages:
         return _failed(
@@ -436,14 +660,32 @@ def fit_whirl_pair(
     if peak is None:
         return _failed(prior.name, "no resonance peak inside the search band", est, pair)
     args = (shape, cfg, window_factor, force_symmetric, kernel)
+    zeta0 = prior.damping_ratio
+    fit: Callable[[float], WhirlEstimate]
+    if reference:
+
+        def fit(c: float) -> WhirlEstimate:
+            return _fit_pair_reference(est, prior.name, c, zeta0, *args)
+
+    else:
+        # The whitened FRF of every line the fits can use, once (the tracker's _BandData).
+        f = est.freqs_hz
+        reach = pair.split_hz + 2.5 * cfg.fit_halfwidth * zeta0 * peak
+        data = _BandData(
+            est, np.flatnonzero((f >= peak - reach) & (f <= peak + reach)), force_symmetric
+        )
+
+        def fit(c: float) -> WhirlEstimate:
+            return _fit_pair(est, prior.name, c, zeta0, *args, data=data)
+
     # The peak is one whirl (which one the data say) or the pair's centre: start from each
     # and keep the best fit.
-    fits = [_fit_pair(est, prior.name, c, prior.damping_ratio, *args) for c in shape.starts(peak)]
+    fits = [fit(c) for c in shape.starts(peak)]
     good = [e for e in fits if e.ok]
     first = min(good, key=lambda e: e.chi2) if good else fits[1]
     if cfg.refine and first.ok:
         c1 = 0.5 * (first.backward_hz + first.forward_hz)
-        second = _fit_pair(est, prior.name, c1, prior.damping_ratio, *args)
+        second = fit(c1)
         if second.ok:
             first = second
     return _sanity(first, est, prior, cfg, pair)

@@ -1,0 +1,63 @@
+"""The fast whirl-pair fits equal the reference fits (the former code paths, kept callable).
+
+FRF (monitor.whirl): the exact-Jacobian Levenberg-Marquardt fit of every start and the refined
+fit against scipy's trust-region fit with a finite-difference Jacobian on the dense residual
+(``reference=True``), on short simulated runs of the turning wheelset at a few speeds and
+seeds, resolved and broadened pairs; every estimate within 1e-4 of its sigma.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from wheelset_monitor.config.params import ModelParams, WheelsetParams
+from wheelset_monitor.model.modal import build_model
+from wheelset_monitor.model.rotor import kmh
+from wheelset_monitor.model.simulate import SimulationSpec, simulate
+from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimator
+from wheelset_monitor.monitor.tracker import ModePrior, ResonanceTracker
+from wheelset_monitor.monitor.whirl import ModelPairs, WhirlEstimate, fit_whirl_pair
+
+WS, MP = WheelsetParams(), ModelParams()
+MODEL = build_model(WS, MP)
+FN = MODEL.natural_frequencies_hz[:2]
+PRIORS = [ModePrior(f"mode_{i + 1}", float(FN[i]), 0.02) for i in range(2)]
+PAIRS = ModelPairs(WS, MP, 2)
+CFG = FrfConfig(2000.0, averaging="linear")
+TOL_SIGMA = 1e-4
+
+
+def _close(a: WhirlEstimate, b: WhirlEstimate) -> None:
+    assert a.ok == b.ok, (a.message, b.message)
+    if not a.ok:
+        return
+    assert a.resolved == b.resolved
+    for k in ("frequency_hz", "backward_hz", "forward_hz"):
+        assert abs(getattr(a, k) - getattr(b, k)) <= TOL_SIGMA * a.sigma_hz, k
+    assert abs(a.sigma_hz - b.sigma_hz) <= TOL_SIGMA * a.sigma_hz
+    assert abs(a.damping_ratio - b.damping_ratio) <= TOL_SIGMA * a.sigma_damping
+    assert math.isclose(a.chi2, b.chi2, rel_tol=1e-6)
+    assert a.band_hz == b.band_hz
+    assert a.points == b.points
+
+
+@pytest.mark.parametrize(("vk", "seed"), [(30, 1), (80, 2), (140, 3)])
+def test_frf_pair_fit_equals_the_reference(vk: int, seed: int) -> None:
+    run = simulate(
+        MODEL, SimulationSpec(seed=seed, speed_mps=kmh(vk), duration_s=30.0), kinematics=False
+    )
+    est = FrfEstimator(CFG)
+    est.push(run.t, run.forces, run.accelerations)
+    e = est.estimate()
+    assert e is not None
+    tr = ResonanceTracker(PRIORS, nperseg=CFG.nperseg, sample_rate_hz=CFG.sample_rate_hz)
+    for prior, pair in zip(PRIORS, PAIRS(kmh(vk)), strict=True):
+        args = (e, prior, pair, tr.config, tr.window_factor, False, tr.kernel)
+        ref, fast = fit_whirl_pair(*args, reference=True), fit_whirl_pair(*args)
+        assert ref.ok, ref.message
+        _close(ref, fast)
+        # The symmetric FRF (two paths) too.
+        args = (e, prior, pair, tr.config, tr.window_factor, True, tr.kernel)
+        _close(fit_whirl_pair(*args, reference=True), fit_whirl_pair(*args))
