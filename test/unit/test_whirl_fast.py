@@ -3,13 +3,15 @@
 FRF (monitor.whirl): the exact-Jacobian Levenberg-Marquardt fit of every start and the refined
 fit against scipy's trust-region fit with a finite-difference Jacobian on the dense residual
 (``reference=True``), on short simulated runs of the turning wheelset at a few speeds and
-seeds, resolved and broadened pairs; every estimate within 1e-4 of its sigma.
+seeds, resolved and broadened pairs; output-only (monitor.oma): the pair's smoothed terms from
+one fine grid against the line-by-line sums. Every estimate within 1e-4 of its sigma.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from wheelset_monitor.config.params import ModelParams, WheelsetParams
@@ -17,6 +19,13 @@ from wheelset_monitor.model.modal import build_model
 from wheelset_monitor.model.rotor import kmh
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
 from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimator
+from wheelset_monitor.monitor.oma import (
+    OmaConfig,
+    OutputOnlyTracker,
+    OutputSpectrumEstimator,
+    OutputWhirlEstimate,
+    fit_output_mode,
+)
 from wheelset_monitor.monitor.tracker import ModePrior, ResonanceTracker
 from wheelset_monitor.monitor.whirl import ModelPairs, WhirlEstimate, fit_whirl_pair
 
@@ -30,6 +39,7 @@ TOL_SIGMA = 1e-4
 
 
 def _close(a: WhirlEstimate, b: WhirlEstimate) -> None:
+    """Equal to a small fraction of the reference's sigma."""
     assert a.ok == b.ok, (a.message, b.message)
     if not a.ok:
         return
@@ -61,3 +71,27 @@ def test_frf_pair_fit_equals_the_reference(vk: int, seed: int) -> None:
         # The symmetric FRF (two paths) too.
         args = (e, prior, pair, tr.config, tr.window_factor, True, tr.kernel)
         _close(fit_whirl_pair(*args, reference=True), fit_whirl_pair(*args))
+
+
+@pytest.mark.parametrize(("vk", "seed"), [(40, 4), (120, 5)])
+def test_output_only_pair_fit_equals_the_reference(vk: int, seed: int) -> None:
+    """Output-only (monitor.oma): the pair's kernel-smoothed terms from one fine grid against
+    the line-by-line sums (``reference=True``)."""
+    ocfg = OmaConfig(sample_rate_hz=2000.0, averaging="linear", wheel_radius_m=0.625)
+    run = simulate(
+        MODEL, SimulationSpec(seed=seed, speed_mps=kmh(vk), duration_s=40.0), kinematics=False
+    )
+    o = OutputSpectrumEstimator(ocfg)
+    ts = run.t[::200]
+    o.push_speed(ts, np.full(ts.size, kmh(vk)))
+    o.push(run.t, run.accelerations)
+    o.flush()
+    spec = o.estimate()
+    assert spec is not None
+    trk = OutputOnlyTracker(PRIORS, ocfg, pairs=PAIRS)
+    for prior, pair in zip(PRIORS, PAIRS(spec.speed_mps), strict=True):
+        args = (spec, prior, trk.config, ocfg, trk.window_factor, trk.kernel, pair)
+        ref, fast = fit_output_mode(*args, reference=True), fit_output_mode(*args)
+        assert isinstance(ref, OutputWhirlEstimate), ref.message
+        assert isinstance(fast, OutputWhirlEstimate), fast.message
+        _close(ref, fast)

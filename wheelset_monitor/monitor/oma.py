@@ -93,6 +93,7 @@ from .tracker import (
     ModeVerdict,
     ShiftDetector,
     TrackerConfig,
+    _ModeTerm,
     leakage_kernel,
     sigma_bound_hz,
     window_correlation_factor,
@@ -674,9 +675,11 @@ def _fit(
     window_factor: float,
     shape: PairShape | None = None,
     passes: int = 3,
+    reference: bool = False,
 ) -> _Fit:
     """Weighted VarPro fit on ``band.use`` of one mode (``shape`` None: theta (f_n, zeta)) or
-    of its whirl pair (theta of ``shape``)."""
+    of its whirl pair (theta of ``shape``). ``reference``: a pair's smoothed terms summed line
+    by line (the former path, for the tests)."""
     use = band.use
     f_all = band.f
     w_all = 2.0 * np.pi * f_all
@@ -687,11 +690,40 @@ def _fit(
         kw = kernel[1][None, :]
     s = band.s[use]
     nd = band.nd[use]
+    w_use = w_all[use]
+    # A pair's kernel-smoothed terms on the band's lines from one fine grid (the tracker's
+    # _ModeTerm grid: every line + kernel offset is a grid point; 8 m + 57 points instead of
+    # 65 m), summed per line over a strided window: the same sums in another order.
+    grid = None
+    if shape is not None and kernel is not None and not reference:
+        grid = _ModeTerm(w_all, kernel)
+    if grid is not None and not grid.stride:
+        grid = None
+    smoothed: dict[bytes, NDArray[np.float64]] = {}
+
+    def pair_terms(theta: NDArray[np.float64]) -> NDArray[np.float64]:
+        """K * (|D|^2, Re D) on all the band's lines (m, 2), for the last theta."""
+        assert grid is not None
+        assert kernel is not None
+        assert shape is not None
+        key = theta.tobytes()
+        hit = smoothed.get(key)
+        if hit is None:
+            t = _mode_terms(theta, grid.wg, shape)  # (G, 2)
+            win = np.lib.stride_tricks.sliding_window_view(t, kernel[1].size, axis=0)
+            hit = np.asarray(win[:: grid.stride] @ kernel[1])  # (m, 2)
+            smoothed.clear()
+            smoothed[key] = hit
+        return hit
 
     def basis(theta: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.float64]:
         x = (w - wc) / scale_w
         if shape is not None:  # a pair: |D|^2, Re D, 1, x
-            if kernel is None:
+            if grid is not None and (w is w_all or w is w_use):
+                t = pair_terms(theta)
+                if w is w_use:
+                    t = t[use]
+            elif kernel is None:
                 t = _mode_terms(theta, w, shape)
             else:
                 t = np.sum(kw[:, :, None] * _mode_terms(theta, w[:, None] + nu, shape), axis=1)
@@ -706,7 +738,6 @@ def _fit(
             px = np.sum(kw * pj * ((wj - wc) / scale_w), axis=1)
         return np.stack([p, px, np.ones_like(w), x], axis=1)
 
-    w_use = w_all[use]
     sigma = np.maximum(s, 1e-300) / np.sqrt(nd)  # first pass: the data's own level
     nan2 = np.full(2, np.nan)
     if shape is None:
@@ -797,10 +828,12 @@ def fit_output_mode(
     kernel: LeakageKernel | None = None,
     pair: WhirlPrior | None = None,
     resolve_factor: float = DEFAULT_RESOLVE_FACTOR,
+    reference: bool = False,
 ) -> OutputModeEstimate:
     """Locate and fit one mode on ``spec`` (module docstring); with ``pair`` (the model's whirl
     pair at the spectrum's mean speed, split > 0) as its whirl pair (:class:`OutputWhirlEstimate`,
-    docs/rotation.md). Never raises on bad data: a failed fit has ``ok=False`` and a message."""
+    docs/rotation.md). Never raises on bad data: a failed fit has ``ok=False`` and a message.
+    ``reference``: a pair's fits by the former path (`_fit`, for the tests)."""
     cfg = config if config is not None else TrackerConfig()
     shape = None
     if pair is not None and pair.split_hz > 0.0:
@@ -864,20 +897,22 @@ def fit_output_mode(
         args = (spec, prior, cfg, ocfg, window_factor, kernel)
         equal = shape if shape.resolved else PairShape(shape.pair, False, False)
         starts = [*shape.starts(peak), centre0]
-        fits = [_fit_at(*args, c, valid, guard, equal, quick=True) for c in starts]
+        fits = [
+            _fit_at(*args, c, valid, guard, equal, quick=True, reference=reference) for c in starts
+        ]
         good_fits = [e for e in fits if e.ok and isinstance(e, OutputWhirlEstimate)]
         if not good_fits:
             return _sanity(fits[1], spec, prior, cfg, pair)
         best = min(good_fits, key=lambda e: e.chi2)
         c1 = 0.5 * (best.backward_hz + best.forward_hz)
-        final = _fit_at(*args, c1, valid, guard, equal)
+        final = _fit_at(*args, c1, valid, guard, equal, reference=reference)
         if shape is not equal and shape.free_residues:
             # Broadened with a split of B/2..B: the free ratio replaces r = 1 only where it
             # fits significantly better (chi-square drop > RATIO_TEST_CHI2, 3 sigma for one
             # parameter): the bias of r = 1 (mode_2: up to -0.27 Hz at 100 km/h) stays below
             # what the data resolve, and the free ratio's up to 2x larger sigma is paid only
             # when it is needed.
-            free = _fit_at(*args, c1, valid, guard, shape)
+            free = _fit_at(*args, c1, valid, guard, shape, reference=reference)
             if free.ok and (
                 not final.ok or _ssq(final, equal) - _ssq(free, shape) > RATIO_TEST_CHI2
             ):
@@ -915,6 +950,7 @@ def _fit_at(
     guard: int,
     shape: PairShape | None = None,
     quick: bool = False,
+    reference: bool = False,
 ) -> OutputModeEstimate:
     f = spec.freqs_hz
     zeta0 = prior.damping_ratio
@@ -958,7 +994,7 @@ def _fit_at(
         if np.count_nonzero(band.use) < cfg.min_points:
             return _failed(prior.name, f"fit band: {np.count_nonzero(band.use)} clean lines "
                            "after line exclusion", spec, pair)  # fmt: skip
-        fit = _fit(band, zeta0, kernel, window_factor, shape, 1 if quick else 3)
+        fit = _fit(band, zeta0, kernel, window_factor, shape, 1 if quick else 3, reference)
         model = fit.model
         if not np.all(np.isfinite(model)):
             break
