@@ -93,6 +93,7 @@ from .tracker import (
     ModeVerdict,
     ShiftDetector,
     TrackerConfig,
+    _minpack_lm,
     _ModeTerm,
     leakage_kernel,
     sigma_bound_hz,
@@ -634,6 +635,8 @@ class _Fit:
     dominance: float
 
 
+#: Stopping tolerances of the output-only fits.
+_PAIR_TOLS: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 200}
 #: Bounds of the log of the forward whirl's residue relative to the backward one's.
 _LOG_RATIO_BOUND = 0.5
 #: A broadened pair's free residue ratio is used when it lowers the chi-square by more than
@@ -666,6 +669,51 @@ def _mode_terms(
         w**2 / (wb**2 - w**2 + 2j * z * wb * w) + r * w**2 / (wf**2 - w**2 + 2j * z * wf * w)
     )
     return np.stack([d.real**2 + d.imag**2, d.real], axis=-1)
+
+
+def _pair_terms_jac(
+    theta: NDArray[np.float64], w: NDArray[np.float64], shape: PairShape
+) -> NDArray[np.float64]:
+    """(|D|^2, Re D) of the pair (as :func:`_mode_terms`) and their derivatives in theta:
+    (m, 2 + 2 n), the derivatives of |D|^2 in columns 2..2+n, of Re D after them. With
+    d = w^2 / den, den = w_n^2 - w^2 + 2i z w_n w: dd/dw_n = -w^2 (2 w_n + 2i z w) / den^2,
+    dd/dz = -w^2 2i w_n w / den^2; d|D|^2 = 2 Re(conj(D) dD)."""
+    fb, ff, g = shape.whirls(theta)
+    free = shape.free_residues
+    r = math.exp(float(theta[-1])) if free else 1.0
+    z = float(theta[-2] if free else theta[-1])
+    n = theta.size
+    iz = n - 2 if free else n - 1  # the damping's index
+    if shape.resolved:
+        dfb = np.zeros(n)
+        dff = np.zeros(n)
+        dfb[:2], dff[:2] = (1.0, -0.5), (1.0, 0.5)
+    else:
+        dfb = np.zeros(n)
+        dfb[0] = g / (0.5 * (fb + ff))
+        dff = dfb
+    w2 = w * w
+    out = np.empty((w.size, 2 + 2 * n))
+    dD = np.zeros((n, w.size), dtype=complex)
+    dsum = np.zeros(w.size, dtype=complex)
+    for fn, dfn, weight in ((fb, dfb, 0.5), (ff, dff, 0.5 * r)):
+        wn = 2.0 * np.pi * fn
+        den = wn**2 - w2 + 2j * z * wn * w
+        d = w2 / den
+        gq = w2 / (den * den)
+        d_wn = -gq * (2.0 * wn + 2j * z * w)
+        d_z = -gq * (2j * wn * w)
+        dD += weight * (2.0 * np.pi * dfn[:, None] * d_wn[None, :])
+        dD[iz] += weight * d_z
+        dsum += weight * d
+    if free:  # d/d ln r of r d_f / 2
+        wn = 2.0 * np.pi * ff
+        dD[-1] += 0.5 * r * (w2 / (wn**2 - w2 + 2j * z * wn * w))
+    out[:, 0] = dsum.real**2 + dsum.imag**2
+    out[:, 1] = dsum.real
+    out[:, 2 : 2 + n] = (2.0 * (dsum.conj()[None, :] * dD).real).T
+    out[:, 2 + n :] = dD.real.T
+    return out
 
 
 def _fit(
@@ -709,9 +757,9 @@ def _fit(
         key = theta.tobytes()
         hit = smoothed.get(key)
         if hit is None:
-            t = _mode_terms(theta, grid.wg, shape)  # (G, 2)
+            t = _pair_terms_jac(theta, grid.wg, shape)  # (G, 2 + 2 n): terms, derivatives
             win = np.lib.stride_tricks.sliding_window_view(t, kernel[1].size, axis=0)
-            hit = np.asarray(win[:: grid.stride] @ kernel[1])  # (m, 2)
+            hit = np.asarray(win[:: grid.stride] @ kernel[1])  # (m, 2 + 2 n)
             smoothed.clear()
             smoothed[key] = hit
         return hit
@@ -720,7 +768,7 @@ def _fit(
         x = (w - wc) / scale_w
         if shape is not None:  # a pair: |D|^2, Re D, 1, x
             if grid is not None and (w is w_all or w is w_use):
-                t = pair_terms(theta)
+                t = pair_terms(theta)[:, :2]
                 if w is w_use:
                     t = t[use]
             elif kernel is None:
@@ -757,7 +805,7 @@ def _fit(
         if not np.all(lo_b < hi_b):
             return _Fit(theta, np.diag(nan2), nan2, np.full(f_all.size, np.nan), math.nan,
                         False, "fit band too narrow for the pair", 0.0)  # fmt: skip
-    sol = None
+    sol: Any = None
     coef: NDArray[np.float64] = np.zeros(4)
     for _ in range(passes):
         inv_sig = 1.0 / sigma
@@ -769,19 +817,43 @@ def _fit(
             c, *_ = np.linalg.lstsq(a, rhs, rcond=None)
             return np.asarray(rhs - a @ c)
 
+        def jacobian(th: NDArray[np.float64], inv_sig: NDArray[np.float64] = inv_sig,
+                rhs: NDArray[np.float64] = rhs) -> NDArray[np.float64]:  # fmt: skip
+            # The exact variable-projection Jacobian (Golub & Pereyra 1973): with A = Q R,
+            # c = A^+ y, e = y - A c: de/dth_j = -(P_perp dA_j c + Q R^-T dA_j^T e).
+            t = pair_terms(th)[use]
+            nt = th.size
+            a = basis(th, w_use) * inv_sig[:, None]
+            q, r_ = np.linalg.qr(a)
+            c = np.linalg.solve(r_, q.T @ rhs)
+            e = rhs - a @ c
+            dt0 = t[:, 2 : 2 + nt] * inv_sig[:, None]  # d(column |D|^2) (n_use, nt)
+            dt1 = t[:, 2 + nt :] * inv_sig[:, None]  # d(column Re D)
+            u = dt0 * c[0] + dt1 * c[1]  # dA_j c
+            pu = u - q @ (q.T @ u)
+            dte = np.zeros((c.size, nt))
+            dte[0], dte[1] = e @ dt0, e @ dt1  # dA_j^T e
+            return np.asarray(-(pu + q @ np.linalg.solve(r_.T, dte)))
+
         try:
-            sol = least_squares(
-                resid,
-                theta,
-                bounds=(lo_b, hi_b),
-                x_scale=x_scale,
-                method="trf",
-                jac="2-point",
-                xtol=1e-10,
-                ftol=1e-12,
-                gtol=1e-12,
-                max_nfev=200,
-            )
+            sol = None
+            if grid is not None:
+                # Levenberg-Marquardt with the exact Jacobian (the tracker's _minpack_lm); its
+                # minimum counts when clear of the bounds, else the bounded fit decides.
+                lm = _minpack_lm(resid, jacobian, theta, x_scale, _PAIR_TOLS)
+                margin = 1e-6 * (hi_b - lo_b)
+                if lm.success and bool(np.all((lm.x > lo_b + margin) & (lm.x < hi_b - margin))):
+                    sol = lm
+            if sol is None:
+                sol = least_squares(
+                    resid,
+                    theta,
+                    bounds=(lo_b, hi_b),
+                    x_scale=x_scale,
+                    method="trf",
+                    jac="2-point" if grid is None else jacobian,
+                    **_PAIR_TOLS,
+                )
         except (ValueError, np.linalg.LinAlgError) as err:
             return _Fit(theta, np.diag(nan2), nan2, np.full(f_all.size, np.nan), math.nan,
                         False, f"fit failed ({err})", 0.0)  # fmt: skip
