@@ -1,10 +1,11 @@
 """The fast whirl-pair fits equal the reference fits (the former code paths, kept callable).
 
 FRF (monitor.whirl): the exact-Jacobian Levenberg-Marquardt fit of every start and the refined
-fit against scipy's trust-region fit with a finite-difference Jacobian on the dense residual
-(``reference=True``), on short simulated runs of the turning wheelset at a few speeds and
-seeds, resolved and broadened pairs; output-only (monitor.oma): the pair's smoothed terms from
-one fine grid against the line-by-line sums. Every estimate within 1e-4 of its sigma.
+fit (its iterations from the first fit's result), against scipy's trust-region fit with a
+finite-difference Jacobian on the dense residual (``reference=True``), on short simulated runs
+of the turning wheelset at a few speeds and seeds, resolved and broadened pairs; output-only
+(monitor.oma): the grid-smoothed terms with the exact Jacobian against the line-by-line sums
+with scipy's finite differences. Every estimate within 1e-4 of its sigma.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from wheelset_monitor.monitor.oma import (
     fit_output_mode,
 )
 from wheelset_monitor.monitor.tracker import ModePrior, ResonanceTracker
-from wheelset_monitor.monitor.whirl import ModelPairs, WhirlEstimate, fit_whirl_pair
+from wheelset_monitor.monitor.whirl import ModelPairs, WhirlEstimate, WhirlTracker, fit_whirl_pair
 
 WS, MP = WheelsetParams(), ModelParams()
 MODEL = build_model(WS, MP)
@@ -95,3 +96,32 @@ def test_output_only_pair_fit_equals_the_reference(vk: int, seed: int) -> None:
         assert isinstance(ref, OutputWhirlEstimate), ref.message
         assert isinstance(fast, OutputWhirlEstimate), fast.message
         _close(ref, fast)
+
+
+def test_tracker_updates_equal_the_reference() -> None:
+    """A run of FRF updates through the whirl tracker (the tracker's previous estimates set as
+    the pipeline sets them: they must not move a pair fit) against the reference fit of each
+    update."""
+    vk = 100
+    run = simulate(
+        MODEL, SimulationSpec(seed=9, speed_mps=kmh(vk), duration_s=32.0), kinematics=False
+    )
+    tr = ResonanceTracker(PRIORS, nperseg=CFG.nperseg, sample_rate_hz=CFG.sample_rate_hz)
+    wt = WhirlTracker(tr, WS, MP)
+    est = FrfEstimator(CFG)
+    step, compared = 8000, 0
+    for i in range(0, run.t.size, step):
+        est.push(run.t[i : i + step], run.forces[i : i + step], run.accelerations[i : i + step])
+        e = est.estimate()
+        if e is None or e.n_averages < tr.config.min_averages:
+            continue
+        fast = wt.update(e, kmh(vk))
+        tr.previous = {x.name: x for x in fast}
+        for prior, pair, b in zip(PRIORS, wt.pairs(kmh(vk)), fast, strict=True):
+            a = fit_whirl_pair(e, prior, pair, tr.config, tr.window_factor, False, tr.kernel,
+                               reference=True)  # fmt: skip
+            assert isinstance(b, WhirlEstimate)
+            _close(a, b)
+            compared += a.ok
+    assert compared >= 6
+    assert tr.starts["peak"] >= compared

@@ -180,6 +180,13 @@ class PairShape:
         c = math.sqrt(g * g + s_m * s_m / 4)
         return c - s_m / 2, c + s_m / 2, g
 
+    def theta(self, fb: float, ff: float, zeta: float) -> NDArray[np.float64]:
+        """The parameters of the whirls ``fb``, ``ff`` [Hz] and damping ratio ``zeta`` (the
+        FRF fit's; unresolved: the geometric mean)."""
+        if self.resolved:
+            return np.array([0.5 * (fb + ff), ff - fb, zeta])
+        return np.array([math.sqrt(fb * ff), zeta])
+
     def start(
         self, centre_hz: float, zeta0: float, inner: tuple[float, float]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -648,20 +655,45 @@ def fit_whirl_pair(
     prior of the mode (the tracker's), ``pair`` the model's pair at the data's mean speed. Never
     raises on bad data: a failed fit has ``ok=False`` and a message. ``reference``: every fit
     by `_fit_pair_reference` (scipy's trust-region fit with a finite-difference Jacobian on
-    the dense residual: the former path, for the tests)."""
+    the dense residual: the former path, for the tests). Otherwise the refined fit's
+    iterations start from the first fit's result (the same band and minimum in fewer
+    iterations); the fits from the peak start from their bands' centres, as the reference's:
+    started from the previous update's estimate instead, the side bands' fits, which from
+    their centres may end in a poorer local minimum, find the better one, another band wins
+    and the estimate moves (0.06 sigma seen), so they are not warm-started."""
+    return _fit_whirl_pair(
+        est, prior, pair, config, window_factor, force_symmetric, kernel, resolve_factor,
+        reference,
+    )[0]  # fmt: skip
+
+
+def _fit_whirl_pair(
+    est: FrfEstimate,
+    prior: ModePrior,
+    pair: WhirlPrior,
+    config: TrackerConfig | None,
+    window_factor: float,
+    force_symmetric: bool,
+    kernel: LeakageKernel | None,
+    resolve_factor: float,
+    reference: bool,
+) -> tuple[WhirlEstimate, str]:
+    """:func:`fit_whirl_pair` and how its fits started: "peak" (from the band centres) or ""
+    (no fit)."""
     cfg = config if config is not None else TrackerConfig()
     if not est.n_averages >= cfg.min_averages:
         return _failed(
             prior.name, f"no fit: {est.n_averages:.2f} independent averages < "
             f"tracker.min_averages {cfg.min_averages:g} ({est.segments} segments)", est, pair,
-        )  # fmt: skip
+        ), ""  # fmt: skip
     shape = PairShape.choose(prior, pair, resolve_factor)
     peak = _coarse_peak(est, shape.centre_prior_hz(prior), cfg)
     if peak is None:
-        return _failed(prior.name, "no resonance peak inside the search band", est, pair)
+        return _failed(prior.name, "no resonance peak inside the search band", est, pair), ""
     args = (shape, cfg, window_factor, force_symmetric, kernel)
     zeta0 = prior.damping_ratio
     fit: Callable[[float], WhirlEstimate]
+    start: NDArray[np.float64] | None = None
     if reference:
 
         def fit(c: float) -> WhirlEstimate:
@@ -676,7 +708,7 @@ def fit_whirl_pair(
         )
 
         def fit(c: float) -> WhirlEstimate:
-            return _fit_pair(est, prior.name, c, zeta0, *args, data=data)
+            return _fit_pair(est, prior.name, c, zeta0, *args, start=start, data=data)
 
     # The peak is one whirl (which one the data say) or the pair's centre: start from each
     # and keep the best fit.
@@ -685,10 +717,12 @@ def fit_whirl_pair(
     first = min(good, key=lambda e: e.chi2) if good else fits[1]
     if cfg.refine and first.ok:
         c1 = 0.5 * (first.backward_hz + first.forward_hz)
+        if not reference:  # the refined fit starts from the first's result
+            start = shape.theta(first.backward_hz, first.forward_hz, first.damping_ratio)
         second = fit(c1)
         if second.ok:
             first = second
-    return _sanity(first, est, prior, cfg, pair)
+    return _sanity(first, est, prior, cfg, pair), "peak"
 
 
 def track_mode(
@@ -743,13 +777,20 @@ class WhirlTracker:
         if speed_mps is None or not at_speed(speed_mps):
             return self.tracker.update(est, force_symmetric)
         t = self.tracker
-        return [
-            track_mode(
+        out: list[ModeEstimate] = []
+        for p, pair in zip(t.priors, self.pairs(speed_mps), strict=True):
+            if pair.speed_mps == 0.0 or pair.split_hz == 0.0:
+                out.append(track_mode(est, p, pair, t.config, t.window_factor, force_symmetric,
+                                      t.kernel, self.resolve_factor))  # fmt: skip
+                continue
+            e, how = _fit_whirl_pair(
                 est, p, pair, t.config, t.window_factor, force_symmetric, t.kernel,
-                self.resolve_factor,
-            )
-            for p, pair in zip(t.priors, self.pairs(speed_mps), strict=True)
-        ]  # fmt: skip
+                self.resolve_factor, False,
+            )  # fmt: skip
+            if how:
+                t.starts[how] += 1
+            out.append(e)
+        return out
 
 
 def _num(x: float) -> float | None:
