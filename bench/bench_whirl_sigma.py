@@ -12,6 +12,12 @@ run at the first speed (levels: 2 = ERROR). The numbers are in docs/rotation.md.
     python bench/bench_whirl_sigma.py --method frf --seeds 40
     python bench/bench_whirl_sigma.py --method oma --seeds 40 --duration 60
     python bench/bench_whirl_sigma.py --method oma --seeds 10 --duration 300 --detect
+    python bench/bench_whirl_sigma.py --method frf --cost --seeds 3 --speeds 0,60,120
+
+``--cost``: the CPU time of one tracker update (both modes) on the same estimates, at speed
+against at rest (speed 0 in ``--speeds``), and at speed the fast pair fits against the
+reference fits (the former code path, ``reference=True``), with the largest difference of
+the estimates in units of their sigma.
 """
 
 from __future__ import annotations
@@ -29,14 +35,19 @@ from wheelset_monitor.model.modal import build_model
 from wheelset_monitor.model.rotor import kmh
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
 from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimator
-from wheelset_monitor.monitor.oma import OmaConfig, OutputOnlyTracker, OutputSpectrumEstimator
+from wheelset_monitor.monitor.oma import (
+    OmaConfig,
+    OutputOnlyTracker,
+    OutputSpectrumEstimator,
+    fit_output_mode,
+)
 from wheelset_monitor.monitor.tracker import (
     Baseline,
     ModePrior,
     ResonanceTracker,
     ShiftDetector,
 )
-from wheelset_monitor.monitor.whirl import ModelPairs, WhirlTracker
+from wheelset_monitor.monitor.whirl import ModelPairs, WhirlTracker, fit_whirl_pair
 
 WS, MP = WheelsetParams(), ModelParams()
 MODEL = build_model(WS, MP)
@@ -68,12 +79,16 @@ class Method:
         dur = duration_s if duration_s is not None else self.duration_s
         spec = SimulationSpec(seed=seed, speed_mps=kmh(vk), mode_scale=scale or {}, duration_s=dur)
         run = simulate(MODEL, spec, kinematics=False)
+        return self.fit(self.spectrum(run, vk), vk)
+
+    def spectrum(self, run: Any, vk: float) -> Any:
+        """The method's estimate (FRF or output spectrum) of a simulated run."""
         if self.name == "frf":
             est = FrfEstimator(self.cfg)
             est.push(run.t, run.forces, run.accelerations)
             e = est.estimate()
             assert e is not None
-            return self.whirl.update(e, kmh(vk) if vk > 0 else None)
+            return e
         o = OutputSpectrumEstimator(self.ocfg)
         if vk > 0:
             ts = run.t[::200]
@@ -82,7 +97,77 @@ class Method:
         o.flush()
         spec_o = o.estimate()
         assert spec_o is not None
-        return self.oma.update(spec_o)
+        return spec_o
+
+    def fit(self, spec: Any, vk: float, reference: bool = False) -> list[Any]:
+        """Both modes' estimates of the method's tracker; ``reference``: the pair fits by the
+        former code path."""
+        if self.name == "frf":
+            if not reference or vk <= 0:
+                return self.whirl.update(spec, kmh(vk) if vk > 0 else None)
+            t = self.whirl.tracker
+            return [
+                fit_whirl_pair(spec, p, pair, t.config, t.window_factor, False, t.kernel,
+                               reference=True)
+                for p, pair in zip(t.priors, self.whirl.pairs(kmh(vk)), strict=True)
+            ]  # fmt: skip
+        if not reference or vk <= 0:
+            return self.oma.update(spec)
+        o = self.oma
+        assert o.pairs is not None
+        return [
+            fit_output_mode(spec, p, o.config, o.oma, o.window_factor, o.kernel, pair,
+                            reference=True)
+            for p, pair in zip(o.priors, o.pairs(spec.speed_mps), strict=True)
+        ]  # fmt: skip
+
+
+def cost(m: Method, speeds: list[float], seeds: int) -> None:
+    """``--cost`` (module docstring)."""
+    print(
+        f"method {m.name}: CPU s per tracker update (both modes), {seeds} seeds x "
+        f"{m.duration_s:g} s; fast and reference (former) pair fits on the same estimates"
+    )
+    print(
+        "speed | fast [s] | reference [s] | reference / fast | fast / at rest | "
+        "max |difference| / sigma"
+    )
+    rest = math.nan
+    for vk in speeds:
+        t_fast = t_ref = 0.0
+        worst = 0.0
+        for s in range(seeds):
+            run = simulate(
+                MODEL,
+                SimulationSpec(seed=500 + s, speed_mps=kmh(vk), duration_s=m.duration_s),
+                kinematics=False,
+            )
+            spec = m.spectrum(run, vk)
+            if vk > 0:  # the model's pairs at this speed, computed once, outside the timing
+                if m.name == "frf":
+                    m.whirl.pairs(kmh(vk))
+                else:
+                    assert m.oma.pairs is not None
+                    m.oma.pairs(spec.speed_mps)
+            c0 = time.process_time()
+            fast = m.fit(spec, vk)
+            c1 = time.process_time()
+            ref = m.fit(spec, vk, reference=True) if vk > 0 else fast
+            c2 = time.process_time()
+            t_fast += c1 - c0
+            t_ref += c2 - c1 if vk > 0 else c1 - c0
+            for a, b in zip(ref, fast, strict=True):
+                if a.ok and b.ok:
+                    keys = ("frequency_hz", "sigma_hz", "backward_hz", "forward_hz")
+                    d = max(abs(getattr(a, k, 0.0) - getattr(b, k, 0.0)) for k in keys)
+                    worst = max(worst, d / a.sigma_hz)
+                elif a.ok != b.ok:
+                    worst = math.inf
+        t_fast, t_ref = t_fast / seeds, t_ref / seeds
+        if vk == 0:
+            rest = t_fast
+        print(f"{vk:4.0f} km/h | {t_fast:.3f} | {t_ref:.3f} | {t_ref / t_fast:4.1f} | "
+              f"{t_fast / rest:4.1f} | {worst:.1e}", flush=True)  # fmt: skip
 
 
 def _ratio_range(n: int) -> tuple[float, float]:
@@ -99,12 +184,16 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0, help="run length [s]")
     ap.add_argument("--speeds", default="0,20,30,40,50,60,80,100,120,140,160", help="km/h")
     ap.add_argument("--detect", action="store_true", help="cross-speed verdicts, 1 %% drop")
+    ap.add_argument("--cost", action="store_true", help="CPU time per update (docstring)")
     ap.add_argument(
         "--commission", type=float, default=0.0, help="commissioning run length [s] (--duration)"
     )
     args = ap.parse_args()
     speeds = [float(v) for v in args.speeds.split(",")]
     m = Method(args.method, args.duration)
+    if args.cost:
+        cost(m, speeds, args.seeds)
+        return
     lo, hi = _ratio_range(args.seeds)
     print(
         f"method {args.method}: {args.seeds} seeds x {args.duration:g} s, 20 dB, 4-DOF model "
