@@ -399,21 +399,26 @@ PAIR_TOLERANCES: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, 
 
 class _PairVarPro:
     """The projected residual of the pair fit (`_fit_pair_reference`'s, in complex form) and its
-    exact Jacobian (Golub & Pereyra 1973).
+    exact Jacobian (Golub & Pereyra 1973), from the per-line normal equations (as the tracker's
+    `_VarPro`).
 
-    Whitened data y = W_f h_f (rows (f, q)), design G[(f, q), (p, k)] = W_f[q, p] b_k(f) with
-    the columns b = (d_b, d_f, 1, s) (free residues) or ((g / f_b) d_b + (g / f_f) d_f, 1, s);
-    c = N^-1 G^H y, N = G^H G, e = y - G c, returned as (Re e, Im e) in the reference's row
-    order (the real block form of a complex least-squares problem is the same problem). With
-    dG_j the derivative of G (mode columns only): de/dtheta_j = -v_j + G N^-1 (G^H v_j -
-    dG_j^H e), v_j = dG_j c. The mode terms (with the leakage kernel) and their derivatives in
-    (f_n, zeta) come from the tracker's :class:`monitor.tracker._ModeTerm`.
+    Whitened data y_f = W_f h_f, design G[(f, q), (p, k)] = W_f[q, p] b_k(f) with the columns
+    b = (d_b, d_f, 1, s) (free residues) or ((g / f_b) d_b + (g / f_f) d_f, 1, s). With
+    Q_f = W_f^H W_f and u_f = Q_f h_f: N = G^H G [(p, k), (p', k')] = sum_f conj(b_k) b_k'
+    Q_f[p, p'], G^H y = sum_f conj(b_k) u_f[p], c = N^-1 G^H y, e = y - G c, returned as
+    (Re e, Im e) in the reference's row order (the real block form of a complex least-squares
+    problem is the same problem). With dG_j the derivative of G (mode columns only):
+    de/dtheta_j = -v_j + G N^-1 (G^H v_j - dG_j^H e), v_j = dG_j c. The mode terms (with the
+    leakage kernel) and their derivatives in (f_n, zeta) come from the tracker's
+    :class:`monitor.tracker._ModeTerm`.
     """
 
     def __init__(
         self,
         wmat: NDArray[np.complex128],
         hw: NDArray[np.complex128],
+        q: NDArray[np.complex128],
+        u: NDArray[np.complex128],
         slope: NDArray[np.float64],
         w: NDArray[np.float64],
         kernel: LeakageKernel | None,
@@ -421,18 +426,14 @@ class _PairVarPro:
     ) -> None:
         m, npath = hw.shape
         self.m, self.npath, self.shape = m, npath, shape
-        self.wmat = wmat
-        self.y = hw.reshape(-1)
+        self.wmat, self.hw, self.q, self.u = wmat, hw, q, u
+        self.qflat = q.reshape(m, npath * npath)
+        self.wmat_c = wmat.conj()
         self.term = _ModeTerm(w, kernel)
         self.km = 2 if shape.free_residues else 1  # mode columns
         self.fixed = np.stack([np.ones(m), slope], axis=1).astype(complex)  # (m, 2)
         self._theta: NDArray[np.float64] | None = None
         self._jac: NDArray[np.float64] | None = None
-
-    def _design(self, b: NDArray[np.complex128]) -> NDArray[np.complex128]:
-        """G[(f, q), (p, k)] = W_f[q, p] b[f, k] ... for the columns b (m, K)."""
-        m, npath = self.m, self.npath
-        return (self.wmat[:, :, :, None] * b[:, None, None, :]).reshape(m * npath, -1)
 
     def _update(self, theta: NDArray[np.float64]) -> None:
         if self._theta is not None and np.array_equal(theta, self._theta):
@@ -466,23 +467,27 @@ class _PairVarPro:
             dmode = (
                 drb[:, None] * tb[None, :] + rb * db_t + drf[:, None] * tf[None, :] + rf * df_t
             )[:, :, None]
-        b = np.concatenate([mode, self.fixed], axis=1)
-        gmat = self._design(b)  # (mP, P K)
-        # Small products by einsum, not BLAS (a threaded BLAS on a busy machine spends 10-20x
-        # longer in these than the arithmetic takes; as the reference).
-        gc = gmat.conj()
-        normal = np.einsum("ki,kj->ij", gc, gmat)
-        coef = np.linalg.solve(normal, np.einsum("ki,k->i", gc, self.y))
-        e = self.y - np.einsum("ki,i->k", gmat, coef)
+        b = np.concatenate([mode, self.fixed], axis=1)  # (m, K)
+        m, npath, kk = self.m, self.npath, b.shape[1]
+        bc = b.conj()
+        # N[(p, k), (p', k')] = sum_f conj(b_k) b_k' Q_f[p, p']: one product (K^2, m) (m, P^2).
+        nk = ((bc[:, :, None] * b[:, None, :]).reshape(m, kk * kk).T @ self.qflat).reshape(
+            kk, kk, npath, npath
+        )
+        normal = nk.transpose(2, 0, 3, 1).reshape(npath * kk, npath * kk)
+        ghy = (bc.T @ self.u).T.reshape(-1)  # [(p, k)] = sum_f conj(b_k) u_f[p]
+        coef = np.linalg.solve(normal, ghy).reshape(npath, kk)  # C[p, k]
+        model = b @ coef.T  # (m, P): sum_k b_k C[p, k]
+        e = self.hw - np.einsum("fqp,fp->fq", self.wmat, model)
         self._theta = theta.copy()
         self._jac = None
-        self.gmat, self.gc, self.normal, self.coef, self.e, self.dmode = (
-            gmat, gc, normal, coef, e, dmode
+        self.b, self.bc, self.normal, self.coef, self.e, self.dmode = (
+            b, bc, normal, coef, e, dmode
         )  # fmt: skip
 
     def residual(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
         self._update(theta)
-        return np.concatenate([self.e.real, self.e.imag])
+        return np.concatenate([self.e.real.reshape(-1), self.e.imag.reshape(-1)])
 
     def jacobian(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
         self._update(theta)
@@ -491,18 +496,15 @@ class _PairVarPro:
         m, npath, km = self.m, self.npath, self.km
         kk = km + 2
         nt = theta.size
-        cmode = self.coef.reshape(npath, kk)[:, :km]  # (P, km)
-        # dG_j: W_f[q, p] dmode_j[f, k] in the mode columns (nt, mP, P km).
-        dg = (self.wmat[None, :, :, :, None] * self.dmode[:, :, None, None, :]).reshape(
-            nt, m * npath, npath * km
-        )
-        v = np.einsum("jki,i->jk", dg, cmode.reshape(-1))  # (nt, mP)
-        rhs = np.einsum("jk,ki->ji", v, self.gc)  # G^H v_j as rows (nt, P K)
-        dge = np.einsum("jki,k->ji", dg.conj(), self.e).reshape(nt, npath, km)
-        rhs = rhs.reshape(nt, npath, kk)
-        rhs[:, :, :km] -= dge
+        dmodel = self.dmode @ self.coef[:, :km].T  # dG_j c before W: (nt, m, P)
+        qdm = np.einsum("fpr,jfr->jfp", self.q, dmodel)  # Q_f dmodel_j,f
+        rhs = np.einsum("fk,jfp->jpk", self.bc, qdm)  # G^H v_j (nt, P, K)
+        whe = np.einsum("fqp,fq->fp", self.wmat_c, self.e)  # W_f^H e_f (m, P)
+        rhs[:, :, :km] -= np.einsum("jfk,fp->jpk", self.dmode.conj(), whe)  # dG_j^H e
         zsol = np.linalg.solve(self.normal, rhs.reshape(nt, -1).T)  # (P K, nt)
-        jc = np.einsum("ki,ij->jk", self.gmat, zsol) - v  # (nt, mP)
+        # G z_j - v_j = W_f (B_f Z_j - dmodel_j,f).
+        inner = np.einsum("fk,pkj->jfp", self.b, zsol.reshape(npath, kk, nt)) - dmodel
+        jc = np.einsum("fqp,jfp->jfq", self.wmat, inner).reshape(nt, m * npath)
         self._jac = np.concatenate([jc.real, jc.imag], axis=1).T.copy()
         return self._jac
 
@@ -542,7 +544,7 @@ def _fit_pair(
         if isinstance(part_or_why, str):
             return _failed(name, part_or_why, est, pair)
         part = part_or_why
-    h, _, coh, source, wmat, hw, _, _ = part
+    h, _, coh, source, wmat, hw, qf, uf = part
     npath = h.shape[1]
     w = 2.0 * np.pi * f[sel]
     wc = 2.0 * np.pi * centre_hz
@@ -554,7 +556,7 @@ def _fit_pair(
         return _failed(name, "fit band too narrow for the pair", est, pair)
     if start is not None:
         x0 = np.clip(np.asarray(start, dtype=float), lo_b, hi_b)
-    vp = _PairVarPro(wmat, hw, slope, w, kernel, shape)
+    vp = _PairVarPro(wmat, hw, qf, uf, slope, w, kernel, shape)
     tols = PAIR_TOLERANCES if tols is None else tols
     try:
         sol: Any = None
