@@ -25,6 +25,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -85,9 +86,10 @@ def _messages(duration: float, seed: int) -> list[tuple[list[float], list[float]
 
 def _one(label: str, cmds: list[list[str]], namespaces: list[str], batches: list) -> dict:
     env = dict(os.environ)
+    logs = [tempfile.TemporaryFile() for _ in cmds]  # noqa: SIM115  (stderr, shown if it fails)
     procs = [
-        subprocess.Popen(c, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        for c in cmds
+        subprocess.Popen(c, env=env, stdout=subprocess.DEVNULL, stderr=log)
+        for c, log in zip(cmds, logs, strict=True)
     ]
     ctx = rclpy.context.Context()
     rclpy.init(context=ctx)
@@ -138,7 +140,23 @@ def _one(label: str, cmds: list[list[str]], namespaces: list[str], batches: list
     finally:
         for p in procs:
             p.send_signal(signal.SIGINT)
-        codes = [p.wait(timeout=60) for p in procs]
+        codes = []
+        for p in procs:
+            try:
+                codes.append(p.wait(timeout=60))
+            except subprocess.TimeoutExpired:  # seen once: Fast DDS deadlocked destroying the
+                p.kill()  # participant while 11 others were leaving (main thread in
+                p.wait()  # DomainParticipant::set_listener, a discovery callback blocked)
+                codes.append(-999)
+        for c, code, log in zip(cmds, codes, logs, strict=True):
+            log.seek(0)
+            text = log.read().decode(errors="replace")
+            log.close()
+            if code == -999:
+                print(f"{label}: {' '.join(c)} did not exit 60 s after SIGINT", file=sys.stderr)
+            elif code != 0:
+                tail = "\n    ".join(text.strip().splitlines()[-15:])
+                print(f"{label}: {' '.join(c)} exited {code}:\n    {tail}", file=sys.stderr)
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
