@@ -4,7 +4,7 @@ Builds the assumed-modes model (default: the paper's 4-DOF model) or the finite-
 reference (``--fe N``, ``--converged``) from a parameter file plus ``--set`` overrides, and
 prints the elastic natural frequencies and the resonances/antiresonances of the undamped
 receptance at each wheel for symmetric and antisymmetric load, as a table or as JSON
-(``shared/docs/interface.md``). ``--plot FILE.png`` draws the paper's receptance figures.
+(``docs/interface.md``). ``--plot FILE.png`` draws the paper's receptance figures.
 """
 
 from __future__ import annotations

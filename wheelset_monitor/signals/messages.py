@@ -4,7 +4,7 @@ Every function is duck-typed on field names, so it works on rclpy message object
 messages deserialised by ``rosbags`` alike (both have ``header.stamp.sec``, ``wrench.force.z``,
 ``layout.dim[i].label`` ...).
 
-Batch layout (``shared/docs/interface.md``): a ``std_msgs/msg/Float64MultiArray`` holding a
+Batch layout (``docs/interface.md``): a ``std_msgs/msg/Float64MultiArray`` holding a
 row-major N x K matrix with ``layout.dim[0] = (label "samples", size N, stride K N)``,
 ``layout.dim[1] = (label "<c1>,<c2>,...", size K, stride K)`` and ``data_offset = 0``. The force
 and acceleration batches have K = 3 columns ``t,left,right`` (t in seconds of ROS time).
