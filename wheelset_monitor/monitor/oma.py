@@ -78,7 +78,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import eigh
-from scipy.optimize import least_squares
 
 from ..config.schema import Param, Schema
 from ..errors import InputError, ParameterError
@@ -93,8 +92,8 @@ from .tracker import (
     ModeVerdict,
     ShiftDetector,
     TrackerConfig,
-    _minpack_lm,
     _ModeTerm,
+    fit_in_bounds,
     leakage_kernel,
     sigma_bound_hz,
     window_correlation_factor,
@@ -836,24 +835,12 @@ def _fit(
             return np.asarray(-(pu + q @ np.linalg.solve(r_.T, dte)))
 
         try:
-            sol = None
-            if grid is not None:
-                # Levenberg-Marquardt with the exact Jacobian (the tracker's _minpack_lm); its
-                # minimum counts when clear of the bounds, else the bounded fit decides.
-                lm = _minpack_lm(resid, jacobian, theta, x_scale, _PAIR_TOLS)
-                margin = 1e-6 * (hi_b - lo_b)
-                if lm.success and bool(np.all((lm.x > lo_b + margin) & (lm.x < hi_b - margin))):
-                    sol = lm
-            if sol is None:
-                sol = least_squares(
-                    resid,
-                    theta,
-                    bounds=(lo_b, hi_b),
-                    x_scale=x_scale,
-                    method="trf",
-                    jac="2-point" if grid is None else jacobian,
-                    **_PAIR_TOLS,
-                )
+            # Levenberg-Marquardt first with the exact Jacobian (on the kernel grid), else the
+            # bounded fit with finite differences
+            jac_arg = "2-point" if grid is None else jacobian
+            sol = fit_in_bounds(
+                resid, jac_arg, theta, lo_b, hi_b, x_scale, _PAIR_TOLS, lm_first=grid is not None
+            )
         except (ValueError, np.linalg.LinAlgError) as err:
             return _Fit(theta, np.diag(nan2), nan2, np.full(f_all.size, np.nan), math.nan,
                         False, f"fit failed ({err})", 0.0)  # fmt: skip

@@ -381,27 +381,12 @@ def _fit_band(
     x_scale = np.array([zeta0 * centre_hz, zeta0])
     tols = TOLERANCES if tols is None else tols
     try:
-        sol: Any = None
-        if not reference:
-            # Levenberg-Marquardt (MINPACK lmder through scipy's leastsq, the routine
-            # least_squares(method="lm") calls, without its wrapper) without bounds first: a
-            # fraction of the cost of the bounded trust-region method per iteration. Its
-            # minimum counts only when it lies inside the bounds, clear of them; otherwise the
-            # bounded fit decides.
-            lm = _minpack_lm(fun, jac_arg, x0, x_scale, tols, tols is not SCOUT_TOLERANCES)
-            margin = 1e-6 * (hi_b - lo_b)
-            if lm.success and bool(np.all((lm.x > lo_b + margin) & (lm.x < hi_b - margin))):
-                sol = lm
-        if sol is None:
-            sol = least_squares(
-                fun,
-                x0,
-                bounds=(lo_b, hi_b),
-                x_scale=x_scale,
-                method="trf",
-                jac=jac_arg,
-                **tols,
-            )
+        # Levenberg-Marquardt without bounds first (not for the reference fit): a fraction of
+        # the cost of the bounded trust-region method per iteration.
+        sol = fit_in_bounds(
+            fun, jac_arg, x0, lo_b, hi_b, x_scale, tols,
+            lm_first=not reference, final_jac=tols is not SCOUT_TOLERANCES,
+        )  # fmt: skip
     except (ValueError, np.linalg.LinAlgError) as err:
         return _failed(name, f"fit failed ({err})", est)
     jac = sol.jac
@@ -447,6 +432,33 @@ class _LmResult:
     jac: NDArray[np.float64]
     success: bool
     message: str
+
+
+def fit_in_bounds(
+    fun: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    jac: Callable[[NDArray[np.float64]], NDArray[np.float64]] | str,
+    x0: NDArray[np.float64],
+    lo_b: NDArray[np.float64],
+    hi_b: NDArray[np.float64],
+    x_scale: NDArray[np.float64],
+    tols: dict[str, Any],
+    lm_first: bool = True,
+    final_jac: bool = True,
+) -> Any:
+    """The fits' minimiser: Levenberg-Marquardt without bounds first (MINPACK lmder through
+    :func:`_minpack_lm`, when ``lm_first`` and ``jac`` is a callable); its minimum counts only
+    when it lies inside the bounds, clear of them by 1e-6 of their span. Otherwise the bounded
+    trust-region ``least_squares`` from ``x0`` decides (``jac`` a callable or a finite-difference
+    scheme such as ``"2-point"``). Returns a result with ``x``, ``fun``, ``jac``, ``success``,
+    ``message``. Raises what scipy raises (ValueError, LinAlgError)."""
+    if lm_first and callable(jac):
+        lm = _minpack_lm(fun, jac, x0, x_scale, tols, final_jac)
+        margin = 1e-6 * (hi_b - lo_b)
+        if lm.success and bool(np.all((lm.x > lo_b + margin) & (lm.x < hi_b - margin))):
+            return lm
+    return least_squares(
+        fun, x0, bounds=(lo_b, hi_b), x_scale=x_scale, method="trf", jac=jac, **tols
+    )
 
 
 def _minpack_lm(

@@ -39,7 +39,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
 
 from ..config.params import ModelParams, WheelsetParams
 from ..errors import ParameterError
@@ -52,10 +51,10 @@ from .tracker import (
     TrackerConfig,
     _BandData,
     _coarse_peak,
-    _minpack_lm,
     _ModeTerm,
     _paths,
     _whitened,
+    fit_in_bounds,
     fit_mode,
     sigma_bound_hz,
 )
@@ -277,6 +276,62 @@ def _failed(name: str, message: str, est: FrfEstimate | None, pair: WhirlPrior) 
     )  # fmt: skip
 
 
+def _pair_estimate(
+    sol: Any,
+    lo_b: NDArray[np.float64],
+    hi_b: NDArray[np.float64],
+    n_lin: int,
+    window_factor: float,
+    shape: PairShape,
+    name: str,
+    est: FrfEstimate,
+    f_band: NDArray[np.float64],
+    coh: NDArray[np.float64],
+    source: str,
+) -> WhirlEstimate:
+    """The estimate of a pair fit's result ``sol`` (x, fun, jac, success, message) on the lines
+    ``f_band``: chi2 per degree of freedom (``n_lin`` linear parameters eliminated), the
+    covariance from J^T J, the at-rest equivalent and the whirls, a bound hit not ok."""
+    pair = shape.pair
+    dof = max(sol.fun.size - n_lin - sol.x.size, 1)
+    chi2 = float(np.sum(sol.fun**2)) / dof
+    try:
+        pcov = np.linalg.inv(sol.jac.T @ sol.jac) * window_factor
+    except np.linalg.LinAlgError:
+        return _failed(name, "singular fit (no resonance in the band?)", est, pair)
+    x = np.asarray(sol.x, dtype=float)
+    fb, ff, _ = shape.whirls(x)
+    f0, sd_f, sd_split = shape.at_rest(x, pcov)
+    sd_z = math.sqrt(max(float(pcov[-1, -1]), 0.0))
+    at_bound = bool(np.any(np.abs(x - lo_b) <= 1e-9 * np.abs(lo_b) + 1e-12))
+    at_bound |= bool(np.any(np.abs(x - hi_b) <= 1e-9 * np.abs(hi_b) + 1e-12))
+    ok = bool(sol.success) and not at_bound and math.isfinite(sd_f)
+    msg = "" if ok else ("fit hit a bound" if at_bound else f"fit: {sol.message}")
+    return WhirlEstimate(
+        name=name,
+        frequency_hz=f0,
+        sigma_hz=sd_f,
+        damping_ratio=float(x[-1]),
+        sigma_damping=sd_z,
+        coherence=float(np.mean(coh)),
+        source=source,
+        band_hz=(float(f_band[0]), float(f_band[-1])),
+        points=int(f_band.size),
+        chi2=chi2,
+        averaged_time_s=est.averaged_time_s,
+        t=est.t_end,
+        ok=ok,
+        message=msg,
+        peak_coherence=float(np.max(coh)),
+        backward_hz=fb,
+        forward_hz=ff,
+        sigma_split_hz=sd_split,
+        speed_mps=pair.speed_mps,
+        resolved=shape.resolved,
+        ratio=pair.ratio,
+    )
+
+
 def _fit_pair_reference(
     est: FrfEstimate,
     name: str,
@@ -289,7 +344,7 @@ def _fit_pair_reference(
     kernel: LeakageKernel | None,
 ) -> WhirlEstimate:
     f = est.freqs_hz
-    pair, resolved, free_residues = shape.pair, shape.resolved, shape.free_residues
+    pair, free_residues = shape.pair, shape.free_residues
     s_m = pair.split_hz
     half = cfg.fit_halfwidth * zeta0 * centre_hz
     band = (centre_hz - s_m / 2 - half, centre_hz + s_m / 2 + half)
@@ -348,49 +403,15 @@ def _fit_pair_reference(
     if not np.all(lo_b < hi_b):
         return _failed(name, "fit band too narrow for the pair", est, pair)
     try:
-        sol = least_squares(
-            solve, x0, bounds=(lo_b, hi_b), x_scale=x_scale, method="trf", jac="2-point",
-            xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=300,
-        )  # fmt: skip
+        sol = fit_in_bounds(
+            solve, "2-point", x0, lo_b, hi_b, x_scale, PAIR_TOLERANCES, lm_first=False
+        )
     except (ValueError, np.linalg.LinAlgError) as err:
         return _failed(name, f"fit failed ({err})", est, pair)
-    n_lin = (8 if free_residues else 6) * npath
-    dof = max(sol.fun.size - n_lin - sol.x.size, 1)
-    chi2 = float(np.sum(sol.fun**2)) / dof
-    try:
-        pcov = np.linalg.inv(sol.jac.T @ sol.jac) * window_factor
-    except np.linalg.LinAlgError:
-        return _failed(name, "singular fit (no resonance in the band?)", est, pair)
-    fb, ff, _ = whirls(sol.x)
-    f0, sd_f, sd_split = shape.at_rest(sol.x, pcov)
-    sd_z = math.sqrt(max(float(pcov[-1, -1]), 0.0))
-    at_bound = bool(np.any(np.isclose(sol.x, lo_b, rtol=0, atol=1e-9 * np.abs(lo_b) + 1e-12)))
-    at_bound |= bool(np.any(np.isclose(sol.x, hi_b, rtol=0, atol=1e-9 * np.abs(hi_b) + 1e-12)))
-    ok = bool(sol.success) and not at_bound and math.isfinite(sd_f)
-    msg = "" if ok else ("fit hit a bound" if at_bound else f"fit: {sol.message}")
-    return WhirlEstimate(
-        name=name,
-        frequency_hz=f0,
-        sigma_hz=sd_f,
-        damping_ratio=float(sol.x[-1]),
-        sigma_damping=sd_z,
-        coherence=float(np.mean(coh)),
-        source=source,
-        band_hz=(float(f[sel[0]]), float(f[sel[-1]])),
-        points=int(sel.size),
-        chi2=chi2,
-        averaged_time_s=est.averaged_time_s,
-        t=est.t_end,
-        ok=ok,
-        message=msg,
-        peak_coherence=float(np.max(coh)),
-        backward_hz=fb,
-        forward_hz=ff,
-        sigma_split_hz=sd_split,
-        speed_mps=pair.speed_mps,
-        resolved=resolved,
-        ratio=pair.ratio,
-    )
+    return _pair_estimate(
+        sol, lo_b, hi_b, (8 if free_residues else 6) * npath, window_factor, shape, name, est,
+        f[sel], coh, source,
+    )  # fmt: skip
 
 
 #: Stopping tolerances of the pair fit (those of the reference fit, `_fit_pair_reference`).
@@ -529,7 +550,7 @@ def _fit_pair(
     when it holds it. ``start``: the parameters to start from (default: the band's centre and
     ``zeta0``); ``tols`` the stopping tolerances (default :data:`PAIR_TOLERANCES`)."""
     f = est.freqs_hz
-    pair, resolved, free_residues = shape.pair, shape.resolved, shape.free_residues
+    pair, free_residues = shape.pair, shape.free_residues
     s_m = pair.split_hz
     half = cfg.fit_halfwidth * zeta0 * centre_hz
     band = (centre_hz - s_m / 2 - half, centre_hz + s_m / 2 + half)
@@ -559,56 +580,13 @@ def _fit_pair(
     vp = _PairVarPro(wmat, hw, qf, uf, slope, w, kernel, shape)
     tols = PAIR_TOLERANCES if tols is None else tols
     try:
-        sol: Any = None
-        lm = _minpack_lm(vp.residual, vp.jacobian, x0, x_scale, tols)
-        margin = 1e-6 * (hi_b - lo_b)
-        if lm.success and bool(np.all((lm.x > lo_b + margin) & (lm.x < hi_b - margin))):
-            sol = lm
-        if sol is None:
-            sol = least_squares(
-                vp.residual, x0, bounds=(lo_b, hi_b), x_scale=x_scale, method="trf",
-                jac=vp.jacobian, **tols,
-            )  # fmt: skip
+        sol = fit_in_bounds(vp.residual, vp.jacobian, x0, lo_b, hi_b, x_scale, tols)
     except (ValueError, np.linalg.LinAlgError) as err:
         return _failed(name, f"fit failed ({err})", est, pair)
-    n_lin = (8 if free_residues else 6) * npath
-    dof = max(sol.fun.size - n_lin - sol.x.size, 1)
-    chi2 = float(np.sum(sol.fun**2)) / dof
-    try:
-        pcov = np.linalg.inv(sol.jac.T @ sol.jac) * window_factor
-    except np.linalg.LinAlgError:
-        return _failed(name, "singular fit (no resonance in the band?)", est, pair)
-    x = np.asarray(sol.x, dtype=float)
-    fb, ff, _ = shape.whirls(x)
-    f0, sd_f, sd_split = shape.at_rest(x, pcov)
-    sd_z = math.sqrt(max(float(pcov[-1, -1]), 0.0))
-    at_bound = bool(np.any(np.abs(x - lo_b) <= 1e-9 * np.abs(lo_b) + 1e-12))
-    at_bound |= bool(np.any(np.abs(x - hi_b) <= 1e-9 * np.abs(hi_b) + 1e-12))
-    ok = bool(sol.success) and not at_bound and math.isfinite(sd_f)
-    msg = "" if ok else ("fit hit a bound" if at_bound else f"fit: {sol.message}")
-    return WhirlEstimate(
-        name=name,
-        frequency_hz=f0,
-        sigma_hz=sd_f,
-        damping_ratio=float(x[-1]),
-        sigma_damping=sd_z,
-        coherence=float(np.mean(coh)),
-        source=source,
-        band_hz=(float(f[sel[0]]), float(f[sel[-1]])),
-        points=int(sel.size),
-        chi2=chi2,
-        averaged_time_s=est.averaged_time_s,
-        t=est.t_end,
-        ok=ok,
-        message=msg,
-        peak_coherence=float(np.max(coh)),
-        backward_hz=fb,
-        forward_hz=ff,
-        sigma_split_hz=sd_split,
-        speed_mps=pair.speed_mps,
-        resolved=resolved,
-        ratio=pair.ratio,
-    )
+    return _pair_estimate(
+        sol, lo_b, hi_b, (8 if free_residues else 6) * npath, window_factor, shape, name, est,
+        f[sel], coh, source,
+    )  # fmt: skip
 
 
 def _sanity(
