@@ -385,7 +385,8 @@ class SignalBlock:
     ``signal``: "force" [N] or "accel" [m/s^2]; ``side``: "both" (a batch: ``values`` (N, 2)
     left, right), "left" or "right" (a per-sample message: ``values`` (1, 1)). ``t`` (N,) [s],
     stamps from the message (header.stamp or the batch's t column); ``log_ns`` the bag's
-    record time [ns]; ``msg`` the deserialised message (for adapters that want the message).
+    record time [ns]; ``msg`` the deserialised message (for adapters that want the message;
+    None for a batch read straight from its bytes, see :func:`iter_signal_blocks`).
     """
 
     signal: str
@@ -402,14 +403,35 @@ def iter_signal_blocks(reader: BagReader, inputs: InputTopics) -> Iterator[Signa
 
     A message that does not parse (layout, sizes) is not fatal: it yields a ``str`` that names
     the topic and the fault (the caller counts it as rejected), as a node would log and go on.
+    A batch message whose CDR bytes before its data are those of the last good message of its
+    topic (the same layout, labels and size) is read straight from its bytes, without
+    deserialising it (``msg`` None): the same values.
     """
     role_of = inputs.role_of()
-    for topic, t_ns, msg in reader.messages(inputs.topics):
+    store = typestore()
+    known: dict[str, tuple[int, bytes, np.dtype[np.float64], int, int]] = {}
+    for topic, msgtype, t_ns, raw in reader.raw_messages(inputs.topics):
         role = role_of[topic]
         signal = "force" if role.startswith("force") else "accel"
+        batch = role.endswith("batch")
+        hit = known.get(topic) if batch else None
+        if hit is not None and len(raw) == hit[0] and raw[: len(hit[1])] == hit[1]:
+            _, prefix, dtype, n, k = hit
+            rows = np.frombuffer(raw, dtype=dtype, count=n * k, offset=len(prefix)).reshape(n, k)
+            yield SignalBlock(signal, "both", topic, t_ns, rows[:, 0], rows[:, 1:3], None)
+            continue
         try:
-            if role.endswith("batch"):
+            msg = store.deserialize_cdr(raw, msgtype)
+        except Exception as err:
+            raise BagError(
+                f"bag {reader.path}: topic {topic}: message at {t_ns} ns does not "
+                f"deserialise as {msgtype} ({_describe(err)})"
+            ) from err
+        try:
+            if batch:
                 rows = parse_columns(msg, topic, BATCH_LABELS)  # (N, 3): t, left, right
+                known.pop(topic, None)
+                _learn_layout(known, topic, raw, rows)
                 # (left, right) as a view of the rows (no copy), as parse_batch checks them.
                 yield SignalBlock(signal, "both", topic, t_ns, rows[:, 0], rows[:, 1:3], msg)
             else:
@@ -418,6 +440,24 @@ def iter_signal_blocks(reader: BagReader, inputs: InputTopics) -> Iterator[Signa
                 yield SignalBlock(signal, side, topic, t_ns, np.array([tt]), np.array([[v]]), msg)
         except InputError as err:
             yield str(err)
+
+
+def _learn_layout(
+    known: dict[str, tuple[int, bytes, np.dtype[np.float64], int, int]],
+    topic: str,
+    raw: bytes,
+    rows: NDArray[np.float64],
+) -> None:
+    """Remember where a good batch message's data lie in its CDR bytes (the data sequence is
+    its last field), when reading them from there gives the parsed values exactly."""
+    n, k = rows.shape
+    off = len(raw) - 8 * n * k
+    if off < 4 or len(raw) < 2:
+        return
+    dtype = np.dtype("<f8" if raw[1] == 1 else ">f8")
+    data = np.frombuffer(raw, dtype=dtype, count=n * k, offset=off).reshape(n, k)
+    if np.array_equal(data, rows, equal_nan=True):
+        known[topic] = (len(raw), bytes(raw[:off]), dtype, n, k)
 
 
 # --- writing ----------------------------------------------------------------------------------

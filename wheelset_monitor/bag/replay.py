@@ -1,9 +1,9 @@
 """The replay engine: the deflection and FRF pipelines on a recorded bag (no ROS needed).
 
 :func:`replay_bag` is the stable entry point (``wheelset-monitor replay``, :mod:`..cli.replay`,
-and the fleet call it). The bag is streamed message by message (bounded memory however long it
-is) through the same core objects as the live nodes, built by the same functions from the same
-validated parameters (:func:`~wheelset_monitor.deflection.params.build_deflection`,
+and the fleet call it). The bag is streamed (bounded memory however long it is; clean batch
+messages in runs of up to 1 s, see :attr:`_Replay.RUN_SPAN_S`) through the same core objects
+as the live nodes, built by the same functions from the same validated parameters (:func:`~wheelset_monitor.deflection.params.build_deflection`,
 :func:`~wheelset_monitor.monitor.params.build_frf_monitor`; ``--params FILE`` with the nodes'
 sections, ``--set KEY=VALUE``) and fed the same samples in the same order, so the numbers are
 the nodes' numbers; the /diagnostics statuses are the nodes' status objects at data time.
@@ -31,7 +31,7 @@ import json
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -265,6 +265,13 @@ class _Replay:
         self.msgs = BagMessages()
         #: The temperature and vehicle/twist topics (read before the data; issue 12).
         self.conditions = ConditionSamples()
+        #: The run of batch messages being gathered (RUN_SPAN_S).
+        self._runs: list[SignalBlock] = []
+        self._run_n = {"force": 0, "accel": 0}
+        self._run_max = 0
+        self._run_t0 = 0.0
+        self._last_t: dict[str, float] = {}
+        self._dt = 1.0 / self.frf_params.frf.sample_rate_hz
 
     # --- input ------------------------------------------------------------------------------
     #: Per-sample messages are gathered per channel and pushed in blocks of this many messages
@@ -272,36 +279,126 @@ class _Replay:
     #: those of pushing message by message, as the nodes do; see the tests).
     CHUNK = 512
 
+    #: Clean batch messages are gathered into runs of up to this much data time [s] (and
+    #: never across the completion of an FRF segment, where the monitor fits): one pipeline
+    #: call per run instead of per message. Both pipelines give the numbers of pushing message
+    #: by message, bit for bit (the integrator's filters carry their state sample by sample,
+    #: the aligner pairs by stamp, the estimator's segments do not depend on the blocks), and
+    #: every fit still happens in the push of the message that completes its segment, after
+    #: all the messages before it: the statuses written with it are those of the nodes.
+    RUN_SPAN_S = 1.0
+
     def feed(self, blk: SignalBlock | str) -> None:
         """One message of the bag (a ``str``: a message that did not parse, counted)."""
         self.messages += 1
         self.monitor.arrivals += 1
         if isinstance(blk, str):
+            self.flush()
             self.rejected_messages += 1
             self.monitor.count_malformed("bag_messages")
             return
         if blk.side != "both":
+            self.flush_runs()
             self._buf.setdefault((blk.signal, blk.side), []).append(blk)
             self._buffered += 1
             if self._buffered >= self.CHUNK:
                 self.flush()
             return
-        self.flush()
-        if blk.signal == "force":
-            out = self.deflection.process(blk.t, blk.values[:, 0], blk.values[:, 1])
-            self._deflection_batch(out)
-            fits = self.monitor.push("force_left", blk.t, blk.values[:, 0])
-            fits += self.monitor.push("force_right", blk.t, blk.values[:, 1])
-            self._count("left", blk.t)
-            self._count("right", blk.t)
-        else:
-            fits = self.monitor.push("accel_left", blk.t, blk.values[:, 0])
-            fits += self.monitor.push("accel_right", blk.t, blk.values[:, 1])
-            self._span(blk.t)
+        self.flush_samples()
+        if not self._gather(blk):
+            self.flush_runs()
+            self._push_batches([blk])
+            return
+        run = self._runs
+        run.append(blk)
+        n = blk.t.size
+        self._run_n[blk.signal] += n
+        self._run_max = max(self._run_max, n)
+        due = self.frf.estimator.samples_to_next_segment
+        span = float(blk.t[-1]) - self._run_t0
+        if max(self._run_n.values()) + 3 * self._run_max >= due or span >= self.RUN_SPAN_S:
+            self.flush_runs()
+
+    def _gather(self, blk: SignalBlock) -> bool:
+        """Whether a batch message may join a run: the FRF method, finite values, stamps at
+        the sample interval (within 25 %) from the last of its signal on. Anything else goes
+        through on its own, as the nodes take it."""
+        if self.RUN_SPAN_S <= 0.0 or self.monitor.output_only or blk.t.size == 0:
+            return False
+        t = blk.t
+        last = self._last_t.get(blk.signal, math.nan)
+        self._last_t[blk.signal] = float(t[-1])
+        dt = self._dt
+        lo, hi = 0.75 * dt, 1.25 * dt
+        ok = math.isnan(last) or lo <= float(t[0]) - last <= hi
+        if ok and t.size > 1:
+            d = t[1:] - t[:-1]
+            ok = lo <= float(d.min()) and float(d.max()) <= hi
+        ok = ok and bool(np.isfinite(blk.values).all())
+        if ok and not self._runs:
+            self._run_t0 = float(t[0])
+        return ok
+
+    def flush(self) -> None:
+        """Push what is gathered: a run of batch messages, the per-sample messages."""
+        self.flush_runs()
+        self.flush_samples()
+
+    def flush_runs(self) -> None:
+        """Push the gathered run of batch messages (forces, then accelerations)."""
+        if self._runs:
+            blks, self._runs = self._runs, []
+            self._run_n = {"force": 0, "accel": 0}
+            self._run_max = 0
+            self._push_batches(blks)
+
+    def _push_batches(self, blks: list[SignalBlock]) -> None:
+        forces = [b for b in blks if b.signal == "force"]
+        accels = [b for b in blks if b.signal != "force"]
+        fits = 0
+        if forces:
+            t = forces[0].t if len(forces) == 1 else np.concatenate([b.t for b in forces])
+            v = (
+                forces[0].values
+                if len(forces) == 1
+                else np.concatenate([b.values for b in forces])
+            )
+            out = self.deflection.process(t, v[:, 0], v[:, 1])
+            self._deflection_run(out, forces, t)
+            fits += self.monitor.push("force_left", t, v[:, 0])
+            fits += self.monitor.push("force_right", t, v[:, 1])
+            self._count("left", t)
+            self._count("right", t)
+        if accels:
+            t = accels[0].t if len(accels) == 1 else np.concatenate([b.t for b in accels])
+            v = (
+                accels[0].values
+                if len(accels) == 1
+                else np.concatenate([b.values for b in accels])
+            )
+            fits += self.monitor.push("accel_left", t, v[:, 0])
+            fits += self.monitor.push("accel_right", t, v[:, 1])
+            self._span(t)
         if fits:
             self._on_fit()
 
-    def flush(self) -> None:
+    def _deflection_run(self, out: Any, blks: list[SignalBlock], t: NDArray[np.float64]) -> None:
+        """The deflections of a run, written as one message per input message (its samples,
+        by stamp: each message's outputs are those of its own samples, as in the node)."""
+        if len(blks) == 1 or len(out) == 0:
+            self._deflection_batch(out)
+            return
+        self.env.add(out.t, np.hstack([out.bending_position, out.position]))
+        ends = np.array([float(b.t[-1]) for b in blks])
+        cuts = np.searchsorted(out.t, ends, side="right")[:-1]
+        pcuts = np.searchsorted(out.profile.t, ends, side="right")[:-1]
+        for piece in _split_block(out, cuts, pcuts):
+            if len(piece):
+                self.stats.add(piece.bending_position)  # per message: the same sums
+                if self.writer is not None:
+                    self._write_batch(piece)
+
+    def flush_samples(self) -> None:
         """Push the gathered per-sample messages: forces (left, right), then accelerations."""
         if not self._buffered:
             return
@@ -353,8 +450,12 @@ class _Replay:
         if len(out) == 0:
             return
         self._account(out)
-        if self.writer is None:
-            return
+        if self.writer is not None:
+            self._write_batch(out)
+
+    def _write_batch(self, out: Any) -> None:
+        """``out`` on the batch topic, and its profiles."""
+        assert self.writer is not None
         _, log = self.msgs.header(float(out.t[-1]))
         data = out.columns()
         raw = self.msgs.table_cdr(data, self.labels)
@@ -469,6 +570,27 @@ class _Replay:
                 "conditions": self.conditions.as_dict(),
             },
         }
+
+
+def _split_block(out: Any, cuts: NDArray[np.intp], pcuts: NDArray[np.intp]) -> list[Any]:
+    """A :class:`~wheelset_monitor.deflection.DeflectionBlock` cut into pieces before the
+    sample indices ``cuts`` (its profiles before ``pcuts``)."""
+    prof = out.profile
+    pos = [np.split(getattr(out, f), cuts) for f in _BLOCK_FIELDS]
+    ppos = [np.split(getattr(prof, f), pcuts) for f in ("t", "position", "velocity", "effort")]
+    pieces = []
+    for i in range(len(cuts) + 1):
+        p = replace(prof, **{f: ppos[j][i] for j, f in enumerate(("t", "position", "velocity",
+                                                                   "effort"))})  # fmt: skip
+        pieces.append(
+            replace(out, profile=p, **{f: pos[j][i] for j, f in enumerate(_BLOCK_FIELDS)})
+        )
+    return pieces
+
+
+_BLOCK_FIELDS = (
+    "t", "position", "velocity", "effort", "bending_position", "bending_velocity", "bending_effort"
+)  # fmt: skip
 
 
 def _round_rate(fs: float) -> float:

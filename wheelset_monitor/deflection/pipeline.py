@@ -277,10 +277,15 @@ class DeflectionPipeline:
                 self._next_profile_k = float(k[-1])
         else:
             idx = np.arange(t.size)
-        e, v = eta[:, idx], vel[:, idx]
-        return DeflectionProfile(
-            t[idx], self.profile_x, (self._p_w @ e).T, (self._p_w @ v).T, (self._p_m @ e).T
-        )
+        # Row by row (a matrix-vector product each): a product over several rows at once may
+        # round differently, and the profile must not depend on how the samples were blocked.
+        s = self.profile_x.size
+        pos, vel_p, eff = (np.empty((idx.size, s)) for _ in range(3))
+        for r, i in enumerate(idx.tolist()):
+            pos[r] = self._p_w @ eta[:, i]
+            vel_p[r] = self._p_w @ vel[:, i]
+            eff[r] = self._p_m @ eta[:, i]
+        return DeflectionProfile(t[idx], self.profile_x, pos, vel_p, eff)
 
 
 _EMPTY_2D = np.zeros((0, 0))
