@@ -3,10 +3,12 @@
 :func:`replay_bag` is the stable entry point (``wheelset-monitor replay``, :mod:`..cli.replay`,
 and the fleet call it). The bag is streamed (bounded memory however long it is; clean batch
 messages in runs of up to 1 s, see :attr:`_Replay.RUN_SPAN_S`) through the same core objects
-as the live nodes, built by the same functions from the same validated parameters (:func:`~wheelset_monitor.deflection.params.build_deflection`,
-:func:`~wheelset_monitor.monitor.params.build_frf_monitor`; ``--params FILE`` with the nodes'
-sections, ``--set KEY=VALUE``) and fed the same samples in the same order, so the numbers are
-the nodes' numbers; the /diagnostics statuses are the nodes' status objects at data time.
+as the live nodes, built by the same functions from the same validated parameters
+(:func:`~wheelset_monitor.deflection.params.build_deflection`,
+:func:`~wheelset_monitor.monitor.params.build_frf_monitor`; ``--params FILE`` with the
+nodes' sections, ``--set KEY=VALUE``) and fed the same samples in the same order, so the
+numbers are the nodes' numbers; the /diagnostics statuses are the nodes' status objects at
+data time.
 
 Outputs in ``DIR``:
 
