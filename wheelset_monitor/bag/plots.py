@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -53,8 +54,47 @@ def _figure(rows: int, height: float = 3.2) -> tuple[Any, Any]:
     return fig, axes[:, 0]
 
 
+#: Margins [in] of every figure: left (the y labels, up to two lines), right, top (the
+#: title), bottom (the x label), and the gap between stacked axes (a title each).
+_MARGINS_IN = (1.0, 0.25, 0.45, 0.6, 0.6)
+
+
+def _layout(fig: Any) -> None:
+    """Fixed margins in inches (the labels of these plots are known): a third of the cost of
+    ``tight_layout``, which lays every text out once more to measure it."""
+    w, h = fig.get_size_inches()
+    left, right, top, bottom, gap = _MARGINS_IN
+    rows = max(len(fig.axes), 1)
+    ax_h = (h - top - bottom - (rows - 1) * gap) / rows
+    fig.subplots_adjust(
+        left=left / w, right=1 - right / w, top=1 - top / h, bottom=bottom / h,
+        hspace=gap / ax_h if rows > 1 else 0.0,
+    )  # fmt: skip
+
+
+def _log_y(ax: Any) -> None:
+    """Labels of a log axis as plain text (10⁻³, 3×10⁻⁴), on the ticks matplotlib's default
+    formatter labels: that one writes them in mathtext, whose parser costs a tenth of a
+    second to build in every process."""
+    from matplotlib.ticker import LogFormatterSciNotation
+
+    sup = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+    class Plain(LogFormatterSciNotation):
+        def __call__(self, x: float, pos: int | None = None) -> str:
+            if not super().__call__(x, pos) or not x > 0:
+                return ""  # not a labelled tick
+            e = math.floor(math.log10(x) + 1e-9)
+            m = round(x / 10.0**e, 6)
+            power = f"10{str(e).translate(sup)}"
+            return power if m == 1 else f"{m:g}×{power}"
+
+    ax.yaxis.set_major_formatter(Plain())
+    ax.yaxis.set_minor_formatter(Plain(labelOnlyBase=False))
+
+
 def _save(fig: Any, path: Path) -> Path:
-    fig.tight_layout()
+    _layout(fig)
     tmp = staged_path(path)  # a killed run leaves no half-written plot under the final name
     try:
         fmt = path.suffix.lstrip(".") or "png"
@@ -101,6 +141,7 @@ def plot_frf(run: Any, path: Path) -> Path | None:
                 va="top",
                 fontsize=8,
             )
+    _log_y(ax_mag)
     ax_mag.set_ylabel("|accelerance| [m/s² per N]")
     ax_mag.set_title(
         f"method frf: FRF per unit mean wheel force ({est.averaged_time_s:.0f} s averaged); "
@@ -210,6 +251,7 @@ def plot_output_only(run: Any, path: Path) -> Path | None:
                 ax.axvline(m[key], color="C1", lw=0.8, ls="--")
         for x in m.get("lines_hz", []):
             ax.axvline(x, color="C3", lw=0.8, ls=":")
+    _log_y(ax)
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel("[(m/s²)²/Hz]")
     pair = any(m.get("backward_hz") is not None for m in mon.oma.report_modes())
