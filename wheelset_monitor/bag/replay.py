@@ -576,23 +576,22 @@ class _Replay:
 
 def _split_block(out: Any, cuts: NDArray[np.intp], pcuts: NDArray[np.intp]) -> list[Any]:
     """A :class:`~wheelset_monitor.deflection.DeflectionBlock` cut into pieces before the
-    sample indices ``cuts`` (its profiles before ``pcuts``)."""
+    sample indices ``cuts`` (its profiles before ``pcuts``): views, no copies."""
     prof = out.profile
-    pos = [np.split(getattr(out, f), cuts) for f in _BLOCK_FIELDS]
-    ppos = [np.split(getattr(prof, f), pcuts) for f in ("t", "position", "velocity", "effort")]
+    bounds = [0, *cuts.tolist(), len(out)]
+    pbounds = [0, *pcuts.tolist(), len(prof)]
     pieces = []
-    for i in range(len(cuts) + 1):
-        p = replace(prof, **{f: ppos[j][i] for j, f in enumerate(("t", "position", "velocity",
-                                                                   "effort"))})  # fmt: skip
-        pieces.append(
-            replace(out, profile=p, **{f: pos[j][i] for j, f in enumerate(_BLOCK_FIELDS)})
-        )
+    for i in range(len(bounds) - 1):
+        s, ps = slice(bounds[i], bounds[i + 1]), slice(pbounds[i], pbounds[i + 1])
+        p = replace(prof, **{f: getattr(prof, f)[ps] for f in _PROFILE_FIELDS})
+        pieces.append(replace(out, profile=p, **{f: getattr(out, f)[s] for f in _BLOCK_FIELDS}))
     return pieces
 
 
 _BLOCK_FIELDS = (
     "t", "position", "velocity", "effort", "bending_position", "bending_velocity", "bending_effort"
 )  # fmt: skip
+_PROFILE_FIELDS = ("t", "position", "velocity", "effort")
 
 
 def _round_rate(fs: float) -> float:
