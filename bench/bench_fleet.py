@@ -36,7 +36,7 @@ T0 = 1_796_000_000.0
 
 
 def cli(*args: str | Path) -> tuple[float, subprocess.CompletedProcess[str]]:
-    cmd = [sys.executable, "-m", "wheelset_monitor.cli.main", *map(str, args)]
+    cmd = [sys.executable, "-m", "wheelset_monitor", *map(str, args)]
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
     t = time.perf_counter()
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)

@@ -44,7 +44,7 @@ from wheelset_monitor.bag.replay import ReplayOptions, replay  # noqa: E402
 
 
 def synth(path: Path, seconds: float, *args: str) -> None:
-    cmd = [sys.executable, "-m", "wheelset_monitor.cli.main", "synth", "-o", str(path)]
+    cmd = [sys.executable, "-m", "wheelset_monitor", "synth", "-o", str(path)]
     cmd += ["--duration", str(seconds), *args]
     env = dict(os.environ, PYTHONPATH=str(REPO))
     subprocess.run(cmd, check=True, env=env, capture_output=True)
@@ -96,7 +96,7 @@ def whole_process(bag: Path, out: Path) -> tuple[float, float, float, float]:
     """``wheelset-monitor replay BAG -o OUT`` (plots included) in a fresh process: (wall [s],
     CPU [s] user + system, peak RSS [MB], 1-minute load average before the run)."""
     load = os.getloadavg()[0]
-    cmd = [sys.executable, "-m", "wheelset_monitor.cli.main", "replay", str(bag)]
+    cmd = [sys.executable, "-m", "wheelset_monitor", "replay", str(bag)]
     cmd += ["-o", str(out), "--quiet"]
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
     t0 = time.perf_counter()

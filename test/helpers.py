@@ -83,7 +83,7 @@ def console_script(name: str, module: str) -> list[str]:
 
 
 def wheelset_monitor_cmd() -> list[str]:
-    return console_script("wheelset-monitor", "wheelset_monitor.cli.main")
+    return console_script("wheelset-monitor", "wheelset_monitor")
 
 
 def run_cli(*args: str | Path, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:

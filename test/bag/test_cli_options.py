@@ -220,3 +220,18 @@ def test_demo_no_live_tells_the_story(demo: tuple[Path, Any]) -> None:
     for run in reports:
         for png in ("frf.png", "modes.png", "deflection.png"):
             assert (out / run / png).stat().st_size > 10_000
+
+
+def test_python_dash_m_runs_the_command_line_without_warnings() -> None:
+    """``python -m wheelset_monitor VERB`` is the command line (warnings as errors)."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-W", "error", "-m", "wheelset_monitor", "model", "--json"],
+        capture_output=True, text=True, cwd=REPO, timeout=120, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    fn = json.loads(proc.stdout)["natural_frequencies_hz"]
+    assert fn[:2] == [round(f, 4) for f in FN]  # the JSON carries 4 decimals

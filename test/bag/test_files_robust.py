@@ -138,7 +138,7 @@ def _tiny_filesystem(tmp_path: Path) -> Iterator[tuple[Path, dict[str, object]]]
 
 def _cli(*args: str | Path, **kw: object) -> subprocess.CompletedProcess[str]:
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
-    cmd = [sys.executable, "-m", "wheelset_monitor.cli.main", *map(str, args)]
+    cmd = [sys.executable, "-m", "wheelset_monitor", *map(str, args)]
     return subprocess.run(  # type: ignore[call-overload,no-any-return]
         cmd, capture_output=True, text=True, env=env, timeout=300, check=False, **kw
     )
@@ -164,7 +164,7 @@ def test_killed_replay_does_not_block_the_next(tmp_path: Path) -> None:
     assert run_cli("synth", "-o", bag, "--duration", "30", "--storage", "mcap").returncode == 0
     out = tmp_path / "out"
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
-    cmd = [sys.executable, "-m", "wheelset_monitor.cli.main", "replay", str(bag), "-o", str(out)]
+    cmd = [sys.executable, "-m", "wheelset_monitor", "replay", str(bag), "-o", str(out)]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 120

@@ -62,7 +62,7 @@ def _env() -> dict[str, str]:
 
 def _cli(*args: str | Path) -> int:
     """Run ``wheelset-monitor ARGS`` in a subprocess, output shown."""
-    cmd = [*console_script("wheelset-monitor", "wheelset_monitor.cli.main"), *map(str, args)]
+    cmd = [*console_script("wheelset-monitor", "wheelset_monitor"), *map(str, args)]
     print(f"$ wheelset-monitor {' '.join(map(str, args))}", flush=True)
     return subprocess.run(cmd, env=_env(), check=False, timeout=180).returncode
 
@@ -153,7 +153,7 @@ def live_run(bag: Path, params: Path, out: Path, rate: float) -> dict[str, Any] 
             print("demo: the nodes did not come up within 60 s (see logs/)", file=sys.stderr)
             return None
         _spin_until(ex, lambda: False, 1.0)  # the writers' side of the matches may lag
-        play_cmd = [*console_script("wheelset-monitor", "wheelset_monitor.cli.main"), "play"]
+        play_cmd = [*console_script("wheelset-monitor", "wheelset_monitor"), "play"]
         # The writers stay (--linger) until the nodes have taken everything: a lagging reader
         # loses what it has not taken when the writer goes. Stopped below once all is in.
         play_cmd += [str(bag), "--rate", str(rate), "--linger", "300"]
