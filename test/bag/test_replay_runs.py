@@ -94,8 +94,14 @@ def test_runs_give_the_message_by_message_outputs(
     gathered = rp.replay(faulty_bag, tmp_path / "runs", opts)
     monkeypatch.setattr(rp._Replay, "RUN_SPAN_S", 0.0)  # every message on its own
     single = rp.replay(faulty_bag, tmp_path / "single", opts)
-    a, b = gathered.report, single.report
+    a, b = dict(gathered.report), dict(single.report)
+    pa, pb = a.pop("processing"), b.pop("processing")
     assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+    # The report says what was done: the same fits, the messages in fewer pipeline calls.
+    assert pa["updates"] == pb["updates"] >= 20
+    assert pa["mode_fits_warm"] == pb["mode_fits_warm"] > 0
+    assert pa["batch_messages"] == pb["batch_messages"] == pb["batch_pipeline_calls"]
+    assert pa["batch_pipeline_calls"] < 0.7 * pa["batch_messages"]  # 0.5 s between fits
     # The faults were seen (and are the same in both): the run rule met all of them.
     assert a["input"]["rejected_messages"] == 1
     assert a["input"]["rejected_by"]["deflection"] >= 1

@@ -274,6 +274,9 @@ class _Replay:
         self._run_t0 = 0.0
         self._last_t: dict[str, float] = {}
         self._dt = 1.0 / self.frf_params.frf.sample_rate_hz
+        #: Pipeline calls for batch messages and the messages they took (report "processing").
+        self.batch_calls = 0
+        self.batch_messages = 0
 
     # --- input ------------------------------------------------------------------------------
     #: Per-sample messages are gathered per channel and pushed in blocks of this many messages
@@ -355,6 +358,8 @@ class _Replay:
             self._push_batches(blks)
 
     def _push_batches(self, blks: list[SignalBlock]) -> None:
+        self.batch_calls += 1
+        self.batch_messages += len(blks)
         forces = [b for b in blks if b.signal == "force"]
         accels = [b for b in blks if b.signal != "force"]
         fits = 0
@@ -571,7 +576,24 @@ class _Replay:
                 "format": {"force": self.inputs.force, "accel": self.inputs.accel},
                 "conditions": self.conditions.as_dict(),
             },
+            "processing": self.processing(),
         }
+
+    def processing(self) -> dict[str, Any]:
+        """What the replay did: the fits and how they started, the fit period, how the batch
+        messages were gathered (runs; message by message gives the same numbers)."""
+        values = self.monitor.active.input_values()
+        out: dict[str, Any] = {
+            "method": self.monitor.method_name,
+            "update_period_s": float(self.frf_params.update_period_s),
+            "updates": int(values.get("fits", 0)),  # the FRF updates with fits of the modes
+        }
+        for key in ("fits_warm", "fits_from_peak"):  # mode fits by how they started
+            if key in values:
+                out[f"mode_{key}"] = int(values[key])
+        out["batch_messages"] = self.batch_messages
+        out["batch_pipeline_calls"] = self.batch_calls
+        return out
 
 
 def _split_block(out: Any, cuts: NDArray[np.intp], pcuts: NDArray[np.intp]) -> list[Any]:
