@@ -29,6 +29,7 @@ import os
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import argparse
+import json
 import resource
 import subprocess
 import sys
@@ -86,6 +87,14 @@ def peer_mcap(path: Path) -> None:
     with file.open("rb") as f:
         for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
             pass
+
+
+def replay_stages(bag: Path, out: Path) -> dict[str, float]:
+    """bench/replay_stages.py on ``bag`` in a fresh process: seconds per stage."""
+    cmd = [sys.executable, str(REPO / "bench" / "replay_stages.py"), str(bag), str(out)]
+    env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+    return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
 
 
 def maxrss_mb() -> float:
@@ -152,6 +161,7 @@ def main() -> int:
             rows.append((label, seconds, size, t_read, t_parse, t_any, t_mcap, t_replay, c_replay))
         for k in range(args.runs):
             whole.append(whole_process(bags[1][1], d / f"whole_{k}"))
+        stages = replay_stages(bags[1][1], d / "stages") if args.runs else None
     print()
     print(
         f"{'bag':20s}{'length':>8s}{'MB':>7s}{'read':>8s}{'parse':>8s}{'AnyRdr':>8s}"
@@ -188,6 +198,29 @@ def main() -> int:
             f"  best of {len(whole)}: {best[0]:.2f} s wall = {long_s / best[0]:.1f}x real time "
             f"({best[1]:.2f} CPU s); the target 300x is {long_s / 300:.1f} s"
         )
+    if stages:
+        total = stages["total"]
+        print(f"\nwhere the time goes (one more run with clocks on its stages, {total:.2f} s):")
+        parts = [
+            ("imports of the engine (numpy, scipy.optimize/.signal, rosbags)", "imports_engine"),
+            ("imports of the plots (matplotlib)", "imports_plots"),
+            ("reading and parsing the bag", "read"),
+            (f"FRF mode fits ({stages['fit_calls']:.0f} updates, two modes each)", "fits"),
+            ("deflection pipeline", "deflection"),
+            ("writing the output bag", "write"),
+            (
+                "the rest of the pass (FRF estimator, pairing, screening, accumulators)",
+                "rest",
+            ),
+            ("plots", "plots"),
+            ("report, staging, interpreter", "other"),
+        ]
+        inside = sum(stages[k] for k in ("read", "fits", "deflection", "write"))
+        stages["rest"] = stages["stream"] - inside
+        named = sum(stages[k] for _, k in parts if k != "other")
+        stages["other"] = total - named
+        for text, key in parts:
+            print(f"  {text:72s}{stages[key]:6.2f} s {100 * stages[key] / total:4.0f} %")
     return 0
 
 

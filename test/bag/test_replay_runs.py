@@ -85,12 +85,13 @@ def _contents(bag: Path) -> dict[str, list[tuple[int, Any]]]:
     return out
 
 
+@pytest.mark.parametrize("extra", [(), ("align_horizon_s=0.3",)], ids=["default", "horizon"])
 def test_runs_give_the_message_by_message_outputs(
-    faulty_bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    faulty_bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, extra: tuple[str, ...]
 ) -> None:
-    opts = rp.ReplayOptions(
-        overrides=("frf.segment_s=1.0", "monitor.update_period_s=0.5", *GATES_OFF), plots=False
-    )
+    """Also with a pairing horizon shorter than the runs' default span (the runs shorten)."""
+    overrides = ("frf.segment_s=1.0", "monitor.update_period_s=0.5", *GATES_OFF, *extra)
+    opts = rp.ReplayOptions(overrides=overrides, plots=False)
     gathered = rp.replay(faulty_bag, tmp_path / "runs", opts)
     monkeypatch.setattr(rp._Replay, "RUN_SPAN_S", 0.0)  # every message on its own
     single = rp.replay(faulty_bag, tmp_path / "single", opts)

@@ -274,6 +274,9 @@ class _Replay:
         self._run_t0 = 0.0
         self._last_t: dict[str, float] = {}
         self._dt = 1.0 / self.frf_params.frf.sample_rate_hz
+        #: Data time a run spans at most: RUN_SPAN_S, and half the pairing horizon (the forces
+        #: of a run wait in the aligner for its accelerations).
+        self._run_span = min(self.RUN_SPAN_S, 0.5 * float(self.frf_settings["align_horizon_s"]))
         #: Pipeline calls for batch messages and the messages they took (report "processing").
         self.batch_calls = 0
         self.batch_messages = 0
@@ -319,10 +322,22 @@ class _Replay:
         n = blk.t.size
         self._run_n[blk.signal] += n
         self._run_max = max(self._run_max, n)
-        due = self.frf.estimator.samples_to_next_segment
-        span = float(blk.t[-1]) - self._run_t0
-        if max(self._run_n.values()) + 3 * self._run_max >= due or span >= self.RUN_SPAN_S:
+        if self._segment_due() or float(blk.t[-1]) - self._run_t0 >= self._run_span:
             self.flush_runs()
+
+    def _segment_due(self) -> bool:
+        """Whether the run, pushed now, would give the FRF pipeline the rows that complete its
+        next segment (or nearly: two rows early is safe). The run then ends here, so that the
+        segment completes in its last message, as it would message by message. The rows it
+        adds: the samples up to the latest stamp of both signals (the run is clean: at the
+        sample interval, from the last accepted row on); before the first row, a bound."""
+        due = self.frf.estimator.samples_to_next_segment
+        last_row = self.frf.last_t
+        if math.isnan(last_row):
+            return max(self._run_n.values()) + 3 * self._run_max >= due
+        both = min(self._last_t.get("force", -math.inf), self._last_t.get("accel", -math.inf))
+        rows = round((both - last_row) / self._dt) if math.isfinite(both) else 0
+        return rows + 2 >= due
 
     def _gather(self, blk: SignalBlock) -> bool:
         """Whether a batch message may join a run: the FRF method, finite values, stamps at
