@@ -295,3 +295,18 @@ class FrfNodeHarness:
 
         self.spin(cond, timeout)
         return found["st"]
+
+
+def batch_msg(t: Any, left: Any, right: Any) -> Any:
+    """A rosbags Float64MultiArray batch ``t,left,right`` (as a bag stores it)."""
+    import numpy as np
+
+    from wheelset_monitor.bag.io import ARRAY, msg_type
+    from wheelset_monitor.signals.messages import batch_data, fill_batch_layout
+
+    arr = msg_type(ARRAY)(
+        layout=msg_type("std_msgs/msg/MultiArrayLayout")(dim=[], data_offset=0), data=np.empty(0)
+    )
+    fill_batch_layout(arr, len(t), "t,left,right", msg_type("std_msgs/msg/MultiArrayDimension"))
+    arr.data = batch_data(t, left, right)
+    return arr

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from helpers import assert_clean_error, real_bag, run_cli
+from helpers import assert_clean_error, batch_msg, real_bag, run_cli
 
 from wheelset_monitor.bag.io import ARRAY, BagReader, BagWriter, msg_type
 from wheelset_monitor.config.params import WheelsetParams
@@ -17,7 +17,6 @@ from wheelset_monitor.deflection import DeflectionPipeline, batch_labels
 from wheelset_monitor.model.modal import build_model
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
 from wheelset_monitor.monitor.pipeline import FrfMonitorParams, FrfMonitorPipeline
-from wheelset_monitor.signals.messages import batch_data, fill_batch_layout
 
 DURATION = 36.0  # > monitor.min_averaging_s (30 s) + one 4 s segment: verdicts are given
 REPORT_KEYS = {
@@ -251,15 +250,6 @@ def test_wrong_message_types(tmp_path: Path) -> None:
     )
 
 
-def _batch_msg(t: np.ndarray, left: np.ndarray, right: np.ndarray) -> Any:
-    arr = msg_type(ARRAY)(
-        layout=msg_type("std_msgs/msg/MultiArrayLayout")(dim=[], data_offset=0), data=np.empty(0)
-    )
-    fill_batch_layout(arr, t.size, "t,left,right", msg_type("std_msgs/msg/MultiArrayDimension"))
-    arr.data = batch_data(t, left, right)
-    return arr
-
-
 def test_unsorted_and_malformed_messages_are_a_partial_result(tmp_path: Path) -> None:
     """Stamps going backwards inside the bag, a NaN and a malformed batch: rejected, counted,
     the rest processed (exit 0)."""
@@ -277,9 +267,9 @@ def test_unsorted_and_malformed_messages_are_a_partial_result(tmp_path: Path) ->
             if k == 20:
                 q[5, 0] = np.nan
             log = 10**9 * 50 + k * 100_000_000  # log time increases, stamps do not
-            bag.write("/contact_force/batch", log, _batch_msg(t, q[:, 0], q[:, 1]))
-            bag.write("/acceleration/batch", log, _batch_msg(t, a[:, 0], a[:, 1]))
-        bad = _batch_msg(run.t[:3], run.t[:3], run.t[:3])
+            bag.write("/contact_force/batch", log, batch_msg(t, q[:, 0], q[:, 1]))
+            bag.write("/acceleration/batch", log, batch_msg(t, a[:, 0], a[:, 1]))
+        bad = batch_msg(run.t[:3], run.t[:3], run.t[:3])
         bad.layout.dim[0].stride = 7
         bag.write("/contact_force/batch", 10**9 * 70, bad)
     proc = run_cli("replay", path, "-o", tmp_path / "out", "--no-plots", *GATES_OFF_ARGS)

@@ -12,31 +12,21 @@ from typing import Any
 
 import numpy as np
 import pytest
+from helpers import batch_msg
 
 from wheelset_monitor.bag import replay as rp
 from wheelset_monitor.bag.io import (
-    ARRAY,
     BagReader,
     BagWriter,
     iter_signal_blocks,
-    msg_type,
     select_inputs,
 )
 from wheelset_monitor.config.params import WheelsetParams
 from wheelset_monitor.model.modal import build_model
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
-from wheelset_monitor.signals.messages import batch_data, fill_batch_layout, parse_columns
+from wheelset_monitor.signals.messages import parse_columns
 
 GATES_OFF = ("tracker.min_averages=1", "tracker.max_chi2=1e300", "tracker.sigma_floor_factor=0")
-
-
-def _batch_msg(t: np.ndarray, left: np.ndarray, right: np.ndarray) -> Any:
-    arr = msg_type(ARRAY)(
-        layout=msg_type("std_msgs/msg/MultiArrayLayout")(dim=[], data_offset=0), data=np.empty(0)
-    )
-    fill_batch_layout(arr, t.size, "t,left,right", msg_type("std_msgs/msg/MultiArrayDimension"))
-    arr.data = batch_data(t, left, right)
-    return arr
 
 
 @pytest.fixture(scope="module")
@@ -59,10 +49,10 @@ def faulty_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
             if k == 90:
                 a[3, 0] = np.inf
             log = 10**9 * 80 + k * 100_000_000
-            bag.write("/contact_force/batch", log, _batch_msg(t, q[:, 0], q[:, 1]))
-            bag.write("/acceleration/batch", log + 1, _batch_msg(t, a[:, 0], a[:, 1]))
+            bag.write("/contact_force/batch", log, batch_msg(t, q[:, 0], q[:, 1]))
+            bag.write("/acceleration/batch", log + 1, batch_msg(t, a[:, 0], a[:, 1]))
             if k == 110:
-                bad = _batch_msg(t[:3], t[:3], t[:3])
+                bad = batch_msg(t[:3], t[:3], t[:3])
                 bad.layout.dim[0].stride = 7
                 bag.write("/contact_force/batch", log + 2, bad)
     return path

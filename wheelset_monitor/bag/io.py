@@ -236,16 +236,19 @@ class BagReader:
 
     def messages(self, topics: Sequence[str] | None = None) -> Iterator[tuple[str, int, Any]]:
         """(topic, log time [ns], deserialised message) in log-time order."""
-        store = typestore()
         for topic, msgtype, t_ns, raw in self.raw_messages(topics):
-            try:
-                msg = store.deserialize_cdr(raw, msgtype)
-            except Exception as err:
-                raise BagError(
-                    f"bag {self.path}: topic {topic}: message at {t_ns} ns does not "
-                    f"deserialise as {msgtype} ({_describe(err)})"
-                ) from err
-            yield topic, t_ns, msg
+            yield topic, t_ns, self.deserialize(topic, msgtype, t_ns, raw)
+
+    def deserialize(self, topic: str, msgtype: str, t_ns: int, raw: bytes) -> Any:
+        """One message of :meth:`raw_messages`, deserialised (:class:`BagError` if it does
+        not deserialise as ``msgtype``)."""
+        try:
+            return typestore().deserialize_cdr(raw, msgtype)
+        except Exception as err:
+            raise BagError(
+                f"bag {self.path}: topic {topic}: message at {t_ns} ns does not "
+                f"deserialise as {msgtype} ({_describe(err)})"
+            ) from err
 
 
 def _describe(err: BaseException) -> str:
@@ -408,7 +411,6 @@ def iter_signal_blocks(reader: BagReader, inputs: InputTopics) -> Iterator[Signa
     deserialising it (``msg`` None): the same values.
     """
     role_of = inputs.role_of()
-    store = typestore()
     known: dict[str, tuple[int, bytes, np.dtype[np.float64], int, int]] = {}
     for topic, msgtype, t_ns, raw in reader.raw_messages(inputs.topics):
         role = role_of[topic]
@@ -420,13 +422,7 @@ def iter_signal_blocks(reader: BagReader, inputs: InputTopics) -> Iterator[Signa
             rows = np.frombuffer(raw, dtype=dtype, count=n * k, offset=len(prefix)).reshape(n, k)
             yield SignalBlock(signal, "both", topic, t_ns, rows[:, 0], rows[:, 1:3], None)
             continue
-        try:
-            msg = store.deserialize_cdr(raw, msgtype)
-        except Exception as err:
-            raise BagError(
-                f"bag {reader.path}: topic {topic}: message at {t_ns} ns does not "
-                f"deserialise as {msgtype} ({_describe(err)})"
-            ) from err
+        msg = reader.deserialize(topic, msgtype, t_ns, raw)
         try:
             if batch:
                 rows = parse_columns(msg, topic, BATCH_LABELS)  # (N, 3): t, left, right

@@ -379,12 +379,7 @@ class _Replay:
         accels = [b for b in blks if b.signal != "force"]
         fits = 0
         if forces:
-            t = forces[0].t if len(forces) == 1 else np.concatenate([b.t for b in forces])
-            v = (
-                forces[0].values
-                if len(forces) == 1
-                else np.concatenate([b.values for b in forces])
-            )
+            t, v = _joined(forces)
             out = self.deflection.process(t, v[:, 0], v[:, 1])
             self._deflection_run(out, forces, t)
             fits += self.monitor.push("force_left", t, v[:, 0])
@@ -392,12 +387,7 @@ class _Replay:
             self._count("left", t)
             self._count("right", t)
         if accels:
-            t = accels[0].t if len(accels) == 1 else np.concatenate([b.t for b in accels])
-            v = (
-                accels[0].values
-                if len(accels) == 1
-                else np.concatenate([b.values for b in accels])
-            )
+            t, v = _joined(accels)
             fits += self.monitor.push("accel_left", t, v[:, 0])
             fits += self.monitor.push("accel_right", t, v[:, 1])
             self._span(t)
@@ -609,6 +599,13 @@ class _Replay:
         out["batch_messages"] = self.batch_messages
         out["batch_pipeline_calls"] = self.batch_calls
         return out
+
+
+def _joined(blks: list[SignalBlock]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The stamps and values of consecutive blocks of one signal, one after the other."""
+    if len(blks) == 1:
+        return blks[0].t, blks[0].values
+    return np.concatenate([b.t for b in blks]), np.concatenate([b.values for b in blks])
 
 
 def _split_block(out: Any, cuts: NDArray[np.intp], pcuts: NDArray[np.intp]) -> list[Any]:
