@@ -43,8 +43,8 @@ setup(
     entry_points={
         "console_scripts": [
             "wheelset-monitor = wheelset_monitor.cli.main:main",
-            "deflection_node = wheelset_monitor.ros.deflection_node:main",
-            "frf_monitor_node = wheelset_monitor.ros.frf_monitor_node:main",
+            "deflection_node = wheelset_monitor.ros.startup:deflection_node",
+            "frf_monitor_node = wheelset_monitor.ros.startup:frf_monitor_node",
         ],
     },
 )

@@ -79,6 +79,14 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
+    from .startup import signals_held  # before the imports that start threads
+
+    with signals_held() as release:  # a signal during start-up stops at release()
+        return _spin_all(plan, release)
+
+
+def _spin_all(plan: list[tuple[str, list[str]]], release: Any) -> int:
+    """rclpy.init, every wheelset's two nodes on one executor, spin until shut down."""
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
@@ -104,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
                     f"started: namespace {ns}, wheelset {node.get_parameter('wheelset.id').value}"
                 )
         freeze_startup_objects()
+        release()
         executor.spin()
     except WheelsetMonitorError as err:
         print(f"error: {err}", file=sys.stderr)

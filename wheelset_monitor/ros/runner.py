@@ -21,13 +21,14 @@ from typing import TypeVar
 
 import rclpy
 from rclpy.exceptions import NameValidationException, ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from .. import __version__
 from ..config.params import load_parameter_file
 from ..config.schema import Schema
 from ..errors import ParameterError, WheelsetMonitorError
+from .startup import signals_held
 
 __all__ = ["explain_ros_error", "params_files", "run_node", "usage"]
 
@@ -167,6 +168,17 @@ def run_node(
     if user:
         print(f"error: unknown argument {user[0]} (see {prog} --help)", file=sys.stderr)
         return 1
+    with signals_held() as release:
+        return _init_build_spin(factory, argv, started, release)
+
+
+def _init_build_spin(
+    factory: Callable[[], N],
+    argv: list[str],
+    started: Callable[[N], str],
+    release: Callable[[], None],
+) -> int:
+    """rclpy.init, the node, its executor, spin (``release``: deliver SIGINT/SIGTERM now)."""
     try:
         with _stderr_held():
             rclpy.init(args=argv)
@@ -197,8 +209,11 @@ def run_node(
             f"started: namespace {node.get_namespace()}, parameters file {files}, wheelset "
             f"{wheelset}, {started(node)}"
         )
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
         freeze_startup_objects()
-        rclpy.spin(node)
+        release()  # a SIGINT or SIGTERM that came during start-up stops the process here
+        executor.spin()
     except WheelsetMonitorError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1

@@ -1,0 +1,67 @@
+"""Entry points of the node scripts, and SIGINT/SIGTERM held while a process starts.
+
+A node process starts threads long before it spins: numpy's and scipy's BLAS pools at import,
+then the middleware's. A SIGINT or SIGTERM that reaches one of them while the node is being
+built runs rclpy's handler there, which shuts the context down under the publisher or the
+executor being created (an RCLError: "error: cannot create the node ... context is invalid",
+exit 1; or a traceback from a half-built executor's ``__del__``). So the entry points block
+both signals first, before any import that starts a thread (threads inherit the mask), and
+the process unblocks them in its main thread just before it spins: a signal that came during
+start-up is delivered there and stops the process as it stops a running one (exit 0).
+
+No rclpy, numpy or package imports at module level: this module is what the console scripts
+import first.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+from collections.abc import Callable, Iterator
+
+__all__ = [
+    "deflection_node",
+    "frf_monitor_node",
+    "hold_signals",
+    "release_signals",
+    "signals_held",
+]
+
+HELD = (signal.SIGINT, signal.SIGTERM)
+
+
+def hold_signals() -> None:
+    """Block SIGINT and SIGTERM in this thread (and the threads it starts from now on)."""
+    signal.pthread_sigmask(signal.SIG_BLOCK, HELD)
+
+
+def release_signals() -> None:
+    """Unblock SIGINT and SIGTERM in this thread: one that came meanwhile is delivered now."""
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, HELD)
+
+
+@contextlib.contextmanager
+def signals_held() -> Iterator[Callable[[], None]]:
+    """Hold SIGINT and SIGTERM for the block; it gets :func:`release_signals` to call before
+    spinning (it is called at the end of the block in any case)."""
+    hold_signals()
+    try:
+        yield release_signals
+    finally:
+        release_signals()
+
+
+def deflection_node() -> int:
+    """Console script ``deflection_node``."""
+    hold_signals()
+    from .deflection_node import main
+
+    return main()
+
+
+def frf_monitor_node() -> int:
+    """Console script ``frf_monitor_node``."""
+    hold_signals()
+    from .frf_monitor_node import main
+
+    return main()
