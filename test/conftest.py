@@ -11,6 +11,7 @@ that a run on the same domain (a user's fixed ``ROS_DOMAIN_ID``) cannot feed ano
 from __future__ import annotations
 
 import os
+import signal
 import sys
 
 # Before anything imports rclpy: no DDS traffic may leave loopback.
@@ -21,6 +22,13 @@ sys.path.insert(0, os.path.dirname(__file__))
 from helpers import claim_ros_domain
 
 os.environ["ROS_DOMAIN_ID"] = str(claim_ros_domain())
+
+# The tests stop the nodes, play and the other processes they start with SIGINT, as a user's
+# Ctrl-C does. A process started with SIGINT ignored (a background job of a non-interactive
+# shell: `make test &`, `nohup`) hands that on to its children, which then cannot be stopped
+# that way (Python and rclpy keep an inherited SIG_IGN): give the suite's children the default.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 from collections.abc import Iterator
 from typing import Any
