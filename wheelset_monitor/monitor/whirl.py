@@ -332,6 +332,24 @@ def _pair_estimate(
     )
 
 
+def _pair_band(
+    est: FrfEstimate, centre_hz: float, zeta0: float, shape: PairShape, cfg: TrackerConfig
+) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64], tuple[float, float]] | str:
+    """The lines of a pair's fit band about ``centre_hz`` (the mode band widened by the split),
+    their angular frequencies, the background slope over them, and the range the pair's
+    frequencies may take (a quarter of the half-width inside the band); or why there is none."""
+    f = est.freqs_hz
+    s_m = shape.pair.split_hz
+    half = cfg.fit_halfwidth * zeta0 * centre_hz
+    band = (centre_hz - s_m / 2 - half, centre_hz + s_m / 2 + half)
+    sel = np.flatnonzero((f >= band[0]) & (f <= band[1]))
+    if sel.size < cfg.min_points:
+        return f"fit band {band[0]:.2f}-{band[1]:.2f} Hz: {sel.size} lines"
+    w = 2.0 * np.pi * f[sel]
+    slope = (w - 2.0 * np.pi * centre_hz) / (2.0 * np.pi * (half + s_m / 2))
+    return sel, w, slope, (band[0] + 0.25 * half, band[1] - 0.25 * half)
+
+
 def _fit_pair_reference(
     est: FrfEstimate,
     name: str,
@@ -345,14 +363,10 @@ def _fit_pair_reference(
 ) -> WhirlEstimate:
     f = est.freqs_hz
     pair, free_residues = shape.pair, shape.free_residues
-    s_m = pair.split_hz
-    half = cfg.fit_halfwidth * zeta0 * centre_hz
-    band = (centre_hz - s_m / 2 - half, centre_hz + s_m / 2 + half)
-    sel = np.flatnonzero((f >= band[0]) & (f <= band[1]))
-    if sel.size < cfg.min_points:
-        return _failed(
-            name, f"fit band {band[0]:.2f}-{band[1]:.2f} Hz: {sel.size} lines", est, pair
-        )
+    lines = _pair_band(est, centre_hz, zeta0, shape, cfg)
+    if isinstance(lines, str):
+        return _failed(name, lines, est, pair)
+    sel, w, slope, inner = lines
     h, cov, coh, source = _paths(est, sel, force_symmetric)
     if not (np.all(np.isfinite(h)) and np.all(np.isfinite(cov))):
         return _failed(name, "FRF not finite in the fit band", est, pair)
@@ -364,12 +378,8 @@ def _fit_pair_reference(
     except np.linalg.LinAlgError:
         return _failed(name, "FRF error covariance not positive definite", est, pair)
     wmat = np.linalg.inv(chol) * math.sqrt(2.0)
-    w = 2.0 * np.pi * f[sel]
-    wc = 2.0 * np.pi * centre_hz
-    scale_w = 2.0 * np.pi * (half + s_m / 2)
     hw = np.einsum("fqp,fp->fq", wmat, h)
     rhs = np.concatenate([hw.real.reshape(-1), hw.imag.reshape(-1)])
-    slope = (w - wc) / scale_w
     if kernel is not None:
         wj = w[:, None] + 2.0 * np.pi * kernel[0][None, :]
         kj = kernel[1][None, :]
@@ -398,7 +408,6 @@ def _fit_pair_reference(
         sol = np.linalg.solve(normal, np.einsum("ki,k->i", a_mat, rhs))
         return np.asarray(rhs - np.einsum("ki,i->k", a_mat, sol))
 
-    inner = (band[0] + 0.25 * half, band[1] - 0.25 * half)
     x0, lo_b, hi_b, x_scale = shape.start(centre_hz, zeta0, inner)
     if not np.all(lo_b < hi_b):
         return _failed(name, "fit band too narrow for the pair", est, pair)
@@ -551,14 +560,10 @@ def _fit_pair(
     ``zeta0``); ``tols`` the stopping tolerances (default :data:`PAIR_TOLERANCES`)."""
     f = est.freqs_hz
     pair, free_residues = shape.pair, shape.free_residues
-    s_m = pair.split_hz
-    half = cfg.fit_halfwidth * zeta0 * centre_hz
-    band = (centre_hz - s_m / 2 - half, centre_hz + s_m / 2 + half)
-    sel = np.flatnonzero((f >= band[0]) & (f <= band[1]))
-    if sel.size < cfg.min_points:
-        return _failed(
-            name, f"fit band {band[0]:.2f}-{band[1]:.2f} Hz: {sel.size} lines", est, pair
-        )
+    lines = _pair_band(est, centre_hz, zeta0, shape, cfg)
+    if isinstance(lines, str):
+        return _failed(name, lines, est, pair)
+    sel, w, slope, inner = lines
     part = data.sub(sel) if data is not None else None
     if part is None:
         part_or_why = _whitened(est, sel, force_symmetric)
@@ -567,11 +572,6 @@ def _fit_pair(
         part = part_or_why
     h, _, coh, source, wmat, hw, qf, uf = part
     npath = h.shape[1]
-    w = 2.0 * np.pi * f[sel]
-    wc = 2.0 * np.pi * centre_hz
-    scale_w = 2.0 * np.pi * (half + s_m / 2)
-    slope = (w - wc) / scale_w
-    inner = (band[0] + 0.25 * half, band[1] - 0.25 * half)
     x0, lo_b, hi_b, x_scale = shape.start(centre_hz, zeta0, inner)
     if not np.all(lo_b < hi_b):
         return _failed(name, "fit band too narrow for the pair", est, pair)
