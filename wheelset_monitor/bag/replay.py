@@ -269,9 +269,6 @@ class _Replay:
         self.conditions = ConditionSamples()
         #: The run of batch messages being gathered (RUN_SPAN_S).
         self._runs: list[SignalBlock] = []
-        self._run_n = {"force": 0, "accel": 0}
-        self._run_max = 0
-        self._run_t0 = 0.0
         self._last_t: dict[str, float] = {}
         self._dt = 1.0 / self.frf_params.frf.sample_rate_hz
         #: Data time a run spans at most: RUN_SPAN_S, and half the pairing horizon (the forces
@@ -317,12 +314,9 @@ class _Replay:
             self.flush_runs()
             self._push_batches([blk])
             return
-        run = self._runs
-        run.append(blk)
-        n = blk.t.size
-        self._run_n[blk.signal] += n
-        self._run_max = max(self._run_max, n)
-        if self._segment_due() or float(blk.t[-1]) - self._run_t0 >= self._run_span:
+        self._runs.append(blk)
+        span = float(blk.t[-1]) - float(self._runs[0].t[0])
+        if self._segment_due() or span >= self._run_span:
             self.flush_runs()
 
     def _segment_due(self) -> bool:
@@ -334,7 +328,10 @@ class _Replay:
         due = self.frf.estimator.samples_to_next_segment
         last_row = self.frf.last_t
         if math.isnan(last_row):
-            return max(self._run_n.values()) + 3 * self._run_max >= due
+            size = {"force": 0, "accel": 0}
+            for b in self._runs:
+                size[b.signal] += b.t.size
+            return max(size.values()) + 3 * max(b.t.size for b in self._runs) >= due
         both = min(self._last_t.get("force", -math.inf), self._last_t.get("accel", -math.inf))
         rows = round((both - last_row) / self._dt) if math.isfinite(both) else 0
         return rows + 2 >= due
@@ -354,10 +351,7 @@ class _Replay:
         if ok and t.size > 1:
             d = t[1:] - t[:-1]
             ok = lo <= float(d.min()) and float(d.max()) <= hi
-        ok = ok and bool(np.isfinite(blk.values).all())
-        if ok and not self._runs:
-            self._run_t0 = float(t[0])
-        return ok
+        return ok and bool(np.isfinite(blk.values).all())
 
     def flush(self) -> None:
         """Push what is gathered: a run of batch messages, the per-sample messages."""
@@ -368,8 +362,6 @@ class _Replay:
         """Push the gathered run of batch messages (forces, then accelerations)."""
         if self._runs:
             blks, self._runs = self._runs, []
-            self._run_n = {"force": 0, "accel": 0}
-            self._run_max = 0
             self._push_batches(blks)
 
     def _push_batches(self, blks: list[SignalBlock]) -> None:
