@@ -46,6 +46,7 @@ from ..deflection import STATIONS, batch_labels
 from ..deflection.params import SCHEMA as DEFLECTION_SCHEMA
 from ..deflection.params import DeflectionSettings, build_deflection, deflection_settings
 from ..deflection.status import joint_state_rows
+from ..diagnosis.report import attach_diagnosis
 from ..errors import BagError
 from ..monitor.params import SCHEMA as MONITOR_SCHEMA
 from ..monitor.params import MonitorSettings, build_frf_monitor, monitor_settings
@@ -718,6 +719,8 @@ def _run(bag: str | Path, out: Path | None, options: ReplayOptions) -> ReplayRes
     plots: list[Path] = []
     try:
         report = run.report()
+        attach_diagnosis(report, params.wheelset, out if options.plots else None,
+                         run.monitor.active.detector)  # fmt: skip
         if out is not None:
             write_text_atomic(out / "report.json", json.dumps(report, indent=2) + "\n")
             if options.plots:

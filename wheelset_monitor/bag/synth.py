@@ -68,6 +68,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="EI times FACTOR between X0 and X1 [m] (FE model only; default --fe 200)",
     )
     parser.add_argument(
+        "--crack",
+        action="append",
+        default=[],
+        metavar="POS:DEPTH",
+        help="an open crack at POS [m] of depth a/D (repeatable; docs/crack.md): in the "
+        "assumed-modes model, or in the FE reference with --fe N",
+    )
+    parser.add_argument(
         "--shift",
         action="append",
         default=[],
@@ -272,6 +280,15 @@ def build_synth_model(args: argparse.Namespace) -> WheelsetModel:
             ws, youngs_modulus=youngs_modulus_at(ws.youngs_modulus, args.temperature)
         )
     losses = parse_stiffness_loss(args.stiffness_loss)
+    if getattr(args, "crack", None):
+        from ..model.crack import CrackedFiniteElementModel, cracked_model, parse_crack
+
+        cracks = [parse_crack(c, ws.axle_length) for c in args.crack]
+        if losses or args.fe is not None:
+            return CrackedFiniteElementModel(
+                ws, mp, args.fe if args.fe is not None else 200, cracks, losses
+            )
+        return cracked_model(ws, mp, cracks)
     if losses or args.fe is not None:
         from ..model.fe import FiniteElementModel
 

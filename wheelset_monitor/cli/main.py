@@ -29,6 +29,10 @@ VERBS: dict[str, tuple[str, str]] = {
     "run": ("wheelset_monitor.ros.run", "every wheelset's nodes in one process (--namespace ...)"),
     "baseline": ("wheelset_monitor.cli.baseline", "temperature-compensated baseline from reports"),
     "fleet": ("wheelset_monitor.cli.fleet", "every bag x axle on a Dask cluster: table, trends"),
+    "diagnose": (
+        "wheelset_monitor.cli.diagnose",
+        "crack diagnosis of a report: verdict, where and how deep, where to inspect",
+    ),
 }
 
 

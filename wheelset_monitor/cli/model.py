@@ -28,7 +28,15 @@ from ..config.params import (
 from ..errors import ParameterError
 from ..model.modal import WheelsetModel, build_model
 
-__all__ = ["CONVERGED_ELEMENTS", "add_arguments", "load_params", "model_report", "run"]
+__all__ = [
+    "CONVERGED_ELEMENTS",
+    "add_arguments",
+    "crack_map_report",
+    "crack_report",
+    "load_params",
+    "model_report",
+    "run",
+]
 
 #: Most elastic modes ModelParams accepts.
 MAX_ELASTIC_MODES = 200
@@ -93,6 +101,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         help="vehicle speed [m/s]: natural frequencies of the turning wheelset (both whirls of "
         "each mode; docs/rotation.md)",
+    )
+    parser.add_argument(
+        "--crack",
+        metavar="POS:DEPTH",
+        action="append",
+        default=[],
+        help="an open crack at POS [m] of depth DEPTH = a/D (repeatable; docs/crack.md): the "
+        "cracked wheelset's frequencies and their shifts",
+    )
+    parser.add_argument(
+        "--crack-map",
+        action="store_true",
+        help="each mode's shift [%%] against the crack's position for depths 0.1, 0.2, 0.3 "
+        "(the finite-element reference unless --elastic-modes N; with --plot FILE.png)",
     )
     parser.add_argument(
         "--campbell",
@@ -242,8 +264,12 @@ def run(args: argparse.Namespace) -> int:
         )
     speed, vmax = _check_speeds(getattr(args, "speed", None), getattr(args, "campbell", None))
     wheelset, options = load_params(args.params, args.overrides, args.elastic_modes)
+    if getattr(args, "crack_map", False):
+        return run_crack_map(args, wheelset, options)
     model = build_model(wheelset, options, fe_elements=fe, timoshenko=args.timoshenko)
     report = model_report(model, args.fmin, args.fmax)
+    if getattr(args, "crack", None):
+        model, report = crack_report(args, model, report, fe)
     rotor = None
     if speed is not None or vmax is not None:
         from ..model.rotor import RotatingWheelset
@@ -254,6 +280,11 @@ def run(args: argparse.Namespace) -> int:
     if rotor is not None and vmax is not None:
         report["campbell"] = campbell_report(rotor, vmax, args.fmax)
     if args.plot:
+        if getattr(args, "crack", None):
+            raise ParameterError(
+                "--plot with --crack: not drawn (use --crack-map --plot FILE.png for the "
+                "shifts along the axle)"
+            )
         if rotor is not None and vmax is not None:
             plot_campbell(args.plot, report["campbell"], describe_title(report))
         else:
@@ -263,6 +294,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(format_table(model, report))
         print(format_rotation(report))
+        if "shift_percent" in report:
+            print(format_crack(report))
         if args.plot:
             print(f"\nplot written to {args.plot}")
     return 0
@@ -421,3 +454,172 @@ def _plot(
         plot_paper_figures(models, out, max(fmin, 1e-3), fmax)
     except OSError as err:
         raise ParameterError(f"--plot {path}: cannot be written ({err.strerror})") from err
+
+
+# --- cracks (docs/crack.md) -------------------------------------------------------------------
+#: Depths a/D of ``--crack-map``.
+CRACK_MAP_DEPTHS = (0.1, 0.2, 0.3)
+
+
+def crack_report(
+    args: argparse.Namespace, intact: WheelsetModel, intact_report: dict[str, Any], fe: int | None
+) -> tuple[WheelsetModel, dict[str, Any]]:
+    """The cracked model of ``--crack`` items and its report: the keys of :func:`model_report`
+    for the cracked wheelset, plus ``intact_natural_frequencies_hz``, ``shift_percent`` (each
+    listed mode against the intact one) and ``cracks``."""
+    from ..model.crack import cracked_model, parse_crack
+
+    if args.timoshenko:
+        raise ParameterError("--crack: the crack model is Euler-Bernoulli (drop --timoshenko)")
+    ws = intact.wheelset
+    cracks = [parse_crack(text, ws.axle_length) for text in args.crack]
+    model = cracked_model(ws, intact.options, cracks, fe)
+    report = model_report(model, args.fmin, args.fmax)
+    freqs = report["natural_frequencies_hz"]
+    intact_f = [float(f) for f in intact.natural_frequencies_hz[: len(freqs)]]
+    report["intact_natural_frequencies_hz"] = [round(f, 4) for f in intact_f]
+    report["shift_percent"] = [
+        round(100.0 * (float(f) / f0 - 1.0), 5) for f, f0 in zip(freqs, intact_f, strict=False)
+    ]
+    from ..model.crack import crack_compliance
+
+    report["cracks"] = [
+        {
+            "position_m": c.position_m,
+            "depth_ratio": c.depth_ratio,
+            "compliance_rad_per_nm": crack_compliance(
+                c.depth_ratio, ws.axle_diameter, ws.youngs_modulus
+            ),
+        }
+        for c in cracks
+    ]
+    return model, report
+
+
+def format_crack(report: dict[str, Any]) -> str:
+    """The cracked frequencies against the intact ones."""
+    cracks = ", ".join(f"x = {c['position_m']:g} m, a/D = {c['depth_ratio']:g}" for c in report["cracks"])
+    lines = ["", f"cracks: {cracks}", f"{'mode':<8}{'intact [Hz]':>12}{'cracked [Hz]':>14}{'shift [%]':>11}"]
+    for i, (f0, f, sh) in enumerate(
+        zip(report["intact_natural_frequencies_hz"], report["natural_frequencies_hz"],
+            report["shift_percent"], strict=False)  # fmt: skip
+    ):
+        lines.append(f"mode_{i + 1:<3}{f0:>12.3f}{f:>14.3f}{sh:>11.3f}")
+    return "\n".join(lines)
+
+
+def crack_map_report(
+    wheelset: WheelsetParams, options: ModelParams, elastic_modes: int | None
+) -> dict[str, Any]:
+    """``--crack-map``: each mode's shift [%] against the position for the depths of
+    :data:`CRACK_MAP_DEPTHS`; the finite-element reference (the diagnosis's table) or, with
+    ``elastic_modes``, the assumed-modes model with the crack's kink function."""
+    import numpy as np
+
+    from ..model.crack import KinkRitz, crack_compliance
+
+    comp = [crack_compliance(d, wheelset.axle_diameter, wheelset.youngs_modulus)
+            for d in CRACK_MAP_DEPTHS]  # fmt: skip
+    if elastic_modes is None:
+        from ..diagnosis.forward import shift_table
+
+        table = shift_table(wheelset)
+        positions = table.positions_m
+        idx = [int(np.argmin(np.abs(table.depths - d))) for d in CRACK_MAP_DEPTHS]
+        shifts = table.shifts_percent[:, idx, :]  # (np, 3, 2)
+        intact = table.intact_hz
+        info: dict[str, Any] = {"kind": "finite-element", "elements": 60, "beam": "euler-bernoulli"}
+    else:
+        base = build_model(wheelset, options)
+        ritz = KinkRitz(base, modes=base.n_dof)
+        n = max(int(round(wheelset.axle_length / 0.01)), 4)
+        positions = (np.arange(n) + 0.5) * (wheelset.axle_length / n)
+        intact = base.natural_frequencies_hz[:2]
+        shifts = np.stack(
+            [100.0 * (ritz.frequencies_hz(float(x), comp) / intact[None, :] - 1.0) for x in positions]
+        )
+        info = {"kind": "assumed-modes", "elastic_modes": options.elastic_modes}
+    curves = [
+        {
+            "mode": f"mode_{k + 1}",
+            "depth_ratio": d,
+            "shift_percent": [round(float(v), 5) for v in shifts[:, j, k]],
+        }
+        for k in range(2)
+        for j, d in enumerate(CRACK_MAP_DEPTHS)
+    ]
+    return {
+        "crack_map": {
+            "model": info,
+            "intact_natural_frequencies_hz": [round(float(f), 4) for f in intact],
+            "positions_m": [round(float(x), 4) for x in positions],
+            "depths": list(CRACK_MAP_DEPTHS),
+            "curves": curves,
+        }
+    }
+
+
+def run_crack_map(args: argparse.Namespace, wheelset: WheelsetParams, options: ModelParams) -> int:
+    """``model --crack-map [--plot FILE.png] [--json]``."""
+    if args.fe is not None or args.converged or args.timoshenko:
+        raise ParameterError(
+            "--crack-map: uses the finite-element reference of the diagnosis (or --elastic-modes "
+            "N for the assumed-modes model); drop --fe/--converged/--timoshenko"
+        )
+    if getattr(args, "crack", None):
+        raise ParameterError("--crack-map: maps one crack at every position; drop --crack")
+    report = crack_map_report(wheelset, options, args.elastic_modes)
+    cmap = report["crack_map"]
+    if args.plot:
+        out = Path(args.plot)
+        if out.suffix.lower() != ".png":
+            raise ParameterError(f"--plot {args.plot}: expected a .png file name")
+        if not out.parent.is_dir():
+            raise ParameterError(f"--plot {args.plot}: directory {out.parent} does not exist")
+        _plot_crack_map(out, wheelset, cmap)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    xs = cmap["positions_m"]
+    step = max(1, round(0.1 / (xs[1] - xs[0])))
+    head = "".join(f"{c['mode'] + ' ' + format(c['depth_ratio'], 'g'):>13}" for c in cmap["curves"])
+    lines = [
+        f"shift [%] of each mode for an open crack of depth a/D at x ({cmap['model']['kind']}; "
+        f"intact {', '.join(f'{f:.2f}' for f in cmap['intact_natural_frequencies_hz'])} Hz)",
+        f"{'x [m]':>7}{head}",
+    ]
+    for i in range(step // 2, len(xs), step):
+        lines.append(f"{xs[i]:>7.3f}" + "".join(f"{c['shift_percent'][i]:>13.3f}" for c in cmap["curves"]))
+    print("\n".join(lines))
+    if args.plot:
+        print(f"\nplot written to {args.plot}")
+    return 0
+
+
+def _plot_crack_map(out: Path, wheelset: WheelsetParams, cmap: dict[str, Any]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(7.5, 6), sharex=True)
+    for c in cmap["curves"]:
+        ax = axes[0 if c["mode"] == "mode_1" else 1]
+        ax.plot(cmap["positions_m"], c["shift_percent"], label=f"a/D = {c['depth_ratio']:g}")
+    for ax, name in zip(axes, ("mode_1", "mode_2"), strict=True):
+        for x in (wheelset.left_wheel_x, wheelset.right_wheel_x):
+            ax.axvline(x, color="0.5", lw=0.8)
+        if wheelset.gear_mass > 0.0:
+            ax.axvline(wheelset.gear_position, color="0.5", lw=0.8, ls="--")
+        ax.set_ylabel(f"{name} shift [%]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[1].set_xlabel("crack position x [m] (wheels: solid lines, gear: dashed)")
+    axes[0].set_title(f"open crack: frequency shift against position ({cmap['model']['kind']})")
+    fig.tight_layout()
+    try:
+        fig.savefig(out, dpi=110)
+    except OSError as err:
+        raise ParameterError(f"--plot {out}: cannot be written ({err.strerror})") from err
+    finally:
+        plt.close(fig)

@@ -74,6 +74,7 @@ MAX_DEPTH_RATIO = 0.5
 # Gauss-Legendre rules on [0, 1] for the compliance's double integral.
 _GX, _GW = np.polynomial.legendre.leggauss(48)
 _GX, _GW = 0.5 * (_GX + 1.0), 0.5 * _GW
+_G6X, _G6W = np.polynomial.legendre.leggauss(6)
 
 
 @dataclass(frozen=True)
@@ -438,22 +439,31 @@ class KinkRitz:
             else np.linspace(0.0, ws.axle_length, 65)
         )
 
-    def _kink_mass(
-        self, xc: float
-    ) -> tuple[NDArray[np.float64], float]:
-        """(a, mu) of the kink at ``xc`` (see the class docstring)."""
-        ws = self.model.wheelset
-        pts = np.unique(np.concatenate([self._nodes[self._nodes > xc], [xc, ws.axle_length]]))
-        pts = pts[pts >= xc]
-        gx, gw = np.polynomial.legendre.leggauss(6)
+    @cached_property
+    def _quadrature(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Gauss points and weights on every piece between break points, and the modes there."""
+        pts = np.unique(np.concatenate([self._nodes, [0.0, self.model.wheelset.axle_length]]))
         a0, b0 = pts[:-1, None], pts[1:, None]
-        xq = (a0 + (b0 - a0) * 0.5 * (gx[None, :] + 1.0)).reshape(-1)
-        wq = ((b0 - a0) * 0.5 * gw[None, :]).reshape(-1)
-        g = xq - xc
-        rows = self.model.output_rows(xq, 0) @ self._phi  # (nq, n)
+        xq = (a0 + (b0 - a0) * 0.5 * (_G6X[None, :] + 1.0)).reshape(-1)
+        wq = ((b0 - a0) * 0.5 * _G6W[None, :]).reshape(-1)
+        return xq, wq, self.model.output_rows(xq, 0) @ self._phi
+
+    def _kink_mass(self, xc: float) -> tuple[NDArray[np.float64], float]:
+        """(a, mu) of the kink at ``xc`` (see the class docstring): exact quadrature on the
+        pieces right of the piece holding ``xc`` and on that piece's part right of ``xc``."""
+        ws = self.model.wheelset
+        xq, wq, rows = self._quadrature
+        nodes = self._nodes
+        right = nodes[nodes > xc]
+        nxt = float(right[0]) if right.size else ws.axle_length
+        full = xq >= nxt
+        xp = xc + (nxt - xc) * 0.5 * (_G6X + 1.0)
+        wp = (nxt - xc) * 0.5 * _G6W
+        rp = self.model.output_rows(xp, 0) @ self._phi
+        g, gp = xq[full] - xc, xp - xc
         mbar = ws.mass_per_length
-        a = mbar * (wq * g) @ rows
-        mu = mbar * float(np.sum(wq * g * g))
+        a = mbar * ((wq[full] * g) @ rows[full] + (wp * gp) @ rp)
+        mu = mbar * float(np.sum(wq[full] * g * g) + np.sum(wp * gp * gp))
         tol = 1e-9 * ws.axle_length
         for xk, mk, jk in ws.bodies():
             if xk < xc - tol:
