@@ -38,7 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _conditions(report: Mapping[str, Any]) -> tuple[float | None, float | None]:
     """The report's mean temperature [deg C] and speed [m/s] over its modes (None if absent)."""
-    temps, speeds = [], []
+    temps: list[float] = []
+    speeds: list[float] = []
     for m in report.get("modes", []) if isinstance(report.get("modes"), list) else []:
         if isinstance(m, Mapping):
             for key, acc in (("temperature_c", temps), ("speed_mps", speeds)):

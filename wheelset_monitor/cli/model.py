@@ -498,11 +498,21 @@ def crack_report(
 
 def format_crack(report: dict[str, Any]) -> str:
     """The cracked frequencies against the intact ones."""
-    cracks = ", ".join(f"x = {c['position_m']:g} m, a/D = {c['depth_ratio']:g}" for c in report["cracks"])
-    lines = ["", f"cracks: {cracks}", f"{'mode':<8}{'intact [Hz]':>12}{'cracked [Hz]':>14}{'shift [%]':>11}"]
+    cracks = ", ".join(
+        f"x = {c['position_m']:g} m, a/D = {c['depth_ratio']:g}" for c in report["cracks"]
+    )
+    lines = [
+        "",
+        f"cracks: {cracks}",
+        f"{'mode':<8}{'intact [Hz]':>12}{'cracked [Hz]':>14}{'shift [%]':>11}",
+    ]
     for i, (f0, f, sh) in enumerate(
-        zip(report["intact_natural_frequencies_hz"], report["natural_frequencies_hz"],
-            report["shift_percent"], strict=False)  # fmt: skip
+        zip(
+            report["intact_natural_frequencies_hz"],
+            report["natural_frequencies_hz"],
+            report["shift_percent"],
+            strict=False,
+        )
     ):
         lines.append(f"mode_{i + 1:<3}{f0:>12.3f}{f:>14.3f}{sh:>11.3f}")
     return "\n".join(lines)
@@ -528,15 +538,22 @@ def crack_map_report(
         idx = [int(np.argmin(np.abs(table.depths - d))) for d in CRACK_MAP_DEPTHS]
         shifts = table.shifts_percent[:, idx, :]  # (np, 3, 2)
         intact = table.intact_hz
-        info: dict[str, Any] = {"kind": "finite-element", "elements": 60, "beam": "euler-bernoulli"}
+        info: dict[str, Any] = {
+            "kind": "finite-element",
+            "elements": 60,
+            "beam": "euler-bernoulli",
+        }
     else:
         base = build_model(wheelset, options)
         ritz = KinkRitz(base, modes=base.n_dof)
-        n = max(int(round(wheelset.axle_length / 0.01)), 4)
-        positions = (np.arange(n) + 0.5) * (wheelset.axle_length / n)
+        n = max(round(wheelset.axle_length / 0.01), 4)
+        positions = np.asarray((np.arange(n) + 0.5) * (wheelset.axle_length / n), float)
         intact = base.natural_frequencies_hz[:2]
         shifts = np.stack(
-            [100.0 * (ritz.frequencies_hz(float(x), comp) / intact[None, :] - 1.0) for x in positions]
+            [
+                100.0 * (ritz.frequencies_hz(float(x), comp) / intact[None, :] - 1.0)
+                for x in positions
+            ]
         )
         info = {"kind": "assumed-modes", "elastic_modes": options.elastic_modes}
     curves = [
@@ -582,14 +599,18 @@ def run_crack_map(args: argparse.Namespace, wheelset: WheelsetParams, options: M
         return 0
     xs = cmap["positions_m"]
     step = max(1, round(0.1 / (xs[1] - xs[0])))
-    head = "".join(f"{c['mode'] + ' ' + format(c['depth_ratio'], 'g'):>13}" for c in cmap["curves"])
+    head = "".join(
+        f"{c['mode'] + ' ' + format(c['depth_ratio'], 'g'):>13}" for c in cmap["curves"]
+    )
     lines = [
         f"shift [%] of each mode for an open crack of depth a/D at x ({cmap['model']['kind']}; "
         f"intact {', '.join(f'{f:.2f}' for f in cmap['intact_natural_frequencies_hz'])} Hz)",
         f"{'x [m]':>7}{head}",
     ]
     for i in range(step // 2, len(xs), step):
-        lines.append(f"{xs[i]:>7.3f}" + "".join(f"{c['shift_percent'][i]:>13.3f}" for c in cmap["curves"]))
+        lines.append(
+            f"{xs[i]:>7.3f}" + "".join(f"{c['shift_percent'][i]:>13.3f}" for c in cmap["curves"])
+        )
     print("\n".join(lines))
     if args.plot:
         print(f"\nplot written to {args.plot}")

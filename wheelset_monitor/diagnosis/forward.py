@@ -60,10 +60,10 @@ def _shift_table(
     wheelset: WheelsetParams, position_step_m: float, depth_step: float, elements: int
 ) -> ShiftTable:
     length = wheelset.axle_length
-    n = max(int(round(length / position_step_m)), 4)
-    positions = (np.arange(n) + 0.5) * (length / n)
+    n = max(round(length / position_step_m), 4)
+    positions = np.asarray((np.arange(n) + 0.5) * (length / n), dtype=np.float64)
     depths = np.arange(depth_step, 0.45 + 1e-9, depth_step)
-    depths = depths[depths < MAX_DEPTH_RATIO]
+    depths = np.asarray(depths[depths < MAX_DEPTH_RATIO], dtype=np.float64)
     base = FiniteElementModel(wheelset, elements=elements)
     ritz = KinkRitz(base, modes=16)
     intact = base.natural_frequencies_hz[:2]

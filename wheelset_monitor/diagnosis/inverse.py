@@ -138,7 +138,11 @@ class Diagnosis:
                 ],
             },
             "shifts": [
-                {"name": s.name, "shift_percent": s.shift_percent, "sigma_percent": s.sigma_percent}
+                {
+                    "name": s.name,
+                    "shift_percent": s.shift_percent,
+                    "sigma_percent": s.sigma_percent,
+                }
                 for s in self.shifts
             ],
             "ambiguity": self.ambiguity,
@@ -184,7 +188,8 @@ def _fmt_shifts(shifts: Sequence[ModeShift]) -> str:
     parts = []
     for s in shifts:
         if s.available:
-            assert s.shift_percent is not None and s.sigma_percent is not None
+            assert s.shift_percent is not None
+            assert s.sigma_percent is not None
             z = s.shift_percent / s.sigma_percent
             parts.append(f"{s.name} {s.shift_percent:+.2f} % ({z:+.1f} sigma)")
         else:
@@ -208,11 +213,14 @@ def diagnose(
     by = {s.name: s for s in shifts}
     modes = tuple(by.get(n, ModeShift(n, None, None)) for n in MODES)
     sig = np.array([s.sigma_percent if s.available else math.nan for s in modes], float)
-    every = max(int(round(0.05 / table.position_step_m)), 1)
+    every = max(round(0.05 / table.position_step_m), 1)
     det_x, det_d = (
         _detectable(table, sig, cfg, every)
         if np.all(np.isfinite(sig))
-        else (table.positions_m[every // 2 :: every], np.full(table.positions_m[every // 2 :: every].size, np.nan))
+        else (
+            table.positions_m[every // 2 :: every],
+            np.full(table.positions_m[every // 2 :: every].size, np.nan),
+        )
     )
     text = _fmt_shifts(modes)
 
@@ -287,14 +295,16 @@ def diagnose(
         )
     ambiguity = _mirror(table, candidates)
     first = candidates[0]
+    mm = 1000 * first.depth_ratio * table.wheelset.axle_diameter
     depth = (
         f"about {first.depth_ratio:.2f} D deep ({first.depth_interval[0]:.2f}-"
-        f"{first.depth_interval[1]:.2f} D, {1000 * first.depth_ratio * table.wheelset.axle_diameter:.0f} mm)"
+        f"{first.depth_interval[1]:.2f} D, {mm:.0f} mm)"
     )
     if ambiguity is not None:
         second = candidates[1]
         reason = (
-            f"The shifts ({text}) fit an open crack {depth} either at x = {first.position_m:.2f} m "
+            f"The shifts ({text}) fit an open crack {depth} either at "
+            f"x = {first.position_m:.2f} m "
             f"({first.region}) or at its mirror image x = {second.position_m:.2f} m "
             f"({second.region}), which the two modes cannot tell apart (probability "
             f"{first.probability:.2f} / {second.probability:.2f}): inspect both ultrasonically, "
@@ -302,8 +312,10 @@ def diagnose(
         )
     else:
         others = (
-            f"; other candidates: "
-            + ", ".join(f"x = {c.position_m:.2f} m (p {c.probability:.2f})" for c in candidates[1:3])
+            "; other candidates: "
+            + ", ".join(
+                f"x = {c.position_m:.2f} m (p {c.probability:.2f})" for c in candidates[1:3]
+            )
             if len(candidates) > 1
             else ""
         )

@@ -49,7 +49,9 @@ def plot_diagnosis(diag: Diagnosis, table: ShiftTable, path: str | Path) -> Path
         )  # fmt: skip
     ax0.set_ylim(-1.2, 1.0)
     ax0.set_yticks([])
-    title = f"{ws.id}: {diag.verdict}" + (f" ({diag.ambiguity} ambiguity)" if diag.ambiguity else "")
+    title = f"{ws.id}: {diag.verdict}" + (
+        f" ({diag.ambiguity} ambiguity)" if diag.ambiguity else ""
+    )
     ax0.set_title(title, fontsize=10)
     if diag.candidates:
         ax0.legend(fontsize=7, loc="upper right")

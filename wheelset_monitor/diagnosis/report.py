@@ -21,7 +21,14 @@ from ..errors import InputError
 from .forward import MODES, shift_table
 from .inverse import Diagnosis, DiagnosisConfig, ModeShift, diagnose
 
-__all__ = ["attach_diagnosis", "diagnose_report", "has_baseline", "shifts_from_report"]
+__all__ = [
+    "attach_diagnosis",
+    "diagnose_report",
+    "has_baseline",
+    "monitor_diagnosis",
+    "shifts_from_report",
+    "status_values",
+]
 
 
 def _num(value: Any) -> float | None:
@@ -36,7 +43,9 @@ def _modes(report: Mapping[str, Any], what: str) -> dict[str, Mapping[str, Any]]
     if not isinstance(modes, list):
         raise InputError(f"{what}: field 'modes' missing or not a list")
     return {
-        str(m["name"]): m for m in modes if isinstance(m, Mapping) and isinstance(m.get("name"), str)
+        str(m["name"]): m
+        for m in modes
+        if isinstance(m, Mapping) and isinstance(m.get("name"), str)
     }
 
 
@@ -69,7 +78,9 @@ def shifts_from_report(
         else:
             fb_v = _num(m.get("baseline_hz"))
             if fb_v is None or fb_v <= 0:
-                raise InputError(f"{what}: modes[{name}].baseline_hz invalid: {m.get('baseline_hz')!r}")
+                raise InputError(
+                    f"{what}: modes[{name}].baseline_hz invalid: {m.get('baseline_hz')!r}"
+                )
             fb, sb = fb_v, _num(m.get("baseline_sigma_hz")) or 0.0
         if f is None or s is None:
             out.append(ModeShift(name, None, None))
@@ -121,3 +132,36 @@ def attach_diagnosis(
 
         plot_diagnosis(diag, shift_table(wheelset), out_dir / "diagnosis.png")
     return diag
+
+
+def monitor_diagnosis(monitor: Any, wheelset: WheelsetParams) -> Diagnosis | None:
+    """The diagnosis of a live :class:`~wheelset_monitor.monitor.status.FrfMonitor` (its
+    reporting method's modes against its detector's baselines), None without a measured
+    baseline or before both modes have a verdict."""
+    modes = monitor.report_modes()
+    report = {"modes": modes}
+    if not has_baseline(report):
+        return None
+    if any(
+        m.get("status") not in ("OK", "WARN", "ERROR") for m in modes if m.get("name") in MODES
+    ):
+        return None
+    return attach_diagnosis(report, wheelset, None, monitor.active.detector)
+
+
+def status_values(diag: Diagnosis) -> dict[str, str]:
+    """The KeyValues of the ``diagnosis`` status: ``verdict``, ``ambiguity``, per candidate
+    ``candidate_<i>_position_m``, ``_position_interval_m`` ("lo,hi"), ``_depth_ratio``,
+    ``_depth_interval``, ``_probability``, ``_region``, and ``min_detectable_depth_ratio``."""
+    vals = {"verdict": diag.verdict, "ambiguity": diag.ambiguity or ""}
+    for i, c in enumerate(diag.candidates[:3], 1):
+        p = f"candidate_{i}_"
+        vals[p + "position_m"] = f"{c.position_m:.3f}"
+        vals[p + "position_interval_m"] = ",".join(f"{v:.3f}" for v in c.position_interval_m)
+        vals[p + "depth_ratio"] = f"{c.depth_ratio:.4f}"
+        vals[p + "depth_interval"] = ",".join(f"{v:.4f}" for v in c.depth_interval)
+        vals[p + "probability"] = f"{c.probability:.4f}"
+        vals[p + "region"] = c.region
+    d = [float(v) for v in diag.detectable_depths if math.isfinite(v)]
+    vals["min_detectable_depth_ratio"] = f"{min(d):.4f}" if d else "nan"
+    return vals

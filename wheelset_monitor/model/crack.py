@@ -15,7 +15,8 @@ for any s). With the stress at the strip's edge sigma = 4 M sqrt(R^2 - xi^2) / (
 K_I = sigma sqrt(pi alpha) F(alpha / h) and the strain energy release (1 - nu^2) K_I^2 / E
 (plane strain), the added rotation is theta = c M with
 
-    c = 32 (1 - nu^2) / (pi E R^3) * int_{-b}^{b} (1 - xi^2) int_0^{alpha(xi)} alpha F^2(alpha / h) dalpha dxi
+    c = 32 (1 - nu^2) / (pi E R^3)
+        * int_{-b}^{b} (1 - xi^2) int_0^{alpha(xi)} alpha F^2(alpha / h) dalpha dxi
 
 (lengths over R: alpha(xi) = sqrt(1 - xi^2) - (1 - 2 a/D), h = 2 sqrt(1 - xi^2),
 b = sqrt(1 - (1 - 2 a/D)^2)); nu = 0.3 (:data:`POISSON_RATIO`). For a shallow crack
@@ -36,6 +37,7 @@ Models with cracks:
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -163,7 +165,9 @@ def shallow_crack_compliance(
     F -> 1.122, the crack's front a parabola, c -> scale 1.122^2 (8 sqrt 2 / 15) (2 a/D)^{5/2}."""
     r = 0.5 * float(diameter)
     scale = 32.0 * (1.0 - poisson**2) / (math.pi * float(youngs_modulus) * r**3)
-    return scale * 1.122**2 * 8.0 * math.sqrt(2.0) / 15.0 * (2.0 * float(depth_ratio)) ** 2.5
+    return float(
+        scale * 1.122**2 * 8.0 * math.sqrt(2.0) / 15.0 * (2.0 * float(depth_ratio)) ** 2.5
+    )
 
 
 def _cracks(cracks: Iterable[Crack | Sequence[float]], length: float) -> tuple[Crack, ...]:
@@ -173,11 +177,13 @@ def _cracks(cracks: Iterable[Crack | Sequence[float]], length: float) -> tuple[C
             try:
                 x, d = (float(v) for v in c)
             except (TypeError, ValueError):
-                raise ParameterError(f"crack[{i}]: expected (position, depth), got {c!r}") from None
+                raise ParameterError(
+                    f"crack[{i}]: expected (position, depth), got {c!r}"
+                ) from None
             c = Crack(x, d)
         out.append(c.check(length, f"crack[{i}]"))
     xs = sorted(c.position_m for c in out)
-    if any(b - a < 1e-6 * length for a, b in zip(xs[:-1], xs[1:], strict=True)):
+    if any(b - a < 1e-6 * length for a, b in itertools.pairwise(xs)):
         raise ParameterError(f"cracks: two at the same position ({xs})")
     return tuple(sorted(out, key=lambda c: c.position_m))
 
@@ -185,7 +191,10 @@ def _cracks(cracks: Iterable[Crack | Sequence[float]], length: float) -> tuple[C
 def _spring_stiffness(ws: WheelsetParams, cracks: Sequence[Crack]) -> NDArray[np.float64]:
     """1 / c [N m / rad] of each crack."""
     return np.array(
-        [1.0 / crack_compliance(c.depth_ratio, ws.axle_diameter, ws.youngs_modulus) for c in cracks]
+        [
+            1.0 / crack_compliance(c.depth_ratio, ws.axle_diameter, ws.youngs_modulus)
+            for c in cracks
+        ]
     )
 
 
@@ -222,7 +231,9 @@ class CrackedFiniteElementModel(FiniteElementModel):
     ) -> None:
         #: The cracks, by position.
         self.cracks = _cracks(cracks, wheelset.axle_length)
-        super().__init__(wheelset, model, elements, timoshenko=False, stiffness_loss=stiffness_loss)
+        super().__init__(
+            wheelset, model, elements, timoshenko=False, stiffness_loss=stiffness_loss
+        )
         #: Node index of each crack.
         self.crack_nodes = np.array([self.node_index(c.position_m) for c in self.cracks], int)
         #: Rotational stiffness 1 / c [N m / rad] of each crack.
@@ -315,7 +326,9 @@ class CrackedFiniteElementModel(FiniteElementModel):
             rows[:, col] -= moved
         return rows
 
-    def _right_half(self, xs: NDArray[np.float64], node: int, derivative: int) -> NDArray[np.float64]:
+    def _right_half(
+        self, xs: NDArray[np.float64], node: int, derivative: int
+    ) -> NDArray[np.float64]:
         """The psi_i entry of half the right element's row at its left node (``xs`` there)."""
         from .fe import _shape_functions
 
@@ -364,7 +377,7 @@ class CrackedAssumedModesModel(AssumedModesModel):
             pts = np.array([c.position_m for c in self.cracks] + [length])
             gx, gw = np.polynomial.legendre.leggauss(96)
             xs_l, ws_l = [], []
-            for a, b in zip(pts[:-1], pts[1:], strict=True):
+            for a, b in itertools.pairwise(pts):
                 xs_l.append(a + (b - a) * 0.5 * (gx + 1.0))
                 ws_l.append((b - a) * 0.5 * gw)
             xq, wq = np.concatenate(xs_l), np.concatenate(ws_l)

@@ -29,6 +29,7 @@ from ..monitor.params import SCHEMA, MonitorSettings, build_frf_monitor, monitor
 from ..monitor.state import StateFile
 from ..monitor.status import CHANNELS, FRF_LABELS
 from ..signals import fill_batch_layout, parse_batch, stamp_to_seconds, to_float64_sequence
+from ..status import OK, STALE, WARN, Status
 from .common import diagnostic_array, signal_qos
 from .parameters import NodeParameters
 from .runner import run_node
@@ -169,6 +170,7 @@ class FrfMonitorNode(Node):
     def _publish_diagnostics(self) -> None:
         now = self.get_clock().now()
         statuses = self.monitor.statuses(now.nanoseconds * 1e-9)
+        statuses += diagnosis_status(self.monitor, self.params.current.wheelset, statuses)
         fq, hw = self.get_fully_qualified_name(), self.params.current.wheelset.id
         self.pub_diag.publish(diagnostic_array(statuses, fq, hw, now.to_msg()))
 
@@ -182,6 +184,27 @@ class FrfMonitorNode(Node):
         fill_batch_layout(msg, data.shape[0], FRF_LABELS)
         msg.data = to_float64_sequence(data.reshape(-1))
         self.pub_frf.publish(msg)
+
+
+def diagnosis_status(monitor: Any, wheelset: Any, statuses: Sequence[Status]) -> list[Status]:
+    """The ``diagnosis`` status (docs/crack.md) from the core's diagnosis of the monitor, as a
+    list of none (no measured baseline) or one: STALE while a mode has no verdict or is stale,
+    else OK for no_change, the modes' worst level for crack, WARN for not_a_crack and
+    undetermined."""
+    from ..diagnosis.report import monitor_diagnosis, status_values
+
+    modes = {s.name: s.level for s in statuses if s.name in ("mode_1", "mode_2")}
+    diag = monitor_diagnosis(monitor, wheelset)
+    if diag is None:
+        if any(b.source != "model" for b in monitor.active.detector.baselines.values()):
+            return [
+                Status.of("diagnosis", STALE, "no diagnosis: waiting for both modes' verdicts")
+            ]
+        return []
+    if any(level == STALE for level in modes.values()) or len(modes) < 2:
+        return [Status.of("diagnosis", STALE, f"stale: {diag.reason}", status_values(diag))]
+    level = {"no_change": OK, "crack": max(WARN, *modes.values())}.get(diag.verdict, WARN)
+    return [Status.of("diagnosis", level, diag.reason, status_values(diag))]
 
 
 def main(args: Sequence[str] | None = None) -> int:
