@@ -52,7 +52,7 @@ def test_compliance_against_an_independent_integration():
         b = math.sqrt(1 - e * e)
         val, _ = dblquad(
             lambda al, xi: (1 - xi * xi) * al * f_tada(al / (2 * math.sqrt(1 - xi * xi))) ** 2,
-            -b, b, 0.0, lambda xi: math.sqrt(1 - xi * xi) - e,
+            -b, b, 0.0, lambda xi, e=e: math.sqrt(1 - xi * xi) - e,
             epsabs=1e-13, epsrel=1e-10,
         )  # fmt: skip
         assert dimensionless_compliance(d) == pytest.approx(val, rel=1e-6)
