@@ -231,9 +231,9 @@ def diagnose(
     if missing:
         return result(
             "undetermined",
-            f"No usable shift of {' and '.join(missing)} (no estimate, or no measured "
-            f"baseline): a crack cannot be located from {text}; repeat the run with both modes "
-            "estimated against a commissioning baseline before deciding.",
+            f"No usable shift of {' and '.join(missing)} (no estimate or no verdict yet, or no "
+            f"measured baseline): a crack cannot be located from {text}; repeat the run with "
+            "both modes estimated against a commissioning baseline before deciding.",
         )
     s = np.array([m.shift_percent for m in modes], float)
     z = s / sig

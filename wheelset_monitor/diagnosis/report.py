@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -65,7 +66,8 @@ def shifts_from_report(
 ) -> list[ModeShift]:
     """The shifts of mode_1 and mode_2: against ``baselines`` ({name: (frequency [Hz], sigma
     [Hz])}) if given, else against the report's own ``baseline_hz`` (and
-    ``baseline_sigma_hz``, 0 when absent). A mode without an estimate gives None values."""
+    ``baseline_sigma_hz``, 0 when absent). A mode without an estimate or without a verdict
+    (status STALE) gives None values: no diagnosis rests on it."""
     by = _modes(report, what)
     out: list[ModeShift] = []
     for name in MODES:
@@ -82,7 +84,7 @@ def shifts_from_report(
                     f"{what}: modes[{name}].baseline_hz invalid: {m.get('baseline_hz')!r}"
                 )
             fb, sb = fb_v, _num(m.get("baseline_sigma_hz")) or 0.0
-        if f is None or s is None:
+        if f is None or s is None or m.get("status") == "STALE":  # no estimate, no verdict
             out.append(ModeShift(name, None, None))
             continue
         out.append(ModeShift(name, 100.0 * (f - fb) / fb, 100.0 * math.hypot(s, sb) / fb))
@@ -97,7 +99,15 @@ def diagnose_report(
     what: str = "report",
 ) -> Diagnosis:
     """The diagnosis of ``report`` for ``wheelset`` (see :func:`shifts_from_report`)."""
-    shifts = shifts_from_report(report, baselines, what)
+    shifts = tuple(shifts_from_report(report, baselines, what))
+    return _diagnose(shifts, wheelset, config if config is not None else DiagnosisConfig())
+
+
+@lru_cache(maxsize=32)
+def _diagnose(
+    shifts: tuple[ModeShift, ...], wheelset: WheelsetParams, config: DiagnosisConfig
+) -> Diagnosis:
+    """:func:`diagnose` of the same inputs once (the node asks every diagnostics period)."""
     return diagnose(shifts, shift_table(wheelset), config)
 
 

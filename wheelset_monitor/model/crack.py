@@ -87,17 +87,15 @@ class Crack:
     depth_ratio: float
 
     def check(self, length: float, what: str = "crack") -> Crack:
-        """This crack, validated against the axle length ``length`` [m]."""
+        """This crack, validated against the axle length ``length`` [m]; errors name ``what``."""
         x, d = float(self.position_m), float(self.depth_ratio)
         if not (math.isfinite(x) and 0.0 < x < length):
             raise ParameterError(
-                f"{what} {self.position_m!r}:{self.depth_ratio!r}: position must lie inside the "
-                f"axle (0 < x < {length} m)"
+                f"{what}: position {x:g} m must lie inside the axle (0 < x < {length:g} m)"
             )
         if not (math.isfinite(d) and 0.0 < d < MAX_DEPTH_RATIO):
             raise ParameterError(
-                f"{what} {self.position_m!r}:{self.depth_ratio!r}: depth ratio a/D must be in "
-                f"(0, {MAX_DEPTH_RATIO})"
+                f"{what}: depth ratio a/D = {d:g} must be in (0, {MAX_DEPTH_RATIO:g})"
             )
         return Crack(x, d)
 
@@ -113,7 +111,7 @@ def parse_crack(text: str, length: float, what: str = "--crack") -> Crack:
         raise ParameterError(
             f"{what} {text!r}: expected POS:DEPTH (position [m] along the axle, depth a/D)"
         ) from None
-    return crack.check(length, f"{what}")
+    return crack.check(length, f"{what} {text!r}")
 
 
 def tada_bending_factor(s: ArrayLike) -> NDArray[np.float64]:
@@ -181,7 +179,7 @@ def _cracks(cracks: Iterable[Crack | Sequence[float]], length: float) -> tuple[C
                     f"crack[{i}]: expected (position, depth), got {c!r}"
                 ) from None
             c = Crack(x, d)
-        out.append(c.check(length, f"crack[{i}]"))
+        out.append(c.check(length, f"crack[{i}] ({c.position_m!r}, {c.depth_ratio!r})"))
     xs = sorted(c.position_m for c in out)
     if any(b - a < 1e-6 * length for a, b in itertools.pairwise(xs)):
         raise ParameterError(f"cracks: two at the same position ({xs})")
