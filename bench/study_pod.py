@@ -140,7 +140,18 @@ def main() -> int:
     ap.add_argument("--speeds", default="0,100", help="km/h")
     ap.add_argument("--json", metavar="FILE")
     ap.add_argument("--plot", metavar="FILE.png")
+    ap.add_argument(
+        "--from-json", metavar="FILE", help="only print the tables (and --plot) of FILE"
+    )
     args = ap.parse_args()
+    if args.from_json:
+        done = json.loads(Path(args.from_json).read_text())
+        if args.plot:
+            plot(done, Path(args.plot))
+        print(table_md(done))
+        print()
+        print(pod_md(done))
+        return 0
     table = shift_table(WS)
     true_hz = FiniteElementModel(WS, elements=ELEMENTS).natural_frequencies_hz[:2]
     idx = {k: int(np.argmin(np.abs(table.positions_m - x))) for k, x in LOCATIONS.items()}
@@ -214,6 +225,8 @@ def main() -> int:
     if args.plot:
         plot(out, Path(args.plot))
     print(table_md(out))
+    print()
+    print(pod_md(out))
     return 0
 
 
@@ -239,20 +252,54 @@ def summary_line(c: dict[str, Any]) -> str:
 
 
 def table_md(out: dict[str, Any]) -> str:
+    """Per configuration: the measured statistics, the false alarms, the depth at 90 % POD."""
     lines = [
-        "| method | record | speed | sigma_emp mode_1/2 [%] | sigma_rep/sigma_emp | "
-        "false alarms (pairs) | a/D at POD 90 % WARN: wheel / gear / mid | ERROR |",
-        "|---|---|---|---|---|---|---|---|",
+        "| method | record | speed | seeds | sigma_emp mode_1 / mode_2 [%] | sigma_rep / "
+        "sigma_emp | bias [%] | false alarms: pairs (predicted rate) | a/D at 90 % WARN: "
+        "wheel / gear / mid | a/D at 90 % ERROR | cracked runs flagged (expected) | shift "
+        "residual rms [sigma] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in out["configs"]:
-        se, sr = c["sigma_emp_percent"], c["sigma_rep_percent"]
+        se, sr, b = c["sigma_emp_percent"], c["sigma_rep_percent"], c["bias_percent"]
         warn = " / ".join(f"{d_at(c['pod'][k]['WARN'], 0.9) or '>0.3'}" for k in LOCATIONS)
         err = " / ".join(f"{d_at(c['pod'][k]['ERROR'], 0.9) or '>0.3'}" for k in LOCATIONS)
+        done = [ch for ch in c["checks"] if "status" in ch]
+        flagged = sum(ch["status"] in ("WARN", "ERROR") for ch in done)
+        expected = sum(ch["p_warn"] for ch in done)
+        res = [
+            v for ch in done for v in ch["residual_sigma"] if v is not None and math.isfinite(v)
+        ]
+        rms = math.sqrt(sum(v * v for v in res) / len(res)) if res else math.nan
+        fa = c["predicted_false_alarm"]["WARN"]
         lines.append(
             f"| {c['method']} | {c['duration_s']:g} s | {c['speed_kmh']:g} km/h | "
-            f"{se[0]:.4f} / {se[1]:.4f} | {sr[0] / se[0]:.2f} / {sr[1] / se[1]:.2f} | "
-            f"{c['false_alarms']['WARN']} of {c['judged_healthy']} | {warn} | {err} |"
+            f"{c['healthy_seeds']} + {len(done)} | {se[0]:.4f} / {se[1]:.4f} | "
+            f"{sr[0] / se[0]:.2f} / {sr[1] / se[1]:.2f} | {b[0]:+.3f} / {b[1]:+.3f} | "
+            f"{c['false_alarms']['WARN']} of {c['judged_healthy']} ({fa:.1e}) | {warn} | {err} | "
+            f"{flagged} of {len(done)} ({expected:.1f}) | {rms:.2f} |"
         )
+    return "\n".join(lines)
+
+
+def pod_md(out: dict[str, Any], depths: tuple[float, ...] = (0.05, 0.07, 0.09, 0.12, 0.15,
+                                                               0.2)) -> str:  # fmt: skip
+    """P(WARN) / P(ERROR) at a few depths, per configuration and location."""
+    head = " | ".join(f"{d:g} D" for d in depths)
+    lines = [f"| method, record, speed | location | {head} |",
+             "|---|---|" + "---|" * len(depths)]  # fmt: skip
+    ds = list(out["depths"])
+    for c in out["configs"]:
+        for k in LOCATIONS:
+            cells = []
+            for d in depths:
+                j = min(range(len(ds)), key=lambda i: abs(ds[i] - d))
+                cells.append(f"{c['pod'][k]['WARN'][j]:.2f} / {c['pod'][k]['ERROR'][j]:.2f}")
+            lines.append(
+                f"| {c['method']} {c['duration_s']:g} s {c['speed_kmh']:g} km/h | {k} | "
+                + " | ".join(cells)
+                + " |"
+            )
     return "\n".join(lines)
 
 

@@ -5,12 +5,14 @@ sigma; no_change on healthy runs; not_a_crack and undetermined where they belong
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 from wheelset_monitor.config.params import WheelsetParams
-from wheelset_monitor.diagnosis import ModeShift, diagnose, shift_table
+from wheelset_monitor.diagnosis import ModeShift, ShiftTable, diagnose, shift_table
 from wheelset_monitor.model.crack import CrackedFiniteElementModel
 from wheelset_monitor.model.fe import FiniteElementModel
 
@@ -22,15 +24,16 @@ SIGMA = np.array([0.028, 0.015])
 
 
 @pytest.fixture(scope="module")
-def table():  # type: ignore[no-untyped-def]
+def table() -> ShiftTable:
     return shift_table(WS)
 
 
-def shifts(values, sigma=SIGMA):  # type: ignore[no-untyped-def]
+def shifts(values: Sequence[float] | NDArray[np.float64],
+           sigma: Sequence[float] | NDArray[np.float64] = SIGMA) -> list[ModeShift]:  # fmt: skip
     return [ModeShift(f"mode_{k + 1}", float(values[k]), float(sigma[k])) for k in range(2)]
 
 
-def test_random_cracks_are_found_with_their_intervals(table):  # type: ignore[no-untyped-def]
+def test_random_cracks_are_found_with_their_intervals(table: ShiftTable) -> None:
     rng = np.random.default_rng(20261224)
     f0 = FiniteElementModel(WS, elements=30).natural_frequencies_hz[:2]
     a, length = WS.wheel_position, WS.axle_length
@@ -59,7 +62,7 @@ def test_random_cracks_are_found_with_their_intervals(table):  # type: ignore[no
     assert mirrors >= 1  # and the two sides' ambiguity is said, not hidden
 
 
-def test_healthy_runs_say_no_change(table):  # type: ignore[no-untyped-def]
+def test_healthy_runs_say_no_change(table: ShiftTable) -> None:
     rng = np.random.default_rng(7)
     verdicts = [diagnose(shifts(rng.normal(0.0, SIGMA)), table).verdict for _ in range(300)]
     assert verdicts.count("no_change") == 300
@@ -71,7 +74,7 @@ def test_healthy_runs_say_no_change(table):  # type: ignore[no-untyped-def]
     assert diag.as_dict()["candidates"] == []
 
 
-def test_a_rising_mode_or_an_impossible_ratio_is_not_a_crack(table):  # type: ignore[no-untyped-def]
+def test_a_rising_mode_or_an_impossible_ratio_is_not_a_crack(table: ShiftTable) -> None:
     up = diagnose(shifts([+0.5, -0.02]), table)
     assert up.verdict == "not_a_crack"
     assert "rose" in up.reason
@@ -82,7 +85,7 @@ def test_a_rising_mode_or_an_impossible_ratio_is_not_a_crack(table):  # type: ig
     assert ratio.misfit_sigma > 3.0
 
 
-def test_missing_mode_or_spread_out_evidence_is_undetermined(table):  # type: ignore[no-untyped-def]
+def test_missing_mode_or_spread_out_evidence_is_undetermined(table: ShiftTable) -> None:
     gone = diagnose([ModeShift("mode_1", -0.8, 0.02), ModeShift("mode_2", None, None)], table)
     assert gone.verdict == "undetermined"
     assert "mode_2" in gone.reason
@@ -91,7 +94,7 @@ def test_missing_mode_or_spread_out_evidence_is_undetermined(table):  # type: ig
     assert vague.verdict == "undetermined", vague.reason
 
 
-def test_mid_span_crack_is_located_without_a_mirror(table):  # type: ignore[no-untyped-def]
+def test_mid_span_crack_is_located_without_a_mirror(table: ShiftTable) -> None:
     f0 = FiniteElementModel(WS, elements=30).natural_frequencies_hz[:2]
     f = CrackedFiniteElementModel(WS, elements=30, cracks=[(1.06, 0.2)]).natural_frequencies_hz
     diag = diagnose(shifts(100 * (f[:2] / f0 - 1)), table)

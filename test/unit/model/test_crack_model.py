@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 from scipy.integrate import dblquad
 from scipy.optimize import brentq
 
@@ -34,7 +35,7 @@ def comp(d: float) -> float:
     return crack_compliance(d, WS.axle_diameter, WS.youngs_modulus)
 
 
-def test_compliance_tends_to_the_shallow_closed_form():
+def test_compliance_tends_to_the_shallow_closed_form() -> None:
     for d, tol in ((1e-4, 3e-4), (1e-3, 3e-3)):
         ratio = comp(d) / shallow_crack_compliance(d, WS.axle_diameter, WS.youngs_modulus)
         assert ratio == pytest.approx(1.0, abs=tol)
@@ -42,7 +43,7 @@ def test_compliance_tends_to_the_shallow_closed_form():
     assert comp(0.2) < shallow_crack_compliance(0.2, WS.axle_diameter, WS.youngs_modulus)
 
 
-def test_compliance_against_an_independent_integration():
+def test_compliance_against_an_independent_integration() -> None:
     def f_tada(s: float) -> float:
         t = 0.5 * math.pi * s
         return math.sqrt(math.tan(t) / t) * (0.923 + 0.199 * (1 - math.sin(t)) ** 4) / math.cos(t)
@@ -58,7 +59,7 @@ def test_compliance_against_an_independent_integration():
         assert dimensionless_compliance(d) == pytest.approx(val, rel=1e-6)
 
 
-def test_zero_length_spring_equals_a_short_span_of_reduced_ei():
+def test_zero_length_spring_equals_a_short_span_of_reduced_ei() -> None:
     f0 = FiniteElementModel(WS, elements=40).natural_frequencies_hz[:2]
     worst = 0.0
     for x, d in ((0.42, 0.12), (0.61, 0.25), (1.3, 0.3), (1.72, 0.2)):
@@ -79,7 +80,7 @@ def _uniform_cracked_beam_hz(xc: float, c: float, support: str, count: int) -> l
     ws = WS
     length, mbar = ws.axle_length, ws.mass_per_length
 
-    def basis(b: float, x: float) -> np.ndarray:
+    def basis(b: float, x: float) -> NDArray[np.float64]:
         ch, sh, co, si = math.cosh(b * x), math.sinh(b * x), math.cos(b * x), math.sin(b * x)
         return np.array(
             [
@@ -117,7 +118,7 @@ def _uniform_cracked_beam_hz(xc: float, c: float, support: str, count: int) -> l
 
 
 @pytest.mark.parametrize("support", ["free", "pinned"])
-def test_cracked_uniform_beam_against_its_frequency_equation(support):
+def test_cracked_uniform_beam_against_its_frequency_equation(support: str) -> None:
     bare = with_changes(WS, wheel_mass=1e-9, wheel_inertia=0.0, gear_mass=0.0, gear_inertia=0.0)
     for xc, d in ((0.8, 0.3), (1.3, 0.15)):
         exact = _uniform_cracked_beam_hz(xc, comp(d), support, 2)
@@ -139,7 +140,7 @@ def test_cracked_uniform_beam_against_its_frequency_equation(support):
         assert tiny.natural_frequencies_hz[0] == pytest.approx(205.907, abs=2e-3)
 
 
-def test_kink_ritz_equals_the_hinged_fe():
+def test_kink_ritz_equals_the_hinged_fe() -> None:
     base = FiniteElementModel(WS, elements=40)
     ritz = KinkRitz(base, modes=16)
     f0 = base.natural_frequencies_hz[:2]
@@ -154,7 +155,7 @@ def test_kink_ritz_equals_the_hinged_fe():
     assert worst < 1e-4
 
 
-def test_assumed_modes_with_kinks_converge_to_the_fe_reference():
+def test_assumed_modes_with_kinks_converge_to_the_fe_reference() -> None:
     fe0 = FiniteElementModel(WS, elements=60).natural_frequencies_hz[:2]
     fe = CrackedFiniteElementModel(WS, elements=60, cracks=[(1.7, 0.25)]).natural_frequencies_hz
     ref = fe[:2] / fe0 - 1
@@ -171,7 +172,7 @@ def test_assumed_modes_with_kinks_converge_to_the_fe_reference():
     assert np.allclose(plain.natural_frequencies_hz, AssumedModesModel(WS).natural_frequencies_hz)
 
 
-def test_two_cracks_and_bodies_at_a_crack():
+def test_two_cracks_and_bodies_at_a_crack() -> None:
     one = CrackedFiniteElementModel(WS, elements=40, cracks=[(0.6, 0.2)]).natural_frequencies_hz
     two = CrackedFiniteElementModel(WS, elements=40, cracks=[(0.6, 0.2), (1.5, 0.2)])
     assert np.all(two.natural_frequencies_hz[:2] < one[:2])
@@ -184,6 +185,6 @@ def test_two_cracks_and_bodies_at_a_crack():
 @pytest.mark.parametrize(
     "text", ["0.4", "x:0.2", "0.4:0.5", "0.4:0", "0:0.2", "2.11:0.2", "nan:0.1", "0.4:-0.1"]
 )
-def test_bad_cracks_are_refused_naming_the_item(text):
+def test_bad_cracks_are_refused_naming_the_item(text: str) -> None:
     with pytest.raises(ParameterError, match="--crack"):
         parse_crack(text, WS.axle_length)
