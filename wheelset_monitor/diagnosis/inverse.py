@@ -13,7 +13,7 @@ The verdict, in this order:
   significant but the posterior leaves the crack's position spread over more than
   :attr:`DiagnosisConfig.max_spread` of the axle.
 - ``no_change``: neither mode's shift reaches the monitor's WARN rule (|s| >= warn_sigma sigma
-  and |s| >= min_shift_percent).
+  and |s| >= min_shift_percent) and neither mode's status is WARN or ERROR.
 - ``not_a_crack``: a mode rose by more than ``rise_sigma`` sigma (a crack only lowers the
   frequencies), or the best single crack misses the shifts by more than ``misfit_sigma``
   (chi-square > misfit_sigma^2: e.g. a ratio of the shifts that no position gives).
@@ -51,11 +51,14 @@ VERDICTS = ("no_change", "crack", "not_a_crack", "undetermined")
 @dataclass(frozen=True)
 class ModeShift:
     """One mode's shift [%] against its baseline and its standard uncertainty [%] (None when
-    the mode has no estimate or no baseline)."""
+    the mode has no estimate or no baseline); ``flagged``: the monitor's status of the mode is
+    WARN or ERROR (its level can be held by hysteresis while the last shift is just below the
+    WARN rule: then the diagnosis still looks for a crack)."""
 
     name: str
     shift_percent: float | None
     sigma_percent: float | None
+    flagged: bool = False
 
     @property
     def available(self) -> bool:
@@ -238,6 +241,7 @@ def diagnose(
     s = np.array([m.shift_percent for m in modes], float)
     z = s / sig
     flagged = (np.abs(z) >= cfg.warn_sigma) & (np.abs(s) >= cfg.min_shift_percent)
+    flagged |= np.array([m.flagged for m in modes])
     smallest = float(np.nanmin(det_d)) if np.any(np.isfinite(det_d)) else math.nan
     if not np.any(flagged):
         where = (

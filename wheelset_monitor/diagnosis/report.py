@@ -87,7 +87,8 @@ def shifts_from_report(
         if f is None or s is None or m.get("status") == "STALE":  # no estimate, no verdict
             out.append(ModeShift(name, None, None))
             continue
-        out.append(ModeShift(name, 100.0 * (f - fb) / fb, 100.0 * math.hypot(s, sb) / fb))
+        flagged = m.get("status") in ("WARN", "ERROR")
+        out.append(ModeShift(name, 100.0 * (f - fb) / fb, 100.0 * math.hypot(s, sb) / fb, flagged))
     return out
 
 

@@ -113,3 +113,11 @@ def test_mid_span_crack_is_located_without_a_mirror(table: ShiftTable) -> None:
                       "probability"}  # fmt: skip
     assert "inspect" in doc["reason"]
     assert math.isclose(sum(x["probability"] for x in doc["candidates"]), 1.0, abs_tol=0.02)
+
+
+def test_a_held_warn_is_never_no_change(table: ShiftTable) -> None:
+    # the detector holds WARN by hysteresis while the last shift is just under its rule
+    held = [ModeShift("mode_1", -0.19, 0.028, flagged=True), ModeShift("mode_2", -0.03, 0.015)]
+    assert diagnose(held, table).verdict == "crack"
+    fresh = [ModeShift("mode_1", -0.19, 0.028), ModeShift("mode_2", -0.03, 0.015)]
+    assert diagnose(fresh, table).verdict == "no_change"
