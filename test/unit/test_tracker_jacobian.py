@@ -17,11 +17,11 @@ from scipy.optimize import approx_fprime
 from wheelset_monitor.config.params import WheelsetParams
 from wheelset_monitor.model.modal import AssumedModesModel
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
+from wheelset_monitor.monitor.fitkit import coarse_peak
 from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimate, FrfEstimator
 from wheelset_monitor.monitor.tracker import (
     ModePrior,
     TrackerConfig,
-    _coarse_peak,
     _fit_band,
     leakage_kernel,
     window_correlation_factor,
@@ -62,7 +62,7 @@ def test_fast_fit_equals_the_finite_difference_fit(
     est = estimates[case]
     prior = ModePrior(f"mode_{mode + 1}", float(FN[mode]), ZETA)
     cfg = TrackerConfig()
-    peak = _coarse_peak(est, prior.frequency_hz, cfg)
+    peak = coarse_peak(est, prior.frequency_hz, cfg)
     assert peak is not None
     kernel = KERNEL if use_kernel else None
     # The first fit from the coarse peak and the refined one from a centre off the peak.
@@ -92,7 +92,7 @@ def test_the_analytic_jacobian_is_the_derivative_of_the_residual(
 ) -> None:
     """The fast residual equals the dense one, and its Jacobian a central difference of it,
     at points away from the optimum (where the exact and Kaufman's forms differ most)."""
-    import wheelset_monitor.monitor.tracker as tr
+    import wheelset_monitor.monitor.fitkit as tr
 
     captured: dict[str, object] = {}
     real_ls, real_lm = tr.least_squares, tr.leastsq

@@ -82,21 +82,24 @@ from scipy.linalg import eigh
 from ..config.schema import Param, Schema
 from ..errors import InputError, ParameterError
 from ..status import STALE
+from .fitkit import (
+    LeakageKernel,
+    ModeTerm,
+    failed_estimate,
+    fit_in_bounds,
+    leakage_kernel,
+    reject,
+    window_correlation_factor,
+)
 from .tracker import (
     LEVEL_NAMES,
     Baseline,
     DetectorConfig,
-    LeakageKernel,
     ModeEstimate,
     ModePrior,
     ModeVerdict,
     ShiftDetector,
     TrackerConfig,
-    _ModeTerm,
-    fit_in_bounds,
-    leakage_kernel,
-    sigma_bound_hz,
-    window_correlation_factor,
 )
 from .welch import WELCH_FIELDS, WELCH_NUMBERS, WelchConfig, WelchSegments
 from .whirl import (
@@ -553,14 +556,12 @@ class OutputWhirlEstimate(OutputModeEstimate, WhirlEstimate):
 def _failed(
     name: str, message: str, spec: OutputSpectrum | None, pair: WhirlPrior | None = None
 ) -> OutputModeEstimate:
-    t = spec.t_end if spec is not None else math.nan
-    avg = spec.averaged_time_s if spec is not None else 0.0
     v = spec.speed_mps if spec is not None else math.nan
-    nan = math.nan
-    args = (name, nan, nan, nan, nan, nan, OUTPUT_ONLY, (nan, nan), 0, nan, avg, t, False, message)
     if pair is not None:
-        return OutputWhirlEstimate(*args, speed_mps=v, ratio=pair.ratio)
-    return OutputModeEstimate(*args, speed_mps=v)
+        return failed_estimate(
+            OutputWhirlEstimate, name, message, spec, OUTPUT_ONLY, speed_mps=v, ratio=pair.ratio
+        )
+    return failed_estimate(OutputModeEstimate, name, message, spec, OUTPUT_ONLY, speed_mps=v)
 
 
 def _spikes(s: NDArray[np.float64], valid: NDArray[np.bool_], ratio: float) -> NDArray[np.bool_]:
@@ -739,11 +740,11 @@ def _fit(
     nd = band.nd[use]
     w_use = w_all[use]
     # A pair's kernel-smoothed terms on the band's lines from one fine grid (the tracker's
-    # _ModeTerm grid: every line + kernel offset is a grid point; 8 m + 57 points instead of
+    # ModeTerm grid: every line + kernel offset is a grid point; 8 m + 57 points instead of
     # 65 m), summed per line over a strided window: the same sums in another order.
     grid = None
     if shape is not None and kernel is not None and not reference:
-        grid = _ModeTerm(w_all, kernel)
+        grid = ModeTerm(w_all, kernel)
     if grid is not None and not grid.stride:
         grid = None
     smoothed: dict[bytes, NDArray[np.float64]] = {}
@@ -1110,25 +1111,12 @@ def _sanity(
     cfg: TrackerConfig,
     pair: WhirlPrior | None = None,
 ) -> OutputModeEstimate:
-    """As the FRF tracker's: no numbers outside the search band, above max_chi2 or with a sigma
-    below ``sigma_floor_factor`` x the single-resonance bound (dominance as coherence)."""
-    if not e.ok:
-        return e
-    what = f"f {e.frequency_hz:.3f} Hz, sigma_hz {e.sigma_hz:.3g}"
-    lo = prior.frequency_hz * (1 - cfg.search_fraction)
-    hi = prior.frequency_hz * (1 + cfg.search_fraction)
-    if not lo < e.frequency_hz < hi:
-        return _failed(e.name, f"fit rejected: {what} outside the search band {lo:.2f}-"
-                       f"{hi:.2f} Hz", spec, pair)  # fmt: skip
-    if not e.chi2 <= cfg.max_chi2:
-        return _failed(e.name, f"fit rejected: chi2 {e.chi2:.3g} > tracker.max_chi2 "
-                       f"{cfg.max_chi2:g} ({what})", spec, pair)  # fmt: skip
-    bound = sigma_bound_hz(e.frequency_hz, e.damping_ratio, spec.averaged_time_s, e.coherence)
-    floor = cfg.sigma_floor_factor * bound
-    if math.isfinite(floor) and not e.sigma_hz >= floor:
-        return _failed(e.name, f"fit rejected: {what} below {cfg.sigma_floor_factor:g} x the "
-                       f"bound {bound:.3g} Hz", spec, pair)  # fmt: skip
-    return e
+    """:func:`fitkit.reject` of the output-only fits (dominance as coherence; the sigma floor's
+    message without the averaged time)."""
+    return reject(
+        e, prior, cfg, spec.averaged_time_s, lambda m: _failed(e.name, m, spec, pair),
+        say_time=False,
+    )  # fmt: skip
 
 
 @dataclass

@@ -42,22 +42,20 @@ from numpy.typing import NDArray
 
 from ..config.params import ModelParams, WheelsetParams
 from ..errors import ParameterError
-from .frf import FrfEstimate
-from .tracker import (
+from .fitkit import (
+    BandData,
+    FitResult,
     LeakageKernel,
-    ModeEstimate,
-    ModePrior,
-    ResonanceTracker,
-    TrackerConfig,
-    _BandData,
-    _coarse_peak,
-    _ModeTerm,
-    _paths,
-    _whitened,
+    ModeTerm,
+    coarse_peak,
+    failed_estimate,
     fit_in_bounds,
-    fit_mode,
-    sigma_bound_hz,
+    paths,
+    reject,
+    whitened,
 )
+from .frf import FrfEstimate
+from .tracker import ModeEstimate, ModePrior, ResonanceTracker, TrackerConfig, fit_mode
 
 __all__ = [
     "DEFAULT_RESOLVE_FACTOR",
@@ -267,17 +265,13 @@ class WhirlEstimate(ModeEstimate):
 
 
 def _failed(name: str, message: str, est: FrfEstimate | None, pair: WhirlPrior) -> WhirlEstimate:
-    t = est.t_end if est is not None else math.nan
-    avg = est.averaged_time_s if est is not None else 0.0
-    nan = math.nan
-    return WhirlEstimate(
-        name, nan, nan, nan, nan, nan, "", (nan, nan), 0, nan, avg, t, False, message,
-        speed_mps=pair.speed_mps, ratio=pair.ratio,
-    )  # fmt: skip
+    return failed_estimate(
+        WhirlEstimate, name, message, est, speed_mps=pair.speed_mps, ratio=pair.ratio
+    )
 
 
 def _pair_estimate(
-    sol: Any,
+    sol: FitResult,
     lo_b: NDArray[np.float64],
     hi_b: NDArray[np.float64],
     n_lin: int,
@@ -296,7 +290,7 @@ def _pair_estimate(
     dof = max(sol.fun.size - n_lin - sol.x.size, 1)
     chi2 = float(np.sum(sol.fun**2)) / dof
     try:
-        pcov = np.linalg.inv(sol.jac.T @ sol.jac) * window_factor
+        pcov = np.asarray(np.linalg.inv(sol.jac.T @ sol.jac) * window_factor, dtype=float)
     except np.linalg.LinAlgError:
         return _failed(name, "singular fit (no resonance in the band?)", est, pair)
     x = np.asarray(sol.x, dtype=float)
@@ -367,7 +361,7 @@ def _fit_pair_reference(
     if isinstance(lines, str):
         return _failed(name, lines, est, pair)
     sel, w, slope, inner = lines
-    h, cov, coh, source = _paths(est, sel, force_symmetric)
+    h, cov, coh, source = paths(est, sel, force_symmetric)
     if not (np.all(np.isfinite(h)) and np.all(np.isfinite(cov))):
         return _failed(name, "FRF not finite in the fit band", est, pair)
     m, npath = h.shape
@@ -440,7 +434,7 @@ class _PairVarPro:
     problem is the same problem). With dG_j the derivative of G (mode columns only):
     de/dtheta_j = -v_j + G N^-1 (G^H v_j - dG_j^H e), v_j = dG_j c. The mode terms (with the
     leakage kernel) and their derivatives in (f_n, zeta) come from the tracker's
-    :class:`monitor.tracker._ModeTerm`.
+    :class:`monitor.fitkit.ModeTerm`.
     """
 
     def __init__(
@@ -459,7 +453,7 @@ class _PairVarPro:
         self.wmat, self.hw, self.q, self.u = wmat, hw, q, u
         self.qflat = q.reshape(m, npath * npath)
         self.wmat_c = wmat.conj()
-        self.term = _ModeTerm(w, kernel)
+        self.term = ModeTerm(w, kernel)
         self.km = 2 if shape.free_residues else 1  # mode columns
         self.fixed = np.stack([np.ones(m), slope], axis=1).astype(complex)  # (m, 2)
         self._theta: NDArray[np.float64] | None = None
@@ -550,11 +544,11 @@ def _fit_pair(
     force_symmetric: bool,
     kernel: LeakageKernel | None,
     start: NDArray[np.float64] | None = None,
-    data: _BandData | None = None,
+    data: BandData | None = None,
     tols: dict[str, Any] | None = None,
 ) -> WhirlEstimate:
     """`_fit_pair_reference` with the exact Jacobian (:class:`_PairVarPro`), Levenberg-Marquardt
-    first (MINPACK through the tracker's `_minpack_lm`; its minimum counts when it lies clear
+    first (MINPACK through `fitkit.minpack_lm`; its minimum counts when it lies clear
     of the bounds, else the bounded trust-region fit decides), the whitened band from ``data``
     when it holds it. ``start``: the parameters to start from (default: the band's centre and
     ``zeta0``); ``tols`` the stopping tolerances (default :data:`PAIR_TOLERANCES`)."""
@@ -566,7 +560,7 @@ def _fit_pair(
     sel, w, slope, inner = lines
     part = data.sub(sel) if data is not None else None
     if part is None:
-        part_or_why = _whitened(est, sel, force_symmetric)
+        part_or_why = whitened(est, sel, force_symmetric)
         if isinstance(part_or_why, str):
             return _failed(name, part_or_why, est, pair)
         part = part_or_why
@@ -592,32 +586,8 @@ def _fit_pair(
 def _sanity(
     e: WhirlEstimate, est: FrfEstimate, prior: ModePrior, cfg: TrackerConfig, pair: WhirlPrior
 ) -> WhirlEstimate:
-    """The tracker's rejections (search band, chi2, sigma floor) for the at-rest equivalent."""
-    what = f"f {e.frequency_hz:.3f} Hz, sigma_hz {e.sigma_hz:.3g}"
-    if not e.ok:
-        if math.isnan(e.frequency_hz):
-            return e
-        return _failed(e.name, f"{e.message} ({what})", est, pair)
-    lo = prior.frequency_hz * (1 - cfg.search_fraction)
-    hi = prior.frequency_hz * (1 + cfg.search_fraction)
-    if not lo < e.frequency_hz < hi:
-        return _failed(
-            e.name, f"fit rejected: {what} outside the search band {lo:.2f}-{hi:.2f} Hz", est,
-            pair,
-        )  # fmt: skip
-    if not e.chi2 <= cfg.max_chi2:
-        return _failed(
-            e.name, f"fit rejected: chi2 {e.chi2:.3g} > tracker.max_chi2 {cfg.max_chi2:g} "
-            f"({what})", est, pair,
-        )  # fmt: skip
-    bound = sigma_bound_hz(e.frequency_hz, e.damping_ratio, est.averaged_time_s, e.peak_coherence)
-    floor = cfg.sigma_floor_factor * bound
-    if math.isfinite(floor) and not e.sigma_hz >= floor:
-        return _failed(
-            e.name, f"fit rejected: {what} below {cfg.sigma_floor_factor:g} x the bound "
-            f"{bound:.3g} Hz for {est.averaged_time_s:.1f} s of data", est, pair,
-        )  # fmt: skip
-    return e
+    """:func:`fitkit.reject` of the at-rest equivalent."""
+    return reject(e, prior, cfg, est.averaged_time_s, lambda m: _failed(e.name, m, est, pair))
 
 
 def fit_whirl_pair(
@@ -667,7 +637,7 @@ def _fit_whirl_pair(
             f"tracker.min_averages {cfg.min_averages:g} ({est.segments} segments)", est, pair,
         ), ""  # fmt: skip
     shape = PairShape.choose(prior, pair, resolve_factor)
-    peak = _coarse_peak(est, shape.centre_prior_hz(prior), cfg)
+    peak = coarse_peak(est, shape.centre_prior_hz(prior), cfg)
     if peak is None:
         return _failed(prior.name, "no resonance peak inside the search band", est, pair), ""
     args = (shape, cfg, window_factor, force_symmetric, kernel)
@@ -680,10 +650,10 @@ def _fit_whirl_pair(
             return _fit_pair_reference(est, prior.name, c, zeta0, *args)
 
     else:
-        # The whitened FRF of every line the fits can use, once (the tracker's _BandData).
+        # The whitened FRF of every line the fits can use, once (fitkit.BandData).
         f = est.freqs_hz
         reach = pair.split_hz + 2.5 * cfg.fit_halfwidth * zeta0 * peak
-        data = _BandData(
+        data = BandData(
             est, np.flatnonzero((f >= peak - reach) & (f <= peak + reach)), force_symmetric
         )
 
