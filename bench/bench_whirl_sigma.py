@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -48,6 +50,10 @@ from wheelset_monitor.monitor.tracker import (
     ShiftDetector,
 )
 from wheelset_monitor.monitor.whirl import ModelPairs, WhirlTracker, fit_whirl_pair
+
+# The reference whirl-pair fit lives with the tests that check the fast one against it.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test" / "unit" / "monitor"))
+from whirl_reference import fit_pair_reference
 
 WS, MP = WheelsetParams(), ModelParams()
 MODEL = build_model(WS, MP)
@@ -108,7 +114,7 @@ class Method:
             t = self.whirl.tracker
             return [
                 fit_whirl_pair(spec, p, pair, t.config, t.window_factor, False, t.kernel,
-                               reference=True)
+                               band_fit=fit_pair_reference)
                 for p, pair in zip(t.priors, self.whirl.pairs(kmh(vk)), strict=True)
             ]  # fmt: skip
         if not reference or vk <= 0:

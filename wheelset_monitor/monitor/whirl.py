@@ -50,7 +50,6 @@ from .fitkit import (
     coarse_peak,
     failed_estimate,
     fit_in_bounds,
-    paths,
     reject,
     whitened,
 )
@@ -60,13 +59,17 @@ from .tracker import ModeEstimate, ModePrior, ResonanceTracker, TrackerConfig, f
 __all__ = [
     "DEFAULT_RESOLVE_FACTOR",
     "EQUAL_RESIDUE_FACTOR",
+    "PAIR_TOLERANCES",
     "ModelPairs",
+    "PairBandFit",
     "PairShape",
     "WhirlEstimate",
     "WhirlPrior",
     "WhirlTracker",
     "at_speed",
     "fit_whirl_pair",
+    "pair_band",
+    "pair_estimate",
     "track_mode",
     "whirl_priors",
     "whirl_report",
@@ -270,7 +273,7 @@ def _failed(name: str, message: str, est: FrfEstimate | None, pair: WhirlPrior) 
     )
 
 
-def _pair_estimate(
+def pair_estimate(
     sol: FitResult,
     lo_b: NDArray[np.float64],
     hi_b: NDArray[np.float64],
@@ -326,7 +329,7 @@ def _pair_estimate(
     )
 
 
-def _pair_band(
+def pair_band(
     est: FrfEstimate, centre_hz: float, zeta0: float, shape: PairShape, cfg: TrackerConfig
 ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64], tuple[float, float]] | str:
     """The lines of a pair's fit band about ``centre_hz`` (the mode band widened by the split),
@@ -344,85 +347,30 @@ def _pair_band(
     return sel, w, slope, (band[0] + 0.25 * half, band[1] - 0.25 * half)
 
 
-def _fit_pair_reference(
-    est: FrfEstimate,
-    name: str,
-    centre_hz: float,
-    zeta0: float,
-    shape: PairShape,
-    cfg: TrackerConfig,
-    window_factor: float,
-    force_symmetric: bool,
-    kernel: LeakageKernel | None,
-) -> WhirlEstimate:
-    f = est.freqs_hz
-    pair, free_residues = shape.pair, shape.free_residues
-    lines = _pair_band(est, centre_hz, zeta0, shape, cfg)
-    if isinstance(lines, str):
-        return _failed(name, lines, est, pair)
-    sel, w, slope, inner = lines
-    h, cov, coh, source = paths(est, sel, force_symmetric)
-    if not (np.all(np.isfinite(h)) and np.all(np.isfinite(cov))):
-        return _failed(name, "FRF not finite in the fit band", est, pair)
-    m, npath = h.shape
-    eye = np.eye(npath)
-    ridge = 1e-12 * np.real(np.einsum("fpp->f", cov))[:, None, None] * eye
-    try:
-        chol = np.linalg.cholesky(cov + ridge)
-    except np.linalg.LinAlgError:
-        return _failed(name, "FRF error covariance not positive definite", est, pair)
-    wmat = np.linalg.inv(chol) * math.sqrt(2.0)
-    hw = np.einsum("fqp,fp->fq", wmat, h)
-    rhs = np.concatenate([hw.real.reshape(-1), hw.imag.reshape(-1)])
-    if kernel is not None:
-        wj = w[:, None] + 2.0 * np.pi * kernel[0][None, :]
-        kj = kernel[1][None, :]
+#: A fit of a pair on one band: (est, name, centre_hz, zeta0, shape, cfg, window_factor,
+#: force_symmetric, kernel) -> its estimate (:func:`fit_whirl_pair`'s ``band_fit``).
+PairBandFit = Callable[
+    [
+        FrfEstimate,
+        str,
+        float,
+        float,
+        "PairShape",
+        TrackerConfig,
+        float,
+        bool,
+        LeakageKernel | None,
+    ],
+    "WhirlEstimate",
+]
 
-    whirls = shape.whirls
-
-    def term(fn: float, z: float) -> NDArray[np.complex128]:
-        wn = 2.0 * np.pi * fn
-        if kernel is None:
-            return np.asarray(w**2 / (wn**2 - w**2 + 2j * z * wn * w))
-        return np.asarray(np.sum(kj * (wj**2 / (wn**2 - wj**2 + 2j * z * wn * wj)), axis=1))
-
-    def solve(theta: NDArray[np.float64]) -> NDArray[np.float64]:
-        fb, ff, g = whirls(theta)
-        z = float(theta[-1])
-        tb, tf = term(fb, z), term(ff, z)
-        if free_residues:
-            b = np.stack([tb, tf, np.ones(m), slope + 0j], axis=1)
-        else:  # one broadened peak: the whirls' residues equal (accelerance weights g / f)
-            b = np.stack([(g / fb) * tb + (g / ff) * tf, np.ones(m), slope + 0j], axis=1)
-        cols = (wmat[:, :, :, None] * b[:, None, None, :]).reshape(m * npath, -1)
-        a_mat = np.block([[cols.real, -cols.imag], [cols.imag, cols.real]])
-        # Small products by einsum, not BLAS: a threaded BLAS on a busy machine spends 10-20x
-        # longer in these (2 x 268 x 16) products than the arithmetic takes.
-        normal = np.einsum("ki,kj->ij", a_mat, a_mat)
-        sol = np.linalg.solve(normal, np.einsum("ki,k->i", a_mat, rhs))
-        return np.asarray(rhs - np.einsum("ki,i->k", a_mat, sol))
-
-    x0, lo_b, hi_b, x_scale = shape.start(centre_hz, zeta0, inner)
-    if not np.all(lo_b < hi_b):
-        return _failed(name, "fit band too narrow for the pair", est, pair)
-    try:
-        sol = fit_in_bounds(
-            solve, "2-point", x0, lo_b, hi_b, x_scale, PAIR_TOLERANCES, lm_first=False
-        )
-    except (ValueError, np.linalg.LinAlgError) as err:
-        return _failed(name, f"fit failed ({err})", est, pair)
-    return _pair_estimate(
-        sol, lo_b, hi_b, (8 if free_residues else 6) * npath, window_factor, shape, name, est,
-        f[sel], coh, source,
-    )  # fmt: skip
-
-
-#: Stopping tolerances of the pair fit (those of the reference fit, `_fit_pair_reference`).
+#: Stopping tolerances of the pair fit.
 PAIR_TOLERANCES: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 300}
 
 
 class _PairVarPro:
-    """The projected residual of the pair fit (`_fit_pair_reference`'s, in complex form) and its
+    """The projected residual of the pair fit (the dense real one's of the tests' reference fit,
+    test/unit/monitor/whirl_reference.py, in complex form) and its
     exact Jacobian (Golub & Pereyra 1973), from the per-line normal equations (as the tracker's
     `_VarPro`).
 
@@ -547,14 +495,15 @@ def _fit_pair(
     data: BandData | None = None,
     tols: dict[str, Any] | None = None,
 ) -> WhirlEstimate:
-    """`_fit_pair_reference` with the exact Jacobian (:class:`_PairVarPro`), Levenberg-Marquardt
-    first (MINPACK through `fitkit.minpack_lm`; its minimum counts when it lies clear
-    of the bounds, else the bounded trust-region fit decides), the whitened band from ``data``
-    when it holds it. ``start``: the parameters to start from (default: the band's centre and
-    ``zeta0``); ``tols`` the stopping tolerances (default :data:`PAIR_TOLERANCES`)."""
+    """The fit of a pair on the band about ``centre_hz``: the exact Jacobian
+    (:class:`_PairVarPro`), Levenberg-Marquardt first (MINPACK through `fitkit.minpack_lm`; its
+    minimum counts when it lies clear of the bounds, else the bounded trust-region fit decides),
+    the whitened band from ``data`` when it holds it. ``start``: the parameters to start from
+    (default: the band's centre and ``zeta0``); ``tols`` the stopping tolerances (default
+    :data:`PAIR_TOLERANCES`)."""
     f = est.freqs_hz
     pair, free_residues = shape.pair, shape.free_residues
-    lines = _pair_band(est, centre_hz, zeta0, shape, cfg)
+    lines = pair_band(est, centre_hz, zeta0, shape, cfg)
     if isinstance(lines, str):
         return _failed(name, lines, est, pair)
     sel, w, slope, inner = lines
@@ -577,7 +526,7 @@ def _fit_pair(
         sol = fit_in_bounds(vp.residual, vp.jacobian, x0, lo_b, hi_b, x_scale, tols)
     except (ValueError, np.linalg.LinAlgError) as err:
         return _failed(name, f"fit failed ({err})", est, pair)
-    return _pair_estimate(
+    return pair_estimate(
         sol, lo_b, hi_b, (8 if free_residues else 6) * npath, window_factor, shape, name, est,
         f[sel], coh, source,
     )  # fmt: skip
@@ -599,21 +548,22 @@ def fit_whirl_pair(
     force_symmetric: bool = False,
     kernel: LeakageKernel | None = None,
     resolve_factor: float = DEFAULT_RESOLVE_FACTOR,
-    reference: bool = False,
+    band_fit: PairBandFit | None = None,
 ) -> WhirlEstimate:
     """Locate and fit one mode as its whirl pair (module docstring). ``prior`` is the at-rest
     prior of the mode (the tracker's), ``pair`` the model's pair at the data's mean speed. Never
-    raises on bad data: a failed fit has ``ok=False`` and a message. ``reference``: every fit
-    by `_fit_pair_reference` (scipy's trust-region fit with a finite-difference Jacobian on
-    the dense residual: the former path, for the tests). Otherwise the refined fit's
-    iterations start from the first fit's result (the same band and minimum in fewer
-    iterations); the fits from the peak start from their bands' centres, as the reference's:
+    raises on bad data: a failed fit has ``ok=False`` and a message. ``band_fit``: every fit by
+    this function of (est, name, centre_hz, zeta0, shape, cfg, window_factor, force_symmetric,
+    kernel), each from its band's centre (the tests' reference fit,
+    test/unit/monitor/whirl_reference.py). Otherwise the refined fit's iterations start from
+    the first fit's result (the same band and minimum in fewer iterations); the fits from the
+    peak start from their bands' centres, as the reference's:
     started from the previous update's estimate instead, the side bands' fits, which from
     their centres may end in a poorer local minimum, find the better one, another band wins
     and the estimate moves (0.06 sigma seen), so they are not warm-started."""
     return _fit_whirl_pair(
         est, prior, pair, config, window_factor, force_symmetric, kernel, resolve_factor,
-        reference,
+        band_fit,
     )[0]  # fmt: skip
 
 
@@ -626,7 +576,7 @@ def _fit_whirl_pair(
     force_symmetric: bool,
     kernel: LeakageKernel | None,
     resolve_factor: float,
-    reference: bool,
+    band_fit: PairBandFit | None,
 ) -> tuple[WhirlEstimate, str]:
     """:func:`fit_whirl_pair` and how its fits started: "peak" (from the band centres) or ""
     (no fit)."""
@@ -644,10 +594,11 @@ def _fit_whirl_pair(
     zeta0 = prior.damping_ratio
     fit: Callable[[float], WhirlEstimate]
     start: NDArray[np.float64] | None = None
-    if reference:
+    if band_fit is not None:
+        reference = band_fit
 
         def fit(c: float) -> WhirlEstimate:
-            return _fit_pair_reference(est, prior.name, c, zeta0, *args)
+            return reference(est, prior.name, c, zeta0, *args)
 
     else:
         # The whitened FRF of every line the fits can use, once (fitkit.BandData).
@@ -667,7 +618,7 @@ def _fit_whirl_pair(
     first = min(good, key=lambda e: e.chi2) if good else fits[1]
     if cfg.refine and first.ok:
         c1 = 0.5 * (first.backward_hz + first.forward_hz)
-        if not reference:  # the refined fit starts from the first's result
+        if band_fit is None:  # the refined fit starts from the first's result
             start = shape.theta(first.backward_hz, first.forward_hz, first.damping_ratio)
         second = fit(c1)
         if second.ok:
@@ -735,7 +686,7 @@ class WhirlTracker:
                 continue
             e, how = _fit_whirl_pair(
                 est, p, pair, t.config, t.window_factor, force_symmetric, t.kernel,
-                self.resolve_factor, False,
+                self.resolve_factor, None,
             )  # fmt: skip
             if how:
                 t.starts[how] += 1

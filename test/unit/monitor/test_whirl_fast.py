@@ -2,7 +2,7 @@
 
 FRF (monitor.whirl): the exact-Jacobian Levenberg-Marquardt fit of every start and the refined
 fit (its iterations from the first fit's result), against scipy's trust-region fit with a
-finite-difference Jacobian on the dense residual (``reference=True``), on short simulated runs
+finite-difference Jacobian on the dense residual (whirl_reference.py), on short simulated runs
 of the turning wheelset at a few speeds and seeds, resolved and broadened pairs; output-only
 (monitor.oma): the grid-smoothed terms with the exact Jacobian against the line-by-line sums
 with scipy's finite differences. Every estimate within 1e-4 of its sigma.
@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from whirl_reference import fit_pair_reference
 
 from wheelset_monitor.config.params import ModelParams, WheelsetParams
 from wheelset_monitor.model.modal import build_model
@@ -66,12 +67,12 @@ def test_frf_pair_fit_equals_the_reference(vk: int, seed: int) -> None:
     tr = ResonanceTracker(PRIORS, nperseg=CFG.nperseg, sample_rate_hz=CFG.sample_rate_hz)
     for prior, pair in zip(PRIORS, PAIRS(kmh(vk)), strict=True):
         args = (e, prior, pair, tr.config, tr.window_factor, False, tr.kernel)
-        ref, fast = fit_whirl_pair(*args, reference=True), fit_whirl_pair(*args)
+        ref, fast = fit_whirl_pair(*args, band_fit=fit_pair_reference), fit_whirl_pair(*args)
         assert ref.ok, ref.message
         _close(ref, fast)
         # The symmetric FRF (two paths) too.
         args = (e, prior, pair, tr.config, tr.window_factor, True, tr.kernel)
-        _close(fit_whirl_pair(*args, reference=True), fit_whirl_pair(*args))
+        _close(fit_whirl_pair(*args, band_fit=fit_pair_reference), fit_whirl_pair(*args))
 
 
 @pytest.mark.parametrize(("vk", "seed"), [(40, 4), (120, 5)])
@@ -119,7 +120,7 @@ def test_tracker_updates_equal_the_reference() -> None:
         tr.previous = {x.name: x for x in fast}
         for prior, pair, b in zip(PRIORS, wt.pairs(kmh(vk)), fast, strict=True):
             a = fit_whirl_pair(e, prior, pair, tr.config, tr.window_factor, False, tr.kernel,
-                               reference=True)  # fmt: skip
+                               band_fit=fit_pair_reference)  # fmt: skip
             assert isinstance(b, WhirlEstimate)
             _close(a, b)
             compared += a.ok
