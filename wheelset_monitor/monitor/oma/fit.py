@@ -1,0 +1,577 @@
+"""The output-only fit of one mode (or its whirl pair) on the output spectrum: the coarse peak on
+the first eigenvalue, the modal filter, the weighted variable-projection fit with the excitation's
+colour, the background and the leakage kernel, lines from the data left out (docs/output-only.md,
+docs/rotation.md).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import eigh
+
+from ..fitkit import (
+    LeakageKernel,
+    ModeTerm,
+    failed_estimate,
+    fit_in_bounds,
+    reject,
+)
+from ..tracker import (
+    ModeEstimate,
+    ModePrior,
+    TrackerConfig,
+)
+from ..whirl import (
+    DEFAULT_RESOLVE_FACTOR,
+    PairShape,
+    WhirlEstimate,
+    WhirlPrior,
+)
+from .lines import clusters, grow, nanmean, spikes
+from .spectrum import OmaConfig, OutputSpectrum
+
+#: The method's name in statuses, reports, plots and baselines.
+OUTPUT_ONLY = "output_only"
+
+
+# --- the fit ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class OutputModeEstimate(ModeEstimate):
+    """A :class:`~wheelset_monitor.monitor.tracker.ModeEstimate` from the output-only fit, plus
+    ``lines_hz`` (centres of the narrow lines excluded from the fit band: from the speed or
+    the data), ``excluded_points`` (lines not fitted), ``speed_mps`` and ``method``.
+    ``coherence`` is the mode's dominance at f_n (module docstring)."""
+
+    lines_hz: tuple[float, ...] = ()
+    excluded_points: int = 0
+    speed_mps: float = math.nan
+    method: str = OUTPUT_ONLY
+
+
+@dataclass(frozen=True)
+class OutputWhirlEstimate(OutputModeEstimate, WhirlEstimate):
+    """An output-only estimate of a turning mode fitted as its whirl pair: ``frequency_hz`` /
+    ``sigma_hz`` the at-rest equivalent, ``backward_hz``, ``forward_hz``, ``sigma_split_hz``,
+    ``resolved``, ``ratio`` as the FRF fit's (:class:`monitor.whirl.WhirlEstimate`)."""
+
+
+def _failed(
+    name: str, message: str, spec: OutputSpectrum | None, pair: WhirlPrior | None = None
+) -> OutputModeEstimate:
+    v = spec.speed_mps if spec is not None else math.nan
+    if pair is not None:
+        return failed_estimate(
+            OutputWhirlEstimate, name, message, spec, OUTPUT_ONLY, speed_mps=v, ratio=pair.ratio
+        )
+    return failed_estimate(OutputModeEstimate, name, message, spec, OUTPUT_ONLY, speed_mps=v)
+
+
+@dataclass
+class _Band:
+    f: NDArray[np.float64]
+    s: NDArray[np.float64]
+    nd: NDArray[np.float64]
+    use: NDArray[np.bool_]
+    centre: float
+    half: float
+
+
+@dataclass
+class _Fit:
+    theta: NDArray[np.float64]  # (f_n, zeta) or the pair's parameters (PairShape)
+    cov: NDArray[np.float64]  # their covariance, times the window's correlation factor
+    sd: NDArray[np.float64]  # sqrt of its diagonal
+    model: NDArray[np.float64]  # on the whole band
+    chi2: float
+    ok: bool
+    message: str
+    dominance: float
+
+
+#: Stopping tolerances of the output-only fits.
+_PAIR_TOLS: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 200}
+#: Bounds of the log of the forward whirl's residue relative to the backward one's.
+_LOG_RATIO_BOUND = 0.5
+#: A broadened pair's free residue ratio is used when it lowers the chi-square by more than
+#: this (3 sigma for one parameter; docs/rotation.md).
+RATIO_TEST_CHI2 = 9.0
+
+
+def _n_pair(shape: PairShape) -> int:
+    """Nonlinear parameters of the pair's shape (the residue ratio's log after them when
+    free)."""
+    return (3 if shape.resolved else 2) + (1 if shape.free_residues else 0)
+
+
+def _mode_terms(
+    theta: NDArray[np.float64], w: NDArray[np.float64], shape: PairShape | None
+) -> NDArray[np.float64]:
+    """|D(w)|^2 of one mode; for the whirl pair of ``shape`` (..., 2): |D|^2 and Re D of
+    D = (d_b + r d_f) / 2, r = 1 (equal residues: an unresolved pair) or r = exp(theta[-1])
+    (``free_residues``). The pair's spectrum is S |D + R|^2: |D|^2 and the interference
+    2 Re(D conj(R)) with the smooth background R, whose Im part is nearly |D|^2 again."""
+    if shape is None:
+        wn = 2.0 * np.pi * theta[0]
+        z = theta[1]
+        return np.asarray(w**4 / ((wn**2 - w**2) ** 2 + (2.0 * z * wn * w) ** 2))
+    fb, ff, _ = shape.whirls(theta)
+    r = math.exp(float(theta[-1])) if shape.free_residues else 1.0
+    z = float(theta[-2] if shape.free_residues else theta[-1])
+    wb, wf = 2.0 * np.pi * fb, 2.0 * np.pi * ff
+    d = 0.5 * (
+        w**2 / (wb**2 - w**2 + 2j * z * wb * w) + r * w**2 / (wf**2 - w**2 + 2j * z * wf * w)
+    )
+    return np.stack([d.real**2 + d.imag**2, d.real], axis=-1)
+
+
+def _pair_terms_jac(
+    theta: NDArray[np.float64], w: NDArray[np.float64], shape: PairShape
+) -> NDArray[np.float64]:
+    """(|D|^2, Re D) of the pair (as :func:`_mode_terms`) and their derivatives in theta:
+    (m, 2 + 2 n), the derivatives of |D|^2 in columns 2..2+n, of Re D after them. With
+    d = w^2 / den, den = w_n^2 - w^2 + 2i z w_n w: dd/dw_n = -w^2 (2 w_n + 2i z w) / den^2,
+    dd/dz = -w^2 2i w_n w / den^2; d|D|^2 = 2 Re(conj(D) dD)."""
+    fb, ff, g = shape.whirls(theta)
+    free = shape.free_residues
+    r = math.exp(float(theta[-1])) if free else 1.0
+    z = float(theta[-2] if free else theta[-1])
+    n = theta.size
+    iz = n - 2 if free else n - 1  # the damping's index
+    if shape.resolved:
+        dfb = np.zeros(n)
+        dff = np.zeros(n)
+        dfb[:2], dff[:2] = (1.0, -0.5), (1.0, 0.5)
+    else:
+        dfb = np.zeros(n)
+        dfb[0] = g / (0.5 * (fb + ff))
+        dff = dfb
+    w2 = w * w
+    out = np.empty((w.size, 2 + 2 * n))
+    dD = np.zeros((n, w.size), dtype=complex)
+    dsum = np.zeros(w.size, dtype=complex)
+    for fn, dfn, weight in ((fb, dfb, 0.5), (ff, dff, 0.5 * r)):
+        wn = 2.0 * np.pi * fn
+        den = wn**2 - w2 + 2j * z * wn * w
+        d = w2 / den
+        gq = w2 / (den * den)
+        d_wn = -gq * (2.0 * wn + 2j * z * w)
+        d_z = -gq * (2j * wn * w)
+        dD += weight * (2.0 * np.pi * dfn[:, None] * d_wn[None, :])
+        dD[iz] += weight * d_z
+        dsum += weight * d
+    if free:  # d/d ln r of r d_f / 2
+        wn = 2.0 * np.pi * ff
+        dD[-1] += 0.5 * r * (w2 / (wn**2 - w2 + 2j * z * wn * w))
+    out[:, 0] = dsum.real**2 + dsum.imag**2
+    out[:, 1] = dsum.real
+    out[:, 2 : 2 + n] = (2.0 * (dsum.conj()[None, :] * dD).real).T
+    out[:, 2 + n :] = dD.real.T
+    return out
+
+
+def _fit(
+    band: _Band,
+    zeta0: float,
+    kernel: LeakageKernel | None,
+    window_factor: float,
+    shape: PairShape | None = None,
+    passes: int = 3,
+    reference: bool = False,
+) -> _Fit:
+    """Weighted VarPro fit on ``band.use`` of one mode (``shape`` None: theta (f_n, zeta)) or
+    of its whirl pair (theta of ``shape``). ``reference``: a pair's smoothed terms summed line
+    by line (the former path, for the tests)."""
+    use = band.use
+    f_all = band.f
+    w_all = 2.0 * np.pi * f_all
+    wc = 2.0 * np.pi * band.centre
+    scale_w = 2.0 * np.pi * band.half
+    if kernel is not None:
+        nu = 2.0 * np.pi * kernel[0][None, :]
+        kw = kernel[1][None, :]
+    s = band.s[use]
+    nd = band.nd[use]
+    w_use = w_all[use]
+    # A pair's kernel-smoothed terms on the band's lines from one fine grid (the tracker's
+    # ModeTerm grid: every line + kernel offset is a grid point; 8 m + 57 points instead of
+    # 65 m), summed per line over a strided window: the same sums in another order.
+    grid = None
+    if shape is not None and kernel is not None and not reference:
+        grid = ModeTerm(w_all, kernel)
+    if grid is not None and not grid.stride:
+        grid = None
+    smoothed: dict[bytes, NDArray[np.float64]] = {}
+
+    def pair_terms(theta: NDArray[np.float64]) -> NDArray[np.float64]:
+        """K * (|D|^2, Re D) on all the band's lines (m, 2), for the last theta."""
+        assert grid is not None
+        assert kernel is not None
+        assert shape is not None
+        key = theta.tobytes()
+        hit = smoothed.get(key)
+        if hit is None:
+            t = _pair_terms_jac(theta, grid.wg, shape)  # (G, 2 + 2 n): terms, derivatives
+            win = np.lib.stride_tricks.sliding_window_view(t, kernel[1].size, axis=0)
+            hit = np.asarray(win[:: grid.stride] @ kernel[1])  # (m, 2 + 2 n)
+            smoothed.clear()
+            smoothed[key] = hit
+        return hit
+
+    def basis(theta: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.float64]:
+        x = (w - wc) / scale_w
+        if shape is not None:  # a pair: |D|^2, Re D, 1, x
+            if grid is not None and (w is w_all or w is w_use):
+                t = pair_terms(theta)[:, :2]
+                if w is w_use:
+                    t = t[use]
+            elif kernel is None:
+                t = _mode_terms(theta, w, shape)
+            else:
+                t = np.sum(kw[:, :, None] * _mode_terms(theta, w[:, None] + nu, shape), axis=1)
+            return np.stack([t[:, 0], t[:, 1], np.ones_like(w), x], axis=1)
+        if kernel is None:
+            p = _mode_terms(theta, w, shape)
+            px = p * x
+        else:
+            wj = w[:, None] + nu
+            pj = _mode_terms(theta, wj, shape)
+            p = np.sum(kw * pj, axis=1)
+            px = np.sum(kw * pj * ((wj - wc) / scale_w), axis=1)
+        return np.stack([p, px, np.ones_like(w), x], axis=1)
+
+    sigma = np.maximum(s, 1e-300) / np.sqrt(nd)  # first pass: the data's own level
+    nan2 = np.full(2, np.nan)
+    if shape is None:
+        theta = np.array([band.centre, zeta0])
+        lo_b = np.array([band.centre - 0.75 * band.half, 1e-4])
+        hi_b = np.array([band.centre + 0.75 * band.half, 0.3])
+        theta = np.clip(theta, lo_b, hi_b)
+        x_scale = np.array([zeta0 * band.centre, zeta0])
+    else:
+        edge = band.half - shape.split_hz / 2  # the single mode's half-width
+        inner = (band.centre - band.half + 0.25 * edge, band.centre + band.half - 0.25 * edge)
+        theta, lo_b, hi_b, x_scale = shape.start(band.centre, zeta0, inner)
+        if shape.free_residues:
+            lim = _LOG_RATIO_BOUND
+            theta, lo_b = np.append(theta, 0.0), np.append(lo_b, -lim)
+            hi_b, x_scale = np.append(hi_b, lim), np.append(x_scale, 0.1)
+        if not np.all(lo_b < hi_b):
+            return _Fit(theta, np.diag(nan2), nan2, np.full(f_all.size, np.nan), math.nan,
+                        False, "fit band too narrow for the pair", 0.0)  # fmt: skip
+    sol: Any = None
+    coef: NDArray[np.float64] = np.zeros(4)
+    for _ in range(passes):
+        inv_sig = 1.0 / sigma
+        rhs = s * inv_sig
+
+        def resid(th: NDArray[np.float64], inv_sig: NDArray[np.float64] = inv_sig,
+                  rhs: NDArray[np.float64] = rhs) -> NDArray[np.float64]:  # fmt: skip
+            a = basis(th, w_use) * inv_sig[:, None]
+            c, *_ = np.linalg.lstsq(a, rhs, rcond=None)
+            return np.asarray(rhs - a @ c)
+
+        def jacobian(th: NDArray[np.float64], inv_sig: NDArray[np.float64] = inv_sig,
+                rhs: NDArray[np.float64] = rhs) -> NDArray[np.float64]:  # fmt: skip
+            # The exact variable-projection Jacobian (Golub & Pereyra 1973): with A = Q R,
+            # c = A^+ y, e = y - A c: de/dth_j = -(P_perp dA_j c + Q R^-T dA_j^T e).
+            t = pair_terms(th)[use]
+            nt = th.size
+            a = basis(th, w_use) * inv_sig[:, None]
+            q, r_ = np.linalg.qr(a)
+            c = np.linalg.solve(r_, q.T @ rhs)
+            e = rhs - a @ c
+            dt0 = t[:, 2 : 2 + nt] * inv_sig[:, None]  # d(column |D|^2) (n_use, nt)
+            dt1 = t[:, 2 + nt :] * inv_sig[:, None]  # d(column Re D)
+            u = dt0 * c[0] + dt1 * c[1]  # dA_j c
+            pu = u - q @ (q.T @ u)
+            dte = np.zeros((c.size, nt))
+            dte[0], dte[1] = e @ dt0, e @ dt1  # dA_j^T e
+            return np.asarray(-(pu + q @ np.linalg.solve(r_.T, dte)))
+
+        try:
+            # Levenberg-Marquardt first with the exact Jacobian (on the kernel grid), else the
+            # bounded fit with finite differences
+            jac_arg = "2-point" if grid is None else jacobian
+            sol = fit_in_bounds(
+                resid, jac_arg, theta, lo_b, hi_b, x_scale, _PAIR_TOLS, lm_first=grid is not None
+            )
+        except (ValueError, np.linalg.LinAlgError) as err:
+            return _Fit(theta, np.diag(nan2), nan2, np.full(f_all.size, np.nan), math.nan,
+                        False, f"fit failed ({err})", 0.0)  # fmt: skip
+        theta = sol.x
+        a = basis(theta, w_use) * inv_sig[:, None]
+        coef = np.asarray(np.linalg.lstsq(a, rhs, rcond=None)[0], dtype=float)
+        model = basis(theta, w_use) @ coef
+        sigma = np.maximum(np.abs(model), 1e-300) / np.sqrt(nd)
+    assert sol is not None
+    model_all = basis(theta, w_all) @ coef
+    jac = sol.jac
+    dof = max(sol.fun.size - coef.size - theta.size, 1)
+    chi2 = float(np.sum(sol.fun**2)) / dof
+    try:
+        cov = np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        return _Fit(theta, np.diag(nan2), nan2, model_all, chi2, False,
+                    "singular fit (no resonance in the band?)", 0.0)  # fmt: skip
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * math.sqrt(window_factor)
+    at_bound = bool(np.any(np.isclose(theta, lo_b, rtol=0, atol=1e-9 * np.abs(lo_b) + 1e-12)))
+    at_bound |= bool(np.any(np.isclose(theta, hi_b, rtol=0, atol=1e-9 * np.abs(hi_b) + 1e-12)))
+    # Dominance at f_n (a pair: the mean over its whirls): the mode term's share of the model.
+    at = [float(theta[0])] if shape is None else list(shape.whirls(theta)[:2])
+    b0 = basis(theta, 2.0 * np.pi * np.asarray(at))
+    total = b0 @ coef
+    n_mode = coef.size - 2  # all but the background's (1, x)
+    mode = b0[:, :n_mode] @ coef[:n_mode]
+    positive = coef[0] > 0 if shape is None else bool(np.all(mode > 0) and coef[0] > 0)
+    ok = bool(sol.success) and not at_bound and bool(np.all(np.isfinite(sd))) and positive
+    msg = ""
+    if not ok:
+        msg = "fit hit a bound" if at_bound else ("no mode term" if not positive else "fit failed")
+    dom = float(np.mean(np.where(total > 0, np.clip(mode / np.where(total > 0, total, 1.0),
+                                                    0.0, 1.0), 0.0)))  # fmt: skip
+    return _Fit(theta, cov * window_factor, sd, model_all, chi2, ok, msg, dom)
+
+
+def fit_output_mode(
+    spec: OutputSpectrum,
+    prior: ModePrior,
+    config: TrackerConfig | None = None,
+    oma: OmaConfig | None = None,
+    window_factor: float = 1.0,
+    kernel: LeakageKernel | None = None,
+    pair: WhirlPrior | None = None,
+    resolve_factor: float = DEFAULT_RESOLVE_FACTOR,
+    reference: bool = False,
+) -> OutputModeEstimate:
+    """Locate and fit one mode on ``spec`` (module docstring); with ``pair`` (the model's whirl
+    pair at the spectrum's mean speed, split > 0) as its whirl pair (:class:`OutputWhirlEstimate`,
+    docs/rotation.md). Never raises on bad data: a failed fit has ``ok=False`` and a message.
+    ``reference``: a pair's fits by the former path (`_fit`, for the tests)."""
+    cfg = config if config is not None else TrackerConfig()
+    shape = None
+    if pair is not None and pair.split_hz > 0.0:
+        # The split free where resolved; the residue ratio free where resolved and, from half
+        # a bandwidth of split on, where the data ask for it (below: equal residues).
+        shape = PairShape.choose(prior, pair, resolve_factor)
+    ocfg = oma if oma is not None else OmaConfig(sample_rate_hz=2.0 * float(spec.freqs_hz[-1]))
+    if not spec.n_averages >= cfg.min_averages:
+        return _failed(
+            prior.name, f"no fit: {spec.n_averages:.2f} independent averages < "
+            f"tracker.min_averages {cfg.min_averages:g} ({spec.segments} segments)", spec, pair,
+        )  # fmt: skip
+    f = spec.freqs_hz
+    df = float(f[1] - f[0]) if f.size > 1 else 1.0
+    guard = max(0, math.ceil(ocfg.line_guard_lines - 1e-9))
+    lam1 = spec.first_eigenvalue
+    valid = (
+        (spec.n_d >= cfg.min_averages)
+        & (spec.clean_fraction >= ocfg.min_clean_fraction)
+        & np.isfinite(lam1)
+    )
+    # (1) coarse peak on the first eigenvalue, spikes set aside.
+    centre0 = prior.frequency_hz if shape is None else shape.centre_prior_hz(prior)
+    lo = centre0 * (1 - cfg.search_fraction)
+    hi = centre0 * (1 + cfg.search_fraction)
+    sel = np.flatnonzero((f >= lo) & (f <= hi))
+    if sel.size < 9:
+        return _failed(prior.name, "search band has fewer than 9 lines", spec, pair)
+    ext = np.flatnonzero((f >= lo - 6 * df) & (f <= hi + 6 * df))
+    spikes_ext = grow(spikes(lam1[ext], valid[ext], ocfg.spike_ratio), guard)
+    good_ext = valid[ext] & ~spikes_ext
+    off = int(sel[0] - ext[0])
+    good = good_ext[off : off + sel.size]
+    if np.count_nonzero(good) < 9:
+        return _failed(prior.name, "too few clean lines in the search band", spec, pair)
+    x = np.where(good, lam1[sel], np.nan)
+    # Light smoothing over the clean lines (3-line moving mean, NaN-aware).
+    with np.errstate(invalid="ignore"):
+        stack = np.stack([np.roll(x, 1), x, np.roll(x, -1)])
+        stack[0, 0] = np.nan
+        stack[2, -1] = np.nan
+        sm = nanmean(stack)
+    sm = np.where(good, sm, np.nan)
+    inner = (
+        np.flatnonzero(
+            np.isfinite(sm[1:-1])
+            & (np.nan_to_num(sm[1:-1], nan=-np.inf) > np.nan_to_num(sm[:-2], nan=-np.inf))
+            & (np.nan_to_num(sm[1:-1], nan=-np.inf) >= np.nan_to_num(sm[2:], nan=-np.inf))
+        )
+        + 1
+    )
+    if inner.size == 0:
+        return _failed(prior.name, "no resonance peak inside the search band", spec, pair)
+    peak = float(f[sel[inner[np.argmax(sm[inner])]]])
+
+    if shape is not None:
+        # As the FRF's whirl fit: the peak is one whirl or the pair's centre; start from each
+        # and from the prior's centre (a pair's flat top loses the coarse peak to the noise
+        # more often than one mode's peak does) with a quick fit (one pass, no line search),
+        # keep the best, and fit centred on it.
+        args = (spec, prior, cfg, ocfg, window_factor, kernel)
+        equal = shape if shape.resolved else PairShape(shape.pair, False, False)
+        starts = [*shape.starts(peak), centre0]
+        fits = [
+            _fit_at(*args, c, valid, guard, equal, quick=True, reference=reference) for c in starts
+        ]
+        good_fits = [e for e in fits if e.ok and isinstance(e, OutputWhirlEstimate)]
+        if not good_fits:
+            return _sanity(fits[1], spec, prior, cfg, pair)
+        best = min(good_fits, key=lambda e: e.chi2)
+        c1 = 0.5 * (best.backward_hz + best.forward_hz)
+        final = _fit_at(*args, c1, valid, guard, equal, reference=reference)
+        if shape is not equal and shape.free_residues:
+            # Broadened with a split of B/2..B: the free ratio replaces r = 1 only where it
+            # fits significantly better (chi-square drop > RATIO_TEST_CHI2, 3 sigma for one
+            # parameter): the bias of r = 1 (mode_2: up to -0.27 Hz at 100 km/h) stays below
+            # what the data resolve, and the free ratio's up to 2x larger sigma is paid only
+            # when it is needed.
+            free = _fit_at(*args, c1, valid, guard, shape, reference=reference)
+            if free.ok and (
+                not final.ok or _ssq(final, equal) - _ssq(free, shape) > RATIO_TEST_CHI2
+            ):
+                final = free
+        return _sanity(final, spec, prior, cfg, pair)
+
+    est: OutputModeEstimate | None = None
+    centre = peak
+    for _attempt in range(2 if cfg.refine else 1):
+        e = _fit_at(spec, prior, cfg, ocfg, window_factor, kernel, centre, valid, guard)
+        if not e.ok:
+            if est is None:
+                est = e
+            break
+        est = e
+        centre = e.frequency_hz
+    assert est is not None
+    return _sanity(est, spec, prior, cfg)
+
+
+def _ssq(e: OutputModeEstimate, shape: PairShape) -> float:
+    """The weighted sum of squares of a fit (its reduced chi-square times its dof)."""
+    return e.chi2 * max(e.points - 4 - _n_pair(shape), 1)
+
+
+def _fit_at(
+    spec: OutputSpectrum,
+    prior: ModePrior,
+    cfg: TrackerConfig,
+    ocfg: OmaConfig,
+    window_factor: float,
+    kernel: LeakageKernel | None,
+    centre: float,
+    valid: NDArray[np.bool_],
+    guard: int,
+    shape: PairShape | None = None,
+    quick: bool = False,
+    reference: bool = False,
+) -> OutputModeEstimate:
+    f = spec.freqs_hz
+    zeta0 = prior.damping_ratio
+    pair = shape.pair if shape is not None else None
+    s2 = shape.split_hz / 2 if shape is not None else 0.0  # a pair widens the band by its split
+    half = ocfg.fit_halfwidth * zeta0 * centre + s2
+    sel = np.flatnonzero((f >= centre - half) & (f <= centre + half))
+    if sel.size < cfg.min_points:
+        return _failed(prior.name, f"fit band {centre - half:.2f}-{centre + half:.2f} Hz: "
+                       f"{sel.size} lines", spec, pair)  # fmt: skip
+    g = spec.g[sel]
+    lam1 = spec.first_eigenvalue[sel]
+    use = valid[sel].copy()
+    speed_masked = ~(spec.clean_fraction[sel] >= ocfg.min_clean_fraction)
+    use &= ~grow(spikes(lam1, use, ocfg.spike_ratio), guard)
+    # (2) modal filter: of G summed over the half-power band, the direction of the largest
+    # ratio to the band's edges (background), a generalised eigenvector (principal eigenvector
+    # when the edges are not usable).
+    core = use & (np.abs(f[sel] - centre) <= zeta0 * centre + s2)
+    if np.count_nonzero(core) < 3:
+        core = use
+    if np.count_nonzero(use) < cfg.min_points:
+        return _failed(prior.name, f"fit band: {np.count_nonzero(use)} clean lines", spec, pair)
+    gs = np.sum(g[core], axis=0)
+    gs = 0.5 * (gs + gs.conj().T)
+    edge = use & (np.abs(f[sel] - centre) >= 0.6 * (half - s2) + s2)
+    vec: NDArray[np.complex128]
+    try:
+        if np.count_nonzero(edge) < 4:
+            raise np.linalg.LinAlgError("no usable band edges")
+        ge = np.sum(g[edge], axis=0) / np.count_nonzero(edge) * np.count_nonzero(core)
+        _, vec = eigh(gs, 0.5 * (ge + ge.conj().T))
+    except (np.linalg.LinAlgError, ValueError):
+        _, vec = np.linalg.eigh(gs)
+    u = vec[:, -1] / np.linalg.norm(vec[:, -1])
+    s = np.real(np.einsum("i,fij,j->f", u.conj(), np.nan_to_num(g), u))
+    band = _Band(f[sel], s, np.maximum(spec.n_d[sel], 1e-9), use, centre, half)
+    detected = np.zeros(sel.size, dtype=bool)
+    fit: _Fit | None = None
+    for _round in range(1 if quick else 4):
+        if np.count_nonzero(band.use) < cfg.min_points:
+            return _failed(prior.name, f"fit band: {np.count_nonzero(band.use)} clean lines "
+                           "after line exclusion", spec, pair)  # fmt: skip
+        fit = _fit(band, zeta0, kernel, window_factor, shape, 1 if quick else 3, reference)
+        model = fit.model
+        if not np.all(np.isfinite(model)):
+            break
+        # (4) narrow lines from the data: large standardized and relative excess.
+        sig = np.abs(model) / np.sqrt(band.nd)
+        z = (band.s - model) / sig
+        rel = (band.s - model) / np.maximum(np.abs(model), 1e-300)
+        new = band.use & (z > ocfg.line_sigma) & (rel > ocfg.line_min_ratio)
+        if not new.any():
+            break
+        grown = grow(new, guard)
+        detected |= grown
+        band.use = band.use & ~grown
+    # Everything set aside in the band: masked from the speed, spikes, lines from the data.
+    lines = clusters(band.f, ~band.use | speed_masked)
+    assert fit is not None
+    free = int(shape is not None and shape.free_residues)
+    if not fit.ok:
+        return _failed(prior.name, fit.message, spec, pair)
+    common: dict[str, Any] = {
+        "name": prior.name,
+        "damping_ratio": float(fit.theta[1 if shape is None else _n_pair(shape) - 1 - free]),
+        "sigma_damping": float(fit.sd[1 if shape is None else _n_pair(shape) - 1 - free]),
+        "coherence": fit.dominance,
+        "source": OUTPUT_ONLY,
+        "band_hz": (float(band.f[0]), float(band.f[-1])),
+        "points": int(np.count_nonzero(band.use)),
+        "chi2": fit.chi2,
+        "averaged_time_s": spec.averaged_time_s,
+        "t": spec.t_end,
+        "ok": True,
+        "message": "",
+        "peak_coherence": fit.dominance,
+        "lines_hz": tuple(lines),
+        "excluded_points": int(sel.size - np.count_nonzero(band.use)),
+        "speed_mps": spec.speed_mps,
+    }
+    if shape is None:
+        return OutputModeEstimate(
+            frequency_hz=float(fit.theta[0]), sigma_hz=float(fit.sd[0]), **common
+        )
+    fb, ff, _ = shape.whirls(fit.theta)
+    f0, sd_f, sd_split = shape.at_rest(fit.theta, fit.cov)
+    return OutputWhirlEstimate(
+        frequency_hz=f0, sigma_hz=sd_f, backward_hz=fb, forward_hz=ff,
+        sigma_split_hz=sd_split, resolved=shape.resolved, ratio=shape.pair.ratio, **common,
+    )  # fmt: skip
+
+
+def _sanity(
+    e: OutputModeEstimate,
+    spec: OutputSpectrum,
+    prior: ModePrior,
+    cfg: TrackerConfig,
+    pair: WhirlPrior | None = None,
+) -> OutputModeEstimate:
+    """:func:`fitkit.reject` of the output-only fits (dominance as coherence; the sigma floor's
+    message without the averaged time)."""
+    return reject(
+        e, prior, cfg, spec.averaged_time_s, lambda m: _failed(e.name, m, spec, pair),
+        say_time=False,
+    )  # fmt: skip

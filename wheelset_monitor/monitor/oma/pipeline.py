@@ -1,0 +1,359 @@
+"""The output-only pipeline: accelerations (and speed) in, mode estimates and verdicts out, with
+the FRF pipeline's outputs (docs/output-only.md).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ...errors import InputError, ParameterError
+from ...status import STALE
+from ..tables import OUTPUT_ONLY_PARAMETERS as PARAMETERS
+from ..tracker import (
+    LEVEL_NAMES,
+    Baseline,
+    DetectorConfig,
+    ModePrior,
+    ModeVerdict,
+    ShiftDetector,
+    TrackerConfig,
+)
+from ..welch import WELCH_FIELDS
+from ..whirl import (
+    WhirlPrior,
+    whirl_report,
+    whirl_values,
+)
+from .fit import OUTPUT_ONLY, OutputModeEstimate
+from .spectrum import OmaConfig, OutputSpectrum, OutputSpectrumEstimator
+from .tracker import OutputOnlyTracker
+
+METHODS = ("auto", "frf", OUTPUT_ONLY)
+
+
+def check_method(value: Any) -> str:
+    """``monitor.method`` validated (auto, frf or output_only)."""
+    if value not in METHODS:
+        raise ParameterError(
+            f"parameter monitor.method: expected one of {', '.join(METHODS)}, got {value!r}"
+        )
+    return str(value)
+
+
+def oma_config(
+    sample_rate_hz: float,
+    welch: Mapping[str, Any],
+    flat: Mapping[str, Any],
+    wheel_radius_m: float,
+) -> OmaConfig:
+    """An :class:`OmaConfig` from the FRF's Welch settings (``welch``: segment_s, overlap,
+    window, averaging, memory_s, detrend, fmin_hz, fmax_hz), the ``oma.*`` keys of ``flat``
+    (defaults from :data:`PARAMETERS`) and the wheel radius [m] (0: unknown)."""
+    v = PARAMETERS.defaults() | {k: flat[k] for k in PARAMETERS.names if k in flat}
+    check_method(v["monitor.method"])
+    return OmaConfig(
+        sample_rate_hz=sample_rate_hz,
+        wheel_radius_m=wheel_radius_m,
+        **{k: welch[k] for k in WELCH_FIELDS},
+        **{k[4:]: v[k] for k in PARAMETERS.names if k.startswith("oma.")},
+    )
+
+
+def report_method(path: str) -> str:
+    """The estimation method of a report.json's modes ("frf" when a report does not say)."""
+    import json
+
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return "frf"
+    if not isinstance(doc, Mapping):
+        return "frf"
+    if "method" in doc:  # a compensated baseline (docs/baselines.md) says it once
+        return str(doc["method"])
+    modes = doc.get("modes")
+    methods = {str(m.get("method", "frf")) for m in modes or [] if isinstance(m, Mapping)}
+    return methods.pop() if len(methods) == 1 else "frf"
+
+
+def _fmt(v: float) -> str:
+    return "nan" if not math.isfinite(v) else f"{v:.9g}"
+
+
+class OutputOnlyPipeline:
+    """Accelerations (and speed) in, mode estimates and verdicts out, output-only.
+
+    The counterpart of the FRF monitor pipeline with the same outputs (``estimates``,
+    ``verdicts``, ``mode_statuses()``, ``input_values()``, ``report_modes()``, ``level``),
+    each naming ``method = "output_only"``. Rows: ``push(t, accelerations)`` (t (n,) [s],
+    accelerations (n, 2) [m/s^2]); non-finite or not-increasing rows are rejected and counted;
+    a spacing off 1 / sample_rate_hz by more than 25 % is a gap (the partial segment is
+    dropped). Speed: ``push_speed(t, v)``. Fits on data time every ``update_period_s``.
+
+    ``baseline_method``: the method of the baselines' report (None: the model or parameters).
+    A report of another method gives no verdict ("compares like with like"): the mode's
+    message says why.
+    """
+
+    GAP_TOLERANCE = 0.25
+
+    def __init__(
+        self,
+        oma: OmaConfig,
+        priors: Sequence[ModePrior],
+        tracker: TrackerConfig,
+        baselines: Mapping[str, Baseline],
+        detector: DetectorConfig,
+        update_period_s: float = 1.0,
+        baseline_method: str | None = None,
+        pairs: Callable[[float], Sequence[WhirlPrior]] | None = None,
+    ) -> None:
+        self.oma = oma
+        self.priors = tuple(priors)
+        self.baselines = dict(baselines)
+        self.baseline_method = baseline_method
+        self.estimator = OutputSpectrumEstimator(oma)
+        self.estimator.on_segment = self._on_segment
+        self._new_fits = 0
+        self.tracker = OutputOnlyTracker(self.priors, oma, tracker, pairs)
+        self.detector = ShiftDetector(self.baselines, detector)
+        self.update_period_s = float(update_period_s)
+        self.estimates: list[OutputModeEstimate] = []
+        self.verdicts: list[ModeVerdict] = []
+        self.samples = 0
+        self.gaps = 0
+        self.fits = 0
+        self.speed_samples = 0
+        self.rejected: dict[str, int] = {}
+        self.dropped_partial = 0
+        self._last_t = math.nan
+        self._next_fit = -math.inf
+
+    @property
+    def comparable(self) -> bool:
+        """Whether the baselines are of this method (or from the model/parameters)."""
+        return self.baseline_method in (None, OUTPUT_ONLY)
+
+    # --- input ------------------------------------------------------------------------------
+    def push_speed(self, t: ArrayLike, v: ArrayLike) -> int:
+        """Vehicle speed samples [s], [m/s]; non-finite ones are rejected and counted."""
+        tt = np.asarray(t, dtype=float).reshape(-1)
+        vv = np.asarray(v, dtype=float).reshape(-1)
+        if tt.shape != vv.shape:
+            raise InputError(f"speed input: expected t (n,), v (n,); got {tt.shape}, {vv.shape}")
+        good = np.isfinite(tt) & np.isfinite(vv)
+        self._reject("speed_nonfinite", int(tt.size - np.count_nonzero(good)))
+        self._new_fits = 0
+        self.speed_samples += self.estimator.push_speed(tt[good], vv[good])
+        return self._new_fits
+
+    def push(self, t: ArrayLike, accelerations: ArrayLike) -> int:
+        """Add rows; returns the fits made. Mismatched shapes raise InputError."""
+        tt = np.asarray(t, dtype=float).reshape(-1)
+        a = np.asarray(accelerations, dtype=float)
+        if a.shape != (tt.size, 2):
+            raise InputError(
+                f"output-only input: expected t (n,), accelerations (n, 2); got {tt.shape}, "
+                f"{a.shape}"
+            )
+        good = np.isfinite(tt) & np.all(np.isfinite(a), axis=1)
+        self._reject("nonfinite", int(tt.size - np.count_nonzero(good)))
+        idx = np.flatnonzero(good)
+        if idx.size == 0:
+            return 0
+        keep = np.zeros(idx.size, dtype=bool)
+        last = self._last_t
+        for j, tj in enumerate(tt[idx].tolist()):
+            if not tj <= last:
+                keep[j] = True
+                last = tj
+        self._reject("out_of_order", int(idx.size - np.count_nonzero(keep)))
+        idx = idx[keep]
+        if idx.size == 0:
+            return 0
+        ts, ys = tt[idx], a[idx]
+        dt = 1.0 / self.oma.sample_rate_hz
+        prev = np.concatenate(([self._last_t], ts[:-1]))
+        brk = ~(np.abs((ts - prev) / dt - 1.0) <= self.GAP_TOLERANCE)
+        if math.isnan(self._last_t):
+            brk[0] = False
+        starts = np.concatenate(([0], np.flatnonzero(brk)))
+        starts = np.unique(starts)
+        ends = np.append(starts[1:], ts.size)
+        self._new_fits = 0
+        for s0, s1 in zip(starts.tolist(), ends.tolist(), strict=True):
+            if brk[s0]:
+                self.gaps += 1
+                self.dropped_partial += self.estimator.discard_partial()
+            self.estimator.push(ts[s0:s1], ys[s0:s1])
+        self._last_t = float(ts[-1])
+        self.samples += int(ts.size)
+        return self._new_fits
+
+    def flush(self) -> int:
+        """At the end of a stream: average the segments waiting for speed, and fit on all the
+        data unless the latest fit saw it all already; returns the fits made."""
+        self._new_fits = 0
+        self.estimator.flush()
+        spec_end = self.estimator._t_end
+        if self.estimator.segments and (not self.estimates or self.estimates[0].t < spec_end):
+            self._next_fit = -math.inf  # a final fit on everything averaged
+            self._on_segment(spec_end)
+        return self._new_fits
+
+    def _reject(self, reason: str, n: int) -> None:
+        if n > 0:
+            self.rejected[reason] = self.rejected.get(reason, 0) + n
+
+    def _on_segment(self, t_end: float) -> None:
+        """After each averaged segment whose end reached the next multiple of the period."""
+        if not t_end >= self._next_fit:
+            return
+        spec = self.estimator.estimate()
+        if spec is None:
+            return
+        self.estimates = self.tracker.update(spec)
+        self.verdicts = [self._judge(e) for e in self.estimates]
+        self.fits += 1
+        self._new_fits += 1
+        period = self.update_period_s
+        self._next_fit = (math.floor(t_end / period) + 1.0) * period
+
+    def _judge(self, e: OutputModeEstimate) -> ModeVerdict:
+        if not self.comparable:
+            prev = self.detector.levels.get(e.name, 0)
+            return ModeVerdict(
+                e.name, prev, f"no verdict: the baseline report is of method "
+                f"{self.baseline_method!r}, this estimate is {OUTPUT_ONLY!r} (a verdict compares "
+                "like with like: commission output-only)", math.nan, math.nan, math.nan, False,
+            )  # fmt: skip
+        return self.detector.update(e)
+
+    def reset(self) -> None:
+        self.estimator.reset()
+        self.detector.levels.clear()
+        self.estimates, self.verdicts = [], []
+        self._last_t = math.nan
+        self._next_fit = -math.inf
+
+    # --- output -----------------------------------------------------------------------------
+    @property
+    def last_t(self) -> float:
+        return self._last_t
+
+    @property
+    def level(self) -> int:
+        return max((v.level for v in self.verdicts), default=0)
+
+    def spectrum(self) -> OutputSpectrum | None:
+        return self.estimator.estimate()
+
+    def mode_statuses(self) -> list[dict[str, Any]]:
+        """As the FRF pipeline's, with ``method`` "output_only"; ``coherence`` is the mode's
+        dominance; ``lines_hz`` the lines left out of the fit band."""
+        out: list[dict[str, Any]] = []
+        by_est = {e.name: e for e in self.estimates}
+        by_ver = {v.name: v for v in self.verdicts}
+        for prior in self.priors:
+            base = self.baselines[prior.name]
+            e, v = by_est.get(prior.name), by_ver.get(prior.name)
+            values = {
+                "frequency_hz": _fmt(e.frequency_hz) if e else "nan",
+                "baseline_hz": _fmt(base.frequency_hz),
+                "shift_hz": _fmt(v.shift_hz) if v else "nan",
+                "shift_percent": _fmt(v.shift_percent) if v else "nan",
+                "sigma_hz": _fmt(e.sigma_hz) if e else "nan",
+                "damping_ratio": _fmt(e.damping_ratio) if e else "nan",
+                "coherence": _fmt(e.coherence) if e else "nan",
+                "method": OUTPUT_ONLY,
+                "baseline_source": base.source,
+                "baseline_method": self.baseline_method or base.source,
+                "baseline_sigma_hz": _fmt(base.sigma_hz),
+                "prior_hz": _fmt(prior.frequency_hz),
+                "averaged_time_s": _fmt(e.averaged_time_s) if e else "0",
+            }
+            if e is not None and v is not None:
+                values |= {
+                    "z": _fmt(v.z),
+                    "fit_points": str(e.points),
+                    "chi2": _fmt(e.chi2),
+                    "data_time_s": _fmt(e.t),
+                    "lines_hz": " ".join(f"{x:.2f}" for x in e.lines_hz),
+                    "speed_mps": _fmt(e.speed_mps),
+                    "verdict": "yes" if v.verdict else "held",
+                    **whirl_values(e),
+                }
+                level, msg = v.level, v.message
+                if prior.name not in self.detector.levels or not math.isfinite(e.frequency_hz):
+                    level = STALE  # never a verdict, or a NaN estimate: not OK (issue 9)
+            else:
+                level, msg = STALE, "waiting for data"
+            out.append({"name": prior.name, "level": level, "message": msg, "values": values})
+        return out
+
+    def input_values(self) -> dict[str, str]:
+        est = self.estimator
+        vals = {
+            "method": OUTPUT_ONLY,
+            "rows": str(self.samples),
+            "segments": str(est.segments),
+            "pending_segments": str(est.pending),
+            "masked_segments": str(est.masked_segments),
+            "unknown_speed_segments": str(est.unknown_speed_segments),
+            "speed_samples": str(self.speed_samples),
+            "gaps": str(self.gaps),
+            "dropped_partial_segment_samples": str(self.dropped_partial),
+            "fits": str(self.fits),
+            "averaged_time_s": _fmt(est.averaged_time_s),
+            "last_t": _fmt(self._last_t),
+        }
+        for reason in sorted(self.rejected):
+            vals[f"rejected.{reason}"] = str(self.rejected[reason])
+        vals["rejected_rows"] = str(sum(self.rejected.values()))
+        return vals
+
+    def report_modes(self) -> list[dict[str, Any]]:
+        """report.json ``modes`` (interface.md) with ``method``; no verdict: STALE + reason."""
+
+        def num(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+
+        out: list[dict[str, Any]] = []
+        by_est = {e.name: e for e in self.estimates}
+        by_ver = {v.name: v for v in self.verdicts}
+        for prior in self.priors:
+            base = self.baselines[prior.name]
+            e, v = by_est.get(prior.name), by_ver.get(prior.name)
+            mode: dict[str, Any] = {
+                "name": prior.name,
+                "method": OUTPUT_ONLY,
+                "frequency_hz": num(e.frequency_hz) if e else None,
+                "sigma_hz": num(e.sigma_hz) if e else None,
+                "damping_ratio": num(e.damping_ratio) if e else None,
+                "baseline_hz": base.frequency_hz,
+                "baseline_source": base.source,
+                "baseline_method": self.baseline_method,
+                "shift_hz": num(v.shift_hz) if v else None,
+                "shift_percent": num(v.shift_percent) if v else None,
+                "status": LEVEL_NAMES[v.level] if v else LEVEL_NAMES[3],
+                "lines_hz": list(e.lines_hz) if e else [],
+            }
+            if e is not None and math.isfinite(e.speed_mps):
+                mode["speed_mps"] = e.speed_mps
+            mode |= whirl_report(e)
+            if e is None or v is None:
+                mode["reason"] = (
+                    f"no estimate: {self.samples} rows, {self.estimator.segments} segments"
+                )
+            elif mode["frequency_hz"] is None or not v.verdict:
+                mode["reason"] = v.message if not v.verdict else e.message
+                if prior.name not in self.detector.levels:
+                    mode["status"] = LEVEL_NAMES[3]
+            out.append(mode)
+        return out

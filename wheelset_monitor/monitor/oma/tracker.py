@@ -1,0 +1,61 @@
+"""The output-only tracker: every prior mode fitted on an output spectrum, as its whirl pair at
+speed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from ...errors import ParameterError
+from ..fitkit import (
+    LeakageKernel,
+    leakage_kernel,
+    window_correlation_factor,
+)
+from ..tracker import (
+    ModePrior,
+    TrackerConfig,
+)
+from ..whirl import (
+    DEFAULT_RESOLVE_FACTOR,
+    WhirlPrior,
+    at_speed,
+)
+from .fit import OutputModeEstimate, fit_output_mode
+from .spectrum import OmaConfig, OutputSpectrum
+
+
+@dataclass
+class OutputOnlyTracker:
+    """Fits every prior mode on an :class:`OutputSpectrum`; stateless between calls. With
+    ``pairs`` (the model's whirl pairs by speed, :class:`monitor.whirl.ModelPairs`) and a mean
+    speed > 0 in the spectrum, each mode is fitted as its whirl pair (docs/rotation.md)."""
+
+    priors: Sequence[ModePrior]
+    oma: OmaConfig
+    config: TrackerConfig = field(default_factory=TrackerConfig)
+    pairs: Callable[[float], Sequence[WhirlPrior]] | None = None
+    resolve_factor: float = DEFAULT_RESOLVE_FACTOR
+    window_factor: float = field(init=False)
+    kernel: LeakageKernel = field(init=False)
+
+    def __post_init__(self) -> None:
+        if not self.priors:
+            raise ParameterError("tracker: need at least one mode prior")
+        self.priors = tuple(self.priors)
+        self.window_factor = window_correlation_factor(self.oma.window, self.oma.nperseg)
+        self.kernel = leakage_kernel(self.oma.window, self.oma.nperseg, self.oma.sample_rate_hz)
+
+    def update(self, spec: OutputSpectrum) -> list[OutputModeEstimate]:
+        if self.pairs is not None and at_speed(spec.speed_mps):
+            pairs: Sequence[WhirlPrior | None] = self.pairs(spec.speed_mps)
+        else:
+            pairs = [None] * len(self.priors)
+        return [
+            fit_output_mode(
+                spec, p, self.config, self.oma, self.window_factor, self.kernel, pair,
+                self.resolve_factor,
+            )
+            for p, pair in zip(self.priors, pairs, strict=True)
+        ]  # fmt: skip
