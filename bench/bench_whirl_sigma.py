@@ -43,13 +43,14 @@ from wheelset_monitor.monitor.oma import (
     OutputSpectrumEstimator,
     fit_output_mode,
 )
+from wheelset_monitor.monitor.pairs import ModelPairs
 from wheelset_monitor.monitor.tracker import (
     Baseline,
     ModePrior,
     ResonanceTracker,
     ShiftDetector,
 )
-from wheelset_monitor.monitor.whirl import ModelPairs, WhirlTracker, fit_whirl_pair
+from wheelset_monitor.monitor.whirl import WhirlTracker, fit_whirl_pair
 
 # The reference whirl-pair fit lives with the tests that check the fast one against it.
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test" / "unit" / "monitor"))

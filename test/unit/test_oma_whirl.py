@@ -26,8 +26,8 @@ from wheelset_monitor.monitor.oma import (
     OutputSpectrumEstimator,
     OutputWhirlEstimate,
 )
+from wheelset_monitor.monitor.pairs import ModelPairs, whirl_priors
 from wheelset_monitor.monitor.tracker import Baseline, DetectorConfig, ModePrior, TrackerConfig
-from wheelset_monitor.monitor.whirl import ModelPairs, whirl_priors
 
 WS, MP = WheelsetParams(), ModelParams()
 MODEL = build_model(WS, MP)

@@ -17,13 +17,11 @@ from wheelset_monitor.model.modal import build_model
 from wheelset_monitor.model.rotor import RotatingWheelset, kmh
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
 from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimator
+from wheelset_monitor.monitor.pairs import WhirlEstimate, WhirlPrior, whirl_priors
 from wheelset_monitor.monitor.tracker import ModePrior, ResonanceTracker, fit_mode
 from wheelset_monitor.monitor.whirl import (
-    WhirlEstimate,
-    WhirlPrior,
     WhirlTracker,
     fit_whirl_pair,
-    whirl_priors,
     whirl_report,
     whirl_values,
 )

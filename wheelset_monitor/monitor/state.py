@@ -31,7 +31,7 @@ import numpy as np
 from ..errors import ParameterError
 from ..status import LEVEL_NAMES
 from .detector import ModeEstimate, ModeVerdict
-from .whirl import WhirlEstimate
+from .pairs import WhirlEstimate
 
 __all__ = ["NODE_ONLY", "StateFile", "fingerprint", "restore_state", "save_state"]
 

@@ -28,8 +28,9 @@ from wheelset_monitor.monitor.oma import (
     OutputWhirlEstimate,
     fit_output_mode,
 )
+from wheelset_monitor.monitor.pairs import ModelPairs, WhirlEstimate
 from wheelset_monitor.monitor.tracker import ModePrior, ResonanceTracker
-from wheelset_monitor.monitor.whirl import ModelPairs, WhirlEstimate, WhirlTracker, fit_whirl_pair
+from wheelset_monitor.monitor.whirl import WhirlTracker, fit_whirl_pair
 
 WS, MP = WheelsetParams(), ModelParams()
 MODEL = build_model(WS, MP)

@@ -14,15 +14,9 @@ from numpy.typing import NDArray
 
 from wheelset_monitor.monitor.fitkit import LeakageKernel, failed_estimate, fit_in_bounds, paths
 from wheelset_monitor.monitor.frf import FrfEstimate
+from wheelset_monitor.monitor.pairs import PairShape, WhirlEstimate, WhirlPrior
 from wheelset_monitor.monitor.tracker import TrackerConfig
-from wheelset_monitor.monitor.whirl import (
-    PAIR_TOLERANCES,
-    PairShape,
-    WhirlEstimate,
-    WhirlPrior,
-    pair_band,
-    pair_estimate,
-)
+from wheelset_monitor.monitor.whirl import PAIR_TOLERANCES, pair_band, pair_estimate
 
 __all__ = ["fit_pair_reference"]
 

@@ -21,16 +21,16 @@ from ..fitkit import (
     fit_in_bounds,
     reject,
 )
-from ..tracker import (
-    ModeEstimate,
-    ModePrior,
-    TrackerConfig,
-)
-from ..whirl import (
+from ..pairs import (
     DEFAULT_RESOLVE_FACTOR,
     PairShape,
     WhirlEstimate,
     WhirlPrior,
+)
+from ..tracker import (
+    ModeEstimate,
+    ModePrior,
+    TrackerConfig,
 )
 from .lines import clusters, grow, nanmean, spikes
 from .spectrum import OmaConfig, OutputSpectrum
@@ -57,7 +57,7 @@ class OutputModeEstimate(ModeEstimate):
 class OutputWhirlEstimate(OutputModeEstimate, WhirlEstimate):
     """An output-only estimate of a turning mode fitted as its whirl pair: ``frequency_hz`` /
     ``sigma_hz`` the at-rest equivalent, ``backward_hz``, ``forward_hz``, ``sigma_split_hz``,
-    ``resolved``, ``ratio`` as the FRF fit's (:class:`monitor.whirl.WhirlEstimate`)."""
+    ``resolved``, ``ratio`` as the FRF fit's (:class:`monitor.pairs.WhirlEstimate`)."""
 
 
 def _failed(

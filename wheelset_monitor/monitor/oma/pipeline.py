@@ -14,6 +14,7 @@ from numpy.typing import ArrayLike
 
 from ...errors import InputError, ParameterError
 from ...status import STALE
+from ..pairs import WhirlPrior
 from ..tables import OUTPUT_ONLY_PARAMETERS as PARAMETERS
 from ..tracker import (
     LEVEL_NAMES,
@@ -25,11 +26,7 @@ from ..tracker import (
     TrackerConfig,
 )
 from ..welch import WELCH_FIELDS
-from ..whirl import (
-    WhirlPrior,
-    whirl_report,
-    whirl_values,
-)
+from ..whirl import whirl_report, whirl_values
 from .fit import OUTPUT_ONLY, OutputModeEstimate
 from .spectrum import OmaConfig, OutputSpectrum, OutputSpectrumEstimator
 from .tracker import OutputOnlyTracker

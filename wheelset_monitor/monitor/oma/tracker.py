@@ -13,14 +13,14 @@ from ..fitkit import (
     leakage_kernel,
     window_correlation_factor,
 )
-from ..tracker import (
-    ModePrior,
-    TrackerConfig,
-)
-from ..whirl import (
+from ..pairs import (
     DEFAULT_RESOLVE_FACTOR,
     WhirlPrior,
     at_speed,
+)
+from ..tracker import (
+    ModePrior,
+    TrackerConfig,
 )
 from .fit import OutputModeEstimate, fit_output_mode
 from .spectrum import OmaConfig, OutputSpectrum
@@ -29,7 +29,7 @@ from .spectrum import OmaConfig, OutputSpectrum
 @dataclass
 class OutputOnlyTracker:
     """Fits every prior mode on an :class:`OutputSpectrum`; stateless between calls. With
-    ``pairs`` (the model's whirl pairs by speed, :class:`monitor.whirl.ModelPairs`) and a mean
+    ``pairs`` (the model's whirl pairs by speed, :class:`monitor.pairs.ModelPairs`) and a mean
     speed > 0 in the spectrum, each mode is fitted as its whirl pair (docs/rotation.md)."""
 
     priors: Sequence[ModePrior]
