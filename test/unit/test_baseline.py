@@ -21,12 +21,10 @@ from wheelset_monitor.monitor.baseline import (
     FREQUENCY_TEMPERATURE_COEFFICIENT,
     CommissioningReport,
     CompensatedBaseline,
-    ConditionAverager,
-    OperatingConditions,
     fit_baseline,
-    load_baseline,
-    read_report,
 )
+from wheelset_monitor.monitor.conditions import ConditionAverager, OperatingConditions
+from wheelset_monitor.monitor.report import load_baseline, read_report
 from wheelset_monitor.monitor.tracker import Baseline
 
 F20 = (89.534, 191.331)

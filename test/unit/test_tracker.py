@@ -20,6 +20,7 @@ from wheelset_monitor.errors import InputError, ParameterError
 from wheelset_monitor.model.modal import AssumedModesModel
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
 from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimator
+from wheelset_monitor.monitor.report import baselines_from_report
 from wheelset_monitor.monitor.tracker import (
     Baseline,
     DetectorConfig,
@@ -28,7 +29,6 @@ from wheelset_monitor.monitor.tracker import (
     ResonanceTracker,
     ShiftDetector,
     TrackerConfig,
-    baselines_from_report,
     sigma_bound_hz,
 )
 

@@ -25,8 +25,8 @@ from ..monitor.baseline import (
     RATIO,
     CompensatedBaseline,
     fit_baseline,
-    read_report,
 )
+from ..monitor.report import read_report
 
 __all__ = ["add_arguments", "format_table", "plot_baseline", "run"]
 

@@ -116,7 +116,8 @@ def mode_sigmas(text: str | None, report: Mapping[str, Any]) -> dict[str, float]
 def compensated_commissioning(paths: Sequence[Path], runs: Sequence[str]) -> dict[str, Any] | None:
     """The compensated baseline of the commissioning reports at ``paths``, or None when they
     do not support one (fewer than two, or a report without a temperature)."""
-    from ..monitor.baseline import fit_baseline, read_report
+    from ..monitor.baseline import fit_baseline
+    from ..monitor.report import read_report
 
     if len(paths) < 2:
         return None

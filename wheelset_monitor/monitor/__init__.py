@@ -6,7 +6,7 @@ be split or renamed.
 
 from .frf import FrfConfig, FrfEstimate, FrfEstimator, kind_factor
 from .pipeline import FrfMonitorParams, FrfMonitorPipeline
-from .report import read_json_file
+from .report import baselines_from_report, read_json_file
 from .tracker import (
     ERROR,
     LEVEL_NAMES,
@@ -20,7 +20,6 @@ from .tracker import (
     ResonanceTracker,
     ShiftDetector,
     TrackerConfig,
-    baselines_from_report,
     fit_mode,
     leakage_kernel,
     sigma_bound_hz,

@@ -1,36 +1,20 @@
-"""Operating conditions and temperature-compensated baselines (core, no ROS).
+"""Temperature-compensated baselines (core, no ROS; docs/baselines.md).
 
 A wheelset's bending frequencies move with the axle's temperature: steel's Young's modulus
 falls by about 0.026 %/K, the frequencies (which go as sqrt(E)) by about 0.013 %/K, so that
--20 to +40 C is 0.8 %, more than the 0.5 % the monitor is there to find. As in structural
-health monitoring of bridges (Peeters & De Roeck's Z24, Sohn's Alamosa Canyon, Magalhaes and
-Cunha), the healthy frequencies are modelled as a function of the measured conditions and the
-residual is tested.
-
-Conditions (:class:`OperatingConditions`): the ``temperature`` [deg C] and ``speed`` [m/s]
-samples, averaged with the weights of the FRF estimate's segments, so that each estimate is
-reported with the conditions of the data it used. Bad samples (not finite, out of range) are
-counted, never fatal; a segment without a sample in its span takes the newest sample not older
-than ``MAX_AGE_S``, else it counts as missing and the average is over the others.
-
-Baseline (:func:`fit_baseline`, :class:`CompensatedBaseline`): per quantity q (``mode_1``,
-``mode_2``, and the ratio ``ratio`` = f_2 / f_1),
+-20 to +40 C is 0.8 %, more than the 0.5 % the monitor is there to find. The healthy frequencies
+are modelled as a function of the measured conditions and the residual is tested
+(:func:`fit_baseline`, :class:`CompensatedBaseline`): per quantity q (``mode_1``, ``mode_2``,
+and the ratio ``ratio`` = f_2 / f_1),
 
     q = q0 + beta (T - T_ref) [+ kappa (v - v_ref)],
 
-a weighted least-squares fit over the commissioning reports (each weighted by 1 / sigma^2, its
-own uncertainty plus the temperature reading's, ``beta sigma_T``) with a Gaussian prior on beta:
-``-0.013 %/K x q`` with a relative standard uncertainty of 50 % for the frequencies, 0 with
-0.0013 %/K for the ratio (a uniform change of E leaves it unchanged). So two reports (even at
-one temperature) already give a usable baseline, and more refine it. The speed term is fitted
-only when every report has a speed, there are at least four and they span 5 m/s; its prior is
-0 with 0.1 % per m/s. The posterior covariance is scaled by the Birge ratio chi2 / dof when that
-exceeds 1 (scatter the reports' sigmas do not explain).
-
-Prediction at the run's conditions: ``expected`` with ``sigma^2 = x C x^T + (beta sigma_T)^2``;
-outside the commissioning range the prediction is an extrapolation and says so; without a
-temperature it is taken at the middle of the range with the spread of the whole range
-(uniform) added.
+a weighted least-squares fit over the commissioning reports with a Gaussian prior on beta
+(-0.013 %/K x q, 50 % relative uncertainty, for the frequencies; 0 with 0.0013 %/K for the
+ratio); the speed term only when at least four reports with a speed span 5 m/s. The posterior
+covariance is scaled by the Birge ratio when it exceeds 1. ``expected`` predicts at the run's
+conditions, an extrapolation outside the commissioning range says so. The conditions in a run:
+:mod:`monitor.conditions`; reading the reports and baseline files: :mod:`monitor.report`.
 """
 
 from __future__ import annotations
@@ -38,30 +22,28 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from ..errors import InputError
 from ..model.simulate import E_TEMPERATURE_COEFFICIENT
-from .tracker import Baseline, DetectorConfig, ModeEstimate, ModeVerdict, ShiftDetector
+from .detector import Baseline
 
 __all__ = [
     "BASELINE_FORMAT",
-    "CONDITIONS",
     "FREQUENCY_TEMPERATURE_COEFFICIENT",
+    "MODES",
+    "RATIO",
     "CommissioningReport",
     "CompensatedBaseline",
-    "ConditionAverager",
     "Expectation",
-    "OperatingConditions",
     "QuantityFit",
+    "as_number",
     "fit_baseline",
-    "load_baseline",
-    "read_report",
     "report_ratio",
 ]
 
@@ -84,125 +66,8 @@ SPEED_MIN_REPORTS, SPEED_MIN_SPAN_MPS = 4, 5.0
 MODES: tuple[str, str] = ("mode_1", "mode_2")
 RATIO = "ratio"
 
-#: Condition channels: name -> (report key, unit, lowest, highest accepted value).
-CONDITIONS: dict[str, tuple[str, str, float, float]] = {
-    "temperature": ("temperature_c", "deg C", -80.0, 200.0),
-    "speed": ("speed_mps", "m/s", -150.0, 150.0),
-}
 
-
-def _fmt(v: float | None) -> str:
-    return "nan" if v is None or not math.isfinite(v) else f"{v:.9g}"
-
-
-# --- conditions -------------------------------------------------------------------------------
-class ConditionAverager:
-    """One condition channel averaged like the FRF's segments (see the module docstring).
-
-    ``push(t, v)`` takes samples (any order; bad ones counted in ``rejected``);
-    ``segment(t_end)`` is called for each completed Welch segment ending at ``t_end`` [s] with
-    the estimator's forgetting factor ``lam`` (1 = linear); ``value`` is the weighted mean over
-    the segments averaged so far (NaN when none had a value).
-    """
-
-    #: A segment without a sample of its own takes the newest one up to this old [s].
-    MAX_AGE_S = 60.0
-
-    def __init__(self, name: str, segment_s: float, lam: float) -> None:
-        self.name = name
-        _, self.unit, self.lo, self.hi = CONDITIONS[name]
-        self.segment_s = float(segment_s)
-        self.lam = float(lam)
-        self.samples = 0
-        self.rejected: dict[str, int] = {}
-        self.missing_segments = 0
-        self._t: NDArray[np.float64] = np.empty(0)
-        self._v: NDArray[np.float64] = np.empty(0)
-        self.reset()
-
-    @property
-    def present(self) -> bool:
-        """Whether any sample (good or bad) arrived: the topic exists."""
-        return self.samples > 0 or bool(self.rejected)
-
-    def reset(self) -> None:
-        """Forget the averages (with the FRF estimator's); samples are kept."""
-        self._sum = 0.0
-        self._wsum = 0.0
-        self.segments = 0
-
-    def push(self, t: ArrayLike, v: ArrayLike) -> int:
-        """Add samples (``t`` [s] stamps, ``v`` in the channel's unit); returns how many were
-        rejected (not finite, or outside [lo, hi]); those are counted by reason."""
-        tt = np.atleast_1d(np.asarray(t, dtype=float)).reshape(-1)
-        vv = np.atleast_1d(np.asarray(v, dtype=float)).reshape(-1)
-        if tt.size != vv.size:
-            raise InputError(f"{self.name}: {tt.size} stamps for {vv.size} values")
-        finite = np.isfinite(tt) & np.isfinite(vv)
-        inside = finite & (vv >= self.lo) & (vv <= self.hi)
-        bad_nf = int(np.count_nonzero(~finite))
-        bad_range = int(np.count_nonzero(finite & ~inside))
-        for reason, n in (("nonfinite", bad_nf), ("out_of_range", bad_range)):
-            if n:
-                self.rejected[reason] = self.rejected.get(reason, 0) + n
-        if np.any(inside):
-            self._t = np.concatenate([self._t, tt[inside]])
-            self._v = np.concatenate([self._v, vv[inside]])
-            self.samples += int(np.count_nonzero(inside))
-        return bad_nf + bad_range
-
-    def segment(self, t_end: float) -> None:
-        """Average in the segment (t_end - segment_s, t_end] with the estimator's weight."""
-        t0 = t_end - self.segment_s
-        inside = (self._t > t0) & (self._t <= t_end)
-        if np.any(inside):
-            value = float(np.mean(self._v[inside]))
-        else:
-            before = np.flatnonzero((self._t <= t0) & (self._t >= t0 - self.MAX_AGE_S))
-            value = float(self._v[before[np.argmax(self._t[before])]]) if before.size else math.nan
-        if math.isnan(value):
-            if self.present:
-                self.missing_segments += 1
-        else:
-            lam = self.lam
-            self._sum = self._sum + value if lam == 1.0 else lam * self._sum + (1 - lam) * value
-            self._wsum = self._wsum + 1.0 if lam == 1.0 else lam * self._wsum + (1 - lam)
-        self.segments += 1
-        # Bounded memory: keep what later segments can still use.
-        keep = self._t > t0 - self.MAX_AGE_S
-        if not np.all(keep):
-            newest_old = np.flatnonzero(~keep)
-            last = newest_old[np.argmax(self._t[newest_old])]
-            keep[last] = True
-            self._t, self._v = self._t[keep], self._v[keep]
-
-    @property
-    def value(self) -> float:
-        """Weighted mean over the averaged segments (NaN when none had a value)."""
-        return self._sum / self._wsum if self._wsum > 0.0 else math.nan
-
-    def input_values(self) -> dict[str, str]:
-        key = CONDITIONS[self.name][0]
-        vals = {
-            f"{self.name}.samples": str(self.samples),
-            f"{self.name}.missing_segments": str(self.missing_segments),
-            f"{self.name}.rejected": str(sum(self.rejected.values())),
-            key: _fmt(self.value),
-        }
-        for reason in sorted(self.rejected):
-            vals[f"{self.name}.rejected.{reason}"] = str(self.rejected[reason])
-        return vals
-
-
-# --- commissioning reports ----------------------------------------------------------------------
-def _read_json(path: Path, what: str) -> Any:
-    """A JSON file read with the report reader's limits (size, depth, number length)."""
-    from .report import read_json_file
-
-    return read_json_file(path, what)
-
-
-def _number(x: Any) -> float | None:
+def as_number(x: Any) -> float | None:
     if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
         return None
     return float(x)
@@ -228,43 +93,6 @@ class CommissioningReport:
         return (
             None if any(x is None for x in v) else float(np.mean([x for x in v if x is not None]))
         )
-
-
-def read_report(path: str | Path, names: Sequence[str] = MODES) -> CommissioningReport:
-    """A commissioning report.json; :class:`InputError` naming the file and field at fault."""
-    p = Path(path)
-    doc = _read_json(p, "report")
-    if not isinstance(doc, Mapping) or not isinstance(doc.get("modes"), list):
-        raise InputError(f"report {p}: field 'modes' missing or not a list")
-    ws = doc.get("wheelset")
-    wid = ws.get("id") if isinstance(ws, Mapping) else None
-    if not isinstance(wid, str) or not wid:
-        raise InputError(f"report {p}: field 'wheelset.id' missing (a report of replay names it)")
-    by_name = {m.get("name"): m for m in doc["modes"] if isinstance(m, Mapping)}
-    modes: dict[str, tuple[float, float, float, float | None]] = {}
-    methods = set()
-    for name in names:
-        m = by_name.get(name)
-        if m is None:
-            raise InputError(f"report {p}: no mode named {name!r} in 'modes'")
-        f, s = _number(m.get("frequency_hz")), _number(m.get("sigma_hz"))
-        if f is None or f <= 0.0:
-            raise InputError(f"report {p}: modes[{name}].frequency_hz invalid: "
-                             f"{m.get('frequency_hz')!r}")  # fmt: skip
-        if s is None or s <= 0.0:
-            raise InputError(f"report {p}: modes[{name}].sigma_hz invalid: {m.get('sigma_hz')!r}")
-        t = _number(m.get("temperature_c"))
-        if t is None:
-            raise InputError(
-                f"report {p}: modes[{name}].temperature_c missing or invalid "
-                f"({m.get('temperature_c')!r}): the run had no usable 'temperature' topic"
-            )
-        v = _number(m.get("speed_mps"))
-        modes[name] = (f, s, t, v)
-        methods.add(str(m.get("method", "frf")))
-    if len(methods) != 1:
-        raise InputError(f"report {p}: modes estimated by different methods {sorted(methods)}")
-    return CommissioningReport(str(p), wid, methods.pop(), modes)
 
 
 def report_ratio(r: CommissioningReport) -> tuple[float, float]:
@@ -445,13 +273,13 @@ class CompensatedBaseline:
         ref: Any = doc.get("reference")
         need(isinstance(ref, Mapping), "reference", ref)
         t_ref: float = need(
-            _number(ref.get("temperature_c")) is not None,
+            as_number(ref.get("temperature_c")) is not None,
             "reference.temperature_c",
             ref.get("temperature_c"),
         )
-        v_ref = _number(ref.get("speed_mps")) or 0.0
+        v_ref = as_number(ref.get("speed_mps")) or 0.0
         sig_t: float = need(
-            _number(doc.get("temperature_sigma_k")) is not None
+            as_number(doc.get("temperature_sigma_k")) is not None
             and doc["temperature_sigma_k"] >= 0.0,
             "temperature_sigma_k",
             doc.get("temperature_sigma_k"),
@@ -459,11 +287,11 @@ class CompensatedBaseline:
         rng: Any = doc.get("range")
         need(isinstance(rng, Mapping), "range", rng)
         tr = rng.get("temperature_c")
-        ok_tr = isinstance(tr, list) and len(tr) == 2 and all(_number(x) is not None for x in tr)
+        ok_tr = isinstance(tr, list) and len(tr) == 2 and all(as_number(x) is not None for x in tr)
         need(ok_tr and tr[0] <= tr[1], "range.temperature_c", tr)
         vr = rng.get("speed_mps")
         ok_vr = vr is None or (
-            isinstance(vr, list) and len(vr) == 2 and all(_number(x) is not None for x in vr)
+            isinstance(vr, list) and len(vr) == 2 and all(as_number(x) is not None for x in vr)
         )
         need(ok_vr, "range.speed_mps", vr)
         qs: Any = doc.get("quantities")
@@ -478,7 +306,7 @@ class CompensatedBaseline:
             coef = q.get("coefficients")
             need(
                 isinstance(coef, list) and len(coef) == k
-                and all(_number(c) is not None for c in coef),
+                and all(as_number(c) is not None for c in coef),
                 f"quantities.{name}.coefficients", coef,
             )  # fmt: skip
             cov = q.get("covariance")
@@ -631,212 +459,3 @@ def fit_baseline(
         (float(v_arr.min()), float(v_arr.max())) if have_speed and v_arr.size else None,
         fits, tuple(docs),
     )  # fmt: skip
-
-
-def load_baseline(
-    path: str | Path, names: Sequence[str] = MODES
-) -> dict[str, Baseline] | CompensatedBaseline:
-    """A baseline file: a commissioning report.json (its modes' frequency_hz and sigma_hz, as
-    :func:`~.tracker.baselines_from_report`) or a compensated baseline (``format``
-    :data:`BASELINE_FORMAT`). :class:`InputError` naming the file and field at fault."""
-    from .tracker import baselines_from_report
-
-    p = Path(path)
-    doc = _read_json(p, "baseline")
-    if isinstance(doc, Mapping) and doc.get("format") == BASELINE_FORMAT:
-        return CompensatedBaseline.from_dict(doc, f"baseline {p}")
-    return baselines_from_report(p, names)
-
-
-# --- conditions and verdicts in the pipeline ----------------------------------------------------
-@dataclass
-class OperatingConditions:
-    """What the FRF monitor pipeline holds for issue-12 features: the condition averagers, the
-    compensated baseline (if any) and the ratio test. The pipeline calls :meth:`segment` per
-    completed Welch segment, :meth:`before_verdicts` at each fit (it sets the detector's
-    baselines at the conditions) and :meth:`after_verdicts` (the ratio verdict)."""
-
-    segment_s: float
-    lam: float
-    detector_config: DetectorConfig
-    baselines: Mapping[str, Baseline]
-    compensated: CompensatedBaseline | None = None
-    channels: dict[str, ConditionAverager] = field(default_factory=dict)
-    expectations: dict[str, Expectation] = field(default_factory=dict)
-    ratio_verdict: ModeVerdict | None = None
-    ratio_value: tuple[float, float] | None = None
-
-    def __post_init__(self) -> None:
-        self.channels = {n: ConditionAverager(n, self.segment_s, self.lam) for n in CONDITIONS}
-        self._ratio_detector = ShiftDetector({}, self.detector_config)
-        self.current: dict[str, Baseline] = dict(self.baselines)
-        if self.compensated is not None:
-            self.current, self.expectations = self.compensated.baselines_at(None, None)
-
-    def push(self, name: str, t: ArrayLike, v: ArrayLike) -> int:
-        """Condition samples of channel ``name`` ("temperature" [deg C], "speed" [m/s])."""
-        return self.channels[name].push(t, v)
-
-    def segment(self, t_end: float) -> None:
-        for ch in self.channels.values():
-            ch.segment(t_end)
-
-    def reset(self) -> None:
-        for ch in self.channels.values():
-            ch.reset()
-        self._ratio_detector.levels.clear()
-        self.ratio_verdict, self.ratio_value = None, None
-
-    def value(self, name: str) -> float | None:
-        """The averaged condition (None when its topic never arrived or had no good value)."""
-        ch = self.channels[name]
-        v = ch.value
-        return v if ch.present and math.isfinite(v) else None
-
-    def before_verdicts(self, detector: ShiftDetector) -> None:
-        """Set the detector's baselines to the compensated expectation at the conditions."""
-        if self.compensated is None:
-            return
-        self.current, self.expectations = self.compensated.baselines_at(
-            self.value("temperature"), self.value("speed")
-        )
-        detector.baselines = self.current
-
-    def expected_ratio(self) -> Expectation | None:
-        if self.compensated is not None:
-            return self.expectations.get(RATIO)
-        b1, b2 = (self.baselines.get(n) for n in MODES)
-        if b1 is None or b2 is None or b1.source != "report" or b2.source != "report":
-            return None
-        if not (b1.sigma_hz > 0.0 and b2.sigma_hz > 0.0):
-            return None
-        q = b2.frequency_hz / b1.frequency_hz
-        return Expectation(
-            q, q * math.hypot(b1.sigma_hz / b1.frequency_hz, b2.sigma_hz / b2.frequency_hz)
-        )
-
-    def after_verdicts(self, estimates: Sequence[ModeEstimate]) -> None:
-        """The ratio verdict f_2 / f_1 vs its baseline (report or compensated)."""
-        exp = self.expected_ratio()
-        by = {e.name: e for e in estimates}
-        e1, e2 = by.get(MODES[0]), by.get(MODES[1])
-        if exp is None or e1 is None or e2 is None:
-            self.ratio_verdict = None
-            return
-        self._ratio_detector.baselines = {
-            RATIO: Baseline(exp.value, exp.sigma, "compensated" if self.compensated else "report")
-        }
-        ok = e1.ok and e2.ok and math.isfinite(e1.frequency_hz) and math.isfinite(e2.frequency_hz)
-        q = e2.frequency_hz / e1.frequency_hz if ok else math.nan
-        sq = q * math.hypot(e1.sigma_hz / e1.frequency_hz, e2.sigma_hz / e2.frequency_hz)
-        msg = "" if ok else (e1.message if not e1.ok else e2.message)
-        est = ModeEstimate(
-            RATIO, q, sq, math.nan, math.nan, min(e1.coherence, e2.coherence), e1.source,
-            (math.nan, math.nan), 0, math.nan, min(e1.averaged_time_s, e2.averaged_time_s),
-            e1.t, ok, msg,
-        )  # fmt: skip
-        self.ratio_value = (q, sq)
-        self.ratio_verdict = self._ratio_detector.update(est)
-
-    # --- outputs ------------------------------------------------------------------------------
-    def note(self, name: str) -> str:
-        e = self.expectations.get(name)
-        return e.note if e is not None else ""
-
-    def message(self, name: str, message: str) -> str:
-        """A mode's status message, with the conditions of a compensated verdict."""
-        if self.compensated is None or not message or message.startswith("no verdict"):
-            return message
-        t = self.value("temperature")
-        out = message + (f" at {t:.1f} C" if t is not None else "")
-        note = self.note(name)
-        return f"{out} ({note})" if note else out
-
-    @property
-    def level(self) -> int:
-        """The ratio verdict's level (0 without one)."""
-        v = self.ratio_verdict
-        return v.level if v is not None else 0
-
-    def mode_values(self, name: str) -> dict[str, str]:
-        """Extra KeyValues of a mode status: the conditions and the baseline's state."""
-        out: dict[str, str] = {}
-        for ch in CONDITIONS:
-            if self.channels[ch].present:
-                out[CONDITIONS[ch][0]] = _fmt(self.value(ch))
-        if self.compensated is not None:
-            e = self.expectations.get(name)
-            out["baseline_extrapolated"] = "yes" if e is not None and e.extrapolated else "no"
-            out["baseline_note"] = self.note(name)
-        return out
-
-    def report_values(self, name: str | None = None) -> dict[str, Any]:
-        """Extra keys of each report.json mode: temperature_c, speed_mps when present; with a
-        compensated baseline, the mode's baseline_sigma_hz and baseline_note."""
-        out: dict[str, Any] = {}
-        for ch in CONDITIONS:
-            if self.channels[ch].present:
-                v = self.value(ch)
-                out[CONDITIONS[ch][0]] = None if v is None else round(v, 9)
-        if self.compensated is not None and name is not None and name in self.current:
-            out["baseline_sigma_hz"] = self.current[name].sigma_hz
-            out["baseline_note"] = self.note(name)
-        return out
-
-    def input_values(self) -> dict[str, str]:
-        out: dict[str, str] = {}
-        for ch in self.channels.values():
-            if ch.present:
-                out |= ch.input_values()
-        return out
-
-    def ratio_status(self) -> dict[str, Any] | None:
-        """The ratio's status dict (as a mode status), None without a ratio baseline."""
-        exp = self.expected_ratio()
-        if exp is None:
-            return None
-        v = self.ratio_verdict
-        q, sq = self.ratio_value if self.ratio_value else (math.nan, math.nan)
-        values = {
-            "ratio": _fmt(q),
-            "sigma": _fmt(sq),
-            "baseline_ratio": _fmt(exp.value),
-            "baseline_sigma": _fmt(exp.sigma),
-            "shift_percent": _fmt(v.shift_percent if v else math.nan),
-            "z": _fmt(v.z if v else math.nan),
-            "baseline_source": "compensated" if self.compensated else "report",
-        }
-        if v is None:
-            return {"name": RATIO, "level": 0, "message": "waiting for data", "values": values,
-                    "verdict": False}  # fmt: skip
-        if v.verdict:
-            words = {0: "within", 1: "shift", 2: "large shift"}[v.level]
-            msg = (f"{words}: ratio {q:.6f} vs {values['baseline_source']} {exp.value:.6f} "
-                   f"({v.shift_percent:+.3f} %, {v.z:.1f} sigma)")  # fmt: skip
-        else:
-            msg = v.message
-        return {"name": RATIO, "level": v.level, "message": msg, "values": values,
-                "verdict": v.verdict or RATIO in self._ratio_detector.levels}  # fmt: skip
-
-    def ratio_report(self) -> dict[str, Any] | None:
-        st = self.ratio_status()
-        if st is None:
-            return None
-        from .tracker import LEVEL_NAMES
-
-        def num(s: str) -> float | None:
-            x = float(s)
-            return x if math.isfinite(x) else None
-
-        vals = st["values"]
-        return {
-            "name": RATIO,
-            "definition": "mode_2 / mode_1",
-            "value": num(vals["ratio"]),
-            "sigma": num(vals["sigma"]),
-            "baseline": num(vals["baseline_ratio"]),
-            "baseline_sigma": num(vals["baseline_sigma"]),
-            "shift_percent": num(vals["shift_percent"]),
-            "status": LEVEL_NAMES[st["level"]] if st["verdict"] else LEVEL_NAMES[3],
-            "message": st["message"],
-        }

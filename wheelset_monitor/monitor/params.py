@@ -20,7 +20,7 @@ from ..errors import ParameterError, WheelsetMonitorError
 from ..model.base import usable_model
 from ..model.modal import WheelsetModel
 from .oma import PARAMETERS as OMA_PARAMETERS
-from .oma import OutputOnlyPipeline, oma_config, report_method
+from .oma import OutputOnlyPipeline, oma_config
 from .pipeline import PARAMETERS as PIPELINE_PARAMETERS
 from .pipeline import FrfMonitorParams, FrfMonitorPipeline
 from .status import FrfMonitor
@@ -182,8 +182,7 @@ def build_frf_monitor(settings: MonitorSettings) -> FrfMonitor:
         ) from None
     # The output-only method (issue 11): forced, or in "auto" until forces are seen.
     method = str(settings["monitor.method"])
-    report = str(settings["monitor.baseline_report"] or "")
-    baseline_method = report_method(report) if report else None
+    baseline_method = settings.pipeline.baseline_method  # read with the baselines, once
     oma = None
     if method != "frf":
         p = settings.pipeline

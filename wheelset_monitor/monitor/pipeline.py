@@ -47,8 +47,10 @@ from ..errors import InputError, ParameterError
 from ..model.modal import WheelsetModel, build_model
 from ..signals.guard import GuardOptions, SignalLimits, TimeBaseGuard
 from ..status import LEVEL_NAMES, STALE, format_value
-from .baseline import CompensatedBaseline, OperatingConditions, load_baseline
+from .baseline import CompensatedBaseline
+from .conditions import OperatingConditions
 from .frf import FrfConfig, FrfEstimate, FrfEstimator
+from .report import read_baseline
 from .tables import FRF_PARAMETERS as PARAMETERS
 from .tracker import (
     Baseline,
@@ -94,6 +96,8 @@ class FrfMonitorParams:
     update_period_s: float
     #: A temperature-compensated baseline (monitor.baseline_report), or None.
     compensated: CompensatedBaseline | None = None
+    #: The method of the estimates in monitor.baseline_report (None without one).
+    baseline_method: str | None = None
 
     @classmethod
     def from_flat(
@@ -165,9 +169,10 @@ class FrfMonitorParams:
         base_sig = v["monitor.baseline_sigma_hz"]
         report = v["monitor.baseline_report"]
         try:
-            loaded = load_baseline(report, MODE_NAMES) if report else {}
+            file = read_baseline(report, MODE_NAMES) if report else None
         except InputError as err:
             raise ParameterError(f"parameter monitor.baseline_report: {err}") from err
+        loaded = file.baselines if file is not None else {}
         # A report gives fixed baselines; a compensated baseline (monitor.baseline) the
         # expected frequency at the conditions of each fit (here: without conditions).
         compensated = loaded if isinstance(loaded, CompensatedBaseline) else None
@@ -191,8 +196,9 @@ class FrfMonitorParams:
         )
         upd = v["monitor.update_period_s"]
         return cls(
-            ws, mp, frf, tracker, (priors[0], priors[1]), baselines, detector, upd, compensated
-        )
+            ws, mp, frf, tracker, (priors[0], priors[1]), baselines, detector, upd, compensated,
+            file.method if file is not None else None,
+        )  # fmt: skip
 
 
 class FrfMonitorPipeline:

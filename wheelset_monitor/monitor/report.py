@@ -1,8 +1,13 @@
-"""Reading report files (report.json): bounded, regular files only, errors naming the file.
+"""Reading report files (report.json) and baseline files: the one reader, one set of rules.
 
-A baseline report is read with limits on its size, nesting depth and numbers (a 400-digit
+Every file is read once, with limits on its size, nesting depth and numbers (a 400-digit
 number, a list where a name belongs, 100 000 levels of nesting, latin-1 text or a FIFO each give
-one :class:`InputError` naming the file, never a hang or a traceback).
+one :class:`InputError` naming the file, never a hang or a traceback): :func:`read_json_file`,
+and :func:`parse_json_text` for a file's text already in memory (the fleet ships it to its
+workers). On top: a commissioning report as baselines (:func:`baselines_from_report`) or as the
+input of a compensated baseline (:func:`read_report`), and a ``--baseline`` /
+``monitor.baseline_report`` file of either kind with the method of its estimates
+(:func:`read_baseline`).
 """
 
 from __future__ import annotations
@@ -12,13 +17,31 @@ import math
 import os
 import stat
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
+from .baseline import (
+    BASELINE_FORMAT,
+    MODES,
+    CommissioningReport,
+    CompensatedBaseline,
+    as_number,
+)
 from .detector import Baseline
 
-__all__ = ["MAX_DEPTH", "MAX_REPORT_BYTES", "baselines_from_report", "read_json_file"]
+__all__ = [
+    "MAX_DEPTH",
+    "MAX_REPORT_BYTES",
+    "BaselineFile",
+    "baselines_from_report",
+    "load_baseline",
+    "parse_json_text",
+    "read_baseline",
+    "read_json_file",
+    "read_report",
+]
 
 #: Largest report file read [bytes].
 MAX_REPORT_BYTES = 4 * 1024 * 1024
@@ -103,14 +126,24 @@ def read_json_file(path: str | Path, what: str = "report") -> Any:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as err:
         raise InputError(f"{what} {p}: not UTF-8 text (byte {err.start})") from err
+    return parse_json_text(text, f"{what} {p}")
+
+
+def parse_json_text(text: str, where: str) -> Any:
+    """The JSON document of ``text`` (a file's, read by :func:`read_json_file` or kept in
+    memory) under the same rules: at most :data:`MAX_REPORT_BYTES`, nesting at most
+    :data:`MAX_DEPTH`, numbers of at most 40 characters; :class:`InputError` starting with
+    ``where`` otherwise."""
+    if len(text) > MAX_REPORT_BYTES:
+        raise InputError(f"{where}: larger than {MAX_REPORT_BYTES} bytes")
     if _text_depth(text) > MAX_DEPTH:
-        raise InputError(f"{what} {p}: nested deeper than {MAX_DEPTH} levels")
+        raise InputError(f"{where}: nested deeper than {MAX_DEPTH} levels")
     try:
         doc = json.loads(text, parse_int=_number, parse_float=_number, parse_constant=_number)
     except (ValueError, RecursionError) as err:
-        raise InputError(f"{what} {p}: not valid JSON ({err})") from err
+        raise InputError(f"{where}: not valid JSON ({err})") from err
     if _depth(doc) > MAX_DEPTH:
-        raise InputError(f"{what} {p}: nested deeper than {MAX_DEPTH} levels")
+        raise InputError(f"{where}: nested deeper than {MAX_DEPTH} levels")
     return doc
 
 
@@ -119,7 +152,11 @@ def baselines_from_report(path: str | Path, names: Sequence[str]) -> dict[str, B
     present, ``sigma_hz`` of each mode in ``names``. Raises :class:`InputError` naming the file
     and the field at fault."""
     p = Path(path)
-    doc = read_json_file(p, "baseline report")
+    return _report_baselines(read_json_file(p, "baseline report"), p, names)
+
+
+def _report_baselines(doc: Any, p: Path, names: Sequence[str]) -> dict[str, Baseline]:
+    """:func:`baselines_from_report` of the document ``doc`` read from ``p``."""
     modes = doc.get("modes") if isinstance(doc, Mapping) else None
     if not isinstance(modes, list):
         raise InputError(f"baseline report {p}: field 'modes' missing or not a list")
@@ -146,3 +183,79 @@ def baselines_from_report(path: str | Path, names: Sequence[str]) -> dict[str, B
             raise InputError(f"baseline report {p}: modes[{name}].sigma_hz invalid: {s!r}")
         out[name] = Baseline(float(f), float(s), "report")
     return out
+
+
+def read_report(path: str | Path, names: Sequence[str] = MODES) -> CommissioningReport:
+    """A commissioning report.json; :class:`InputError` naming the file and field at fault."""
+    p = Path(path)
+    doc = read_json_file(p, "report")
+    if not isinstance(doc, Mapping) or not isinstance(doc.get("modes"), list):
+        raise InputError(f"report {p}: field 'modes' missing or not a list")
+    ws = doc.get("wheelset")
+    wid = ws.get("id") if isinstance(ws, Mapping) else None
+    if not isinstance(wid, str) or not wid:
+        raise InputError(f"report {p}: field 'wheelset.id' missing (a report of replay names it)")
+    by_name = {m.get("name"): m for m in doc["modes"] if isinstance(m, Mapping)}
+    modes: dict[str, tuple[float, float, float, float | None]] = {}
+    methods = set()
+    for name in names:
+        m = by_name.get(name)
+        if m is None:
+            raise InputError(f"report {p}: no mode named {name!r} in 'modes'")
+        f, s = as_number(m.get("frequency_hz")), as_number(m.get("sigma_hz"))
+        if f is None or f <= 0.0:
+            raise InputError(f"report {p}: modes[{name}].frequency_hz invalid: "
+                             f"{m.get('frequency_hz')!r}")  # fmt: skip
+        if s is None or s <= 0.0:
+            raise InputError(f"report {p}: modes[{name}].sigma_hz invalid: {m.get('sigma_hz')!r}")
+        t = as_number(m.get("temperature_c"))
+        if t is None:
+            raise InputError(
+                f"report {p}: modes[{name}].temperature_c missing or invalid "
+                f"({m.get('temperature_c')!r}): the run had no usable 'temperature' topic"
+            )
+        v = as_number(m.get("speed_mps"))
+        modes[name] = (f, s, t, v)
+        methods.add(str(m.get("method", "frf")))
+    if len(methods) != 1:
+        raise InputError(f"report {p}: modes estimated by different methods {sorted(methods)}")
+    return CommissioningReport(str(p), wid, methods.pop(), modes)
+
+
+@dataclass(frozen=True)
+class BaselineFile:
+    """A baseline file as read once: its ``baselines`` (a report's, by mode name, or a
+    compensated baseline) and the ``method`` of the estimates it holds (a compensated
+    baseline's ``method``; a report's modes' if they name one method, else "frf")."""
+
+    path: str
+    baselines: dict[str, Baseline] | CompensatedBaseline
+    method: str
+
+
+def _method(doc: Mapping[str, Any]) -> str:
+    if "method" in doc:  # a compensated baseline (docs/baselines.md) says it once
+        return str(doc["method"])
+    modes = doc.get("modes")
+    methods = {str(m.get("method", "frf")) for m in modes or [] if isinstance(m, Mapping)}
+    return methods.pop() if len(methods) == 1 else "frf"
+
+
+def read_baseline(path: str | Path, names: Sequence[str] = MODES) -> BaselineFile:
+    """A baseline file, read once: a commissioning report.json (its modes' frequency_hz and
+    sigma_hz, as :func:`baselines_from_report`) or a compensated baseline (``format``
+    :data:`BASELINE_FORMAT`). :class:`InputError` naming the file and field at fault."""
+    p = Path(path)
+    doc = read_json_file(p, "baseline")
+    if isinstance(doc, Mapping) and doc.get("format") == BASELINE_FORMAT:
+        return BaselineFile(
+            str(p), CompensatedBaseline.from_dict(doc, f"baseline {p}"), _method(doc)
+        )
+    return BaselineFile(str(p), _report_baselines(doc, p, names), _method(doc))
+
+
+def load_baseline(
+    path: str | Path, names: Sequence[str] = MODES
+) -> dict[str, Baseline] | CompensatedBaseline:
+    """The baselines of :func:`read_baseline`."""
+    return read_baseline(path, names).baselines

@@ -27,8 +27,8 @@ Which FRF: the four H1 paths when the 2 x 2 estimate is identifiable over the fi
 otherwise the two paths of the symmetric FRF (see :class:`FrfEstimate`), and the estimate says
 so (``source``).
 
-Detection: :mod:`wheelset_monitor.monitor.detector`; baseline reports:
-:mod:`wheelset_monitor.monitor.report`. This module re-exports their names.
+Detection: :mod:`wheelset_monitor.monitor.detector` (this module re-exports its names); baseline
+reports: :mod:`wheelset_monitor.monitor.report`.
 """
 
 from __future__ import annotations
@@ -69,7 +69,6 @@ from .fitkit import (
     window_correlation_factor,
 )
 from .frf import FrfEstimate
-from .report import baselines_from_report, read_json_file
 
 __all__ = [
     "ERROR",
@@ -88,10 +87,8 @@ __all__ = [
     "ShiftDetector",
     "TrackerConfig",
     "_num",
-    "baselines_from_report",
     "fit_mode",
     "leakage_kernel",
-    "read_json_file",
     "sigma_bound_hz",
     "window_correlation_factor",
 ]

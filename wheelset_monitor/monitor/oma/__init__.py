@@ -23,7 +23,6 @@ from .pipeline import (
     OutputOnlyPipeline,
     check_method,
     oma_config,
-    report_method,
 )
 from .spectrum import OmaConfig, OutputSpectrum, OutputSpectrumEstimator, wheel_order_mask
 from .tracker import OutputOnlyTracker
@@ -43,6 +42,5 @@ __all__ = [
     "check_method",
     "fit_output_mode",
     "oma_config",
-    "report_method",
     "wheel_order_mask",
 ]

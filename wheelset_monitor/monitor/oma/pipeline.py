@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -60,23 +59,6 @@ def oma_config(
         **{k: welch[k] for k in WELCH_FIELDS},
         **{k[4:]: v[k] for k in PARAMETERS.names if k.startswith("oma.")},
     )
-
-
-def report_method(path: str) -> str:
-    """The estimation method of a report.json's modes ("frf" when a report does not say)."""
-    import json
-
-    try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return "frf"
-    if not isinstance(doc, Mapping):
-        return "frf"
-    if "method" in doc:  # a compensated baseline (docs/baselines.md) says it once
-        return str(doc["method"])
-    modes = doc.get("modes")
-    methods = {str(m.get("method", "frf")) for m in modes or [] if isinstance(m, Mapping)}
-    return methods.pop() if len(methods) == 1 else "frf"
 
 
 def _fmt(v: float) -> str:
