@@ -20,7 +20,6 @@ commission again).
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -76,21 +75,21 @@ def commissioning_baseline(
 
 
 def _doc(text: str, where: str) -> Any:
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as err:
-        raise InputError(f"baseline {where}: not valid JSON ({err})") from err
+    from ..monitor.report import parse_json_text
+
+    return parse_json_text(text, f"baseline {where}")
 
 
 def is_compensated(text: str | None) -> bool:
     """Whether a baseline file's text is a compensated baseline (not a report)."""
     from ..monitor.baseline import BASELINE_FORMAT
+    from ..monitor.report import parse_json_text
 
     if text is None:
         return False
     try:
-        doc = json.loads(text)
-    except json.JSONDecodeError:
+        doc = parse_json_text(text, "baseline")
+    except InputError:
         return False
     return isinstance(doc, Mapping) and doc.get("format") == BASELINE_FORMAT
 

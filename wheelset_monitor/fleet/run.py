@@ -29,7 +29,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TextIO
 
-from ..errors import WheelsetMonitorError
+from ..errors import InputError, WheelsetMonitorError
+from ..monitor.report import read_text_file
 from .baseline import (
     baseline_file_for,
     baseline_sigmas,
@@ -257,9 +258,9 @@ def _resolve_baseline(opts: FleetOptions, ax: _Axle) -> None:
     path, note = baseline_file_for(opts.baseline, ax.params.wheelset_id)
     if path is not None:
         try:
-            ax.baseline_text = path.read_text(encoding="utf-8")
-        except OSError as err:
-            raise FleetError(f"--baseline {path}: cannot be read ({err.strerror})") from err
+            ax.baseline_text = read_text_file(path, "--baseline")
+        except InputError as err:
+            raise FleetError(str(err)) from err
         baseline_sigmas(ax.baseline_text, str(path))  # valid JSON with modes, or an error
         return
     ax.baseline_note = note

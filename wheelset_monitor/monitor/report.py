@@ -41,6 +41,7 @@ __all__ = [
     "read_baseline",
     "read_json_file",
     "read_report",
+    "read_text_file",
 ]
 
 #: Largest report file read [bytes].
@@ -101,6 +102,13 @@ def read_json_file(path: str | Path, what: str = "report") -> Any:
     """The JSON document in ``path``: a regular file of at most :data:`MAX_REPORT_BYTES`, UTF-8,
     nesting at most :data:`MAX_DEPTH`, numbers of at most 40 characters. Anything else raises
     :class:`InputError` naming ``what`` and the file."""
+    return parse_json_text(read_text_file(path, what), f"{what} {Path(path)}")
+
+
+def read_text_file(path: str | Path, what: str = "report") -> str:
+    """The text of ``path``: a regular file of at most :data:`MAX_REPORT_BYTES`, UTF-8 (opened
+    without blocking: a FIFO is refused, not waited on); :class:`InputError` naming ``what``
+    and the file otherwise."""
     p = Path(path)
     try:
         fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
@@ -126,7 +134,7 @@ def read_json_file(path: str | Path, what: str = "report") -> Any:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as err:
         raise InputError(f"{what} {p}: not UTF-8 text (byte {err.start})") from err
-    return parse_json_text(text, f"{what} {p}")
+    return text
 
 
 def parse_json_text(text: str, where: str) -> Any:
