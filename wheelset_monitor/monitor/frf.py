@@ -42,7 +42,7 @@ from ..errors import InputError, ParameterError
 from ..model.modal import FrfKind
 from .welch import WELCH_NUMBERS, WelchConfig, WelchSegments
 
-__all__ = ["LINE_FIELDS", "FrfConfig", "FrfEstimate", "FrfEstimator", "kind_factor"]
+__all__ = ["LINE_FIELDS", "FrfAverages", "FrfConfig", "FrfEstimate", "FrfEstimator", "kind_factor"]
 
 
 @dataclass(frozen=True)
@@ -312,6 +312,18 @@ class FrfEstimate:
         return self.h_sym * f[:, None], self.cov_sym * (np.abs(f) ** 2)[:, None, None]
 
 
+@dataclass(frozen=True)
+class FrfAverages:
+    """What a state file keeps of an :class:`FrfEstimator` (:meth:`FrfEstimator.snapshot`): the
+    summed spectral matrices ``g`` (nf, 4, 4), their summed weight ``wsum``, the ``segments``
+    averaged and the end time ``t_end`` [s] of the newest one."""
+
+    g: NDArray[np.complex128]
+    wsum: float
+    segments: int
+    t_end: float
+
+
 class FrfEstimator:
     """Streaming Welch estimator of the 2 x 2 FRF (see the module docstring).
 
@@ -342,6 +354,17 @@ class FrfEstimator:
 
     #: Segments whose spectra overflowed, left out of the averages.
     rejected_segments = 0
+
+    def snapshot(self) -> FrfAverages:
+        """The averages (not copies: save them before the next push)."""
+        return FrfAverages(self._g, float(self._wsum), int(self.segments), float(self._t_end))
+
+    def restore(self, averages: FrfAverages) -> None:
+        """Take ``averages`` (of an estimator with these settings) as the current ones."""
+        self._g = averages.g.astype(complex)
+        self._wsum = float(averages.wsum)
+        self.segments = int(averages.segments)
+        self._t_end = float(averages.t_end)
 
     def discard_partial(self) -> int:
         """Drop the buffered partial segment (at a gap in the stream); returns samples dropped."""

@@ -49,7 +49,7 @@ from ..signals.guard import GuardOptions, SignalLimits, TimeBaseGuard
 from ..status import LEVEL_NAMES, STALE, format_value
 from .baseline import CompensatedBaseline
 from .conditions import OperatingConditions
-from .frf import FrfConfig, FrfEstimate, FrfEstimator
+from .frf import FrfAverages, FrfConfig, FrfEstimate, FrfEstimator
 from .report import read_baseline
 from .tables import FRF_PARAMETERS as PARAMETERS
 from .tracker import (
@@ -70,6 +70,7 @@ __all__ = [
     "PARAMETERS",
     "FrfMonitorParams",
     "FrfMonitorPipeline",
+    "PipelineState",
     "estimate_from_arrays",
     "format_value",
 ]
@@ -199,6 +200,24 @@ class FrfMonitorParams:
             ws, mp, frf, tracker, (priors[0], priors[1]), baselines, detector, upd, compensated,
             file.method if file is not None else None,
         )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class PipelineState:
+    """What a state file keeps of an :class:`FrfMonitorPipeline` (:meth:`~FrfMonitorPipeline.
+    snapshot`): the FRF averages, the rows taken and fits made, the time base (``last_t``,
+    ``first_t`` [s], ``next_fit`` [s], -inf: at the next segment), the verdict levels and the
+    latest estimates and verdicts."""
+
+    averages: FrfAverages
+    samples: int
+    fits: int
+    last_t: float
+    first_t: float
+    next_fit: float
+    levels: dict[str, int]
+    estimates: list[ModeEstimate]
+    verdicts: list[ModeVerdict]
 
 
 class FrfMonitorPipeline:
@@ -402,6 +421,25 @@ class FrfMonitorPipeline:
         self.estimates, self.verdicts = [], []
         self._last_t = math.nan
         self._next_fit = -math.inf
+
+    def snapshot(self) -> PipelineState:
+        """The state to resume from (:mod:`monitor.state`; the averages are not copies)."""
+        return PipelineState(
+            self.estimator.snapshot(), self.samples, self.fits, self._last_t, self._first_t,
+            self._next_fit, dict(self.detector.levels), self.estimates, self.verdicts,
+        )  # fmt: skip
+
+    def restore(self, state: PipelineState) -> None:
+        """Resume from ``state`` (a :meth:`snapshot` of a pipeline with these parameters)."""
+        self.estimator.restore(state.averages)
+        self.samples = int(state.samples)
+        self.fits = int(state.fits)
+        self._last_t = float(state.last_t)
+        self._first_t = float(state.first_t)
+        self._next_fit = float(state.next_fit)
+        self.detector.levels.clear()
+        self.detector.levels.update(state.levels)
+        self.estimates, self.verdicts = list(state.estimates), list(state.verdicts)
 
     # --- output -----------------------------------------------------------------------------
     @property

@@ -31,7 +31,9 @@ import numpy as np
 from ..errors import ParameterError
 from ..status import LEVEL_NAMES
 from .detector import ModeEstimate, ModeVerdict
+from .frf import FrfAverages
 from .pairs import WhirlEstimate
+from .pipeline import PipelineState
 
 __all__ = ["NODE_ONLY", "StateFile", "fingerprint", "restore_state", "save_state"]
 
@@ -93,29 +95,29 @@ def save_state(
 ) -> None:
     """Write ``monitor``'s FRF state to ``path`` atomically (see the module docstring)."""
     path = Path(path)
-    pipe = monitor.pipeline
-    est = pipe.estimator
+    snap = monitor.pipeline.snapshot()
+    avg = snap.averages
     meta = {
         "version": VERSION,
         "wheelset_id": wheelset_id,
         "fingerprint": fingerprint(values),
-        "wsum": float(est._wsum),
-        "segments": int(est.segments),
-        "t_end": float(est._t_end),
-        "samples": int(pipe.samples),
-        "fits": int(pipe.fits),
-        "last_t": float(pipe._last_t),
-        "first_t": float(pipe._first_t),
-        "next_fit": float(pipe._next_fit) if math.isfinite(pipe._next_fit) else None,
-        "levels": {k: int(v) for k, v in pipe.detector.levels.items()},
-        "estimates": [_estimate_dict(e) for e in pipe.estimates],
-        "verdicts": [dataclasses.asdict(v) for v in pipe.verdicts],
+        "wsum": float(avg.wsum),
+        "segments": int(avg.segments),
+        "t_end": float(avg.t_end),
+        "samples": int(snap.samples),
+        "fits": int(snap.fits),
+        "last_t": float(snap.last_t),
+        "first_t": float(snap.first_t),
+        "next_fit": float(snap.next_fit) if math.isfinite(snap.next_fit) else None,
+        "levels": {k: int(v) for k, v in snap.levels.items()},
+        "estimates": [_estimate_dict(e) for e in snap.estimates],
+        "verdicts": [dataclasses.asdict(v) for v in snap.verdicts],
         "forces_seen": bool(monitor.forces_seen),
     }
     tmp = path.with_name(f".{path.name}.partial-{os.getpid()}.npz")
     try:
         with open(tmp, "wb") as fh:
-            np.savez(fh, g=est._g, meta=np.array(json.dumps(meta)))
+            np.savez(fh, g=avg.g, meta=np.array(json.dumps(meta)))
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -155,8 +157,7 @@ def restore_state(
     if meta.get("fingerprint") != fingerprint(values):
         return False, f"state file {path}: written with other parameters, not resumed"
     pipe = monitor.pipeline
-    est = pipe.estimator
-    if g.shape != est._g.shape or not np.all(np.isfinite(g)):
+    if g.shape != pipe.snapshot().averages.g.shape or not np.all(np.isfinite(g)):
         return False, f"state file {path}: averages of another shape or not finite, not resumed"
     try:
         estimates = [_estimate(dict(d)) for d in meta["estimates"]]
@@ -164,23 +165,20 @@ def restore_state(
         levels = {str(k): int(v) for k, v in meta["levels"].items()}
     except (KeyError, TypeError, ValueError) as err:
         return False, f"state file {path}: malformed ({err}), not resumed"
-    est._g = g.astype(complex)
-    est._wsum = float(meta["wsum"])
-    est.segments = int(meta["segments"])
-    est._t_end = float(meta["t_end"])
-    pipe.samples = int(meta["samples"])
-    pipe.fits = int(meta["fits"])
-    pipe._last_t = float(meta["last_t"])
-    pipe._first_t = float(meta["first_t"])
-    pipe._next_fit = -math.inf if meta["next_fit"] is None else float(meta["next_fit"])
-    pipe.detector.levels.clear()
-    pipe.detector.levels.update(levels)
-    pipe.estimates, pipe.verdicts = estimates, verdicts
+    averages = FrfAverages(g, float(meta["wsum"]), int(meta["segments"]), float(meta["t_end"]))
+    pipe.restore(
+        PipelineState(
+            averages, int(meta["samples"]), int(meta["fits"]), float(meta["last_t"]),
+            float(meta["first_t"]),
+            -math.inf if meta["next_fit"] is None else float(meta["next_fit"]), levels,
+            estimates, verdicts,
+        )
+    )  # fmt: skip
     monitor.forces_seen = bool(meta.get("forces_seen", False)) or monitor.forces_seen
     raised = ", ".join(f"{k} {LEVEL_NAMES[v]}" for k, v in levels.items())
     return True, (
-        f"state file {path}: resumed {est.segments} segments up to t = {est._t_end:.3f} s"
-        + (f", levels {raised}" if raised else "")
+        f"state file {path}: resumed {averages.segments} segments up to t = "
+        f"{averages.t_end:.3f} s" + (f", levels {raised}" if raised else "")
     )
 
 
