@@ -18,13 +18,9 @@ from wheelset_monitor.model.rotor import RotatingWheelset, kmh
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
 from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimator
 from wheelset_monitor.monitor.pairs import WhirlEstimate, WhirlPrior, whirl_priors
+from wheelset_monitor.monitor.rows import whirl_report, whirl_values
 from wheelset_monitor.monitor.tracker import ModePrior, ResonanceTracker, fit_mode
-from wheelset_monitor.monitor.whirl import (
-    WhirlTracker,
-    fit_whirl_pair,
-    whirl_report,
-    whirl_values,
-)
+from wheelset_monitor.monitor.whirl import WhirlTracker, fit_whirl_pair
 
 WS, MP = WheelsetParams(), ModelParams()
 MODEL = build_model(WS, MP)

@@ -51,6 +51,7 @@ from .baseline import CompensatedBaseline
 from .conditions import OperatingConditions
 from .frf import FrfAverages, FrfConfig, FrfEstimate, FrfEstimator
 from .report import read_baseline
+from .rows import by_mode, fit_values, report_head, status_head, status_level, whirl_report
 from .tables import FRF_PARAMETERS as PARAMETERS
 from .tracker import (
     Baseline,
@@ -62,7 +63,7 @@ from .tracker import (
     ShiftDetector,
     TrackerConfig,
 )
-from .whirl import WhirlTracker, whirl_report, whirl_values
+from .whirl import WhirlTracker
 
 __all__ = [
     "MAX_SEGMENT_SAMPLES",
@@ -462,49 +463,24 @@ class FrfMonitorPipeline:
         damping_ratio, coherence, then baseline_source, baseline_sigma_hz, z, frf_source,
         averaged_time_s, fit_points, chi2, data_time_s)."""
         out: list[dict[str, Any]] = []
-        by_est = {e.name: e for e in self.estimates}
-        by_ver = {v.name: v for v in self.verdicts}
-        for prior in self.params.priors:
+        for prior, e, v in by_mode(self.params.priors, self.estimates, self.verdicts):
             name = prior.name
             base = self.detector.baselines[name]
-            e, v = by_est.get(name), by_ver.get(name)
             if e is None or v is None:  # no verdict is never OK (issue 9): STALE with why
                 level, msg = STALE, "waiting for data"
-                vals = dict.fromkeys(
-                    ("frequency_hz", "shift_hz", "shift_percent", "sigma_hz"), "nan"
-                )
-                vals |= {"damping_ratio": "nan", "coherence": "nan"}
+                head = status_head(None, None, base)
                 extra: dict[str, str] = {"frf_source": "", "averaged_time_s": "0"}
             else:
-                level, msg = v.level, self.conditions.message(name, v.message)
-                if name not in self.detector.levels or not math.isfinite(e.frequency_hz):
-                    level = STALE  # never a verdict, or a NaN estimate: not OK (issue 9)
-                vals = {
-                    "frequency_hz": format_value(e.frequency_hz),
-                    "shift_hz": format_value(v.shift_hz),
-                    "shift_percent": format_value(v.shift_percent),
-                    "sigma_hz": format_value(e.sigma_hz),
-                    "damping_ratio": format_value(e.damping_ratio),
-                    "coherence": format_value(e.coherence),
-                }
+                level = status_level(name, e, v, self.detector.levels)
+                msg = self.conditions.message(name, v.message)
+                head = status_head(e, v, base)
                 extra = {
                     "frf_source": e.source,
                     "averaged_time_s": format_value(e.averaged_time_s),
-                    "z": format_value(v.z),
-                    "fit_points": str(e.points),
-                    "chi2": format_value(e.chi2),
-                    "data_time_s": format_value(e.t),
-                    "verdict": "yes" if v.verdict else "held",
-                    **whirl_values(e),
+                    **fit_values(e, v),
                 }
             values = {
-                "frequency_hz": vals["frequency_hz"],
-                "baseline_hz": format_value(base.frequency_hz),
-                "shift_hz": vals["shift_hz"],
-                "shift_percent": vals["shift_percent"],
-                "sigma_hz": vals["sigma_hz"],
-                "damping_ratio": vals["damping_ratio"],
-                "coherence": vals["coherence"],
+                **head,
                 "baseline_source": base.source,
                 "baseline_sigma_hz": format_value(base.sigma_hz),
                 "prior_hz": format_value(prior.frequency_hz),
@@ -550,28 +526,11 @@ class FrfMonitorPipeline:
         ``reason`` key.
         """
 
-        def num(x: float) -> float | None:
-            return float(x) if math.isfinite(x) else None
-
         out: list[dict[str, Any]] = []
-        by_est = {e.name: e for e in self.estimates}
-        by_ver = {v.name: v for v in self.verdicts}
-        for prior in self.params.priors:
+        for prior, e, v in by_mode(self.params.priors, self.estimates, self.verdicts):
             base = self.detector.baselines[prior.name]
-            e, v = by_est.get(prior.name), by_ver.get(prior.name)
-            mode: dict[str, Any] = {
-                "name": prior.name,
-                "frequency_hz": num(e.frequency_hz) if e else None,
-                "sigma_hz": num(e.sigma_hz) if e else None,
-                "damping_ratio": num(e.damping_ratio) if e else None,
-                "baseline_hz": base.frequency_hz,
-                "baseline_source": base.source,
-                "shift_hz": num(v.shift_hz) if v else None,
-                "shift_percent": num(v.shift_percent) if v else None,
-                "status": LEVEL_NAMES[v.level] if v else LEVEL_NAMES[STALE],
-                **self.conditions.report_values(prior.name),
-                **whirl_report(e),
-            }
+            mode = report_head(prior.name, e, v, base)
+            mode |= {**self.conditions.report_values(prior.name), **whirl_report(e)}
             if e is None or v is None:
                 mode["reason"] = self._no_estimate_reason()
             elif mode["frequency_hz"] is None:

@@ -34,6 +34,7 @@ from .detector import ModeEstimate, ModeVerdict
 from .frf import FrfAverages
 from .pairs import WhirlEstimate
 from .pipeline import PipelineState
+from .status import FrfMonitor
 
 __all__ = ["NODE_ONLY", "StateFile", "fingerprint", "restore_state", "save_state"]
 
@@ -91,7 +92,7 @@ def _estimate(d: dict[str, Any]) -> ModeEstimate:
 
 
 def save_state(
-    monitor: Any, path: str | Path, wheelset_id: str, values: Mapping[str, Any]
+    monitor: FrfMonitor, path: str | Path, wheelset_id: str, values: Mapping[str, Any]
 ) -> None:
     """Write ``monitor``'s FRF state to ``path`` atomically (see the module docstring)."""
     path = Path(path)
@@ -127,7 +128,7 @@ def save_state(
 
 
 def restore_state(
-    monitor: Any, path: str | Path, wheelset_id: str, values: Mapping[str, Any]
+    monitor: FrfMonitor, path: str | Path, wheelset_id: str, values: Mapping[str, Any]
 ) -> tuple[bool, str]:
     """Load ``path`` into ``monitor`` (freshly built); returns (resumed, what happened)."""
     path = Path(path)
@@ -190,7 +191,7 @@ class StateFile:
         self.path = str(settings["monitor.state_file"])
         self.period_s = float(settings["monitor.state_period_s"])
 
-    def resume(self, monitor: Any, settings: Any, now_s: float) -> str:
+    def resume(self, monitor: FrfMonitor, settings: Any, now_s: float) -> str:
         """Restore into ``monitor``; the restored verdicts stand until stale_after_s passes
         without input from ``now_s`` on. Returns what happened (a log line)."""
         resumed, text = restore_state(monitor, self.path, settings.wheelset.id, settings.values)
@@ -198,7 +199,7 @@ class StateFile:
             monitor.mark_input(now_s)
         return text
 
-    def save(self, monitor: Any, settings: Any) -> str | None:
+    def save(self, monitor: FrfMonitor, settings: Any) -> str | None:
         """Write the file now; None, or why it could not be written."""
         try:
             save_state(monitor, self.path, settings.wheelset.id, settings.values)

@@ -22,6 +22,7 @@ from ..status import ERROR, OK, STALE, WARN, Activity, Status
 from .frf import FrfEstimate
 from .oma import OUTPUT_ONLY, OutputOnlyPipeline
 from .pipeline import FrfMonitorPipeline
+from .rows import ModePipeline
 
 __all__ = ["CHANNELS", "FRF_LABELS", "FrfMonitor", "frf_table"]
 
@@ -160,9 +161,11 @@ class FrfMonitor:
         return self.oma is not None and (self.method == OUTPUT_ONLY or not self.forces_seen)
 
     @property
-    def active(self) -> Any:
+    def active(self) -> ModePipeline:
         """The pipeline that reports: the output-only one or the FRF one."""
-        return self.oma if self.output_only else self.pipeline
+        if self.oma is not None and self.output_only:
+            return self.oma
+        return self.pipeline
 
     @property
     def method_name(self) -> str:

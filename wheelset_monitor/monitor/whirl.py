@@ -70,8 +70,6 @@ __all__ = [
     "pair_band",
     "pair_estimate",
     "track_mode",
-    "whirl_report",
-    "whirl_values",
 ]
 
 
@@ -500,39 +498,3 @@ class WhirlTracker:
                 t.starts[how] += 1
             out.append(e)
         return out
-
-
-def _num(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
-
-
-def whirl_values(e: ModeEstimate | None) -> dict[str, str]:
-    """Extra KeyValues of a mode status at speed: ``backward_hz``, ``forward_hz``,
-    ``whirl_fit`` ("pair": split fitted; "broadened": the model's split), ``split_hz``; nothing
-    for an estimate at rest."""
-    if not isinstance(e, WhirlEstimate):
-        return {}
-
-    def fmt(x: float) -> str:
-        return f"{x:.6g}" if math.isfinite(x) else "nan"
-
-    return {
-        "backward_hz": fmt(e.backward_hz),
-        "forward_hz": fmt(e.forward_hz),
-        "split_hz": fmt(e.forward_hz - e.backward_hz),
-        "whirl_fit": "pair" if e.resolved else "broadened",
-    }
-
-
-def whirl_report(e: ModeEstimate | None) -> dict[str, Any]:
-    """Extra keys of a report.json mode at speed (as :func:`whirl_values`, numbers or None)."""
-    if not isinstance(e, WhirlEstimate):
-        return {}
-    return {
-        "backward_hz": _num(e.backward_hz),
-        "forward_hz": _num(e.forward_hz),
-        "split_hz": _num(e.forward_hz - e.backward_hz),
-        "sigma_split_hz": _num(e.sigma_split_hz),
-        "whirl_fit": "pair" if e.resolved else "broadened",
-        "at_rest_ratio": _num(e.ratio),
-    }

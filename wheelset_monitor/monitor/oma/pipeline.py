@@ -14,6 +14,7 @@ from numpy.typing import ArrayLike
 from ...errors import InputError, ParameterError
 from ...status import STALE
 from ..pairs import WhirlPrior
+from ..rows import by_mode, fit_values, report_head, status_head, status_level, whirl_report
 from ..tables import OUTPUT_ONLY_PARAMETERS as PARAMETERS
 from ..tracker import (
     LEVEL_NAMES,
@@ -25,7 +26,6 @@ from ..tracker import (
     TrackerConfig,
 )
 from ..welch import WELCH_FIELDS
-from ..whirl import whirl_report, whirl_values
 from .fit import OUTPUT_ONLY, OutputModeEstimate
 from .spectrum import OmaConfig, OutputSpectrum, OutputSpectrumEstimator
 from .tracker import OutputOnlyTracker
@@ -180,7 +180,7 @@ class OutputOnlyPipeline:
         data unless the latest fit saw it all already; returns the fits made."""
         self._new_fits = 0
         self.estimator.flush()
-        spec_end = self.estimator._t_end
+        spec_end = self.estimator.t_end
         if self.estimator.segments and (not self.estimates or self.estimates[0].t < spec_end):
             self._next_fit = -math.inf  # a final fit on everything averaged
             self._on_segment(spec_end)
@@ -237,19 +237,10 @@ class OutputOnlyPipeline:
         """As the FRF pipeline's, with ``method`` "output_only"; ``coherence`` is the mode's
         dominance; ``lines_hz`` the lines left out of the fit band."""
         out: list[dict[str, Any]] = []
-        by_est = {e.name: e for e in self.estimates}
-        by_ver = {v.name: v for v in self.verdicts}
-        for prior in self.priors:
+        for prior, e, v in by_mode(self.priors, self.estimates, self.verdicts):
             base = self.baselines[prior.name]
-            e, v = by_est.get(prior.name), by_ver.get(prior.name)
             values = {
-                "frequency_hz": _fmt(e.frequency_hz) if e else "nan",
-                "baseline_hz": _fmt(base.frequency_hz),
-                "shift_hz": _fmt(v.shift_hz) if v else "nan",
-                "shift_percent": _fmt(v.shift_percent) if v else "nan",
-                "sigma_hz": _fmt(e.sigma_hz) if e else "nan",
-                "damping_ratio": _fmt(e.damping_ratio) if e else "nan",
-                "coherence": _fmt(e.coherence) if e else "nan",
+                **status_head(e, v, base),
                 "method": OUTPUT_ONLY,
                 "baseline_source": base.source,
                 "baseline_method": self.baseline_method or base.source,
@@ -258,19 +249,10 @@ class OutputOnlyPipeline:
                 "averaged_time_s": _fmt(e.averaged_time_s) if e else "0",
             }
             if e is not None and v is not None:
-                values |= {
-                    "z": _fmt(v.z),
-                    "fit_points": str(e.points),
-                    "chi2": _fmt(e.chi2),
-                    "data_time_s": _fmt(e.t),
-                    "lines_hz": " ".join(f"{x:.2f}" for x in e.lines_hz),
-                    "speed_mps": _fmt(e.speed_mps),
-                    "verdict": "yes" if v.verdict else "held",
-                    **whirl_values(e),
-                }
-                level, msg = v.level, v.message
-                if prior.name not in self.detector.levels or not math.isfinite(e.frequency_hz):
-                    level = STALE  # never a verdict, or a NaN estimate: not OK (issue 9)
+                lines = " ".join(f"{x:.2f}" for x in e.lines_hz)
+                values |= fit_values(e, v, {"lines_hz": lines, "speed_mps": _fmt(e.speed_mps)})
+                level = status_level(prior.name, e, v, self.detector.levels)
+                msg = v.message
             else:
                 level, msg = STALE, "waiting for data"
             out.append({"name": prior.name, "level": level, "message": msg, "values": values})
@@ -299,30 +281,11 @@ class OutputOnlyPipeline:
 
     def report_modes(self) -> list[dict[str, Any]]:
         """report.json ``modes`` (interface.md) with ``method``; no verdict: STALE + reason."""
-
-        def num(x: float) -> float | None:
-            return float(x) if math.isfinite(x) else None
-
         out: list[dict[str, Any]] = []
-        by_est = {e.name: e for e in self.estimates}
-        by_ver = {v.name: v for v in self.verdicts}
-        for prior in self.priors:
+        for prior, e, v in by_mode(self.priors, self.estimates, self.verdicts):
             base = self.baselines[prior.name]
-            e, v = by_est.get(prior.name), by_ver.get(prior.name)
-            mode: dict[str, Any] = {
-                "name": prior.name,
-                "method": OUTPUT_ONLY,
-                "frequency_hz": num(e.frequency_hz) if e else None,
-                "sigma_hz": num(e.sigma_hz) if e else None,
-                "damping_ratio": num(e.damping_ratio) if e else None,
-                "baseline_hz": base.frequency_hz,
-                "baseline_source": base.source,
-                "baseline_method": self.baseline_method,
-                "shift_hz": num(v.shift_hz) if v else None,
-                "shift_percent": num(v.shift_percent) if v else None,
-                "status": LEVEL_NAMES[v.level] if v else LEVEL_NAMES[3],
-                "lines_hz": list(e.lines_hz) if e else [],
-            }
+            mode = report_head(prior.name, e, v, base, OUTPUT_ONLY, self.baseline_method)
+            mode["lines_hz"] = list(e.lines_hz) if e else []
             if e is not None and math.isfinite(e.speed_mps):
                 mode["speed_mps"] = e.speed_mps
             mode |= whirl_report(e)

@@ -379,6 +379,11 @@ class OutputSpectrumEstimator:
 
     # --- output -------------------------------------------------------------------------------
     @property
+    def t_end(self) -> float:
+        """End time [s] of the newest averaged segment (NaN before the first)."""
+        return self._t_end
+
+    @property
     def n_averages(self) -> float:
         if self._wall2 == 0.0:
             return 0.0
