@@ -21,12 +21,9 @@ API::
 
 Samples must be aligned rows (the node pairs channels with :class:`SampleAligner`). Rows with a
 non-finite value or a time not after the previous row are rejected and counted (a jump back by
-more than 1 s may be a new time base, e.g. a looped bag: its rows are held until they span 1 s,
-then the pipeline resets and takes them; if the old time base goes on first, the held rows were
-stale and are rejected as ``out_of_order``, and the averages are kept); a spacing that
-differs from 1 / ``sample_rate_hz`` by more than 25 % is a gap: the partial Welch segment is
-dropped and averaging resumes after it (nothing is interpolated). A stream at another rate than
-``sample_rate_hz`` is thus all gaps, and says so (``rate_mismatch``).
+more than 1 s is held as a possible new time base, :class:`TimeBaseGuard`); a spacing off
+1 / ``sample_rate_hz`` by more than 25 % is a gap: the partial Welch segment is dropped and
+averaging resumes after it (a stream at another rate is all gaps: ``rate_mismatch``).
 
 Fits are scheduled on data time: after every completed segment whose end time has reached the
 next multiple of ``monitor.update_period_s``.

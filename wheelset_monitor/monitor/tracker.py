@@ -1,34 +1,20 @@
-"""Resonance tracking on a running FRF estimate, and detection of frequency shifts.
+"""Resonance tracking on a running FRF estimate (docs/monitor.md, "Resonance fit").
 
-Tracking (:func:`fit_mode`, :class:`ResonanceTracker`): for each mode, (1) locate the resonance
-coarsely as the largest interior maximum of sum_p |H_p|^2 (accelerance) over a wide band
-``prior (1 -/+ search_fraction)`` (robust to priors 10 % off), then (2) fit a single-mode
-model with local residual terms over ``f_peak (1 -/+ fit_halfwidth zeta_prior)``:
+For each mode (:func:`fit_mode`, :class:`ResonanceTracker`): (1) the coarse peak, the largest
+interior maximum of sum_p |H_p|^2 (accelerance) over ``prior (1 -/+ search_fraction)``; (2) a
+single-mode fit with local residual terms over ``f_peak (1 -/+ fit_halfwidth zeta_prior)``:
 
     H_p(w) = A_p w^2 / (w_n^2 - w^2 + 2 i zeta w_n w) + C_p + D_p (w - w_c) / w_c,
 
-common (w_n, zeta) for all paths p, complex A_p, C_p, D_p per path, by weighted nonlinear least
-squares (``scipy.optimize.least_squares``) with the linear parameters projected out (variable
-projection, Golub & Pereyra 1973). Residuals are weighted by the random error of the FRF
-(Bendat & Piersol 2010, eq. 9.90; see `monitor.frf`), so ``(J^T J)^-1`` is the
-covariance of (f_n, zeta), whitened with the full covariance of the paths' errors (errors of
-H_i1 and H_i2 are correlated when the forces are). Neighbouring Welch lines are correlated by
-the window; the standard deviations are inflated by ``sqrt(N sum w^4 / (sum w^2)^2)`` (1.39 for
-Hann), the variance of a smooth functional of correlated cross-spectral lines.
-``frequency_hz`` is the undamped natural frequency of the fitted pole.
-
-The accelerance is fitted as measured: there the rigid-body modes contribute a constant, which
-C_p absorbs exactly (in receptance their -1/(M w^2) mass line is curved, and a linear residual
-biased the frequency by -0.02 %). With the sample rate known, the mode term is convolved with the
-window's leakage kernel |W(nu)|^2 (:func:`leakage_kernel`), which removes the leakage bias of
-the damping (+1 % of zeta with 4 s Hann segments).
-
-Which FRF: the four H1 paths when the 2 x 2 estimate is identifiable over the fit band,
-otherwise the two paths of the symmetric FRF (see :class:`FrfEstimate`), and the estimate says
-so (``source``).
-
-Detection: :mod:`wheelset_monitor.monitor.detector` (this module re-exports its names); baseline
-reports: :mod:`wheelset_monitor.monitor.report`.
+common (w_n, zeta) for all paths p, complex A_p, C_p, D_p per path eliminated by variable
+projection (:class:`_VarPro`, exact Jacobian), residuals whitened with the FRF's error
+covariance, the mode term convolved with the window's leakage kernel when the sample rate is
+known; sigma from (J^T J)^-1 times the window's correlation factor (1.39 for Hann). The paths:
+the four H1 ones when the 2 x 2 estimate is identifiable over the fit band, else the two of the
+symmetric FRF (``source`` says which). The band data, kernel terms, minimiser and rejection
+check are the fit kit's (:mod:`monitor.fitkit`); ``frequency_hz`` is the undamped natural
+frequency of the fitted pole. Detection: :mod:`monitor.detector` (this module re-exports its
+names); baseline reports: :mod:`monitor.report`.
 """
 
 from __future__ import annotations

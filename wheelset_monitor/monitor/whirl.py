@@ -25,9 +25,8 @@ rho(V) = sqrt(fb_m ff_m) / f_m the model's ratio of the pair's geometric mean to
 frequency at this speed (mode_1: within 5e-5 of 1 up to 300 km/h; mode_2: 1 + 6e-4 at
 300 km/h), so runs at any speed compare with one baseline.
 
-:class:`PairShape` (the parameters, bounds, starts and at-rest equivalent of a pair fit) and
-:class:`ModelPairs` (the model's pairs by speed) serve this FRF fit and the output-only one
-(:mod:`monitor.oma`) alike.
+The pairs and their parameterisation (:class:`monitor.pairs.PairShape`,
+:class:`monitor.pairs.ModelPairs`) serve this fit and the output-only one alike.
 """
 
 from __future__ import annotations
