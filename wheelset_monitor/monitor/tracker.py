@@ -39,7 +39,6 @@ from .detector import (
     ModeEstimate,
     ModeVerdict,
     ShiftDetector,
-    _num,
 )
 from .fitkit import (
     BandData,
@@ -55,6 +54,7 @@ from .fitkit import (
     window_correlation_factor,
 )
 from .frf import FrfEstimate
+from .welch import finite_param as _num
 
 __all__ = [
     "ERROR",
@@ -72,7 +72,6 @@ __all__ = [
     "ResonanceTracker",
     "ShiftDetector",
     "TrackerConfig",
-    "_num",
     "fit_mode",
     "leakage_kernel",
     "sigma_bound_hz",
