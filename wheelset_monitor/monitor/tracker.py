@@ -64,6 +64,7 @@ __all__ = [
     "WARN",
     "Baseline",
     "BaselineSource",
+    "DenseResidual",
     "DetectorConfig",
     "LeakageKernel",
     "ModeEstimate",
@@ -72,6 +73,7 @@ __all__ = [
     "ResonanceTracker",
     "ShiftDetector",
     "TrackerConfig",
+    "fit_band",
     "fit_mode",
     "leakage_kernel",
     "sigma_bound_hz",
@@ -176,6 +178,21 @@ SCOUT_TOLERANCES: dict[str, Any] = {"xtol": 1e-6, "ftol": 1e-8, "gtol": 1e-12, "
 WARM_TOLERANCES: dict[str, Any] = {"xtol": 1e-8, "ftol": 1e-10, "gtol": 1e-12, "max_nfev": 200}
 
 
+#: A residual of the band fit built from (w [rad/s] (m,), kernel, whitening W (m, P, P),
+#: whitened data (m, P), background slope (m,)): theta (f_n, zeta) -> residual (the tests'
+#: dense reference; :func:`fit_band`'s ``dense``).
+DenseResidual = Callable[
+    [
+        NDArray[np.float64],
+        LeakageKernel | None,
+        NDArray[np.complex128],
+        NDArray[np.complex128],
+        NDArray[np.float64],
+    ],
+    Callable[[NDArray[np.float64]], NDArray[np.float64]],
+]
+
+
 def _failed(name: str, message: str, est: FrfEstimate | None) -> ModeEstimate:
     return failed_estimate(ModeEstimate, name, message, est)
 
@@ -187,7 +204,7 @@ def _sanity(
     return reject(e, prior, cfg, est.averaged_time_s, lambda m: _failed(e.name, m, est))
 
 
-def _fit_band(
+def fit_band(
     est: FrfEstimate,
     name: str,
     centre_hz: float,
@@ -196,16 +213,17 @@ def _fit_band(
     window_factor: float,
     force_symmetric: bool,
     kernel: LeakageKernel | None = None,
-    reference: bool = False,
+    dense: DenseResidual | None = None,
     start: tuple[float, float] | None = None,
     data: BandData | None = None,
     tols: dict[str, Any] | None = None,
 ) -> ModeEstimate:
-    """Fit one mode over the band centred on ``centre_hz``. ``reference``: the dense real
-    residual with scipy's finite-difference Jacobian (the former path, for the tests);
-    otherwise the same residual from the per-line normal equations with the exact
-    Golub-Pereyra Jacobian (:class:`_VarPro`). ``start``: (f [Hz], zeta) to start the
-    iterations from (default: the band's centre and ``zeta0``). ``data``: the whitened FRF of
+    """Fit one mode over the band centred on ``centre_hz``: the projected residual from the
+    per-line normal equations with the exact Golub-Pereyra Jacobian (:class:`_VarPro`),
+    Levenberg-Marquardt first; ``dense``: the residual it builds instead, with scipy's bounded
+    finite-difference fit (the tests' reference, test/unit/monitor/tracker_reference.py).
+    ``start``: (f [Hz], zeta) to start the iterations from (default: the band's centre and
+    ``zeta0``). ``data``: the whitened FRF of
     lines around the band (`BandData`, the same numbers per line), else computed here.
     ``tols``: stopping tolerances (default :data:`TOLERANCES`)."""
     f = est.freqs_hz
@@ -221,36 +239,20 @@ def _fit_band(
             return _failed(name, part_or_why, est)
         part = part_or_why
     h, _, coh, source, wmat, hw, qf, uf = part
-    m, npath = h.shape
+    npath = h.shape[1]
     w = 2.0 * np.pi * f[sel]
     wc = 2.0 * np.pi * centre_hz
     scale_w = 2.0 * np.pi * half
     slope = (w - wc) / scale_w
 
-    def solve(theta: NDArray[np.float64]) -> NDArray[np.float64]:
-        # The dense real form of the projected residual (the reference of `_VarPro`).
-        if kernel is not None:
-            # The window-smoothed mode term: sum_j K_j d(w + nu_j).
-            wj = w[:, None] + 2.0 * np.pi * kernel[0][None, :]  # (m, J)
-            kj = kernel[1][None, :]
-        else:
-            wj, kj = w[:, None], np.ones((1, 1))
-        wn = 2.0 * np.pi * theta[0]
-        d = np.sum(kj * (wj**2 / (wn**2 - wj**2 + 2j * theta[1] * wn * wj)), axis=1)
-        b = np.stack([d, np.ones_like(d), slope + 0j], axis=1)  # (m, 3)
-        # Column (p, k) of the whitened design: W_f[:, p] b_k(f); rows (f, q).
-        cols = (wmat[:, :, :, None] * b[:, None, None, :]).reshape(m * npath, npath * 3)
-        a_mat = np.block([[cols.real, -cols.imag], [cols.imag, cols.real]])
-        rhs = np.concatenate([hw.real.reshape(-1), hw.imag.reshape(-1)])
-        sol = np.linalg.solve(a_mat.T @ a_mat, a_mat.T @ rhs)
-        return np.asarray(rhs - a_mat @ sol)
-
     x0 = np.array([centre_hz, zeta0] if start is None else start)
     lo_b = np.array([band[0] + 0.25 * half, 1e-4])
     hi_b = np.array([band[1] - 0.25 * half, 0.3])
     x0 = np.clip(x0, lo_b, hi_b)
-    if reference:
-        fun: Callable[[NDArray[np.float64]], NDArray[np.float64]] = solve
+    if dense is not None:
+        fun: Callable[[NDArray[np.float64]], NDArray[np.float64]] = dense(
+            w, kernel, wmat, hw, slope
+        )
         jac_arg: Any = "2-point"
     else:
         vp = _VarPro(wmat, qf, uf, hw, slope, ModeTerm(w, kernel))
@@ -258,11 +260,11 @@ def _fit_band(
     x_scale = np.array([zeta0 * centre_hz, zeta0])
     tols = TOLERANCES if tols is None else tols
     try:
-        # Levenberg-Marquardt without bounds first (not for the reference fit): a fraction of
+        # Levenberg-Marquardt without bounds first (not for a dense residual): a fraction of
         # the cost of the bounded trust-region method per iteration.
         sol = fit_in_bounds(
             fun, jac_arg, x0, lo_b, hi_b, x_scale, tols,
-            lm_first=not reference, final_jac=tols is not SCOUT_TOLERANCES,
+            lm_first=dense is None, final_jac=tols is not SCOUT_TOLERANCES,
         )  # fmt: skip
     except (ValueError, np.linalg.LinAlgError) as err:
         return _failed(name, f"fit failed ({err})", est)
@@ -301,7 +303,7 @@ def _fit_band(
 
 
 class _VarPro:
-    """The variable-projection residual of `_fit_band` and its exact Jacobian, in complex form.
+    """The variable-projection residual of `fit_band` and its exact Jacobian, in complex form.
 
     Whitened data y_f = W_f h_f, design G: rows (f, q), columns (p, k), G = W_f[q, p] b_k(f)
     with b = (d(theta), 1, s). The linear parameters c (3P complex) solve the normal equations
@@ -400,7 +402,7 @@ WARM_START_FRACTION = 0.25
 
 
 def _band_lines(est: FrfEstimate, centre_hz: float, zeta0: float, cfg: TrackerConfig) -> Any:
-    """The line indices of the fit band centred on ``centre_hz`` (as `_fit_band` selects)."""
+    """The line indices of the fit band centred on ``centre_hz`` (as `fit_band` selects)."""
     f = est.freqs_hz
     half = cfg.fit_halfwidth * zeta0 * centre_hz
     return np.flatnonzero((f >= centre_hz - half) & (f <= centre_hz + half))
@@ -450,9 +452,9 @@ def _track(
         if warm is not None:
             return _sanity(warm, est, prior, cfg), "warm"
     # The accelerance peak of a damped mode sits near f_n; the first band is centred there.
-    first = _fit_band(est, prior.name, peak, zeta0, *args, data=data)
+    first = fit_band(est, prior.name, peak, zeta0, *args, data=data)
     if cfg.refine and first.ok:
-        second = _fit_band(est, prior.name, first.frequency_hz, zeta0, *args, data=data)
+        second = fit_band(est, prior.name, first.frequency_hz, zeta0, *args, data=data)
         if second.ok:
             first = second
     return _sanity(first, est, prior, cfg), "peak"
@@ -473,7 +475,7 @@ def _warm_fits(
     second from the first's result. None when a fit fails (then `_track` fits as from the
     peak)."""
     cfg, zeta0, name = args[0], prior.damping_ratio, prior.name
-    scout = _fit_band(
+    scout = fit_band(
         est, name, peak, zeta0, *args, start=(previous.frequency_hz, previous.damping_ratio),
         data=data, tols=SCOUT_TOLERANCES,
     )  # fmt: skip
@@ -487,7 +489,7 @@ def _warm_fits(
         and np.array_equal(_band_lines(est, f1 + margin, zeta0, cfg), lines)
     ):
         # The first fit's result is near a change of the second band: converge it.
-        first = _fit_band(
+        first = fit_band(
             est, name, peak, zeta0, *args, start=(f1, z1), data=data, tols=WARM_TOLERANCES
         )
         if not first.ok:
@@ -496,7 +498,7 @@ def _warm_fits(
         lines = _band_lines(est, f1, zeta0, cfg)
     # Re-centring that keeps the lines refines on the same band: its minimum is the first's.
     centre = peak if np.array_equal(lines, _band_lines(est, peak, zeta0, cfg)) else f1
-    final = _fit_band(
+    final = fit_band(
         est, name, centre, zeta0, *args, start=(f1, z1), data=data, tols=WARM_TOLERANCES
     )
     return final if final.ok else None

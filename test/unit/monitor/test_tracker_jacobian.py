@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 from scipy.optimize import approx_fprime
+from tracker_reference import dense_residual
 
 from wheelset_monitor.config.params import WheelsetParams
 from wheelset_monitor.model.modal import AssumedModesModel
@@ -22,7 +23,7 @@ from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimate, FrfEstimator
 from wheelset_monitor.monitor.tracker import (
     ModePrior,
     TrackerConfig,
-    _fit_band,
+    fit_band,
     leakage_kernel,
     window_correlation_factor,
 )
@@ -68,8 +69,8 @@ def test_fast_fit_equals_the_finite_difference_fit(
     # The first fit from the coarse peak and the refined one from a centre off the peak.
     for centre in (peak, peak * (1 + 0.5 * ZETA)):
         args = (est, prior.name, centre, ZETA, cfg, WF, False, kernel)
-        new = _fit_band(*args)
-        old = _fit_band(*args, reference=True)
+        new = fit_band(*args)
+        old = fit_band(*args, dense=dense_residual)
         assert new.ok, new.message
         assert old.ok, old.message
         assert new.source == old.source
@@ -112,8 +113,8 @@ def test_the_analytic_jacobian_is_the_derivative_of_the_residual(
     args = (est, "mode_1", float(FN[0]), ZETA, TrackerConfig(), WF, False, KERNEL)
     tr.least_squares, tr.leastsq = spy, spy_lm
     try:
-        _fit_band(*args)
-        _fit_band(*args, reference=True)
+        fit_band(*args)
+        fit_band(*args, dense=dense_residual)
     finally:
         tr.least_squares, tr.leastsq = real_ls, real_lm
     fun, jac, ref = captured["fun"], captured["jac"], captured["ref"]
