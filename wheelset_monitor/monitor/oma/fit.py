@@ -35,6 +35,14 @@ from ..tracker import (
 from .lines import clusters, grow, nanmean, spikes
 from .spectrum import OmaConfig, OutputSpectrum
 
+__all__ = [
+    "OUTPUT_ONLY",
+    "RATIO_TEST_CHI2",
+    "OutputModeEstimate",
+    "OutputWhirlEstimate",
+    "fit_output_mode",
+]
+
 #: The method's name in statuses, reports, plots and baselines.
 OUTPUT_ONLY = "output_only"
 

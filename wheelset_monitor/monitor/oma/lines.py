@@ -7,6 +7,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+__all__ = ["clusters", "grow", "nanmean", "spikes"]
+
 
 def spikes(s: NDArray[np.float64], valid: NDArray[np.bool_], ratio: float) -> NDArray[np.bool_]:
     """Lines at least ``ratio`` times above both neighbourhoods 3-4 lines away."""
@@ -21,7 +23,7 @@ def spikes(s: NDArray[np.float64], valid: NDArray[np.bool_], ratio: float) -> ND
         left[4:] = nanmean(np.stack([x[1:-3], x[0:-4]]))
         right[:-4] = nanmean(np.stack([x[3:-1], x[4:]]))
         side = np.fmax(left, right)
-        return valid & np.isfinite(side) & (s > ratio * side)
+        return np.asarray(valid & np.isfinite(side) & (s > ratio * side), dtype=bool)
 
 
 def nanmean(stack: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -30,6 +30,8 @@ from .fit import OUTPUT_ONLY, OutputModeEstimate
 from .spectrum import OmaConfig, OutputSpectrum, OutputSpectrumEstimator
 from .tracker import OutputOnlyTracker
 
+__all__ = ["METHODS", "PARAMETERS", "OutputOnlyPipeline", "check_method", "oma_config"]
+
 METHODS = ("auto", "frf", OUTPUT_ONLY)
 
 

@@ -15,6 +15,8 @@ from numpy.typing import ArrayLike, NDArray
 from ...errors import InputError, ParameterError
 from ..welch import WELCH_NUMBERS, WelchConfig, WelchSegments
 
+__all__ = ["OmaConfig", "OutputSpectrum", "OutputSpectrumEstimator", "wheel_order_mask"]
+
 
 @dataclass(frozen=True)
 class OmaConfig(WelchConfig):

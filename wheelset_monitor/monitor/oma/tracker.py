@@ -25,6 +25,8 @@ from ..tracker import (
 from .fit import OutputModeEstimate, fit_output_mode
 from .spectrum import OmaConfig, OutputSpectrum
 
+__all__ = ["OutputOnlyTracker"]
+
 
 @dataclass
 class OutputOnlyTracker:
