@@ -65,6 +65,7 @@ __all__ = [
     "PAIR_TOLERANCES",
     "PairBandFit",
     "WhirlTracker",
+    "failed_pair",
     "fit_whirl_pair",
     "pair_band",
     "pair_estimate",
@@ -72,7 +73,11 @@ __all__ = [
 ]
 
 
-def _failed(name: str, message: str, est: FrfEstimate | None, pair: WhirlPrior) -> WhirlEstimate:
+def failed_pair(
+    name: str, message: str, est: FrfEstimate | None, pair: WhirlPrior
+) -> WhirlEstimate:
+    """The estimate of a pair fit that failed (:func:`fitkit.failed_estimate`, with the pair's
+    speed and ratio)."""
     return failed_estimate(
         WhirlEstimate, name, message, est, speed_mps=pair.speed_mps, ratio=pair.ratio
     )
@@ -100,7 +105,7 @@ def pair_estimate(
     try:
         pcov = np.asarray(np.linalg.inv(sol.jac.T @ sol.jac) * window_factor, dtype=float)
     except np.linalg.LinAlgError:
-        return _failed(name, "singular fit (no resonance in the band?)", est, pair)
+        return failed_pair(name, "singular fit (no resonance in the band?)", est, pair)
     x = np.asarray(sol.x, dtype=float)
     fb, ff, _ = shape.whirls(x)
     f0, sd_f, sd_split = shape.at_rest(x, pcov)
@@ -310,19 +315,19 @@ def _fit_pair(
     pair, free_residues = shape.pair, shape.free_residues
     lines = pair_band(est, centre_hz, zeta0, shape, cfg)
     if isinstance(lines, str):
-        return _failed(name, lines, est, pair)
+        return failed_pair(name, lines, est, pair)
     sel, w, slope, inner = lines
     part = data.sub(sel) if data is not None else None
     if part is None:
         part_or_why = whitened(est, sel, force_symmetric)
         if isinstance(part_or_why, str):
-            return _failed(name, part_or_why, est, pair)
+            return failed_pair(name, part_or_why, est, pair)
         part = part_or_why
     h, _, coh, source, wmat, hw, qf, uf = part
     npath = h.shape[1]
     x0, lo_b, hi_b, x_scale = shape.start(centre_hz, zeta0, inner)
     if not np.all(lo_b < hi_b):
-        return _failed(name, "fit band too narrow for the pair", est, pair)
+        return failed_pair(name, "fit band too narrow for the pair", est, pair)
     if start is not None:
         x0 = np.clip(np.asarray(start, dtype=float), lo_b, hi_b)
     vp = _PairVarPro(wmat, hw, qf, uf, slope, w, kernel, shape)
@@ -330,7 +335,7 @@ def _fit_pair(
     try:
         sol = fit_in_bounds(vp.residual, vp.jacobian, x0, lo_b, hi_b, x_scale, tols)
     except (ValueError, np.linalg.LinAlgError) as err:
-        return _failed(name, f"fit failed ({err})", est, pair)
+        return failed_pair(name, f"fit failed ({err})", est, pair)
     return pair_estimate(
         sol, lo_b, hi_b, (8 if free_residues else 6) * npath, window_factor, shape, name, est,
         f[sel], coh, source,
@@ -341,7 +346,7 @@ def _sanity(
     e: WhirlEstimate, est: FrfEstimate, prior: ModePrior, cfg: TrackerConfig, pair: WhirlPrior
 ) -> WhirlEstimate:
     """:func:`fitkit.reject` of the at-rest equivalent."""
-    return reject(e, prior, cfg, est.averaged_time_s, lambda m: _failed(e.name, m, est, pair))
+    return reject(e, prior, cfg, est.averaged_time_s, lambda m: failed_pair(e.name, m, est, pair))
 
 
 def fit_whirl_pair(
@@ -387,14 +392,14 @@ def _fit_whirl_pair(
     (no fit)."""
     cfg = config if config is not None else TrackerConfig()
     if not est.n_averages >= cfg.min_averages:
-        return _failed(
+        return failed_pair(
             prior.name, f"no fit: {est.n_averages:.2f} independent averages < "
             f"tracker.min_averages {cfg.min_averages:g} ({est.segments} segments)", est, pair,
         ), ""  # fmt: skip
     shape = PairShape.choose(prior, pair, resolve_factor)
     peak = coarse_peak(est, shape.centre_prior_hz(prior), cfg)
     if peak is None:
-        return _failed(prior.name, "no resonance peak inside the search band", est, pair), ""
+        return failed_pair(prior.name, "no resonance peak inside the search band", est, pair), ""
     args = (shape, cfg, window_factor, force_symmetric, kernel)
     zeta0 = prior.damping_ratio
     fit: Callable[[float], WhirlEstimate]

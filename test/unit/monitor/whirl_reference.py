@@ -12,19 +12,13 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from wheelset_monitor.monitor.fitkit import LeakageKernel, failed_estimate, fit_in_bounds, paths
+from wheelset_monitor.monitor.fitkit import LeakageKernel, fit_in_bounds, paths
 from wheelset_monitor.monitor.frf import FrfEstimate
-from wheelset_monitor.monitor.pairs import PairShape, WhirlEstimate, WhirlPrior
+from wheelset_monitor.monitor.pairs import PairShape, WhirlEstimate
 from wheelset_monitor.monitor.tracker import TrackerConfig
-from wheelset_monitor.monitor.whirl import PAIR_TOLERANCES, pair_band, pair_estimate
+from wheelset_monitor.monitor.whirl import PAIR_TOLERANCES, failed_pair, pair_band, pair_estimate
 
 __all__ = ["fit_pair_reference"]
-
-
-def _failed(name: str, message: str, est: FrfEstimate, pair: WhirlPrior) -> WhirlEstimate:
-    return failed_estimate(
-        WhirlEstimate, name, message, est, speed_mps=pair.speed_mps, ratio=pair.ratio
-    )
 
 
 def fit_pair_reference(
@@ -45,18 +39,18 @@ def fit_pair_reference(
     pair, free_residues = shape.pair, shape.free_residues
     lines = pair_band(est, centre_hz, zeta0, shape, cfg)
     if isinstance(lines, str):
-        return _failed(name, lines, est, pair)
+        return failed_pair(name, lines, est, pair)
     sel, w, slope, inner = lines
     h, cov, coh, source = paths(est, sel, force_symmetric)
     if not (np.all(np.isfinite(h)) and np.all(np.isfinite(cov))):
-        return _failed(name, "FRF not finite in the fit band", est, pair)
+        return failed_pair(name, "FRF not finite in the fit band", est, pair)
     m, npath = h.shape
     eye = np.eye(npath)
     ridge = 1e-12 * np.real(np.einsum("fpp->f", cov))[:, None, None] * eye
     try:
         chol = np.linalg.cholesky(cov + ridge)
     except np.linalg.LinAlgError:
-        return _failed(name, "FRF error covariance not positive definite", est, pair)
+        return failed_pair(name, "FRF error covariance not positive definite", est, pair)
     wmat = np.linalg.inv(chol) * math.sqrt(2.0)
     hw = np.einsum("fqp,fp->fq", wmat, h)
     rhs = np.concatenate([hw.real.reshape(-1), hw.imag.reshape(-1)])
@@ -90,13 +84,13 @@ def fit_pair_reference(
 
     x0, lo_b, hi_b, x_scale = shape.start(centre_hz, zeta0, inner)
     if not np.all(lo_b < hi_b):
-        return _failed(name, "fit band too narrow for the pair", est, pair)
+        return failed_pair(name, "fit band too narrow for the pair", est, pair)
     try:
         sol = fit_in_bounds(
             solve, "2-point", x0, lo_b, hi_b, x_scale, PAIR_TOLERANCES, lm_first=False
         )
     except (ValueError, np.linalg.LinAlgError) as err:
-        return _failed(name, f"fit failed ({err})", est, pair)
+        return failed_pair(name, f"fit failed ({err})", est, pair)
     return pair_estimate(
         sol, lo_b, hi_b, (8 if free_residues else 6) * npath, window_factor, shape, name, est,
         f[sel], coh, source,
