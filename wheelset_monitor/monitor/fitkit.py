@@ -30,6 +30,7 @@ from .frf import FrfEstimate
 
 __all__ = [
     "Averaged",
+    "Averages",
     "BandData",
     "FitResult",
     "FitSettings",
@@ -46,6 +47,7 @@ __all__ = [
     "paths",
     "reject",
     "sigma_bound_hz",
+    "too_few_averages",
     "whitened",
     "window_correlation_factor",
 ]
@@ -421,6 +423,26 @@ def sigma_bound_hz(
     if snr <= 0.0:
         return math.inf
     return math.sqrt(2.0 * damping_ratio * frequency_hz / (3.0 * averaged_time_s * snr))
+
+
+class Averages(Protocol):
+    """An averaged estimate's count of independent averages and of segments."""
+
+    @property
+    def n_averages(self) -> float: ...
+    @property
+    def segments(self) -> int: ...
+
+
+def too_few_averages(of: Averages, min_averages: float) -> str | None:
+    """Why no fit is made on ``of`` (fewer than ``min_averages`` independent averages, the
+    ``tracker.min_averages`` gate of every fit), or None."""
+    if of.n_averages >= min_averages:
+        return None
+    return (
+        f"no fit: {of.n_averages:.2f} independent averages < tracker.min_averages "
+        f"{min_averages:g} ({of.segments} segments)"
+    )
 
 
 def reject(

@@ -50,6 +50,7 @@ from .fitkit import (
     leakage_kernel,
     reject,
     sigma_bound_hz,
+    too_few_averages,
     whitened,
     window_correlation_factor,
 )
@@ -419,11 +420,9 @@ def _track(
 ) -> tuple[ModeEstimate, str]:
     """:func:`fit_mode`, and how its iterations started: "warm" (from ``previous``), "peak"
     (from the band centres) or "" (no fit)."""
-    if not est.n_averages >= cfg.min_averages:
-        return _failed(
-            prior.name, f"no fit: {est.n_averages:.2f} independent averages < "
-            f"tracker.min_averages {cfg.min_averages:g} ({est.segments} segments)", est,
-        ), ""  # fmt: skip
+    few = too_few_averages(est, cfg.min_averages)
+    if few is not None:
+        return _failed(prior.name, few, est), ""
     peak = coarse_peak(est, prior.frequency_hz, cfg)
     if peak is None:
         return _failed(prior.name, "no resonance peak inside the search band", est), ""

@@ -48,6 +48,7 @@ from .fitkit import (
     failed_estimate,
     fit_in_bounds,
     reject,
+    too_few_averages,
     whitened,
 )
 from .frf import FrfEstimate
@@ -391,11 +392,9 @@ def _fit_whirl_pair(
     """:func:`fit_whirl_pair` and how its fits started: "peak" (from the band centres) or ""
     (no fit)."""
     cfg = config if config is not None else TrackerConfig()
-    if not est.n_averages >= cfg.min_averages:
-        return failed_pair(
-            prior.name, f"no fit: {est.n_averages:.2f} independent averages < "
-            f"tracker.min_averages {cfg.min_averages:g} ({est.segments} segments)", est, pair,
-        ), ""  # fmt: skip
+    few = too_few_averages(est, cfg.min_averages)
+    if few is not None:
+        return failed_pair(prior.name, few, est, pair), ""
     shape = PairShape.choose(prior, pair, resolve_factor)
     peak = coarse_peak(est, shape.centre_prior_hz(prior), cfg)
     if peak is None:

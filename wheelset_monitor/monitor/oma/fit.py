@@ -20,6 +20,7 @@ from ..fitkit import (
     failed_estimate,
     fit_in_bounds,
     reject,
+    too_few_averages,
 )
 from ..pairs import (
     DEFAULT_RESOLVE_FACTOR,
@@ -367,11 +368,9 @@ def fit_output_mode(
         # a bandwidth of split on, where the data ask for it (below: equal residues).
         shape = PairShape.choose(prior, pair, resolve_factor)
     ocfg = oma if oma is not None else OmaConfig(sample_rate_hz=2.0 * float(spec.freqs_hz[-1]))
-    if not spec.n_averages >= cfg.min_averages:
-        return _failed(
-            prior.name, f"no fit: {spec.n_averages:.2f} independent averages < "
-            f"tracker.min_averages {cfg.min_averages:g} ({spec.segments} segments)", spec, pair,
-        )  # fmt: skip
+    few = too_few_averages(spec, cfg.min_averages)
+    if few is not None:
+        return _failed(prior.name, few, spec, pair)
     f = spec.freqs_hz
     df = float(f[1] - f[0]) if f.size > 1 else 1.0
     guard = max(0, math.ceil(ocfg.line_guard_lines - 1e-9))
