@@ -16,7 +16,8 @@ V = 100 / 3.6  # m/s
 def reports(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
     d = tmp_path_factory.mktemp("speed")
     out = {}
-    for name, extra in (("rest", []), ("speed", ["--speed", f"{V}"])):
+    # At rest: a 'vehicle/twist' topic that says 0 m/s (not a bag without one).
+    for name, extra in (("rest", ["--speed", "0"]), ("speed", ["--speed", f"{V}"])):
         bag = d / f"{name}.bag"
         argv = ["synth", "-o", str(bag), "--duration", "36", "--seed", str(len(name)), *extra]
         assert cli.main(argv) == 0
@@ -48,6 +49,11 @@ def test_at_speed_against_commissioning_at_rest_is_ok(reports: dict[str, dict]) 
 
 
 def test_at_rest_report_has_no_pair(reports: dict[str, dict]) -> None:
+    """The zero speed was read (the twist topic counted, the mean speed a condition of each
+    mode) and gives the fit at rest: no pair, no whirl fit."""
+    speed = reports["rest"]["input"]["conditions"]["speed"]
+    assert speed["messages"] > 0, speed
     for mode in reports["rest"]["modes"]:
-        assert "backward_hz" not in mode
-        assert "speed_mps" not in mode
+        assert mode["speed_mps"] == 0.0
+        for key in ("backward_hz", "forward_hz", "whirl_fit"):
+            assert key not in mode, (key, mode)

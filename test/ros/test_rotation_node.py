@@ -9,13 +9,11 @@ import numpy as np
 import pytest
 from helpers import FrfNodeHarness
 from helpers import status_values as kv
+from whirl_world import MODEL
 
-from wheelset_monitor.config.params import ModelParams, WheelsetParams
-from wheelset_monitor.model import build_model
 from wheelset_monitor.model.rotor import kmh
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
 
-MODEL = build_model(WheelsetParams(), ModelParams())
 SPEED = kmh(100.0)
 FAST = {
     "frf.memory_s": 20.0,

@@ -13,29 +13,20 @@ import math
 
 import numpy as np
 import pytest
+from whirl_world import FN, MODEL, PAIRS, PRIORS, ROTOR, WS
+from whirl_world import OMA_CFG as CFG
 
-from wheelset_monitor.config.params import ModelParams, WheelsetParams
-from wheelset_monitor.model.modal import build_model
-from wheelset_monitor.model.rotor import RotatingWheelset, kmh
+from wheelset_monitor.model.rotor import kmh
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
 from wheelset_monitor.monitor.oma import (
-    OmaConfig,
     OutputOnlyPipeline,
     OutputOnlyTracker,
     OutputSpectrum,
     OutputSpectrumEstimator,
     OutputWhirlEstimate,
 )
-from wheelset_monitor.monitor.tracker import Baseline, DetectorConfig, ModePrior, TrackerConfig
-from wheelset_monitor.monitor.whirl import ModelPairs, whirl_priors
-
-WS, MP = WheelsetParams(), ModelParams()
-MODEL = build_model(WS, MP)
-ROTOR = RotatingWheelset(MODEL)
-FN = MODEL.natural_frequencies_hz[:2]
-PRIORS = [ModePrior(f"mode_{i + 1}", float(FN[i]), 0.02) for i in range(2)]
-CFG = OmaConfig(sample_rate_hz=2000.0, averaging="linear", wheel_radius_m=0.625)
-PAIRS = ModelPairs(WS, MP, 2)
+from wheelset_monitor.monitor.tracker import Baseline, DetectorConfig, TrackerConfig
+from wheelset_monitor.monitor.whirl import whirl_priors
 
 
 def _exact_spectrum(speed_mps: float, n_d: float) -> OutputSpectrum:

@@ -10,14 +10,11 @@ import math
 
 import numpy as np
 import pytest
+from whirl_world import FN, MP, PRIORS, ROTOR, WS, frf_estimate, frf_tracker, run_at
 
-from wheelset_monitor.config.params import ModelParams, WheelsetParams
 from wheelset_monitor.errors import ParameterError
-from wheelset_monitor.model.modal import build_model
-from wheelset_monitor.model.rotor import RotatingWheelset, kmh
-from wheelset_monitor.model.simulate import SimulationSpec, simulate
-from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimator
-from wheelset_monitor.monitor.tracker import ModePrior, ResonanceTracker, fit_mode
+from wheelset_monitor.model.rotor import kmh
+from wheelset_monitor.monitor.tracker import fit_mode
 from wheelset_monitor.monitor.whirl import (
     WhirlEstimate,
     WhirlPrior,
@@ -28,26 +25,12 @@ from wheelset_monitor.monitor.whirl import (
     whirl_values,
 )
 
-WS, MP = WheelsetParams(), ModelParams()
-MODEL = build_model(WS, MP)
-ROTOR = RotatingWheelset(MODEL)
-FN = MODEL.natural_frequencies_hz[:2]
-CFG = FrfConfig(2000.0, averaging="linear")
-PRIORS = [ModePrior(f"mode_{i + 1}", float(FN[i]), 0.02) for i in range(2)]
-
-
-def _tracker() -> ResonanceTracker:
-    return ResonanceTracker(PRIORS, nperseg=CFG.nperseg, sample_rate_hz=CFG.sample_rate_hz)
+_tracker = frf_tracker
 
 
 def _estimate(speed_kmh: float, seed: int, scale: dict[int, float] | None = None, snr=20.0):
-    spec = SimulationSpec(seed=seed, speed_mps=kmh(speed_kmh), mode_scale=scale or {}, snr_db=snr)
-    run = simulate(MODEL, spec, kinematics=False)
-    est = FrfEstimator(CFG)
-    est.push(run.t, run.forces, run.accelerations)
-    e = est.estimate()
-    assert e is not None
-    return run, e
+    run = run_at(speed_kmh, seed, mode_scale=scale, snr_db=snr)
+    return run, frf_estimate(run)
 
 
 @pytest.fixture(scope="module")

@@ -14,28 +14,19 @@ import math
 
 import numpy as np
 import pytest
+from whirl_world import FRF_CFG as CFG
+from whirl_world import MP, OMA_CFG, PAIRS, PRIORS, WS, frf_estimate, frf_tracker, run_at
 
-from wheelset_monitor.config.params import ModelParams, WheelsetParams
-from wheelset_monitor.model.modal import build_model
 from wheelset_monitor.model.rotor import kmh
-from wheelset_monitor.model.simulate import SimulationSpec, simulate
-from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimator
+from wheelset_monitor.monitor.frf import FrfEstimator
 from wheelset_monitor.monitor.oma import (
-    OmaConfig,
     OutputOnlyTracker,
     OutputSpectrumEstimator,
     OutputWhirlEstimate,
     fit_output_mode,
 )
-from wheelset_monitor.monitor.tracker import ModePrior, ResonanceTracker
-from wheelset_monitor.monitor.whirl import ModelPairs, WhirlEstimate, WhirlTracker, fit_whirl_pair
+from wheelset_monitor.monitor.whirl import WhirlEstimate, WhirlTracker, fit_whirl_pair
 
-WS, MP = WheelsetParams(), ModelParams()
-MODEL = build_model(WS, MP)
-FN = MODEL.natural_frequencies_hz[:2]
-PRIORS = [ModePrior(f"mode_{i + 1}", float(FN[i]), 0.02) for i in range(2)]
-PAIRS = ModelPairs(WS, MP, 2)
-CFG = FrfConfig(2000.0, averaging="linear")
 TOL_SIGMA = 1e-4
 
 
@@ -56,14 +47,8 @@ def _close(a: WhirlEstimate, b: WhirlEstimate) -> None:
 
 @pytest.mark.parametrize(("vk", "seed"), [(30, 1), (80, 2), (140, 3)])
 def test_frf_pair_fit_equals_the_reference(vk: int, seed: int) -> None:
-    run = simulate(
-        MODEL, SimulationSpec(seed=seed, speed_mps=kmh(vk), duration_s=30.0), kinematics=False
-    )
-    est = FrfEstimator(CFG)
-    est.push(run.t, run.forces, run.accelerations)
-    e = est.estimate()
-    assert e is not None
-    tr = ResonanceTracker(PRIORS, nperseg=CFG.nperseg, sample_rate_hz=CFG.sample_rate_hz)
+    e = frf_estimate(run_at(vk, seed, duration_s=30.0))
+    tr = frf_tracker()
     for prior, pair in zip(PRIORS, PAIRS(kmh(vk)), strict=True):
         args = (e, prior, pair, tr.config, tr.window_factor, False, tr.kernel)
         ref, fast = fit_whirl_pair(*args, reference=True), fit_whirl_pair(*args)
@@ -78,10 +63,8 @@ def test_frf_pair_fit_equals_the_reference(vk: int, seed: int) -> None:
 def test_output_only_pair_fit_equals_the_reference(vk: int, seed: int) -> None:
     """Output-only (monitor.oma): the pair's kernel-smoothed terms from one fine grid against
     the line-by-line sums (``reference=True``)."""
-    ocfg = OmaConfig(sample_rate_hz=2000.0, averaging="linear", wheel_radius_m=0.625)
-    run = simulate(
-        MODEL, SimulationSpec(seed=seed, speed_mps=kmh(vk), duration_s=40.0), kinematics=False
-    )
+    ocfg = OMA_CFG
+    run = run_at(vk, seed, duration_s=40.0)
     o = OutputSpectrumEstimator(ocfg)
     ts = run.t[::200]
     o.push_speed(ts, np.full(ts.size, kmh(vk)))
@@ -103,10 +86,8 @@ def test_tracker_updates_equal_the_reference() -> None:
     the pipeline sets them: they must not move a pair fit) against the reference fit of each
     update."""
     vk = 100
-    run = simulate(
-        MODEL, SimulationSpec(seed=9, speed_mps=kmh(vk), duration_s=32.0), kinematics=False
-    )
-    tr = ResonanceTracker(PRIORS, nperseg=CFG.nperseg, sample_rate_hz=CFG.sample_rate_hz)
+    run = run_at(vk, 9, duration_s=32.0)
+    tr = frf_tracker()
     wt = WhirlTracker(tr, WS, MP)
     est = FrfEstimator(CFG)
     step, compared = 8000, 0
