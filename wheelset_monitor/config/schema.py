@@ -25,6 +25,8 @@ from ..errors import ParameterError
 
 __all__ = [
     "Param",
+    "ParamDescriptor",
+    "Relation",
     "Schema",
     "did_you_mean",
     "finite_number",
@@ -161,6 +163,42 @@ def numbers(
     return tuple(out)
 
 
+#: The ROS 2 parameter type of each :attr:`Param.kind`.
+_ROS_TYPES = {
+    "number": "double",
+    "integer": "integer",
+    "text": "string",
+    "numbers": "double_array",
+}
+
+
+@dataclass(frozen=True)
+class ParamDescriptor:
+    """What a parameter accepts, for a declaration (a ROS ``ParameterDescriptor``) or a form.
+
+    ``type``: ``double``, ``integer``, ``string`` or ``double_array``; ``description``: the
+    one-line help (description, unit, range and reasons; :attr:`Param.help`); ``unit``: the
+    unit alone (``""`` when none, ``"1"`` dimensionless). ``minimum`` / ``maximum``: the
+    bounds of a number or an integer (of each element of a ``double_array``), ``None`` when
+    unbounded on that side; ``min_inclusive`` / ``max_inclusive``: whether the bound itself is
+    accepted (an integer's bounds always are). ``choices``: the accepted strings (empty: any);
+    ``count``: the length of a ``double_array`` (None: any non-empty); ``read_only``: a change
+    needs a restart (declare it read-only).
+    """
+
+    name: str
+    type: str
+    description: str
+    unit: str
+    minimum: float | None
+    maximum: float | None
+    min_inclusive: bool
+    max_inclusive: bool
+    choices: tuple[str, ...]
+    count: int | None
+    read_only: bool
+
+
 @dataclass(frozen=True)
 class Param:
     """One parameter. ``kind``: ``number`` (``lo``..``hi``, strict with ``lo_open`` /
@@ -223,6 +261,26 @@ class Param:
         return n + (f" >= {_bound(self.lo)}" if self.lo > -math.inf else "")
 
     @property
+    def descriptor(self) -> ParamDescriptor:
+        """Type, description with unit, bounds (inclusive or not) and read-only, as data."""
+        bounded = self.kind in ("number", "integer", "numbers")
+        lo = self.lo if bounded and math.isfinite(self.lo) else None
+        hi = self.hi if bounded and math.isfinite(self.hi) and self.kind != "numbers" else None
+        return ParamDescriptor(
+            name=self.name,
+            type=_ROS_TYPES[self.kind],
+            description=self.help,
+            unit=self.unit,
+            minimum=None if lo is None else float(lo),
+            maximum=None if hi is None else float(hi),
+            min_inclusive=self.kind == "integer" or not self.lo_open,
+            max_inclusive=self.kind == "integer" or not self.hi_open,
+            choices=self.choices,
+            count=self.count,
+            read_only=self.read_only,
+        )
+
+    @property
     def help(self) -> str:
         """Description, unit, range and reason on one line (a ROS parameter's description)."""
         unit = f" [{self.unit}]" if self.unit else ""
@@ -237,16 +295,53 @@ class Param:
         return f" ({'; '.join(parts)})" if parts else ""
 
 
-class Schema:
-    """An ordered table of :class:`Param` (unique names)."""
+@dataclass(frozen=True)
+class Relation:
+    """An order between two parameters of one schema: ``lower < upper`` (``strict``) or
+    ``lower <= upper``. When broken, the error names the parameter that was moved off its
+    default (``upper`` when both or neither were) and its allowed range in terms of the other's
+    value: ``parameter monitor.warn_sigma: must be > monitor.hysteresis_sigma (1), got 0.0``."""
 
-    def __init__(self, *tables: Iterable[Param]) -> None:
+    lower: str
+    upper: str
+    strict: bool = True
+
+    def check(self, values: Mapping[str, Any], schema: Schema) -> None:
+        lo, hi = float(values[self.lower]), float(values[self.upper])
+        if lo < hi or (not self.strict and lo == hi):
+            return
+        moved_lo = values[self.lower] != schema[self.lower].default
+        moved_hi = values[self.upper] != schema[self.upper].default
+        if moved_lo and not moved_hi:
+            op = "<" if self.strict else "<="
+            name, other, value = self.lower, self.upper, values[self.lower]
+        else:
+            op = ">" if self.strict else ">="
+            name, other, value = self.upper, self.lower, values[self.upper]
+        raise ParameterError(
+            f"parameter {name}: must be {op} {other} ({_bound(float(values[other]))}), "
+            f"got {shown(value)}"
+        )
+
+
+class Schema:
+    """An ordered table of :class:`Param` (unique names) and the :class:`Relation` between
+    them (those of the tables given are kept)."""
+
+    def __init__(self, *tables: Iterable[Param], relations: Iterable[Relation] = ()) -> None:
         self._params: dict[str, Param] = {}
+        self.relations: tuple[Relation, ...] = ()
         for table in tables:
             for p in table:
                 if p.name in self._params:
                     raise AssertionError(f"parameter {p.name}: in the schema twice")
                 self._params[p.name] = p
+            if isinstance(table, Schema):
+                self.relations += table.relations
+        for r in relations:
+            if r.lower not in self._params or r.upper not in self._params:
+                raise AssertionError(f"relation {r}: a parameter outside the schema")
+            self.relations += (r,)
 
     def __iter__(self) -> Iterator[Param]:
         return iter(self._params.values())
@@ -267,12 +362,20 @@ class Schema:
     def defaults(self) -> dict[str, Any]:
         return {p.name: p.default for p in self}
 
+    def descriptors(self) -> tuple[ParamDescriptor, ...]:
+        """:attr:`Param.descriptor` of every parameter, in table order."""
+        return tuple(p.descriptor for p in self)
+
     def validate(self, flat: Mapping[str, Any]) -> dict[str, Any]:
-        """Every parameter of the schema, validated: ``flat``'s value or the default.
+        """Every parameter of the schema, validated: ``flat``'s value or the default; then
+        the relations between them.
 
         Keys of ``flat`` outside the schema are ignored here (:func:`refuse_unknown`).
         """
-        return {p.name: p.check(flat.get(p.name, p.default)) for p in self}
+        values = {p.name: p.check(flat.get(p.name, p.default)) for p in self}
+        for r in self.relations:
+            r.check(values, self)
+        return values
 
 
 def did_you_mean(name: str, known: Iterable[str]) -> str:

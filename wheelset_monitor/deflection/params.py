@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..config.params import MODEL_PARAMETERS, QOS_DEPTH, WHEELSET_PARAMETERS, split_sections
-from ..config.schema import Param, Schema
+from ..config.schema import Param, Relation, Schema
 from ..errors import ParameterError
 from ..model.base import usable_model
 from ..signals.guard import SignalLimits
@@ -180,7 +180,12 @@ PARAMETERS = Schema(
 )
 
 #: Every parameter the deflection node declares.
-SCHEMA = Schema(WHEELSET_PARAMETERS, MODEL_PARAMETERS, PARAMETERS)
+SCHEMA = Schema(
+    WHEELSET_PARAMETERS,
+    MODEL_PARAMETERS,
+    PARAMETERS,
+    relations=(Relation("limits.min_interval_s", "gap_limit_s"),),
+)
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..config.params import MODEL_PARAMETERS, QOS_DEPTH, WHEELSET_PARAMETERS, split_sections
-from ..config.schema import Param, Schema
+from ..config.schema import Param, Relation, Schema
 from ..errors import ParameterError, WheelsetMonitorError
 from ..model.base import usable_model
 from ..model.modal import WheelsetModel
@@ -25,7 +25,14 @@ from .pipeline import PARAMETERS as PIPELINE_PARAMETERS
 from .pipeline import FrfMonitorParams, FrfMonitorPipeline
 from .status import FrfMonitor
 
-__all__ = ["PARAMETERS", "SCHEMA", "MonitorSettings", "build_frf_monitor", "monitor_settings"]
+__all__ = [
+    "PARAMETERS",
+    "RELATIONS",
+    "SCHEMA",
+    "MonitorSettings",
+    "build_frf_monitor",
+    "monitor_settings",
+]
 
 _FLOOR = "more often costs a core for nothing"
 
@@ -100,9 +107,22 @@ PARAMETERS = Schema(
     )
 )
 
+#: The orders between the FRF monitor's parameters (each row's own range is in its row).
+RELATIONS = (
+    Relation("monitor.hysteresis_sigma", "monitor.warn_sigma"),
+    Relation("monitor.warn_sigma", "monitor.error_sigma", strict=False),
+    Relation("frf.segment_s", "frf.memory_s", strict=False),
+    Relation("frf.fmin_hz", "frf.fmax_hz"),
+)
+
 #: Every parameter the FRF monitor node declares.
 SCHEMA = Schema(
-    WHEELSET_PARAMETERS, MODEL_PARAMETERS, PIPELINE_PARAMETERS, PARAMETERS, OMA_PARAMETERS
+    WHEELSET_PARAMETERS,
+    MODEL_PARAMETERS,
+    PIPELINE_PARAMETERS,
+    PARAMETERS,
+    OMA_PARAMETERS,
+    relations=RELATIONS,
 )
 
 
