@@ -6,7 +6,8 @@ may be split or renamed: ``filters`` (filter design), ``kernel`` (scipy's sosfil
 """
 
 from .filters import fit_numerator
-from .integrator import COUNT_REASONS, IntegratorOptions, ModalIntegrator
+from .integrator import COUNT_REASONS, ModalIntegrator
+from .options import IntegratorOptions
 from .pipeline import (
     STATIONS,
     WHEEL_FIELDS,

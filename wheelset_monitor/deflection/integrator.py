@@ -1,101 +1,43 @@
-"""Streaming integration of the wheelset's modal equations, and the deflection pipeline.
+"""The streaming modal integrator: contact forces in, modal coordinates out (no clocks).
 
-No rclpy, no rosbags, no clocks: callers pass blocks of samples with their times. The same
-objects run in the deflection node and in the offline replay, so both give the same numbers.
+Each elastic mode is a damped oscillator ``eta'' + 2 zeta w eta' + w^2 eta = p``,
+``p = Phi^T B [Q1, Q2]^T``, discretised with its exact poles and a numerator fitted to the
+continuous FRF of a band-limited force (:mod:`.filters`); a mode above Nyquist gets a double
+real pole instead. The forces enter as one complex signal ``Q1 + j Q2``: the all-pole parts run
+as ``sosfilt`` cascades over it (one for the rigid modes, one per pair of elastic modes), each
+mode takes ``y_r = g_r1 Re(v) + g_r2 Im(v)`` and two short FIRs give ``eta_r`` and ``eta_r'``.
+The rigid modes are seen through a fourth-order high-pass (``rigid_highpass_*``).
 
-Discretisation
---------------
-In modal coordinates ``q = Phi eta`` (mass-normalised modes of the coupled free-free model) each
-elastic mode is a damped oscillator ``eta'' + 2 zeta w eta' + w^2 eta = p``,
-``p = Phi^T B [Q1, Q2]^T``. Its discrete filter keeps the exact poles ``z = exp(s T)`` of the
-oscillator (the exact 2x2 transition matrix, so stable and exact in its free response at any
-sample rate) and a numerator fitted so that the response to a *band-limited* sampled force
-matches the continuous FRF over ``[0, band_fraction / T]`` (weighted linear least squares on the
-relative error, with the static gain imposed exactly). A zero- or first-order hold would treat
-the force as piecewise constant or linear and err by 2.5-7 % at 250 Hz with 2 kHz sampling;
-the fitted numerator brings that below 0.1 % (displacement, bending moment) and 0.6 % / 0.8
-degree (velocity) up to 0.15 of the sample rate, without delay: outputs are stamped with the
-time of the input sample they belong to. A mode above the Nyquist frequency cannot be
-resolved: its exact poles would alias into the band (with ``model.elastic_modes`` 16 at 2 kHz
-that put 8 % into the bending moment at 280 Hz), so its filter has a double real pole at
-``-w`` instead and a four-tap numerator fitted to its (quasi-static) continuous response.
+Samples first pass the time-base guard (:class:`~wheelset_monitor.signals.TimeBaseGuard`: its
+rejections, held jumps back and resets are merged into :attr:`ModalIntegrator.counts`). The
+accepted ones are placed on a sample grid (anchor time, steps from it, an interval refined at
+the first on-grid sample 16, 32, 64 ... steps on, the same samples whatever the blocks): missing
+samples are interpolated, off-grid intervals counted as jitter, 16 agreeing off-grid intervals
+re-design the filters for a new rate, a refined interval re-tunes them with their state kept. A
+block that continues the grid takes a vectorised fast path; long blocks run in cache-sized
+chunks. At the start and after a reset the state is the steady state under the current force.
 
-How the filters run
--------------------
-The forces enter as one complex signal ``Q1 + j Q2``: a filter with real coefficients filters
-both in one pass. The all-pole parts run as ``scipy.signal.sosfilt`` cascades over it (state
-carried between calls): one for the rigid modes (which share their filters) and one per pair of
-elastic modes (the pair's common denominator ``a_r a_s`` as two sections; in sosfilt the second
-section costs little). Each mode takes ``y_r = g_r1 Re(v) + g_r2 Im(v)`` of its cascade's
-output, ``g`` the participation of the two forces, and two short FIRs over ``y_r`` (its
-numerators times the partner's denominator) give ``eta_r`` and ``eta_r'``. For the 4-DOF model
-that is two complex passes instead of six real ones (1.3x). A block that goes on from the last
-sample on the grid takes a fast path (one vectorised check); long blocks run in chunks of
-65536 samples (cache).
-
-Rigid-body modes
-----------------
-The free-free model turns a static load into unbounded rigid-body motion. The elastic
-(bending) outputs are the sum over the elastic modes only: under a static load they give the
-inertia-relief solution (:meth:`WheelsetModel.static_elastic_profile`) and stay bounded. In the
-total outputs each rigid mode ``1 / s^2`` is seen through a fourth-order high-pass, two
-second-order sections ``s^2 / (s^2 + 2 zeta_h w_h s + w_h^2)`` (``rigid_highpass_hz``, default
-0.2 Hz, ``rigid_highpass_damping``, default 0.125): the rigid part then has no static offset and
-no drift, and its receptance differs from ``1 / s^2`` by less than 0.02 % in magnitude and 0.3
-degree in phase at 20 Hz (less above), so the total receptance matches the free-free model from
-20 to 300 Hz.
-
-Bad input
----------
-Every block first passes the time-base guard (:class:`~wheelset_monitor.signals.TimeBaseGuard`,
-its counts merged into :attr:`ModalIntegrator.counts`): NaN or Inf (``nonfinite``), a force
-beyond ``limits.max_abs_force_n`` (``implausible``), a time outside the stamp range
-(``stamp_range``), a repeated time (``duplicate``), a slightly earlier one (``out_of_order``) or
-one closer than ``limits.min_interval_s`` after the last (``too_close``) is rejected and the
-filters never see it: the output is that of a missing sample. A time more than ``gap_limit_s``
-earlier may be a new time base (a looped bag) or stale samples (a resent batch, a per-sample
-copy lagging behind a batch topic, an unstamped sample): the samples from it on are *held*
-(:attr:`ModalIntegrator.held_samples`, no output yet) until either the old time base goes on
-(they were stale: rejected as ``out_of_order``, the state untouched) or they have gone on for
-``jump_confirm_s`` (``time_jump``: reset, then the held samples are processed as by a fresh
-integrator, so nothing of the new pass is lost; its outputs come out at confirmation). A step
-ahead of more than 2.5 intervals is held until the next sample: a stray stamped ahead is then
-rejected, a gap passed on. A time more than ``gap_limit_s`` later (``gap``) resets the state.
-An
-interval of about m sample intervals (m >= 2, within ``interval_tolerance``) is bridged by linear
-interpolation of the force over the m - 1 missing samples (``interpolated``); an interval off
-that grid is jitter (``jitter``: counted, the sample is placed on the nearest grid step); 16
-off-grid intervals in a row that agree with each other mean a new sample rate: the filters are
-re-designed for their median interval (``interval_change``) and restart from the steady state
-of the current force. After a reset (and at the start) the state is the steady state under the
-current force, so a static load gives no start-up transient. The grid interval starts as the
-first interval and is refined over the run (the mean interval since the run's first sample, at
-the first sample on the grid to float resolution 16, 32, 64 ... steps on, the same samples
-whatever the blocks): ROS time near 1.8e9 s is a float with 0.24 us steps, so one interval is
-off by up to 5e-4 of it at 2 kHz (5e-3 at 20 kHz) and a grid that kept it drifted off the
-samples (jitter, then bogus re-designs with restarts). When the refined interval differs from
-the design's by more than 1e-5, the filters are re-designed for it with their state kept.
+What each case does to the outputs, the measured accuracy and the parameters:
+``docs/deflection.md``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.signal import sosfilt
 
-from ..errors import InputError, ParameterError
+from ..errors import InputError
 from ..model.modal import WheelsetModel
-from ..signals.guard import GuardOptions, SignalLimits, TimeBaseGuard
-from . import kernel
-from .filters import FIR, Design, fit_numerator, make_design
+from ..signals.guard import GuardOptions, TimeBaseGuard
+from .bank import FilterBank
+from .filters import Design, fit_numerator
+from .options import IntegratorOptions
 
 __all__ = [
     "COUNT_REASONS",
-    "IntegratorOptions",
     "ModalIntegrator",
     "fit_numerator",
 ]
@@ -117,47 +59,8 @@ COUNT_REASONS: tuple[str, ...] = (
 _OWN_COUNTS = ("gap", "interval_change", "interpolated", "jitter")
 _STREAK = 16  # consecutive off-grid intervals that mean a new sample rate
 _RETUNE = 1e-5  # the refined grid interval differs this much (relative): filters re-designed
-_CHUNK = 65536  # samples filtered per pass (cache-sized)
 _FloatArray = NDArray[np.float64]
 _ComplexArray = NDArray[np.complex128]
-
-
-def check_number(name: str, value: float, lo: float, hi: float = math.inf) -> float:
-    """``value`` as a float in the open interval (lo, hi), else :class:`ParameterError`."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"parameter {name}: expected a number, got {value!r}")
-    v = float(value)
-    if not (math.isfinite(v) and lo < v < hi):
-        raise ParameterError(f"parameter {name}: must be in ({lo}, {hi}), got {value!r}")
-    return v
-
-
-@dataclass(frozen=True)
-class IntegratorOptions:
-    """Options of :class:`ModalIntegrator` (SI units)."""
-
-    gap_limit_s: float = 0.005  # intervals longer than this reset the state [s]
-    interval_tolerance: float = 0.1  # accepted jitter of the interval, relative [1]
-    rigid_highpass_hz: float = 0.2  # corner of the rigid-mode high-pass [Hz]
-    rigid_highpass_damping: float = 0.125  # damping ratio of each high-pass section [1]
-    band_fraction: float = 0.15  # fitted band, fraction of the sample rate [1]
-    jump_confirm_s: float = 1.0  # a jump back resets once the new times go on this long [s]
-    limits: SignalLimits = field(default_factory=SignalLimits)  # plausible forces and stamps
-
-    def __post_init__(self) -> None:
-        check_number("gap_limit_s", self.gap_limit_s, 0.0)
-        check_number("jump_confirm_s", self.jump_confirm_s, 0.0)
-        check_number("interval_tolerance", self.interval_tolerance, 0.0, 0.5)
-        check_number("rigid_highpass_hz", self.rigid_highpass_hz, 1e-3, 10.0)
-        check_number("rigid_highpass_damping", self.rigid_highpass_damping, 0.0, 1.0)
-        check_number("band_fraction", self.band_fraction, 0.0, 0.45)
-        if not isinstance(self.limits, SignalLimits):
-            raise ParameterError(f"integrator limits: expected SignalLimits, got {self.limits!r}")
-        if not self.gap_limit_s > self.limits.min_interval_s:
-            raise ParameterError(
-                f"parameter gap_limit_s: must be above limits.min_interval_s "
-                f"({self.limits.min_interval_s} s), got {self.gap_limit_s!r}"
-            )
 
 
 def _refinement_due(k0: int) -> int:
@@ -193,11 +96,8 @@ class ModalIntegrator:
         self.model = model
         self.options = options if options is not None else IntegratorOptions()
         self.n_modes = model.n_dof
-        self.n_rigid = model.N_RIGID
-        self.omega = np.asarray(model.omega, dtype=float)
-        self.zeta = np.asarray(model.modal_damping, dtype=float)
-        #: (n_modes, 2): modal force per (Q1, Q2).
-        self.participation = np.ascontiguousarray(model.mode_matrix.T @ model.input_matrix)
+        #: The filters and their state (designs, cascades, FIR memory).
+        self.bank = FilterBank(model, self.options)
         self._counts: dict[str, int] = dict.fromkeys(_OWN_COUNTS, 0)
         self.resets = 0
         o = self.options
@@ -214,45 +114,24 @@ class ModalIntegrator:
         self._anchor_t = math.nan
         self._anchor_steps = 0
         self._grid_T = math.nan
-        self._designs: dict[float, Design] = {}
-        self._design: Design | None = None
         self._last_t = -math.inf
         self._last_p: complex | None = None  # forces Q1 + j Q2 of the last accepted sample
-        # Per chain (see Chain): the sosfilt state of its cascade over Q1 + j Q2, (1, s, 2).
-        self._zc: list[_ComplexArray] = []
-        self._hist = np.zeros((self.n_modes, FIR - 1))  # last y_r (the FIR taps' memory)
         self._ramp = np.arange(1, 2, dtype=np.float64)  # 1, 2, ... (grown on demand)
         self._dev = np.empty(2)  # work buffer of the fast path
-        self._yext = np.empty((self.n_modes, FIR))  # work buffers of the filters
-        self._tmp = np.empty(FIR)
-        self._vbuf = np.empty((1, FIR), dtype=np.complex128)
 
-    # --- design -----------------------------------------------------------------------------
     def design(self, interval_s: float) -> Design:
         """The filters for sample interval ``interval_s`` [s] (cached)."""
-        key = float(f"{interval_s:.12g}")
-        d = self._designs.get(key)
-        if d is None:
-            o = self.options
-            d = make_design(
-                key,
-                self.omega,
-                self.zeta,
-                self.n_rigid,
-                o.band_fraction,
-                o.rigid_highpass_hz,
-                o.rigid_highpass_damping,
-            )
-            if len(self._designs) > 32:
-                self._designs.clear()
-            self._designs[key] = d
-        return d
+        return self.bank.design_for(interval_s)
+
+    def steady_response(self, q: _FloatArray) -> tuple[_FloatArray, _FloatArray]:
+        """(eta, eta') (n_modes,) in the steady state under constant forces ``q`` = (Q1, Q2)."""
+        return self.bank.steady_response(q)
 
     # --- state --------------------------------------------------------------------------------
     @property
     def interval_s(self) -> float | None:
         """Sample interval of the current design [s] (None before the second sample)."""
-        return None if self._design is None else self._design.interval_s
+        return None if self.bank.current is None else self.bank.current.interval_s
 
     @property
     def held_samples(self) -> int:
@@ -282,27 +161,6 @@ class ModalIntegrator:
         self._streak.clear()
         self._last_p = None
 
-    def _steady_state(self, x: complex) -> None:
-        """Filter state for the forces ``x`` = Q1 + j Q2 held constant forever."""
-        d = self._design
-        if d is None:
-            raise AssertionError("no design")
-        g = self.participation
-        self._zc = []
-        for c in d.chains:
-            self._zc.append(np.ascontiguousarray((c.zi_unit * x)[None], dtype=np.complex128))
-            v = x * c.dc_gain  # the cascade's steady output (0 through the rigid high-pass)
-            y = g[c.lo : c.hi, 0] * v.real + g[c.lo : c.hi, 1] * v.imag
-            self._hist[c.lo : c.hi] = y[:, None]
-
-    def steady_response(self, q: _FloatArray) -> tuple[_FloatArray, _FloatArray]:
-        """(eta, eta') (n_modes,) in the steady state under constant forces ``q`` = (Q1, Q2)."""
-        p = self.participation @ np.asarray(q, dtype=float)
-        eta = np.zeros(self.n_modes)
-        nr = self.n_rigid
-        eta[nr:] = p[nr:] / self.omega[nr:] ** 2
-        return eta, np.zeros(self.n_modes)
-
     # --- processing ---------------------------------------------------------------------------
     def process(
         self, t: ArrayLike, q1: ArrayLike, q2: ArrayLike
@@ -329,7 +187,7 @@ class ModalIntegrator:
         guard = self.guard
         if (
             self._last_p is not None
-            and self._design is not None
+            and self.bank.current is not None
             and not guard.held
             and guard.last_t == self._last_t
         ):
@@ -345,7 +203,7 @@ class ModalIntegrator:
                 and float(ta[-1]) <= guard.options.stamp_max_s
                 and guard.values_ok(rows)
             ):
-                fast = self._fast_run(ta, x, self._design.interval_s, tol)
+                fast = self._fast_run(ta, x, self.bank.current.interval_s, tol)
                 if fast is not None:
                     guard.advance(ta)
                     eta, vel = self._run(*fast)
@@ -367,16 +225,18 @@ class ModalIntegrator:
         self, ta: _FloatArray, x: _ComplexArray
     ) -> tuple[_FloatArray, _FloatArray, _FloatArray]:
         """Samples the guard passed on (finite, plausible, strictly increasing)."""
-        if (self._last_p is None or self._design is None) and ta.size > 2:
+        if (self._last_p is None or self.bank.current is None) and ta.size > 2:
             # Starting: the first two samples set the state and the design, the rest can then
             # take the fast path (the same output as one pass: the filters are block-invariant).
             head = self._process_block(ta[:2], x[:2])
-            if self._last_p is None or self._design is None:
+            if self._last_p is None or self.bank.current is None:
                 return self._join(head, self._process_block(ta[2:], x[2:]))
             return self._join(head, self._accepted(ta[2:], x[2:]))
-        if self._last_p is not None and self._design is not None:
+        if self._last_p is not None and self.bank.current is not None:
             # The usual case first: the block continues the last sample on the grid.
-            fast = self._fast_run(ta, x, self._design.interval_s, self.options.interval_tolerance)
+            fast = self._fast_run(
+                ta, x, self.bank.current.interval_s, self.options.interval_tolerance
+            )
             if fast is not None:
                 eta, vel = self._run(*fast)
                 return ta, eta, vel
@@ -414,7 +274,7 @@ class ModalIntegrator:
 
     def _runs(self, t: _FloatArray, p: _ComplexArray) -> list[_Run]:
         """Split strictly increasing samples into runs on one uniform grid (vectorised)."""
-        design_T = self._design.interval_s if self._design is not None else math.nan
+        design_T = self.bank.current.interval_s if self.bank.current is not None else math.nan
         runs: list[_Run] = []
         have_prev = self._last_p is not None
         last = self._last_t if have_prev else -math.inf
@@ -648,104 +508,26 @@ class ModalIntegrator:
             head = self.steady_response(np.array([first.real, first.imag]))
             self._last_p = first
             self._last_t = float(t[0])
-            if self._design is not None:
-                self._steady_state(first)
+            if self.bank.current is not None:
+                self.bank.steady_state(first)
             p, t = p[1:], t[1:]
             if steps is not None:
                 steps = steps[1:]
             if p.size == 0:
                 return head[0][:, None], head[1][:, None]
         elif restart == "retune":
-            self._design = self.design(interval_s)
+            self.bank.current = self.bank.design_for(interval_s)
         elif restart == "redesign":
             if self._last_p is None:
                 raise AssertionError("redesign without a previous sample")
-            self._design = self.design(interval_s)
-            self._steady_state(self._last_p)
-        eta, vel = self._filter(p, steps)
+            self.bank.current = self.bank.design_for(interval_s)
+            self.bank.steady_state(self._last_p)
+        eta, vel = self.bank.filter(p, steps, self._last_p)
         self._last_p = complex(p[-1])
         self._last_t = float(t[-1])
         if head is not None:
             return np.hstack([head[0][:, None], eta]), np.hstack([head[1][:, None], vel])
         return eta, vel
-
-    def _filter(
-        self, q: _ComplexArray, steps: NDArray[np.intp] | None
-    ) -> tuple[_FloatArray, _FloatArray]:
-        """Run the filters from the current state over the forces ``q`` = Q1 + j Q2 (m,).
-
-        ``steps``: grid steps from the previous sample to each sample (None: all 1); over
-        missing samples the force is interpolated linearly.
-        """
-        d = self._design
-        if d is None or self._last_p is None:
-            raise AssertionError("filter without state")
-        sel: NDArray[np.intp] | None = None
-        if steps is not None:
-            pos = np.cumsum(steps)
-            grid = np.arange(1, int(pos[-1]) + 1)
-            xp = np.concatenate([[0], pos])
-            x = np.empty(grid.size, dtype=np.complex128)
-            last = self._last_p
-            x.real = np.interp(grid, xp, np.concatenate([[last.real], q.real]))
-            x.imag = np.interp(grid, xp, np.concatenate([[last.imag], q.imag]))
-            sel = pos - 1
-        else:
-            x = q
-        m = x.size
-        n = self.n_modes
-        eta = np.empty((n, m))
-        vel = np.empty((n, m))
-        # In chunks that stay in the cache (long blocks were up to 2x slower per sample).
-        for lo in range(0, m, _CHUNK):
-            hi = min(m, lo + _CHUNK)
-            self._filter_chunk(d, x[lo:hi], eta[:, lo:hi], vel[:, lo:hi])
-        if sel is not None:
-            eta, vel = eta[:, sel], vel[:, sel]
-        return eta, vel
-
-    def _filter_chunk(
-        self, d: Design, x: _ComplexArray, eta: _FloatArray, vel: _FloatArray
-    ) -> None:
-        """The filters over ``x`` (m,) from the current state, into ``eta``, ``vel`` (n, m)."""
-        m = x.size
-        n = self.n_modes
-        k = FIR - 1
-        g = self.participation
-        # Each chain: one pass of its all-pole cascade over Q1 + j Q2 (sosfilt, carried state),
-        # y_r = g_r1 Re(v) + g_r2 Im(v) per mode, then the short FIRs of eta and eta' over y_r.
-        # Work buffers kept between calls (fresh ones each block cost page faults).
-        if self._yext.shape[1] < k + m:
-            self._yext = np.empty((n, k + max(m, 2 * (self._yext.shape[1] - k))))
-            self._tmp = np.empty(self._yext.shape[1])
-        yext = self._yext[:, : k + m]
-        tmp = self._tmp[:m]
-        yext[:, :k] = self._hist
-        if self._vbuf.shape[1] < m:
-            self._vbuf = np.empty((1, max(m, 2 * self._vbuf.shape[1])), dtype=np.complex128)
-        vbuf = self._vbuf[:, :m]
-        for i, c in enumerate(d.chains):
-            if kernel.SOSFILT is not None:  # in place, on a copy of the input
-                np.copyto(vbuf[0], x)
-                kernel.SOSFILT(c.sos_c, vbuf, self._zc[i])
-                v = vbuf[0]
-            else:
-                v, zf = sosfilt(c.sos, x, zi=self._zc[i][0])
-                self._zc[i] = np.ascontiguousarray(zf[None])
-            # y_r = g_r1 Re(v) + g_r2 Im(v), straight into the FIRs' input rows (elementwise:
-            # the same rounding whatever the block length).
-            vr, vi = v.real, v.imag
-            for r in range(c.lo, c.hi):
-                y = yext[r, k:]
-                np.multiply(vr, g[r, 0], out=y)
-                np.multiply(vi, g[r, 1], out=tmp)
-                y += tmp
-        for c in d.chains:
-            for j, r in enumerate(range(c.lo, c.hi)):
-                bd, bv = c.disp[j], c.vel[j]
-                eta[r] = np.convolve(yext[r, k + 1 - bd.size :], bd, "valid")
-                vel[r] = np.convolve(yext[r, k + 1 - bv.size :], bv, "valid")
-        self._hist = yext[:, m:].copy()
 
 
 class _Run(NamedTuple):

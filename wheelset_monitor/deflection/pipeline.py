@@ -16,10 +16,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..config.params import ModelParams, WheelsetParams
+from ..config.schema import number
 from ..errors import ParameterError
 from ..model.modal import WheelsetModel, build_model
 from ..signals.timebase import InputHealth, SampleAligner
-from .integrator import IntegratorOptions, ModalIntegrator, check_number
+from .integrator import ModalIntegrator
+from .options import IntegratorOptions
+from .schema import HORIZON_ABOVE_TOLERANCE, PARAMETERS
 
 __all__ = [
     "STATIONS",
@@ -65,17 +68,19 @@ class DeflectionOptions:
     """
 
     integrator: IntegratorOptions = field(default_factory=IntegratorOptions)
-    pair_tolerance_s: float = 1e-4
-    pair_horizon_s: float = 0.5
+    pair_tolerance_s: float = PARAMETERS["pair_tolerance_s"].default
+    pair_horizon_s: float = PARAMETERS["pair_horizon_s"].default
     profile_stations: tuple[float, ...] = ()
     profile_points: int = 21
     profile_interval_s: float | None = 0.05
 
     def __post_init__(self) -> None:
-        check_number("pair_tolerance_s", self.pair_tolerance_s, 0.0)
-        check_number("pair_horizon_s", self.pair_horizon_s, self.pair_tolerance_s)
+        values = {k: getattr(self, k) for k in ("pair_tolerance_s", "pair_horizon_s")}
+        for name, value in values.items():
+            object.__setattr__(self, name, PARAMETERS[name].check(value))
+        HORIZON_ABOVE_TOLERANCE.check(values, PARAMETERS)
         if self.profile_interval_s is not None and self.profile_interval_s != 0.0:
-            check_number("profile_interval_s", self.profile_interval_s, 0.0)
+            number("profile_interval_s", self.profile_interval_s, 0.0, lo_open=True)
         n = self.profile_points
         if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= 1000:
             raise ParameterError(f"parameter profile_points: expected 2..1000, got {n!r}")

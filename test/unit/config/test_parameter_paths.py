@@ -13,6 +13,7 @@ from helpers import assert_clean_error, run_cli
 
 from wheelset_monitor.config.params import WheelsetParams
 from wheelset_monitor.config.schema import Param, ParamDescriptor
+from wheelset_monitor.deflection import DeflectionOptions, IntegratorOptions
 from wheelset_monitor.deflection.params import SCHEMA as DEFLECTION_SCHEMA
 from wheelset_monitor.deflection.params import deflection_settings
 from wheelset_monitor.errors import ParameterError
@@ -62,9 +63,19 @@ def test_both_changed_names_the_upper_one() -> None:
 
 
 def test_a_python_constructor_names_the_parameter_and_its_range() -> None:
+    """The options dataclasses check with the same rows (and relations) as the settings."""
     with pytest.raises(ParameterError) as err:
         WheelsetParams(axle_length=0.1)
     _only(err, "wheelset.axle_length", DEFLECTION_CASES[2][2])
+    with pytest.raises(ParameterError) as err:
+        IntegratorOptions(gap_limit_s=1e-5)
+    _only(err, "gap_limit_s", DEFLECTION_CASES[0][2])
+    with pytest.raises(ParameterError) as err:
+        DeflectionOptions(pair_tolerance_s=0.0)
+    _only(err, "pair_tolerance_s", DEFLECTION_CASES[1][2])
+    with pytest.raises(ParameterError) as err:
+        DeflectionOptions(pair_horizon_s=1e-5)
+    _only(err, "pair_horizon_s", "must be > pair_tolerance_s (0.0001), got 1e-05")
 
 
 @pytest.mark.parametrize("how", ["file", "set"])
