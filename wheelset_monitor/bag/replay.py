@@ -52,17 +52,10 @@ from ..monitor.params import MonitorSettings, build_frf_monitor, monitor_setting
 from ..monitor.status import FRF_LABELS
 from ..status import LEVEL_NAMES, STALE
 from .conditions import ConditionSamples, read_conditions
-from .io import (
-    BagReader,
-    BagWriter,
-    InputTopics,
-    SignalBlock,
-    iter_signal_blocks,
-    select_inputs,
-    write_text_atomic,
-)
+from .io import BagReader, BagWriter, write_text_atomic
 from .messages import ARRAY, JOINT_STATE, BagMessages
 from .progress import Progress
+from .topics import InputTopics, SignalBlock, iter_signal_blocks, select_inputs
 
 __all__ = [
     "PipelineParams",

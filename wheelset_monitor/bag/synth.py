@@ -38,7 +38,8 @@ from ..errors import ParameterError
 from ..model.modal import WheelsetModel, build_model
 from ..model.simulate import SimulatedRun, SimulationSpec, simulate
 from ..signals.messages import batch_data, seconds_to_stamp_parts
-from .io import ARRAY, IMU, ROLES, STORAGES, WRENCH, BagWriter, msg_type
+from .io import STORAGES, BagWriter, msg_type
+from .topics import ARRAY, IMU, ROLES, WRENCH
 
 __all__ = [
     "SynthOptions",
@@ -317,7 +318,7 @@ def write_run(
     from ..signals.messages import fill_batch_layout
 
     with BagWriter(path, options.storage, compress=options.compress) as bag:
-        bag._writer.set_custom_data("wheelset_monitor.synth", json.dumps(custom))
+        bag.set_custom_data("wheelset_monitor.synth", json.dumps(custom))
         conditions = _Conditions(
             _ConditionWriter(bag, run, options.namespace, custom.get("temperature_c")),
             _TwistWriter(bag, run, options.namespace, custom.get("speed_mps")),

@@ -10,7 +10,8 @@ import argparse
 import sys
 from typing import TYPE_CHECKING
 
-from ..bag.io import STORAGES, parse_topic_overrides
+from ..bag.io import STORAGES
+from ..bag.topics import parse_topic_overrides
 from ..errors import BagError, WheelsetMonitorError
 
 if TYPE_CHECKING:  # the engine (scipy, the pipelines) is imported by run() only

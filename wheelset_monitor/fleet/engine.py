@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ..bag.io import BagReader
+from ..bag.topics import topic_listing, wheelset_namespaces
 from ..errors import BagError
 
 __all__ = ["BagInfo", "EngineResult", "bag_namespaces", "check_params", "replay_axle"]
@@ -64,15 +65,13 @@ def bag_namespaces(bag: str | Path) -> BagInfo:
     """The wheelset namespaces of ``bag`` (those holding an input topic of the monitor under
     its default name), its log start and its topics. Raises :class:`BagError` naming the bag
     (unreadable, or no namespace at all, listing the topics found)."""
-    from ..bag.io import _listing, _namespaces
-
     with BagReader(bag) as reader:
         found = reader.topics
-        spaces = _namespaces(found)
+        spaces = wheelset_namespaces(found)
         if not spaces:
             raise BagError(
                 f"bag {bag}: no wheelset namespace with the monitor's input topics "
-                f"(contact_force/*, acceleration/*); found: {_listing(found)}"
+                f"(contact_force/*, acceleration/*); found: {topic_listing(found)}"
             )
         start = reader.start_ns
     return BagInfo(tuple(spaces), start, {t: s.msgtype for t, s in found.items()})
