@@ -394,10 +394,10 @@ def test_deflection_envelope_is_the_per_sample_min_max() -> None:
     """The plot's envelope takes a block per bucket run (or whole, within one bucket): the
     per-bucket minima and maxima of a per-sample scatter (ufunc.at), for blocks of any length,
     in order, reversed (a time base that jumped back) and outside the bag's span."""
-    from wheelset_monitor.bag.replay import _Envelope
+    from wheelset_monitor.bag.envelope import Envelope
 
     rng = np.random.default_rng(5)
-    env = _Envelope(100.0, 160.0, 200, 6)
+    env = Envelope(100.0, 160.0, 200, 6)
     lo, hi = np.full((200, 6), np.inf), np.full((200, 6), -np.inf)
     t = 100.0 + np.arange(120000) / 2000.0
     blocks = []

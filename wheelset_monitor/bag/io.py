@@ -5,8 +5,7 @@ rosbag2 wrote, split over several files or not) or a bare ``.db3`` / ``.mcap`` f
 come in bag (log) time order, one at a time, so memory stays bounded however long the bag is;
 they are deserialised with the Jazzy typestore (bags from older recorders carry no message
 definitions) and converted to numbers by :mod:`..signals.messages`, the same functions the
-nodes use. Which topics are the inputs, and reading them as blocks of samples:
-:mod:`.topics` (its names are importable from here too).
+nodes use. Which topics are the inputs: :mod:`.topics` (its names are importable from here too).
 
 Every failure (missing file, truncated or corrupt storage, unreadable metadata, a message that
 does not deserialise, missing topics, wrong types) raises :class:`BagError` naming the file, the
@@ -28,15 +27,18 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Literal
 
-from ..errors import BagError
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import BagError, InputError
+from ..signals.messages import BATCH_LABELS, imu_accel_z, parse_columns, wrench_force_z
 from .topics import (
     ARRAY,
     IMU,
     ROLES,
     WRENCH,
     InputTopics,
-    SignalBlock,
-    iter_signal_blocks,
+    TopicSummary,
     parse_topic_overrides,
     select_inputs,
 )
@@ -87,14 +89,6 @@ def detect_storage(path: Path) -> Storage:
     except OSError:
         return "sqlite3"
     return "mcap" if "storage_identifier: mcap" in text else "sqlite3"
-
-
-@dataclass(frozen=True)
-class TopicSummary:
-    """A topic of a bag: message type and number of messages."""
-
-    msgtype: str
-    count: int
 
 
 class BagReader:
@@ -244,6 +238,84 @@ def _describe(err: BaseException) -> str:
     if isinstance(err, sqlite3.Error):
         return f"sqlite3: {text}"
     return text
+
+
+# --- reading the inputs ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SignalBlock:
+    """Samples of one signal from one message, in message order.
+
+    ``signal``: "force" [N] or "accel" [m/s^2]; ``side``: "both" (a batch: ``values`` (N, 2)
+    left, right), "left" or "right" (a per-sample message: ``values`` (1, 1)). ``t`` (N,) [s],
+    stamps from the message (header.stamp or the batch's t column); ``log_ns`` the bag's
+    record time [ns]; ``msg`` the deserialised message (for adapters that want the message;
+    None for a batch read straight from its bytes, see :func:`iter_signal_blocks`).
+    """
+
+    signal: str
+    side: str
+    topic: str
+    log_ns: int
+    t: NDArray[np.float64]
+    values: NDArray[np.float64]
+    msg: Any
+
+
+def iter_signal_blocks(reader: BagReader, inputs: InputTopics) -> Iterator[SignalBlock | str]:
+    """Stream the input topics as :class:`SignalBlock`, in bag time order.
+
+    A message that does not parse (layout, sizes) is not fatal: it yields a ``str`` that names
+    the topic and the fault (the caller counts it as rejected), as a node would log and go on.
+    A batch message whose CDR bytes before its data are those of the last good message of its
+    topic (the same layout, labels and size) is read straight from its bytes, without
+    deserialising it (``msg`` None): the same values.
+    """
+    role_of = inputs.role_of()
+    known: dict[str, tuple[int, bytes, np.dtype[np.float64], int, int]] = {}
+    for topic, msgtype, t_ns, raw in reader.raw_messages(inputs.topics):
+        role = role_of[topic]
+        signal = "force" if role.startswith("force") else "accel"
+        batch = role.endswith("batch")
+        hit = known.get(topic) if batch else None
+        if hit is not None and len(raw) == hit[0] and raw[: len(hit[1])] == hit[1]:
+            _, prefix, dtype, n, k = hit
+            rows = np.frombuffer(raw, dtype=dtype, count=n * k, offset=len(prefix)).reshape(n, k)
+            yield SignalBlock(signal, "both", topic, t_ns, rows[:, 0], rows[:, 1:3], None)
+            continue
+        msg = reader.deserialize(topic, msgtype, t_ns, raw)
+        try:
+            if batch:
+                rows = parse_columns(msg, topic, BATCH_LABELS)  # (N, 3): t, left, right
+                known.pop(topic, None)
+                _learn_layout(known, topic, raw, rows)
+                # (left, right) as a view of the rows (no copy), as parse_batch checks them.
+                yield SignalBlock(signal, "both", topic, t_ns, rows[:, 0], rows[:, 1:3], msg)
+            else:
+                tt, v = wrench_force_z(msg) if signal == "force" else imu_accel_z(msg)
+                side = role.rsplit("_", 1)[1]
+                yield SignalBlock(signal, side, topic, t_ns, np.array([tt]), np.array([[v]]), msg)
+        except InputError as err:
+            yield str(err)
+
+
+def _learn_layout(
+    known: dict[str, tuple[int, bytes, np.dtype[np.float64], int, int]],
+    topic: str,
+    raw: bytes,
+    rows: NDArray[np.float64],
+) -> None:
+    """Remember where a good batch message's data lie in its CDR bytes (the data sequence is
+    its last field), when reading them from there gives the parsed values exactly."""
+    n, k = rows.shape
+    off = len(raw) - 8 * n * k
+    if off < 4 or len(raw) < 2:
+        return
+    dtype = np.dtype("<f8" if raw[1] == 1 else ">f8")
+    data = np.frombuffer(raw, dtype=dtype, count=n * k, offset=off).reshape(n, k)
+    if np.array_equal(data, rows, equal_nan=True):
+        known[topic] = (len(raw), bytes(raw[:off]), dtype, n, k)
 
 
 # --- writing ----------------------------------------------------------------------------------

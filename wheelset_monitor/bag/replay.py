@@ -8,7 +8,7 @@ as the live nodes, built by the same functions from the same validated parameter
 :func:`~wheelset_monitor.monitor.params.build_frf_monitor`; ``--params FILE`` with the
 nodes' sections, ``--set KEY=VALUE``) and fed the same samples in the same order, so the
 numbers are the nodes' numbers; the /diagnostics statuses are the nodes' status objects at
-data time.
+data time. Options and parameters: :mod:`.replay_params`; the plots' envelopes: :mod:`.envelope`.
 
 Outputs in ``DIR``:
 
@@ -33,57 +33,43 @@ import json
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..config.params import apply_overrides, default_parameters, load_parameter_file
-from ..config.schema import refuse_unknown
 from ..deflection import STATIONS, batch_labels
-from ..deflection.params import SCHEMA as DEFLECTION_SCHEMA
-from ..deflection.params import DeflectionSettings, build_deflection, deflection_settings
+from ..deflection.params import build_deflection
 from ..deflection.status import joint_state_rows
 from ..errors import BagError
-from ..monitor.params import SCHEMA as MONITOR_SCHEMA
-from ..monitor.params import MonitorSettings, build_frf_monitor, monitor_settings
+from ..monitor.params import build_frf_monitor
 from ..monitor.status import FRF_LABELS
 from ..status import LEVEL_NAMES, STALE
 from .conditions import ConditionSamples, read_conditions
-from .io import BagReader, BagWriter, write_text_atomic
+from .envelope import Envelope, RunningStats
+from .io import BagReader, BagWriter, SignalBlock, iter_signal_blocks, write_text_atomic
 from .messages import ARRAY, JOINT_STATE, BagMessages
 from .progress import Progress
-from .topics import InputTopics, SignalBlock, iter_signal_blocks, select_inputs
+from .replay_params import (
+    FRF_NODE,
+    PipelineParams,
+    ReplayOptions,
+    frf_parameter_set,
+    pipeline_params,
+)
+from .topics import InputTopics, select_inputs
 
 __all__ = [
     "PipelineParams",
     "ReplayOptions",
     "ReplayResult",
+    "frf_parameter_set",
     "pipeline_params",
     "replay",
     "replay_bag",
 ]
-
-#: Node names whose YAML sections apply (as ``load_parameter_file(path, node_name)`` does).
-DEFLECTION_NODE = "deflection"
-FRF_NODE = "frf_monitor"
-
-
-@dataclass(frozen=True)
-class ReplayOptions:
-    """What :func:`replay` does. ``overrides``: ``KEY=VALUE`` items (both pipelines).
-    ``out_dir`` None in :func:`replay_bag`: nothing is written (the report only)."""
-
-    params_file: str | None = None
-    overrides: tuple[str, ...] = ()
-    baseline: str | None = None
-    storage: str | None = None
-    topics: Mapping[str, str] = field(default_factory=dict)
-    namespace: str | None = None
-    plots: bool = True
-    progress: bool = False
 
 
 @dataclass
@@ -100,121 +86,6 @@ class ReplayResult:
     timings: dict[str, float]
     messages: int
     data_start_s: float | None = None
-
-
-# --- parameters -------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class PipelineParams:
-    """Validated parameters of both pipelines (from the YAML sections and the overrides):
-    the deflection node's settings and the FRF monitor's flat values (validated again with
-    the bag's sample rate by :func:`frf_parameter_set`)."""
-
-    deflection: DeflectionSettings
-    frf_values: Mapping[str, Any]
-    sample_rate_given: bool
-
-    @property
-    def wheelset(self) -> Any:
-        return self.deflection.wheelset
-
-    @property
-    def model(self) -> Any:
-        return self.deflection.model
-
-
-def _flat(path: str | None, node: str, overrides: Sequence[str]) -> dict[str, Any]:
-    flat = load_parameter_file(path, node) if path is not None else default_parameters(node)
-    known = (*DEFLECTION_SCHEMA.names, *MONITOR_SCHEMA.names)
-    if path is not None:
-        refuse_unknown(flat, known, f"in {path}")
-    for text in overrides:
-        refuse_unknown([text.split("=", 1)[0].strip()], known, f"in --set {text}")
-    return apply_overrides(flat, list(overrides))
-
-
-def pipeline_params(options: ReplayOptions) -> PipelineParams:
-    """Parameters of both pipelines, validated as the nodes validate theirs (the same
-    functions, :func:`deflection_settings` and :func:`monitor_settings`)."""
-    flat_d = _flat(options.params_file, DEFLECTION_NODE, options.overrides)
-    flat_f = _flat(options.params_file, FRF_NODE, options.overrides)
-    if options.baseline:
-        flat_f["monitor.baseline_report"] = str(options.baseline)
-    return PipelineParams(deflection_settings(flat_d), flat_f, "sample_rate_hz" in flat_f)
-
-
-def frf_parameter_set(
-    params: PipelineParams, sample_rate_hz: float | None = None
-) -> MonitorSettings:
-    """The FRF monitor's validated settings (``sample_rate_hz`` replaces the parameter's)."""
-    return monitor_settings(params.frf_values, sample_rate_hz=sample_rate_hz)
-
-
-# --- the run ----------------------------------------------------------------------------------
-
-
-class _Envelope:
-    """Min/max of a signal per time bucket: a plot of any length in bounded memory."""
-
-    def __init__(self, t0: float, t1: float, width: int, columns: int) -> None:
-        self.t0 = t0
-        self.span = max(t1 - t0, 1e-9)
-        self.width = width
-        self.lo = np.full((width, columns), np.inf)
-        self.hi = np.full((width, columns), -np.inf)
-
-    def add(self, t: NDArray[np.float64], v: NDArray[np.float64]) -> None:
-        if t.size == 0:
-            return
-        k0 = self._bucket(float(t.min()))
-        if k0 == self._bucket(float(t.max())):  # the block lies in one bucket (most do)
-            np.minimum(self.lo[k0], v.min(axis=0), out=self.lo[k0])
-            np.maximum(self.hi[k0], v.max(axis=0), out=self.hi[k0])
-            return
-        k = np.clip(((t - self.t0) / self.span * self.width).astype(int), 0, self.width - 1)
-        step = k[1:] != k[:-1]
-        if bool(np.all(k[1:] >= k[:-1])):
-            # Times in order (the usual case): each bucket's samples are one run, reduced per
-            # run (the same min/max as the scatter below, at a fraction of its cost).
-            starts = np.flatnonzero(np.concatenate(([True], step)))
-            kk = k[starts]
-            self.lo[kk] = np.minimum(self.lo[kk], np.minimum.reduceat(v, starts, axis=0))
-            self.hi[kk] = np.maximum(self.hi[kk], np.maximum.reduceat(v, starts, axis=0))
-            return
-        np.minimum.at(self.lo, k, v)
-        np.maximum.at(self.hi, k, v)
-
-    def _bucket(self, t: float) -> int:
-        """The bucket of time ``t``: the arithmetic of :meth:`add`'s array expression."""
-        return min(max(int((t - self.t0) / self.span * self.width), 0), self.width - 1)
-
-    def series(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        ok = np.isfinite(self.lo[:, 0])
-        t = self.t0 + (np.arange(self.width) + 0.5) / self.width * self.span
-        return t[ok], self.lo[ok], self.hi[ok]
-
-
-class _Stats:
-    """Running rms and peak of the bending deflection at the three stations."""
-
-    def __init__(self) -> None:
-        self.n = 0
-        self.sum2 = np.zeros(3)
-        self.peak = np.zeros(3)
-
-    def add(self, v: NDArray[np.float64]) -> None:
-        if v.size:
-            self.n += v.shape[0]
-            self.sum2 += np.sum(v * v, axis=0)
-            self.peak = np.maximum(self.peak, np.max(np.abs(v), axis=0))
-
-    def as_dict(self) -> dict[str, dict[str, float | None]]:
-        out: dict[str, dict[str, float | None]] = {}
-        for i, name in enumerate(STATIONS):
-            rms = math.sqrt(self.sum2[i] / self.n) if self.n else None
-            out[name] = {"rms_m": rms, "peak_m": float(self.peak[i]) if self.n else None}
-        return out
 
 
 class _Replay:
@@ -248,8 +119,8 @@ class _Replay:
         self.node_name = f"{ns}/{FRF_NODE}"
         self.rejected_messages = 0
         self.messages = 0
-        self.env = _Envelope(t0, t1, 2000, 6)
-        self.stats = _Stats()
+        self.env = Envelope(t0, t1, 2000, 6)
+        self.stats = RunningStats()
         self.tracks: list[tuple[float, list[tuple[float, float, float, int]]]] = []
         self.t_first = math.inf
         self.t_last = -math.inf

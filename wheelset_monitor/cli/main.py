@@ -1,8 +1,9 @@
-"""``wheelset-monitor VERB``: the command line (model, synth, replay, play).
+"""``wheelset-monitor VERB``: the command line (model, synth, replay, play, watch, run, ...).
 
-Three layers, as in rosbags: argparse here; ``run_<verb>(args) -> int`` in each verb's module,
-which turns the package's errors into one ``error:`` line and exit status 1; core functions that
-raise. Exit 0 on success, 1 on bad input, 2 on bad usage (argparse).
+Three layers, as in rosbags: each verb's arguments and ``run(args) -> int`` in its module here
+in ``cli/`` (imported explicitly, when that verb is chosen); :func:`main`, which turns the
+package's errors into one ``error:`` line and exit status 1; core functions that raise (in
+``bag/``, ``ros/``, ...). Exit 0 on success, 1 on bad input, 2 on bad usage (argparse).
 """
 
 from __future__ import annotations
@@ -11,24 +12,81 @@ import argparse
 import os
 import sys
 from collections.abc import Callable, Sequence
-from importlib import import_module
+from types import ModuleType
+from typing import Protocol, cast
 
 from .. import __version__
 from ..errors import WheelsetMonitorError
 
-# verb -> (module, help). Each module defines add_arguments(parser) and run(args) -> int.
-VERBS: dict[str, tuple[str, str]] = {
-    "model": (
-        "wheelset_monitor.cli.model",
-        "frequencies, resonances, receptance plots",
-    ),
-    "synth": ("wheelset_monitor.bag.synth", "write a synthetic bag of forces and accelerations"),
-    "replay": ("wheelset_monitor.cli.replay", "run the deflection and FRF pipelines on a bag"),
-    "play": ("wheelset_monitor.ros.play", "publish a bag on live topics with /clock"),
-    "watch": ("wheelset_monitor.ros.watch", "the monitor's /diagnostics live as a table"),
-    "run": ("wheelset_monitor.ros.run", "every wheelset's nodes in one process (--namespace ...)"),
-    "baseline": ("wheelset_monitor.cli.baseline", "temperature-compensated baseline from reports"),
-    "fleet": ("wheelset_monitor.cli.fleet", "every bag x axle on a Dask cluster: table, trends"),
+
+class Verb(Protocol):
+    """A verb's module in ``cli/``: its arguments and what it runs (exit status)."""
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None: ...
+
+    def run(self, args: argparse.Namespace) -> int: ...
+
+
+# Each verb's module is imported when that verb runs (or its help is shown), not before: a verb
+# pays only for the imports it uses. The modules in cli/ import their heavy parts in run().
+def _model() -> ModuleType:
+    from . import model
+
+    return model
+
+
+def _synth() -> ModuleType:
+    from . import synth
+
+    return synth
+
+
+def _replay() -> ModuleType:
+    from . import replay
+
+    return replay
+
+
+def _play() -> ModuleType:
+    from . import play
+
+    return play
+
+
+def _watch() -> ModuleType:
+    from . import watch
+
+    return watch
+
+
+def _run() -> ModuleType:
+    from . import run
+
+    return run
+
+
+def _baseline() -> ModuleType:
+    from . import baseline
+
+    return baseline
+
+
+def _fleet() -> ModuleType:
+    from . import fleet
+
+    return fleet
+
+
+#: verb -> (its module in cli/, help).
+VERBS: dict[str, tuple[Callable[[], ModuleType], str]] = {
+    "model": (_model, "frequencies, resonances, receptance plots"),
+    "synth": (_synth, "write a synthetic bag of forces and accelerations"),
+    "replay": (_replay, "run the deflection and FRF pipelines on a bag"),
+    "play": (_play, "publish a bag on live topics with /clock"),
+    "watch": (_watch, "the monitor's /diagnostics live as a table"),
+    "run": (_run, "every wheelset's nodes in one process (--namespace ...)"),
+    "baseline": (_baseline, "temperature-compensated baseline from reports"),
+    "fleet": (_fleet, "every bag x axle on a Dask cluster: table, trends"),
 }
 
 
@@ -57,28 +115,14 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
-    for verb, (module, text) in VERBS.items():
+    for verb, (load, text) in VERBS.items():
         p = sub.add_parser(verb, help=text, description=text)
         if only is not None and verb != only:
             continue
-        try:
-            mod = import_module(module)
-        except ModuleNotFoundError as err:
-            if err.name != module:
-                raise
-            p.set_defaults(func=_missing(verb))
-            continue
+        mod = cast(Verb, load())
         mod.add_arguments(p)
         p.set_defaults(func=mod.run)
     return parser
-
-
-def _missing(verb: str) -> Callable[[argparse.Namespace], int]:
-    def run(_: argparse.Namespace) -> int:
-        print(f"error: verb {verb!r} is not available in this build", file=sys.stderr)
-        return 1
-
-    return run
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -104,8 +148,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ModuleNotFoundError as err:
         # An optional part that is not installed (rclpy for play on a machine without ROS).
         missing = err.name or ""
-        if not missing or missing.split(".")[0] == "wheelset_monitor":
+        if not missing:
             raise
+        if missing.split(".")[0] == "wheelset_monitor":  # a part left out of this build
+            print(f"error: verb {args.verb!r} is not available in this build", file=sys.stderr)
+            return 1
         hint = (
             " (ROS 2 Jazzy: source its setup.bash, or pip install 'wheelset_monitor[ros]')"
             if missing.split(".")[0] in ROS_MODULES

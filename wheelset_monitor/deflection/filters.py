@@ -114,7 +114,11 @@ def _trim(b: _FloatArray) -> _FloatArray:
 
 
 def _chain(
-    lo: int, hi: int, sections: list[tuple[_FloatArray, _FloatArray]], disp: list, vel: list
+    lo: int,
+    hi: int,
+    sections: list[tuple[_FloatArray, _FloatArray]],
+    disp: list[_FloatArray],
+    vel: list[_FloatArray],
 ) -> Chain:
     """A :class:`Chain` of the sections ``(b, a)`` (each b with at most 3 taps)."""
     sos = np.array([np.concatenate([_pad(b, 3), a]) for b, a in sections])

@@ -7,6 +7,7 @@ use ``scipy.signal.sosfilt`` itself).
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import cast
 
 import numpy as np
 from scipy.signal import sosfilt
@@ -33,7 +34,7 @@ def sosfilt_kernel() -> Callable[..., None] | None:
         got, got_zf = x.reshape(1, -1).copy(), zi.reshape(1, 2, 2).copy()
         kernel(sos.astype(np.complex128), got, got_zf)
         if np.array_equal(got[0], want) and np.array_equal(got_zf[0], want_zf):
-            return kernel
+            return cast("Callable[..., None]", kernel)
     except Exception:  # any failure (missing, other signature): the public function
         pass
     return None

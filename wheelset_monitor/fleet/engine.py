@@ -79,6 +79,6 @@ def bag_namespaces(bag: str | Path) -> BagInfo:
 
 def check_params(params_file: str | None, overrides: tuple[str, ...]) -> None:
     """Validate an axle's parameters as replay does (raises the engine's ParameterError)."""
-    from ..bag.replay import ReplayOptions, frf_parameter_set, pipeline_params
+    from ..bag.replay_params import ReplayOptions, frf_parameter_set, pipeline_params
 
     frf_parameter_set(pipeline_params(ReplayOptions(params_file=params_file, overrides=overrides)))

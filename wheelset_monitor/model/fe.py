@@ -106,7 +106,7 @@ def _distribute(lengths: NDArray[np.float64], total: int) -> NDArray[np.int64]:
     Largest-remainder rounding, so the sum is ``total`` whenever ``total >= len(lengths)``.
     """
     share = total * lengths / lengths.sum()
-    counts = np.maximum(np.floor(share).astype(np.int64), 1)
+    counts: NDArray[np.int64] = np.maximum(np.floor(share).astype(np.int64), 1)
     while counts.sum() < total:
         counts[np.argmax(share - counts)] += 1
     while counts.sum() > total and np.any(counts > 1):

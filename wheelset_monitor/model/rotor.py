@@ -334,7 +334,7 @@ class RotatingWheelset:
         gen = phi.T @ self.base.input_matrix  # (n, 2)
         rhs = np.broadcast_to(gen.astype(complex), (f.size, *gen.shape))
         q = self.modal_response(f, rhs, speed_mps, mode_scale, mode_damping, chunk)
-        h = np.einsum("xn,fnj->fxj", out, q)
+        h: NDArray[np.complex128] = np.einsum("xn,fnj->fxj", out, q)
         w = 2.0 * math.pi * f
         if kind == "receptance":
             return h

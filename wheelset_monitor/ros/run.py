@@ -15,23 +15,7 @@ import os
 import sys
 from typing import Any
 
-__all__ = ["add_arguments", "run"]
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--namespace",
-        action="append",
-        required=True,
-        metavar="NS",
-        help="a wheelset's namespace (repeat: one deflection + one FRF monitor node each)",
-    )
-    parser.add_argument(
-        "--params", action="append", default=[], metavar="NS=FILE", help="parameter file of NS"
-    )
-    parser.add_argument(
-        "--wheelset-id", action="append", default=[], metavar="NS=ID", help="wheelset.id of NS"
-    )
+__all__ = ["run"]
 
 
 def _per_ns(items: list[str], option: str, namespaces: list[str]) -> dict[str, str]:
@@ -79,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
-    from .startup import signals_held  # before the imports that start threads
+    from .sigmask import signals_held  # before the imports that start threads
 
     with signals_held() as release:  # a signal during start-up stops at release()
         return _spin_all(plan, release)

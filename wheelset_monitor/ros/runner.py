@@ -28,7 +28,7 @@ from .. import __version__
 from ..config.params import load_parameter_file
 from ..config.schema import Schema
 from ..errors import ParameterError, WheelsetMonitorError
-from .startup import signals_held
+from .sigmask import signals_held
 
 __all__ = ["explain_ros_error", "params_files", "run_node", "usage"]
 

@@ -10,14 +10,13 @@ the process unblocks them in its main thread just before it spins: a signal that
 start-up is delivered there and stops the process as it stops a running one (exit 0).
 
 No rclpy, numpy or package imports at module level: this module is what the console scripts
-import first.
+import first. The signal mask itself: :mod:`.sigmask` (imported by the runner too, so that the
+nodes' modules never import this one back).
 """
 
 from __future__ import annotations
 
-import contextlib
-import signal
-from collections.abc import Callable, Iterator
+from .sigmask import hold_signals, release_signals, signals_held
 
 __all__ = [
     "deflection_node",
@@ -26,29 +25,6 @@ __all__ = [
     "release_signals",
     "signals_held",
 ]
-
-HELD = (signal.SIGINT, signal.SIGTERM)
-
-
-def hold_signals() -> None:
-    """Block SIGINT and SIGTERM in this thread (and the threads it starts from now on)."""
-    signal.pthread_sigmask(signal.SIG_BLOCK, HELD)
-
-
-def release_signals() -> None:
-    """Unblock SIGINT and SIGTERM in this thread: one that came meanwhile is delivered now."""
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, HELD)
-
-
-@contextlib.contextmanager
-def signals_held() -> Iterator[Callable[[], None]]:
-    """Hold SIGINT and SIGTERM for the block; it gets :func:`release_signals` to call before
-    spinning (it is called at the end of the block in any case)."""
-    hold_signals()
-    try:
-        yield release_signals
-    finally:
-        release_signals()
 
 
 def deflection_node() -> int:

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from ..errors import WheelsetMonitorError
 from ..status import LEVEL_NAMES
 
-__all__ = ["Row", "add_arguments", "format_table", "run"]
+__all__ = ["Row", "format_table", "run"]
 
 #: KeyValues shown as columns: (key, header, width).
 COLUMNS: tuple[tuple[str, str, int], ...] = (
@@ -78,25 +78,6 @@ def _in_namespace(name: str, namespace: str) -> bool:
     if namespace == "/":
         return True
     return name.startswith(namespace.rstrip("/") + "/")
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "namespace",
-        nargs="?",
-        default="/",
-        metavar="NAMESPACE",
-        help="wheelset namespace, e.g. /axle_1 (default: every node)",
-    )
-    parser.add_argument("--once", action="store_true", help="print one table and exit")
-    parser.add_argument("--count", type=int, metavar="N", help="print N tables and exit")
-    parser.add_argument(
-        "--timeout",
-        type=float,
-        metavar="S",
-        help="exit 1 when no /diagnostics arrived within S seconds (default: 30 with "
-        "--once/--count, else wait)",
-    )
 
 
 def run(args: argparse.Namespace) -> int:

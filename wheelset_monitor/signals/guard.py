@@ -4,36 +4,15 @@
 sees them, and passes on only samples that are finite, within their physical limits
 (:class:`SignalLimits`) and strictly later than the last one passed on, by at least the interval
 floor. The integrator, the FRF monitor pipeline and each channel of the :class:`SampleAligner`
-use it, so that the rules below hold the same everywhere.
-
-Per sample (``L`` the time of the last sample passed on):
-
-- a non-finite time or value is rejected (reason ``nonfinite``); a value beyond its channel's
-  limit (``implausible``); a time outside ``[stamp_min_s, stamp_max_s]`` (``stamp_range``);
-- ``t == L`` is a ``duplicate``; ``L - back_s <= t < L`` is ``out_of_order``; ``0 < t - L``
-  below ``min_interval_s`` or below a quarter of the typical interval ``dt`` (a running mean
-  over about 8 samples) is ``too_close`` (a burst of stamps nano- or microseconds apart never
-  reaches a filter design or moves a grid; a rate that rises more than 4 times at once loses a
-  sample or two and is followed);
-- ``t > L + ahead`` (``ahead`` = ``ahead_factor`` times ``dt``, at most ``back_s``) may be a gap
-  or a stray stamped ahead: the sample is *held* until the next one tells. If the stream goes on
-  from ``L`` the held one was a stray (``out_of_order``); if it goes on from the held one, that
-  was a gap and both are passed on;
-- ``t < L - back_s`` may be a new time base (a looped bag) or stale samples (a resent batch, a
-  lagging copy): held, with the samples that go on from it (up to ``L``), until they span
-  ``confirm_s`` (then the guard passes them on as a new time base: a *reset* piece) or the
-  stream goes on from ``L`` first (they were stale: ``out_of_order``);
-- a sample that is neither (a second stray, stale during a hold) is rejected; a stray ahead or a
-  jump back again replaces a hold of one sample, a held jump back that jumps back again starts
-  over from there.
-
-So no single stray or stale sample is ever passed on, the other samples of the stream are never
-lost or withheld because of one, and held samples wait at most ``confirm_s`` of their own data
-time (a hold ahead: one sample).
+use it, so that the same rules hold everywhere. A stray stamped ahead or a jump back is *held*
+until the stream tells what it was (a gap or a stray; a new time base after ``confirm_s`` or
+stale samples): no single stray or stale sample is passed on, and no other sample is lost or
+withheld because of one.
 
 :meth:`TimeBaseGuard.screen` returns :class:`Piece` s: runs of passed-on samples in time order;
 ``reset`` marks a piece that starts a confirmed new time base (the consumer resets its state
 first). Rejections are counted in :attr:`TimeBaseGuard.counts` (and reported to ``on_reject``).
+The rules per sample, reason by reason: ``docs/robustness.md`` (the time-base guard).
 """
 
 from __future__ import annotations
@@ -388,7 +367,7 @@ class TimeBaseGuard:
         if tmin >= o.stamp_min_s and tmax <= o.stamp_max_s and self._values_ok(v):
             return None
         finite = np.isfinite(t) & np.all(np.isfinite(v), axis=1)
-        good = finite.copy()
+        good: NDArray[np.bool_] = finite.copy()
         self._reject("nonfinite", int(t.size - np.count_nonzero(finite)))
         if lim is not None:
             with np.errstate(invalid="ignore"):

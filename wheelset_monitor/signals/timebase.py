@@ -5,29 +5,10 @@
 (one ROS message per sample, in any interleaving) into rows ``(t, values[K])`` in time order.
 A row is formed when every channel has a sample within ``tolerance_s`` of the reference channel
 (the first one); the row is stamped with the reference channel's time. It does what
-message_filters' ApproximateTime would, with counts and reasons for everything it drops.
-
-Rules, per channel: each channel's samples first pass its own time-base guard
-(:class:`~wheelset_monitor.signals.guard.TimeBaseGuard`, ``back_s`` = ``reset_after_s``), so a
-non-finite or implausible value, a stamp out of range, a duplicate, an out-of-order sample, a stray
-stamped ahead or stale samples are rejected by reason before they can pair (the other channels'
-samples at that time then have no partner and are dropped as ``unmatched``; no other row is
-affected). A jump back by more than ``reset_after_s`` is held by the guard while the other channels
-go on pairing; it is confirmed, and the aligner resets, when every channel holds samples spanning
-at least ``confirm_s`` (all channels jumped back and went on: a looped bag), or when one channel's
-held samples span ``horizon_s`` (a channel fell silent; its partners could not have waited longer).
-A reset drops the pending samples of the old time base (``reset``) and the held samples become the
-channels' new pending samples: nothing of the new pass is lost.
-
-A sample that can no longer be matched (the other channels have moved past it by more than the
-tolerance) is dropped (``unmatched``); a sample waiting longer than ``horizon_s`` (in data time,
-behind the newest sample of any channel) for a partner that never comes is dropped
-(``expired``), e.g. when one channel has stopped.
-
-The tolerance should be below half the smallest sample interval, so that a sample has at most
-one candidate partner per channel. Push the channels in interleaved pieces spanning less than the
-horizon: a piece of one channel that runs ahead of the others by more than ``horizon_s``
-expires its own oldest samples before their partners arrive.
+message_filters' ApproximateTime would, with counts and reasons for everything it drops
+(``unmatched``, ``expired``, ``reset`` and the time-base guard's reasons per channel). Keep the
+tolerance below half the smallest sample interval and push the channels in interleaved pieces
+spanning less than the horizon. The rules: ``docs/robustness.md`` (pairing channels by stamp).
 
 :class:`InputHealth` counts samples, rates, gaps and rejections by channel and reason, in data
 time; only staleness uses a clock, and the caller passes its time in.
