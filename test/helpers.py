@@ -86,7 +86,7 @@ def wheelset_monitor_cmd() -> list[str]:
     return console_script("wheelset-monitor", "wheelset_monitor")
 
 
-def run_cli(*args: str | Path, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+def run_cli(*args: object, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
     """Run ``wheelset-monitor ARGS`` in a subprocess (repo on PYTHONPATH, loopback DDS)."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH")) if p)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 from helpers import RUN_NS, FrfNodeHarness
+from rclpy.context import Context
 
 
 def _node(script: str, ros_args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
@@ -40,14 +41,16 @@ def _node(script: str, ros_args: list[str], cwd: Path) -> subprocess.CompletedPr
         ),
     ],
 )
-def test_p_at_startup_is_one_error_naming_the_parameter(script, arg, line, tmp_path) -> None:
+def test_p_at_startup_is_one_error_naming_the_parameter(
+    script: str, arg: str, line: str, tmp_path: Path
+) -> None:
     proc = _node(script, ["-p", arg], tmp_path)
     assert proc.returncode == 1, proc.stderr
     assert "Traceback" not in proc.stderr, proc.stderr
     assert [ln for ln in proc.stderr.splitlines() if ln.strip()] == [line]
 
 
-def test_set_parameters_is_refused_naming_the_parameter(ros_context) -> None:
+def test_set_parameters_is_refused_naming_the_parameter(ros_context: Context) -> None:
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
 

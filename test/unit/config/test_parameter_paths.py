@@ -12,7 +12,7 @@ import pytest
 from helpers import assert_clean_error, run_cli
 
 from wheelset_monitor.config.params import WheelsetParams
-from wheelset_monitor.config.schema import Param, ParamDescriptor
+from wheelset_monitor.config.schema import Param, ParamDescriptor, Schema
 from wheelset_monitor.deflection import DeflectionOptions, IntegratorOptions
 from wheelset_monitor.deflection.params import SCHEMA as DEFLECTION_SCHEMA
 from wheelset_monitor.deflection.params import deflection_settings
@@ -42,14 +42,18 @@ def _only(err: pytest.ExceptionInfo[ParameterError], name: str, says: str) -> No
 
 
 @pytest.mark.parametrize(("name", "value", "says"), MONITOR_CASES)
-def test_the_monitor_settings_name_the_parameter_and_its_range(name, value, says) -> None:
+def test_the_monitor_settings_name_the_parameter_and_its_range(
+    name: str, value: float, says: str
+) -> None:
     with pytest.raises(ParameterError) as err:
         monitor_settings({name: value})
     _only(err, name, says)
 
 
 @pytest.mark.parametrize(("name", "value", "says"), DEFLECTION_CASES)
-def test_the_deflection_settings_name_the_parameter_and_its_range(name, value, says) -> None:
+def test_the_deflection_settings_name_the_parameter_and_its_range(
+    name: str, value: float, says: str
+) -> None:
     with pytest.raises(ParameterError) as err:
         deflection_settings({name: value})
     _only(err, name, says)
@@ -128,7 +132,7 @@ def test_descriptors_carry_type_unit_bounds_and_read_only() -> None:
 
 
 @pytest.mark.parametrize("schema", [MONITOR_SCHEMA, DEFLECTION_SCHEMA])
-def test_a_value_just_outside_each_bound_is_refused_naming_the_bound(schema) -> None:
+def test_a_value_just_outside_each_bound_is_refused_naming_the_bound(schema: Schema) -> None:
     """Every number row: its descriptor's bounds are the ones its check applies."""
     for p in schema:
         d = p.descriptor
