@@ -137,7 +137,7 @@ class _Replay:
         self._dt = 1.0 / self.frf_params.frf.sample_rate_hz
         #: Data time a run spans at most: RUN_SPAN_S, and half the pairing horizon (the forces
         #: of a run wait in the aligner for its accelerations).
-        self._run_span = min(self.RUN_SPAN_S, 0.5 * float(self.frf_settings["align_horizon_s"]))
+        self._run_span = min(self.RUN_SPAN_S, 0.5 * self.frf_settings.align_horizon_s)
         #: Pipeline calls for batch messages and the messages they took (report "processing").
         self.batch_calls = 0
         self.batch_messages = 0

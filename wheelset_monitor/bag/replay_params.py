@@ -9,7 +9,13 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..config.params import apply_overrides, default_parameters, load_parameter_file
+from ..config.params import (
+    ModelParams,
+    WheelsetParams,
+    apply_overrides,
+    default_parameters,
+    load_parameter_file,
+)
 from ..config.schema import refuse_unknown
 from ..deflection.params import SCHEMA as DEFLECTION_SCHEMA
 from ..deflection.params import DeflectionSettings, deflection_settings
@@ -56,11 +62,11 @@ class PipelineParams:
     sample_rate_given: bool
 
     @property
-    def wheelset(self) -> Any:
+    def wheelset(self) -> WheelsetParams:
         return self.deflection.wheelset
 
     @property
-    def model(self) -> Any:
+    def model(self) -> ModelParams:
         return self.deflection.model
 
 

@@ -15,8 +15,10 @@ from pathlib import Path
 from ..config.params import MODEL_PARAMETERS, WHEELSET_PARAMETERS
 from ..config.schema import markdown_table
 from ..deflection.params import PARAMETERS as DEFLECTION_PARAMETERS
+from ..deflection.params import SCHEMA as DEFLECTION_SCHEMA
 from ..monitor.oma import PARAMETERS as OUTPUT_ONLY_PARAMETERS
 from ..monitor.params import PARAMETERS as MONITOR_NODE_PARAMETERS
+from ..monitor.params import SCHEMA as MONITOR_SCHEMA
 from ..monitor.pipeline import PARAMETERS as MONITOR_PIPELINE_PARAMETERS
 
 __all__ = ["main", "render"]
@@ -50,12 +52,13 @@ _SECTIONS = (
 
 _NOTES = """\
 Besides the ranges of each value: the wheels lie on the axle and do not overlap
-(`wheel_position` < `axle_length` / 2), the gear lies on the axle; `frf.memory_s` >=
-`frf.segment_s`; a segment holds at most 524288 samples (`frf.segment_s` x `sample_rate_hz`,
-memory); both modes' search bands lie inside [`frf.fmin_hz`, min(`frf.fmax_hz`, Nyquist)];
-`monitor.error_sigma` >= `monitor.warn_sigma` > `monitor.hysteresis_sigma`;
-`align_tolerance_s` (0: a quarter of the sample interval) is below half the sample interval;
-profile stations lie on the axle.
+(`wheel_position` < `axle_length` / 2), the gear lies on the axle; a segment holds at most
+524288 samples (`frf.segment_s` x `sample_rate_hz`, memory); both modes' search bands lie
+inside [`frf.fmin_hz`, min(`frf.fmax_hz`, Nyquist)]; `align_tolerance_s` (0: a quarter of the
+sample interval) is below half the sample interval; profile stations lie on the axle.
+
+Orders between two parameters (checked with the ranges; the error names the one that was moved
+off its default, or the larger one):
 """
 
 
@@ -64,7 +67,12 @@ def render() -> str:
     parts = [_INTRO]
     for title, schema in _SECTIONS:
         parts.append(f"## {title}\n\n{markdown_table(schema)}")
-    parts.append(f"## Rules between parameters\n\n{_NOTES}")
+    orders = [
+        f"- `{r.lower}` {'<' if r.strict else '<='} `{r.upper}`"
+        for schema in (DEFLECTION_SCHEMA, MONITOR_SCHEMA)
+        for r in schema.relations
+    ]
+    parts.append(f"## Rules between parameters\n\n{_NOTES}\n" + "\n".join(orders) + "\n")
     return "\n".join(parts)
 
 

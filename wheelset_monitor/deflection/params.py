@@ -17,7 +17,13 @@ from typing import Any
 
 import numpy as np
 
-from ..config.params import MODEL_PARAMETERS, WHEELSET_PARAMETERS, split_sections
+from ..config.params import (
+    MODEL_PARAMETERS,
+    WHEELSET_PARAMETERS,
+    ModelParams,
+    WheelsetParams,
+    split_sections,
+)
 from ..config.schema import Schema
 from ..errors import ParameterError
 from ..model.base import usable_model
@@ -40,10 +46,14 @@ SCHEMA = Schema(
 class DeflectionSettings:
     """Validated parameters of the deflection node: the pipeline's parts and all values."""
 
-    wheelset: Any  # WheelsetParams
-    model: Any  # ModelParams
+    wheelset: WheelsetParams
+    model: ModelParams
     options: DeflectionOptions
     values: Mapping[str, Any]
+    stale_after_s: float
+    diagnostics_period_s: float
+    flush_period_s: float
+    qos_depth: int
 
     def __getitem__(self, name: str) -> Any:
         return self.values[name]
@@ -78,7 +88,16 @@ def deflection_settings(flat: Mapping[str, Any]) -> DeflectionSettings:
         profile_stations=tuple(values["profile_stations"]),
         profile_interval_s=1.0 / rate if rate > 0.0 else None,
     )
-    return DeflectionSettings(ws, mp, options, values)
+    return DeflectionSettings(
+        ws,
+        mp,
+        options,
+        values,
+        stale_after_s=float(values["stale_after_s"]),
+        diagnostics_period_s=float(values["diagnostics_period_s"]),
+        flush_period_s=float(values["flush_period_s"]),
+        qos_depth=int(values["qos_depth"]),
+    )
 
 
 def build_deflection(settings: DeflectionSettings) -> DeflectionPipeline:

@@ -14,7 +14,13 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from ..config.params import MODEL_PARAMETERS, QOS_DEPTH, WHEELSET_PARAMETERS, split_sections
+from ..config.params import (
+    MODEL_PARAMETERS,
+    QOS_DEPTH,
+    WHEELSET_PARAMETERS,
+    WheelsetParams,
+    split_sections,
+)
 from ..config.schema import Param, Relation, Schema
 from ..errors import ParameterError, WheelsetMonitorError
 from ..model.base import usable_model
@@ -128,17 +134,28 @@ SCHEMA = Schema(
 
 @dataclass(frozen=True)
 class MonitorSettings:
-    """Validated parameters of the FRF monitor node (``align_tolerance_s`` resolved)."""
+    """Validated parameters of the FRF monitor node (``align_tolerance_s`` resolved): the
+    pipeline's, and the node's own as typed fields; ``values`` (and ``settings[name]``) has
+    every parameter by its dotted name."""
 
     pipeline: FrfMonitorParams
     align_tolerance_s: float
     values: Mapping[str, Any]
+    align_horizon_s: float
+    stale_after_s: float
+    diagnostics_period_s: float
+    frf_period_s: float
+    qos_depth: int
+    method: str
+    baseline_report: str
+    state_file: str
+    state_period_s: float
 
     def __getitem__(self, name: str) -> Any:
         return self.values[name]
 
     @property
-    def wheelset(self) -> Any:
+    def wheelset(self) -> WheelsetParams:
         return self.pipeline.wheelset
 
 
@@ -174,7 +191,20 @@ def monitor_settings(
             f"parameter align_horizon_s: must be > align_tolerance_s ({tol:g} s), got "
             f"{values['align_horizon_s']:g}"
         )
-    settings = MonitorSettings(params, tol, values)
+    settings = MonitorSettings(
+        params,
+        tol,
+        values,
+        align_horizon_s=float(values["align_horizon_s"]),
+        stale_after_s=float(values["stale_after_s"]),
+        diagnostics_period_s=float(values["diagnostics_period_s"]),
+        frf_period_s=float(values["frf_period_s"]),
+        qos_depth=int(values["qos_depth"]),
+        method=str(values["monitor.method"]),
+        baseline_report=str(values["monitor.baseline_report"] or ""),
+        state_file=str(values["monitor.state_file"]),
+        state_period_s=float(values["monitor.state_period_s"]),
+    )
     _output_only_config(settings)  # oma.* and the Welch settings together (issue 11)
     return settings
 
@@ -201,8 +231,8 @@ def build_frf_monitor(settings: MonitorSettings) -> FrfMonitor:
             f"parameters frf.*/tracker.*: no usable FRF monitor ({type(err).__name__}: {err})"
         ) from None
     # The output-only method (issue 11): forced, or in "auto" until forces are seen.
-    method = str(settings["monitor.method"])
-    report = str(settings["monitor.baseline_report"] or "")
+    method = settings.method
+    report = settings.baseline_report
     baseline_method = report_method(report) if report else None
     oma = None
     if method != "frf":
@@ -214,8 +244,8 @@ def build_frf_monitor(settings: MonitorSettings) -> FrfMonitor:
     return FrfMonitor(
         pipeline,
         settings.align_tolerance_s,
-        float(settings["align_horizon_s"]),
-        float(settings["stale_after_s"]),
+        settings.align_horizon_s,
+        settings.stale_after_s,
         oma=oma,
         method=method,
         baseline_method=baseline_method,

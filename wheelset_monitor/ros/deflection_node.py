@@ -47,11 +47,11 @@ class DeflectionNode(Node):
         self.params.on_change = self._apply
         s = self.params.current
         self.pipeline = build_deflection(s)
-        self.status = DeflectionStatus(s["stale_after_s"])
+        self.status = DeflectionStatus(s.stale_after_s)
         self._labels = ",".join(batch_labels())
         self.published_samples = 0  # deflection/wheels messages
         self.published_batch_samples = 0  # rows of deflection/batch
-        qos = signal_qos(int(s["qos_depth"]))
+        qos = signal_qos(int(s.qos_depth))
         pub = self.create_publisher
         self.pub_wheels = pub(JointState, "deflection/wheels", qos)
         self.pub_bending = pub(JointState, "deflection/bending", qos)
@@ -65,9 +65,9 @@ class DeflectionNode(Node):
         self._batch_topic = self.resolve_topic_name("contact_force/batch")
         self._rows = JointStateRows(STATIONS)  # deflection/wheels and /bending, serialized
         self._profile_msg = JointState(name=[f"x={x:.4f}" for x in self.pipeline.profile_x])
-        self._diag_timer = self.create_timer(s["diagnostics_period_s"], self._publish_diagnostics)
+        self._diag_timer = self.create_timer(s.diagnostics_period_s, self._publish_diagnostics)
         self._lock = threading.Lock()  # the pipeline: the input thread against the executor's
-        self._samples.start(self.flush, s["flush_period_s"])
+        self._samples.start(self.flush, s.flush_period_s)
 
     @property
     def malformed(self) -> dict[str, int]:
@@ -80,13 +80,11 @@ class DeflectionNode(Node):
             pipe.health = pipe.aligner.health = old.health
             old.health.gap_limit_s = pipe.options.integrator.gap_limit_s
             self.pipeline = pipe
-        self.status.stale_after_s = s["stale_after_s"]
+        self.status.stale_after_s = s.stale_after_s
         self._profile_msg = JointState(name=[f"x={x:.4f}" for x in pipe.profile_x])
-        if s["diagnostics_period_s"] != self.params.current["diagnostics_period_s"]:
+        if s.diagnostics_period_s != self.params.current.diagnostics_period_s:
             self._diag_timer.cancel()
-            self._diag_timer = self.create_timer(
-                s["diagnostics_period_s"], self._publish_diagnostics
-            )
+            self._diag_timer = self.create_timer(s.diagnostics_period_s, self._publish_diagnostics)
         self.get_logger().info("parameters changed: deflection pipeline restarted")
 
     def flush(self) -> None:

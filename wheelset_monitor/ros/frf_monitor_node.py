@@ -48,7 +48,7 @@ class FrfMonitorNode(Node):
         s = self.params.current
         self.monitor = build_frf_monitor(s)
         self._published_segments = -1
-        qos = signal_qos(int(s["qos_depth"]))
+        qos = signal_qos(int(s.qos_depth))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.pub_frf = self.create_publisher(Float64MultiArray, "frf/estimate", 10)
         for side in ("left", "right"):
@@ -67,8 +67,8 @@ class FrfMonitorNode(Node):
             Temperature, "temperature", self._condition("temperature"), cond_qos
         )
         self.create_subscription(TwistStamped, "vehicle/twist", self._condition("speed"), cond_qos)
-        self._diag_timer = self.create_timer(s["diagnostics_period_s"], self._publish_diagnostics)
-        self._frf_timer = self.create_timer(s["frf_period_s"], self._publish_frf)
+        self._diag_timer = self.create_timer(s.diagnostics_period_s, self._publish_diagnostics)
+        self._frf_timer = self.create_timer(s.frf_period_s, self._publish_frf)
         self._state = StateFile(s)
         if self._state.path:
             now_s = self.get_clock().now().nanoseconds * 1e-9
@@ -103,9 +103,9 @@ class FrfMonitorNode(Node):
             ("diagnostics_period_s", "_diag_timer", self._publish_diagnostics),
             ("frf_period_s", "_frf_timer", self._publish_frf),
         ):
-            if s[key] != old[key]:
+            if getattr(s, key) != getattr(old, key):
                 getattr(self, timer).cancel()
-                setattr(self, timer, self.create_timer(s[key], cb))
+                setattr(self, timer, self.create_timer(getattr(s, key), cb))
         self._published_segments = -1
         self.get_logger().info("parameters changed: FRF monitor restarted")
 
