@@ -2,13 +2,16 @@
 
 A :class:`Param` describes one parameter and validates a value of it (:meth:`Param.check`,
 raising :class:`ParameterError` that names the parameter, the value and, for a physical limit,
-the reason). A :class:`Schema` is the ordered table of a node's (or a pipeline's) parameters.
-The validators (:func:`number`, :func:`integer`, :func:`text`, :func:`numbers`) are the only
-hand-written value checks of the parameters; everything else calls them.
+the reason) and says what it accepts as data (:attr:`Param.descriptor`: type, description
+with unit, bounds inclusive or not, read-only). A :class:`Schema` is the ordered table of a
+node's (or a pipeline's) parameters and the :class:`Relation` (orders) between them, checked
+by :meth:`Schema.validate`. The validators (:func:`number`, :func:`integer`, :func:`text`,
+:func:`numbers`) are the only hand-written value checks of the parameters; everything else
+calls them.
 
 The tables live with what they configure: ``wheelset.*`` and ``model.*`` in
 :mod:`wheelset_monitor.config.params`, the deflection node's in
-:mod:`wheelset_monitor.deflection.params`, the FRF monitor's in
+:mod:`wheelset_monitor.deflection.schema`, the FRF monitor's in
 :mod:`wheelset_monitor.monitor.params`. ``docs/parameters.md`` is generated from them
 (:func:`markdown_table`), and a test keeps it so.
 """
