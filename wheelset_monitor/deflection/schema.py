@@ -8,6 +8,7 @@ import numpy as np
 
 from ..config.params import QOS_DEPTH, WHEELSET_PARAMETERS
 from ..config.schema import Param, Relation, Schema
+from ..signals.guard import LIMIT_PARAMETERS, LIMIT_RELATIONS
 
 __all__ = ["GAP_ABOVE_INTERVAL", "HORIZON_ABOVE_TOLERANCE", "PARAMETERS", "RELATIONS"]
 
@@ -127,39 +128,7 @@ PARAMETERS = Schema(
             lo_open=True,
             hi=3600.0,
         ),
-        Param(
-            "limits.max_abs_force_n",
-            2e6,
-            "N",
-            "a wheel force of larger magnitude is rejected (implausible)",
-            lo=0.0,
-            lo_open=True,
-            hi=1e12,
-        ),
-        Param(
-            "limits.min_interval_s",
-            2e-5,
-            "s",
-            "a stamp closer than this to the last is rejected (too_close)",
-            lo=1e-9,
-            hi=1e-3,
-        ),
-        Param(
-            "limits.stamp_min_s",
-            0.0,
-            "s",
-            "earlier stamps are rejected (stamp_range)",
-            lo=-(2.0**31),
-            hi=2.0**31,
-        ),
-        Param(
-            "limits.stamp_max_s",
-            float(2**31 - 1),
-            "s",
-            "later stamps are rejected (stamp_range)",
-            lo=-(2.0**31),
-            hi=2.0**31,
-        ),
+        *LIMIT_PARAMETERS,
         QOS_DEPTH,
     )
 )
@@ -167,4 +136,4 @@ PARAMETERS = Schema(
 #: The orders between them (each row's own range is in its row).
 GAP_ABOVE_INTERVAL = Relation("limits.min_interval_s", "gap_limit_s")
 HORIZON_ABOVE_TOLERANCE = Relation("pair_tolerance_s", "pair_horizon_s")
-RELATIONS = (GAP_ABOVE_INTERVAL, HORIZON_ABOVE_TOLERANCE)
+RELATIONS = (GAP_ABOVE_INTERVAL, HORIZON_ABOVE_TOLERANCE, *LIMIT_RELATIONS)

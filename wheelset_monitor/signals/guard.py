@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ..config.schema import Param, Relation, Schema
 from ..errors import ParameterError
 
 __all__ = [
@@ -59,6 +60,54 @@ def _positive(name: str, value: float, allow_inf: bool = False) -> float:
     return v
 
 
+#: The ``limits.*`` parameters of the deflection node (rows of its schema): the fields of
+#: :class:`SignalLimits` of the same names take their defaults and checks from them.
+LIMIT_PARAMETERS = Schema(
+    (
+        Param(
+            "limits.max_abs_force_n",
+            2e6,
+            "N",
+            "a wheel force of larger magnitude is rejected (implausible)",
+            lo=0.0,
+            lo_open=True,
+            hi=1e12,
+        ),
+        Param(
+            "limits.min_interval_s",
+            2e-5,
+            "s",
+            "a stamp closer than this to the last is rejected (too_close)",
+            lo=1e-9,
+            hi=1e-3,
+        ),
+        Param(
+            "limits.stamp_min_s",
+            0.0,
+            "s",
+            "earlier stamps are rejected (stamp_range)",
+            lo=-(2.0**31),
+            hi=2.0**31,
+        ),
+        Param(
+            "limits.stamp_max_s",
+            float(2**31 - 1),
+            "s",
+            "later stamps are rejected (stamp_range)",
+            lo=-(2.0**31),
+            hi=2.0**31,
+        ),
+    )
+)
+#: stamp_min_s < stamp_max_s.
+LIMIT_RELATIONS = (Relation("limits.stamp_min_s", "limits.stamp_max_s"),)
+_LIMIT_FIELDS = ("max_abs_force_n", "min_interval_s", "stamp_min_s", "stamp_max_s")
+
+
+def _limit(name: str) -> float:
+    return float(LIMIT_PARAMETERS["limits." + name].default)
+
+
 @dataclass(frozen=True)
 class SignalLimits:
     """Physical limits of the input samples; beyond them a sample is rejected (SI units).
@@ -69,24 +118,22 @@ class SignalLimits:
     ``min_interval_s``: the interval floor (20 us: 50 kHz); closer samples are rejected.
     """
 
-    max_abs_force_n: float = 2.0e6
+    max_abs_force_n: float = _limit("max_abs_force_n")
     max_abs_accel_mps2: float = 1.0e5
-    stamp_min_s: float = 0.0
-    stamp_max_s: float = float(2**31 - 1)
-    min_interval_s: float = 2.0e-5
+    stamp_min_s: float = _limit("stamp_min_s")
+    stamp_max_s: float = _limit("stamp_max_s")
+    min_interval_s: float = _limit("min_interval_s")
 
     def __post_init__(self) -> None:
-        _positive("limits.max_abs_force_n", self.max_abs_force_n, allow_inf=True)
+        values: dict[str, float] = {}
+        for f in _LIMIT_FIELDS:
+            name = "limits." + f
+            values[name] = LIMIT_PARAMETERS[name].check(getattr(self, f))
+            object.__setattr__(self, f, values[name])
+        for r in LIMIT_RELATIONS:
+            r.check(values, LIMIT_PARAMETERS)
+        # (not a node parameter: the FRF monitor's accelerations)
         _positive("limits.max_abs_accel_mps2", self.max_abs_accel_mps2, allow_inf=True)
-        _positive("limits.min_interval_s", self.min_interval_s)
-        lo, hi = self.stamp_min_s, self.stamp_max_s
-        for name, v in (("limits.stamp_min_s", lo), ("limits.stamp_max_s", hi)):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ParameterError(f"parameter {name}: expected a finite number, got {v!r}")
-        if not lo < hi:
-            raise ParameterError(
-                f"parameter limits.stamp_min_s/stamp_max_s: need min < max, got {lo!r}, {hi!r}"
-            )
 
 
 @dataclass(frozen=True)

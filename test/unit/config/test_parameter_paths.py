@@ -19,6 +19,7 @@ from wheelset_monitor.deflection.params import deflection_settings
 from wheelset_monitor.errors import ParameterError
 from wheelset_monitor.monitor.params import SCHEMA as MONITOR_SCHEMA
 from wheelset_monitor.monitor.params import monitor_settings
+from wheelset_monitor.signals.guard import SignalLimits
 
 #: (parameter, value, what the one error says after "parameter NAME: ")
 MONITOR_CASES = [
@@ -77,6 +78,13 @@ def test_a_python_constructor_names_the_parameter_and_its_range() -> None:
     with pytest.raises(ParameterError) as err:
         DeflectionOptions(pair_tolerance_s=0.0)
     _only(err, "pair_tolerance_s", DEFLECTION_CASES[1][2])
+    for name, value in (("min_interval_s", 0.0), ("stamp_max_s", -1.0)):
+        with pytest.raises(ParameterError) as err:
+            SignalLimits(**{name: value})
+        with pytest.raises(ParameterError) as same:
+            deflection_settings({f"limits.{name}": value})
+        assert str(err.value) == str(same.value)
+        assert str(err.value).startswith(f"parameter limits.{name}: must be ")
     with pytest.raises(ParameterError) as err:
         DeflectionOptions(pair_horizon_s=1e-5)
     _only(err, "pair_horizon_s", "must be > pair_tolerance_s (0.0001), got 1e-05")

@@ -206,7 +206,9 @@ def test_limits_are_validated_by_name():
         SignalLimits(max_abs_force_n=0.0)
     with pytest.raises(WheelsetMonitorError, match=r"limits\.min_interval_s"):
         SignalLimits(min_interval_s=-1.0)
-    with pytest.raises(WheelsetMonitorError, match="stamp_min_s/stamp_max_s"):
+    with pytest.raises(
+        WheelsetMonitorError, match=r"limits\.stamp_max_s: must be > limits\.stamp_min_s \(5\)"
+    ):
         SignalLimits(stamp_min_s=5.0, stamp_max_s=1.0)
 
 
