@@ -324,6 +324,8 @@ def test_per_sample_blocks_give_the_message_by_message_numbers(
                 ]
             )
 
+    assert blocks.bag is not None
+    assert single.bag is not None
     a, b = rows(blocks.bag), rows(single.bag)
     scale = np.max(np.abs(b), axis=0)  # per column: m, m/s
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * float(scale.max()))

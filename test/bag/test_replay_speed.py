@@ -4,6 +4,7 @@ against a commissioning run at rest (issue 14)."""
 from __future__ import annotations
 
 import json
+from typing import Any
 
 import pytest
 
@@ -13,7 +14,7 @@ V = 100 / 3.6  # m/s
 
 
 @pytest.fixture(scope="module")
-def reports(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
+def reports(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, Any]]:
     d = tmp_path_factory.mktemp("speed")
     out = {}
     # At rest: a 'vehicle/twist' topic that says 0 m/s (not a bag without one).
@@ -28,7 +29,7 @@ def reports(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
     return out
 
 
-def test_report_carries_the_pairs(reports: dict[str, dict]) -> None:
+def test_report_carries_the_pairs(reports: dict[str, dict[str, Any]]) -> None:
     truth = (89.534, 191.331)  # the 4-DOF model at rest
     for mode, f0, tol in zip(reports["speed"]["modes"], truth, (0.1, 0.2), strict=True):
         assert mode["speed_mps"] == pytest.approx(V)
@@ -40,7 +41,7 @@ def test_report_carries_the_pairs(reports: dict[str, dict]) -> None:
     assert m2["whirl_fit"] == "broadened"  # 5.2 Hz < 7.7 Hz
 
 
-def test_at_speed_against_commissioning_at_rest_is_ok(reports: dict[str, dict]) -> None:
+def test_at_speed_against_commissioning_at_rest_is_ok(reports: dict[str, dict[str, Any]]) -> None:
     rep = reports["speed"]
     assert rep["status"] == "OK", rep["modes"]
     for mode in rep["modes"]:
@@ -48,7 +49,7 @@ def test_at_speed_against_commissioning_at_rest_is_ok(reports: dict[str, dict]) 
         assert abs(mode["shift_percent"]) < 0.1
 
 
-def test_at_rest_report_has_no_pair(reports: dict[str, dict]) -> None:
+def test_at_rest_report_has_no_pair(reports: dict[str, dict[str, Any]]) -> None:
     """The zero speed was read (the twist topic counted, the mean speed a condition of each
     mode) and gives the fit at rest: no pair, no whirl fit."""
     speed = reports["rest"]["input"]["conditions"]["speed"]

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from helpers import RUN_NS, deliver_probe, spin_until
+from rclpy.context import Context
 
 from wheelset_monitor.config.params import WheelsetParams
 from wheelset_monitor.model.modal import AssumedModesModel
@@ -57,7 +58,7 @@ def _levels(state: Path) -> dict[str, int]:
         return {}
 
 
-def test_kill_9_then_resume_keeps_the_error(ros_context, tmp_path: Path) -> None:
+def test_kill_9_then_resume_keeps_the_error(ros_context: Context, tmp_path: Path) -> None:
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node

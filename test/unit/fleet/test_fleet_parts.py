@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -45,7 +47,7 @@ def test_commissioning_weighted_mean_and_birge_ratio() -> None:
 
 
 def test_commissioning_skips_runs_without_estimate() -> None:
-    reps = [
+    reps: list[Mapping[str, Any]] = [
         _report(90.0, 0.02, 191.0, 0.01),
         {"modes": [{"name": "mode_1", "frequency_hz": None, "sigma_hz": None}]},
     ]
