@@ -39,7 +39,10 @@ E = TypeVar("E", bound=ModeEstimate)
 class ModePipeline(Protocol):
     """What the FRF pipeline (:class:`monitor.pipeline.FrfMonitorPipeline`) and the output-only
     one (:class:`monitor.oma.OutputOnlyPipeline`) both offer: the latest estimates and
-    verdicts, the rows taken and rejected, the statuses, input counters and report rows."""
+    verdicts, the rows taken and rejected, the fits made, the statuses, input counters and
+    report rows."""
+
+    fits: int
 
     @property
     def estimates(self) -> Sequence[ModeEstimate]: ...
