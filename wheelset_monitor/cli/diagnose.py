@@ -52,7 +52,8 @@ def _conditions(report: Mapping[str, Any]) -> tuple[float | None, float | None]:
 
 
 def _baselines(path: str, report: Mapping[str, Any]) -> dict[str, tuple[float, float]]:
-    from ..monitor.baseline import CompensatedBaseline, load_baseline
+    from ..monitor.baseline import CompensatedBaseline
+    from ..monitor.report import load_baseline
 
     loaded = load_baseline(path)
     if isinstance(loaded, CompensatedBaseline):

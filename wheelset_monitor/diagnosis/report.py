@@ -116,13 +116,14 @@ def attach_diagnosis(
     report: dict[str, Any],
     wheelset: WheelsetParams,
     out_dir: Path | None = None,
-    detector: Any = None,
+    pipeline: Any = None,
 ) -> Diagnosis | None:
     """The replay's hook: with a measured baseline, ``report["diagnosis"]`` and (``out_dir``
-    given) ``out_dir/diagnosis.png``. ``detector``: the monitor's
-    :class:`~wheelset_monitor.monitor.detector.ShiftDetector`, whose baselines give the
-    baselines' sigmas (the report's modes carry their frequencies only) and whose thresholds
-    the WARN rule. Returns the diagnosis, None without a baseline."""
+    given) ``out_dir/diagnosis.png``. ``pipeline``: the monitor's reporting pipeline (FRF or
+    output-only), whose detector's baselines give the baselines' sigmas (the report's modes
+    carry their frequencies only) and whose thresholds the WARN rule. Returns the diagnosis,
+    None without a baseline."""
+    detector = getattr(pipeline, "detector", None)
     if not has_baseline(report):
         return None
     given, config = None, None
@@ -157,7 +158,7 @@ def monitor_diagnosis(monitor: Any, wheelset: WheelsetParams) -> Diagnosis | Non
         m.get("status") not in ("OK", "WARN", "ERROR") for m in modes if m.get("name") in MODES
     ):
         return None
-    return attach_diagnosis(report, wheelset, None, monitor.active.detector)
+    return attach_diagnosis(report, wheelset, None, monitor.active)
 
 
 def status_values(diag: Diagnosis) -> dict[str, str]:

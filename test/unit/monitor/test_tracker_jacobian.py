@@ -13,16 +13,17 @@ import math
 import numpy as np
 import pytest
 from scipy.optimize import approx_fprime
+from tracker_reference import dense_residual
 
 from wheelset_monitor.config.params import WheelsetParams
 from wheelset_monitor.model.modal import AssumedModesModel
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
+from wheelset_monitor.monitor.fitkit import coarse_peak
 from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimate, FrfEstimator
 from wheelset_monitor.monitor.tracker import (
     ModePrior,
     TrackerConfig,
-    _coarse_peak,
-    _fit_band,
+    fit_band,
     leakage_kernel,
     window_correlation_factor,
 )
@@ -62,14 +63,14 @@ def test_fast_fit_equals_the_finite_difference_fit(
     est = estimates[case]
     prior = ModePrior(f"mode_{mode + 1}", float(FN[mode]), ZETA)
     cfg = TrackerConfig()
-    peak = _coarse_peak(est, prior.frequency_hz, cfg)
+    peak = coarse_peak(est, prior.frequency_hz, cfg)
     assert peak is not None
     kernel = KERNEL if use_kernel else None
     # The first fit from the coarse peak and the refined one from a centre off the peak.
     for centre in (peak, peak * (1 + 0.5 * ZETA)):
         args = (est, prior.name, centre, ZETA, cfg, WF, False, kernel)
-        new = _fit_band(*args)
-        old = _fit_band(*args, reference=True)
+        new = fit_band(*args)
+        old = fit_band(*args, dense=dense_residual)
         assert new.ok, new.message
         assert old.ok, old.message
         assert new.source == old.source
@@ -92,7 +93,7 @@ def test_the_analytic_jacobian_is_the_derivative_of_the_residual(
 ) -> None:
     """The fast residual equals the dense one, and its Jacobian a central difference of it,
     at points away from the optimum (where the exact and Kaufman's forms differ most)."""
-    import wheelset_monitor.monitor.tracker as tr
+    import wheelset_monitor.monitor.fitkit as tr
 
     captured: dict[str, object] = {}
     real_ls, real_lm = tr.least_squares, tr.leastsq
@@ -112,8 +113,8 @@ def test_the_analytic_jacobian_is_the_derivative_of_the_residual(
     args = (est, "mode_1", float(FN[0]), ZETA, TrackerConfig(), WF, False, KERNEL)
     tr.least_squares, tr.leastsq = spy, spy_lm
     try:
-        _fit_band(*args)
-        _fit_band(*args, reference=True)
+        fit_band(*args)
+        fit_band(*args, dense=dense_residual)
     finally:
         tr.least_squares, tr.leastsq = real_ls, real_lm
     fun, jac, ref = captured["fun"], captured["jac"], captured["ref"]
