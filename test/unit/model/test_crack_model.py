@@ -72,7 +72,7 @@ def test_zero_length_spring_equals_a_short_span_of_reduced_ei() -> None:
         s_h = hinge.natural_frequencies_hz[:2] / f0 - 1
         s_s = span.natural_frequencies_hz[:2] / f0 - 1
         worst = max(worst, float(np.max(np.abs(s_h - s_s) / np.abs(s_h))))
-    assert worst < 2e-3  # the span's own length: ~ delta / wavelength
+    assert worst < 1e-4  # measured 1.7e-6: the span's own length, ~ (delta / wavelength)^2
 
 
 def _uniform_cracked_beam_hz(xc: float, c: float, support: str, count: int) -> list[float]:
