@@ -66,7 +66,10 @@ def render() -> str:
     """The page (Markdown)."""
     parts = [_INTRO]
     for title, schema in _SECTIONS:
-        parts.append(f"## {title}\n\n{markdown_table(schema)}")
+        # Each row as the node's schema holds it: with the orders of the node's relations.
+        node = MONITOR_SCHEMA if schema is not DEFLECTION_PARAMETERS else DEFLECTION_SCHEMA
+        rows = [node[p.name] for p in schema]
+        parts.append(f"## {title}\n\n{markdown_table(rows)}")
     orders = [
         f"- `{r.lower}` {'<' if r.strict else '<='} `{r.upper}`"
         for schema in (DEFLECTION_SCHEMA, MONITOR_SCHEMA)

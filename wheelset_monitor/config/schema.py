@@ -21,7 +21,7 @@ from __future__ import annotations
 import difflib
 import math
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from ..errors import ParameterError
@@ -208,7 +208,9 @@ class Param:
     ``hi_open``; ``why_lo`` / ``why_hi``: why a physical limit), ``integer`` (``lo``..``hi``),
     ``text`` (``choices``; ``lo`` > 0: not empty) or ``numbers`` (a list, ``count`` long if
     given, each >= ``lo``).
-    ``read_only``: fixed at startup (a ROS read-only parameter)."""
+    ``read_only``: fixed at startup (a ROS read-only parameter). ``orders``: the
+    :class:`Relation` this row takes part in, in words (``> monitor.hysteresis_sigma``), set by
+    the :class:`Schema` that holds the relation, so the row says what its checks refuse."""
 
     name: str
     default: Any
@@ -224,6 +226,7 @@ class Param:
     choices: tuple[str, ...] = ()
     count: int | None = None
     read_only: bool = False
+    orders: tuple[str, ...] = ()
 
     def check(self, value: Any) -> Any:
         """The validated value (float, int, str or tuple of floats); raises ParameterError."""
@@ -251,7 +254,12 @@ class Param:
 
     @property
     def range_text(self) -> str:
-        """The accepted values in words: ``(0, 10]``, ``'hann'``, ``1..200``, ``2 numbers``."""
+        """The accepted values in words: ``(0, 10]``, ``'hann'``, ``1..200``, ``2 numbers``,
+        then the orders with other parameters (``>= 0, > monitor.hysteresis_sigma``)."""
+        return ", ".join((self._own_range_text, *self.orders))
+
+    @property
+    def _own_range_text(self) -> str:
         if self.kind == "number":
             return interval_text(self.lo, self.hi, self.lo_open, self.hi_open)
         if self.kind == "integer":
@@ -345,6 +353,10 @@ class Schema:
             if r.lower not in self._params or r.upper not in self._params:
                 raise AssertionError(f"relation {r}: a parameter outside the schema")
             self.relations += (r,)
+            lo, hi = self._params[r.lower], self._params[r.upper]
+            op_lo, op_hi = ("<", ">") if r.strict else ("<=", ">=")
+            self._params[r.lower] = replace(lo, orders=(*lo.orders, f"{op_lo} {r.upper}"))
+            self._params[r.upper] = replace(hi, orders=(*hi.orders, f"{op_hi} {r.lower}"))
 
     def __iter__(self) -> Iterator[Param]:
         return iter(self._params.values())

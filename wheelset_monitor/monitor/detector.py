@@ -17,6 +17,7 @@ from typing import Literal
 
 from .. import status as _status
 from ..errors import ParameterError
+from .tables import DETECTOR_RELATIONS, FRF_PARAMETERS
 from .welch import finite_param as _num
 
 __all__ = [
@@ -115,25 +116,15 @@ class DetectorConfig:
     min_averaging_s: float = 30.0
 
     def __post_init__(self) -> None:
+        # The rows monitor.<field> and their orders: built directly in Python, a value out of
+        # range gets the same one error as from YAML, -p or set_parameters.
+        values: dict[str, float] = {}
         for f in (fl.name for fl in fields(self)):
-            v = _num(f"monitor.{f}", getattr(self, f))
-            if v < 0.0:
-                raise ParameterError(f"parameter monitor.{f}: must be >= 0, got {v}")
-            object.__setattr__(self, f, v)
-        if not 0.0 < self.warn_sigma <= self.error_sigma:
-            raise ParameterError(
-                f"parameter monitor.error_sigma: must be >= monitor.warn_sigma "
-                f"({self.warn_sigma}) and > 0, got {self.error_sigma}"
-            )
-        if not self.min_coherence <= 1.0:
-            raise ParameterError(
-                f"parameter monitor.min_coherence: must be in [0, 1], got {self.min_coherence}"
-            )
-        if not self.hysteresis_sigma < self.warn_sigma:
-            raise ParameterError(
-                f"parameter monitor.hysteresis_sigma: must be < monitor.warn_sigma, got "
-                f"{self.hysteresis_sigma}"
-            )
+            name = "monitor." + f
+            values[name] = float(FRF_PARAMETERS[name].check(getattr(self, f)))
+            object.__setattr__(self, f, values[name])
+        for r in DETECTOR_RELATIONS:
+            r.check(values, FRF_PARAMETERS)
 
 
 @dataclass(frozen=True)

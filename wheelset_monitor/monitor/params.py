@@ -113,10 +113,9 @@ PARAMETERS = Schema(
     )
 )
 
-#: The orders between the FRF monitor's parameters (each row's own range is in its row).
+#: The orders between the FRF monitor's parameters (each row's own range is in its row; the
+#: detector's thresholds are ordered in their own table, ``monitor.tables.DETECTOR_RELATIONS``).
 RELATIONS = (
-    Relation("monitor.hysteresis_sigma", "monitor.warn_sigma"),
-    Relation("monitor.warn_sigma", "monitor.error_sigma", strict=False),
     Relation("frf.segment_s", "frf.memory_s", strict=False),
     Relation("frf.fmin_hz", "frf.fmax_hz"),
 )

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..config.schema import Param, Schema
+from ..config.schema import Param, Relation, Schema
 
-__all__ = ["FRF_PARAMETERS", "OUTPUT_ONLY_PARAMETERS"]
+__all__ = ["DETECTOR_RELATIONS", "FRF_PARAMETERS", "OUTPUT_ONLY_PARAMETERS"]
 
 _N = "numbers"
 
@@ -18,6 +18,12 @@ _N = "numbers"
 def _p(name: str, default: Any, unit: str, text: str, **rng: Any) -> Param:
     return Param(name, default, unit, text, **rng)
 
+
+#: The orders between the detector's thresholds (``DetectorConfig`` checks them too).
+DETECTOR_RELATIONS = (
+    Relation("monitor.hysteresis_sigma", "monitor.warn_sigma"),
+    Relation("monitor.warn_sigma", "monitor.error_sigma", strict=False),
+)
 
 #: The pipeline's parameters (ROS parameter names and YAML keys are the same; the FRF monitor
 #: node declares these and its own, :mod:`wheelset_monitor.monitor.params`).
@@ -232,7 +238,8 @@ FRF_PARAMETERS = Schema(
             "no verdict before this much averaged data",
             lo=0.0,
         ),
-    )
+    ),
+    relations=DETECTOR_RELATIONS,
 )
 
 

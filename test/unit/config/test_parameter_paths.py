@@ -17,6 +17,7 @@ from wheelset_monitor.deflection import DeflectionOptions, IntegratorOptions
 from wheelset_monitor.deflection.params import SCHEMA as DEFLECTION_SCHEMA
 from wheelset_monitor.deflection.params import deflection_settings
 from wheelset_monitor.errors import ParameterError
+from wheelset_monitor.monitor.detector import DetectorConfig
 from wheelset_monitor.monitor.params import SCHEMA as MONITOR_SCHEMA
 from wheelset_monitor.monitor.params import monitor_settings
 from wheelset_monitor.signals.guard import SignalLimits
@@ -88,6 +89,27 @@ def test_a_python_constructor_names_the_parameter_and_its_range() -> None:
     with pytest.raises(ParameterError) as err:
         DeflectionOptions(pair_horizon_s=1e-5)
     _only(err, "pair_horizon_s", "must be > pair_tolerance_s (0.0001), got 1e-05")
+
+
+@pytest.mark.parametrize(("name", "value", "says"), [c for c in MONITOR_CASES if "sigma" in c[0]])
+def test_the_detector_config_built_in_python_names_the_parameter_given(
+    name: str, value: float, says: str
+) -> None:
+    """DetectorConfig(warn_sigma=0.0) names monitor.warn_sigma (it named error_sigma)."""
+    with pytest.raises(ParameterError) as err:
+        DetectorConfig(**{name.removeprefix("monitor."): value})
+    _only(err, name, says)
+
+
+def test_a_row_says_the_orders_its_message_names() -> None:
+    """The warn_sigma row (docs/parameters.md, the ROS description) says what its error says."""
+    row = MONITOR_SCHEMA["monitor.warn_sigma"]
+    assert row.range_text == ">= 0, > monitor.hysteresis_sigma, <= monitor.error_sigma"
+    assert row.range_text in row.help
+    for name, _value, says in MONITOR_CASES:
+        order = says.split(" (")[0].removeprefix("must be ")
+        if "must be in" not in says:
+            assert order in MONITOR_SCHEMA[name].range_text.split(", "), name
 
 
 @pytest.mark.parametrize("how", ["file", "set"])
