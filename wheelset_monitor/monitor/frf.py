@@ -316,12 +316,15 @@ class FrfEstimate:
 class FrfAverages:
     """What a state file keeps of an :class:`FrfEstimator` (:meth:`FrfEstimator.snapshot`): the
     summed spectral matrices ``g`` (nf, 4, 4), their summed weight ``wsum``, the ``segments``
-    averaged and the end time ``t_end`` [s] of the newest one."""
+    averaged, the end time ``t_end`` [s] of the newest one and the summed squared weight
+    ``w2sum`` (the count of independent averages is wsum^2 / w2sum; None: not known, a state
+    file of an older version, and :meth:`FrfEstimator.restore` derives it from ``segments``)."""
 
     g: NDArray[np.complex128]
     wsum: float
     segments: int
     t_end: float
+    w2sum: float | None = None
 
 
 class FrfEstimator:
@@ -357,14 +360,28 @@ class FrfEstimator:
 
     def snapshot(self) -> FrfAverages:
         """The averages (not copies: save them before the next push)."""
-        return FrfAverages(self._g, float(self._wsum), int(self.segments), float(self._t_end))
+        return FrfAverages(
+            self._g, float(self._wsum), int(self.segments), float(self._t_end), self._w2sum
+        )
 
     def restore(self, averages: FrfAverages) -> None:
-        """Take ``averages`` (of an estimator with these settings) as the current ones."""
+        """Take ``averages`` (of an estimator with these settings) as the current ones; without
+        ``w2sum`` it is :meth:`w2sum_of` their ``segments``."""
         self._g = averages.g.astype(complex)
         self._wsum = float(averages.wsum)
         self.segments = int(averages.segments)
         self._t_end = float(averages.t_end)
+        w2 = averages.w2sum
+        self._w2sum = self.w2sum_of(self.segments) if w2 is None else float(w2)
+
+    def w2sum_of(self, segments: int) -> float:
+        """The summed squared weight after ``segments`` segments averaged from the start: n
+        (linear), (1 - lam)^2 (1 - lam^2n) / (1 - lam^2) (exponential). Exact for every average
+        this estimator makes (a segment left out is not counted in ``segments``)."""
+        lam = self._lam
+        if lam == 1.0:
+            return float(segments)
+        return (1.0 - lam) ** 2 * (1.0 - lam ** (2 * segments)) / (1.0 - lam * lam)
 
     def discard_partial(self) -> int:
         """Drop the buffered partial segment (at a gap in the stream); returns samples dropped."""

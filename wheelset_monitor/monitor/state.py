@@ -1,9 +1,10 @@
 """The FRF monitor's state file: averages, last estimates and raised levels survive a restart.
 
-:func:`save_state` writes the FRF pipeline's averaged spectral matrix (with its weight and
-segment count), the last estimates and verdicts, the detector's levels (so a raised ERROR and
-its hysteresis go on) and the data-time counters into one ``.npz`` file (numpy, no pickle),
-through a temporary name and :func:`os.replace` (a kill -9 while writing leaves the previous
+:func:`save_state` writes the FRF pipeline's averaged spectral matrix (with its weight, its
+sum of squared weights and segment count), the last estimates and verdicts, the detector's
+levels (so a raised ERROR and its hysteresis go on) and the data-time counters into one
+``.npz`` file (numpy, no pickle; its format: docs/robustness.md#state-file), through a temporary
+name and :func:`os.replace` (a kill -9 while writing leaves the previous
 file). :func:`restore_state` loads it into a freshly built monitor when it was written for the
 same wheelset (``wheelset.id``) and the same pipeline parameters (a fingerprint of them);
 otherwise it says why it does not resume and the monitor starts afresh. Not kept: a partly
@@ -103,6 +104,7 @@ def save_state(
         "wheelset_id": wheelset_id,
         "fingerprint": fingerprint(values),
         "wsum": float(avg.wsum),
+        "w2sum": None if avg.w2sum is None else float(avg.w2sum),
         "segments": int(avg.segments),
         "t_end": float(avg.t_end),
         "samples": int(snap.samples),
@@ -164,9 +166,15 @@ def restore_state(
         estimates = [_estimate(dict(d)) for d in meta["estimates"]]
         verdicts = [ModeVerdict(**v) for v in meta["verdicts"]]
         levels = {str(k): int(v) for k, v in meta["levels"].items()}
+        w2 = meta.get("w2sum")  # absent in files of before 2026-12-24: derived from segments
+        w2sum = None if w2 is None else float(w2)
+        if w2sum is not None and not (math.isfinite(w2sum) and w2sum >= 0.0):
+            raise ValueError(f"w2sum {w2sum}")
     except (KeyError, TypeError, ValueError) as err:
         return False, f"state file {path}: malformed ({err}), not resumed"
-    averages = FrfAverages(g, float(meta["wsum"]), int(meta["segments"]), float(meta["t_end"]))
+    averages = FrfAverages(
+        g, float(meta["wsum"]), int(meta["segments"]), float(meta["t_end"]), w2sum
+    )
     pipe.restore(
         PipelineState(
             averages, int(meta["samples"]), int(meta["fits"]), float(meta["last_t"]),
@@ -177,9 +185,10 @@ def restore_state(
     )  # fmt: skip
     monitor.forces_seen = bool(meta.get("forces_seen", False)) or monitor.forces_seen
     raised = ", ".join(f"{k} {LEVEL_NAMES[v]}" for k, v in levels.items())
+    older = "" if w2sum is not None else " (an older file: sum of squared weights from segments)"
     return True, (
         f"state file {path}: resumed {averages.segments} segments up to t = "
-        f"{averages.t_end:.3f} s" + (f", levels {raised}" if raised else "")
+        f"{averages.t_end:.3f} s" + (f", levels {raised}" if raised else "") + older
     )
 
 
