@@ -107,10 +107,10 @@ def _check_with_mcap_library(
             z = msg.wrench.force.z if "contact_force" in topic else msg.linear_acceleration.z
             rows.setdefault(topic, []).append(np.array([[stamp, z]]))
     if fmt == "batch":
-        f = np.concatenate(rows["/axle_1/contact_force/batch"])
+        fb = np.concatenate(rows["/axle_1/contact_force/batch"])
         g = np.concatenate(rows["/axle_1/acceleration/batch"])
-        np.testing.assert_allclose(f[:, 0], t, atol=1e-12)
-        np.testing.assert_array_equal(f[:, 1:], q)
+        np.testing.assert_allclose(fb[:, 0], t, atol=1e-12)
+        np.testing.assert_array_equal(fb[:, 1:], q)
         np.testing.assert_array_equal(g[:, 1:], a)
     else:
         fl = np.concatenate(rows["/axle_1/contact_force/left"])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -12,7 +13,9 @@ from rosbags.highlevel import AnyReader
 from wheelset_monitor import cli
 
 
-def test_speed_writes_twist_and_the_whirls(tmp_path: Path, capsys) -> None:
+def test_speed_writes_twist_and_the_whirls(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     bag = tmp_path / "s80"
     argv = ["synth", "-o", str(bag), "--speed", "22.5", "--duration", "3", "--namespace", "ax"]
     assert cli.main(argv) == 0
@@ -21,7 +24,9 @@ def test_speed_writes_twist_and_the_whirls(tmp_path: Path, capsys) -> None:
         con = [c for c in reader.connections if c.topic == "/ax/vehicle/twist"]
         assert len(con) == 1
         assert con[0].msgtype == "geometry_msgs/msg/TwistStamped"
-        msgs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(con)]
+        msgs: list[Any] = [
+            reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(con)
+        ]
     doc = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     custom = json.loads(doc["custom_data"]["wheelset_monitor.synth"])
     assert len(msgs) == 30  # 10 Hz over 3 s
@@ -41,7 +46,7 @@ def test_no_speed_no_twist(tmp_path: Path) -> None:
         assert not [c for c in reader.connections if c.topic.endswith("vehicle/twist")]
 
 
-def test_bad_speed_exits_1(tmp_path: Path, capsys) -> None:
+def test_bad_speed_exits_1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["synth", "-o", str(tmp_path / "x"), "--speed", "-1"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1

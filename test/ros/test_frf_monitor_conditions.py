@@ -7,14 +7,17 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 from helpers import FrfNodeHarness
 from helpers import status_values as kv
+from rclpy.context import Context
 
 from wheelset_monitor.config.params import ModelParams, WheelsetParams, with_changes
 from wheelset_monitor.model import build_model
+from wheelset_monitor.model.modal import WheelsetModel
 from wheelset_monitor.model.simulate import SimulationSpec, simulate, youngs_modulus_at
 from wheelset_monitor.monitor.baseline import CommissioningReport, fit_baseline
 
@@ -22,7 +25,7 @@ WS, MP = WheelsetParams(), ModelParams()
 OK = b"\x00"
 
 
-def model_at(temp_c: float):
+def model_at(temp_c: float) -> WheelsetModel:
     return build_model(
         with_changes(WS, youngs_modulus=youngs_modulus_at(WS.youngs_modulus, temp_c)), MP
     )
@@ -40,7 +43,9 @@ def baseline_file(tmp_path: Path) -> Path:
     return path
 
 
-def test_temperature_compensated_verdicts_on_diagnostics(ros_context, tmp_path: Path) -> None:
+def test_temperature_compensated_verdicts_on_diagnostics(
+    ros_context: Context, tmp_path: Path
+) -> None:
     over = {
         "frf.memory_s": 20.0,
         "monitor.min_averaging_s": 16.0,
@@ -59,7 +64,7 @@ def test_temperature_compensated_verdicts_on_diagnostics(ros_context, tmp_path: 
         h.publish_run(run)
         start = len(h.diag)
 
-        def fresh(suffix: str):  # type: ignore[no-untyped-def]
+        def fresh(suffix: str) -> Any:
             return h.status(suffix, start)
 
         h.spin(

@@ -13,7 +13,7 @@ import signal
 import subprocess
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -105,7 +105,7 @@ def test_live_nodes_and_replay_agree(domain_context: Any, tmp_path: Path) -> Non
     node.create_subscription(
         Float64MultiArray,
         f"{NS}/deflection/batch",
-        lambda m: rows.append(np.asarray(m.data).reshape(-1, 19)),
+        lambda m: rows.append(np.asarray(cast(Any, m).data).reshape(-1, 19)),
         signal_qos(),
     )
     ex = SingleThreadedExecutor(context=domain_context)
@@ -177,8 +177,8 @@ def test_live_nodes_and_replay_agree(domain_context: Any, tmp_path: Path) -> Non
         play_err = play.communicate(timeout=30)[1]
         assert play.returncode == 0, play_err
         got = sum(r.shape[0] for r in rows)
-        live_rows = [_values(st).get("pipeline.rows") for a in diags for st in a.status]
-        assert done, (got, published, [x for x in live_rows if x][-3:], play_err)
+        seen = [_values(st).get("pipeline.rows") for a in diags for st in a.status]
+        assert done, (got, published, [x for x in seen if x][-3:], play_err)
     finally:
         if play is not None and play.poll() is None:
             play.kill()

@@ -7,7 +7,7 @@ import os
 import subprocess
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -45,7 +45,10 @@ def _play(ctx: Any, bag: Path, *args: str, clock: bool = True) -> dict[str, Any]
         Float64MultiArray, FORCE, lambda m: got.append((time.monotonic(), m)), signal_qos()
     )
     node.create_subscription(
-        Clock, "/clock", lambda c: ticks.append(c.clock.sec * 10**9 + c.clock.nanosec), 1000
+        Clock,
+        "/clock",
+        lambda c: ticks.append(cast(Any, c).clock.sec * 10**9 + cast(Any, c).clock.nanosec),
+        1000,
     )
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
@@ -155,7 +158,10 @@ def test_per_sample_mcap_is_played(ros_context: Any, tmp_path: Path) -> None:
     node = Node("mcap_listener", context=ros_context)
     got: list[float] = []
     node.create_subscription(
-        WrenchStamped, "/contact_force/right", lambda m: got.append(m.wrench.force.z), signal_qos()
+        WrenchStamped,
+        "/contact_force/right",
+        lambda m: got.append(cast(Any, m).wrench.force.z),
+        signal_qos(),
     )
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(node)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pytest
@@ -37,7 +38,9 @@ def truth(f20: float, t: float) -> float:
     return f20 * math.sqrt(youngs_modulus_at(1.0, t))
 
 
-def reports(temps: list[float], rng: np.random.Generator, ws: str = "axle-1") -> list:
+def reports(
+    temps: list[float], rng: np.random.Generator, ws: str = "axle-1"
+) -> list[CommissioningReport]:
     out = []
     for i, t in enumerate(temps):
         modes = {
@@ -54,7 +57,7 @@ def write_report(path: Path, temp: float | None, f: tuple[float, float], **extra
         m: dict[str, object] = {"name": n, "frequency_hz": fi, "sigma_hz": s, "status": "OK"}
         if temp is not None:
             m["temperature_c"] = temp
-        modes.append(m | dict(extra.get("mode", {})))  # type: ignore[arg-type]
+        modes.append(m | dict(cast(dict[str, object], extra.get("mode", {}))))
     doc = {"status": "OK", "wheelset": {"id": extra.get("id", "axle-1")}, "modes": modes}
     path.write_text(json.dumps(doc))
     return path
@@ -248,7 +251,9 @@ def test_ratio_unchanged_by_uniform_e_changed_by_local_loss() -> None:
     assert oc.ratio_verdict.level == 0
     oc.after_verdicts(_estimates(*local))
     assert oc.ratio_verdict.level == 2, oc.ratio_verdict
-    assert oc.ratio_report()["status"] == "ERROR"
+    report = oc.ratio_report()
+    assert report is not None
+    assert report["status"] == "ERROR"
 
 
 def test_speed_term_only_where_the_reports_support_it() -> None:

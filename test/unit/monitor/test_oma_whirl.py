@@ -10,6 +10,7 @@ Monte Carlo (many seeds per speed, sigma against scatter) is bench/bench_whirl_s
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 import pytest
@@ -33,7 +34,7 @@ def _exact_spectrum(speed_mps: float, n_d: float) -> OutputSpectrum:
     """The output spectral matrix of the simulation's default forces (equal flat densities,
     correlation 0.5) through the turning wheelset, plus white noise 20 dB below the mean
     response; ``n_d`` averages on every line (the weights of a run of that length)."""
-    f = np.arange(4, 2001) * 0.25
+    f = np.arange(4, 2001, dtype=np.float64) * 0.25
     h = ROTOR.frf_matrix(f, [WS.left_wheel_x, WS.right_wheel_x], speed_mps, "accelerance")
     s_qq = np.array([[1.0, 0.5], [0.5, 1.0]])
     g = np.einsum("fij,jk,flk->fil", h, s_qq, h.conj())
@@ -75,8 +76,8 @@ def test_residue_ratio_freed_when_the_data_ask() -> None:
     assert -0.2 < err < -0.1
     assert abs(err) < 0.6 * short[1].sigma_hz
     assert abs(long[1].frequency_hz - FN[1]) < 0.05 < long[1].sigma_hz
-    assert not short[1].resolved
-    assert not long[1].resolved
+    assert not cast(OutputWhirlEstimate, short[1]).resolved
+    assert not cast(OutputWhirlEstimate, long[1]).resolved
 
 
 def test_no_speed_is_the_method_unchanged() -> None:
