@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
+from rclpy.context import Context
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
@@ -15,7 +16,7 @@ NAMES = ["left_wheel", "right_wheel", "gear"]
 
 
 @pytest.mark.parametrize("frame_id", ["", "a", "abc", "abcd", "wheel_left", "x" * 13])
-def test_wrench_fields_are_rclpys_for_any_frame_id(frame_id):
+def test_wrench_fields_are_rclpys_for_any_frame_id(frame_id: str) -> None:
     rng = np.random.default_rng(len(frame_id))
     for _ in range(20):
         msg = WrenchStamped()
@@ -28,7 +29,7 @@ def test_wrench_fields_are_rclpys_for_any_frame_id(frame_id):
         assert got == (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.wrench.force.z)
 
 
-def test_joint_state_rows_equal_messages_built_field_by_field():
+def test_joint_state_rows_equal_messages_built_field_by_field() -> None:
     rows = JointStateRows(NAMES)
     rng = np.random.default_rng(7)
     values = rng.standard_normal((50, 9)) * np.logspace(-9, 6, 9)
@@ -52,8 +53,8 @@ def test_joint_state_rows_equal_messages_built_field_by_field():
 
 
 def test_input_thread_processes_arrivals_without_an_executor_and_stops_with_the_node(
-    ros_context,
-):
+    ros_context: Context,
+) -> None:
     """The node is in no executor: its input thread alone takes, integrates and publishes;
     destroying the node ends the thread."""
     from helpers import deliver_probe
@@ -75,6 +76,7 @@ def test_input_thread_processes_arrivals_without_an_executor_and_stops_with_the_
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(peer)
     thread = node._samples._thread
+    assert thread is not None
     assert thread.is_alive()
 
     def send(k: int) -> None:  # 20 pairs on a 2 kHz grid per probe
@@ -93,7 +95,7 @@ def test_input_thread_processes_arrivals_without_an_executor_and_stops_with_the_
     peer.destroy_node()
 
 
-def test_the_per_sample_subscriptions_are_the_nodes_own():
+def test_the_per_sample_subscriptions_are_the_nodes_own() -> None:
     """The per-sample subscriptions belong to the node (no helper node in the graph): a renamed
     node is one node of that name, and a remapping rule addressed to it moves its input."""
     import rclpy

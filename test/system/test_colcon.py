@@ -9,9 +9,13 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 from helpers import missing_fixture
+
+if TYPE_CHECKING:
+    from rclpy.context import Context
 
 ROOT = Path(__file__).resolve().parents[2]
 REPO_SRC = ROOT / "wheelset_monitor"
@@ -20,7 +24,7 @@ EXECUTABLES = ["wheelset-monitor", "deflection_node", "frf_monitor_node"]
 
 
 @pytest.fixture(scope="module")
-def colcon_install(tmp_path_factory) -> Path:
+def colcon_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
     for module, dist in (("colcon_core", "colcon-core"), ("colcon_ros", "colcon-ros")):
         if importlib.util.find_spec(module) is None:
             missing_fixture(f"{dist} is not installed")
@@ -49,7 +53,7 @@ def colcon_install(tmp_path_factory) -> Path:
     return ws / "install" / "wheelset_monitor"
 
 
-def test_executables_installed(colcon_install):
+def test_executables_installed(colcon_install: Path) -> None:
     libdir = colcon_install / "lib" / "wheelset_monitor"
     for name in EXECUTABLES:
         exe = libdir / name
@@ -57,7 +61,7 @@ def test_executables_installed(colcon_install):
         assert os.access(exe, os.X_OK)
 
 
-def test_config_and_package_index_installed(colcon_install):
+def test_config_and_package_index_installed(colcon_install: Path) -> None:
     share = colcon_install / "share" / "wheelset_monitor"
     config = share / "config" / "wheelset_060ea.yaml"
     assert config.is_file()
@@ -69,7 +73,7 @@ def test_config_and_package_index_installed(colcon_install):
     assert (index / "wheelset_monitor").is_file()
 
 
-def test_installed_cli_runs_from_the_install_space(colcon_install):
+def test_installed_cli_runs_from_the_install_space(colcon_install: Path) -> None:
     # The installed script, with the install space first on the path (as `source setup.bash`
     # would do), imports the installed package and finds the installed config via ament_index.
     site = next((colcon_install / "lib").glob("python3*/site-packages"))
@@ -109,7 +113,9 @@ def test_installed_cli_runs_from_the_install_space(colcon_install):
     ("exe", "topic"),
     [("deflection_node", "deflection/batch"), ("frf_monitor_node", "frf/estimate")],
 )
-def test_installed_node_executables_start(colcon_install, ros_context, exe, topic):
+def test_installed_node_executables_start(
+    colcon_install: Path, ros_context: Context, exe: str, topic: str
+) -> None:
     # The installed node, from the install space, joins the graph in this run's namespace and
     # stops cleanly on SIGINT.
     import signal

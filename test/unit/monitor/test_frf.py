@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from scipy.signal import csd
@@ -9,25 +11,33 @@ from scipy.signal import csd
 from wheelset_monitor.config.params import WheelsetParams
 from wheelset_monitor.errors import InputError, ParameterError
 from wheelset_monitor.model.modal import AssumedModesModel
-from wheelset_monitor.model.simulate import SimulationSpec, simulate
-from wheelset_monitor.monitor.frf import LINE_FIELDS, FrfConfig, FrfEstimator, kind_factor
+from wheelset_monitor.model.simulate import SimulatedRun, SimulationSpec, simulate
+from wheelset_monitor.monitor.frf import (
+    LINE_FIELDS,
+    FrfConfig,
+    FrfEstimate,
+    FrfEstimator,
+    kind_factor,
+)
 
 MODEL = AssumedModesModel(WheelsetParams())
 WHEELS = [MODEL.wheelset.left_wheel_x, MODEL.wheelset.right_wheel_x]
 
 
 @pytest.fixture(scope="module")
-def run60():
+def run60() -> SimulatedRun:
     return simulate(MODEL, SimulationSpec(duration_s=60.0, snr_db=20.0, seed=21), kinematics=False)
 
 
-def _linear(run, **kw):
+def _linear(run: SimulatedRun, **kw: Any) -> FrfEstimate:
     est = FrfEstimator(FrfConfig(run.sample_rate_hz, averaging="linear", **kw))
     est.push(run.t, run.forces, run.accelerations)
-    return est.estimate()
+    e = est.estimate()
+    assert e is not None
+    return e
 
 
-def test_cross_spectra_equal_scipy_csd(run60):
+def test_cross_spectra_equal_scipy_csd(run60: SimulatedRun) -> None:
     """Same segments, window, detrend and scaling as scipy.signal.csd: the same H1 and H2."""
     e = _linear(run60)
     nper = 8000
@@ -53,7 +63,7 @@ def test_cross_spectra_equal_scipy_csd(run60):
     np.testing.assert_allclose(e.coherence[:, 0, 0], coh11, rtol=1e-9)
 
 
-def test_h1_matches_model_and_error_variance_is_calibrated(run60):
+def test_h1_matches_model_and_error_variance_is_calibrated(run60: SimulatedRun) -> None:
     e = _linear(run60)
     band = (e.freqs_hz > 20.0) & (e.freqs_hz < 350.0)
     ref = MODEL.frf_matrix(e.freqs_hz[band], WHEELS, "accelerance")
@@ -76,7 +86,7 @@ def e_overlap_factor() -> float:
     return 1.0 + 2.0 * (1.0 / 6.0) ** 2
 
 
-def test_h2_near_h1_without_input_noise(run60):
+def test_h2_near_h1_without_input_noise(run60: SimulatedRun) -> None:
     e = _linear(run60)
     i = np.argmin(np.abs(e.freqs_hz - 89.5))
     # Output noise: H2 >= H1 in magnitude at resonance by about 1/coherence.
@@ -84,7 +94,7 @@ def test_h2_near_h1_without_input_noise(run60):
     assert abs(e.h2[i, 0, 0]) < abs(e.h1[i, 0, 0]) * 1.2
 
 
-def test_chunking_does_not_change_the_estimate():
+def test_chunking_does_not_change_the_estimate() -> None:
     run = simulate(MODEL, SimulationSpec(duration_s=12.0, seed=2), kinematics=False)
     cfg = FrfConfig(2000.0, segment_s=2.0, averaging="exponential", memory_s=6.0)
     whole = FrfEstimator(cfg)
@@ -108,7 +118,7 @@ def test_chunking_does_not_change_the_estimate():
     np.testing.assert_array_equal(a.cov_h1, c.cov_h1)
 
 
-def test_exponential_memory_forgets_a_changed_system():
+def test_exponential_memory_forgets_a_changed_system() -> None:
     """After the system changes, the exponential estimate follows within a few memories."""
     cfg = FrfConfig(2000.0, segment_s=4.0, averaging="exponential", memory_s=20.0)
     est = FrfEstimator(cfg)
@@ -127,7 +137,7 @@ def test_exponential_memory_forgets_a_changed_system():
     assert abs(peak - 89.5) < 0.6  # the old peak at 80.6 Hz is forgotten
 
 
-def test_identical_forces_fall_back_to_the_symmetric_frf():
+def test_identical_forces_fall_back_to_the_symmetric_frf() -> None:
     run = simulate(MODEL, SimulationSpec(duration_s=60.0, force_correlation=1.0, seed=8))
     e = _linear(run)
     band = (e.freqs_hz > 20.0) & (e.freqs_hz < 350.0)
@@ -141,7 +151,7 @@ def test_identical_forces_fall_back_to_the_symmetric_frf():
     assert 0.7 < ratio < 1.5
 
 
-def test_partly_correlated_forces_are_identifiable():
+def test_partly_correlated_forces_are_identifiable() -> None:
     run = simulate(MODEL, SimulationSpec(duration_s=30.0, force_correlation=0.9, seed=9))
     e = _linear(run)
     band = (e.freqs_hz > 20.0) & (e.freqs_hz < 350.0)
@@ -149,7 +159,7 @@ def test_partly_correlated_forces_are_identifiable():
     assert 0.7 < np.median(e.input_coherence[band]) < 0.9  # rho^2 = 0.81
 
 
-def test_kind_factor_converts_accelerance():
+def test_kind_factor_converts_accelerance() -> None:
     f = np.array([0.0, 10.0, 100.0])
     w = 2 * np.pi * f
     np.testing.assert_allclose(kind_factor(f, "receptance")[1:], -1 / w[1:] ** 2)
@@ -162,7 +172,7 @@ def test_kind_factor_converts_accelerance():
         kind_factor(f, "velocity")  # type: ignore[arg-type]
 
 
-def test_bad_samples_are_refused_whole():
+def test_bad_samples_are_refused_whole() -> None:
     est = FrfEstimator(FrfConfig(1000.0, segment_s=1.0))
     x = np.zeros((10, 2))
     with pytest.raises(InputError, match="non-finite"):
@@ -187,13 +197,13 @@ def test_bad_samples_are_refused_whole():
         ({"segment_s": float("nan")}, "frf.segment_s"),
     ],
 )
-def test_bad_config_names_the_parameter(kwargs, match):
+def test_bad_config_names_the_parameter(kwargs: dict[str, Any], match: str) -> None:
     base = {"sample_rate_hz": 2000.0} | kwargs
     with pytest.raises(ParameterError, match=match):
         FrfConfig(**base)
 
 
-def test_lines_asked_for_are_the_whole_estimate_bit_for_bit(run60):
+def test_lines_asked_for_are_the_whole_estimate_bit_for_bit(run60: SimulatedRun) -> None:
     """The fits read only their bands (FrfEstimate.at): lines computed piecemeal, in any
     order and with repeats, equal the whole band's computation exactly, also where Gxx is
     singular (identical forces: H1 NaN, the symmetric FRF finite)."""

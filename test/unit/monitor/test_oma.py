@@ -3,37 +3,42 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
 
 from wheelset_monitor.config.params import ModelParams, WheelsetParams
 from wheelset_monitor.errors import InputError, ParameterError
-from wheelset_monitor.model.modal import build_model
-from wheelset_monitor.model.simulate import SimulationSpec, simulate
+from wheelset_monitor.model.modal import WheelsetModel, build_model
+from wheelset_monitor.model.simulate import SimulatedRun, SimulationSpec, simulate
 from wheelset_monitor.monitor.oma import (
     OmaConfig,
+    OutputModeEstimate,
+    OutputOnlyPipeline,
     OutputOnlyTracker,
     OutputSpectrumEstimator,
     wheel_order_mask,
 )
-from wheelset_monitor.monitor.tracker import ModePrior
+from wheelset_monitor.monitor.tracker import Baseline, ModePrior
 
 FS = 2000.0
 RADIUS = 0.625
 
 
 @pytest.fixture(scope="module")
-def model():  # type: ignore[no-untyped-def]
+def model() -> WheelsetModel:
     return build_model(WheelsetParams(), ModelParams())
 
 
-def _priors(model) -> list[ModePrior]:  # type: ignore[no-untyped-def]
+def _priors(model: WheelsetModel) -> list[ModePrior]:
     fn = model.natural_frequencies_hz
     return [ModePrior("mode_1", float(fn[0])), ModePrior("mode_2", float(fn[1]))]
 
 
-def _fit(model, run, cfg: OmaConfig, speed: float | None = None):  # type: ignore[no-untyped-def]
+def _fit(
+    model: WheelsetModel, run: SimulatedRun, cfg: OmaConfig, speed: float | None = None
+) -> list[OutputModeEstimate]:
     est = OutputSpectrumEstimator(cfg)
     if speed is not None:
         est.push_speed(run.t[::200], np.full(run.t[::200].size, speed))
@@ -43,7 +48,7 @@ def _fit(model, run, cfg: OmaConfig, speed: float | None = None):  # type: ignor
     return OutputOnlyTracker(_priors(model), cfg).update(spec)
 
 
-def test_chunking_exact_and_bounded(model) -> None:  # type: ignore[no-untyped-def]
+def test_chunking_exact_and_bounded(model: WheelsetModel) -> None:
     """Any split of the stream (and of the speed) gives the same spectrum to the bit; pending
     segments and the speed buffer stay bounded."""
     spec = SimulationSpec(duration_s=40.0, seed=5, speed_profile=((0.0, 30.0), (40.0, 36.0)),
@@ -97,7 +102,7 @@ def test_wheel_order_mask_lines() -> None:
     assert set(f[m]) == {x + d for x in (10.0, 20.0, 30.0) for d in (-0.5, -0.25, 0.0, 0.25, 0.5)}
 
 
-def test_sigma_is_honest_over_seeds(model) -> None:  # type: ignore[no-untyped-def]
+def test_sigma_is_honest_over_seeds(model: WheelsetModel) -> None:
     """50 seeds of 60 s (coloured, correlated forces, 20 dB): the predicted sigma of each mode
     agrees with the scatter (pull sd 0.75..1.3) and the bias is below 0.5 sigma."""
     cfg = OmaConfig(sample_rate_hz=FS, averaging="linear")
@@ -123,7 +128,9 @@ def test_sigma_is_honest_over_seeds(model) -> None:  # type: ignore[no-untyped-d
         assert abs(float(np.mean(f)) - fn[k]) < 0.5 * pred, (k, np.mean(f) - fn[k], pred)
 
 
-def _line_run(model, seed: int, ratio: float, offset_hz: float = -3.0):  # type: ignore[no-untyped-def]
+def _line_run(
+    model: WheelsetModel, seed: int, ratio: float, offset_hz: float = -3.0
+) -> tuple[SimulatedRun, SimulatedRun, float, float, float]:
     """A run with an order-9 line ``offset_hz`` from mode_1 at ``ratio`` x the local level of
     the acceleration spectrum (4 s Hann Welch, both channels), and its twin without it."""
     from scipy.signal import welch
@@ -136,7 +143,7 @@ def _line_run(model, seed: int, ratio: float, offset_hz: float = -3.0):  # type:
     r0 = simulate(model, SimulationSpec(**base), kinematics=False)  # type: ignore[arg-type]
     probe = simulate(model, SimulationSpec(**base, wheel_orders={9: 500.0}), kinematics=False)  # type: ignore[arg-type]
 
-    def level(r):  # type: ignore[no-untyped-def]
+    def level(r: SimulatedRun) -> float:
         f, p = welch(r.accelerations, fs=FS, nperseg=8000, axis=0)
         return float(np.sum(p[np.argmin(abs(f - fl))]))
 
@@ -147,7 +154,7 @@ def _line_run(model, seed: int, ratio: float, offset_hz: float = -3.0):  # type:
     return r0, r1, v, fl, measured
 
 
-def test_line_near_mode_1_is_excluded(model) -> None:  # type: ignore[no-untyped-def]
+def test_line_near_mode_1_is_excluded(model: WheelsetModel) -> None:
     """A line 3 Hz below mode_1 at 30x the local spectral level: found in the data and left
     out (the estimate stays within 1 sigma of the same run without the line); with line
     exclusion off the fit is pulled away or fails; from the speed alone it is masked too."""
@@ -188,7 +195,13 @@ def test_bad_input_and_parameters() -> None:
         OmaConfig(sample_rate_hz=FS, max_order=0)
 
 
-def _pipeline(model, baselines=None, method=None, period=1.0, **kw):  # type: ignore[no-untyped-def]
+def _pipeline(
+    model: WheelsetModel,
+    baselines: dict[str, Baseline] | None = None,
+    method: str | None = None,
+    period: float = 1.0,
+    **kw: Any,
+) -> OutputOnlyPipeline:
     from wheelset_monitor.monitor.oma import OutputOnlyPipeline
     from wheelset_monitor.monitor.tracker import Baseline, DetectorConfig, TrackerConfig
 
@@ -198,7 +211,7 @@ def _pipeline(model, baselines=None, method=None, period=1.0, **kw):  # type: ig
     return OutputOnlyPipeline(cfg, pri, TrackerConfig(), base, DetectorConfig(), period, method)
 
 
-def test_pipeline_chunking_statuses_and_method(model) -> None:  # type: ignore[no-untyped-def]
+def test_pipeline_chunking_statuses_and_method(model: WheelsetModel) -> None:
     """The pipeline gives the same estimates however the rows come; every status and report
     entry names the method; a baseline of the FRF method gives no verdict, and says why."""
     from wheelset_monitor.monitor.tracker import Baseline
@@ -226,13 +239,17 @@ def test_pipeline_chunking_statuses_and_method(model) -> None:  # type: ignore[n
     assert all("like with like" in m["reason"] for m in rep)
 
 
-def test_detection_one_percent_drop(model) -> None:  # type: ignore[no-untyped-def]
+def test_detection_one_percent_drop(model: WheelsetModel) -> None:
     """Issue 11's detection case on a deterministic small set (the Monte Carlo of 100 + 100
     trials is bench/bench_oma.py --detect): 300 s runs against a 300 s output-only
     commissioning run of another seed: healthy runs are OK, a 1 % drop of mode_1 is ERROR."""
     from wheelset_monitor.monitor.tracker import Baseline
 
-    def run_pipe(seed: int, scale=None, baselines=None):  # type: ignore[no-untyped-def]
+    def run_pipe(
+        seed: int,
+        scale: dict[int, float] | None = None,
+        baselines: dict[str, Baseline] | None = None,
+    ) -> OutputOnlyPipeline:
         sim = SimulationSpec(duration_s=300.0, seed=seed, force_colour=(1.0, 1.5),
                              mode_scale=scale or {})  # fmt: skip
         r = simulate(model, sim, kinematics=False)
@@ -242,7 +259,7 @@ def test_detection_one_percent_drop(model) -> None:  # type: ignore[no-untyped-d
         p.flush()
         return p
 
-    levels = {"healthy": [], "shifted": []}
+    levels: dict[str, list[int]] = {"healthy": [], "shifted": []}
     for k in range(3):
         comm = run_pipe(5000 + k)
         base = {m["name"]: Baseline(m["frequency_hz"], m["sigma_hz"], "report")

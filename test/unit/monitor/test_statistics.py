@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pytest
@@ -34,6 +35,7 @@ from wheelset_monitor.monitor import (
     FrfMonitorPipeline,
     ModeEstimate,
     ModePrior,
+    ModeVerdict,
     ResonanceTracker,
     ShiftDetector,
 )
@@ -51,6 +53,8 @@ LIVE_SHIFT_HZ = (4.7 * 0.020, 4.7 * 0.026)
 LINEAR_SEEDS = range(31_000, 31_012)
 LIVE_SEEDS = range(32_000, 32_010)
 COMMISSIONING_SEED = 33_000
+#: (estimates, verdicts) of each fit of one live run.
+LiveRun = list[tuple[list[ModeEstimate], list[ModeVerdict]]]
 
 
 @dataclass(frozen=True)
@@ -73,7 +77,9 @@ def _scale(shift_hz: tuple[float, float]) -> dict[int, float]:
     return {k + 1: 1.0 - shift_hz[k] / FN[k] for k in range(2)}
 
 
-def _linear_fit(seed: int, shift_hz: tuple[float, float] = (0.0, 0.0), duration: float = 60.0):
+def _linear_fit(
+    seed: int, shift_hz: tuple[float, float] = (0.0, 0.0), duration: float = 60.0
+) -> list[Fit]:
     cfg = FrfConfig(2000.0, averaging="linear")
     tracker = ResonanceTracker(
         [ModePrior(n, f, ZETA) for n, f in zip(NAMES, FN, strict=True)],
@@ -110,7 +116,7 @@ def commissioning() -> dict[str, Baseline]:
     return {f.name: Baseline(f.f, f.sigma, "report") for f in fits}
 
 
-def _live_run(seed: int, shift_hz: tuple[float, float], params: FrfMonitorParams) -> list:
+def _live_run(seed: int, shift_hz: tuple[float, float], params: FrfMonitorParams) -> LiveRun:
     """The live pipeline fed 2 s blocks of 62 s: (estimates, verdicts) of each fit."""
     spec = SimulationSpec(duration_s=62.0, snr_db=SNR_DB, seed=seed, mode_scale=_scale(shift_hz))
     run = simulate(MODEL, spec, kinematics=False)
@@ -124,7 +130,7 @@ def _live_run(seed: int, shift_hz: tuple[float, float], params: FrfMonitorParams
 
 
 @pytest.fixture(scope="module")
-def live(commissioning) -> dict[str, list]:
+def live(commissioning: dict[str, Baseline]) -> dict[str, Any]:
     base = commissioning
     params = FrfMonitorParams.from_flat(
         {
@@ -145,9 +151,11 @@ def live(commissioning) -> dict[str, list]:
     }
 
 
-def _live_fits(runs: list, shift_hz: tuple[float, float]) -> list[tuple[Fit, object]]:
+def _live_fits(
+    runs: list[LiveRun], shift_hz: tuple[float, float]
+) -> list[tuple[Fit, ModeVerdict]]:
     """(fit, verdict) of every fit with a verdict; the truth is the simulated frequency."""
-    out = []
+    out: list[tuple[Fit, ModeVerdict]] = []
     for run in runs:
         for ests, verdicts in run:
             for k, (e, v) in enumerate(zip(ests, verdicts, strict=True)):
@@ -199,7 +207,7 @@ def _floors_off(gate: float) -> DetectorConfig:
 
 
 # --- linear averaging (offline) -----------------------------------------------------------------
-def test_rms_z_linear(linear):
+def test_rms_z_linear(linear: dict[str, list[Fit]]) -> None:
     fits = linear["healthy"] + linear["shifted"]  # each about its own truth
     for name in NAMES:
         z = np.array([f.z for f in fits if f.name == name])
@@ -210,7 +218,9 @@ def test_rms_z_linear(linear):
 
 
 @pytest.mark.parametrize("gate", [1.0, 2.0])
-def test_false_alarm_rate_is_the_gaussian_tail_of_the_gate(linear, gate):
+def test_false_alarm_rate_is_the_gaussian_tail_of_the_gate(
+    linear: dict[str, list[Fit]], gate: float
+) -> None:
     # Healthy fits against the truth, the floors off, the gate lowered so that the tail can be
     # counted: 2 (1 - Phi(g)) = 31.7 % at 1, 4.6 % at 2.
     fits = linear["healthy"] + linear["shifted"]
@@ -220,13 +230,15 @@ def test_false_alarm_rate_is_the_gaussian_tail_of_the_gate(linear, gate):
     assert lo <= flags <= hi, (gate, flags, len(fits) * p, (lo, hi))
 
 
-def test_no_false_alarm_at_the_default_gate_with_the_floors_off(linear):
+def test_no_false_alarm_at_the_default_gate_with_the_floors_off(
+    linear: dict[str, list[Fit]],
+) -> None:
     # 2 (1 - Phi(4.7)) = 2.6e-6 per verdict: none expected of these 48.
     fits = linear["healthy"] + linear["shifted"]
     assert sum(_flags([f], _truth([f]), _floors_off(4.7)) for f in fits) == 0
 
 
-def test_detection_at_the_threshold_is_as_predicted(linear):
+def test_detection_at_the_threshold_is_as_predicted(linear: dict[str, list[Fit]]) -> None:
     # Shifts of 4.7 sigma against the healthy truth: about half flag; the count must be the one
     # the fits' own sigmas predict.
     base = {n: Baseline(f, 0.0, "parameters") for n, f in zip(NAMES, FN, strict=True)}
@@ -239,7 +251,7 @@ def test_detection_at_the_threshold_is_as_predicted(linear):
     assert _flags(fits, base, DetectorConfig()) == 0
 
 
-def test_shift_is_measured_as_the_shift(linear):
+def test_shift_is_measured_as_the_shift(linear: dict[str, list[Fit]]) -> None:
     for k, name in enumerate(NAMES):
         shifted = np.array([f.f for f in linear["shifted"] if f.name == name])
         healthy = np.array([f.f for f in linear["healthy"] if f.name == name])
@@ -250,7 +262,9 @@ def test_shift_is_measured_as_the_shift(linear):
 
 
 # --- the live mode: exponential averaging, verdicts from 30 s, commissioning baseline ----------
-def test_live_verdicts_from_30s_with_the_commissioning_sigma(live, commissioning):
+def test_live_verdicts_from_30s_with_the_commissioning_sigma(
+    live: dict[str, Any], commissioning: dict[str, Baseline]
+) -> None:
     for run in live["healthy"]:
         times = [ests[0].averaged_time_s for ests, _ in run]
         verdict_times = [e[0].averaged_time_s for e, v in run if v[0].verdict]
@@ -269,7 +283,7 @@ def test_live_verdicts_from_30s_with_the_commissioning_sigma(live, commissioning
                 )
 
 
-def test_rms_z_live_at_30s_and_60s(live):
+def test_rms_z_live_at_30s_and_60s(live: dict[str, Any]) -> None:
     # 20 fits per mode and time; pooled over the two times per mode, and over the two modes at
     # short averaging (32 s of data with a 60 s memory), 40 each: rms z has a sd of about 11 %.
     fits = [f for f, _ in _live_fits(live["healthy"], (0.0, 0.0))]
@@ -283,7 +297,9 @@ def test_rms_z_live_at_30s_and_60s(live):
         assert 0.7 <= rms <= 1.4, (what, rms)
 
 
-def test_live_false_alarms_and_detection_as_predicted(live, commissioning):
+def test_live_false_alarms_and_detection_as_predicted(
+    live: dict[str, Any], commissioning: dict[str, Baseline]
+) -> None:
     base = commissioning
     healthy = [f for f, _ in _live_fits(live["healthy"], (0.0, 0.0))]
     shifted = [f for f, _ in _live_fits(live["shifted"], LIVE_SHIFT_HZ)]

@@ -9,6 +9,7 @@ FRF estimates: simulated runs (20 s and 60 s, 20 dB and 0 dB, correlated and ide
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -96,27 +97,28 @@ def test_the_analytic_jacobian_is_the_derivative_of_the_residual(
     import wheelset_monitor.monitor.fitkit as tr
 
     captured: dict[str, object] = {}
-    real_ls, real_lm = tr.least_squares, tr.leastsq
+    # scipy's minimisers as the fit kit imported them (not its own names: replaced here)
+    real_ls, real_lm = tr.least_squares, tr.leastsq  # type: ignore[attr-defined]
 
-    def spy(fun, x0, **kw):  # type: ignore[no-untyped-def]
+    def spy(fun: Any, x0: Any, **kw: Any) -> Any:
         captured.setdefault("fun" if callable(kw["jac"]) else "ref", fun)
         if callable(kw["jac"]):
             captured["jac"] = kw["jac"]
         return real_ls(fun, x0, **kw)
 
-    def spy_lm(fun, x0, Dfun, **kw):  # type: ignore[no-untyped-def]
+    def spy_lm(fun: Any, x0: Any, Dfun: Any, **kw: Any) -> Any:
         captured.setdefault("fun", fun)
         captured.setdefault("jac", Dfun)
         return real_lm(fun, x0, Dfun=Dfun, **kw)
 
     est = estimates["20s-0dB"]
     args = (est, "mode_1", float(FN[0]), ZETA, TrackerConfig(), WF, False, KERNEL)
-    tr.least_squares, tr.leastsq = spy, spy_lm
+    tr.least_squares, tr.leastsq = spy, spy_lm  # type: ignore[attr-defined]
     try:
         fit_band(*args)
         fit_band(*args, dense=dense_residual)
     finally:
-        tr.least_squares, tr.leastsq = real_ls, real_lm
+        tr.least_squares, tr.leastsq = real_ls, real_lm  # type: ignore[attr-defined]
     fun, jac, ref = captured["fun"], captured["jac"], captured["ref"]
     for theta in (np.array([FN[0] * 0.99, 0.015]), np.array([FN[0] * 1.01, 0.03])):
         r_new = fun(theta)  # type: ignore[operator]
