@@ -9,6 +9,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -19,18 +20,21 @@ from wheelset_monitor import cli
 SCRIPT = Path(sys.executable).parent / "wheelset-monitor"
 
 
-def run_json(capsys, *argv: str) -> dict:
+def run_json(capsys: pytest.CaptureFixture[str], *argv: str) -> dict[str, Any]:
     assert cli.main(["model", "--json", *argv]) == 0
     out = capsys.readouterr().out
-    return json.loads(out)
+    report: dict[str, Any] = json.loads(out)
+    return report
 
 
-def lists(report: dict, load: str, wheel: str) -> tuple[list[float], list[float]]:
+def lists(report: dict[str, Any], load: str, wheel: str) -> tuple[list[float], list[float]]:
     entry = report["receptance"][load][wheel]
     return entry["resonances_hz"], entry["antiresonances_hz"]
 
 
-def test_json_on_the_papers_config_gives_the_four_dof_column(capsys):
+def test_json_on_the_papers_config_gives_the_four_dof_column(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
     rep = run_json(capsys)
     assert set(rep) >= {"natural_frequencies_hz", "receptance"}
     assert set(rep["receptance"]) == {"symmetric", "antisymmetric"}
@@ -55,7 +59,7 @@ def test_json_on_the_papers_config_gives_the_four_dof_column(capsys):
     assert rep["band_hz"] == [10.0, 300.0]
 
 
-def test_set_gear_position_gives_the_centred_case(capsys):
+def test_set_gear_position_gives_the_centred_case(capsys: pytest.CaptureFixture[str]) -> None:
     rep = run_json(capsys, "--set", "wheelset.gear_position=1.055")
     res, anti = lists(rep, "symmetric", "left")
     np.testing.assert_allclose(res, [82.92], atol=0.005)
@@ -66,7 +70,7 @@ def test_set_gear_position_gives_the_centred_case(capsys):
     np.testing.assert_allclose(rep["natural_frequencies_hz"], [82.92, 192.07], atol=0.005)
 
 
-def test_no_gear_by_overrides(capsys):
+def test_no_gear_by_overrides(capsys: pytest.CaptureFixture[str]) -> None:
     rep = run_json(capsys, "--set", "wheelset.gear_mass=0", "--set", "wheelset.gear_inertia=0")
     res, anti = lists(rep, "symmetric", "left")
     np.testing.assert_allclose(res, [95.51], atol=0.005)
@@ -77,7 +81,7 @@ def test_no_gear_by_overrides(capsys):
 
 
 @pytest.mark.parametrize("option", [["--fe", "200"], ["--converged"]])
-def test_fe_gives_the_fe_column(capsys, option):
+def test_fe_gives_the_fe_column(capsys: pytest.CaptureFixture[str], option: list[str]) -> None:
     # Against the exact transfer-matrix solution (model/exact.py), not numbers this code printed:
     # 200 elements are within 1e-6 Hz of it; the report rounds to 1e-4 Hz.
     from wheelset_monitor.config.params import WheelsetParams
@@ -97,7 +101,7 @@ def test_fe_gives_the_fe_column(capsys, option):
     assert rep["model"] == {"kind": "finite-element", "elements": 200, "beam": "euler-bernoulli"}
 
 
-def test_timoshenko_option(capsys):
+def test_timoshenko_option(capsys: pytest.CaptureFixture[str]) -> None:
     eb = run_json(capsys, "--converged")["natural_frequencies_hz"]
     tim = run_json(capsys, "--converged", "--timoshenko")
     drop = np.subtract(eb, tim["natural_frequencies_hz"])
@@ -106,13 +110,13 @@ def test_timoshenko_option(capsys):
     assert tim["model"]["beam"] == "timoshenko"
 
 
-def test_elastic_modes_option(capsys):
+def test_elastic_modes_option(capsys: pytest.CaptureFixture[str]) -> None:
     rep = run_json(capsys, "--elastic-modes", "32")
     np.testing.assert_allclose(rep["natural_frequencies_hz"], [87.53, 179.52], atol=0.006)
     assert rep["model"]["elastic_modes"] == 32
 
 
-def test_band_limits_the_output(capsys):
+def test_band_limits_the_output(capsys: pytest.CaptureFixture[str]) -> None:
     rep = run_json(capsys, "--fmin", "50", "--fmax", "150")
     np.testing.assert_allclose(rep["natural_frequencies_hz"], [89.53], atol=0.005)
     res, anti = lists(rep, "symmetric", "left")
@@ -121,7 +125,7 @@ def test_band_limits_the_output(capsys):
     assert rep["band_hz"] == [50.0, 150.0]
 
 
-def test_params_file(capsys, tmp_path):
+def test_params_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     p = tmp_path / "axle.yaml"
     p.write_text(
         "/**:\n  ros__parameters:\n    wheelset:\n      gear_mass: 0.0\n      gear_inertia: 0.0\n"
@@ -135,7 +139,9 @@ def test_params_file(capsys, tmp_path):
     assert len(lists(rep, "symmetric", "left")[0]) == 2
 
 
-def test_missing_default_config_falls_back_to_the_built_in_defaults(capsys, monkeypatch, tmp_path):
+def test_missing_default_config_falls_back_to_the_built_in_defaults(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
     import wheelset_monitor.config.params as params_mod
 
     monkeypatch.setattr(params_mod, "default_config_path", lambda: tmp_path / "absent.yaml")
@@ -143,7 +149,7 @@ def test_missing_default_config_falls_back_to_the_built_in_defaults(capsys, monk
     np.testing.assert_allclose(rep["natural_frequencies_hz"], [89.53, 191.33], atol=0.005)
 
 
-def test_table_output(capsys):
+def test_table_output(capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["model"]) == 0
     out = capsys.readouterr().out
     assert "natural frequencies" in out
@@ -156,7 +162,7 @@ def test_table_output(capsys):
     assert "the paper's model" in out
 
 
-def test_plot_writes_a_png(capsys, tmp_path):
+def test_plot_writes_a_png(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     out = tmp_path / "receptance.png"
     assert cli.main(["model", "--fe", "60", "--plot", str(out)]) == 0
     assert str(out) in capsys.readouterr().out
@@ -203,14 +209,16 @@ def _error_line(err: str) -> str:
         (["--plot", "figure.pdf"], "--plot figure.pdf: expected a .png file name"),
     ],
 )
-def test_bad_input_one_error_line(capsys, argv, expected):
+def test_bad_input_one_error_line(
+    capsys: pytest.CaptureFixture[str], argv: list[str], expected: str
+) -> None:
     assert cli.main(["model", *argv]) == 1
     captured = capsys.readouterr()
     assert expected in _error_line(captured.err)
     assert captured.out == ""
 
 
-def test_unreadable_params_file(capsys, tmp_path):
+def test_unreadable_params_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     missing = tmp_path / "missing.yaml"
     assert cli.main(["model", "--params", str(missing)]) == 1
     assert f"parameter file {missing}: cannot be read" in _error_line(capsys.readouterr().err)
@@ -231,7 +239,7 @@ def test_unreadable_params_file(capsys, tmp_path):
 @pytest.mark.parametrize(
     "argv", [["--fe", "200", "--elastic-modes", "4"], ["--fe", "ten"], ["--bogus"]]
 )
-def test_bad_usage_exits_2(capsys, argv):
+def test_bad_usage_exits_2(capsys: pytest.CaptureFixture[str], argv: list[str]) -> None:
     with pytest.raises(SystemExit) as exc:
         cli.main(["model", *argv])
     assert exc.value.code == 2
@@ -245,14 +253,14 @@ def _script() -> str:
     return str(found)
 
 
-def _run(*argv: str) -> subprocess.CompletedProcess:
+def _run(*argv: str) -> subprocess.CompletedProcess[str]:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     return subprocess.run(
         [_script(), "model", *argv], capture_output=True, text=True, timeout=120, env=env
     )
 
 
-def test_console_script_json():
+def test_console_script_json() -> None:
     proc = _run("--json", "--set", "wheelset.gear_position=1.055")
     assert proc.returncode == 0, proc.stderr
     rep = json.loads(proc.stdout)
@@ -272,14 +280,14 @@ def test_console_script_json():
         (["--fmin", "200", "--fmax", "100"], "--fmin/--fmax"),
     ],
 )
-def test_console_script_bad_input(argv, expected):
+def test_console_script_bad_input(argv: list[str], expected: str) -> None:
     proc = _run(*argv)
     assert proc.returncode == 1
     assert expected in _error_line(proc.stderr)
     assert proc.stdout == ""
 
 
-def test_console_script_into_a_closed_pipe_is_no_traceback():
+def test_console_script_into_a_closed_pipe_is_no_traceback() -> None:
     # `wheelset-monitor model --json | head -3`: the reader goes away before the output ends.
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     proc = subprocess.Popen(
@@ -298,7 +306,7 @@ def test_console_script_into_a_closed_pipe_is_no_traceback():
     assert proc.returncode == 1
 
 
-def test_fmax_beyond_the_assumed_modes_is_a_warning(capsys):
+def test_fmax_beyond_the_assumed_modes_is_a_warning(capsys: pytest.CaptureFixture[str]) -> None:
     # The 2-mode model has no third mode: asked for resonances up to 600 Hz it would silently
     # list two, while the FE reference has a third at 396.4 Hz. One more assumed mode bounds
     # that missing mode from above (Rayleigh-Ritz): 496.5 Hz >= 396.4 Hz.
@@ -315,7 +323,7 @@ def test_fmax_beyond_the_assumed_modes_is_a_warning(capsys):
     assert "warning" not in capsys.readouterr().out
 
 
-def test_table_columns_stay_apart_with_many_resonances(capsys):
+def test_table_columns_stay_apart_with_many_resonances(capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["model", "--fe", "40", "--fmax", "900"]) == 0
     lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("symmetric")]
     res, anti = re.split(r" {3,}", lines[0])[-2:]

@@ -20,6 +20,7 @@ SCRIPTS = ("deflection_node", "frf_monitor_node")
 
 def _run(script: str, ros_args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
     exe = shutil.which(script, path=str(Path(sys.executable).parent))
+    assert exe is not None
     assert exe, f"console script {script} not installed"
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -65,7 +66,9 @@ def _files(tmp_path: Path) -> dict[str, Path]:
         ("no_ros_parameters", ["ros__parameters"]),
     ],
 )
-def test_bad_params_file_is_one_error_line(script, case, needles, tmp_path):
+def test_bad_params_file_is_one_error_line(
+    script: str, case: str, needles: list[str], tmp_path: Path
+) -> None:
     path = _files(tmp_path)[case]
     line = _one_error_line(_run(script, ["--params-file", str(path)], tmp_path))
     assert str(path) in line, line
@@ -74,7 +77,7 @@ def test_bad_params_file_is_one_error_line(script, case, needles, tmp_path):
 
 
 @pytest.mark.parametrize("script", SCRIPTS)
-def test_empty_parameter_value_is_one_error_line(script, tmp_path):
+def test_empty_parameter_value_is_one_error_line(script: str, tmp_path: Path) -> None:
     line = _one_error_line(_run(script, ["-p", "wheelset.id:="], tmp_path))
     assert "parameter wheelset.id" in line, line
     assert "'wheelset.id:='" in line, line  # the value as given
@@ -94,14 +97,16 @@ def test_empty_parameter_value_is_one_error_line(script, tmp_path):
         (["-r", "__ns:=/ax/"], ["__ns:=/ax/", "invalid node namespace"]),
     ],
 )
-def test_other_bad_ros_arguments_are_one_error_line(args, needles, tmp_path):
+def test_other_bad_ros_arguments_are_one_error_line(
+    args: list[str], needles: list[str], tmp_path: Path
+) -> None:
     line = _one_error_line(_run("frf_monitor_node", args, tmp_path))
     for needle in needles:
         assert needle in line, line
     assert "/project/src" not in line  # no C source locations
 
 
-def test_an_empty_string_value_reaches_the_node_validation(tmp_path):
+def test_an_empty_string_value_reaches_the_node_validation(tmp_path: Path) -> None:
     """``-p wheelset.id:='""'`` is a valid override (an empty string): the node refuses it."""
     line = _one_error_line(_run("deflection_node", ["-p", 'wheelset.id:=""'], tmp_path))
     assert "parameter wheelset.id: expected a non-empty string, got ''" in line, line
@@ -117,7 +122,7 @@ def _run_plain(script: str, args: list[str], cwd: Path) -> subprocess.CompletedP
     )
 
 
-def test_a_typo_in_a_params_file_is_refused_with_did_you_mean(tmp_path):
+def test_a_typo_in_a_params_file_is_refused_with_did_you_mean(tmp_path: Path) -> None:
     """``wheelset.gear_mas: 0.0`` used to start the node with the 350 kg gear, no word (one
     script here, the other below with -p: both go through ros.parameters.NodeParameters)."""
     script = "deflection_node"
@@ -128,14 +133,14 @@ def test_a_typo_in_a_params_file_is_refused_with_did_you_mean(tmp_path):
     assert "did you mean wheelset.gear_mass?" in line, line
 
 
-def test_an_unknown_p_override_is_refused_with_did_you_mean(tmp_path):
+def test_an_unknown_p_override_is_refused_with_did_you_mean(tmp_path: Path) -> None:
     script = "frf_monitor_node"
     line = _one_error_line(_run(script, ["-p", "stale_after:=2.0"], tmp_path))
     assert "parameter stale_after " in line, line
     assert "did you mean stale_after_s?" in line, line
 
 
-def test_the_other_nodes_parameters_in_a_shared_file_are_accepted(tmp_path):
+def test_the_other_nodes_parameters_in_a_shared_file_are_accepted(tmp_path: Path) -> None:
     """A file for both nodes: the deflection node takes it (frf.* belong to the FRF monitor);
     --help afterwards proves nothing else is needed to test it: it exits on a bad value."""
     path = tmp_path / "both.yaml"
@@ -147,7 +152,7 @@ def test_the_other_nodes_parameters_in_a_shared_file_are_accepted(tmp_path):
 
 
 @pytest.mark.parametrize("script", SCRIPTS)
-def test_help_prints_usage_and_does_not_start_the_node(script, tmp_path):
+def test_help_prints_usage_and_does_not_start_the_node(script: str, tmp_path: Path) -> None:
     proc = _run_plain(script, ["--help"], tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith(f"usage: {script}"), proc.stdout
@@ -156,7 +161,7 @@ def test_help_prints_usage_and_does_not_start_the_node(script, tmp_path):
 
 
 @pytest.mark.parametrize("script", SCRIPTS)
-def test_version(script, tmp_path):
+def test_version(script: str, tmp_path: Path) -> None:
     from wheelset_monitor import __version__
 
     proc = _run_plain(script, ["--version"], tmp_path)
@@ -165,7 +170,7 @@ def test_version(script, tmp_path):
 
 
 @pytest.mark.parametrize("script", SCRIPTS)
-def test_an_unknown_plain_argument_is_one_error_line(script, tmp_path):
+def test_an_unknown_plain_argument_is_one_error_line(script: str, tmp_path: Path) -> None:
     proc = _run_plain(script, ["--frobnicate"], tmp_path)
     line = _one_error_line(proc)
     assert "--frobnicate" in line, line
@@ -173,13 +178,14 @@ def test_an_unknown_plain_argument_is_one_error_line(script, tmp_path):
 
 
 @pytest.mark.parametrize("script", SCRIPTS)
-def test_one_startup_log_line(script, tmp_path):
+def test_one_startup_log_line(script: str, tmp_path: Path) -> None:
     """namespace, parameters file and the model's frequencies, once, then SIGINT: exit 0."""
     import signal
 
     from wheelset_monitor.config.params import default_config_path
 
     exe = shutil.which(script, path=str(Path(sys.executable).parent))
+    assert exe is not None
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     cfg = str(default_config_path())

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -57,7 +60,7 @@ from wheelset_monitor.errors import ParameterError
         ({"id": ""}, r"wheelset\.id: expected a non-empty string, got ''"),
     ],
 )
-def test_invalid_wheelset_parameter(changes, match):
+def test_invalid_wheelset_parameter(changes: dict[str, Any], match: str) -> None:
     with pytest.raises(ParameterError, match=match):
         WheelsetParams(**changes)
     # The same through with_changes (replace) on a valid object.
@@ -83,12 +86,12 @@ def test_invalid_wheelset_parameter(changes, match):
         ({"damping_ratio": "low"}, r"model\.damping_ratio: expected a number, got 'low'"),
     ],
 )
-def test_invalid_model_parameter(changes, match):
+def test_invalid_model_parameter(changes: dict[str, Any], match: str) -> None:
     with pytest.raises(ParameterError, match=match):
         ModelParams(**changes)
 
 
-def test_valid_edge_cases():
+def test_valid_edge_cases() -> None:
     # No gear, and the gear at either end or at a wheel, are all legal layouts.
     assert WheelsetParams(gear_mass=0.0, gear_inertia=0.0).bodies()[-1][0] == pytest.approx(1.805)
     assert len(WheelsetParams(gear_mass=0.0, gear_inertia=0.0).bodies()) == 2
@@ -100,7 +103,7 @@ def test_valid_edge_cases():
     assert isinstance(ws.density, float)
 
 
-def test_derived_section_properties():
+def test_derived_section_properties() -> None:
     ws = WheelsetParams()
     assert ws.area == pytest.approx(math.pi * 0.1991**2 / 4)
     assert ws.second_moment == pytest.approx(math.pi * 0.1991**4 / 64)
@@ -109,7 +112,7 @@ def test_derived_section_properties():
     assert (ws.left_wheel_x, ws.right_wheel_x) == pytest.approx((0.305, 1.805))
 
 
-def test_shipped_config_is_the_papers_wheelset():
+def test_shipped_config_is_the_papers_wheelset() -> None:
     path = default_config_path()
     assert path.is_file()
     ws, model = split_sections(load_parameter_file(path))
@@ -117,13 +120,13 @@ def test_shipped_config_is_the_papers_wheelset():
     assert model == ModelParams()
 
 
-def _write(tmp_path, text, name="params.yaml"):
+def _write(tmp_path: Path, text: str, name: str = "params.yaml") -> Path:
     p = tmp_path / name
     p.write_text(text, encoding="utf-8")
     return p
 
 
-def test_wildcard_and_node_specific_sections(tmp_path):
+def test_wildcard_and_node_specific_sections(tmp_path: Path) -> None:
     p = _write(
         tmp_path,
         """
@@ -160,7 +163,7 @@ deflection_node:
     assert (ws.gear_position, ws.wheel_mass, model.elastic_modes) == (0.6, 480.0, 8)
 
 
-def test_exponent_without_sign_is_read_as_a_float(tmp_path):
+def test_exponent_without_sign_is_read_as_a_float(tmp_path: Path) -> None:
     # PyYAML alone reads 2.1e11 as the string '2.1e11'; ROS 2's parser reads a double. Our
     # loader follows ROS (documented choice), and quoted values stay strings.
     p = _write(
@@ -183,7 +186,7 @@ def test_exponent_without_sign_is_read_as_a_float(tmp_path):
     assert ws.youngs_modulus == 2.1e11
 
 
-def test_a_quoted_number_is_a_clear_error(tmp_path):
+def test_a_quoted_number_is_a_clear_error(tmp_path: Path) -> None:
     p = _write(tmp_path, '/**:\n  ros__parameters:\n    wheelset:\n      density: "7850"\n')
     with pytest.raises(ParameterError, match=r"wheelset\.density: expected a number, got '7850'"):
         split_sections(load_parameter_file(p))
@@ -198,20 +201,20 @@ def test_a_quoted_number_is_a_clear_error(tmp_path):
         ("/**:\n  ros__parameters: 3\n", r"/\*\*\.ros__parameters is not a mapping"),
     ],
 )
-def test_bad_parameter_file(tmp_path, text, match):
+def test_bad_parameter_file(tmp_path: Path, text: str, match: str) -> None:
     p = _write(tmp_path, text)
     with pytest.raises(ParameterError, match=rf"parameter file {re.escape(str(p))}: .*{match}"):
         load_parameter_file(p)
 
 
-def test_file_that_is_not_utf8_is_a_clear_error(tmp_path):
+def test_file_that_is_not_utf8_is_a_clear_error(tmp_path: Path) -> None:
     p = tmp_path / "binary.yaml"
     p.write_bytes(b"\xff\xfe/**:\n")
     with pytest.raises(ParameterError, match=rf"parameter file {re.escape(str(p))}: not UTF-8"):
         load_parameter_file(p)
 
 
-def test_only_node_sections_read_for_every_node_is_an_error(tmp_path):
+def test_only_node_sections_read_for_every_node_is_an_error(tmp_path: Path) -> None:
     # The command line reads '/**' only: a file with node sections alone must not silently
     # give the built-in defaults.
     p = _write(tmp_path, "frf_monitor:\n  ros__parameters:\n    wheelset: {gear_position: 1.0}\n")
@@ -223,13 +226,13 @@ def test_only_node_sections_read_for_every_node_is_an_error(tmp_path):
 
 
 @pytest.mark.parametrize("section", ["wheelset", "model"])
-def test_a_section_that_is_not_a_mapping_is_an_error(tmp_path, section):
+def test_a_section_that_is_not_a_mapping_is_an_error(tmp_path: Path, section: str) -> None:
     p = _write(tmp_path, f"/**:\n  ros__parameters:\n    {section}: 5\n")
     with pytest.raises(ParameterError, match=rf"parameter {section}: expected a mapping.*got 5"):
         split_sections(load_parameter_file(p))
 
 
-def test_missing_parameter_file(tmp_path):
+def test_missing_parameter_file(tmp_path: Path) -> None:
     p = tmp_path / "nope.yaml"
     with pytest.raises(
         ParameterError, match=rf"parameter file {re.escape(str(p))}: cannot be read"
@@ -237,7 +240,7 @@ def test_missing_parameter_file(tmp_path):
         load_parameter_file(p)
 
 
-def test_unknown_key_is_named(tmp_path):
+def test_unknown_key_is_named(tmp_path: Path) -> None:
     p = _write(tmp_path, "/**:\n  ros__parameters:\n    wheelset:\n      gear_postion: 1.0\n")
     with pytest.raises(ParameterError, match=r"parameter wheelset\.gear_postion: unknown"):
         split_sections(load_parameter_file(p))
@@ -245,7 +248,7 @@ def test_unknown_key_is_named(tmp_path):
         split_sections({"model.modes": 3})
 
 
-def test_overrides():
+def test_overrides() -> None:
     flat = apply_overrides(
         {"wheelset.gear_position": 0.52},
         [
@@ -287,7 +290,9 @@ def test_overrides():
         ("frf.memory_s", 1e9, "longer than a day"),
     ],
 )
-def test_values_that_broke_the_pipeline_build_are_refused_with_the_reason(name, value, reason):
+def test_values_that_broke_the_pipeline_build_are_refused_with_the_reason(
+    name: Any, value: Any, reason: str
+) -> None:
     """Issue 9: these passed validation and then crashed the build (LinAlgError, OverflowError,
     MemoryError, ZeroDivisionError); the nodes' and the replay's settings refuse them."""
     from wheelset_monitor.deflection.params import deflection_settings
@@ -304,7 +309,7 @@ def test_values_that_broke_the_pipeline_build_are_refused_with_the_reason(name, 
     assert reason in str(info.value)
 
 
-def test_a_segment_beyond_the_memory_bound_is_refused():
+def test_a_segment_beyond_the_memory_bound_is_refused() -> None:
     from wheelset_monitor.monitor.params import monitor_settings
 
     with pytest.raises(ParameterError, match=r"frf\.segment_s: .* samples per segment.*memory"):
@@ -317,7 +322,7 @@ def _deflection_names() -> set[str]:
     return set(SCHEMA.names)
 
 
-def _corners():
+def _corners() -> Iterator[tuple[str, float]]:
     from wheelset_monitor.config.params import MODEL_PARAMETERS, WHEELSET_PARAMETERS
 
     for schema in (WHEELSET_PARAMETERS, MODEL_PARAMETERS):
@@ -331,7 +336,7 @@ def _corners():
 
 
 @pytest.mark.parametrize(("name", "value"), list(_corners()))
-def test_every_accepted_corner_builds_a_working_deflection_pipeline(name, value):
+def test_every_accepted_corner_builds_a_working_deflection_pipeline(name: Any, value: Any) -> None:
     """At each end of each wheelset/model range the pipeline builds and gives finite outputs
     (or the value is refused by a rule between parameters, naming it)."""
     import numpy as np
@@ -350,7 +355,7 @@ def test_every_accepted_corner_builds_a_working_deflection_pipeline(name, value)
     assert np.all(np.isfinite(out.columns()))
 
 
-def test_unknown_names_get_a_did_you_mean():
+def test_unknown_names_get_a_did_you_mean() -> None:
     from wheelset_monitor.config.schema import refuse_unknown
 
     with pytest.raises(
@@ -366,16 +371,16 @@ WHEELSET_PARAMETERS_NAMES = (
 )
 
 
-def test_errors_show_values_not_python_reprs():
+def test_errors_show_values_not_python_reprs() -> None:
     from wheelset_monitor.config.schema import numbers
 
     with pytest.raises(ParameterError, match=r"expected 2 numbers >= 0, got \[1\.0, 'a'\]"):
         numbers("tracker.prior_hz", (1.0, "a"), 2, 0.0)
     with pytest.raises(ParameterError, match=r"expected a number, got a dict"):
-        WheelsetParams(density={"a": 1})
+        WheelsetParams(density={"a": 1})  # type: ignore[arg-type]
 
 
-def test_a_billion_laughs_file_is_refused_at_once(tmp_path):
+def test_a_billion_laughs_file_is_refused_at_once(tmp_path: Path) -> None:
     lines = ["a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1]"]
     for i in range(1, 9):
         lines.append(f"{chr(97 + i)}: &{chr(97 + i)} [{', '.join([f'*{chr(96 + i)}'] * 9)}]")
@@ -386,7 +391,7 @@ def test_a_billion_laughs_file_is_refused_at_once(tmp_path):
         load_parameter_file(p)
 
 
-def test_the_parameters_page_equals_the_schema():
+def test_the_parameters_page_equals_the_schema() -> None:
     from helpers import REPO
 
     from wheelset_monitor.cli.params_doc import render
@@ -395,7 +400,7 @@ def test_the_parameters_page_equals_the_schema():
     assert page == render(), "docs/parameters.md: run python -m wheelset_monitor.cli.params_doc"
 
 
-def test_the_shipped_file_sets_every_wheelset_and_model_parameter_to_its_default():
+def test_the_shipped_file_sets_every_wheelset_and_model_parameter_to_its_default() -> None:
     from wheelset_monitor.config.params import MODEL_PARAMETERS, WHEELSET_PARAMETERS
 
     flat = load_parameter_file(default_config_path())
@@ -403,7 +408,9 @@ def test_the_shipped_file_sets_every_wheelset_and_model_parameter_to_its_default
     assert flat == want
 
 
-def test_the_page_generator_has_a_command_line(tmp_path, capsys):
+def test_the_page_generator_has_a_command_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """``--help`` prints usage (it once wrote the page to a file named '--help'); a file
     argument gets the page; an unwritable one is one error line, exit 1."""
     from wheelset_monitor.cli.params_doc import main, render

@@ -60,14 +60,16 @@ def fe(layout: str, elements: int) -> FiniteElementModel:
 
 
 # --- closed forms -------------------------------------------------------------------------------
-def test_bare_beam_closed_form():
+def test_bare_beam_closed_form() -> None:
     f = ExactBeamModel(PAPER, bodies=[]).natural_frequencies_hz(fmax=1200.0)
     expected = [beam_hz(z) for z in free_free_roots(3)]
     np.testing.assert_allclose(f, expected, rtol=1e-10)
     np.testing.assert_allclose(f[:2], [205.907, 567.591], atol=5e-4)
 
 
-def test_rotary_inertia_at_the_centre_leaves_symmetric_modes_and_clamps_antisymmetric_ones():
+def test_rotary_inertia_at_the_centre_leaves_symmetric_modes_and_clamps_antisymmetric_ones() -> (
+    None
+):
     # A symmetric mode has zero slope at the centre: a rotary inertia there changes nothing.
     # An antisymmetric mode has zero displacement there: as J grows the centre becomes clamped
     # and each half a cantilever of length l/2 (cos z cosh z = -1).
@@ -104,7 +106,7 @@ def _free_free_slope(beta_l: float, x: float) -> float:
 
 
 @pytest.mark.parametrize("mode", [0, 1])
-def test_small_rotary_inertia_first_order_closed_form(mode):
+def test_small_rotary_inertia_first_order_closed_form(mode: int) -> None:
     # Rayleigh: d(omega^2)/dJ = -omega^2 sum_k X'(x_k)^2 / (m l) for the bare beam's mode X.
     bl = free_free_roots(2)[mode]
     a = PAPER.wheel_position
@@ -120,7 +122,7 @@ def test_small_rotary_inertia_first_order_closed_form(mode):
 
 
 @pytest.mark.parametrize("layout", ["paper", "no_gear", "centred"])
-def test_exact_modes_satisfy_rayleigh_quotient(layout):
+def test_exact_modes_satisfy_rayleigh_quotient(layout: str) -> None:
     # The jump conditions' signs: omega^2 = int EI w''^2 / (int m w^2 + sum M w^2 + J w'^2).
     for f in exact(layout).natural_frequencies_hz(fmax=400.0):
         mode = exact(layout).mode(f)
@@ -129,7 +131,7 @@ def test_exact_modes_satisfy_rayleigh_quotient(layout):
 
 
 @pytest.mark.parametrize("what", ["wheel_inertia", "gear_inertia", "wheel_mass"])
-def test_sensitivity_to_the_bodies_is_rayleighs(what):
+def test_sensitivity_to_the_bodies_is_rayleighs(what: str) -> None:
     # d f / d p = -f / 2 * sum_k (w'_k^2 or w_k^2) / M_gen: the rotary inertias' effect on the
     # coupled modes (the cause of the paper's +2.5 % / +7.6 %) at the paper's parameters.
     base = exact("paper").natural_frequencies_hz(fmax=300.0)
@@ -163,7 +165,7 @@ CASES = [
 
 
 @pytest.mark.parametrize(("layout", "load"), CASES)
-def test_fe_receptance_roots_match_exact(layout, load):
+def test_fe_receptance_roots_match_exact(layout: str, load: str) -> None:
     ws = LAYOUTS[layout]
     for x in (ws.left_wheel_x, ws.right_wheel_x, 0.0, 0.8):
         res, anti = exact(layout).resonances(x, load, 10.0, 300.0)
@@ -181,7 +183,7 @@ def test_fe_receptance_roots_match_exact(layout, load):
 
 
 @pytest.mark.parametrize("layout", ["paper", "no_gear", "centred"])
-def test_fe_converges_to_exact_at_fourth_order(layout):
+def test_fe_converges_to_exact_at_fourth_order(layout: str) -> None:
     ex = exact(layout).natural_frequencies_hz(fmax=400.0)
     e50 = fe(layout, 50).natural_frequencies_hz[: len(ex)] - ex
     e100 = fe(layout, 100).natural_frequencies_hz[: len(ex)] - ex
@@ -194,7 +196,7 @@ def test_fe_converges_to_exact_at_fourth_order(layout):
 
 
 @pytest.mark.parametrize("layout", ["paper", "no_gear", "centred"])
-def test_assumed_modes_are_upper_bounds_converging_as_one_over_n(layout):
+def test_assumed_modes_are_upper_bounds_converging_as_one_over_n(layout: str) -> None:
     ex = exact(layout).natural_frequencies_hz(fmax=300.0)[:2]
     ns = [2, 4, 8, 16, 32, 64]
     am = np.array(
@@ -212,7 +214,7 @@ def test_assumed_modes_are_upper_bounds_converging_as_one_over_n(layout):
     assert np.all((ratio > 1.8) & (ratio < 2.3)), ratio
 
 
-def test_paper_model_is_2_5_and_7_6_percent_high():
+def test_paper_model_is_2_5_and_7_6_percent_high() -> None:
     # The README's headline, against the exact reference (not the FE).
     ex = exact("paper").natural_frequencies_hz(fmax=300.0)
     am = AssumedModesModel(PAPER).natural_frequencies_hz[:2]
@@ -222,7 +224,7 @@ def test_paper_model_is_2_5_and_7_6_percent_high():
 
 
 @pytest.mark.parametrize("gear_mass", [350.0, 0.0])
-def test_without_rotary_inertia_assumed_modes_converge_fast(gear_mass):
+def test_without_rotary_inertia_assumed_modes_converge_fast(gear_mass: float) -> None:
     ws = WheelsetParams(wheel_inertia=0.0, gear_inertia=0.0, gear_mass=gear_mass)
     ex = ExactBeamModel(ws).natural_frequencies_hz(fmax=300.0)
     am = AssumedModesModel(ws, ModelParams(elastic_modes=8)).natural_frequencies_hz
@@ -246,7 +248,9 @@ PAPER_TABLE = [
 
 
 @pytest.mark.parametrize(("layout", "load", "what", "printed", "tol"), PAPER_TABLE)
-def test_four_dof_model_reproduces_paper_at_printed_precision(layout, load, what, printed, tol):
+def test_four_dof_model_reproduces_paper_at_printed_precision(
+    layout: str, load: str, what: str, printed: list[float], tol: float
+) -> None:
     ws = LAYOUTS[layout]
     r = AssumedModesModel(ws).resonances(ws.left_wheel_x, load, 10.0, 300.0)
     got = r.resonances_hz if what == "res" else r.antiresonances_hz
@@ -254,7 +258,7 @@ def test_four_dof_model_reproduces_paper_at_printed_precision(layout, load, what
     np.testing.assert_allclose(got, printed, atol=tol)
 
 
-def test_paper_symmetric_antiresonances_with_gear_are_off_by_more_than_their_precision():
+def test_paper_symmetric_antiresonances_with_gear_are_off_by_more_than_their_precision() -> None:
     # The paper prints 85.3 and 193.2 Hz; its own model gives 85.46 and 193.29 (the only two
     # printed numbers not reproduced to their last digit; read off a plot, most likely).
     r = AssumedModesModel(PAPER).resonances(PAPER.left_wheel_x, "symmetric", 10.0, 300.0)

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from functools import cache
+from typing import Any
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 from scipy.linalg import eigh
 
 from wheelset_monitor.config.params import ModelParams, WheelsetParams
@@ -48,7 +50,9 @@ FE_TABLE = [
 
 
 @pytest.mark.parametrize(("layout", "load", "what", "expected"), FE_TABLE)
-def test_fe_reproduces_physics_table(layout, load, what, expected):
+def test_fe_reproduces_physics_table(
+    layout: str, load: Any, what: str, expected: list[float]
+) -> None:
     ws = LAYOUTS[layout]
     res = fe(layout).resonances(ws.left_wheel_x, load, 10.0, 300.0)
     got = res.resonances_hz if what == "res" else res.antiresonances_hz
@@ -59,7 +63,7 @@ def test_fe_reproduces_physics_table(layout, load, what, expected):
 
 
 @pytest.mark.parametrize("layout", ["paper", "no_gear", "centred"])
-def test_fe_converged(layout):
+def test_fe_converged(layout: str) -> None:
     coarse = fe(layout, 200).natural_frequencies_hz[:3]
     fine = fe(layout, 400).natural_frequencies_hz[:3]
     np.testing.assert_allclose(coarse, fine, atol=0.01)
@@ -71,7 +75,7 @@ def test_fe_converged(layout):
         np.testing.assert_allclose(a.antiresonances_hz, b.antiresonances_hz, atol=0.01)
 
 
-def test_bare_free_free_beam():
+def test_bare_free_free_beam() -> None:
     # beta l = 4.73004, 7.85320: f = (beta l)^2 / (2 pi l^2) sqrt(EI / m).
     f = fe("bare").natural_frequencies_hz[:2]
     np.testing.assert_allclose(f, [205.907, 567.591], rtol=1e-4)
@@ -84,7 +88,7 @@ def test_bare_free_free_beam():
     np.testing.assert_allclose(f, closed, rtol=1e-6)
 
 
-def test_exactly_two_rigid_modes():
+def test_exactly_two_rigid_modes() -> None:
     m = fe("paper")
     assert np.count_nonzero(m.omega == 0.0) == 2
     assert m.natural_frequencies_hz[0] > 50.0
@@ -98,7 +102,7 @@ def test_exactly_two_rigid_modes():
 
 
 @pytest.mark.parametrize("layout", ["paper", "no_gear"])
-def test_assumed_modes_approach_fe(layout):
+def test_assumed_modes_approach_fe(layout: str) -> None:
     ws = LAYOUTS[layout]
     ref = fe(layout).natural_frequencies_hz[:2]
     ns = [2, 4, 8, 16, 32, 64]
@@ -123,7 +127,7 @@ def test_assumed_modes_approach_fe(layout):
 
 
 @pytest.mark.parametrize("gear_mass", [350.0, 0.0])
-def test_without_rotary_inertia_assumed_modes_converge_fast(gear_mass):
+def test_without_rotary_inertia_assumed_modes_converge_fast(gear_mass: float) -> None:
     # physics.md: with J = 0, N = 8 is already within 0.05 Hz of FE in the band (the slow
     # convergence is the wheels' point moments). With J = 0 only mode 1 is below 300 Hz.
     ws = WheelsetParams(wheel_inertia=0.0, gear_inertia=0.0, gear_mass=gear_mass)
@@ -138,7 +142,7 @@ def test_without_rotary_inertia_assumed_modes_converge_fast(gear_mass):
 
 
 @pytest.mark.parametrize("timoshenko", [False, True])
-def test_centred_gear_decouples(timoshenko):
+def test_centred_gear_decouples(timoshenko: bool) -> None:
     m = fe("centred", 200, timoshenko)
     ws = CENTRED
     sym = m.resonances(ws.left_wheel_x, "symmetric").resonances_hz
@@ -154,24 +158,24 @@ def test_centred_gear_decouples(timoshenko):
         np.testing.assert_allclose(mirrored[:, k], parity * shapes[:, k], atol=1e-8)
 
 
-def test_gear_off_centre_couples():
+def test_gear_off_centre_couples() -> None:
     m = fe("paper")
     ws = PAPER
     assert len(m.resonances(ws.left_wheel_x, "symmetric").resonances_hz) == 2
     assert len(m.resonances(ws.left_wheel_x, "antisymmetric").resonances_hz) == 2
 
 
-def _pinned_frequencies_hz(m: FiniteElementModel, count: int) -> np.ndarray:
+def _pinned_frequencies_hz(m: FiniteElementModel, count: int) -> NDArray[np.float64]:
     """Natural frequencies with w = 0 at both ends (simply supported) [Hz]."""
     fixed = [m.dof(0, "w"), m.dof(m.nodes.size - 1, "w")]
     free = np.setdiff1d(np.arange(m.n_dof), fixed)
     kk = m.stiffness_matrix[np.ix_(free, free)]
     mm = m.mass_matrix[np.ix_(free, free)]
-    lam = eigh(kk, mm, eigvals_only=True, subset_by_index=[0, count - 1])
+    lam: NDArray[np.float64] = eigh(kk, mm, eigvals_only=True, subset_by_index=[0, count - 1])
     return np.sqrt(lam) / (2.0 * np.pi)
 
 
-def test_simply_supported_euler_bernoulli_closed_form():
+def test_simply_supported_euler_bernoulli_closed_form() -> None:
     ws = BARE
     n = np.arange(1, 5)
     closed = (
@@ -199,7 +203,7 @@ def _timoshenko_simply_supported_hz(ws: WheelsetParams, n: int) -> float:
     return float(np.sqrt(w2) / (2 * np.pi))
 
 
-def test_simply_supported_timoshenko_closed_form():
+def test_simply_supported_timoshenko_closed_form() -> None:
     closed = np.array([_timoshenko_simply_supported_hz(BARE, n) for n in (1, 2, 3, 4)])
     err200 = _pinned_frequencies_hz(fe("bare", 200, True), 4) / closed - 1.0
     err400 = _pinned_frequencies_hz(fe("bare", 400, True), 4) / closed - 1.0
@@ -210,7 +214,7 @@ def test_simply_supported_timoshenko_closed_form():
     assert np.all(_pinned_frequencies_hz(fe("bare"), 4) > 1.01 * np.array(closed))
 
 
-def test_timoshenko_element_stiffness_closed_form():
+def test_timoshenko_element_stiffness_closed_form() -> None:
     # Friedman & Kosmatka (1993): K = EI / ((1 + phi) L^3) [[12, 6L, -12, 6L],
     # [6L, (4 + phi) L^2, -6L, (2 - phi) L^2], ...]; node 0 belongs to element 0 only.
     m = fe("paper", 200, True)
@@ -228,7 +232,7 @@ def test_timoshenko_element_stiffness_closed_form():
     np.testing.assert_allclose(m.stiffness_matrix[:2, :4], top, rtol=1e-10)
 
 
-def test_timoshenko_lowers_frequencies_as_physics_md_says():
+def test_timoshenko_lowers_frequencies_as_physics_md_says() -> None:
     eb = fe("paper").natural_frequencies_hz[:2]
     tim = fe("paper", 200, True).natural_frequencies_hz[:2]
     drop = eb - tim
@@ -236,13 +240,13 @@ def test_timoshenko_lowers_frequencies_as_physics_md_says():
     assert 3.2 < drop[1] < 3.6, drop  # "about 3.4 Hz"
 
 
-def test_timoshenko_converged():
+def test_timoshenko_converged() -> None:
     a = fe("paper", 200, True).natural_frequencies_hz[:2]
     b = fe("paper", 400, True).natural_frequencies_hz[:2]
     np.testing.assert_allclose(a, b, atol=0.01)
 
 
-def test_reciprocity():
+def test_reciprocity() -> None:
     for m in (fe("paper"), fe("paper", 200, True)):
         ws = m.wheelset
         f = np.linspace(10, 300, 200)
@@ -251,8 +255,8 @@ def test_reciprocity():
 
 
 def _inertia_relief_moment(
-    ws: WheelsetParams, q: tuple[float, float], x: np.ndarray, rotary: float = 0.0
-):
+    ws: WheelsetParams, q: tuple[float, float], x: NDArray[np.float64], rotary: float = 0.0
+) -> NDArray[np.float64]:
     """Closed-form bending moment [N m] of the bare free beam under point loads at the wheels.
 
     The loads are balanced by the rigid-body inertia of the beam, translation a0 and rotation
@@ -266,7 +270,9 @@ def _inertia_relief_moment(
     forces = np.asarray(q, dtype=float)
     a0 = forces.sum() / (mbar * length)
     alpha = np.sum(forces * (xs - length / 2)) / (mbar * length**3 / 12 + rotary * length)
-    moment = np.sum(forces[None, :] * np.clip(x[:, None] - xs[None, :], 0.0, None), axis=1)
+    moment: NDArray[np.float64] = np.sum(
+        forces[None, :] * np.clip(x[:, None] - xs[None, :], 0.0, None), axis=1
+    )
     moment -= mbar * a0 * x**2 / 2
     moment -= mbar * alpha * (x**3 / 6 - length * x**2 / 4)
     moment += rotary * alpha * x
@@ -275,7 +281,7 @@ def _inertia_relief_moment(
 
 @pytest.mark.parametrize("timoshenko", [False, True])
 @pytest.mark.parametrize("load", [(1.0, 1.0), (1.0, -1.0), (1.0, 0.0)])
-def test_static_inertia_relief_moment_closed_form(load, timoshenko):
+def test_static_inertia_relief_moment_closed_form(load: Any, timoshenko: bool) -> None:
     m = fe("bare", 200, timoshenko)
     x = np.linspace(0.0, BARE.axle_length, 57)
     got = m.bending_moment_profile(x, load, 0.0)
@@ -285,7 +291,7 @@ def test_static_inertia_relief_moment_closed_form(load, timoshenko):
     np.testing.assert_allclose(got.real, expected, atol=2e-3 * np.max(np.abs(expected)))
 
 
-def test_static_moment_does_not_depend_on_a_stiffness_loss():
+def test_static_moment_does_not_depend_on_a_stiffness_loss() -> None:
     # Statics: the inertia-relief moment depends on the loads and the mass only, not on EI.
     m = FiniteElementModel(BARE, elements=200, stiffness_loss=[(0.8, 1.0, 0.5)])
     x = np.linspace(0.0, BARE.axle_length, 57)
@@ -299,7 +305,7 @@ def test_static_moment_does_not_depend_on_a_stiffness_loss():
     np.testing.assert_allclose(curv, 2.0 * intact, rtol=5e-3)
 
 
-def test_harmonic_profile_matches_direct_solve():
+def test_harmonic_profile_matches_direct_solve() -> None:
     # Modal superposition against a dense solve of (K - w^2 M) q = B Q, undamped.
     ws = PAPER
     m = FiniteElementModel(ws, ModelParams(damping_ratio=0.0), elements=60)
@@ -317,7 +323,7 @@ def test_harmonic_profile_matches_direct_solve():
             assert np.max(np.abs(modal.imag)) < 1e-12 * scale
 
 
-def test_static_profile_of_paper_wheelset_is_consistent_with_assumed_modes():
+def test_static_profile_of_paper_wheelset_is_consistent_with_assumed_modes() -> None:
     # The two models agree on the static inertia-relief deflection at the wheels and the gear
     # to the assumed-modes truncation (a few per cent at N = 32).
     ws = PAPER
@@ -330,7 +336,7 @@ def test_static_profile_of_paper_wheelset_is_consistent_with_assumed_modes():
 
 
 @pytest.mark.parametrize("timoshenko", [False, True])
-def test_output_rows_derivatives_are_consistent(timoshenko):
+def test_output_rows_derivatives_are_consistent(timoshenko: bool) -> None:
     m = fe("paper", 50, timoshenko)
     x = np.linspace(0.013, 2.09, 37)
     h = 1e-6
@@ -345,7 +351,7 @@ def test_output_rows_derivatives_are_consistent(timoshenko):
     np.testing.assert_allclose(rows[:, 1::2], 0.0, atol=1e-12)
 
 
-def test_mesh_has_nodes_at_bodies_and_proportional_elements():
+def test_mesh_has_nodes_at_bodies_and_proportional_elements() -> None:
     loss = (1.2, 1.23, 0.9)
     m = FiniteElementModel(PAPER, elements=200, stiffness_loss=[loss])
     assert m.elements == 200
@@ -361,7 +367,7 @@ def test_mesh_has_nodes_at_bodies_and_proportional_elements():
     np.testing.assert_array_equal(m.element_ei_factor[~inside], 1.0)
 
 
-def test_gear_at_a_wheel_merges_nodes():
+def test_gear_at_a_wheel_merges_nodes() -> None:
     ws = WheelsetParams(gear_position=PAPER.wheel_position)
     m = FiniteElementModel(ws, elements=100)
     assert m.elements == 100
@@ -375,7 +381,7 @@ def test_gear_at_a_wheel_merges_nodes():
     assert dm[m.dof(node, "psi"), m.dof(node, "psi")] == pytest.approx(17.0)
 
 
-def test_uniform_stiffness_loss_scales_frequencies():
+def test_uniform_stiffness_loss_scales_frequencies() -> None:
     # EI x 0.81 everywhere: every frequency x 0.9 exactly (closed form, any layout).
     m = FiniteElementModel(PAPER, elements=100, stiffness_loss=[(0.0, PAPER.axle_length, 0.81)])
     np.testing.assert_allclose(
@@ -384,7 +390,7 @@ def test_uniform_stiffness_loss_scales_frequencies():
     np.testing.assert_allclose(m.bending_stiffness_at([0.3, 1.5]), 0.81 * PAPER.bending_stiffness)
 
 
-def test_local_stiffness_loss_shifts_resonances_down():
+def test_local_stiffness_loss_shifts_resonances_down() -> None:
     intact = fe("paper").natural_frequencies_hz[:2]
     cracked = FiniteElementModel(
         PAPER, elements=200, stiffness_loss=[StiffnessLoss(1.0, 1.1, 0.7)]
@@ -407,23 +413,23 @@ def test_local_stiffness_loss_shifts_resonances_down():
         ("abc", "stiffness_loss\\[0\\]"),
     ],
 )
-def test_bad_stiffness_loss(loss, match):
+def test_bad_stiffness_loss(loss: Any, match: str) -> None:
     with pytest.raises(ParameterError, match=match):
         FiniteElementModel(PAPER, elements=20, stiffness_loss=[loss])
 
 
 @pytest.mark.parametrize("elements", [0, -5, 2001, 1.5, True, "200"])
-def test_bad_element_count(elements):
+def test_bad_element_count(elements: Any) -> None:
     with pytest.raises(ParameterError, match=r"fe elements: expected an integer in 1\.\.2000"):
         FiniteElementModel(PAPER, elements=elements)
 
 
-def test_station_off_the_axle():
+def test_station_off_the_axle() -> None:
     with pytest.raises(ParameterError, match=r"station x: .* got 2\.5"):
         fe("paper").output_rows([1.0, 2.5])
 
 
-def test_build_model_dispatch():
+def test_build_model_dispatch() -> None:
     m = build_model(PAPER, fe_elements=40, timoshenko=True)
     assert isinstance(m, FiniteElementModel)
     assert m.timoshenko
@@ -432,7 +438,7 @@ def test_build_model_dispatch():
         build_model(PAPER, timoshenko=True)
 
 
-def test_fine_mesh_keeps_low_modes_and_high_modes_positive():
+def test_fine_mesh_keeps_low_modes_and_high_modes_positive() -> None:
     # 600 Euler-Bernoulli elements span 1e15 in eigenvalue: the flexibility form keeps the low
     # modes and the symmetric/antisymmetric separation exact, the re-solved top stays positive.
     m = FiniteElementModel(NO_GEAR, elements=600)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -30,7 +33,9 @@ TABLE = [
 
 
 @pytest.mark.parametrize(("ws", "load", "what", "paper", "four_dof"), TABLE)
-def test_four_dof_reproduces_paper(ws, load, what, paper, four_dof):
+def test_four_dof_reproduces_paper(
+    ws: WheelsetParams, load: str, what: str, paper: list[float] | None, four_dof: list[float]
+) -> None:
     res = AssumedModesModel(ws).resonances(ws.left_wheel_x, load, 10.0, 300.0)
     got = res.resonances_hz if what == "res" else res.antiresonances_hz
     assert len(got) == len(four_dof)
@@ -39,13 +44,13 @@ def test_four_dof_reproduces_paper(ws, load, what, paper, four_dof):
         np.testing.assert_allclose(got, paper, atol=0.5)
 
 
-def test_centred_antisymmetric_same_as_gear_near_wheel():
+def test_centred_antisymmetric_same_as_gear_near_wheel() -> None:
     centred = AssumedModesModel(CENTRED).resonances(CENTRED.left_wheel_x, "antisymmetric")
     near = AssumedModesModel(PAPER).resonances(PAPER.left_wheel_x, "antisymmetric")
     assert abs(centred.resonances_hz[0] - near.resonances_hz[1]) < 1.0
 
 
-def test_right_wheel_antiresonances():
+def test_right_wheel_antiresonances() -> None:
     m = AssumedModesModel(PAPER)
     sym = m.resonances(PAPER.right_wheel_x, "symmetric").antiresonances_hz
     anti = m.resonances(PAPER.right_wheel_x, "antisymmetric").antiresonances_hz
@@ -78,19 +83,19 @@ def test_right_wheel_antiresonances():
         ),
     ],
 )
-def test_truncation_table(ws, expected):
+def test_truncation_table(ws: WheelsetParams, expected: Any) -> None:
     for n, (f1, f2) in expected.items():
         f = AssumedModesModel(ws, ModelParams(elastic_modes=n)).natural_frequencies_hz
         np.testing.assert_allclose(f[:2], [f1, f2], atol=0.006)
 
 
-def test_bare_beam_closed_form():
+def test_bare_beam_closed_form() -> None:
     bare = WheelsetParams(wheel_mass=1e-12, wheel_inertia=0.0, gear_mass=0.0, gear_inertia=0.0)
     f = AssumedModesModel(bare, ModelParams(elastic_modes=4)).natural_frequencies_hz
     np.testing.assert_allclose(f[:2], [205.907, 567.591], rtol=1e-4)
 
 
-def test_gear_centred_decouples():
+def test_gear_centred_decouples() -> None:
     m = AssumedModesModel(CENTRED)
     sym = m.resonances(CENTRED.left_wheel_x, "symmetric", 10, 300).resonances_hz
     anti = m.resonances(CENTRED.left_wheel_x, "antisymmetric", 10, 300).resonances_hz
@@ -99,14 +104,14 @@ def test_gear_centred_decouples():
     assert sym[0] < 100 < anti[0]
 
 
-def test_reciprocity():
+def test_reciprocity() -> None:
     m = AssumedModesModel(PAPER, ModelParams(elastic_modes=8))
     f = np.linspace(10, 300, 200)
     h = m.frf_matrix(f, [PAPER.left_wheel_x, PAPER.right_wheel_x])
     np.testing.assert_allclose(h[:, 0, 1], h[:, 1, 0], rtol=1e-10)
 
 
-def test_mass_line_at_low_frequency():
+def test_mass_line_at_low_frequency() -> None:
     # Far below the first elastic mode the wheelset moves as a rigid body: the receptance of
     # the symmetric load at the centre of mass tends to -2/(M_total w^2) (closed form).
     ws = NO_GEAR
@@ -118,7 +123,7 @@ def test_mass_line_at_low_frequency():
     np.testing.assert_allclose(h.real, -2.0 / (total * w**2), rtol=1e-4)
 
 
-def test_high_mode_count_is_accurate():
+def test_high_mode_count_is_accurate() -> None:
     m = AssumedModesModel(PAPER, ModelParams(elastic_modes=64))
     assert np.all(np.isfinite(m.mass_matrix))
     f = m.natural_frequencies_hz
@@ -138,7 +143,7 @@ def _rigid_accelerance(ws: WheelsetParams, x: float, xload: float) -> float:
 
 
 @pytest.mark.parametrize("fe", [None, 40])
-def test_frf_at_zero_frequency(fe):
+def test_frf_at_zero_frequency(fe: int | None) -> None:
     # At f = 0 the accelerance of a free-free body is its (finite) mass line, the receptance
     # and mobility are infinite: never NaN.
     from wheelset_monitor.model.modal import build_model
@@ -161,7 +166,7 @@ def test_frf_at_zero_frequency(fe):
     assert np.all(np.sign(rec.real) == np.sign(near.real))
 
 
-def test_undamped_frf_at_a_natural_frequency_is_infinite_not_nan():
+def test_undamped_frf_at_a_natural_frequency_is_infinite_not_nan() -> None:
     m = AssumedModesModel(PAPER, ModelParams(damping_ratio=0.0))
     fn = float(m.natural_frequencies_hz[0])
     x = [PAPER.left_wheel_x]
@@ -178,7 +183,7 @@ def test_undamped_frf_at_a_natural_frequency_is_infinite_not_nan():
     assert np.isfinite(AssumedModesModel(PAPER).frf([fn], x)[0, 0])
 
 
-def test_bending_moment_frf_at_zero_frequency_is_the_static_inertia_relief_moment():
+def test_bending_moment_frf_at_zero_frequency_is_the_static_inertia_relief_moment() -> None:
     # The rigid modes do not bend the axle: the moment FRF at f = 0 is finite (no NaN, no
     # warning) and equals the static inertia-relief moment computed from the elastic modes.
     m = AssumedModesModel(PAPER, ModelParams(elastic_modes=8))
@@ -189,7 +194,7 @@ def test_bending_moment_frf_at_zero_frequency_is_the_static_inertia_relief_momen
     np.testing.assert_array_equal(h.imag, 0.0)
 
 
-def _module_imports(path):
+def _module_imports(path: Path) -> set[str]:
     """Modules a source file imports at module level (relative ones resolved in its package)."""
     import ast
 
@@ -202,10 +207,9 @@ def _module_imports(path):
     return out
 
 
-def test_fe_and_modal_do_not_import_each_other():
+def test_fe_and_modal_do_not_import_each_other() -> None:
     """Both build on model.base; fe never imports modal (modal may use fe for build_model)."""
     import inspect
-    from pathlib import Path
 
     import wheelset_monitor.model.fe as fe
     import wheelset_monitor.model.modal as modal

@@ -2,19 +2,22 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 from scipy.signal import csd, welch
 
 from wheelset_monitor.config.params import WheelsetParams
 from wheelset_monitor.errors import ParameterError
-from wheelset_monitor.model.modal import AssumedModesModel
-from wheelset_monitor.model.simulate import SimulationSpec, fft_response, simulate
+from wheelset_monitor.model.modal import AssumedModesModel, WheelsetModel
+from wheelset_monitor.model.simulate import SimulatedRun, SimulationSpec, fft_response, simulate
 
 MODEL = AssumedModesModel(WheelsetParams())
 
 
-def _h1(run, nperseg=8192):
+def _h1(run: SimulatedRun, nperseg: int = 8192) -> tuple[NDArray[np.float64], NDArray[Any]]:
     """Independent 2 x 2 H1 from scipy.signal.csd: H = Gyx Gxx^-1, shape (nf, 2, 2)."""
     fs = run.sample_rate_hz
     q = run.forces - run.forces.mean(axis=0)
@@ -29,13 +32,15 @@ def _h1(run, nperseg=8192):
     return f, gyx @ np.linalg.inv(gxx)
 
 
-def _model_peak(model, lo, hi):
+def _model_peak(model: WheelsetModel, lo: float, hi: float) -> float:
     """Frequency [Hz] of the largest |accelerance| Q1 -> left wheel in [lo, hi], 1 mHz grid."""
     f = np.arange(lo, hi, 0.001)
-    return f[np.argmax(np.abs(model.frf(f, model.wheelset.left_wheel_x, "left", "accelerance")))]
+    return float(
+        f[np.argmax(np.abs(model.frf(f, model.wheelset.left_wheel_x, "left", "accelerance")))]
+    )
 
 
-def test_h1_from_scipy_matches_model_accelerance():
+def test_h1_from_scipy_matches_model_accelerance() -> None:
     run = simulate(MODEL, SimulationSpec(duration_s=120.0, snr_db=30.0, seed=3))
     f, h = _h1(run)
     band = (f > 30) & (f < 300)
@@ -52,7 +57,7 @@ def test_h1_from_scipy_matches_model_accelerance():
     assert abs(peak1 - _model_peak(MODEL, 60.0, 120.0)) < 0.3
 
 
-def test_mode_scale_moves_the_resonance_and_keeps_truth():
+def test_mode_scale_moves_the_resonance_and_keeps_truth() -> None:
     spec = SimulationSpec(duration_s=20.0, snr_db=None, mode_scale={1: 0.9})
     run = simulate(MODEL, spec)
     np.testing.assert_allclose(
@@ -65,7 +70,7 @@ def test_mode_scale_moves_the_resonance_and_keeps_truth():
     assert abs(peak - 0.9 * _model_peak(MODEL, 60.0, 120.0)) < 0.6
 
 
-def test_snr_force_rms_static_load_and_correlation():
+def test_snr_force_rms_static_load_and_correlation() -> None:
     spec = SimulationSpec(duration_s=60.0, snr_db=20.0, force_rms_n=4e3, static_load_n=9e4)
     run = simulate(MODEL, spec)
     noise = run.accelerations - run.accelerations_clean
@@ -82,7 +87,7 @@ def test_snr_force_rms_static_load_and_correlation():
     assert np.sum(p[(f > 10) & (f < 300)]) > 0.7 * np.sum(p)
 
 
-def test_seeds_reproducible_and_distinct():
+def test_seeds_reproducible_and_distinct() -> None:
     a = simulate(MODEL, SimulationSpec(duration_s=5.0, seed=11))
     b = simulate(MODEL, SimulationSpec(duration_s=5.0, seed=11))
     c = simulate(MODEL, SimulationSpec(duration_s=5.0, seed=12))
@@ -91,7 +96,7 @@ def test_seeds_reproducible_and_distinct():
     assert not np.allclose(a.forces, c.forces)
 
 
-def test_static_deflection_is_inertia_relief_and_fft_response_agrees():
+def test_static_deflection_is_inertia_relief_and_fft_response_agrees() -> None:
     spec = SimulationSpec(duration_s=10.0, force_rms_n=0.0, snr_db=None)
     run = simulate(MODEL, spec)
     ref = MODEL.static_elastic_profile(run.stations_x, (1e5, 1e5))
@@ -126,17 +131,17 @@ def test_static_deflection_is_inertia_relief_and_fft_response_agrees():
         ({"seed": 1.5}, "seed"),
     ],
 )
-def test_bad_spec_names_the_field(kwargs, match):
+def test_bad_spec_names_the_field(kwargs: dict[str, Any], match: str) -> None:
     with pytest.raises(ParameterError, match=match):
         SimulationSpec(**kwargs)
 
 
-def test_mode_out_of_range_names_the_mode():
+def test_mode_out_of_range_names_the_mode() -> None:
     with pytest.raises(ParameterError, match="mode 3"):
         simulate(MODEL, SimulationSpec(duration_s=1.0, mode_scale={3: 1.01}))
 
 
-def test_without_kinematics_same_forces_and_accelerations():
+def test_without_kinematics_same_forces_and_accelerations() -> None:
     spec = SimulationSpec(duration_s=5.0, seed=4)
     full, lean = simulate(MODEL, spec), simulate(MODEL, spec, kinematics=False)
     np.testing.assert_array_equal(full.accelerations, lean.accelerations)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -14,7 +16,7 @@ from wheelset_monitor.monitor.report import MAX_DEPTH, read_json_file
 NAMES = ("mode_1", "mode_2")
 
 
-def _good():
+def _good() -> dict[str, Any]:
     return {
         "modes": [
             {"name": "mode_1", "frequency_hz": 89.5, "sigma_hz": 0.05},
@@ -23,7 +25,7 @@ def _good():
     }
 
 
-def test_a_good_report_gives_the_baselines(tmp_path):
+def test_a_good_report_gives_the_baselines(tmp_path: Path) -> None:
     p = tmp_path / "report.json"
     p.write_text(json.dumps(_good()), encoding="utf-8")
     got = baselines_from_report(p, NAMES)
@@ -42,7 +44,9 @@ def test_a_good_report_gives_the_baselines(tmp_path):
     ],
     ids=["400-digit number", "list as name", "100k levels", "NaN", "modes not a list"],
 )
-def test_hostile_reports_are_refused_naming_the_file(tmp_path, text, match):
+def test_hostile_reports_are_refused_naming_the_file(
+    tmp_path: Path, text: str, match: str
+) -> None:
     p = tmp_path / "hostile.json"
     p.write_text(text, encoding="utf-8")
     with pytest.raises(InputError, match=match) as err:
@@ -50,7 +54,7 @@ def test_hostile_reports_are_refused_naming_the_file(tmp_path, text, match):
     assert str(p) in str(err.value)
 
 
-def test_latin1_text_is_refused(tmp_path):
+def test_latin1_text_is_refused(tmp_path: Path) -> None:
     p = tmp_path / "latin1.json"
     p.write_bytes('{"modes": [], "note": "Gr\u00fc\u00dfe"}'.encode("latin-1"))
     with pytest.raises(InputError, match="not UTF-8") as err:
@@ -58,7 +62,7 @@ def test_latin1_text_is_refused(tmp_path):
     assert str(p) in str(err.value)
 
 
-def test_a_fifo_is_refused_without_blocking(tmp_path):
+def test_a_fifo_is_refused_without_blocking(tmp_path: Path) -> None:
     p = tmp_path / "fifo.json"
     os.mkfifo(p)
     with pytest.raises(InputError, match="not a regular file") as err:
@@ -66,7 +70,7 @@ def test_a_fifo_is_refused_without_blocking(tmp_path):
     assert str(p) in str(err.value)
 
 
-def test_a_huge_or_missing_file_is_refused(tmp_path):
+def test_a_huge_or_missing_file_is_refused(tmp_path: Path) -> None:
     p = tmp_path / "big.json"
     with p.open("wb") as f:
         f.truncate(5 * 1024 * 1024)

@@ -14,6 +14,9 @@ from whirl_world import FN, MP, PRIORS, ROTOR, WS, frf_estimate, frf_tracker, ru
 
 from wheelset_monitor.errors import ParameterError
 from wheelset_monitor.model.rotor import kmh
+from wheelset_monitor.model.simulate import SimulatedRun
+from wheelset_monitor.monitor.detector import ModeEstimate
+from wheelset_monitor.monitor.frf import FrfEstimate
 from wheelset_monitor.monitor.pairs import WhirlEstimate, WhirlPrior, whirl_priors
 from wheelset_monitor.monitor.rows import whirl_report, whirl_values
 from wheelset_monitor.monitor.tracker import fit_mode
@@ -22,13 +25,15 @@ from wheelset_monitor.monitor.whirl import WhirlTracker, fit_whirl_pair
 _tracker = frf_tracker
 
 
-def _estimate(speed_kmh: float, seed: int, scale: dict[int, float] | None = None, snr=20.0):
+def _estimate(
+    speed_kmh: float, seed: int, scale: dict[int, float] | None = None, snr: float = 20.0
+) -> tuple[SimulatedRun, FrfEstimate]:
     run = run_at(speed_kmh, seed, mode_scale=scale, snr_db=snr)
     return run, frf_estimate(run)
 
 
 @pytest.fixture(scope="module")
-def speeds_runs():
+def speeds_runs() -> list[tuple[int, SimulatedRun, list[ModeEstimate]]]:
     """One seed at each of 20, 60, 100 and 160 km/h: (speed, run, at-speed estimates); many
     seeds in bench/bench_rotor.py."""
     out = []
@@ -39,7 +44,9 @@ def speeds_runs():
     return out
 
 
-def test_at_rest_equivalent_within_the_issue_tolerances(speeds_runs) -> None:
+def test_at_rest_equivalent_within_the_issue_tolerances(
+    speeds_runs: list[tuple[int, SimulatedRun, list[ModeEstimate]]],
+) -> None:
     """Issue 14: within 0.1 Hz (mode_1) and 0.2 Hz (mode_2) of the truth at every speed; and
     within 4 of its own sigma (the sigma is honest: bench/bench_rotor.py has the scatter)."""
     for vk, run, ests in speeds_runs:
@@ -50,14 +57,18 @@ def test_at_rest_equivalent_within_the_issue_tolerances(speeds_runs) -> None:
             assert abs(err) < tol, (vk, k, err)
             assert abs(err) < 4 * e.sigma_hz, (vk, k, err, e.sigma_hz)
             assert e.chi2 < 2.0
+            assert run.whirl_hz is not None
             b, f = run.whirl_hz[k]
             assert e.backward_hz == pytest.approx(b, abs=max(tol, 5 * e.sigma_hz))
             assert e.forward_hz == pytest.approx(f, abs=max(tol, 5 * e.sigma_hz))
 
 
-def test_pair_resolved_where_the_split_exceeds_the_bandwidth(speeds_runs) -> None:
+def test_pair_resolved_where_the_split_exceeds_the_bandwidth(
+    speeds_runs: list[tuple[int, SimulatedRun, list[ModeEstimate]]],
+) -> None:
     for vk, _, ests in speeds_runs:
         for e, p in zip(ests, whirl_priors(ROTOR, kmh(vk)), strict=True):
+            assert isinstance(e, WhirlEstimate)
             bw = 2 * 0.02 * e.frequency_hz
             assert e.resolved == (p.split_hz >= bw), (vk, e.name, p.split_hz, bw)
             vals = whirl_values(e)
