@@ -34,6 +34,7 @@ from ..status import LEVEL_NAMES
 from .detector import ModeEstimate, ModeVerdict
 from .frf import FrfAverages
 from .pairs import WhirlEstimate
+from .params import MonitorSettings
 from .pipeline import PipelineState
 from .status import FrfMonitor
 
@@ -196,11 +197,11 @@ class StateFile:
     """The state file of one monitor as its node uses it (``monitor.state_file``, empty = off;
     written every ``monitor.state_period_s`` and at shutdown)."""
 
-    def __init__(self, settings: Any) -> None:
-        self.path = str(settings["monitor.state_file"])
-        self.period_s = float(settings["monitor.state_period_s"])
+    def __init__(self, settings: MonitorSettings) -> None:
+        self.path = settings.state_file
+        self.period_s = settings.state_period_s
 
-    def resume(self, monitor: FrfMonitor, settings: Any, now_s: float) -> str:
+    def resume(self, monitor: FrfMonitor, settings: MonitorSettings, now_s: float) -> str:
         """Restore into ``monitor``; the restored verdicts stand until stale_after_s passes
         without input from ``now_s`` on. Returns what happened (a log line)."""
         resumed, text = restore_state(monitor, self.path, settings.wheelset.id, settings.values)
@@ -208,7 +209,7 @@ class StateFile:
             monitor.mark_input(now_s)
         return text
 
-    def save(self, monitor: FrfMonitor, settings: Any) -> str | None:
+    def save(self, monitor: FrfMonitor, settings: MonitorSettings) -> str | None:
         """Write the file now; None, or why it could not be written."""
         try:
             save_state(monitor, self.path, settings.wheelset.id, settings.values)
