@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import math
 import struct
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from numpy.typing import NDArray
 
 from wheelset_monitor.config.params import WheelsetParams
 from wheelset_monitor.deflection import DeflectionPipeline, ModalIntegrator
@@ -17,6 +19,11 @@ from wheelset_monitor.errors import WheelsetMonitorError
 from wheelset_monitor.model.modal import AssumedModesModel
 from wheelset_monitor.signals import SampleAligner
 from wheelset_monitor.signals.guard import GuardOptions, SignalLimits, TimeBaseGuard
+
+if TYPE_CHECKING:
+    from wheelset_monitor.monitor import FrfMonitorParams
+
+F64 = NDArray[np.float64]
 
 DT = 1.0 / 2000.0
 WS = WheelsetParams()
@@ -26,15 +33,17 @@ PROPS = settings(
 )
 
 
-def _forces(n: int, t0: float = 100.0, seed: int = 0):
+def _forces(n: int, t0: float = 100.0, seed: int = 0) -> tuple[F64, F64, F64]:
     rng = np.random.default_rng(seed)
-    t = t0 + np.arange(n) * DT
+    t = t0 + np.arange(n, dtype=np.float64) * DT
     q1 = 1e5 + 5e3 * rng.standard_normal(n)
     q2 = 1e5 + 5e3 * rng.standard_normal(n)
     return t, q1, q2
 
 
-def _run_pipe(t, q1, q2, chunk=None):
+def _run_pipe(
+    t: F64, q1: F64, q2: F64, chunk: int | None = None
+) -> tuple[DeflectionPipeline, F64, F64]:
     pipe = DeflectionPipeline(WS, model=MODEL)
     chunk = chunk or t.size
     blocks = [
@@ -47,7 +56,7 @@ def _run_pipe(t, q1, q2, chunk=None):
 
 
 # --- findings ---------------------------------------------------------------------------------
-def test_stamps_nanoseconds_apart_never_reach_a_filter_design():
+def test_stamps_nanoseconds_apart_never_reach_a_filter_design() -> None:
     """24 force stamps 1-10 ns apart near t = 100 s: rejected as too_close (was a
     ZeroDivisionError in fit_numerator); the grid stays at 2 kHz."""
     t, q1, q2 = _forces(2000)
@@ -63,7 +72,7 @@ def test_stamps_nanoseconds_apart_never_reach_a_filter_design():
         assert pipe.integrator.interval_s == pytest.approx(DT, rel=1e-6)
 
 
-def test_a_microsecond_burst_does_not_move_the_grid():
+def test_a_microsecond_burst_does_not_move_the_grid() -> None:
     """A 20-sample burst 1-10 us apart must not move the grid to 100 kHz - 1 MHz."""
     t, q1, q2 = _forces(4000)
     rng = np.random.default_rng(2)
@@ -80,7 +89,7 @@ def test_a_microsecond_burst_does_not_move_the_grid():
 
 
 @pytest.mark.parametrize("chunk", [None, 1, 100])
-def test_a_stray_ahead_then_a_stale_one_withhold_nothing(chunk):
+def test_a_stray_ahead_then_a_stale_one_withhold_nothing(chunk: int | None) -> None:
     """A stray stamp 50 s ahead then a stale one 20 s ahead (was: 42001 deflection samples
     withheld for 21 s): both rejected, every other sample output at once, the same numbers as
     without them."""
@@ -97,7 +106,7 @@ def test_a_stray_ahead_then_a_stale_one_withhold_nothing(chunk):
     assert pipe.integrator.resets == 0
 
 
-def test_held_samples_never_wait_longer_than_the_confirm_time():
+def test_held_samples_never_wait_longer_than_the_confirm_time() -> None:
     """Strays, stale samples and a looped record mixed: at any time the held samples span at
     most jump_confirm_s of data time plus one step (a hold ahead is one sample)."""
     t, q1, q2 = _forces(8000)
@@ -114,7 +123,7 @@ def test_held_samples_never_wait_longer_than_the_confirm_time():
 
 
 @pytest.mark.parametrize("channel", [0, 1, 3])
-def test_a_far_future_sample_on_one_of_four_channels_loses_no_rows(channel):
+def test_a_far_future_sample_on_one_of_four_channels_loses_no_rows(channel: int) -> None:
     """One sample stamped far ahead on one of the FRF monitor's four per-sample channels (was:
     3000 of 4000 rows unmatched): only that sample is rejected, every row pairs."""
     names = ["force_left", "force_right", "accel_left", "accel_right"]
@@ -133,14 +142,14 @@ def test_a_far_future_sample_on_one_of_four_channels_loses_no_rows(channel):
     assert al.health.channels[names[channel]].rejected == {"out_of_order": 1}
 
 
-def _missing(t, q1, q2, i):
+def _missing(t: F64, q1: F64, q2: F64, i: int) -> tuple[F64, F64, F64]:
     keep = np.ones(t.size, bool)
     keep[i] = False
     return t[keep], q1[keep], q2[keep]
 
 
 @pytest.mark.parametrize("bad", [1.7e308, -1.7e308, 1e160, np.inf, np.nan, 2.5e6])
-def test_one_absurd_force_gives_the_outputs_of_a_missing_sample(bad):
+def test_one_absurd_force_gives_the_outputs_of_a_missing_sample(bad: float) -> None:
     """One force of 1.7e308 N (was: every later deflection NaN): rejected (implausible or
     nonfinite), the outputs are those of the record without that sample, bit for bit."""
     t, q1, q2 = _forces(4000)
@@ -156,11 +165,12 @@ def test_one_absurd_force_gives_the_outputs_of_a_missing_sample(bad):
 
 def _flip(x: float, bit: int) -> float:
     (u,) = struct.unpack("<Q", struct.pack("<d", x))
-    return struct.unpack("<d", struct.pack("<Q", u ^ (1 << bit)))[0]
+    (flipped,) = struct.unpack("<d", struct.pack("<Q", u ^ (1 << bit)))
+    return float(flipped)
 
 
 @pytest.mark.parametrize("bit", range(52, 63))
-def test_a_flipped_exponent_bit_costs_at_most_a_second(bit):
+def test_a_flipped_exponent_bit_costs_at_most_a_second(bit: int) -> None:
     """A flipped exponent bit in a 1e5 N sample (was: bending output > 1 % wrong for 32 s):
     either beyond the force limit (rejected: a missing sample) or a plausible force whose
     transient has decayed below 1 % of the bending moment within 1 s."""
@@ -179,7 +189,7 @@ def test_a_flipped_exponent_bit_costs_at_most_a_second(bit):
     assert err < 0.01
 
 
-def test_one_huge_acceleration_gives_the_estimate_of_a_missing_row():
+def test_one_huge_acceleration_gives_the_estimate_of_a_missing_row() -> None:
     """One acceleration of 1e160 (was: both modes NaN, status OK, for the rest of the run):
     rejected as implausible, the estimates are those of the run without that row."""
     from wheelset_monitor.model.simulate import SimulationSpec, simulate
@@ -201,7 +211,7 @@ def test_one_huge_acceleration_gives_the_estimate_of_a_missing_row():
     assert all(math.isfinite(e.frequency_hz) for e in a.estimates)
 
 
-def test_limits_are_validated_by_name():
+def test_limits_are_validated_by_name() -> None:
     with pytest.raises(WheelsetMonitorError, match=r"limits\.max_abs_force_n"):
         SignalLimits(max_abs_force_n=0.0)
     with pytest.raises(WheelsetMonitorError, match=r"limits\.min_interval_s"):
@@ -238,10 +248,11 @@ _EVENTS = st.lists(
 )
 
 
-def _stream(events, seed=0):
+def _stream(events: list[tuple[str, int]], seed: int = 0) -> tuple[F64, F64]:
     """Times and values of a 2 kHz stream with the faults ``events`` injected."""
     rng = np.random.default_rng(seed)
-    t, v = [], []
+    t: list[float] = []
+    v: list[float] = []
     now = 1000.0
     for kind, k in events:
         if kind in ("next", "gap", "loop"):
@@ -277,7 +288,9 @@ def _stream(events, seed=0):
 
 @PROPS
 @given(events=_EVENTS, chunk=st.integers(1, 50))
-def test_guard_passes_only_good_increasing_samples_and_counts_the_rest(events, chunk):
+def test_guard_passes_only_good_increasing_samples_and_counts_the_rest(
+    events: list[tuple[str, int]], chunk: int
+) -> None:
     t, v = _stream(events)
     opts = GuardOptions(back_s=0.005, confirm_s=0.05, value_limits=(2e6,))
     g = TimeBaseGuard(opts)
@@ -297,7 +310,9 @@ def test_guard_passes_only_good_increasing_samples_and_counts_the_rest(events, c
 
 @PROPS
 @given(events=_EVENTS, chunk=st.integers(1, 64))
-def test_deflection_pipeline_outputs_are_finite_whatever_the_faults(events, chunk):
+def test_deflection_pipeline_outputs_are_finite_whatever_the_faults(
+    events: list[tuple[str, int]], chunk: int
+) -> None:
     t, v = _stream(events)
     pipe = DeflectionPipeline(WS, model=MODEL)
     n_out = 0
@@ -315,7 +330,9 @@ def test_deflection_pipeline_outputs_are_finite_whatever_the_faults(events, chun
 
 @PROPS
 @given(events=_EVENTS, order=st.permutations(range(3)))
-def test_aligner_rows_are_ordered_finite_and_every_sample_accounted(events, order):
+def test_aligner_rows_are_ordered_finite_and_every_sample_accounted(
+    events: list[tuple[str, int]], order: list[int]
+) -> None:
     t, v = _stream(events)
     names = ["a", "b", "c"]
     al = SampleAligner(names, DT / 4, horizon_s=0.5, value_limits=(2e6, 2e6, 2e6))
@@ -338,7 +355,7 @@ def test_aligner_rows_are_ordered_finite_and_every_sample_accounted(events, orde
 _FRF_PARAMS = None
 
 
-def _frf_params():
+def _frf_params() -> FrfMonitorParams:
     global _FRF_PARAMS
     if _FRF_PARAMS is None:
         from wheelset_monitor.monitor import FrfMonitorParams
@@ -351,7 +368,9 @@ def _frf_params():
 
 @settings(max_examples=25, deadline=None)
 @given(events=_EVENTS, chunk=st.integers(1, 400), col=st.integers(0, 3))
-def test_frf_pipeline_never_takes_a_bad_row_and_counts_every_one(events, chunk, col):
+def test_frf_pipeline_never_takes_a_bad_row_and_counts_every_one(
+    events: list[tuple[str, int]], chunk: int, col: int
+) -> None:
     """Faults in one column of the FRF monitor's rows: no exception but the package's own, the
     averaged FRF stays finite, every row is accepted, rejected (by reason) or held."""
     from wheelset_monitor.monitor import FrfMonitorPipeline

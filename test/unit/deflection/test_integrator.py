@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import itertools
+from typing import Any
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 from wheelset_monitor.config.params import ModelParams, WheelsetParams
 from wheelset_monitor.deflection import (
@@ -19,6 +21,7 @@ from wheelset_monitor.errors import InputError, ParameterError
 from wheelset_monitor.model.modal import AssumedModesModel
 from wheelset_monitor.model.simulate import SimulationSpec, fft_response, simulate
 
+F = NDArray[Any]
 WS = WheelsetParams()
 MODEL = AssumedModesModel(WS)
 X3 = [WS.left_wheel_x, WS.right_wheel_x, WS.gear_position]
@@ -30,7 +33,14 @@ LOADS = {
 }
 
 
-def _tone_response(pipe: DeflectionPipeline, fs: float, f: float, load, dur=2.5, ramp=0.8):
+def _tone_response(
+    pipe: DeflectionPipeline,
+    fs: float,
+    f: float,
+    load: tuple[float, float],
+    dur: float = 2.5,
+    ramp: float = 0.8,
+) -> dict[str, F]:
     """Complex amplitude of every wheel output under a unit cosine force, steady state.
 
     The tone fades in over ``ramp`` (no low-frequency start transient); amplitudes are fitted
@@ -43,9 +53,9 @@ def _tone_response(pipe: DeflectionPipeline, fs: float, f: float, load, dur=2.5,
     sel = t >= dur - 1.0
     basis = np.stack([np.cos(2 * np.pi * f * t[sel]), np.sin(2 * np.pi * f * t[sel])], axis=1)
 
-    def amp(y):
+    def amp(y: F) -> complex:
         c = np.linalg.lstsq(basis, y[sel], rcond=None)[0]
-        return c[0] - 1j * c[1]
+        return complex(c[0] - 1j * c[1])
 
     return {
         name: np.array([amp(getattr(blk, name)[:, i]) for i in range(3)])
@@ -53,7 +63,7 @@ def _tone_response(pipe: DeflectionPipeline, fs: float, f: float, load, dur=2.5,
     }
 
 
-def _assert_match(got, want, amp_tol, deg_tol, what):
+def _assert_match(got: F, want: F, amp_tol: float, deg_tol: float, what: str) -> None:
     ratio = got / want
     amp_err = np.abs(np.abs(ratio) - 1.0)
     deg_err = np.abs(np.angle(ratio, deg=True))
@@ -70,7 +80,9 @@ def _assert_match(got, want, amp_tol, deg_tol, what):
         (10000.0, [20.0, 95.0, 250.0, 600.0, 1000.0, 1400.0]),
     ],
 )
-def test_sampled_sinusoids_match_the_continuous_frf(fs, freqs, load):
+def test_sampled_sinusoids_match_the_continuous_frf(
+    fs: float, freqs: list[float], load: Any
+) -> None:
     """1 % and 1 degree (displacement, bending moment); 1 % and 1.5 degree (velocity)."""
     weights = LOADS[load]
     for f in freqs:
@@ -85,7 +97,7 @@ def test_sampled_sinusoids_match_the_continuous_frf(fs, freqs, load):
         _assert_match(got["bending_position"], el, 0.01, 1.0, f"w_el {f} Hz")
 
 
-def test_the_frf_check_can_fail():
+def test_the_frf_check_can_fail() -> None:
     """The check above tells a right response from a wrong one: the pipeline's own response
     at 190 Hz (next to mode_2) fails it against the model's FRF taken 0.5 % higher in
     frequency, the size of the shift the monitor exists to find."""
@@ -99,13 +111,13 @@ def test_the_frf_check_can_fail():
         _assert_match(got["position"], wrong, 0.01, 1.0, "0.5 % off")
 
 
-def _random_forces(n, fs, seed=3, static=0.0):
+def _random_forces(n: int, fs: float, seed: int = 3, static: float = 0.0) -> tuple[F, F, F]:
     rng = np.random.default_rng(seed)
     q = rng.standard_normal((2, n)) * 2000.0 + static
     return np.arange(n) / fs, q[0], q[1]
 
 
-def test_any_split_into_blocks_gives_the_same_output():
+def test_any_split_into_blocks_gives_the_same_output() -> None:
     t, q1, q2 = _random_forces(20000, 2000.0, static=1e5)
     whole = ModalIntegrator(MODEL)
     _, eta, vel = whole.process(t, q1, q2)
@@ -122,7 +134,7 @@ def test_any_split_into_blocks_gives_the_same_output():
     assert np.max(np.abs(vel_p - vel) / scale_v) < 1e-12
 
 
-def test_static_load_and_noise_ten_minutes_no_drift():
+def test_static_load_and_noise_ten_minutes_no_drift() -> None:
     """10 simulated minutes, 100 kN per wheel and 5 kN rms noise: the mean elastic deflection
     is the inertia-relief solution, the rigid part stays bounded and drifts nowhere."""
     fs, minutes = 2000.0, 10
@@ -159,7 +171,7 @@ def test_static_load_and_noise_ten_minutes_no_drift():
     np.testing.assert_allclose(prof.position[0], first, rtol=0, atol=1e-12 * np.abs(first).max())
 
 
-def test_random_forces_against_fft_convolution():
+def test_random_forces_against_fft_convolution() -> None:
     """Periodic random forces; second period vs the exact periodic response (FFT)."""
     spec = SimulationSpec(
         duration_s=4.0,
@@ -186,14 +198,14 @@ def test_random_forces_against_fft_convolution():
         assert err.max() < 0.01, err
 
 
-def _clean(n=4000, fs=2000.0):
+def _clean(n: int = 4000, fs: float = 2000.0) -> tuple[F, F, F, F, F]:
     t, q1, q2 = _random_forces(n, fs, seed=1, static=5e4)
     ref = ModalIntegrator(MODEL)
     tr, eta, _ = ref.process(t, q1, q2)
     return t, q1, q2, tr, eta
 
 
-def test_nonfinite_rejected_state_kept():
+def test_nonfinite_rejected_state_kept() -> None:
     t, q1, q2, _, eta = _clean()
     b1 = q1.copy()
     b1[1000] = np.nan
@@ -212,7 +224,7 @@ def test_nonfinite_rejected_state_kept():
 
 
 @pytest.mark.parametrize("where", [0, 1, 777, 3999])
-def test_duplicates_and_out_of_order_rejected(where):
+def test_duplicates_and_out_of_order_rejected(where: int) -> None:
     t, q1, q2, _, eta = _clean()
     ins = [where, where] if where else [1, 1]
     tt = np.insert(t, ins, [t[ins[0] - 1 if where else 0], t[max(ins[0] - 3, 0)] - 1e-5])
@@ -227,7 +239,7 @@ def test_duplicates_and_out_of_order_rejected(where):
     np.testing.assert_allclose(got, eta, rtol=0, atol=1e-12 * np.abs(eta).max())
 
 
-def test_gap_resets_and_restarts_from_steady_state():
+def test_gap_resets_and_restarts_from_steady_state() -> None:
     t, q1, q2, _, _ = _clean()
     t2 = t.copy()
     t2[2000:] += 1.0  # a 1 s gap
@@ -241,7 +253,7 @@ def test_gap_resets_and_restarts_from_steady_state():
     np.testing.assert_allclose(got[:, 2000:], want, rtol=1e-12, atol=1e-15)
 
 
-def test_time_jump_backwards_resets_like_a_looped_bag():
+def test_time_jump_backwards_resets_like_a_looped_bag() -> None:
     t, q1, q2, _, eta = _clean()
     tt = np.concatenate([t, t])
     it = ModalIntegrator(MODEL)
@@ -251,7 +263,7 @@ def test_time_jump_backwards_resets_like_a_looped_bag():
     np.testing.assert_allclose(got[:, t.size :], eta, rtol=1e-12, atol=1e-14)
 
 
-def test_missing_samples_bridged_and_interval_change_redesigns():
+def test_missing_samples_bridged_and_interval_change_redesigns() -> None:
     t, q1, q2, _, eta = _clean()
     keep = np.ones(t.size, bool)
     keep[1500:1502] = False  # two samples lost
@@ -273,7 +285,7 @@ def test_missing_samples_bridged_and_interval_change_redesigns():
 
 
 @pytest.mark.parametrize("fs", [2000.0, 20000.0])
-def test_epoch_time_stamps_are_no_jitter(fs):
+def test_epoch_time_stamps_are_no_jitter(fs: float) -> None:
     """ROS time near 1.8e9 s is a float with 0.24 us steps: an exact 2 or 20 kHz grid read
     through it is no jitter and no new rate; the grid interval is refined (at the same samples
     whatever the blocks) and the output converges to that of the same record near t = 0."""
@@ -299,7 +311,7 @@ def test_epoch_time_stamps_are_no_jitter(fs):
     assert np.max(np.abs(outs[0][2:, settled:] - ref[2:, settled:])) < 1e-4 * scale
 
 
-def test_jittery_stamps_stay_on_the_grid():
+def test_jittery_stamps_stay_on_the_grid() -> None:
     """Arrival-time stamps (+-30 % jitter): placed on the 2 kHz grid, no re-design, the same
     output as with exact stamps."""
     t, q1, q2, _, eta = _clean()
@@ -314,7 +326,7 @@ def test_jittery_stamps_stay_on_the_grid():
     np.testing.assert_allclose(got, eta[:, 2:], rtol=1e-12, atol=1e-12 * np.abs(eta).max())
 
 
-def test_pipeline_per_sample_equals_batch_and_labels():
+def test_pipeline_per_sample_equals_batch_and_labels() -> None:
     t, q1, q2 = _random_forces(600, 2000.0, seed=2, static=1e5)
     batch = DeflectionPipeline(WS, options=DeflectionOptions(profile_interval_s=0.01))
     want = batch.process(t, q1, q2)
@@ -332,7 +344,7 @@ def test_pipeline_per_sample_equals_batch_and_labels():
     assert want.columns().shape == (600, len(batch_labels())) == (600, 19)
 
 
-def test_options_and_inputs_validated():
+def test_options_and_inputs_validated() -> None:
     with pytest.raises(ParameterError, match=r"gap_limit_s.*-1"):
         IntegratorOptions(gap_limit_s=-1.0)
     with pytest.raises(ParameterError, match=r"profile_stations.*3\.5"):
@@ -341,7 +353,7 @@ def test_options_and_inputs_validated():
         ModalIntegrator(MODEL).process([0.0, 1.0], [1.0], [1.0, 2.0])
 
 
-def test_converged_model_runs():
+def test_converged_model_runs() -> None:
     model = AssumedModesModel(WS, ModelParams(elastic_modes=16))
     pipe = DeflectionPipeline(WS, model=model, options=DeflectionOptions(profile_interval_s=1.0))
     got = _tone_response(pipe, 2000.0, 150.0, (1.0, 1.0))
@@ -349,7 +361,7 @@ def test_converged_model_runs():
 
 
 @pytest.mark.parametrize(("fs", "f"), [(2000.0, 250.0), (2000.0, 280.0), (500.0, 70.0)])
-def test_converged_model_with_modes_above_nyquist(fs, f):
+def test_converged_model_with_modes_above_nyquist(fs: float, f: float) -> None:
     """16 elastic modes: several lie above fs / 2, where their exact poles alias into the band.
 
     The bending moment and the elastic deflection still match the model within 1 %, 1 degree.
@@ -370,7 +382,7 @@ def test_converged_model_with_modes_above_nyquist(fs, f):
 
 @pytest.mark.parametrize("chunked", [False, True])
 @pytest.mark.parametrize("stale", [1, 200])
-def test_stale_old_samples_are_rejected_without_a_reset(stale, chunked):
+def test_stale_old_samples_are_rejected_without_a_reset(stale: int, chunked: bool) -> None:
     """A few samples stamped long ago in the middle of the stream (a resent batch, a lagging
     per-sample copy, an unstamped sample): rejected as out_of_order, the state goes on as if
     they had never come, no reset, no output at their times."""
@@ -397,7 +409,7 @@ def test_stale_old_samples_are_rejected_without_a_reset(stale, chunked):
     assert it.held_samples == 0
 
 
-def test_looped_record_is_held_until_confirmed_then_output_in_full():
+def test_looped_record_is_held_until_confirmed_then_output_in_full() -> None:
     """A looped record in pieces: nothing of the second pass is lost; it comes out once it has
     gone on for jump_confirm_s, identical to a fresh integrator, whatever the chunking."""
     t, q1, q2, _, eta = _clean()
@@ -419,7 +431,9 @@ def test_looped_record_is_held_until_confirmed_then_output_in_full():
     np.testing.assert_allclose(got, eta, rtol=1e-12, atol=1e-14)
 
 
-def test_the_public_sosfilt_gives_the_same_numbers_as_its_kernel(monkeypatch):
+def test_the_public_sosfilt_gives_the_same_numbers_as_its_kernel(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     """The integrator calls scipy's sosfilt loop without its wrapper when that private kernel
     checks out, else sosfilt itself: both give the same numbers, bit for bit."""
     import wheelset_monitor.deflection.kernel as integ
@@ -429,7 +443,7 @@ def test_the_public_sosfilt_gives_the_same_numbers_as_its_kernel(monkeypatch):
     t = 1.7e9 + np.arange(5000) / 2000.0
     q1, q2 = 1e5 + 5e3 * rng.standard_normal((2, t.size))
 
-    def run():
+    def run() -> tuple[F, F]:
         it = ModalIntegrator(MODEL)
         parts = [
             it.process(t[i : i + 700], q1[i : i + 700], q2[i : i + 700])

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 from wheelset_monitor.errors import InputError
 from wheelset_monitor.signals.messages import (
@@ -13,18 +16,20 @@ from wheelset_monitor.signals.messages import (
     seconds_to_stamp_parts,
     stamp_to_seconds,
 )
-from wheelset_monitor.signals.timebase import InputHealth, SampleAligner
+from wheelset_monitor.signals.timebase import AlignedRows, InputHealth, SampleAligner
+
+F = NDArray[Any]
 
 DT = 1.0 / 2000.0
 
 
-def _collect(rows_list):
+def _collect(rows_list: list[AlignedRows]) -> tuple[F, F]:
     t = np.concatenate([r.t for r in rows_list]) if rows_list else np.empty(0)
     v = np.concatenate([r.values for r in rows_list]) if rows_list else np.empty((0, 2))
     return t, v
 
 
-def test_interleaved_single_samples_pair_immediately():
+def test_interleaved_single_samples_pair_immediately() -> None:
     al = SampleAligner(["left", "right"], tolerance_s=DT / 4)
     rng = np.random.default_rng(1)
     t = np.arange(200) * DT
@@ -45,7 +50,7 @@ def test_interleaved_single_samples_pair_immediately():
     assert al.health.rejected_total == 0
 
 
-def test_batches_of_any_split_give_the_same_rows():
+def test_batches_of_any_split_give_the_same_rows() -> None:
     t = np.arange(1000) * DT
     left, right = np.sin(t), np.cos(t)
     whole = SampleAligner(["left", "right"], DT / 4)
@@ -63,7 +68,7 @@ def test_batches_of_any_split_give_the_same_rows():
     assert got_t.size == 1000
 
 
-def test_four_channels():
+def test_four_channels() -> None:
     names = ["force_left", "force_right", "accel_left", "accel_right"]
     al = SampleAligner(names, DT / 4)
     t = np.arange(50) * DT
@@ -74,7 +79,7 @@ def test_four_channels():
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_equal_stamps_pair_as_the_general_search_does(seed):
+def test_equal_stamps_pair_as_the_general_search_does(seed: int) -> None:
     """Channels stamped alike take a shortcut in the matching: the rows, the pending samples
     and every count are those of the general search (forced here by moving the accelerations'
     stamps by 1e-9 s, well within the tolerance), on blocks with bad values, duplicates,
@@ -111,7 +116,7 @@ def test_equal_stamps_pair_as_the_general_search_does(seed):
     assert al.health.rejected_total > 0
 
 
-def test_rejections_are_counted_by_reason_and_good_data_kept():
+def test_rejections_are_counted_by_reason_and_good_data_kept() -> None:
     al = SampleAligner(["left", "right"], DT / 4, horizon_s=0.5)
     t = np.arange(10) * DT
     al.push("right", t, np.ones(10))
@@ -136,7 +141,7 @@ def test_rejections_are_counted_by_reason_and_good_data_kept():
     np.testing.assert_array_equal(rows.values, [[2.0, 3.0]])
 
 
-def test_dead_channel_samples_expire_after_horizon():
+def test_dead_channel_samples_expire_after_horizon() -> None:
     al = SampleAligner(["left", "right"], DT / 4, horizon_s=0.1)
     t = np.arange(1000) * DT  # 0.5 s
     rows = al.push("left", t, np.zeros_like(t))
@@ -145,7 +150,7 @@ def test_dead_channel_samples_expire_after_horizon():
     assert al.health.channels["left"].rejected["expired"] == pytest.approx(1000 - 0.1 / DT, abs=2)
 
 
-def test_unmatched_when_timestamps_disagree():
+def test_unmatched_when_timestamps_disagree() -> None:
     al = SampleAligner(["left", "right"], DT / 10)
     t = np.arange(20) * DT
     al.push("left", t, np.zeros(20))
@@ -157,7 +162,7 @@ def test_unmatched_when_timestamps_disagree():
     assert al.health.channels["right"].rejected["unmatched"] == 1
 
 
-def test_backward_jump_resets():
+def test_backward_jump_resets() -> None:
     """All channels jump back and go on (a looped bag): reset, the old pending samples are
     dropped as ``reset``, the new pass pairs as in a fresh aligner."""
     al = SampleAligner(["left", "right"], DT / 4, horizon_s=0.2)
@@ -177,12 +182,18 @@ def test_backward_jump_resets():
     assert al.held == {"left": 0, "right": 0}
 
 
-def _stream(n, k=2):
+def _stream(n: int, k: int = 2) -> tuple[F, F]:
     t = 50.0 + np.arange(n) * DT
     return t, np.stack([np.sin(t * (c + 1)) for c in range(k)], axis=1)
 
 
-def _interleaved(al, t, vals, names, extra=None):
+def _interleaved(
+    al: SampleAligner,
+    t: F,
+    vals: F,
+    names: list[str],
+    extra: dict[int, list[tuple[str, float, float]]] | None = None,
+) -> tuple[F, F]:
     """Push one sample per channel in turn; ``extra[i]`` = (channel, t, value) pushed just
     before sample i."""
     out = []
@@ -197,7 +208,9 @@ def _interleaved(al, t, vals, names, extra=None):
 
 @pytest.mark.parametrize("names", [["left", "right"], ["fl", "fr", "al", "ar"]])
 @pytest.mark.parametrize("where", [1, 500, 1999])
-def test_one_stray_old_sample_is_rejected_and_nobody_loses_data(names, where):
+def test_one_stray_old_sample_is_rejected_and_nobody_loses_data(
+    names: list[str], where: int
+) -> None:
     """ONE sample stamped 5 s in the past on one channel (horizon 1 s): rejected as
     out_of_order, no reset, every row of every channel kept."""
     k = len(names)
@@ -214,7 +227,7 @@ def test_one_stray_old_sample_is_rejected_and_nobody_loses_data(names, where):
     assert al.health.rejected_total == 1
 
 
-def test_a_resent_old_batch_on_one_channel_is_rejected():
+def test_a_resent_old_batch_on_one_channel_is_rejected() -> None:
     t, vals = _stream(4000)
     al = SampleAligner(["left", "right"], DT / 4, horizon_s=2.0, reset_after_s=1.0)
     rows = [al.push("left", t[:3000], vals[:3000, 0]), al.push("right", t[:3000], vals[:3000, 1])]
@@ -230,7 +243,7 @@ def test_a_resent_old_batch_on_one_channel_is_rejected():
     assert al.held == {"left": 0, "right": 0}
 
 
-def test_per_sample_backlog_behind_batches_is_rejected_not_reset():
+def test_per_sample_backlog_behind_batches_is_rejected_not_reset() -> None:
     """The live failure: the same four signals arrive as batches and, lagging 3 s behind, as
     per-sample messages, served round-robin (one message per subscription per round). The
     lagging copies are rejected; the batches' rows are all kept; no reset."""
@@ -258,7 +271,7 @@ def test_per_sample_backlog_behind_batches_is_rejected_not_reset():
 
 
 @pytest.mark.parametrize("chunk", [1, 37, 1000])
-def test_looped_stream_resets_once_and_any_chunking_gives_the_same_rows(chunk):
+def test_looped_stream_resets_once_and_any_chunking_gives_the_same_rows(chunk: int) -> None:
     """A looped bag of per-sample or batch messages: one reset, the second pass gives exactly
     the rows of a fresh aligner, whatever the chunking."""
     names = ["fl", "fr", "al", "ar"]
@@ -285,7 +298,7 @@ def test_looped_stream_resets_once_and_any_chunking_gives_the_same_rows(chunk):
     np.testing.assert_array_equal(got_v[t.size :], want_v)
 
 
-def test_a_dead_channel_does_not_block_a_reset_forever():
+def test_a_dead_channel_does_not_block_a_reset_forever() -> None:
     """After a loop one channel stays silent: the others' held samples reset the aligner once
     they span the horizon (their partners could not have waited longer)."""
     al = SampleAligner(["left", "right"], DT / 4, horizon_s=0.1)
@@ -299,7 +312,7 @@ def test_a_dead_channel_does_not_block_a_reset_forever():
     assert al.pending["left"] <= 0.1 / DT + 1  # the rest waits, then expires as usual
 
 
-def test_one_stray_future_sample_costs_no_reset():
+def test_one_stray_future_sample_costs_no_reset() -> None:
     """A sample stamped 5 s ahead on one channel: its own channel goes on from the past; the
     stray one is dropped, the channels pair again, without a reset."""
     t, vals = _stream(2000)
@@ -314,7 +327,7 @@ def test_one_stray_future_sample_costs_no_reset():
     assert 9e9 not in got_v
 
 
-def test_a_stray_future_sample_at_the_end_of_a_batch_expires_nothing():
+def test_a_stray_future_sample_at_the_end_of_a_batch_expires_nothing() -> None:
     """Batches: the left one ends with a sample stamped 5 s ahead and comes before the right
     one. The stray must not expire the waiting samples (the left batch's own, here): every row
     but the stray's pairs, the stray is rejected once the left channel goes on, no reset."""
@@ -339,7 +352,7 @@ def test_a_stray_future_sample_at_the_end_of_a_batch_expires_nothing():
     np.testing.assert_array_equal(got_v, np.delete(vals, 199, axis=0))
 
 
-def test_input_health_rates_and_gaps():
+def test_input_health_rates_and_gaps() -> None:
     h = InputHealth(["a"], gap_limit_s=0.01)
     t = np.arange(2000) / 2000.0
     h.accepted("a", t)
@@ -357,23 +370,23 @@ def test_input_health_rates_and_gaps():
 
 
 class _Dim:
-    def __init__(self, label="", size=0, stride=0):
+    def __init__(self, label: str = "", size: int = 0, stride: int = 0) -> None:
         self.label, self.size, self.stride = label, size, stride
 
 
 class _Layout:
-    def __init__(self):
-        self.dim = []
+    def __init__(self) -> None:
+        self.dim: list[_Dim] = []
         self.data_offset = 0
 
 
 class _Msg:
-    def __init__(self):
+    def __init__(self) -> None:
         self.layout = _Layout()
         self.data = np.empty(0)
 
 
-def _batch(n=5):
+def _batch(n: int = 5) -> tuple[_Msg, F]:
     msg = _Msg()
     t = np.arange(n) * DT
     msg.data = batch_data(t, t + 1, t + 2)
@@ -381,7 +394,7 @@ def _batch(n=5):
     return msg, t
 
 
-def test_parse_batch_roundtrip():
+def test_parse_batch_roundtrip() -> None:
     msg, t = _batch()
     tt, left, right = parse_batch(msg, "contact_force/batch")
     np.testing.assert_array_equal(tt, t)
@@ -400,7 +413,7 @@ def test_parse_batch_roundtrip():
         ("offset", 1, r"data_offset must be 0, got 1"),
     ],
 )
-def test_parse_batch_names_the_bad_field(field, value, match):
+def test_parse_batch_names_the_bad_field(field: str, value: Any, match: str) -> None:
     msg, _ = _batch()
     d0, d1 = msg.layout.dim
     if field == "label0":
@@ -419,7 +432,7 @@ def test_parse_batch_names_the_bad_field(field, value, match):
         parse_batch(msg, "contact_force/batch")
 
 
-def test_an_empty_batch_is_rejected_by_name():
+def test_an_empty_batch_is_rejected_by_name() -> None:
     """N = 0 is refused (and so counted as malformed by the nodes and the replay), not taken
     silently as a message that carried nothing."""
     msg, _ = _batch(0)
@@ -427,13 +440,14 @@ def test_an_empty_batch_is_rejected_by_name():
         parse_batch(msg, "contact_force/batch")
 
 
-def test_stamp_conversions():
+def test_stamp_conversions() -> None:
     sec, ns = seconds_to_stamp_parts(12.25 + 3e-9)
     assert (sec, ns) == (12, 250000003)
     assert seconds_to_stamp_parts(0.9999999999) == (1, 0)
 
     class _S:
-        pass
+        sec: int
+        nanosec: int
 
     s = _S()
     s.sec, s.nanosec = sec, ns
@@ -448,7 +462,7 @@ def test_stamp_conversions():
         ({"reset_after_s": -1.0}, r"reset_after_s: must be > 0, got -1.0"),
     ],
 )
-def test_aligner_options_validated(kw, match):
+def test_aligner_options_validated(kw: dict[str, Any], match: str) -> None:
     from wheelset_monitor.errors import ParameterError
 
     with pytest.raises(ParameterError, match=match):
