@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -10,7 +12,7 @@ import pytest
 from wheelset_monitor.config.params import WheelsetParams
 from wheelset_monitor.errors import InputError, ParameterError
 from wheelset_monitor.model.modal import AssumedModesModel
-from wheelset_monitor.model.simulate import SimulationSpec, simulate
+from wheelset_monitor.model.simulate import SimulatedRun, SimulationSpec, simulate
 from wheelset_monitor.monitor.pipeline import FrfMonitorParams, FrfMonitorPipeline
 from wheelset_monitor.status import STALE
 
@@ -18,12 +20,14 @@ MODEL = AssumedModesModel(WheelsetParams())
 FN = [float(f) for f in MODEL.natural_frequencies_hz[:2]]
 
 
-def _run(seed, duration=60.0, scale=None, **kw):
+def _run(
+    seed: int, duration: float = 60.0, scale: dict[int, float] | None = None, **kw: Any
+) -> SimulatedRun:
     spec = SimulationSpec(duration_s=duration, seed=seed, mode_scale=scale or {}, **kw)
     return simulate(MODEL, spec, kinematics=False)
 
 
-def _feed(pipe, run, block=None):
+def _feed(pipe: FrfMonitorPipeline, run: SimulatedRun, block: int | None = None) -> int:
     if block is None:
         return pipe.push(run.t, run.forces, run.accelerations)
     fits = 0
@@ -33,7 +37,7 @@ def _feed(pipe, run, block=None):
     return fits
 
 
-def test_live_defaults_flag_a_half_percent_drop_within_60s(tmp_path):
+def test_live_defaults_flag_a_half_percent_drop_within_60s(tmp_path: Path) -> None:
     """Exponential averaging (60 s memory), verdicts from 30 s, baseline from a commissioning
     report.json: a 0.5 % drop of mode_1 is flagged after 60 s of data, healthy runs are not."""
     commission = FrfMonitorPipeline(FrfMonitorParams.from_flat({"monitor.update_period_s": 60.0}))
@@ -57,7 +61,7 @@ def test_live_defaults_flag_a_half_percent_drop_within_60s(tmp_path):
         assert healthy.level == 0, healthy.mode_statuses()
 
 
-def test_no_verdict_before_min_averaging():
+def test_no_verdict_before_min_averaging() -> None:
     params = FrfMonitorParams.from_flat({"monitor.baseline_hz": [FN[0] * 1.05, FN[1]]})
     pipe = FrfMonitorPipeline(params)
     _feed(pipe, _run(1, 20.0))
@@ -72,7 +76,7 @@ def test_no_verdict_before_min_averaging():
     assert pipe.mode_statuses()[0]["level"] == 2  # 5 % off a measured baseline
 
 
-def test_chunking_gives_identical_statuses():
+def test_chunking_gives_identical_statuses() -> None:
     run = _run(3, 40.0)
     params = FrfMonitorParams.from_flat({"frf.memory_s": 20.0, "monitor.min_averaging_s": 10.0})
     a, b = FrfMonitorPipeline(params), FrfMonitorPipeline(params)
@@ -84,10 +88,13 @@ def test_chunking_gives_identical_statuses():
     assert a.fits == b.fits == 19
     assert a.mode_statuses() == b.mode_statuses()
     assert a.report_modes() == b.report_modes()
-    np.testing.assert_array_equal(a.frf().h1, b.frf().h1)
+    fa, fb = a.frf(), b.frf()
+    assert fa is not None
+    assert fb is not None
+    np.testing.assert_array_equal(fa.h1, fb.h1)
 
 
-def test_bad_rows_counted_dropouts_split_segments():
+def test_bad_rows_counted_dropouts_split_segments() -> None:
     run = _run(4, 30.0)
     t, q, a = run.t.copy(), run.forces.copy(), run.accelerations.copy()
     q[1000, 1] = np.nan  # a NaN: the row is dropped, the stream is split there
@@ -116,7 +123,7 @@ def test_bad_rows_counted_dropouts_split_segments():
         assert abs(m.frequency_hz - f) < 0.05 + 5 * m.sigma_hz
 
 
-def test_rows_at_another_rate_are_refused_as_gaps():
+def test_rows_at_another_rate_are_refused_as_gaps() -> None:
     run = _run(5, 10.0)
     pipe = FrfMonitorPipeline(FrfMonitorParams.from_flat({}))
     pipe.push(run.t[::2], run.forces[::2], run.accelerations[::2])  # 1 kHz rows, 2 kHz expected
@@ -126,13 +133,13 @@ def test_rows_at_another_rate_are_refused_as_gaps():
     assert pipe.mode_statuses()[0]["message"] == "waiting for data"
 
 
-def test_shape_errors_raise_naming_the_input():
+def test_shape_errors_raise_naming_the_input() -> None:
     pipe = FrfMonitorPipeline(FrfMonitorParams.from_flat({}))
     with pytest.raises(InputError, match=r"forces \(n, 2\)"):
         pipe.push(np.arange(3.0), np.zeros((3, 1)), np.zeros((3, 2)))
 
 
-def test_report_modes_follow_the_interface():
+def test_report_modes_follow_the_interface() -> None:
     pipe = FrfMonitorPipeline(FrfMonitorParams.from_flat({}))
     _feed(pipe, _run(6, 40.0))
     modes = pipe.report_modes()
@@ -148,7 +155,7 @@ def test_report_modes_follow_the_interface():
     assert [m["name"] for m in modes] == ["mode_1", "mode_2"]
 
 
-def test_model_baseline_default_is_only_a_gross_check():
+def test_model_baseline_default_is_only_a_gross_check() -> None:
     """A wheelset 6 % stiffer than its model: with the model baseline, no flag; with a
     commissioning baseline, its real shift would be judged against 0.2 %."""
     pipe = FrfMonitorPipeline(FrfMonitorParams.from_flat({}))
@@ -176,12 +183,12 @@ def test_model_baseline_default_is_only_a_gross_check():
         ({"tracker.sigma_floor_factor": -0.1}, "tracker.sigma_floor_factor"),
     ],
 )
-def test_bad_parameters_name_the_key(flat, match):
+def test_bad_parameters_name_the_key(flat: dict[str, Any], match: str) -> None:
     with pytest.raises(ParameterError, match=match):
         FrfMonitorParams.from_flat(flat)
 
 
-def test_time_jump_back_resets_like_a_fresh_pipeline():
+def test_time_jump_back_resets_like_a_fresh_pipeline() -> None:
     """A looped bag: the second pass gives the same numbers as a fresh pipeline."""
     run = _run(8, 20.0)
     params = FrfMonitorParams.from_flat({"monitor.min_averaging_s": 10.0})
@@ -196,7 +203,7 @@ def test_time_jump_back_resets_like_a_fresh_pipeline():
 
 
 @pytest.mark.parametrize("stale_rows", [1, 200])
-def test_a_few_stale_rows_do_not_reset_the_averages(stale_rows):
+def test_a_few_stale_rows_do_not_reset_the_averages(stale_rows: int) -> None:
     """Rows stamped long ago in the middle of a live stream (a resent batch, a driver's
     unstamped sample) are rejected; they must not wipe the averages and the verdict levels
     as a looped bag (a new time base that goes on) does."""
@@ -221,7 +228,7 @@ def test_a_few_stale_rows_do_not_reset_the_averages(stale_rows):
     assert pipe.estimator.segments == clean.estimator.segments
 
 
-def test_report_modes_without_an_estimate_are_stale_with_a_reason():
+def test_report_modes_without_an_estimate_are_stale_with_a_reason() -> None:
     """Too little data for one Welch segment: no estimate, so the modes are STALE (as the
     node's diagnostics), frequency null, a reason given; the numbers stay null."""
     pipe = FrfMonitorPipeline(FrfMonitorParams.from_flat({}))
@@ -246,7 +253,7 @@ def test_report_modes_without_an_estimate_are_stale_with_a_reason():
 
 
 @pytest.mark.parametrize("seed", [20, 21, 22])
-def test_six_seconds_live_publish_no_frequency_and_say_why(seed):
+def test_six_seconds_live_publish_no_frequency_and_say_why(seed: int) -> None:
     """The reported defect: 6 s of live data (2 Welch segments, n_d 1.9) gave mode_2 at
     182 Hz with sigma 8e-7 Hz in /diagnostics and the report. Now every per-segment fit of the
     first 6 s is no fit: NaN / null frequency and sigma, a reason naming tracker.min_averages
@@ -259,7 +266,9 @@ def test_six_seconds_live_publish_no_frequency_and_say_why(seed):
         fits += pipe.push(run.t[s], run.forces[s], run.accelerations[s])
         if run.t[s][-1] > 6.0 or not pipe.estimates:
             continue
-        n_d = pipe.frf().n_averages
+        frf = pipe.frf()
+        assert frf is not None
+        n_d = frf.n_averages
         checked += 1
         for st in pipe.mode_statuses():
             assert st["values"]["frequency_hz"] == "nan"
@@ -280,7 +289,7 @@ def test_six_seconds_live_publish_no_frequency_and_say_why(seed):
         assert e.sigma_hz > 0.005
 
 
-def test_sanity_settings_are_parameters():
+def test_sanity_settings_are_parameters() -> None:
     """tracker.min_averages lowered: 12 s (n_d 4.7) are fitted; the default refuses them."""
     run = _run(23, 12.0)
     default = FrfMonitorPipeline(FrfMonitorParams.from_flat({}))
@@ -292,7 +301,7 @@ def test_sanity_settings_are_parameters():
     assert any(e.ok for e in low.estimates), [e.message for e in low.estimates]
 
 
-def test_fits_started_from_the_previous_update_equal_fits_from_the_peak():
+def test_fits_started_from_the_previous_update_equal_fits_from_the_peak() -> None:
     """The pipeline starts each update's two fits (the band centred on the coarse peak, then
     on its result) from the previous update's estimate and the first fit's instead of the
     band centres and the prior damping: at every update, also while a 1 % drop of mode_1
@@ -310,6 +319,7 @@ def test_fits_started_from_the_previous_update_equal_fits_from_the_peak():
             if not pipe.push(run.t[s], run.forces[s], run.accelerations[s]):
                 continue
             est = pipe.frf()
+            assert est is not None
             for e, prior in zip(pipe.estimates, params.priors, strict=True):
                 ref = fit_mode(est, prior, tr.config, tr.window_factor, False, tr.kernel)
                 assert e.ok == ref.ok, (e.message, ref.message)

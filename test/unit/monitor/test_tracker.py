@@ -10,16 +10,21 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import replace
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 from wheelset_monitor.config.params import WheelsetParams
 from wheelset_monitor.errors import InputError, ParameterError
 from wheelset_monitor.model.modal import AssumedModesModel
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
-from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimator
+from wheelset_monitor.monitor.detector import BaselineSource
+from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimate, FrfEstimator
 from wheelset_monitor.monitor.report import baselines_from_report
 from wheelset_monitor.monitor.tracker import (
     Baseline,
@@ -39,7 +44,7 @@ CFG = FrfConfig(2000.0, averaging="linear")
 NAMES = ("mode_1", "mode_2")
 
 
-def _tracker(priors=FN, names=NAMES):
+def _tracker(priors: Any = FN, names: Sequence[str] = NAMES) -> ResonanceTracker:
     return ResonanceTracker(
         [ModePrior(n, float(p), ZETA) for n, p in zip(names, priors, strict=True)],
         nperseg=CFG.nperseg,
@@ -47,7 +52,13 @@ def _tracker(priors=FN, names=NAMES):
     )
 
 
-def _run(seed, snr_db=20.0, scale=None, tracker=None, correlation=0.5):
+def _run(
+    seed: int,
+    snr_db: float = 20.0,
+    scale: dict[int, float] | None = None,
+    tracker: ResonanceTracker | None = None,
+    correlation: float = 0.5,
+) -> tuple[list[ModeEstimate], FrfEstimate]:
     spec = SimulationSpec(
         snr_db=snr_db, seed=seed, mode_scale=scale or {}, force_correlation=correlation
     )
@@ -59,13 +70,13 @@ def _run(seed, snr_db=20.0, scale=None, tracker=None, correlation=0.5):
     return (tracker or _tracker()).update(e), e
 
 
-def _peak_snr(e, f):
+def _peak_snr(e: FrfEstimate, f: float) -> float:
     """SNR_pk = g2 / (1 - g2) from the mean multiple coherence at the line nearest f."""
     g2 = float(np.mean(e.multiple_coherence[np.argmin(np.abs(e.freqs_hz - f))]))
     return g2 / (1.0 - g2)
 
 
-def _monte_carlo(seeds, snr_db):
+def _monte_carlo(seeds: Iterable[int], snr_db: float) -> dict[str, NDArray[np.float64]]:
     freq, sig, bound = [], [], []
     for s in seeds:
         est, e = _run(s, snr_db)
@@ -82,18 +93,18 @@ def _monte_carlo(seeds, snr_db):
 
 
 @pytest.fixture(scope="module")
-def healthy_20db():
+def healthy_20db() -> dict[str, NDArray[np.float64]]:
     return _monte_carlo(range(100), 20.0)
 
 
 @pytest.fixture(scope="module")
-def commissioning():
+def commissioning() -> dict[str, Baseline]:
     """A commissioning run (another seed) and its report.json-like baselines."""
     est, _ = _run(10_000, 20.0)
     return {m.name: Baseline(m.frequency_hz, m.sigma_hz, "report") for m in est}
 
 
-def _check_bias_and_sigma(mc, snr_db):
+def _check_bias_and_sigma(mc: dict[str, NDArray[np.float64]], snr_db: float) -> None:
     freq, sigma, bound = mc["freq"], mc["sigma"], mc["bound"]
     n = freq.shape[0]
     bias = freq.mean(axis=0) - FN
@@ -112,18 +123,20 @@ def _check_bias_and_sigma(mc, snr_db):
         assert abs(bias[k]) < 0.5 * spread[k]
 
 
-def test_bias_and_sigma_20db(healthy_20db):
+def test_bias_and_sigma_20db(healthy_20db: dict[str, NDArray[np.float64]]) -> None:
     _check_bias_and_sigma(healthy_20db, 20.0)
     # The numbers signal-processing.md predicts at 20 dB, 60 s: about 0.014 Hz at 90 Hz.
     assert 0.007 < healthy_20db["freq"][:, 0].std() < 0.02
 
 
-def test_bias_and_sigma_0db():
+def test_bias_and_sigma_0db() -> None:
     mc = _monte_carlo(range(200, 250), 0.0)
     _check_bias_and_sigma(mc, 0.0)
 
 
-def test_no_false_alarm_on_100_healthy_seeds(healthy_20db, commissioning):
+def test_no_false_alarm_on_100_healthy_seeds(
+    healthy_20db: dict[str, NDArray[np.float64]], commissioning: dict[str, Baseline]
+) -> None:
     truth = {n: Baseline(float(f), 0.0, "parameters") for n, f in zip(NAMES, FN, strict=True)}
     for baselines in (truth, commissioning):
         flagged = 0
@@ -138,14 +151,18 @@ def test_no_false_alarm_on_100_healthy_seeds(healthy_20db, commissioning):
         assert flagged == 0
 
 
-def _estimate(name, f, s, coherence=0.99, averaged=60.0):
+def _estimate(
+    name: str, f: float, s: float, coherence: float = 0.99, averaged: float = 60.0
+) -> ModeEstimate:
     return ModeEstimate(
         name, f, s, ZETA, 1e-4, coherence, "mimo", (f - 5, f + 5), 40, 1.0, averaged, 60.0, True
     )
 
 
 @pytest.mark.parametrize("mode", [1, 2])
-def test_half_percent_drop_is_flagged_within_60s(mode, commissioning):
+def test_half_percent_drop_is_flagged_within_60s(
+    mode: int, commissioning: dict[str, Baseline]
+) -> None:
     name = NAMES[mode - 1]
     tracker = _tracker([FN[mode - 1]], [name])
     flagged = 0
@@ -159,7 +176,7 @@ def test_half_percent_drop_is_flagged_within_60s(mode, commissioning):
     assert flagged >= 0.95 * len(seeds)
 
 
-def test_priors_eight_percent_off_still_tracked():
+def test_priors_eight_percent_off_still_tracked() -> None:
     for factor in (0.92, 1.08):
         tracker = _tracker(FN * factor)
         for s in range(2):
@@ -169,7 +186,7 @@ def test_priors_eight_percent_off_still_tracked():
                 assert abs(m.frequency_hz - f) < 0.05 + 5 * m.sigma_hz
 
 
-def test_identical_forces_track_on_the_symmetric_frf():
+def test_identical_forces_track_on_the_symmetric_frf() -> None:
     est, e = _run(600, 20.0, correlation=1.0)
     assert not np.any(e.identifiable)
     m1 = est[0]
@@ -186,11 +203,11 @@ def test_identical_forces_track_on_the_symmetric_frf():
 
 
 # --- detector logic --------------------------------------------------------------------------
-def _detector(source="parameters", **kw):
+def _detector(source: BaselineSource = "parameters", **kw: Any) -> ShiftDetector:
     return ShiftDetector({"mode_1": Baseline(90.0, 0.0, source)}, DetectorConfig(**kw))
 
 
-def test_levels_with_hysteresis():
+def test_levels_with_hysteresis() -> None:
     det = _detector()
     s = 0.01
     assert det.update(_estimate("mode_1", 90.0 - 3 * s, s)).level == 0
@@ -206,7 +223,7 @@ def test_levels_with_hysteresis():
     assert det.update(_estimate("mode_1", 90.0 - 0.11, s)).level == 0
 
 
-def test_no_verdict_before_min_averaging_or_with_low_coherence():
+def test_no_verdict_before_min_averaging_or_with_low_coherence() -> None:
     det = _detector()
     v = det.update(_estimate("mode_1", 89.0, 0.01, averaged=10.0))
     assert (v.level, v.verdict) == (0, False)
@@ -219,7 +236,7 @@ def test_no_verdict_before_min_averaging_or_with_low_coherence():
     assert det.update(failed).level == 2
 
 
-def test_model_baseline_flags_only_gross_departures():
+def test_model_baseline_flags_only_gross_departures() -> None:
     det = _detector("model")
     # 5 % off the model: expected for a real wheelset, no flag despite 500 sigma.
     assert det.update(_estimate("mode_1", 85.5, 0.01)).level == 0
@@ -227,14 +244,14 @@ def test_model_baseline_flags_only_gross_departures():
     assert det.update(_estimate("mode_1", 70.0, 0.01)).level == 2  # 22 %
 
 
-def test_baseline_sigma_enters_the_combined_uncertainty():
+def test_baseline_sigma_enters_the_combined_uncertainty() -> None:
     det = ShiftDetector({"mode_1": Baseline(90.0, 0.1, "report")})
     v = det.update(_estimate("mode_1", 89.6, 0.05))
     assert v.z == pytest.approx(0.4 / math.hypot(0.1, 0.05))
     assert v.level == 0  # 3.6 sigma
 
 
-def test_baselines_from_report(tmp_path):
+def test_baselines_from_report(tmp_path: Path) -> None:
     p = tmp_path / "report.json"
     modes = [
         {"name": "mode_1", "frequency_hz": 88.1, "sigma_hz": 0.02},
@@ -264,18 +281,19 @@ def test_baselines_from_report(tmp_path):
         ({"hysteresis_sigma": 5.0}, "monitor.hysteresis_sigma"),
     ],
 )
-def test_bad_detector_config_names_the_parameter(kwargs, match):
+def test_bad_detector_config_names_the_parameter(kwargs: dict[str, Any], match: str) -> None:
     with pytest.raises(ParameterError, match=match):
         DetectorConfig(**kwargs)
 
 
-def test_no_peak_is_a_failed_estimate_not_an_exception():
+def test_no_peak_is_a_failed_estimate_not_an_exception() -> None:
     """Pure noise on the outputs: the fit reports why instead of returning noise."""
     run = simulate(MODEL, SimulationSpec(duration_s=20.0, seed=7), kinematics=False)
     rng = np.random.default_rng(1)
     est = FrfEstimator(CFG)
     est.push(run.t, run.forces, rng.standard_normal(run.accelerations.shape))
     e = est.estimate()
+    assert e is not None
     det = ShiftDetector(
         {n: Baseline(float(f), 0.0, "parameters") for n, f in zip(NAMES, FN, strict=True)}
     )
@@ -286,7 +304,7 @@ def test_no_peak_is_a_failed_estimate_not_an_exception():
 
 
 # --- short data: no fit rather than a wrong fit with a tiny sigma ------------------------------
-def _short_estimate(seed, duration=6.0):
+def _short_estimate(seed: int, duration: float = 6.0) -> FrfEstimate:
     """A live-style FRF (exponential averaging) of ``duration`` s: 2 segments at 6 s."""
     run = simulate(MODEL, SimulationSpec(duration_s=duration, seed=seed), kinematics=False)
     est = FrfEstimator(FrfConfig(2000.0))
@@ -296,7 +314,7 @@ def _short_estimate(seed, duration=6.0):
     return e
 
 
-def _tracker_with(**kw):
+def _tracker_with(**kw: Any) -> ResonanceTracker:
     return ResonanceTracker(
         [ModePrior(n, float(p), ZETA) for n, p in zip(NAMES, FN, strict=True)],
         TrackerConfig(**kw),
@@ -308,7 +326,7 @@ def _tracker_with(**kw):
 UNCHECKED = {"min_averages": 1.0, "max_chi2": 1e300, "sigma_floor_factor": 0.0}
 
 
-def test_the_defect_without_the_checks_six_seconds_give_tiny_wrong_sigmas():
+def test_the_defect_without_the_checks_six_seconds_give_tiny_wrong_sigmas() -> None:
     """The reported defect, with every new check off: 6 s (n_d 1.9) give fits whose sigma is
     ~1e-7 Hz while they are off by far more than that (the error covariance from 2 segments is
     near-singular: the whitened residual is ~0, chi2 ~1e11)."""
@@ -324,7 +342,7 @@ def test_the_defect_without_the_checks_six_seconds_give_tiny_wrong_sigmas():
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_six_seconds_give_no_fit_with_the_reason(seed):
+def test_six_seconds_give_no_fit_with_the_reason(seed: int) -> None:
     e = _short_estimate(300 + seed)
     det = ShiftDetector(
         {n: Baseline(float(f), 0.0, "parameters") for n, f in zip(NAMES, FN, strict=True)},
@@ -341,7 +359,7 @@ def test_six_seconds_give_no_fit_with_the_reason(seed):
         assert "min_averages" in v.message
 
 
-def test_chi2_and_sigma_floor_each_reject_the_six_second_fits():
+def test_chi2_and_sigma_floor_each_reject_the_six_second_fits() -> None:
     """Defence in depth: with the averages gate off, the chi2 check alone, and the sigma floor
     alone, reject every fit of 6 s that is not otherwise failed; none is published."""
     for seed in range(4):
@@ -355,7 +373,7 @@ def test_chi2_and_sigma_floor_each_reject_the_six_second_fits():
         assert any("below 0.1 x the bound" in m.message for m in floor_only)
 
 
-def test_twenty_seconds_are_fitted_and_sigma_is_near_the_bound():
+def test_twenty_seconds_are_fitted_and_sigma_is_near_the_bound() -> None:
     """From n_d >= 6 (here 20 s, 9 segments, n_d 8.3) the fit is published; its sigma is
     within a factor of 10 above the bound sqrt(B / (3 T SNR_pk)) from the best line's
     coherence (nowhere near the 0.1 floor), chi2 < 3."""
@@ -370,7 +388,7 @@ def test_twenty_seconds_are_fitted_and_sigma_is_near_the_bound():
         assert bound < m.sigma_hz < 10.0 * bound
 
 
-def test_sigma_bound_matches_the_notes():
+def test_sigma_bound_matches_the_notes() -> None:
     """signal-processing notes: 90 Hz, zeta 2 %, gamma^2 0.99 (SNR_pk 99), T 10 s: 0.035 Hz."""
     assert sigma_bound_hz(90.0, 0.02, 10.0, 0.99) == pytest.approx(0.0349, abs=2e-4)
     assert sigma_bound_hz(90.0, 0.02, 60.0, 0.99) == pytest.approx(0.014, abs=5e-4)
@@ -388,6 +406,6 @@ def test_sigma_bound_matches_the_notes():
         ({"max_chi2": float("nan")}, r"tracker.max_chi2: expected a finite number, got nan"),
     ],
 )
-def test_bad_sanity_config_names_the_parameter(kwargs, match):
+def test_bad_sanity_config_names_the_parameter(kwargs: dict[str, Any], match: str) -> None:
     with pytest.raises(ParameterError, match=match):
         TrackerConfig(**kwargs)
