@@ -6,11 +6,15 @@ import os
 import shutil
 import subprocess
 import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 from helpers import spin_until
+from numpy.typing import NDArray
+from rclpy.context import Context
 
 from wheelset_monitor.config.params import WheelsetParams, default_config_path
 from wheelset_monitor.deflection import (
@@ -25,12 +29,13 @@ WS = WheelsetParams()
 MODEL = AssumedModesModel(WS)
 X3 = [WS.left_wheel_x, WS.right_wheel_x, WS.gear_position]
 FS = 2000.0
+F = NDArray[np.float64]
 
 
 class Harness:
     """The node under test plus a test node publishing forces and collecting outputs."""
 
-    def __init__(self, ctx, overrides=None):
+    def __init__(self, ctx: Context, overrides: dict[str, Any] | None = None) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import WrenchStamped
         from rclpy.executors import SingleThreadedExecutor
@@ -49,11 +54,11 @@ class Harness:
         self.pub_l = self.peer.create_publisher(WrenchStamped, "contact_force/left", qos)
         self.pub_r = self.peer.create_publisher(WrenchStamped, "contact_force/right", qos)
         self.pub_b = self.peer.create_publisher(Float64MultiArray, "contact_force/batch", qos)
-        self.wheels: list = []
-        self.bending: list = []
-        self.batches: list = []
-        self.profiles: list = []
-        self.diag: list = []
+        self.wheels: list[Any] = []
+        self.bending: list[Any] = []
+        self.batches: list[Any] = []
+        self.profiles: list[Any] = []
+        self.diag: list[Any] = []
         self.peer.create_subscription(JointState, "deflection/wheels", self.wheels.append, qos)
         self.peer.create_subscription(JointState, "deflection/bending", self.bending.append, qos)
         self.peer.create_subscription(
@@ -78,30 +83,30 @@ class Harness:
             10.0,
         )
 
-    def close(self):
+    def close(self) -> None:
         self.executor.shutdown()
         self.node.destroy_node()
         self.peer.destroy_node()
 
-    def spin(self, cond, timeout=20.0):
+    def spin(self, cond: Callable[[], bool], timeout: float = 20.0) -> None:
         assert spin_until(self.executor, cond, timeout), "timed out"
 
-    def send_sample(self, side, t, value):
+    def send_sample(self, side: str, t: float, value: float) -> None:
         msg = self._wrench()
         msg.header.stamp.sec, msg.header.stamp.nanosec = seconds_to_stamp_parts(t)
         msg.wrench.force.z = float(value)
         (self.pub_l if side == "left" else self.pub_r).publish(msg)
 
-    def send_batch(self, t, q1, q2, label="t,left,right"):
+    def send_batch(self, t: F, q1: F, q2: F, label: str = "t,left,right") -> None:
         msg = self._array()
         fill_batch_layout(msg, len(t), label)
         msg.data = batch_data(t, q1, q2).tolist()
         self.pub_b.publish(msg)
 
-    def batch_rows(self):
+    def batch_rows(self) -> F:
         return np.vstack([np.asarray(m.data).reshape(-1, 19) for m in self.batches])
 
-    def inputs_status(self):
+    def inputs_status(self) -> Any:
         name = f"{self.node.get_fully_qualified_name()}: inputs"
         for arr in reversed(self.diag):
             for st in arr.status:
@@ -111,30 +116,32 @@ class Harness:
 
 
 @pytest.fixture
-def harness(ros_context):
+def harness(ros_context: Context) -> Iterator[Harness]:
     h = Harness(ros_context)
     yield h
     h.close()
 
 
-def _tone(f, load, dur=2.5, ramp=0.8):
+def _tone(
+    f: float, load: tuple[float, float], dur: float = 2.5, ramp: float = 0.8
+) -> tuple[F, F, F]:
     t = np.arange(int(dur * FS)) / FS
     env = np.where(t < ramp, 0.5 - 0.5 * np.cos(np.pi * t / ramp), 1.0)
     u = env * np.cos(2 * np.pi * f * t)
     return t, load[0] * u, load[1] * u
 
 
-def _amplitudes(t, y, f, t_from):
+def _amplitudes(t: F, y: F, f: float, t_from: float) -> complex:
     sel = t >= t_from
     basis = np.stack([np.cos(2 * np.pi * f * t[sel]), np.sin(2 * np.pi * f * t[sel])], axis=1)
     c = np.linalg.lstsq(basis, y[sel], rcond=None)[0]
-    return c[0] - 1j * c[1]
+    return complex(c[0] - 1j * c[1])
 
 
 LOADS = {"symmetric": (1.0, 1.0), "antisymmetric": (1.0, -1.0), "left only": (1.0, 0.0)}
 
 
-def test_batch_sinusoids_match_the_model_frf(harness):
+def test_batch_sinusoids_match_the_model_frf(harness: Harness) -> None:
     """20-280 Hz through the node (batch topic): displacement and bending moment at both
     wheels and the gear within 1 % and 1 degree of the model's FRF."""
     labels = batch_labels()
@@ -150,7 +157,11 @@ def test_batch_sinusoids_match_the_model_frf(harness):
             for k in range(0, t.size, 1000):
                 harness.send_batch(t[k : k + 1000], q1[k : k + 1000], q2[k : k + 1000])
             n_want = 19 * t.size
-            harness.spin(lambda n=n_want: sum(len(m.data) for m in harness.batches) == n)
+
+            def all_rows(n: int = n_want) -> bool:
+                return sum(len(m.data) for m in harness.batches) == n
+
+            harness.spin(all_rows)
             rows = harness.batch_rows()
             np.testing.assert_array_equal(rows[:, 0], t)
             for cols, want in (
@@ -163,7 +174,7 @@ def test_batch_sinusoids_match_the_model_frf(harness):
                 assert np.abs(np.angle(ratio, deg=True)).max() < 1.0, (load_name, f, ratio)
 
 
-def test_per_sample_input_gives_per_sample_output_equal_to_the_core(harness):
+def test_per_sample_input_gives_per_sample_output_equal_to_the_core(harness: Harness) -> None:
     """Per-sample WrenchStamped in, JointState out, stamped with the sample times, the same
     numbers as the core pipeline (the offline replay's code path)."""
     n = 400
@@ -198,7 +209,9 @@ def test_per_sample_input_gives_per_sample_output_equal_to_the_core(harness):
     assert harness.profiles[0].name[0] == "x=0.0000"
 
 
-def test_per_sample_output_stamps_equal_epoch_input_stamps_to_the_nanosecond(harness):
+def test_per_sample_output_stamps_equal_epoch_input_stamps_to_the_nanosecond(
+    harness: Harness,
+) -> None:
     """ROS time near 1.8e9 s: a float holds it only to 0.24 us, the stamps must still match."""
     n = 200
     parts = [divmod(1_797_000_000_123_456_789 + k * 500_000, 1_000_000_000) for k in range(n)]
@@ -217,7 +230,7 @@ def test_per_sample_output_stamps_equal_epoch_input_stamps_to_the_nanosecond(har
         assert (m.header.stamp.sec, m.header.stamp.nanosec) in parts
 
 
-def test_static_load_and_noise_ten_simulated_minutes_through_the_node(harness):
+def test_static_load_and_noise_ten_simulated_minutes_through_the_node(harness: Harness) -> None:
     """10 minutes at 2 kHz as batch messages: no drift, mean elastic deflection = inertia
     relief, nothing lost."""
     rng = np.random.default_rng(8)
@@ -234,7 +247,11 @@ def test_static_load_and_noise_ten_simulated_minutes_through_the_node(harness):
         q = static + 5000.0 * rng.standard_normal((2, n_per))
         harness.send_batch(t, q[0], q[1])
         if k % 10 == 9 or k == n_msg - 1:
-            harness.spin(lambda k=k, d=drained: d + len(harness.batches) == k + 1, 30.0)
+
+            def received(k: int = k, d: int = drained) -> bool:
+                return d + len(harness.batches) == k + 1
+
+            harness.spin(received, 30.0)
             drained += len(harness.batches)
             for m in harness.batches:
                 rows = np.asarray(m.data).reshape(-1, 19)
@@ -250,7 +267,7 @@ def test_static_load_and_noise_ten_simulated_minutes_through_the_node(harness):
     np.testing.assert_allclose(first_last[-1], first_last[1], rtol=5e-3)
 
 
-def test_bad_inputs_counted_and_good_data_kept(harness):
+def test_bad_inputs_counted_and_good_data_kept(harness: Harness) -> None:
     t = 5.0 + np.arange(40) / FS
     good = 0
     for i in range(t.size):
@@ -274,7 +291,7 @@ def test_bad_inputs_counted_and_good_data_kept(harness):
     # (bounded) for the first one that has counted the malformed batch.
     harness.diag.clear()
 
-    def counted():
+    def counted() -> bool:
         st = harness.inputs_status()
         return st is not None and any(
             v.key == "malformed./contact_force/batch" and v.value == "2" for v in st.values
@@ -298,7 +315,9 @@ def test_bad_inputs_counted_and_good_data_kept(harness):
     harness.spin(lambda: len(harness.wheels) == good + 10)
 
 
-def test_diagnostics_level_follows_what_was_rejected_since_the_last_report(ros_context):
+def test_diagnostics_level_follows_what_was_rejected_since_the_last_report(
+    ros_context: Context,
+) -> None:
     """A malformed batch is an ERROR once; a NaN sample later is a WARN, not ERROR again."""
     h = Harness(ros_context, {"diagnostics_period_s": 0.1})
     try:
@@ -317,7 +336,7 @@ def test_diagnostics_level_follows_what_was_rejected_since_the_last_report(ros_c
         h.close()
 
 
-def test_lagging_per_sample_copies_do_not_reset_the_integrator(harness):
+def test_lagging_per_sample_copies_do_not_reset_the_integrator(harness: Harness) -> None:
     """Batches, and per-sample copies of the same forces 1 s behind (a backlog): the copies
     are rejected as out_of_order, the integrator is never reset, and deflection/batch is
     exactly what the core gives for the batches alone."""
@@ -347,7 +366,7 @@ def test_lagging_per_sample_copies_do_not_reset_the_integrator(harness):
     np.testing.assert_array_equal(h.batch_rows(), ref)
 
 
-def test_runtime_parameter_refused_or_applied(harness):
+def test_runtime_parameter_refused_or_applied(harness: Harness) -> None:
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
 
@@ -397,7 +416,7 @@ def test_runtime_parameter_refused_or_applied(harness):
     assert values["right.gaps"] == "0", values
 
 
-def test_use_sim_time_diagnostics_follow_clock(ros_context):
+def test_use_sim_time_diagnostics_follow_clock(ros_context: Context) -> None:
     from rosgraph_msgs.msg import Clock
 
     h = Harness(ros_context, {"use_sim_time": True, "stale_after_s": 5.0})
@@ -406,7 +425,7 @@ def test_use_sim_time_diagnostics_follow_clock(ros_context):
         h.spin(lambda: pub.get_subscription_count() > 0)
         sim = [1000.0]
 
-        def tick():
+        def tick() -> bool:
             sim[0] += 0.25
             msg = Clock()
             msg.clock.sec, msg.clock.nanosec = seconds_to_stamp_parts(sim[0])
@@ -427,7 +446,7 @@ def _node_exe() -> str:
     return exe
 
 
-def _run_node(args, tmp_path):
+def _run_node(args: list[str], tmp_path: Path) -> subprocess.CompletedProcess[str]:
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     return subprocess.run(
@@ -451,7 +470,9 @@ def _run_node(args, tmp_path):
         (["-p", "profile_stations:=[0.1, 7.5]"], "parameter profile_stations: station off"),
     ],
 )
-def test_bad_parameter_at_startup_exits_1_with_one_error_line(args, needle, tmp_path):
+def test_bad_parameter_at_startup_exits_1_with_one_error_line(
+    args: list[str], needle: str, tmp_path: Path
+) -> None:
     proc = _run_node(["--params-file", str(default_config_path()), *args], tmp_path)
     assert proc.returncode == 1, proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]

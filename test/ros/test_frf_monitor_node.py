@@ -7,11 +7,14 @@ import re
 import shutil
 import subprocess
 import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 from helpers import RUN_NS, FrfNodeHarness, spin_until
+from rclpy.context import Context
 
 from wheelset_monitor.config.params import WheelsetParams, default_config_path
 from wheelset_monitor.model.modal import AssumedModesModel
@@ -37,18 +40,18 @@ FAST = {
 Harness = FrfNodeHarness  # the node under test and a peer (test/helpers.py)
 
 
-def kv(status):
+def kv(status: Any) -> dict[str, str]:
     return {v.key: v.value for v in status.values}
 
 
 @pytest.fixture
-def harness(ros_context):
+def harness(ros_context: Context) -> Iterator[FrfNodeHarness]:
     h = Harness(ros_context, FAST)
     yield h
     h.close()
 
 
-def test_batches_ok_then_shift_flagged_then_stale(harness):
+def test_batches_ok_then_shift_flagged_then_stale(harness: FrfNodeHarness) -> None:
     h = harness
     healthy = simulate(MODEL, SimulationSpec(duration_s=24.0, seed=1), kinematics=False)
     h.publish_run(healthy)
@@ -111,7 +114,7 @@ def test_batches_ok_then_shift_flagged_then_stale(harness):
     assert "stale" in h.status("mode_1").message
 
 
-def test_per_sample_messages_match_the_core_pipeline(ros_context):
+def test_per_sample_messages_match_the_core_pipeline(ros_context: Context) -> None:
     over = FAST | {"sample_rate_hz": 500.0, "frf.segment_s": 2.0, "frf.fmax_hz": 250.0}
     h = Harness(ros_context, over)
     try:
@@ -152,7 +155,7 @@ def test_per_sample_messages_match_the_core_pipeline(ros_context):
         h.close()
 
 
-def test_bad_inputs_counted_and_good_data_kept(harness):
+def test_bad_inputs_counted_and_good_data_kept(harness: FrfNodeHarness) -> None:
     h = harness
     run = simulate(MODEL, SimulationSpec(duration_s=6.0, seed=3), kinematics=False)
     q, a = run.forces.copy(), run.accelerations.copy()
@@ -180,7 +183,7 @@ def test_bad_inputs_counted_and_good_data_kept(harness):
     h.wait_status("inputs", lambda s: s.level == OK)
 
 
-def test_only_unusable_messages_make_the_modes_stale(harness):
+def test_only_unusable_messages_make_the_modes_stale(harness: FrfNodeHarness) -> None:
     """A sensor that keeps sending NaN must not keep the last verdicts looking current."""
     h = harness
     run = simulate(MODEL, SimulationSpec(duration_s=5.0, seed=6), kinematics=False)
@@ -191,7 +194,7 @@ def test_only_unusable_messages_make_the_modes_stale(harness):
     t0 = float(run.t[-1])
     k = [0]
 
-    def nan_batch_then_check():
+    def nan_batch_then_check() -> bool:
         k[0] += 1
         t = t0 + (k[0] * 10 + np.arange(10)) / 2000.0
         bad = np.full(10, np.nan)
@@ -210,7 +213,9 @@ def test_only_unusable_messages_make_the_modes_stale(harness):
     assert int(kv(inputs)["accel_left.rejected.nonfinite"]) > 0
 
 
-def test_lagging_per_sample_copies_are_rejected_and_a_loop_still_resets(harness):
+def test_lagging_per_sample_copies_are_rejected_and_a_loop_still_resets(
+    harness: FrfNodeHarness,
+) -> None:
     """The live failure: the same signals as batches and, 3 s behind (more than
     align_horizon_s), as per-sample messages. The lagging copies are rejected as out_of_order
     and every batch row is kept, with no reset; played again from the start (a looped bag),
@@ -223,7 +228,7 @@ def test_lagging_per_sample_copies_are_rejected_and_a_loop_still_resets(harness)
     n, lag = run.t.size, 6000
     wrench, imu = h.Wrench(), h.Imu()
 
-    def per_sample(i):
+    def per_sample(i: int) -> None:
         sec, ns = seconds_to_stamp_parts(float(run.t[i]))
         for side, c in (("left", 0), ("right", 1)):
             wrench.header.stamp.sec, wrench.header.stamp.nanosec = sec, ns
@@ -264,7 +269,7 @@ def test_lagging_per_sample_copies_are_rejected_and_a_loop_still_resets(harness)
     assert h.node.pipeline.samples > n
 
 
-def test_unequal_rates_and_one_channel_missing(harness):
+def test_unequal_rates_and_one_channel_missing(harness: FrfNodeHarness) -> None:
     h = harness
     run = simulate(MODEL, SimulationSpec(duration_s=3.0, seed=4), kinematics=False)
     q, a = run.forces, run.accelerations
@@ -300,7 +305,7 @@ def test_unequal_rates_and_one_channel_missing(harness):
     assert st.level == WARN
 
 
-def test_runtime_parameters_refused_or_applied(harness):
+def test_runtime_parameters_refused_or_applied(harness: FrfNodeHarness) -> None:
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
 
@@ -352,7 +357,7 @@ def test_runtime_parameters_refused_or_applied(harness):
     assert h.node.pipeline.samples == later.t.size
 
 
-def test_use_sim_time_staleness_follows_clock(ros_context):
+def test_use_sim_time_staleness_follows_clock(ros_context: Context) -> None:
     """Under use_sim_time the diagnostics timer and staleness run on /clock, deterministically."""
     from rosgraph_msgs.msg import Clock
 
@@ -362,18 +367,22 @@ def test_use_sim_time_staleness_follows_clock(ros_context):
         h.spin(lambda: pub.get_subscription_count() > 0)
         sim = [500.0]
 
-        def advance(dt):
+        def advance(dt: float) -> None:
             sim[0] += dt
             msg = Clock()
             msg.clock.sec, msg.clock.nanosec = seconds_to_stamp_parts(sim[0])
             pub.publish(msg)
 
-        def tick_until(pred, dt):
+        def tick_until(pred: Callable[[Any], bool], dt: float) -> Any:
             """Advance /clock by dt (> the 0.2 s period), wait for that period's status."""
             for _ in range(40):
                 n = len(h.diag)
                 advance(dt)
-                assert spin_until(h.executor, lambda n=n: len(h.diag) > n, 10.0)
+
+                def published(n: int = n) -> bool:
+                    return len(h.diag) > n
+
+                assert spin_until(h.executor, published, 10.0)
                 st = h.status("inputs", n)
                 if st is not None and pred(st):
                     return st
@@ -394,7 +403,7 @@ def test_use_sim_time_staleness_follows_clock(ros_context):
         h.close()
 
 
-def _run_node(args, tmp_path):
+def _run_node(args: list[str], tmp_path: Path) -> subprocess.CompletedProcess[str]:
     exe = shutil.which("frf_monitor_node", path=str(Path(sys.executable).parent))
     assert exe, "console script frf_monitor_node not installed"
     env = dict(os.environ)
@@ -418,7 +427,9 @@ def _run_node(args, tmp_path):
         (["-p", "diagnostics_period_s:=2.0"], "parameter diagnostics_period_s: must be <= 1"),
     ],
 )
-def test_bad_parameter_at_startup_exits_1_with_one_error_line(args, needle, tmp_path):
+def test_bad_parameter_at_startup_exits_1_with_one_error_line(
+    args: list[str], needle: str, tmp_path: Path
+) -> None:
     proc = _run_node(["--params-file", str(default_config_path()), *args], tmp_path)
     assert proc.returncode == 1, proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
@@ -427,7 +438,7 @@ def test_bad_parameter_at_startup_exits_1_with_one_error_line(args, needle, tmp_
     assert needle in lines[0]
 
 
-def test_params_from_flat_match_node_defaults():
+def test_params_from_flat_match_node_defaults() -> None:
     """The node declares the core's parameters, and beyond them only the model's and its own
     (node-level); defaults build the same pipeline."""
     from wheelset_monitor.monitor.params import SCHEMA
