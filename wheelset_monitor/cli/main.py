@@ -29,6 +29,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "run": ("wheelset_monitor.ros.run", "every wheelset's nodes in one process (--namespace ...)"),
     "baseline": ("wheelset_monitor.cli.baseline", "temperature-compensated baseline from reports"),
     "fleet": ("wheelset_monitor.cli.fleet", "every bag x axle on a Dask cluster: table, trends"),
+    "health": ("wheelset_monitor.cli.health", "health over time: trends, forecasts, advisories"),
 }
 
 

@@ -23,8 +23,9 @@ solved for the ARL0 that gives the stated false-alarm rate per axle-year at the 
 so the stated rate is an upper bound for data the compensation describes; the rate measured on
 the simulated fleet is in docs/health.md.
 
-The EWMA chart beside it (``kind="ewma"``, E_t = max(0, (1 - lam) E_{t-1} + lam (w_t - dead))),
-with the same robustness, is the measured alternative (bench/bench_health.py).
+The EWMA chart beside it (``kind="ewma"``: E_t = (1 - lam) E_{t-1} + lam (w_t - dead), the
+statistic (E_t - k) / sqrt(lam / (2 - lam)), in the EWMA's in-control sigmas above the same
+reference), with the same robustness, is the measured alternative (bench/bench_health.py).
 """
 
 from __future__ import annotations
@@ -109,10 +110,7 @@ def run_chart(
 
     def step(S: F64, zz: F64, dd: F64, use: NDArray[np.bool_]) -> tuple[F64, F64]:
         zw = np.clip(zz, lev - wcap, lev + wcap)
-        if ewma:
-            new = np.maximum(0.0, (1.0 - elam) * S + elam * (zw - dd))
-        else:
-            new = np.maximum(0.0, S + zw - k - dd)
+        new = (1.0 - elam) * S + elam * (zw - dd) if ewma else np.maximum(0.0, S + zw - k - dd)
         return np.where(use, new, S), np.where(use, (1.0 - lam) * lev + lam * zw, lev)
 
     for j in range(n):
@@ -120,6 +118,7 @@ def run_chart(
         if not ok.any():
             stat[:, j], level_out[:, j] = S, lev
             continue
+
         zj = np.where(ok, z[:, j], 0.0)
         dj = dead[:, j]
         d = zj - lev
@@ -142,6 +141,8 @@ def run_chart(
         pend_dead = np.where(hold, dj, pend_dead)
         pend_col = np.where(hold, j, pend_col)
         stat[:, j], level_out[:, j] = S, lev
+    if ewma:  # the statistic above the reference k, in units of the EWMA's sigma
+        stat = np.maximum(stat - k[:, None], 0.0) / math.sqrt(elam / (2.0 - elam))
     # a run still held at the end is provisionally an outlier (the next run decides)
     r = rows[np.isfinite(pend_z)]
     flag[r, pend_col[r]] = OUTLIER

@@ -250,9 +250,11 @@ def assess(table: Series, cfg: HealthConfig | None = None) -> Assessment:
     reached = np.isfinite(tr.level) & (tr.level + Z90 * tr.level_sigma < -floor_hz)
     soon = np.isfinite(tr.dte_hi) & (tr.dte_hi <= cfg.urgent_days)
     lvl[(lvl == 2) & (reached | soon)] = 3
+    # health index: the share of the floor not taken by the fall the data support (the
+    # level's one-sided 95 % bound)
     with np.errstate(invalid="ignore"):
-        hi_row = np.clip(1.0 + tr.level / floor_hz, 0.0, 1.0)
-        hi_row = np.where(tr.level > 0, 1.0, hi_row)
+        supported = np.maximum(-(tr.level + Z90 * tr.level_sigma), 0.0)
+        hi_row = np.clip(1.0 - supported / floor_hz, 0.0, 1.0)
 
     # per axle over time: the worst of its modes' latest levels
     order_t = np.lexsort((m_c, t_s, a_c))
@@ -462,6 +464,9 @@ def _evidence(
     def shift(m: Mapping[str, Any]) -> str:
         return "n/a" if m["shift_percent"] is None else f"{m['shift_percent']:+.2f} %"
 
+    def fall(m: Mapping[str, Any]) -> str:
+        return "n/a" if m["shift_percent"] is None else f"{abs(m['shift_percent']):.2f} %"
+
     if level == "NONE":
         parts = ", ".join(f"{name} {shift(m)}" for name, m in by_mode.items())
         ratio = max(
@@ -475,7 +480,7 @@ def _evidence(
     trend = w["trend_hz_per_day"]
     tr = f"trend {trend:+.4f} Hz/day" if trend is not None else "no trend yet"
     chart = f"chart {w['cusum']:.1f} against {w['inspect_threshold']:.1f} for INSPECT"
-    since = f"since about {_day(w['_onset'])}"
+    since = f"(the fall began about {_day(w['_onset'])})"
     if level == "WATCH":
         return (
             f"{w['mode']} is {shift(w)} from its compensated commissioning baseline {since} "
@@ -495,6 +500,6 @@ def _evidence(
         )
     act = "take the axle out of service for inspection" if level == "URGENT" else "inspect"
     return (
-        f"{w['mode']} has fallen {shift(w)} below its compensated commissioning baseline "
+        f"{w['mode']} has fallen {fall(w)} below its compensated commissioning baseline "
         f"{since} ({chart}; {tr}); {fc}: {act}."
     )

@@ -219,7 +219,8 @@ class Score:
     - ``coverage_hits``, ``coverage_cases``: the days-to-error 90 % interval of a mode whose
       floor is ahead and that is itself at INSPECT or URGENT, holding the true remaining days
       (no interval: a miss), at the axle's first INSPECT and every 7 days after it until the
-      floor (``at_inspect_*``: at the first INSPECT only).
+      floor (``at_inspect_*``: at the first INSPECT only; ``bounded_*``: the cases with a
+      bounded interval).
     """
 
     healthy_axle_years: float
@@ -231,6 +232,8 @@ class Score:
     coverage_cases: int
     at_inspect_hits: int
     at_inspect_cases: int
+    bounded_hits: int = 0
+    bounded_cases: int = 0
 
     @property
     def detected_30(self) -> int:
@@ -256,7 +259,7 @@ def score(truth: Truth, rows: dict[str, NDArray[np.generic]],
     false_i = false_w = early = 0
     years = 0.0
     leads: list[float] = []
-    cov_hits = cov_cases = ai_hits = ai_cases = 0
+    cov_hits = cov_cases = ai_hits = ai_cases = b_hits = b_cases = 0
     for a in np.unique(a_of_row):
         sel = np.flatnonzero(a_of_row == a)
         sel = sel[np.argsort(day[sel], kind="stable")]
@@ -297,8 +300,11 @@ def score(truth: Truth, rows: dict[str, NDArray[np.generic]],
                 inside = bool(np.isfinite(lo_) and lo_ <= truth_left <= hi_)
                 cov_cases += 1
                 cov_hits += int(inside)
+                if math.isfinite(hi_):
+                    b_cases += 1
+                    b_hits += int(inside)
                 if c_i == 0:
                     ai_cases += 1
                     ai_hits += int(inside)
     return Score(years, false_i, false_w, early, np.array(leads), cov_hits, cov_cases,
-                 ai_hits, ai_cases)  # fmt: skip
+                 ai_hits, ai_cases, b_hits, b_cases)  # fmt: skip

@@ -10,8 +10,10 @@ variance. All windows at once from cumulative sums (no loop over rows).
 
 Days to the floor: the floor is reached where a + b d = -F (F = floor x the baseline frequency).
 The 90 % interval is Fieller's: the d with (a + F + b d)^2 <= z^2 var(a + b d), z = 1.645,
-bounded when the slope is significantly negative (b^2 > z^2 var b). A level already beyond the
-floor has 0 days.
+bounded when the slope is significantly negative (b^2 > z^2 var b); otherwise it is open,
+[d_lo, inf) (Fieller's set is unbounded when the slope is not significant): "not before d_lo
+days", and no point forecast unless the line falls. A level already beyond the floor has 0
+days.
 """
 
 from __future__ import annotations
@@ -109,18 +111,28 @@ def windowed_trend(
         r1 = (-B - disc) / A
         r2 = (-B + disc) / A
         point = -g / b
-    bounded = ok & (A > 0) & (b < 0)
+    # the point forecast: where the line reaches the floor (0 when it is beyond already)
     beyond = ok & (g <= 0)
-    dte = np.where(bounded, np.maximum(point, 0.0), nan)
-    lo = np.where(bounded, np.maximum(np.minimum(r1, r2), 0.0), nan)
-    hi = np.where(bounded, np.maximum(np.maximum(r1, r2), 0.0), nan)
-    # not significant but falling: a lower bound only (where the band first reaches the floor)
-    falling = ok & ~bounded & (b < 0) & ~beyond
-    dte = np.where(falling, np.maximum(point, 0.0), dte)
-    first = np.where(C <= 0, 0.0, np.where(A < 0, np.maximum(np.maximum(r1, r2), 0.0), nan))
-    lo = np.where(falling, first, lo)
-    hi = np.where(falling, math.inf, hi)
+    dte = np.where(ok & (b < 0), np.maximum(point, 0.0), nan)
     dte = np.where(beyond, 0.0, dte)
+    # the 90 % set for d >= 0: significant slope (A > 0): [r1, r2] clipped at 0, falling or
+    # rising (the line is more than z sigma away from flat: the floor is reached only on the
+    # falling side); otherwise unbounded: [0 or the larger root, inf)
+    sig = ok & (A > 0)
+    lo_s = np.maximum(np.minimum(r1, r2), 0.0)
+    hi_s = np.maximum(np.maximum(r1, r2), 0.0)
+    lo = np.where(sig & (b < 0), lo_s, nan)
+    hi = np.where(sig & (b < 0), hi_s, nan)
+    # a significant rise beyond the floor already: the floor is behind (0, 0); a significant
+    # rise above it: never (NaN)
+    lo = np.where(sig & (b > 0) & beyond, 0.0, lo)
+    hi = np.where(sig & (b > 0) & beyond, 0.0, hi)
+    open_set = ok & ~sig
+    lo_o = np.where(C <= 0, 0.0, np.where(A < 0, np.maximum(np.maximum(r1, r2), 0.0), nan))
+    lo = np.where(open_set, lo_o, lo)
+    hi = np.where(open_set, math.inf, hi)
+    # beyond the floor already: from 0 to 0 when significantly beyond, else to where the band
+    # leaves the floor (a falling line) or open
     lo = np.where(beyond, 0.0, lo)
-    hi = np.where(beyond, 0.0, hi)
+    hi = np.where(beyond, np.where(C > 0, 0.0, np.where(sig & (b < 0), hi_s, math.inf)), hi)
     return Trend(slope, sb, level, sa, runs, dte, lo, hi)
