@@ -1,7 +1,7 @@
 """Health over time: the issue's targets on simulated fleet histories, and the speed.
 
-    python bench/bench_health.py                      # report seeds 100-119, both charts, speed
-    python bench/bench_health.py --seeds 0-4 --set interval_inflation=1.5   # tuning
+    python bench/bench_health.py                      # report seeds 200-219, both charts, speed
+    python bench/bench_health.py --seeds 0-19 --no-ewma --set h_min=6   # tuning
 
 Each seed is a year of two runs a day for 100 axles (wheelset_monitor.health.simulate: seasonal
 temperature, FRF and output-only axles, outliers, STALE runs, gaps, growing cracks). Printed:
@@ -9,7 +9,7 @@ false INSPECT and WATCH per 100 healthy axle-years, the cracks with INSPECT at l
 before their true shift reaches the 0.4 % floor, the days-to-error 90 % interval's coverage;
 then the EWMA chart at the threshold that gives it the CUSUM's measured false WATCH rate on the
 tuning seeds; then `health` (CSV read, assessment, health.parquet, advisories.json, report.html)
-over 200,000 rows. The defaults were tuned on seeds 0-4; report on others.
+over 200,000 rows. The defaults were tuned on seeds 0-19; report on others (200-219).
 """
 
 from __future__ import annotations
@@ -96,7 +96,7 @@ def speed(rows_target: int = 200_000) -> None:
     from wheelset_monitor.health.output import write_outputs
     from wheelset_monitor.health.table import read_csv
 
-    n_axles = 137  # a year of two runs a day, two modes: 137 x 730 x 2 = 200,020 rows
+    n_axles = 140  # a year of two runs a day, two modes, less the gaps: about 200,000 rows
     series, _ = simulate_fleet(n_axles=n_axles, seed=7)
     with tempfile.TemporaryDirectory() as tmp:
         csv = Path(tmp) / "history.csv"
@@ -118,8 +118,8 @@ def speed(rows_target: int = 200_000) -> None:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", default="100-119", help="report seeds (default 100-119)")
-    p.add_argument("--tune-seeds", default="0-4", help="seeds the EWMA threshold is set on")
+    p.add_argument("--seeds", default="200-219", help="report seeds (default 200-219)")
+    p.add_argument("--tune-seeds", default="0-9", help="seeds the EWMA threshold is set on")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE")
     p.add_argument("--no-ewma", action="store_true")
     p.add_argument("--no-speed", action="store_true")
@@ -139,7 +139,7 @@ def main() -> int:
         tune = seeds_of(args.tune_seeds)
         budget = measure(cfg, tune)["fi"]
         best = None
-        for c in (2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 6.0):
+        for c in (1.0, 1.5, 2.0, 2.5, 3.0, 4.0):
             ew = replace(cfg, chart=ChartParams(kind="ewma"), h_watch=c - 1.0, h_inspect=c)
             if measure(ew, tune)["fi"] <= budget:
                 best = c

@@ -64,10 +64,10 @@ class HealthConfig:
     k_min: float = 0.5
     k_max: float = 4.0
     baseline_factor: float = 1.5
-    h_min: float = 4.0
+    h_min: float = 6.0
     window_days: float = 14.0
     min_window_runs: int = 8
-    interval_inflation: float = 1.3
+    interval_inflation: float = 1.15
     urgent_days: float = 14.0
     commissioning_runs: int = 20
     temperature_sigma_k: float = 1.0
