@@ -11,9 +11,12 @@ Per series (axle x mode), over its runs after commissioning that have an estimat
 - the last term widens the reference by the baseline's own (systematic) uncertainty: a shift
   smaller than what commissioning could tell apart accumulates nothing;
 - outliers: a run with |z - level| > k + ``outlier_sigma`` (level: an EWMA of the accepted
-  z) is held back; the next run with an estimate decides: beyond the level on the same side,
-  both are used (a real step), otherwise the held one is discarded as an outlier. So one bad
-  run never moves the chart. Used values are winsorised to level +- (k + ``winsor_sigma``);
+  z) is held back; the next run with an estimate decides: beyond the level on the same side
+  and within ``outlier_sigma`` of the held one, both are used (a real step), otherwise the held
+  one is discarded as an outlier. So one bad run never moves the chart, and two wrong peaks in
+  a row count only when they agree. Used values are winsorised to level +- (k +
+  ``winsor_sigma``), so that two agreeing wrong peaks add at most 2 x ``winsor_sigma`` (5),
+  below the least threshold ``h_min`` (6);
 - runs without an estimate (STALE, missing) leave S unchanged: gaps do not count.
 
 The decision threshold h comes from Siegmund's approximation of the CUSUM's in-control average
@@ -125,7 +128,8 @@ def run_chart(
         suspect = ok & (np.abs(d) > cut)
         has_pend = np.isfinite(pend_z)
         same_side = np.sign(np.nan_to_num(pend_z) - lev) == np.sign(d)
-        confirmed = suspect & has_pend & same_side
+        agree = np.abs(zj - np.nan_to_num(pend_z)) <= params.outlier_sigma
+        confirmed = suspect & has_pend & same_side & agree
         # a held run is decided by this run: used (confirmed) or an outlier
         decided = ok & has_pend
         if decided.any():

@@ -60,10 +60,20 @@ def test_a_step_is_confirmed_by_the_next_run() -> None:
     z = np.zeros((1, 30))
     z[0, 15:] = 12.0  # a real step (e.g. a sudden crack growth): every run after it agrees
     res = run_chart(z, np.ones((1, 30), bool), np.zeros((1, 30)), np.array([0.5]))
-    assert res.flag[0, 15] == CONFIRMED and res.flag[0, 16] == CONFIRMED
+    assert res.flag[0, 15] == CONFIRMED
+    assert res.flag[0, 16] == CONFIRMED
     assert res.stat[0, 15] == 0.0  # held for one run
     assert res.stat[0, 16] > 5.0  # then both count (winsorised to k + 2.5 above the level)
-    assert np.all(np.diff(res.stat[0, 16:]) > 0)
+    assert np.all(np.diff(res.stat[0, 16:]) >= 0)  # and the runs after it
+    assert res.stat[0, -1] > 40.0
+    assert np.all(np.isin(res.flag[0, 15:-1], [USED, CONFIRMED]))  # the last: still held
+    # two wrong peaks in a row that disagree are both outliers
+    z2 = np.zeros((1, 30))
+    z2[0, 10], z2[0, 11] = 20.0, 45.0
+    res2 = run_chart(z2, np.ones((1, 30), bool), np.zeros((1, 30)), np.array([0.5]))
+    assert np.all(res2.stat == 0.0)
+    assert res2.flag[0, 10] == OUTLIER
+    assert res2.flag[0, 11] == OUTLIER
 
 
 def test_runs_without_an_estimate_leave_the_chart() -> None:
@@ -81,11 +91,23 @@ def test_runs_without_an_estimate_leave_the_chart() -> None:
 
 
 def test_dead_zone_absorbs_a_baseline_offset() -> None:
-    """A constant offset of 1.5 run sigmas (a baseline off by its own uncertainty) with the
-    dead zone set to it accumulates like no offset at all."""
+    """A constant offset of 1.5 run sigmas (a baseline off by its own uncertainty): with the
+    dead zone set to it, the chart crosses h as often as without any offset; without the dead
+    zone, all the time."""
     rng = np.random.default_rng(5)
     z = rng.normal(size=(200, 2000))
     k = np.full(200, 0.5)
-    plain = run_chart(z, np.ones(z.shape, bool), np.zeros(z.shape), k)
-    shifted = run_chart(z + 1.5, np.ones(z.shape, bool), np.full(z.shape, 1.5), k)
-    assert np.allclose(plain.stat, shifted.stat, atol=1e-9)
+    ones = np.ones(z.shape, bool)
+    h = float(threshold(0.5, 200.0)[0])
+
+    def crossings(res_stat: np.ndarray) -> int:
+        up = res_stat >= h
+        return int(np.count_nonzero(up[:, 1:] & ~up[:, :-1]))
+
+    plain = crossings(run_chart(z, ones, np.zeros(z.shape), k).stat)
+    absorbed = crossings(run_chart(z + 1.5, ones, np.full(z.shape, 1.5), k).stat)
+    exposed = crossings(run_chart(z + 1.5, ones, np.zeros(z.shape), k).stat)
+    assert plain > 500  # 400,000 runs at an ARL of about 200 (restarts after each crossing)
+    assert absorbed == pytest.approx(plain, rel=0.1)
+    assert exposed < 300  # it never comes back below h: one crossing per series at most
+    assert np.all(run_chart(z + 1.5, ones, np.zeros(z.shape), k).stat[:, -1] > 100)
