@@ -33,14 +33,19 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..monitor.baseline import (
-    DEFAULT_TEMPERATURE_SIGMA_K,
-    FREQUENCY_TEMPERATURE_COEFFICIENT,
-    PRIOR_RELATIVE_SIGMA,
-    SPEED_MIN_REPORTS,
-    SPEED_MIN_SPAN_MPS,
-    SPEED_PRIOR_SIGMA_PER_MPS,
-)
+# The compensated baseline's model constants (monitor.baseline; the same values, tested equal
+# in test_health_compensation.py): importing that module would load the monitor's pipelines
+# (scipy and the FE model), seconds of start-up the health verb does not need.
+#: (df/dT) / f [1/K] of a bending frequency: half that of steel's E.
+FREQUENCY_TEMPERATURE_COEFFICIENT = 0.5 * -2.6e-4
+#: Relative standard uncertainty of the physics prior on beta.
+PRIOR_RELATIVE_SIGMA = 0.5
+#: Prior standard uncertainty of the speed coefficient [1/(m/s), relative to the quantity].
+SPEED_PRIOR_SIGMA_PER_MPS = 1e-3
+#: Default standard uncertainty [K] of a temperature reading as the axle's temperature.
+DEFAULT_TEMPERATURE_SIGMA_K = 1.0
+#: The speed term needs this many runs with a speed, spanning this much [m/s].
+SPEED_MIN_REPORTS, SPEED_MIN_SPAN_MPS = 4, 5.0
 
 __all__ = ["Compensation", "compensate", "fit_series"]
 

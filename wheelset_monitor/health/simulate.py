@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from ..monitor.baseline import FREQUENCY_TEMPERATURE_COEFFICIENT
+from .compensation import FREQUENCY_TEMPERATURE_COEFFICIENT
 from .table import Series
 
 __all__ = ["MODE_HZ", "Truth", "simulate_fleet", "true_shift_percent", "write_csv"]
