@@ -304,6 +304,12 @@ def test_table_equals_replay_per_bag(
     assert "/axle_2" not in flagged
     assert (out / "trend" / "axle_1.png").stat().st_size > 10_000
     assert (out / "trend" / "axle_2.png").stat().st_size > 10_000
+    # fleet's health assessment at its end (docs/health.md)
+    health = json.loads((out / "advisories.json").read_text())
+    assert {a["axle"] for a in health["axles"]} == {"/axle_1", "/axle_2"}
+    assert (out / "health.parquet").is_file()
+    assert (out / "report.html").is_file()
+    assert "health: 2 axles" in proc.stdout
 
 
 def test_bad_bags_give_error_rows(
