@@ -1,7 +1,7 @@
 """Health over time: the issue's targets on simulated fleet histories, and the speed.
 
-    python bench/bench_health.py                      # report seeds 200-219, both charts, speed
-    python bench/bench_health.py --seeds 0-19 --no-ewma --set h_min=6   # tuning
+    python bench/bench_health.py                      # report seeds 400-419, both charts, speed
+    python bench/bench_health.py --seeds 0-39 --no-ewma --set h_min=6   # tuning
 
 Each seed is a year of two runs a day for 100 axles (wheelset_monitor.health.simulate: seasonal
 temperature, FRF and output-only axles, outliers, STALE runs, gaps, growing cracks). Printed:
@@ -9,7 +9,7 @@ false INSPECT and WATCH per 100 healthy axle-years, the cracks with INSPECT at l
 before their true shift reaches the 0.4 % floor, the days-to-error 90 % interval's coverage;
 then the EWMA chart at the threshold that gives it the CUSUM's measured false WATCH rate on the
 tuning seeds; then `health` (CSV read, assessment, health.parquet, advisories.json, report.html)
-over 200,000 rows. The defaults were tuned on seeds 0-19; report on others (200-219).
+over 200,000 rows. The defaults were tuned on seeds 0-39; report on others (400-419).
 """
 
 from __future__ import annotations
@@ -118,7 +118,7 @@ def speed(rows_target: int = 200_000) -> None:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", default="200-219", help="report seeds (default 200-219)")
+    p.add_argument("--seeds", default="400-419", help="report seeds (default 400-419)")
     p.add_argument("--tune-seeds", default="0-9", help="seeds the EWMA threshold is set on")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE")
     p.add_argument("--no-ewma", action="store_true")

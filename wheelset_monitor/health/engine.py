@@ -50,6 +50,8 @@ class HealthConfig:
     - ``commissioning_runs``: a series without rows marked ``commissioning`` is commissioned
       from its first N runs with an estimate.
     - ``temperature_sigma_k``: the temperature reading's uncertainty as the axle's [K].
+    - ``scale_prior_runs``: the runs' scatter is re-estimated as the chart goes (differences of
+      successive runs), starting from the commissioning's with this weight in runs; 0: off.
     - ``pool_temperature``: the prior on each axle's temperature coefficient from the other
       axles' commissioning (:mod:`.compensation`), instead of the 50 % physics prior.
     - ``h_inspect``, ``h_watch``: fixed thresholds instead of the ones from the rates (used to
@@ -72,6 +74,7 @@ class HealthConfig:
     commissioning_runs: int = 20
     temperature_sigma_k: float = 1.0
     pool_temperature: bool = True
+    scale_prior_runs: float = 60.0
     chart: ChartParams = field(default_factory=ChartParams)
     h_inspect: float | None = None
     h_watch: float | None = None
@@ -145,6 +148,40 @@ def _episode_start(cond: NDArray[np.bool_], group_start: NDArray[np.int64]) -> N
     idx = np.where(~cond, np.arange(cond.size), -1)
     last_false = np.maximum.accumulate(idx) if idx.size else idx
     return np.asarray(np.maximum(last_false + 1, group_start), dtype=np.int64)
+
+
+def _running_scale(
+    z: F64,
+    used: NDArray[np.bool_],
+    sid: NDArray[np.int64],
+    start: NDArray[np.int64],
+    prior_runs: float,
+    least: F64,
+) -> F64:
+    """Per row: sqrt of the running mean of (z_i - z_prev)^2 / 2 (capped at 9) over the used
+    runs of its series so far, with ``prior_runs`` pseudo-runs at 1 (the commissioning's
+    scale), at least ``least`` of the series (the reported sigmas' own scale)."""
+    n = z.size
+    iu = np.flatnonzero(used)
+    scale = np.ones(n)
+    if iu.size < 2:
+        return scale
+    zs, ss = z[iu], sid[iu]
+    same = np.r_[False, ss[1:] == ss[:-1]]
+    d2 = np.zeros(iu.size)
+    d2[1:] = np.minimum((zs[1:] - zs[:-1]) ** 2 / 2.0, 9.0)
+    d2 = np.where(same, d2, 0.0)
+    cs, cn = np.cumsum(d2), np.cumsum(same.astype(float))
+    first = np.flatnonzero(~same)  # the first used run of each series
+    grp = np.cumsum(~same) - 1
+    cs = cs - cs[first][grp]
+    cn = cn - cn[first][grp]
+    m = (prior_runs + cs) / (prior_runs + cn)
+    su = np.maximum(np.sqrt(m), least[ss])
+    # every row: the scale of the latest used run of its series at or before it
+    j = _ffill_index(used, start[sid])
+    scale = np.where(j >= 0, su[np.searchsorted(iu, np.maximum(j, 0))], 1.0)
+    return np.asarray(scale, dtype=np.float64)
 
 
 def assess(table: Series, cfg: HealthConfig | None = None) -> Assessment:
@@ -230,9 +267,23 @@ def assess(table: Series, cfg: HealthConfig | None = None) -> Assessment:
     D = np.zeros((ns, width))
     Z[sid, pos], V[sid, pos], D[sid, pos] = z, chartable, dead
     res = run_chart(Z, V, D, k, cfg.chart)
-    stat = res.stat[sid, pos]
     flag = res.flag[sid, pos]
     used = (flag == USED) | (flag == CONFIRMED)
+    scale = np.ones(n)
+    if cfg.scale_prior_runs > 0:
+        # the runs' scatter as the chart goes (the commissioning's Birge ratio from 60 runs is
+        # 20 % uncertain, and an understated sigma multiplies the false alarms): from the
+        # differences of successive used z (a slow fall cancels), causal, never below 1
+        birge = np.array([fit.birge if fit is not None else 1.0 for fit in comp.fits])
+        scale = _running_scale(z, used, sid, start, cfg.scale_prior_runs, 1.0 / np.sqrt(birge))
+        rsig = rsig * scale
+        z = z / scale
+        dead = dead / scale
+        Z[sid, pos], D[sid, pos] = z, dead
+        res = run_chart(Z, V, D, k, cfg.chart)
+        flag = res.flag[sid, pos]
+        used = (flag == USED) | (flag == CONFIRMED)
+    stat = res.stat[sid, pos]
 
     # trend and days to the floor
     t_days = t_s / DAY_S
@@ -479,12 +530,12 @@ def _evidence(
         )
     trend = w["trend_hz_per_day"]
     tr = f"trend {trend:+.4f} Hz/day" if trend is not None else "no trend yet"
-    chart = f"chart {w['cusum']:.1f} against {w['inspect_threshold']:.1f} for INSPECT"
-    since = f"(the fall began about {_day(w['_onset'])})"
+    chart = f"CUSUM {w['cusum']:.1f}, INSPECT at {w['inspect_threshold']:.1f}"
+    since = f"since about {_day(w['_onset'])}"
     if level == "WATCH":
         return (
             f"{w['mode']} is {shift(w)} from its compensated commissioning baseline {since} "
-            f"({tr}; {chart}): watch the next runs."
+            f"({chart}, {tr}): watch the next runs."
         )
     dte, iv = w["days_to_error"], w["days_to_error_interval"]
     if dte is None:
@@ -492,7 +543,10 @@ def _evidence(
     elif dte == 0:
         fc = f"it has reached the {cfg.floor_percent:g} % ERROR floor"
     else:
-        hi = "open" if iv[1] is None or not math.isfinite(iv[1]) else f"{iv[1]:.0f}"
+        hi = (
+            "open" if iv[1] is None or not math.isfinite(iv[1])
+            else "over a year" if iv[1] > 365 else f"{iv[1]:.0f}"
+        )  # fmt: skip
         lo = "?" if iv[0] is None else f"{iv[0]:.0f}"
         fc = (
             f"the {cfg.floor_percent:g} % ERROR floor is forecast in {dte:.0f} days (90 %: "
@@ -501,5 +555,5 @@ def _evidence(
     act = "take the axle out of service for inspection" if level == "URGENT" else "inspect"
     return (
         f"{w['mode']} has fallen {fall(w)} below its compensated commissioning baseline "
-        f"{since} ({chart}; {tr}); {fc}: {act}."
+        f"{since} ({chart}, {tr}); {fc}: {act}."
     )

@@ -78,7 +78,10 @@ def _dte(m: Mapping[str, Any]) -> str:
     lo, hi = m.get("days_to_error_interval") or [None, None]
     if d is None and lo is None:
         return "&ndash;"
-    his = "&infin;" if hi is None or not math.isfinite(hi) else f"{hi:.0f}"
+    his = (
+        "&infin;" if hi is None or not math.isfinite(hi)
+        else "&gt;365" if hi > 365 else f"{hi:.0f}"
+    )  # fmt: skip
     los = "?" if lo is None else f"{lo:.0f}"
     ds = "&ndash;" if d is None else f"{d:.0f}"
     return f"{ds} <span class='meta'>({los}&ndash;{his})</span>"
@@ -317,7 +320,7 @@ def render_html(a: Assessment, sources: Sequence[str] = ()) -> str:
             parts.append(
                 f"<div class='meta'>{html.escape(m['mode'])}: baseline "
                 f"{_fmt(m['baseline_hz'], '{:.3f}')} Hz, trend "
-                f"{_fmt(m['trend_hz_per_day'], '{:+.4f}')} Hz/day, chart "
+                f"{_fmt(m['trend_hz_per_day'], '{:+.4f}')} Hz/day, CUSUM "
                 f"{_fmt(m['cusum'], '{:.1f}')} (WATCH {_fmt(m['watch_threshold'], '{:.1f}')}, "
                 f"INSPECT {_fmt(m['inspect_threshold'], '{:.1f}')}), {m['runs_used']} runs used, "
                 f"{m['outliers']} outliers, {m['no_estimate']} without an estimate, "
