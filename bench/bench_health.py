@@ -135,19 +135,19 @@ def main() -> int:
     print(f"{'':<8} ({time.perf_counter() - t0:.1f} s)")
     if not args.no_ewma:
         # the EWMA at the least INSPECT threshold (in EWMA sigmas) with no more false INSPECT
-        # than the CUSUM on the tuning seeds; WATCH one sigma below
+        # than the CUSUM on the tuning seeds; WATCH at half of it
         tune = seeds_of(args.tune_seeds)
         budget = measure(cfg, tune)["fi"]
         best = None
-        for c in (1.0, 1.5, 2.0, 2.5, 3.0, 4.0):
-            ew = replace(cfg, chart=ChartParams(kind="ewma"), h_watch=c - 1.0, h_inspect=c)
+        for c in (0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0):
+            ew = replace(cfg, chart=ChartParams(kind="ewma"), h_watch=0.5 * c, h_inspect=c)
             if measure(ew, tune)["fi"] <= budget:
                 best = c
                 break
         if best is None:
             print("EWMA: no threshold reached the CUSUM's false INSPECT count", file=sys.stderr)
         else:
-            ew = replace(cfg, chart=ChartParams(kind="ewma"), h_watch=best - 1.0, h_inspect=best)
+            ew = replace(cfg, chart=ChartParams(kind="ewma"), h_watch=0.5 * best, h_inspect=best)
             print(
                 f"EWMA (lambda 0.05; INSPECT at {best} EWMA sigmas above k, the least with no "
                 f"more false INSPECT than the CUSUM's {budget} on seeds {args.tune_seeds})"
