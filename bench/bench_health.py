@@ -139,7 +139,7 @@ def main() -> int:
         tune = seeds_of(args.tune_seeds)
         budget = measure(cfg, tune)["fi"]
         best = None
-        for c in (0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0):
+        for c in (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0):
             ew = replace(cfg, chart=ChartParams(kind="ewma"), h_watch=0.5 * c, h_inspect=c)
             if measure(ew, tune)["fi"] <= budget:
                 best = c

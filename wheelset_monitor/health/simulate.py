@@ -214,7 +214,8 @@ class Score:
     - ``healthy_axle_years``, ``false_inspect``, ``false_watch``: raises (a run from below to
       at-or-above the level) on axles without a crack, after commissioning;
     - ``cracks``: cracked axles whose true shift reaches the floor inside the history, with the
-      lead [days] of the first INSPECT (or URGENT) before that day (``nan``: none before it);
+      lead [days] of the first INSPECT (or URGENT) raised after the crack began and before that
+      day (``nan``: none);
       ``early_inspect``: INSPECT on a cracked axle before its crack began;
     - ``coverage_hits``, ``coverage_cases``: the days-to-error 90 % interval of a mode whose
       floor is ahead and that is itself at INSPECT or URGENT, holding the true remaining days
@@ -265,7 +266,10 @@ def score(truth: Truth, rows: dict[str, NDArray[np.generic]],
         sel = sel[np.argsort(day[sel], kind="stable")]
         d, lv = day[sel], lvl[sel]
         after = d >= commissioning_days
-        prev = np.concatenate([[0], lv[:-1]])
+        # the level before each run, NONE before the first run after commissioning: an axle
+        # already at a level when its chart starts raised it then
+        prev = np.where(after, np.concatenate([[0], lv[:-1]]), 0)
+        prev[np.argmax(after)] = 0
         rise_i = after & (lv >= 2) & (prev < 2)
         rise_w = after & (lv >= 1) & (prev < 1)
         if not truth.cracked[a]:
@@ -277,7 +281,9 @@ def score(truth: Truth, rows: dict[str, NDArray[np.generic]],
         e_day = float(np.min(truth.error_day[a]))
         if not e_day <= truth.days:
             continue
-        hit = np.flatnonzero((lv >= 2) & (d >= truth.onset_day[a]) & (d < e_day))
+        # detected: an INSPECT raised at or after the crack began (one raised before and never
+        # cleared is an early, false, INSPECT, not a detection)
+        hit = np.flatnonzero(rise_i & (d >= truth.onset_day[a]) & (d < e_day))
         if hit.size == 0:
             leads.append(math.nan)
             continue
