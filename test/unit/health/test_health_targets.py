@@ -135,3 +135,28 @@ def test_a_steady_fall_is_inspected_and_forecast() -> None:
     lo, hi = m["days_to_error_interval"]
     assert lo <= 30.0 <= hi, m
     assert m["trend_hz_per_day"] == pytest.approx(-0.004 / 100 * 89.5, rel=0.3)
+
+
+def test_unjudged_axle_and_rejected_rows() -> None:
+    """An axle whose runs all lack an estimate is not judged (no health index, evidence says
+    why); rows with a non-positive sigma are rejected and counted, never used."""
+    rng = np.random.default_rng(9)
+    good = _history(200, rng)
+    n = 50
+    bad = Series(np.full(n, "/b"), np.full(n, "mode_1"), 1.7e9 + np.arange(n) * 43200.0,
+                 np.full(n, math.nan), np.full(n, math.nan), np.full(n, 10.0),
+                 np.full(n, math.nan), np.zeros(n, bool), np.ones(n, bool), True)  # fmt: skip
+    sig = good.sigma_hz.copy()
+    sig[150] = -1.0
+    good2 = Series(good.axle, good.mode, good.t_s, good.frequency_hz, sig, good.temperature_c,
+                   good.speed_mps, good.commissioning, good.stale, True)  # fmt: skip
+    from wheelset_monitor.health.table import concat
+
+    a = assess(concat([good2, bad]))
+    by = {x["axle"]: x for x in a.axles}
+    assert by["/b"]["judged"] is False
+    assert by["/b"]["health_index"] is None
+    assert by["/b"]["evidence"].startswith("Not judged")
+    assert by["/a"]["judged"] is True
+    assert a.counts["rejected"] == 1
+    assert a.rows["flag"][np.flatnonzero(a.rows["axle"] == "/a")[150]] == "rejected"
