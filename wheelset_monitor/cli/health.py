@@ -12,14 +12,14 @@ import argparse
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TextIO
+from typing import TYPE_CHECKING, TextIO
 
 from ..errors import InputError, ParameterError
 
 if TYPE_CHECKING:
     from ..health import HealthConfig
 
-__all__ = ["add_arguments", "fleet_health", "run"]
+__all__ = ["add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -68,7 +68,7 @@ def _config(args: argparse.Namespace) -> HealthConfig:
 
 def run(args: argparse.Namespace) -> int:
     from ..health import assess
-    from ..health.output import write_outputs
+    from ..health.output import summary_lines, write_outputs
     from ..health.table import concat, read_table
 
     t0 = time.perf_counter()
@@ -88,51 +88,10 @@ def run(args: argparse.Namespace) -> int:
         paths = write_outputs(a, out, html=bool(args.html), sources=list(args.tables))
     except OSError as err:
         raise InputError(f"output {out}: {err.strerror or err}") from err
-    _print(a.axles, a.counts, paths, time.perf_counter() - t0, sys.stdout)
+    _print(summary_lines(a, paths, time.perf_counter() - t0), sys.stdout)
     return 0
 
 
-def _print(
-    axles: list[dict[str, Any]], counts: dict[str, int], paths: list[Path], dt: float,
-    stream: TextIO,
-) -> None:  # fmt: skip
-    for ax in axles:
-        if ax["advisory"] != "NONE":
-            print(f"{ax['advisory']:<8} {ax['axle']}: {ax['evidence']}", file=stream)
-    levels = [ax["advisory"] for ax in axles]
-    summary = ", ".join(f"{lv} {levels.count(lv)}" for lv in ("URGENT", "INSPECT", "WATCH",
-                                                              "NONE"))  # fmt: skip
-    print(
-        f"health: {counts['axles']} axles, {counts['rows']} rows ({counts['stale']} without an "
-        f"estimate, {counts['outliers']} outliers, {counts['duplicates']} duplicates): "
-        f"{summary}; {dt:.1f} s",
-        file=stream,
-    )
-    print("wrote " + ", ".join(str(p) for p in paths), file=stream)
-
-
-def fleet_health(out: Path, html: bool = True, log: TextIO | None = None) -> str | None:
-    """The assessment of a fleet's ``OUT/results.parquet`` into ``OUT`` (advisories.json,
-    health.parquet, report.html), run by ``fleet`` at its end. Never raises for what the table
-    holds: returns a note (also printed to ``log``) when no assessment could be made."""
-    from ..errors import WheelsetMonitorError
-    from ..health import HealthConfig, assess
-    from ..health.output import write_outputs
-    from ..health.table import read_parquet
-
-    t0 = time.perf_counter()
-    try:
-        table = read_parquet(out / "results.parquet")
-        if len(table) == 0:
-            note = "health: no estimates in results.parquet yet, nothing assessed"
-        else:
-            a = assess(table, HealthConfig())
-            paths = write_outputs(a, out, html=html, sources=[str(out / "results.parquet")])
-            if log is not None:
-                _print(a.axles, a.counts, paths, time.perf_counter() - t0, log)
-            return None
-    except (WheelsetMonitorError, OSError) as err:
-        note = f"health: not assessed ({err})"
-    if log is not None:
-        print(note, file=log)
-    return note
+def _print(lines: list[str], stream: TextIO) -> None:
+    for line in lines:
+        print(line, file=stream)

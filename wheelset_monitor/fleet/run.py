@@ -26,7 +26,6 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from importlib import import_module
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -459,6 +458,7 @@ def run_fleet(opts: FleetOptions) -> FleetResult:
             continue
         rows.extend(rr)
     result.rows = write_parquet(out / "results.parquet", rows)
+    from ..health.output import fleet_health
     from .report import write_summary, write_trends
 
     if opts.plots:
@@ -469,7 +469,7 @@ def run_fleet(opts: FleetOptions) -> FleetResult:
         if ax.baseline_note and ax.baseline_text is None
     ]
     write_summary(out / "summary.md", rows, result, notes)
-    import_module("wheelset_monitor.cli.health").fleet_health(out, opts.plots, opts.log)
+    fleet_health(out, opts.plots, opts.log)  # advisories.json, health.parquet, report.html
     result.timings["outputs_s"] = time.perf_counter() - t2
     result.timings["total_s"] = time.perf_counter() - t_start
     return result

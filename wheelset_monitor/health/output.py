@@ -6,18 +6,27 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
 from collections.abc import Sequence
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
 from ..errors import InputError
 from .engine import Assessment
 
-__all__ = ["FORMAT", "advisories_doc", "write_advisories", "write_html", "write_outputs",
-           "write_parquet"]  # fmt: skip
+__all__ = [
+    "FORMAT",
+    "advisories_doc",
+    "fleet_health",
+    "summary_lines",
+    "write_advisories",
+    "write_html",
+    "write_outputs",
+    "write_parquet",
+]
 
 FORMAT = "wheelset_monitor.health"
 VERSION = 1
@@ -122,3 +131,47 @@ def write_outputs(
     paths.append(out / "health.parquet")
     write_parquet(a, paths[-1])
     return paths
+
+
+def summary_lines(a: Assessment, paths: Sequence[Path], dt: float) -> list[str]:
+    """What ``health`` (and ``fleet`` at its end) prints: one line per axle not at NONE, the
+    counts, the files."""
+    out = [f"{ax['advisory']:<8} {ax['axle']}: {ax['evidence']}" for ax in a.axles
+           if ax["advisory"] != "NONE"]  # fmt: skip
+    levels = [ax["advisory"] for ax in a.axles]
+    summary = ", ".join(f"{lv} {levels.count(lv)}" for lv in ("URGENT", "INSPECT", "WATCH",
+                                                              "NONE"))  # fmt: skip
+    c = a.counts
+    out.append(
+        f"health: {c['axles']} axles, {c['rows']} rows ({c['stale']} without an estimate, "
+        f"{c['outliers']} outliers, {c['duplicates']} duplicates): {summary}; {dt:.1f} s"
+    )
+    out.append("wrote " + ", ".join(str(p) for p in paths))
+    return out
+
+
+def fleet_health(out: Path, html: bool = True, log: TextIO | None = None) -> str | None:
+    """The assessment of a fleet's ``OUT/results.parquet`` into ``OUT`` (advisories.json,
+    health.parquet, report.html), run by ``fleet`` at its end. Never raises for what the table
+    holds: returns a note (also printed to ``log``) when no assessment could be made."""
+    from ..errors import WheelsetMonitorError
+    from .engine import HealthConfig, assess
+    from .table import read_parquet
+
+    t0 = time.perf_counter()
+    try:
+        table = read_parquet(out / "results.parquet")
+        if len(table) == 0:
+            note = "health: no estimates in results.parquet yet, nothing assessed"
+        else:
+            a = assess(table, HealthConfig())
+            paths = write_outputs(a, out, html=html, sources=[str(out / "results.parquet")])
+            if log is not None:
+                for line in summary_lines(a, paths, time.perf_counter() - t0):
+                    print(line, file=log)
+            return None
+    except (WheelsetMonitorError, OSError) as err:
+        note = f"health: not assessed ({err})"
+    if log is not None:
+        print(note, file=log)
+    return note

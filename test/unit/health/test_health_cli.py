@@ -12,8 +12,8 @@ import pyarrow.parquet as pq
 import pytest
 from helpers import assert_clean_error, run_cli
 
-from wheelset_monitor.cli.health import fleet_health
 from wheelset_monitor.fleet.table import COLUMNS, write_parquet
+from wheelset_monitor.health.output import fleet_health
 from wheelset_monitor.health.simulate import simulate_fleet, write_csv
 
 
