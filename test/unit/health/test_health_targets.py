@@ -9,13 +9,13 @@ from datetime import datetime
 import numpy as np
 import pytest
 
-from wheelset_monitor.health import ADVISORIES, HealthConfig, assess
-from wheelset_monitor.health.simulate import score, simulate_fleet
+from wheelset_monitor.health import ADVISORIES, Assessment, HealthConfig, assess
+from wheelset_monitor.health.simulate import Score, score, simulate_fleet
 from wheelset_monitor.health.table import Series
 
 
 @pytest.fixture(scope="module")
-def scored() -> list[tuple[object, object]]:
+def scored() -> list[tuple[Assessment, Score]]:
     out = []
     for seed in (300, 301):  # not among the tuning seeds 0-19
         series, truth = simulate_fleet(seed=seed)
@@ -24,12 +24,12 @@ def scored() -> list[tuple[object, object]]:
     return out
 
 
-def test_targets_on_two_report_seeds(scored: list[tuple[object, object]]) -> None:
-    years = sum(s.healthy_axle_years for _, s in scored)  # type: ignore[attr-defined]
-    false_i = sum(s.false_inspect for _, s in scored)  # type: ignore[attr-defined]
-    leads = np.concatenate([s.leads for _, s in scored])  # type: ignore[attr-defined]
-    hits = sum(s.coverage_hits for _, s in scored)  # type: ignore[attr-defined]
-    cases = sum(s.coverage_cases for _, s in scored)  # type: ignore[attr-defined]
+def test_targets_on_two_report_seeds(scored: list[tuple[Assessment, Score]]) -> None:
+    years = sum(s.healthy_axle_years for _, s in scored)
+    false_i = sum(s.false_inspect for _, s in scored)
+    leads = np.concatenate([s.leads for _, s in scored])
+    hits = sum(s.coverage_hits for _, s in scored)
+    cases = sum(s.coverage_cases for _, s in scored)
     assert years > 100
     # <= 1 false INSPECT per 100 healthy axle-years (here: at most 2 in ~130 axle-years)
     assert false_i <= 2, (false_i, years)
@@ -41,9 +41,9 @@ def test_targets_on_two_report_seeds(scored: list[tuple[object, object]]) -> Non
     assert 0.78 <= hits / cases <= 0.97, (hits, cases)
 
 
-def test_advisories_contract(scored: list[tuple[object, object]]) -> None:
+def test_advisories_contract(scored: list[tuple[Assessment, Score]]) -> None:
     a = scored[0][0]
-    axles = a.axles  # type: ignore[attr-defined]
+    axles = a.axles
     levels = [ADVISORIES.index(x["advisory"]) for x in axles]
     assert levels == sorted(levels, reverse=True)  # worst first
     for x in axles:
@@ -69,7 +69,7 @@ def test_advisories_contract(scored: list[tuple[object, object]]) -> None:
 
 
 def _history(n: int, rng: np.random.Generator, outlier_at: int | None = None) -> Series:
-    t = 1.7e9 + np.arange(n) * 43200.0
+    t = np.asarray(1.7e9 + np.arange(n) * 43200.0, dtype=np.float64)
     temp = 10.0 + 8.0 * np.sin(np.arange(n) / 60.0) + rng.normal(0, 2.0, n)
     f = 89.5 * (1 - 0.00013 * (temp - 20.0)) + rng.normal(0, 0.02, n)
     if outlier_at is not None:
@@ -143,7 +143,8 @@ def test_unjudged_axle_and_rejected_rows() -> None:
     rng = np.random.default_rng(9)
     good = _history(200, rng)
     n = 50
-    bad = Series(np.full(n, "/b"), np.full(n, "mode_1"), 1.7e9 + np.arange(n) * 43200.0,
+    t_b = np.asarray(1.7e9 + np.arange(n) * 43200.0, dtype=np.float64)
+    bad = Series(np.full(n, "/b"), np.full(n, "mode_1"), t_b,
                  np.full(n, math.nan), np.full(n, math.nan), np.full(n, 10.0),
                  np.full(n, math.nan), np.zeros(n, bool), np.ones(n, bool), True)  # fmt: skip
     sig = good.sigma_hz.copy()
