@@ -2,10 +2,11 @@
 
 In a subprocess, a meta-path finder makes every import of rclpy, the ROS interface packages and
 ament_index_python fail as on a machine without ROS (``ModuleNotFoundError``). Then every module
-of ``config``, ``model``, ``signals``, ``deflection``, ``monitor`` and ``bag`` (found by walking
-the packages, so new modules are covered too), ``cli.main`` and ``cli.model`` are imported, and
-``model``, ``synth`` (a short synthetic bag) and ``replay`` of that bag run through
-``cli.main.main``. A failure prints the import chain that reached a blocked module.
+of ``config``, ``model``, ``signals``, ``deflection``, ``monitor``, ``bag`` and ``health``
+(found by walking the packages, so new modules are covered too), ``cli.main`` and
+``cli.model`` are imported, and ``model``, ``synth`` (a short synthetic bag) and ``replay`` of
+that bag run through ``cli.main.main``. A failure prints the import chain that reached a
+blocked module.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ BLOCKED = (
     "ament_index_python",
 )
 
-OFFLINE = ("config", "model", "signals", "deflection", "monitor", "bag")
+OFFLINE = ("config", "model", "signals", "deflection", "monitor", "bag", "health")
 
 SCRIPT = textwrap.dedent(
     """

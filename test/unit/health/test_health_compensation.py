@@ -87,3 +87,21 @@ def test_pooled_prior_tightens_an_output_only_axle() -> None:
     alone = hc.compensate(ids, 10, f, s, t, v, comm, 1e-6, np.zeros(10, np.int64), False)
     assert alone.fits[9] is not None
     assert alone.fits[9].beta_prior_sigma == 0.5
+
+
+def test_core_imports_neither_ros_nor_bags_nor_parquet() -> None:
+    """The numerical core (and the verb's module) loads without rclpy, rosbags, pyarrow or
+    the monitor's pipelines; pyarrow only where parquet is read or written."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, wheelset_monitor.health, wheelset_monitor.health.engine, "
+        "wheelset_monitor.health.simulate, wheelset_monitor.health.html, "
+        "wheelset_monitor.health.output, wheelset_monitor.cli.health; "
+        "print(sorted(m for m in ('rclpy', 'rosbags', 'pyarrow', 'scipy', "
+        "'wheelset_monitor.monitor') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=120)  # fmt: skip
+    assert out.stdout.strip() == "[]", out.stdout
