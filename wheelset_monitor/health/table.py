@@ -180,9 +180,10 @@ def read_csv(path: str | Path) -> Series:
             f"{where}: missing column(s) {', '.join(missing)} (has: {', '.join(names)})"
         )
     n = len(names)
-    short = [i for i, r in enumerate(rows) if len(r) != n] if rows else []
-    if short:
-        i = short[0]
+    lens = np.fromiter(map(len, rows), dtype=np.int64, count=len(rows))
+    short = np.flatnonzero(lens != n)
+    if short.size:
+        i = int(short[0])
         raise InputError(f"{where}: row {i + 2} has {len(rows[i])} fields, the header {n}")
     cols: dict[str, NDArray[np.str_]] = {}
     if rows:
