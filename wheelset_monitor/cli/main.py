@@ -77,6 +77,12 @@ def _fleet() -> ModuleType:
     return fleet
 
 
+def _health() -> ModuleType:
+    from . import health
+
+    return health
+
+
 #: verb -> (its module in cli/, help).
 VERBS: dict[str, tuple[Callable[[], ModuleType], str]] = {
     "model": (_model, "frequencies, resonances, receptance plots"),
@@ -87,6 +93,7 @@ VERBS: dict[str, tuple[Callable[[], ModuleType], str]] = {
     "run": (_run, "every wheelset's nodes in one process (--namespace ...)"),
     "baseline": (_baseline, "temperature-compensated baseline from reports"),
     "fleet": (_fleet, "every bag x axle on a Dask cluster: table, trends"),
+    "health": (_health, "health over time: trends, forecasts, advisories"),
 }
 
 
