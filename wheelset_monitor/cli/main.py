@@ -77,6 +77,12 @@ def _fleet() -> ModuleType:
     return fleet
 
 
+def _health() -> ModuleType:
+    from . import health
+
+    return health
+
+
 def _diagnose() -> ModuleType:
     from . import diagnose
 
@@ -93,6 +99,7 @@ VERBS: dict[str, tuple[Callable[[], ModuleType], str]] = {
     "run": (_run, "every wheelset's nodes in one process (--namespace ...)"),
     "baseline": (_baseline, "temperature-compensated baseline from reports"),
     "fleet": (_fleet, "every bag x axle on a Dask cluster: table, trends"),
+    "health": (_health, "health over time: trends, forecasts, advisories"),
     "diagnose": (_diagnose, "crack diagnosis of a report: where, how deep, where to inspect"),
 }
 

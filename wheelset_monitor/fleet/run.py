@@ -459,6 +459,7 @@ def run_fleet(opts: FleetOptions) -> FleetResult:
             continue
         rows.extend(rr)
     result.rows = write_parquet(out / "results.parquet", rows)
+    from ..health.output import fleet_health
     from .report import write_summary, write_trends
 
     if opts.plots:
@@ -469,6 +470,7 @@ def run_fleet(opts: FleetOptions) -> FleetResult:
         if ax.baseline_note and ax.baseline_text is None
     ]
     write_summary(out / "summary.md", rows, result, notes)
+    fleet_health(out, opts.plots, opts.log)  # advisories.json, health.parquet, report.html
     result.timings["outputs_s"] = time.perf_counter() - t2
     result.timings["total_s"] = time.perf_counter() - t_start
     return result

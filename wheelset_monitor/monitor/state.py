@@ -1,9 +1,10 @@
 """The FRF monitor's state file: averages, last estimates and raised levels survive a restart.
 
-:func:`save_state` writes the FRF pipeline's averaged spectral matrix (with its weight and
-segment count), the last estimates and verdicts, the detector's levels (so a raised ERROR and
-its hysteresis go on) and the data-time counters into one ``.npz`` file (numpy, no pickle),
-through a temporary name and :func:`os.replace` (a kill -9 while writing leaves the previous
+:func:`save_state` writes the FRF pipeline's averaged spectral matrix (with its weight, its
+sum of squared weights and segment count), the last estimates and verdicts, the detector's
+levels (so a raised ERROR and its hysteresis go on) and the data-time counters into one
+``.npz`` file (numpy, no pickle; its format: docs/robustness.md#state-file), through a temporary
+name and :func:`os.replace` (a kill -9 while writing leaves the previous
 file). :func:`restore_state` loads it into a freshly built monitor when it was written for the
 same wheelset (``wheelset.id``) and the same pipeline parameters (a fingerprint of them);
 otherwise it says why it does not resume and the monitor starts afresh. Not kept: a partly
@@ -33,6 +34,7 @@ from ..status import LEVEL_NAMES
 from .detector import ModeEstimate, ModeVerdict
 from .frf import FrfAverages
 from .pairs import WhirlEstimate
+from .params import MonitorSettings
 from .pipeline import PipelineState
 from .status import FrfMonitor
 
@@ -103,6 +105,7 @@ def save_state(
         "wheelset_id": wheelset_id,
         "fingerprint": fingerprint(values),
         "wsum": float(avg.wsum),
+        "w2sum": None if avg.w2sum is None else float(avg.w2sum),
         "segments": int(avg.segments),
         "t_end": float(avg.t_end),
         "samples": int(snap.samples),
@@ -164,9 +167,15 @@ def restore_state(
         estimates = [_estimate(dict(d)) for d in meta["estimates"]]
         verdicts = [ModeVerdict(**v) for v in meta["verdicts"]]
         levels = {str(k): int(v) for k, v in meta["levels"].items()}
+        w2 = meta.get("w2sum")  # absent in files of before 2026-12-24: derived from segments
+        w2sum = None if w2 is None else float(w2)
+        if w2sum is not None and not (math.isfinite(w2sum) and w2sum >= 0.0):
+            raise ValueError(f"w2sum {w2sum}")
     except (KeyError, TypeError, ValueError) as err:
         return False, f"state file {path}: malformed ({err}), not resumed"
-    averages = FrfAverages(g, float(meta["wsum"]), int(meta["segments"]), float(meta["t_end"]))
+    averages = FrfAverages(
+        g, float(meta["wsum"]), int(meta["segments"]), float(meta["t_end"]), w2sum
+    )
     pipe.restore(
         PipelineState(
             averages, int(meta["samples"]), int(meta["fits"]), float(meta["last_t"]),
@@ -177,9 +186,10 @@ def restore_state(
     )  # fmt: skip
     monitor.forces_seen = bool(meta.get("forces_seen", False)) or monitor.forces_seen
     raised = ", ".join(f"{k} {LEVEL_NAMES[v]}" for k, v in levels.items())
+    older = "" if w2sum is not None else " (an older file: sum of squared weights from segments)"
     return True, (
         f"state file {path}: resumed {averages.segments} segments up to t = "
-        f"{averages.t_end:.3f} s" + (f", levels {raised}" if raised else "")
+        f"{averages.t_end:.3f} s" + (f", levels {raised}" if raised else "") + older
     )
 
 
@@ -187,11 +197,11 @@ class StateFile:
     """The state file of one monitor as its node uses it (``monitor.state_file``, empty = off;
     written every ``monitor.state_period_s`` and at shutdown)."""
 
-    def __init__(self, settings: Any) -> None:
-        self.path = str(settings["monitor.state_file"])
-        self.period_s = float(settings["monitor.state_period_s"])
+    def __init__(self, settings: MonitorSettings) -> None:
+        self.path = settings.state_file
+        self.period_s = settings.state_period_s
 
-    def resume(self, monitor: FrfMonitor, settings: Any, now_s: float) -> str:
+    def resume(self, monitor: FrfMonitor, settings: MonitorSettings, now_s: float) -> str:
         """Restore into ``monitor``; the restored verdicts stand until stale_after_s passes
         without input from ``now_s`` on. Returns what happened (a log line)."""
         resumed, text = restore_state(monitor, self.path, settings.wheelset.id, settings.values)
@@ -199,7 +209,7 @@ class StateFile:
             monitor.mark_input(now_s)
         return text
 
-    def save(self, monitor: FrfMonitor, settings: Any) -> str | None:
+    def save(self, monitor: FrfMonitor, settings: MonitorSettings) -> str | None:
         """Write the file now; None, or why it could not be written."""
         try:
             save_state(monitor, self.path, settings.wheelset.id, settings.values)
