@@ -353,19 +353,21 @@ def test_runtime_parameter_refused_or_applied(harness):
 
     client = AsyncParameterClient(harness.peer, harness.node.get_fully_qualified_name())
     assert spin_until(harness.executor, client.services_are_ready, 10.0)
+    out = "out of range"  # refused by rclpy from the descriptor's range (issue 24)
     for name, bad, why in (
-        ("gap_limit_s", -1.0, "must be in (0, 10]"),
+        ("gap_limit_s", -1.0, out),
+        ("gap_limit_s", 0.0, "must be in (0, 10]"),  # the open end: the node's check
         ("jump_confirm_s", 0.0, "must be > 0"),
         ("wheelset.wheel_position", 1.5, "wheels overlap"),
         ("profile_stations", [0.0, 9.0], "off the axle"),
         ("model.elastic_modes", "two", "integer"),
         # Issue 9: values that passed validation and then broke the build (the node gave no
         # reply and exited): refused with the reason, the node keeps running (used below).
-        ("wheelset.gear_mass", 1e300, "heavier than a locomotive"),
-        ("wheelset.axle_diameter", 1e100, "thicker than any rail axle"),
-        ("wheelset.youngs_modulus", 1e-300, "softer than any axle material"),
-        ("rigid_highpass_hz", 1e-300, "hours to settle"),
-        ("diagnostics_period_s", 1e-6, "costs a core"),
+        ("wheelset.gear_mass", 1e300, out),
+        ("wheelset.axle_diameter", 1e100, out),
+        ("wheelset.youngs_modulus", 1e-300, out),
+        ("rigid_highpass_hz", 1e-300, out),
+        ("diagnostics_period_s", 1e-6, out),
     ):
         fut = client.set_parameters([Parameter(name, value=bad)])
         harness.spin(fut.done, 10.0)

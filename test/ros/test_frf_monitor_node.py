@@ -308,13 +308,15 @@ def test_runtime_parameters_refused_or_applied(harness):
     client = h.peer.create_client(SetParameters, f"{RUN_NS}/frf_monitor/set_parameters")
     h.spin(client.service_is_ready)
     for name, value, why in (
-        ("frf.overlap", 1.5, "[0, 0.95]"),
+        # Outside the descriptor's range: refused by rclpy itself, with its reason (issue 24).
+        ("frf.overlap", 1.5, "out of range Min: 0.0, Max: 0.95, value: 1.5"),
+        ("frf.memory_s", 1e9, "out of range Min: 0.0, Max: 86400.0"),
+        # In range, refused by the node's build, with its reason.
         ("monitor.warn_sigma", 9.0, "error_sigma"),
         ("tracker.prior_hz", [90.0], "2 numbers"),
         ("sample_rate_hz", 300.0, "search band"),
         # Issue 9: MemoryError at build time before; refused with the reason now.
-        ("frf.segment_s", 1e9, "memory"),
-        ("frf.memory_s", 1e9, "longer than a day"),
+        ("frf.segment_s", 500.0, "memory"),
     ):
         fut = client.call_async(
             SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
@@ -438,6 +440,7 @@ def test_params_from_flat_match_node_defaults():
     node_level = {"align_horizon_s", "align_tolerance_s", "diagnostics_period_s"}
     node_level |= {"frf_period_s", "qos_depth", "stale_after_s", "monitor.method"}
     node_level |= {"monitor.state_file", "monitor.state_period_s"}
+    node_level |= {"autostart"}
     outside = {n for n in extra if n.split(".")[0] not in ("wheelset", "model", "oma")}
     assert outside == node_level, outside ^ node_level
     p = FrfMonitorParams.from_flat({})

@@ -26,6 +26,7 @@ from ..errors import ParameterError
 from .schema import Param, Schema, did_you_mean, finite_number
 
 __all__ = [
+    "AUTOSTART",
     "MODEL_PARAMETERS",
     "QOS_DEPTH",
     "WHEELSET_PARAMETERS",
@@ -51,6 +52,16 @@ QOS_DEPTH = Param(
     kind="integer",
     lo=1,
     hi=1_000_000,
+    read_only=True,
+)
+
+#: ``autostart``: a managed node configures and activates itself at start (both nodes).
+AUTOSTART = Param(
+    "autostart",
+    True,
+    "",
+    "configure and activate at start (false: wait in 'unconfigured' for a lifecycle manager)",
+    kind="bool",
     read_only=True,
 )
 

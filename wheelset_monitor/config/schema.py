@@ -26,6 +26,7 @@ from ..errors import ParameterError
 __all__ = [
     "Param",
     "Schema",
+    "boolean",
     "did_you_mean",
     "finite_number",
     "integer",
@@ -125,6 +126,13 @@ def integer(name: str, value: Any, lo: int, hi: int) -> int:
     return int(value)
 
 
+def boolean(name: str, value: Any) -> bool:
+    """``true`` or ``false`` (a bool, not 0 / 1 or a string)."""
+    if not isinstance(value, bool):
+        raise ParameterError(f"parameter {name}: expected true or false, got {shown(value)}")
+    return value
+
+
 def text(name: str, value: Any, choices: Sequence[str] = (), *, non_empty: bool = False) -> str:
     """A string (one of ``choices`` if given; not empty if ``non_empty``)."""
     if not isinstance(value, str) or (non_empty and not value):
@@ -165,7 +173,7 @@ def numbers(
 class Param:
     """One parameter. ``kind``: ``number`` (``lo``..``hi``, strict with ``lo_open`` /
     ``hi_open``; ``why_lo`` / ``why_hi``: why a physical limit), ``integer`` (``lo``..``hi``),
-    ``text`` (``choices``; ``lo`` > 0: not empty) or ``numbers`` (a list, ``count`` long if
+    ``text`` (``choices``; ``lo`` > 0: not empty), ``bool`` (true or false) or ``numbers`` (a list, ``count`` long if
     given, each >= ``lo``).
     ``read_only``: fixed at startup (a ROS read-only parameter)."""
 
@@ -206,6 +214,8 @@ class Param:
             return text(self.name, value, self.choices, non_empty=self.lo > 0)
         if self.kind == "numbers":
             return numbers(self.name, value, self.count, self.lo)
+        if self.kind == "bool":
+            return boolean(self.name, value)
         raise AssertionError(f"parameter {self.name}: unknown kind {self.kind!r}")
 
     @property
@@ -219,6 +229,8 @@ class Param:
             if self.choices:
                 return " or ".join(f"'{c}'" for c in self.choices)
             return "non-empty text" if self.lo > 0 else "text"
+        if self.kind == "bool":
+            return "true or false"
         n = f"{self.count} numbers" if self.count else "list of numbers"
         return n + (f" >= {_bound(self.lo)}" if self.lo > -math.inf else "")
 
@@ -304,6 +316,8 @@ def markdown_table(schema: Iterable[Param]) -> str:
             default = f"{p.default:g}"
         if isinstance(p.default, str):
             default = f'"{p.default}"'
+        if isinstance(p.default, bool):
+            default = "true" if p.default else "false"
         if p.kind == "numbers" and len(p.default) > 4:
             default = f"{len(p.default)} values"
         text_ = p.description + p.reasons

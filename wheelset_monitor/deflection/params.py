@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config.params import MODEL_PARAMETERS, QOS_DEPTH, WHEELSET_PARAMETERS, split_sections
+from ..config.params import AUTOSTART, MODEL_PARAMETERS, QOS_DEPTH, WHEELSET_PARAMETERS, split_sections
 from ..config.schema import Param, Schema
 from ..errors import ParameterError
 from ..model.base import usable_model
@@ -176,6 +176,7 @@ PARAMETERS = Schema(
             hi=2.0**31,
         ),
         QOS_DEPTH,
+        AUTOSTART,
     )
 )
 

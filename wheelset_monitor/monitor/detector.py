@@ -6,13 +6,21 @@ and |shift| >= min_shift_percent, ERROR with error_sigma and twice that floor; a
 only when z falls below its threshold minus ``hysteresis_sigma`` (or the shift below 80 % of
 the floor). No verdict (the level is held) before ``min_averaging_s`` of data or when the mean
 coherence in the fit band is below ``min_coherence`` or the fit failed.
+
+Raising and latching (issue 23, item 5): a level is raised only when the state machine's own
+("raw") level reached it in at least ``confirm_k`` of the last ``confirm_n`` verdicts (1 of 1:
+at once); a level is left as the state machine leaves it. With ``latch_error`` an ERROR, once
+raised, stays ERROR (the message says what the data says now) until :meth:`ShiftDetector.
+acknowledge` (the node's ``~/reset`` service); the level then is the raw level again (still
+ERROR while the shift persists). The latch survives a reset of the levels (a time jump).
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Literal
 
 from .. import status as _status
@@ -30,6 +38,8 @@ __all__ = [
     "ModeEstimate",
     "ModeVerdict",
     "ShiftDetector",
+    "acknowledged",
+    "confirmed_level",
 ]
 
 BaselineSource = Literal["model", "parameters", "report", "compensated"]
@@ -91,6 +101,12 @@ class Baseline:
         object.__setattr__(self, "sigma_hz", s)
 
 
+#: The fields of :class:`DetectorConfig` that are not thresholds (ints and a flag).
+_NOT_FLOAT = ("confirm_k", "confirm_n", "latch_error")
+#: The longest confirmation window (verdicts).
+MAX_CONFIRM_N = 100
+
+
 @dataclass(frozen=True)
 class DetectorConfig:
     """Thresholds of :class:`ShiftDetector` (parameters ``monitor.*``).
@@ -104,6 +120,10 @@ class DetectorConfig:
     - ``hysteresis_sigma`` (1.0): a level is left when z drops this far below its threshold.
     - ``min_coherence`` (0.5): no verdict below this mean coherence in the fit band.
     - ``min_averaging_s`` (30.0) [s]: no verdict before this much averaged data.
+    - ``confirm_k`` (1), ``confirm_n`` (1): a level is raised when the raw level reached it in
+      ``confirm_k`` of the last ``confirm_n`` verdicts.
+    - ``latch_error`` (False here; the parameter's default is true): an ERROR stays until
+      acknowledged (:meth:`ShiftDetector.acknowledge`).
     """
 
     warn_sigma: float = 4.7
@@ -113,9 +133,12 @@ class DetectorConfig:
     hysteresis_sigma: float = 1.0
     min_coherence: float = 0.5
     min_averaging_s: float = 30.0
+    confirm_k: int = 1
+    confirm_n: int = 1
+    latch_error: bool = False
 
     def __post_init__(self) -> None:
-        for f in (fl.name for fl in fields(self)):
+        for f in (fl.name for fl in fields(self) if fl.name not in _NOT_FLOAT):
             v = _num(f"monitor.{f}", getattr(self, f))
             if v < 0.0:
                 raise ParameterError(f"parameter monitor.{f}: must be >= 0, got {v}")
@@ -128,6 +151,21 @@ class DetectorConfig:
         if not self.min_coherence <= 1.0:
             raise ParameterError(
                 f"parameter monitor.min_coherence: must be in [0, 1], got {self.min_coherence}"
+            )
+        k, n = self.confirm_k, self.confirm_n
+        for name, v in (("confirm_k", k), ("confirm_n", n)):
+            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_CONFIRM_N:
+                raise ParameterError(
+                    f"parameter monitor.{name}: expected an integer in 1..{MAX_CONFIRM_N}, got "
+                    f"{v!r}"
+                )
+        if not k <= n:
+            raise ParameterError(
+                f"parameter monitor.confirm_k: must be <= monitor.confirm_n ({n}), got {k}"
+            )
+        if not isinstance(self.latch_error, bool):
+            raise ParameterError(
+                f"parameter monitor.latch_error: expected true or false, got {self.latch_error!r}"
             )
         if not self.hysteresis_sigma < self.warn_sigma:
             raise ParameterError(
@@ -151,27 +189,49 @@ class ModeVerdict:
     verdict: bool
 
 
+_WORDS = {OK: "within", WARN: "shift", ERROR: "large shift"}
+
+
 @dataclass
 class ShiftDetector:
-    """Per-mode WARN/ERROR state machine (see the module docstring)."""
+    """Per-mode WARN/ERROR state machine (see the module docstring).
+
+    ``levels``: the raised level of each mode that had a verdict (the reported one);
+    ``raw_levels``: the state machine's own; ``history``: the last ``confirm_n`` raw levels;
+    ``latched``: the modes whose ERROR is latched.
+    """
 
     baselines: Mapping[str, Baseline]
     config: DetectorConfig = field(default_factory=DetectorConfig)
     levels: dict[str, int] = field(default_factory=dict)
+    raw_levels: dict[str, int] = field(default_factory=dict)
+    history: dict[str, deque[int]] = field(default_factory=dict)
+    latched: set[str] = field(default_factory=set)
 
     def floor_percent(self, name: str) -> float:
         b = self.baselines[name]
         c = self.config
         return c.model_min_shift_percent if b.source == "model" else c.min_shift_percent
 
+    def _note_latched(self) -> None:
+        """An ERROR among ``levels`` is latched (e.g. restored from a state file)."""
+        if self.config.latch_error:
+            self.latched.update(n for n, lv in self.levels.items() if lv == ERROR)
+
     def update(self, est: ModeEstimate) -> ModeVerdict:
         """Judge one estimate and update the level of its mode."""
         c = self.config
-        base = self.baselines[est.name]
-        prev = self.levels.get(est.name, OK)
+        name = est.name
+        base = self.baselines[name]
+        self._note_latched()
+        if name not in self.levels:  # the first verdict, or the levels were reset
+            self.raw_levels.pop(name, None)
+            self.history.pop(name, None)
+        prev = ERROR if name in self.latched else self.levels.get(name, OK)
+        prev_raw = self.raw_levels.get(name, prev)
         if not est.ok or not math.isfinite(est.frequency_hz):
             return ModeVerdict(
-                est.name, prev, f"no verdict: {est.message}", math.nan, math.nan, math.nan, False
+                name, prev, f"no verdict: {est.message}", math.nan, math.nan, math.nan, False
             )
         shift = est.frequency_hz - base.frequency_hz
         pct = 100.0 * shift / base.frequency_hz
@@ -179,27 +239,82 @@ class ShiftDetector:
         z = abs(shift) / sig_c if sig_c > 0 else math.inf
         if est.averaged_time_s < c.min_averaging_s:
             msg = f"no verdict: averaging {est.averaged_time_s:.1f} of {c.min_averaging_s:.1f} s"
-            return ModeVerdict(est.name, prev, msg, shift, pct, z, False)
+            return ModeVerdict(name, prev, msg, shift, pct, z, False)
         if not est.coherence >= c.min_coherence:
             msg = f"no verdict: coherence {est.coherence:.3f} < {c.min_coherence:.3f}"
-            return ModeVerdict(est.name, prev, msg, shift, pct, z, False)
-        floor = self.floor_percent(est.name)
+            return ModeVerdict(name, prev, msg, shift, pct, z, False)
+        floor = self.floor_percent(name)
         a = abs(pct)
         h = c.hysteresis_sigma
         raise_error = z >= c.error_sigma and a >= 2.0 * floor
-        hold_error = prev == ERROR and z >= c.error_sigma - h and a >= 0.8 * 2.0 * floor
+        hold_error = prev_raw == ERROR and z >= c.error_sigma - h and a >= 0.8 * 2.0 * floor
         raise_warn = z >= c.warn_sigma and a >= floor
-        hold_warn = prev >= WARN and z >= c.warn_sigma - h and a >= 0.8 * floor
+        hold_warn = prev_raw >= WARN and z >= c.warn_sigma - h and a >= 0.8 * floor
         if raise_error or hold_error:
-            level = ERROR
+            raw = ERROR
         elif raise_warn or hold_warn:
-            level = WARN
+            raw = WARN
         else:
-            level = OK
-        self.levels[est.name] = level
-        words = {OK: "within", WARN: "shift", ERROR: "large shift"}[level]
-        msg = (
-            f"{words}: {shift:+.3f} Hz ({pct:+.3f} %, {z:.1f} sigma) vs {base.source} baseline "
+            raw = OK
+        self.raw_levels[name] = raw
+        hist = self.history.get(name)
+        if hist is None or hist.maxlen != c.confirm_n:
+            hist = self.history[name] = deque(hist or (), maxlen=c.confirm_n)
+        hist.append(raw)
+        confirmed = confirmed_level(hist, c.confirm_k)
+        level = max(prev, confirmed) if raw > prev else raw  # raised k of n, left at once
+        if c.latch_error and level == ERROR:
+            self.latched.add(name)
+        if name in self.latched:
+            level = ERROR
+        self.levels[name] = level
+        data = (
+            f"{shift:+.3f} Hz ({pct:+.3f} %, {z:.1f} sigma) vs {base.source} baseline "
             f"{base.frequency_hz:.3f} Hz"
         )
-        return ModeVerdict(est.name, level, msg, shift, pct, z, True)
+        if level > raw:  # latched
+            msg = f"large shift latched until reset; now {_WORDS[raw]}: {data}"
+        elif level < raw:  # not yet confirmed
+            seen = sum(r >= raw for r in hist)
+            msg = (
+                f"{_WORDS[level]}: {data}; {LEVEL_NAMES[raw]} in {seen} of the last "
+                f"{len(hist)} verdicts (raised at {c.confirm_k} of {c.confirm_n})"
+            )
+        else:
+            msg = f"{_WORDS[level]}: {data}"
+        return ModeVerdict(name, level, msg, shift, pct, z, True)
+
+    def acknowledge(self) -> dict[str, int]:
+        """Release the latched ERRORs: each latched mode's level becomes its raw level again
+        (ERROR while the shift persists, latched again at the next verdict). Returns the
+        released modes with their level now."""
+        self._note_latched()
+        out: dict[str, int] = {}
+        for name in sorted(self.latched):
+            if name in self.levels:
+                self.levels[name] = self.raw_levels.get(name, self.levels[name])
+                out[name] = self.levels[name]
+            else:  # latched before a reset of the levels: no verdict since
+                out[name] = OK
+        self.latched.clear()
+        return out
+
+
+def confirmed_level(history: deque[int] | list[int], k: int) -> int:
+    """The highest level that at least ``k`` of ``history`` reach (OK if none)."""
+    for lv in (ERROR, WARN):
+        if sum(r >= lv for r in history) >= k:
+            return lv
+    return OK
+
+
+def acknowledged(verdicts: list[ModeVerdict], released: Mapping[str, int]) -> list[ModeVerdict]:
+    """``verdicts`` with the released modes at their level now (after an acknowledgement)."""
+    out = []
+    for v in verdicts:
+        if v.name in released and released[v.name] != v.level:
+            lv = released[v.name]
+            msg = f"acknowledged; {LEVEL_NAMES[lv]} now ({v.message})"
+            v = replace(v, level=lv, message=msg)
+        out.append(v)
+    return out

@@ -295,6 +295,33 @@ PARAMETERS = Schema(
             "no verdict before this much averaged data",
             lo=0.0,
         ),
+        # Raising and latching (issue 23 item 5; monitor/detector.py, docs/monitor.md).
+        _p(
+            "monitor.confirm_k",
+            1,
+            "verdicts",
+            "a level is raised when reached in this many of the last monitor.confirm_n "
+            "verdicts (1 of 1: at once)",
+            kind="integer",
+            lo=1,
+            hi=100,
+        ),
+        _p(
+            "monitor.confirm_n",
+            1,
+            "verdicts",
+            "the window of monitor.confirm_k (>= monitor.confirm_k)",
+            kind="integer",
+            lo=1,
+            hi=100,
+        ),
+        _p(
+            "monitor.latch_error",
+            True,
+            "",
+            "an ERROR stays until acknowledged (the node's ~/reset service)",
+            kind="bool",
+        ),
     )
 )
 

@@ -18,7 +18,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
 from ..signals.timebase import SampleAligner
-from ..status import ERROR, OK, STALE, WARN, Activity, Status
+from ..status import ERROR, LEVEL_NAMES, OK, STALE, WARN, Activity, Status
+from .detector import ShiftDetector, acknowledged
 from .frf import FrfEstimate
 from .oma import OUTPUT_ONLY, OutputOnlyPipeline
 from .pipeline import FrfMonitorPipeline
@@ -220,6 +221,34 @@ class FrfMonitor:
             + sum(self.malformed.values())
             + sum(self.pipeline.rejected.values())
         )
+
+    # --- acknowledgement (the node's ~/reset) --------------------------------------------------
+    def acknowledge(self) -> tuple[bool, str]:
+        """Release every latched ERROR (modes, ratio; both methods): ``(any released, what)``.
+
+        A released mode takes the level its data gives now (still ERROR while the shift
+        persists: latched again at its next verdict). See
+        :meth:`~wheelset_monitor.monitor.detector.ShiftDetector.acknowledge`.
+        """
+        pipe, cond = self.pipeline, self.pipeline.conditions
+        released: dict[str, int] = {}
+        got = pipe.detector.acknowledge()
+        pipe.verdicts = acknowledged(pipe.verdicts, got)
+        released.update(got)
+        ratio_det: ShiftDetector = cond._ratio_detector  # noqa: SLF001 (the ratio's detector)
+        got = ratio_det.acknowledge()
+        if cond.ratio_verdict is not None:
+            cond.ratio_verdict = acknowledged([cond.ratio_verdict], got)[0]
+        released.update(got)
+        if self.oma is not None:
+            got = self.oma.detector.acknowledge()
+            self.oma.verdicts = acknowledged(self.oma.verdicts, got)
+            for k, v in got.items():
+                released[f"{k} (output-only)"] = v
+        if not released:
+            return False, "no latched ERROR"
+        now = ", ".join(f"{k} {LEVEL_NAMES[v]}" for k, v in sorted(released.items()))
+        return True, f"acknowledged the latched ERROR of {now} now"
 
     # --- statuses ---------------------------------------------------------------------------
     def statuses(self, now: float) -> list[Status]:

@@ -7,6 +7,8 @@ velocity [m/s], effort = bending moment [N m] at ``left_wheel, right_wheel, gear
 ``deflection/batch`` (N x 19 for batch input), ``deflection/profile`` and ``/diagnostics``
 (``<node>: inputs``). Parameters: docs/parameters.md. A thin adapter: the pipeline, its
 parameters and its status rules are :mod:`wheelset_monitor.deflection`'s, as in the replay.
+A managed (lifecycle) node (:mod:`wheelset_monitor.ros.managed`; docs/ros.md): the pipeline
+exists from configure to cleanup, input is processed and output published while active.
 """
 
 from __future__ import annotations
@@ -17,17 +19,17 @@ from collections.abc import Sequence
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
+from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ..deflection import STATIONS, DeflectionBlock, batch_labels
+from ..deflection import STATIONS, DeflectionBlock, DeflectionPipeline, batch_labels
 from ..deflection.params import SCHEMA, DeflectionSettings, build_deflection, deflection_settings
 from ..deflection.status import DeflectionStatus
 from ..errors import InputError
 from ..signals import fill_batch_layout, parse_batch, seconds_to_stamp_parts, to_float64_sequence
 from .common import diagnostic_array, signal_qos
-from .parameters import NodeParameters
+from .managed import ManagedNode, own_qos, qos_options
 from .runner import run_node
 from .samples import JointStateRows, SampleTaker
 
@@ -38,21 +40,20 @@ _BATCH_DRAIN = 50  # queued batch messages handled per executor round
 _FLUSH_CHUNK = 200  # samples per side and pipeline call when catching up (0.1 s at 2 kHz)
 
 
-class DeflectionNode(Node):
+class DeflectionNode(ManagedNode[DeflectionSettings]):
     """ROS adapter of the deflection pipeline (topics and parameters: module docstring)."""
 
     def __init__(self, name: str = NODE_NAME, **kwargs: Any) -> None:
-        super().__init__(name, **kwargs)
-        self.params = NodeParameters(self, SCHEMA, deflection_settings)
-        self.params.on_change = self._apply
+        super().__init__(name, SCHEMA, deflection_settings, **kwargs)
         s = self.params.current
-        self.pipeline = build_deflection(s)
+        self.pipeline: DeflectionPipeline | None = None
+        self._health: Any = None  # the input counters, kept over rebuilds of the pipeline
         self.status = DeflectionStatus(s["stale_after_s"])
         self._labels = ",".join(batch_labels())
         self.published_samples = 0  # deflection/wheels messages
         self.published_batch_samples = 0  # rows of deflection/batch
         qos = signal_qos(int(s["qos_depth"]))
-        pub = self.create_publisher
+        pub = self.create_lifecycle_publisher
         self.pub_wheels = pub(JointState, "deflection/wheels", qos)
         self.pub_bending = pub(JointState, "deflection/bending", qos)
         self.pub_batch = pub(Float64MultiArray, "deflection/batch", qos)
@@ -60,39 +61,55 @@ class DeflectionNode(Node):
         self.pub_diag = pub(DiagnosticArray, "/diagnostics", 10)
         self._samples = SampleTaker(self, ("left", "right"), qos)
         self._batch_sub = self.create_subscription(
-            Float64MultiArray, "contact_force/batch", self._on_batch, qos
+            Float64MultiArray,
+            "contact_force/batch",
+            self._on_batch,
+            own_qos(qos),
+            qos_overriding_options=qos_options(),
         )
         self._batch_topic = self.resolve_topic_name("contact_force/batch")
         self._rows = JointStateRows(STATIONS)  # deflection/wheels and /bending, serialized
-        self._profile_msg = JointState(name=[f"x={x:.4f}" for x in self.pipeline.profile_x])
-        self._diag_timer = self.create_timer(s["diagnostics_period_s"], self._publish_diagnostics)
-        self._lock = threading.Lock()  # the pipeline: the input thread against the executor's
+        self._profile_msg = JointState()
+        self.start()
         self._samples.start(self.flush, s["flush_period_s"])
 
     @property
     def malformed(self) -> dict[str, int]:
         return self.status.malformed
 
-    def _apply(self, s: DeflectionSettings) -> None:
-        """An accepted runtime change: a new pipeline (state restarts), counters kept."""
-        with self._lock:
-            old, pipe = self.pipeline, build_deflection(s)
-            pipe.health = pipe.aligner.health = old.health
-            old.health.gap_limit_s = pipe.options.integrator.gap_limit_s
-            self.pipeline = pipe
-        self.status.stale_after_s = s["stale_after_s"]
+    # --- lifecycle (ManagedNode) ------------------------------------------------------------
+    def build(self, settings: DeflectionSettings) -> None:
+        pipe = build_deflection(settings)
+        if self._health is None:
+            self._health = pipe.health
+        else:  # the counters of the node's life
+            pipe.health = pipe.aligner.health = self._health
+            self._health.gap_limit_s = pipe.options.integrator.gap_limit_s
+        self.pipeline = pipe
+        self.status.stale_after_s = settings["stale_after_s"]
         self._profile_msg = JointState(name=[f"x={x:.4f}" for x in pipe.profile_x])
-        if s["diagnostics_period_s"] != self.params.current["diagnostics_period_s"]:
-            self._diag_timer.cancel()
-            self._diag_timer = self.create_timer(
-                s["diagnostics_period_s"], self._publish_diagnostics
-            )
+
+    def free(self) -> None:
+        self.pipeline = None
+
+    def make_timers(self, settings: DeflectionSettings) -> list[Timer]:
+        return [self.create_timer(settings["diagnostics_period_s"], self._publish_diagnostics)]
+
+    def apply(self, settings: DeflectionSettings) -> None:
+        """An accepted runtime change: a new pipeline (state restarts), counters kept."""
+        self.build(settings)
         self.get_logger().info("parameters changed: deflection pipeline restarted")
 
+    # --- input ------------------------------------------------------------------------------
     def flush(self) -> None:
         """Run the queued per-sample input through the pipeline, both sides in alternating
-        pieces of ``_FLUSH_CHUNK`` (neither runs ahead by more than the pairing horizon)."""
+        pieces of ``_FLUSH_CHUNK`` (neither runs ahead by more than the pairing horizon).
+        While not active the queued input is taken and counted, not processed."""
         with self._lock:
+            pipe = self.pipeline
+            if not self._active or pipe is None:
+                self.count_inactive(sum(self._samples.drop(side) for side in ("left", "right")))
+                return
             more = True
             while more:
                 more = False
@@ -101,10 +118,11 @@ class DeflectionNode(Node):
                     if ts:
                         more = more or len(ts) == _FLUSH_CHUNK
                         self.status.arrivals += 1
-                        self._publish_samples(self.pipeline.push(side, ts, vs))
+                        self._publish_samples(pipe.push(side, ts, vs))
 
     def destroy_node(self) -> None:
-        self._samples.destroy()
+        if self._samples.subs:  # not yet destroyed (start() destroys a node it cannot start)
+            self._samples.destroy()
         super().destroy_node()
 
     def _on_batch(self, msg: Float64MultiArray) -> None:
@@ -121,6 +139,10 @@ class DeflectionNode(Node):
 
     def _process_batch(self, msg: Float64MultiArray) -> None:
         with self._lock:
+            pipe = self.pipeline
+            if not self._active or pipe is None:
+                self.count_inactive()
+                return
             self.status.arrivals += 1
             try:
                 t, left, right = parse_batch(msg, self._batch_topic)
@@ -128,7 +150,7 @@ class DeflectionNode(Node):
                 self.status.count_malformed(self._batch_topic)
                 self.get_logger().warning(str(err), throttle_duration_sec=1.0)
                 return
-            blk = self.pipeline.process(t, left, right)
+            blk = pipe.process(t, left, right)
             if len(blk):
                 out = Float64MultiArray()
                 fill_batch_layout(out, len(blk), self._labels)
@@ -167,6 +189,8 @@ class DeflectionNode(Node):
 
     def _publish_diagnostics(self) -> None:
         with self._lock:
+            if self.pipeline is None:
+                return
             now = self.get_clock().now()
             published = {
                 "wheels": self.published_samples,
@@ -181,6 +205,8 @@ def main(args: Sequence[str] | None = None) -> int:
     """Console script ``deflection_node``."""
 
     def started(node: DeflectionNode) -> str:
+        if node.pipeline is None:
+            return f"state {node.lifecycle_state} (autostart false)"
         f = node.pipeline.model.natural_frequencies_hz[:2]
         return f"model {', '.join(f'{x:.2f}' for x in f)} Hz"
 

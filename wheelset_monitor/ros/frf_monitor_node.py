@@ -9,6 +9,10 @@ Optional conditions: ``temperature`` (sensor_msgs/Temperature [deg C]) and ``veh
 (TwistStamped ``twist.linear.x`` [m/s]). Processing runs on the samples' stamps; only staleness
 uses the node's clock. Topics and parameters: docs/interface.md, docs/parameters.md. The monitor,
 its parameters, status rules and state file are :mod:`wheelset_monitor.monitor`'s, as in replay.
+Service ``~/reset`` (std_srvs/Trigger): acknowledges a latched ERROR (``monitor.latch_error``).
+A managed (lifecycle) node (:mod:`wheelset_monitor.ros.managed`; docs/ros.md): the monitor
+exists from configure to cleanup, input is processed and output published while active; the
+state file is resumed at configure and written at deactivate.
 """
 
 from __future__ import annotations
@@ -19,18 +23,19 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped, WrenchStamped
-from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.timer import Timer
 from sensor_msgs.msg import Imu, Temperature
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
 
 from ..errors import InputError
 from ..monitor.params import SCHEMA, MonitorSettings, build_frf_monitor, monitor_settings
 from ..monitor.state import StateFile
-from ..monitor.status import CHANNELS, FRF_LABELS
+from ..monitor.status import CHANNELS, FRF_LABELS, FrfMonitor
 from ..signals import fill_batch_layout, parse_batch, stamp_to_seconds, to_float64_sequence
 from .common import diagnostic_array, signal_qos
-from .parameters import NodeParameters
+from .managed import ManagedNode, own_qos, qos_options
 from .runner import run_node
 
 __all__ = ["CHANNELS", "FRF_LABELS", "NODE_NAME", "FrfMonitorNode", "main"]
@@ -38,51 +43,109 @@ __all__ = ["CHANNELS", "FRF_LABELS", "NODE_NAME", "FrfMonitorNode", "main"]
 NODE_NAME = "frf_monitor"
 
 
-class FrfMonitorNode(Node):
+class FrfMonitorNode(ManagedNode[MonitorSettings]):
     """ROS adapter of the FRF monitor (topics and parameters: module docstring)."""
 
     def __init__(self, name: str = NODE_NAME, **kwargs: Any) -> None:
-        super().__init__(name, **kwargs)
-        self.params = NodeParameters(self, SCHEMA, monitor_settings)
-        self.params.on_change = self._apply
+        super().__init__(name, SCHEMA, monitor_settings, **kwargs)
         s = self.params.current
-        self.monitor = build_frf_monitor(s)
+        self._monitor: FrfMonitor | None = None
+        self._state: StateFile | None = None
         self._published_segments = -1
         qos = signal_qos(int(s["qos_depth"]))
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.pub_frf = self.create_publisher(Float64MultiArray, "frf/estimate", 10)
+        self.pub_diag = self.create_lifecycle_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.pub_frf = self.create_lifecycle_publisher(Float64MultiArray, "frf/estimate", 10)
+        opts = qos_options()
+        sub = self.create_subscription
         for side in ("left", "right"):
-            self.create_subscription(
-                WrenchStamped, f"contact_force/{side}", self._force(side), qos
-            )
-            self.create_subscription(Imu, f"acceleration/{side}", self._accel(side), qos)
+            topic = f"contact_force/{side}"
+            sub(WrenchStamped, topic, self._force(side), own_qos(qos), qos_overriding_options=opts)
+            topic = f"acceleration/{side}"
+            sub(Imu, topic, self._accel(side), own_qos(qos), qos_overriding_options=opts)
         for kind, topic in (("force", "contact_force/batch"), ("accel", "acceleration/batch")):
             resolved = self.resolve_topic_name(topic)
-            self.create_subscription(Float64MultiArray, topic, self._batch(kind, resolved), qos)
+            cb = self._batch(kind, resolved)
+            sub(Float64MultiArray, topic, cb, own_qos(qos), qos_overriding_options=opts)
         # Operating conditions, optional (docs/baselines.md): best effort matches any publisher.
         cond_qos = QoSProfile(
             reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=100
         )
-        self.create_subscription(
-            Temperature, "temperature", self._condition("temperature"), cond_qos
+        sub(
+            Temperature,
+            "temperature",
+            self._condition("temperature"),
+            own_qos(cond_qos),
+            qos_overriding_options=opts,
         )
-        self.create_subscription(TwistStamped, "vehicle/twist", self._condition("speed"), cond_qos)
-        self._diag_timer = self.create_timer(s["diagnostics_period_s"], self._publish_diagnostics)
-        self._frf_timer = self.create_timer(s["frf_period_s"], self._publish_frf)
-        self._state = StateFile(s)
+        sub(
+            TwistStamped,
+            "vehicle/twist",
+            self._condition("speed"),
+            own_qos(cond_qos),
+            qos_overriding_options=opts,
+        )
+        self.srv_reset = self.create_service(Trigger, "~/reset", self._on_reset)
+        self.start()
+
+    @property
+    def monitor(self) -> FrfMonitor:
+        """The monitor (configured states only)."""
+        if self._monitor is None:
+            raise RuntimeError(f"{self.get_name()}: not configured (state {self.lifecycle_state})")
+        return self._monitor
+
+    # --- lifecycle (ManagedNode) ------------------------------------------------------------
+    def build(self, settings: MonitorSettings) -> None:
+        self._monitor = build_frf_monitor(settings)
+        self._published_segments = -1
+        self._state = StateFile(settings)
         if self._state.path:
             now_s = self.get_clock().now().nanoseconds * 1e-9
-            self.get_logger().info(self._state.resume(self.monitor, s, now_s))
-            self._state_timer = self.create_timer(self._state.period_s, self.save_state)
+            self.get_logger().info(self._state.resume(self._monitor, settings, now_s))
+
+    def free(self) -> None:
+        self._monitor = None
+        self._state = None
+
+    def make_timers(self, settings: MonitorSettings) -> list[Timer]:
+        timers = [
+            self.create_timer(settings["diagnostics_period_s"], self._publish_diagnostics),
+            self.create_timer(settings["frf_period_s"], self._publish_frf),
+        ]
+        if self._state is not None and self._state.path:
+            timers.append(self.create_timer(self._state.period_s, self.save_state))
+        return timers
+
+    def on_inactive_deactivate(self) -> None:
+        self.save_state()
+
+    def apply(self, settings: MonitorSettings) -> None:
+        """An accepted runtime change: a new pipeline and aligner (averages restart)."""
+        monitor = build_frf_monitor(settings)
+        monitor.carry_over(self.monitor)
+        self._monitor = monitor
+        self._published_segments = -1
+        self.get_logger().info("parameters changed: FRF monitor restarted")
 
     def save_state(self) -> None:
-        """Write the state file now (periodically, and when the node is destroyed)."""
-        if self._state.path and (err := self._state.save(self.monitor, self.params.current)):
-            self.get_logger().error(err, throttle_duration_sec=10.0)
+        """Write the state file now (periodically, at deactivate and when destroyed)."""
+        st, mon = self._state, self._monitor
+        if st is not None and mon is not None and st.path:
+            if err := st.save(mon, self.params.current):
+                self.get_logger().error(err, throttle_duration_sec=10.0)
 
-    def destroy_node(self) -> None:
-        self.save_state()
-        super().destroy_node()
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """``~/reset``: acknowledge the latched ERRORs (the monitor's rule, as in replay)."""
+        with self._lock:
+            if self._monitor is None:
+                response.success = False
+                response.message = f"not configured (state {self.lifecycle_state}): no verdicts"
+                return response
+            response.success, response.message = True, self._monitor.acknowledge()[1]
+        self.get_logger().info(f"~/reset: {response.message}")
+        if self._active:
+            self._publish_diagnostics()  # the levels now, without waiting for the period
+        return response
 
     # The monitor's parts, as the tests and tools look at them.
     @property
@@ -93,21 +156,13 @@ class FrfMonitorNode(Node):
     def aligner(self) -> Any:
         return self.monitor.aligner
 
-    def _apply(self, s: MonitorSettings) -> None:
-        """An accepted runtime change: a new pipeline and aligner (averages restart)."""
-        old = self.params.current
-        monitor = build_frf_monitor(s)
-        monitor.carry_over(self.monitor)
-        self.monitor = monitor
-        for key, timer, cb in (
-            ("diagnostics_period_s", "_diag_timer", self._publish_diagnostics),
-            ("frf_period_s", "_frf_timer", self._publish_frf),
-        ):
-            if s[key] != old[key]:
-                getattr(self, timer).cancel()
-                setattr(self, timer, self.create_timer(s[key], cb))
-        self._published_segments = -1
-        self.get_logger().info("parameters changed: FRF monitor restarted")
+    def _taking(self) -> FrfMonitor | None:
+        """The monitor when input is processed (active); else None and the input counted."""
+        mon = self._monitor
+        if not self._active or mon is None:
+            self.count_inactive()
+            return None
+        return mon
 
     def _feed(self, channel: str, t: Any, v: Any, topic: str | None = None) -> bool:
         try:
@@ -121,7 +176,9 @@ class FrfMonitorNode(Node):
         channel = f"force_{side}"
 
         def cb(msg: WrenchStamped) -> None:
-            self.monitor.arrivals += 1
+            if (mon := self._taking()) is None:
+                return
+            mon.arrivals += 1
             self._feed(channel, [stamp_to_seconds(msg.header.stamp)], [msg.wrench.force.z])
 
         return cb
@@ -130,7 +187,9 @@ class FrfMonitorNode(Node):
         channel = f"accel_{side}"
 
         def cb(msg: Imu) -> None:
-            self.monitor.arrivals += 1
+            if (mon := self._taking()) is None:
+                return
+            mon.arrivals += 1
             t = stamp_to_seconds(msg.header.stamp)
             self._feed(channel, [t], [msg.linear_acceleration.z])
 
@@ -141,23 +200,27 @@ class FrfMonitorNode(Node):
         twist.linear.x [m/s]) samples for the monitor; bad values are counted there."""
 
         def cb(msg: Any) -> None:
+            if (mon := self._taking()) is None:
+                return
             try:
                 t = stamp_to_seconds(msg.header.stamp)
                 v = float(msg.temperature if name == "temperature" else msg.twist.linear.x)
             except (AttributeError, TypeError, ValueError):
-                self.monitor.count_malformed(name)
+                mon.count_malformed(name)
                 return
-            self.monitor.push_condition(name, [t], [v])
+            mon.push_condition(name, [t], [v])
 
         return cb
 
     def _batch(self, kind: str, topic: str) -> Callable[[Float64MultiArray], None]:
         def cb(msg: Float64MultiArray) -> None:
-            self.monitor.arrivals += 1
+            if (mon := self._taking()) is None:
+                return
+            mon.arrivals += 1
             try:
                 t, left, right = parse_batch(msg, topic)
             except InputError as err:
-                self.monitor.count_malformed(topic)
+                mon.count_malformed(topic)
                 self.get_logger().warning(str(err), throttle_duration_sec=1.0)
                 return
             # Both channels of a batch are pushed before matching can complete a row.
@@ -167,12 +230,16 @@ class FrfMonitorNode(Node):
         return cb
 
     def _publish_diagnostics(self) -> None:
+        if self._monitor is None:
+            return
         now = self.get_clock().now()
         statuses = self.monitor.statuses(now.nanoseconds * 1e-9)
         fq, hw = self.get_fully_qualified_name(), self.params.current.wheelset.id
         self.pub_diag.publish(diagnostic_array(statuses, fq, hw, now.to_msg()))
 
     def _publish_frf(self) -> None:
+        if self._monitor is None:
+            return
         est = self.monitor.pipeline.frf()
         if est is None or est.segments == self._published_segments:
             return

@@ -1,7 +1,11 @@
 """ROS parameters declared from the schema, validated into a settings object, guarded at runtime.
 
-:class:`NodeParameters` declares every :class:`~wheelset_monitor.config.schema.Param` of a node's
-schema (description with unit, range and reason; read-only where the schema says so), refuses
+:func:`descriptor` turns one schema row into the ``ParameterDescriptor`` ROS tools show (``ros2
+param describe``): the description with its unit, the range as ``floating_point_range`` /
+``integer_range`` (rclpy itself refuses a ``set_parameters`` outside it, with the reason), the
+accepted values and the reason of a physical limit in ``additional_constraints``, ``read_only``
+where a change needs a restart. :class:`NodeParameters` declares every
+:class:`~wheelset_monitor.config.schema.Param` of a node's schema with it, refuses
 at startup a parameter given to the node (parameters file or ``-p``) that is a parameter of
 neither node (with a "did you mean"), and builds the node's settings with the pipeline's own
 ``build`` function (the one the replay calls). A runtime change is validated and built the
@@ -12,19 +16,26 @@ the node keeps its old values and pipeline.
 from __future__ import annotations
 
 import array
+import math
+import sys
 from collections.abc import Callable, Mapping
 from typing import Any, Generic, TypeVar
 
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ..config.schema import Schema, refuse_unknown
+from ..config.schema import Param, Schema, refuse_unknown
 from ..deflection.params import SCHEMA as DEFLECTION_SCHEMA
 from ..errors import WheelsetMonitorError
 from ..monitor.params import SCHEMA as MONITOR_SCHEMA
 
-__all__ = ["KNOWN_PARAMETERS", "NodeParameters"]
+__all__ = ["KNOWN_PARAMETERS", "NodeParameters", "descriptor"]
 
 #: Every parameter name that one of the two nodes declares (a shared parameters file may set
 #: the other node's parameters too).
@@ -34,6 +45,53 @@ KNOWN_PARAMETERS = frozenset(DEFLECTION_SCHEMA.names) | frozenset(MONITOR_SCHEMA
 _RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
 
 T = TypeVar("T")
+
+_DOUBLE_MAX = sys.float_info.max  # an open end of a floating_point_range
+
+
+def _row_range(p: Param) -> tuple[str, float, float, bool, bool]:
+    """``(kind, lo, hi, lo_open, hi_open)`` of a schema row.
+
+    The one place that reads a row's range: when the schema's rows carry their range in other
+    fields, this is where they plug in (the descriptor is built from what this returns).
+    """
+    return p.kind, p.lo, p.hi, p.lo_open, p.hi_open
+
+
+def descriptor(p: Param) -> ParameterDescriptor:
+    """The ``ParameterDescriptor`` of schema row ``p`` (see the module docstring).
+
+    ``floating_point_range`` for a number with a finite bound (an infinite end is the largest
+    double; rclpy's range is closed, so an open end such as ``> 0`` is in the range and refused
+    by the node's own check, with the reason, as ``additional_constraints`` says);
+    ``integer_range`` (step 1) for an integer; none for text, flags and lists. Typing stays
+    dynamic, as before: ``-p wheelset.axle_length:=2`` (an integer for a number) is accepted.
+    """
+    kind, lo, hi, lo_open, hi_open = _row_range(p)
+    unit = f" [{p.unit}]" if p.unit and p.unit != "1" else ""
+    constraints = f"{p.range_text}{p.reasons}"
+    if lo_open or hi_open:
+        constraints += " (an excluded end is refused by the node's check)"
+    if p.read_only:
+        constraints += "; read-only: set at startup (a change needs a restart)"
+    desc = ParameterDescriptor(
+        name=p.name,
+        description=f"{p.description}{unit}",
+        additional_constraints=constraints,
+        read_only=p.read_only,
+        dynamic_typing=True,
+    )
+    if kind == "number" and (math.isfinite(lo) or math.isfinite(hi)):
+        desc.floating_point_range = [
+            FloatingPointRange(
+                from_value=lo if math.isfinite(lo) else -_DOUBLE_MAX,
+                to_value=hi if math.isfinite(hi) else _DOUBLE_MAX,
+                step=0.0,
+            )
+        ]
+    elif kind == "integer":
+        desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+    return desc
 
 
 def _plain(value: Any) -> Any:
@@ -61,13 +119,14 @@ class NodeParameters(Generic[T]):
             if name not in _RCLPY_PARAMETERS and not name.startswith("qos_overrides.")
         ]
         refuse_unknown(given, KNOWN_PARAMETERS, "(parameters file or -p)")
+        overrides: Mapping[str, Any] = getattr(node, "_parameter_overrides", {})
         self._raw: dict[str, Any] = {}
         for p in schema:
+            if p.name in overrides:  # our message (name, value, reason) before rclpy's range
+                p.check(_plain(overrides[p.name].value))
             default = list(p.default) if isinstance(p.default, tuple) else p.default
-            desc = ParameterDescriptor(
-                description=p.help, dynamic_typing=True, read_only=p.read_only
-            )
-            self._raw[p.name] = _plain(node.declare_parameter(p.name, default, desc).value)
+            value = node.declare_parameter(p.name, default, descriptor(p)).value
+            self._raw[p.name] = _plain(value)
         self.current: T = build(self._raw)
         node.add_on_set_parameters_callback(self._on_set)
 

@@ -37,6 +37,8 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
+from .managed import own_qos, qos_options
+
 __all__ = ["JointStateRows", "SampleTaker", "TakenByThread", "wrench_fields"]
 
 _STAMPS_KEPT = 100_000  # exact input stamps remembered (about 25 s at 2 kHz)
@@ -83,9 +85,10 @@ class SampleTaker:
                 WrenchStamped,
                 f"contact_force/{side}",
                 lambda _: None,
-                qos,
+                own_qos(qos),  # each its own: the QoS override parameters apply in place
                 raw=True,
                 callback_group=self._group,
+                qos_overriding_options=qos_options(),
             )
             for side in sides
         }
@@ -122,6 +125,17 @@ class SampleTaker:
             for key in list(itertools.islice(self.stamps, len(self.stamps) // 2)):
                 del self.stamps[key]
         return ts, vs
+
+    def drop(self, side: str) -> int:
+        """Take every queued message of one side without reading it; returns how many."""
+        sub = self.subs.get(side)
+        if sub is None:
+            return 0
+        n = 0
+        with sub.handle:
+            while sub.handle.take_message(sub.msg_type, True) is not None:
+                n += 1
+        return n
 
     def start(self, flush: Callable[[], None], min_period_s: float) -> None:
         """Call ``flush`` from a thread of this taker when input arrives, at most once every
