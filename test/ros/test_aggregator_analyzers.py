@@ -53,9 +53,7 @@ class GenericAnalyzer:
         """``GenericAnalyzer::init``: None where the aggregator would fail to initialize it."""
         a = cls(breadcrumb, str(params.get("path", breadcrumb)))
         for key, value in params.items():
-            if key == "find_and_remove_prefix":
-                a.startswith = list(value)
-            elif key == "startswith":
+            if key in ("find_and_remove_prefix", "startswith"):
                 a.startswith = list(value)
             elif key == "contains":
                 a.contains = list(value)
@@ -106,11 +104,16 @@ def _analyzers() -> list[GenericAnalyzer]:
 def test_the_matching_model_follows_the_aggregator() -> None:
     """The rules above on their own examples (the model's own check)."""
     a = GenericAnalyzer.init("x", {"path": "X", "startswith": ["/a/"], "regex": ["b.*", "("]})
-    assert a is not None and len(a.regex) == 1  # the bad regex ignored
-    assert a.match("/a/node: s") and a.match("b_status") and not a.match("ab_status")
-    assert not a.match("/a") and not a.match("x/a/node")
+    assert a is not None
+    assert len(a.regex) == 1  # the bad regex ignored
+    assert a.match("/a/node: s")
+    assert a.match("b_status")
+    assert not a.match("ab_status")
+    assert not a.match("/a")
+    assert not a.match("x/a/node")
     c = GenericAnalyzer.init("c", {"path": "C", "contains": ["/motor"]})
-    assert c is not None and c.match("/legs/motor_1: ok")
+    assert c is not None
+    assert c.match("/legs/motor_1: ok")
     assert GenericAnalyzer.init("e", {"path": "E", "expected": ["/a/node: s"]}) is None
     assert GenericAnalyzer.init("n", {"path": "N", "name": ["/a/node: s"]}) is None
 

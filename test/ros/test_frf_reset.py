@@ -59,9 +59,11 @@ def test_latched_error_is_acknowledged_through_reset(ros_context: Any) -> None:
         assert abs(float(status_values(st)["shift_percent"])) < 0.2  # the data is healthy
         # Acknowledged: released at once (the status is published with the answer).
         answer = reset()
-        assert answer.success and answer.message == "acknowledged the latched ERROR of mode_1 OK now"
+        assert answer.success
+        assert answer.message == "acknowledged the latched ERROR of mode_1 OK now"
         st = h.wait_status("mode_1", lambda s: True)
-        assert st.level == OK and st.message.startswith("acknowledged; OK now"), st.message
+        assert st.level == OK, st.message
+        assert st.message.startswith("acknowledged; OK now"), st.message
         assert reset().message == "no latched ERROR"
     finally:
         h.close()

@@ -51,9 +51,11 @@ class Peer:
         self.executor.add_node(self.peer)
         assert spin_until(
             self.executor,
-            lambda: self.change.service_is_ready()
-            and self.get.service_is_ready()
-            and self.pub.get_subscription_count() > 0,
+            lambda: (
+                self.change.service_is_ready()
+                and self.get.service_is_ready()
+                and self.pub.get_subscription_count() > 0
+            ),
             20.0,
         )
 
@@ -128,7 +130,10 @@ def test_frf_monitor_lifecycle_through_its_services(frf_peer: Peer) -> None:
     reset = p.peer.create_client(Trigger, f"{p.fq}/reset")
     assert spin_until(p.executor, reset.service_is_ready, 10.0)
     answer = p.call(reset, Trigger.Request())
-    assert (answer.success, answer.message) == (False, "not configured (state unconfigured): no verdicts")
+    assert (answer.success, answer.message) == (
+        False,
+        "not configured (state unconfigured): no verdicts",
+    )
     p.send_batch(0.0)
     assert spin_until(p.executor, lambda: node.inactive_inputs == 1)
     # configure: the monitor is built; still no processing, no output.
@@ -137,7 +142,8 @@ def test_frf_monitor_lifecycle_through_its_services(frf_peer: Peer) -> None:
     mon = node.monitor
     p.send_batch(1.0)
     assert spin_until(p.executor, lambda: node.inactive_inputs == 2)
-    assert mon.arrivals == 0 and p.statuses_of_node() == 0
+    assert mon.arrivals == 0
+    assert p.statuses_of_node() == 0
     # activate: /diagnostics published, input processed.
     assert p.transition("activate")
     assert p.state() == "active"
@@ -148,7 +154,8 @@ def test_frf_monitor_lifecycle_through_its_services(frf_peer: Peer) -> None:
     # deactivate: no processing, no publishing (timers gone, publishers disabled).
     assert p.transition("deactivate")
     assert p.state() == "inactive"
-    assert not node.pub_diag.is_activated and node._timers == []
+    assert not node.pub_diag.is_activated
+    assert node._timers == []
     seen = p.statuses_of_node()
     p.send_batch(3.0)
     assert spin_until(p.executor, lambda: node.inactive_inputs == 3)
@@ -163,9 +170,11 @@ def test_frf_monitor_lifecycle_through_its_services(frf_peer: Peer) -> None:
     assert p.transition("deactivate")
     # cleanup frees the monitor; configure builds a new one.
     assert p.transition("cleanup")
-    assert p.state() == "unconfigured" and node._monitor is None
+    assert p.state() == "unconfigured"
+    assert node._monitor is None
     assert p.transition("configure")
-    assert node.monitor is not mon and node.monitor.arrivals == 0
+    assert node.monitor is not mon
+    assert node.monitor.arrivals == 0
     assert p.transition("cleanup")
     assert p.transition("shutdown")
     assert p.state() == "finalized"
@@ -194,7 +203,9 @@ def test_deflection_node_per_sample_input_is_counted_while_inactive(ros_context:
     from wheelset_monitor.ros.deflection_node import DeflectionNode
 
     node = DeflectionNode(
-        context=ros_context, namespace=RUN_NS, parameter_overrides=[Parameter("autostart", value=False)]
+        context=ros_context,
+        namespace=RUN_NS,
+        parameter_overrides=[Parameter("autostart", value=False)],
     )
     p = Peer(ros_context, node)
     try:
@@ -202,7 +213,9 @@ def test_deflection_node_per_sample_input_is_counted_while_inactive(ros_context:
             s: p.peer.create_publisher(WrenchStamped, f"contact_force/{s}", signal_qos(1000))
             for s in ("left", "right")
         }
-        assert spin_until(p.executor, lambda: all(x.get_subscription_count() for x in pubs.values()))
+        assert spin_until(
+            p.executor, lambda: all(x.get_subscription_count() for x in pubs.values())
+        )
 
         def send(k0: int, n: int) -> None:
             for k in range(k0, k0 + n):
@@ -212,10 +225,12 @@ def test_deflection_node_per_sample_input_is_counted_while_inactive(ros_context:
                     msg.wrench.force.z = 1e5
                     pub.publish(msg)
 
-        assert p.state() == "unconfigured" and node.pipeline is None
+        assert p.state() == "unconfigured"
+        assert node.pipeline is None
         send(0, 20)  # taken by the node's input thread, dropped and counted
         assert spin_until(p.executor, lambda: node.inactive_inputs == 40)
-        assert p.transition("configure") and p.transition("activate")
+        assert p.transition("configure")
+        assert p.transition("activate")
         assert node.pipeline is not None
         send(20, 400)
         assert spin_until(p.executor, lambda: node.published_samples > 0)
@@ -225,7 +240,8 @@ def test_deflection_node_per_sample_input_is_counted_while_inactive(ros_context:
         send(420, 20)
         assert spin_until(p.executor, lambda: node.inactive_inputs == 80)
         assert node.published_samples == before
-        assert p.transition("cleanup") and node.pipeline is None
+        assert p.transition("cleanup")
+        assert node.pipeline is None
     finally:
         p.close()
 
@@ -253,7 +269,9 @@ def test_100_cycles_do_not_grow_memory(ros_context: Any, which: str) -> None:
 
     cls = FrfMonitorNode if which == "frf_monitor" else DeflectionNode
     node = cls(
-        context=ros_context, namespace=RUN_NS, parameter_overrides=[Parameter("autostart", value=False)]
+        context=ros_context,
+        namespace=RUN_NS,
+        parameter_overrides=[Parameter("autostart", value=False)],
     )
     ok = TransitionCallbackReturn.SUCCESS
 
@@ -299,7 +317,9 @@ def test_run_hosts_managed_nodes(ros_context: Any, tmp_path: Path) -> None:
         for name in ("deflection", "frf_monitor"):
             get = peer.create_client(GetState, f"{ns}/{name}/get_state")
             change = peer.create_client(ChangeState, f"{ns}/{name}/change_state")
-            ready = spin_until(ex, lambda g=get, c=change: g.service_is_ready() and c.service_is_ready(), 120.0)
+            ready = spin_until(
+                ex, lambda g=get, c=change: g.service_is_ready() and c.service_is_ready(), 120.0
+            )
             assert ready, proc.poll()
 
             def call(client: Any, req: Any) -> Any:

@@ -86,11 +86,16 @@ def test_every_parameter_is_described_from_its_schema_row(client: Client) -> Non
     ax = got["wheelset.axle_length"]
     assert ax.description == "axle length l [m]"
     assert ax.additional_constraints.startswith("[0.3, 10] (below: shorter than any rail axle")
-    assert (ax.floating_point_range[0].from_value, ax.floating_point_range[0].to_value) == (0.3, 10.0)
+    assert (ax.floating_point_range[0].from_value, ax.floating_point_range[0].to_value) == (
+        0.3,
+        10.0,
+    )
     depth = got["qos_depth"]
-    assert depth.read_only and "a change needs a restart" in depth.additional_constraints
+    assert depth.read_only
+    assert "a change needs a restart" in depth.additional_constraints
     assert (depth.integer_range[0].from_value, depth.integer_range[0].to_value) == (1, 1_000_000)
-    assert got["autostart"].read_only and got["autostart"].type == ParameterType.PARAMETER_BOOL
+    assert got["autostart"].read_only
+    assert got["autostart"].type == ParameterType.PARAMETER_BOOL
 
 
 def test_a_one_sided_range_has_the_largest_double_at_its_open_end(client: Client) -> None:
@@ -107,21 +112,28 @@ def test_set_out_of_range_refused_by_rclpy_in_range_applied(client: Client) -> N
     node = client.node
     res = client.set("wheelset.axle_length", 12.0)
     assert not res.successful
-    assert res.reason == "Parameter wheelset.axle_length out of range Min: 0.3, Max: 10.0, value: 12.0"
+    assert (
+        res.reason
+        == "Parameter wheelset.axle_length out of range Min: 0.3, Max: 10.0, value: 12.0"
+    )
     assert node.get_parameter("wheelset.axle_length").value == 2.11
     res = client.set("wheelset.wheel_mass", 0.0)  # in the closed range, off the open end
-    assert not res.successful and "must be > 0" in res.reason
+    assert not res.successful
+    assert "must be > 0" in res.reason
     res = client.set("qos_depth", 10)
-    assert not res.successful and "read-only" in res.reason
+    assert not res.successful
+    assert "read-only" in res.reason
     res = client.set("wheelset.axle_length", 2.2)
     assert res.successful, res.reason
     assert node.get_parameter("wheelset.axle_length").value == 2.2
     assert node.params.current["wheelset.axle_length"] == 2.2
     if node.get_name() == "frf_monitor":
         res = client.set("monitor.confirm_n", 0)
-        assert not res.successful and "out of range. Min: 1, Max: 100, value: 0" in res.reason
+        assert not res.successful
+        assert "out of range. Min: 1, Max: 100, value: 0" in res.reason
         res = client.set("monitor.confirm_k", 3)  # k > n (1): in range, refused by the build
-        assert not res.successful and "must be <= monitor.confirm_n (1)" in res.reason
+        assert not res.successful
+        assert "must be <= monitor.confirm_n (1)" in res.reason
         assert client.set("monitor.confirm_n", 5).successful
         assert client.set("monitor.confirm_k", 3).successful
         det = node.pipeline.params.detector

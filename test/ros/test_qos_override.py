@@ -69,7 +69,10 @@ def test_an_override_changes_its_topic_only(ros_context: Any) -> None:
         ex.add_node(n)
     try:
         subs = {s.topic_name: s for s in frf.subscriptions}
-        t_qos, w_qos = subs[f"{RUN_NS}/temperature"].qos_profile, subs[f"{RUN_NS}/vehicle/twist"].qos_profile
+        t_qos, w_qos = (
+            subs[f"{RUN_NS}/temperature"].qos_profile,
+            subs[f"{RUN_NS}/vehicle/twist"].qos_profile,
+        )
         assert (t_qos.reliability, t_qos.depth) == (ReliabilityPolicy.RELIABLE, 7)
         assert (w_qos.reliability, w_qos.depth) == (ReliabilityPolicy.BEST_EFFORT, 100)
         assert t_qos is not w_qos
@@ -81,7 +84,10 @@ def test_an_override_changes_its_topic_only(ros_context: Any) -> None:
         g = _graph_qos(ex, peer, f"{RUN_NS}/acceleration/left", "frf_monitor")
         assert g.durability == DurabilityPolicy.TRANSIENT_LOCAL
         g = _graph_qos(ex, peer, f"{RUN_NS}/acceleration/right", "frf_monitor")
-        assert (g.durability, g.reliability) == (DurabilityPolicy.VOLATILE, ReliabilityPolicy.RELIABLE)
+        assert (g.durability, g.reliability) == (
+            DurabilityPolicy.VOLATILE,
+            ReliabilityPolicy.RELIABLE,
+        )
         # The deflection node's per-sample subscriptions (taken by its input thread) too.
         g = _graph_qos(ex, peer, f"{RUN_NS}/contact_force/left", "deflection")
         assert g.reliability == ReliabilityPolicy.BEST_EFFORT
@@ -99,7 +105,9 @@ def test_an_override_changes_its_topic_only(ros_context: Any) -> None:
                 name = f"qos_overrides.{sub.topic_name}.subscription.{policy}"
                 node = frf if sub in frf.subscriptions else defl
                 assert node.has_parameter(name), name
-        assert frf.get_parameter(f"qos_overrides.{RUN_NS}/temperature.subscription.depth").value == 7
+        assert (
+            frf.get_parameter(f"qos_overrides.{RUN_NS}/temperature.subscription.depth").value == 7
+        )
     finally:
         ex.shutdown()
         for n in (frf, defl, peer):
@@ -121,12 +129,20 @@ def test_a_shared_profile_would_carry_the_override(ros_context: Any) -> None:
     )  # fmt: skip
     try:
         shared = QoSProfile(depth=10)
-        node.create_subscription(Float64, "a", lambda _: None, shared, qos_overriding_options=qos_options())
-        b = node.create_subscription(Float64, "b", lambda _: None, shared, qos_overriding_options=qos_options())
+        node.create_subscription(
+            Float64, "a", lambda _: None, shared, qos_overriding_options=qos_options()
+        )
+        b = node.create_subscription(
+            Float64, "b", lambda _: None, shared, qos_overriding_options=qos_options()
+        )
         assert b.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT  # carried over
         base = QoSProfile(depth=10)
-        node.create_subscription(Float64, "a2", lambda _: None, own_qos(base), qos_overriding_options=qos_options())
-        c = node.create_subscription(Float64, "c", lambda _: None, own_qos(base), qos_overriding_options=qos_options())
+        node.create_subscription(
+            Float64, "a2", lambda _: None, own_qos(base), qos_overriding_options=qos_options()
+        )
+        c = node.create_subscription(
+            Float64, "c", lambda _: None, own_qos(base), qos_overriding_options=qos_options()
+        )
         assert c.qos_profile.reliability == ReliabilityPolicy.RELIABLE
         assert base.reliability == ReliabilityPolicy.RELIABLE
     finally:
@@ -158,13 +174,18 @@ def test_best_effort_sensor_driver_reaches_the_node_with_an_override(ros_context
     plain = node()
     try:
         # The reliable subscription sees the best-effort publisher in the graph but never matches.
-        assert spin_until(ex, lambda: len(peer.get_subscriptions_info_by_topic(f"{RUN_NS}/acceleration/batch")) == 1)
+        assert spin_until(
+            ex,
+            lambda: len(peer.get_subscriptions_info_by_topic(f"{RUN_NS}/acceleration/batch")) == 1,
+        )
         ex.spin_once(timeout_sec=0.2)
         assert pub.get_subscription_count() == 0
     finally:
         ex.remove_node(plain)
         plain.destroy_node()
-    fixed = node(parameter_overrides=[_override("acceleration/batch", "reliability", "best_effort")])
+    fixed = node(
+        parameter_overrides=[_override("acceleration/batch", "reliability", "best_effort")]
+    )
     try:
         assert spin_until(ex, lambda: pub.get_subscription_count() == 1, 20.0)
         t = np.arange(100) / 2000.0

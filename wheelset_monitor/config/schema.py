@@ -173,8 +173,8 @@ def numbers(
 class Param:
     """One parameter. ``kind``: ``number`` (``lo``..``hi``, strict with ``lo_open`` /
     ``hi_open``; ``why_lo`` / ``why_hi``: why a physical limit), ``integer`` (``lo``..``hi``),
-    ``text`` (``choices``; ``lo`` > 0: not empty), ``bool`` (true or false) or ``numbers`` (a list, ``count`` long if
-    given, each >= ``lo``).
+    ``text`` (``choices``; ``lo`` > 0: not empty), ``bool`` (true or false) or ``numbers`` (a
+    list, ``count`` long if given, each >= ``lo``).
     ``read_only``: fixed at startup (a ROS read-only parameter)."""
 
     name: str

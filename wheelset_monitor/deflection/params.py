@@ -17,7 +17,13 @@ from typing import Any
 
 import numpy as np
 
-from ..config.params import AUTOSTART, MODEL_PARAMETERS, QOS_DEPTH, WHEELSET_PARAMETERS, split_sections
+from ..config.params import (
+    AUTOSTART,
+    MODEL_PARAMETERS,
+    QOS_DEPTH,
+    WHEELSET_PARAMETERS,
+    split_sections,
+)
 from ..config.schema import Param, Schema
 from ..errors import ParameterError
 from ..model.base import usable_model

@@ -14,7 +14,13 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from ..config.params import AUTOSTART, MODEL_PARAMETERS, QOS_DEPTH, WHEELSET_PARAMETERS, split_sections
+from ..config.params import (
+    AUTOSTART,
+    MODEL_PARAMETERS,
+    QOS_DEPTH,
+    WHEELSET_PARAMETERS,
+    split_sections,
+)
 from ..config.schema import Param, Schema
 from ..errors import ParameterError, WheelsetMonitorError
 from ..model.base import usable_model

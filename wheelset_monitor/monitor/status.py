@@ -235,7 +235,7 @@ class FrfMonitor:
         got = pipe.detector.acknowledge()
         pipe.verdicts = acknowledged(pipe.verdicts, got)
         released.update(got)
-        ratio_det: ShiftDetector = cond._ratio_detector  # noqa: SLF001 (the ratio's detector)
+        ratio_det: ShiftDetector = cond._ratio_detector  # the ratio's detector
         got = ratio_det.acknowledge()
         if cond.ratio_verdict is not None:
             cond.ratio_verdict = acknowledged([cond.ratio_verdict], got)[0]

@@ -14,7 +14,6 @@ exists from configure to cleanup, input is processed and output published while 
 from __future__ import annotations
 
 import sys
-import threading
 from collections.abc import Sequence
 from typing import Any
 

@@ -130,9 +130,10 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
     def save_state(self) -> None:
         """Write the state file now (periodically, at deactivate and when destroyed)."""
         st, mon = self._state, self._monitor
-        if st is not None and mon is not None and st.path:
-            if err := st.save(mon, self.params.current):
-                self.get_logger().error(err, throttle_duration_sec=10.0)
+        if st is None or mon is None or not st.path:
+            return
+        if err := st.save(mon, self.params.current):
+            self.get_logger().error(err, throttle_duration_sec=10.0)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         """``~/reset``: acknowledge the latched ERRORs (the monitor's rule, as in replay)."""

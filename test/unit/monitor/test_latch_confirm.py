@@ -51,7 +51,8 @@ def test_k_of_n_raises_only_after_k_of_the_last_n() -> None:
     assert _levels(det, "error ok ok") == [OK, OK, OK]
     assert _levels(det, "error ok error") == [OK, OK, ERROR]
     v = _det(confirm_k=3, confirm_n=5).update(_est(LEVEL_OF["error"]))
-    assert v.level == OK and "ERROR in 1 of the last 1 verdicts (raised at 3 of 5)" in v.message
+    assert v.level == OK
+    assert "ERROR in 1 of the last 1 verdicts (raised at 3 of 5)" in v.message
     # WARN then ERROR: two of three reach WARN at the 2nd verdict, ERROR waits for 2 ERRORs.
     assert _levels(_det(confirm_k=2, confirm_n=3), "warn error error") == [OK, WARN, ERROR]
     # Leaving is at once (the hysteresis of the state machine is the leaving rule).
@@ -62,7 +63,8 @@ def test_error_latches_until_acknowledged() -> None:
     det = _det(latch_error=True)
     assert _levels(det, "warn ok error ok ok") == [WARN, OK, ERROR, ERROR, ERROR]
     v = det.update(_est(LEVEL_OF["ok"]))
-    assert v.level == ERROR and v.message.startswith("large shift latched until reset; now within")
+    assert v.level == ERROR
+    assert v.message.startswith("large shift latched until reset; now within")
     assert det.acknowledge() == {"mode_1": OK}
     assert det.levels["mode_1"] == OK
     assert _levels(det, "ok warn") == [OK, WARN]
@@ -121,5 +123,6 @@ def test_schema_defaults_and_the_monitor_acknowledgement() -> None:
     mon.pipeline.detector.levels["mode_1"] = ERROR
     mon.pipeline.detector.raw_levels["mode_1"] = OK
     released, text = mon.acknowledge()
-    assert released and "mode_1 OK" in text
+    assert released
+    assert "mode_1 OK" in text
     assert mon.pipeline.detector.levels["mode_1"] == OK
