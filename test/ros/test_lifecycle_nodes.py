@@ -155,7 +155,8 @@ def test_frf_monitor_lifecycle_through_its_services(frf_peer: Peer) -> None:
     assert p.transition("deactivate")
     assert p.state() == "inactive"
     assert not node.pub_diag.is_activated
-    assert node._timers == []
+    assert node._timers
+    assert all(t.is_canceled() for t in node._timers)
     seen = p.statuses_of_node()
     p.send_batch(3.0)
     assert spin_until(p.executor, lambda: node.inactive_inputs == 3)
@@ -256,10 +257,13 @@ def _rss_kib() -> int:
 
 @pytest.mark.parametrize("which", ["frf_monitor", "deflection"])
 def test_100_cycles_do_not_grow_memory(ros_context: Any, which: str) -> None:
-    """configure / activate / deactivate / cleanup x 100 in-process: the resident set after is
-    within 8 MiB of the one after 10 warm-up cycles (a pipeline kept per cycle would add MiBs
-    each: the FRF monitor's buffers alone are about 1 MiB)."""
+    """configure / activate / deactivate / cleanup x 100 in-process, after 10 warm-up cycles:
+    the Python heap (tracemalloc: numpy's buffers included) holds less than 256 KiB more (one
+    FRF monitor kept per cycle would be 1.8 MiB each, one deflection pipeline about 10 KiB),
+    and the resident set less than 48 MiB more (the allocator's high-water mark wanders by
+    about 20 MiB over builds of the FRF monitor without a trend: bench/bench_lifecycle.py)."""
     import gc
+    import tracemalloc
 
     from rclpy.lifecycle import TransitionCallbackReturn
     from rclpy.parameter import Parameter
@@ -285,13 +289,20 @@ def test_100_cycles_do_not_grow_memory(ros_context: Any, which: str) -> None:
         for _ in range(10):
             cycle()
         gc.collect()
-        before = _rss_kib()
-        for _ in range(100):
-            cycle()
-        gc.collect()
-        grown = _rss_kib() - before
+        rss0 = _rss_kib()
+        tracemalloc.start()
+        try:
+            heap0 = tracemalloc.get_traced_memory()[0]
+            for _ in range(100):
+                cycle()
+            gc.collect()
+            heap = tracemalloc.get_traced_memory()[0] - heap0
+        finally:
+            tracemalloc.stop()
+        rss = _rss_kib() - rss0
         assert node.lifecycle_state == "unconfigured"
-        assert grown < 8 * 1024, f"{which}: RSS grew {grown} KiB over 100 cycles"
+        assert heap < 256 * 1024, f"{which}: the heap grew {heap / 1024:.0f} KiB in 100 cycles"
+        assert rss < 48 * 1024, f"{which}: RSS grew {rss} KiB over 100 cycles"
     finally:
         node.destroy_node()
 

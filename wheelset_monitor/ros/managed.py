@@ -8,7 +8,7 @@ The transitions:
 - configure: the pipeline is built from the current parameters (:meth:`build`); a build that
   fails leaves the node unconfigured (the transition answers false, the reason is logged);
 - activate: processing starts, the lifecycle publishers publish, the timers run;
-- deactivate: the timers stop, the publishers are disabled, inputs are taken but not processed
+- deactivate: the timers are canceled, the publishers disabled, inputs are taken but not processed
   (counted in :attr:`ManagedNode.inactive_inputs`);
 - cleanup: the pipeline is freed; shutdown: all of that, from any state.
 
@@ -89,6 +89,7 @@ class ManagedNode(LifecycleNode, Generic[S]):
         self._active = False
         self._configured = False
         self._timers: list[Timer] = []
+        self._timers_of: S | None = None  # the settings the timers were made for
         self._configure_error: str | None = None
         self._autostarting = False
 
@@ -161,7 +162,7 @@ class ManagedNode(LifecycleNode, Generic[S]):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         ret = super().on_activate(state)  # enables the lifecycle publishers
         with self._lock:
-            self._timers = self.make_timers(self.params.current)
+            self._start_timers(self.params.current)
             self._active = True
         return ret
 
@@ -187,12 +188,29 @@ class ManagedNode(LifecycleNode, Generic[S]):
         self._release()
         return SUCCESS  # back to unconfigured
 
+    def _start_timers(self, settings: S) -> None:
+        """Run the timers of ``settings``: the existing ones reset, or new ones when the
+        settings changed. Timers are kept over cycles (canceled while inactive): rclpy keeps a
+        reference to every timer ever made in the node's callback group, so a timer made per
+        activation would grow the process a little at each cycle."""
+        if self._timers_of is settings:
+            for timer in self._timers:
+                timer.reset()
+            return
+        self._destroy_timers()
+        self._timers = self.make_timers(settings)
+        self._timers_of = settings
+
+    def _destroy_timers(self) -> None:
+        for timer in self._timers:
+            self.destroy_timer(timer)
+        self._timers, self._timers_of = [], None
+
     def _stop(self) -> None:
         with self._lock:
             self._active = False
             for timer in self._timers:
-                self.destroy_timer(timer)
-            self._timers = []
+                timer.cancel()
 
     def _release(self) -> None:
         with self._lock:
@@ -207,13 +225,13 @@ class ManagedNode(LifecycleNode, Generic[S]):
             if not self._configured:
                 return
             self.apply(settings)
-            if self._active:
-                for timer in self._timers:
-                    self.destroy_timer(timer)
-                self._timers = self.make_timers(settings)
+            if self._active:  # the periods may have changed
+                self._destroy_timers()
+                self._start_timers(settings)
 
     def destroy_node(self) -> None:
         self._stop()
+        self._destroy_timers()
         if self._configured:
             self.on_inactive_deactivate()
         self._release()
