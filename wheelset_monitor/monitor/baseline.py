@@ -810,9 +810,15 @@ class OperatingConditions:
             return {"name": RATIO, "level": 0, "message": "waiting for data", "values": values,
                     "verdict": False}  # fmt: skip
         if v.verdict:
-            words = {0: "within", 1: "shift", 2: "large shift"}[v.level]
-            msg = (f"{words}: ratio {q:.6f} vs {values['baseline_source']} {exp.value:.6f} "
+            words = {0: "within", 1: "shift", 2: "large shift"}
+            raw = self._ratio_detector.raw_levels.get(RATIO, v.level)  # latch, k of n
+            head = words[v.level]
+            if v.level > raw:
+                head = f"large shift latched until reset; now {words[raw]}"
+            msg = (f"{head}: ratio {q:.6f} vs {values['baseline_source']} {exp.value:.6f} "
                    f"({v.shift_percent:+.3f} %, {v.z:.1f} sigma)")  # fmt: skip
+            if v.level < raw and "; " in v.message:  # not yet raised: k of n
+                msg += "; " + v.message.split("; ", 1)[1]
         else:
             msg = v.message
         return {"name": RATIO, "level": v.level, "message": msg, "values": values,
