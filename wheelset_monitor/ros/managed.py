@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import copy
 import threading
+import traceback
 from collections.abc import Callable, Mapping
 from typing import Any, Generic, TypeVar
 
@@ -91,6 +92,7 @@ class ManagedNode(LifecycleNode, Generic[S]):
         self._timers: list[Timer] = []
         self._timers_of: S | None = None  # the settings the timers were made for
         self._configure_error: str | None = None
+        self._configure_bug: Exception | None = None
         self._autostarting = False
 
     # --- what a node provides ---------------------------------------------------------------
@@ -138,6 +140,10 @@ class ManagedNode(LifecycleNode, Generic[S]):
         finally:
             self._autostarting = False
         if not ok:
+            bug, self._configure_bug = self._configure_bug, None
+            if bug is not None:
+                self.destroy_node()
+                raise bug
             why = self._configure_error or f"cannot activate (state {self.lifecycle_state})"
             self.destroy_node()  # its threads and entities: the caller gets no node
             raise ParameterError(why)
@@ -156,6 +162,12 @@ class ManagedNode(LifecycleNode, Generic[S]):
             self._configure_error = str(err)
             if not self._autostarting:  # else the reason is raised (one error line)
                 self.get_logger().error(f"configure failed: {err}")
+            return FAILURE
+        except Exception as err:  # a defect: rclpy would swallow it without a word
+            self._configure_bug = err
+            self.get_logger().error(
+                f"configure failed: {type(err).__name__}: {err}\n{traceback.format_exc()}"
+            )
             return FAILURE
         return super().on_configure(state)
 
