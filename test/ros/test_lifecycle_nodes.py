@@ -354,3 +354,36 @@ def test_run_hosts_managed_nodes(ros_context: Any, tmp_path: Path) -> None:
             proc.communicate()
         ex.shutdown()
         peer.destroy_node()
+
+
+@pytest.mark.parametrize("which", ["frf_monitor", "deflection"])
+def test_shutdown_from_active_finalizes(ros_context: Any, which: str, tmp_path: Path) -> None:
+    """autostart (the default) leaves the node active; shutdown from there stops, frees and
+    finalizes it (the FRF monitor writes its state file on the way)."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.parameter import Parameter
+
+    from wheelset_monitor.ros.deflection_node import DeflectionNode
+    from wheelset_monitor.ros.frf_monitor_node import FrfMonitorNode
+
+    state = tmp_path / "state.json"
+    if which == "frf_monitor":
+        over = [Parameter("monitor.state_file", value=str(state))]
+        node: Any = FrfMonitorNode(context=ros_context, namespace=RUN_NS, parameter_overrides=over)
+    else:
+        node = DeflectionNode(context=ros_context, namespace=RUN_NS)
+    try:
+        assert node.lifecycle_state == "active"
+        assert node.active
+        assert node.trigger_shutdown() == TransitionCallbackReturn.SUCCESS
+        assert node.lifecycle_state == "finalized"
+        assert not node.active
+        assert not node.configured
+        assert all(t.is_canceled() for t in node._timers)
+        if which == "frf_monitor":
+            assert node._monitor is None
+            assert state.is_file()
+        else:
+            assert node.pipeline is None
+    finally:
+        node.destroy_node()
