@@ -104,6 +104,13 @@ class Peer:
         return sum(1 for a in self.diag for s in a.status if s.name.startswith(f"{self.fq}: "))
 
 
+def _inputs_kv(arr: Any, fq: str) -> dict[str, str]:
+    for st in arr.status:
+        if st.name == f"{fq}: inputs":
+            return {v.key: v.value for v in st.values}
+    return {}
+
+
 @pytest.fixture
 def frf_peer(ros_context: Any) -> Iterator[Peer]:
     from rclpy.parameter import Parameter
@@ -164,10 +171,14 @@ def test_frf_monitor_lifecycle_through_its_services(frf_peer: Peer) -> None:
     node._publish_diagnostics()  # even a direct call publishes nothing while inactive
     p.executor.spin_once(timeout_sec=0.05)
     assert p.statuses_of_node() == seen
-    # activate again: the same monitor goes on.
+    # activate again: the same monitor goes on; inputs reports what was not processed.
     assert p.transition("activate")
     p.send_batch(4.0)
     assert spin_until(p.executor, lambda: mon.arrivals == 2)
+    n = len(p.diag)
+    assert spin_until(p.executor, lambda: any(_inputs_kv(a, p.fq) for a in p.diag[n:]))
+    kv = next(kv for a in p.diag[n:] if (kv := _inputs_kv(a, p.fq)))
+    assert kv["inactive_inputs"] == "3"
     assert p.transition("deactivate")
     # cleanup frees the monitor; configure builds a new one.
     assert p.transition("cleanup")

@@ -197,7 +197,8 @@ class DeflectionNode(ManagedNode[DeflectionSettings]):
             }
             st = self.status.inputs(self.pipeline, now.nanoseconds * 1e-9, published)
             fq, hw = self.get_fully_qualified_name(), self.params.current.wheelset.id
-            self.pub_diag.publish(diagnostic_array([st], fq, hw, now.to_msg()))
+            statuses = self.with_inactive([st])
+            self.pub_diag.publish(diagnostic_array(statuses, fq, hw, now.to_msg()))
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -234,7 +234,7 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
         if self._monitor is None:
             return
         now = self.get_clock().now()
-        statuses = self.monitor.statuses(now.nanoseconds * 1e-9)
+        statuses = self.with_inactive(self.monitor.statuses(now.nanoseconds * 1e-9))
         fq, hw = self.get_fully_qualified_name(), self.params.current.wheelset.id
         self.pub_diag.publish(diagnostic_array(statuses, fq, hw, now.to_msg()))
 

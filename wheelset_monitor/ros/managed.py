@@ -27,6 +27,7 @@ profile would carry one topic's override to every subscription created after it.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import threading
 import traceback
 from collections.abc import Callable, Mapping
@@ -39,6 +40,7 @@ from rclpy.timer import Timer
 
 from ..config.schema import Schema
 from ..errors import ParameterError, WheelsetMonitorError
+from ..status import Status
 from .parameters import NodeParameters
 
 __all__ = ["OVERRIDABLE", "ManagedNode", "own_qos", "qos_options"]
@@ -150,6 +152,15 @@ class ManagedNode(LifecycleNode, Generic[S]):
 
     def count_inactive(self, n: int = 1) -> None:
         self.inactive_inputs += n
+
+    def with_inactive(self, statuses: list[Status]) -> list[Status]:
+        """``statuses`` with ``inactive_inputs`` (input messages taken while not active, not
+        processed) among the KeyValues of ``inputs``."""
+        kv = ("inactive_inputs", str(self.inactive_inputs))
+        return [
+            dataclasses.replace(st, values=(*st.values, kv)) if st.name == "inputs" else st
+            for st in statuses
+        ]
 
     # --- transitions ------------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
