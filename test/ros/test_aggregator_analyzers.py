@@ -136,9 +136,11 @@ def _published_names(ctx: Any, namespaces: list[str]) -> set[str]:
     ]
     peer = Node("aggregator_model", context=ctx)
     names: set[str] = set()
-    peer.create_subscription(
-        DiagnosticArray, "/diagnostics", lambda m: names.update(s.name for s in m.status), 100
-    )
+
+    def collect(msg: DiagnosticArray) -> None:
+        names.update(s.name for s in msg.status)
+
+    peer.create_subscription(DiagnosticArray, "/diagnostics", collect, 100)
     ex = SingleThreadedExecutor(context=ctx)
     for n in [*nodes, peer]:
         ex.add_node(n)

@@ -291,10 +291,8 @@ def test_100_cycles_do_not_grow_memory(ros_context: Any, which: str) -> None:
     ok = TransitionCallbackReturn.SUCCESS
 
     def cycle() -> None:
-        assert node.trigger_configure() == ok
-        assert node.trigger_activate() == ok
-        assert node.trigger_deactivate() == ok
-        assert node.trigger_cleanup() == ok
+        for step in ("configure", "activate", "deactivate", "cleanup"):
+            assert getattr(node, f"trigger_{step}")() == ok, step
 
     try:
         for _ in range(10):
@@ -339,10 +337,11 @@ def test_run_hosts_managed_nodes(ros_context: Any, tmp_path: Path) -> None:
         for name in ("deflection", "frf_monitor"):
             get = peer.create_client(GetState, f"{ns}/{name}/get_state")
             change = peer.create_client(ChangeState, f"{ns}/{name}/change_state")
-            ready = spin_until(
-                ex, lambda g=get, c=change: g.service_is_ready() and c.service_is_ready(), 120.0
-            )
-            assert ready, proc.poll()
+
+            def ready(g: Any = get, c: Any = change) -> bool:
+                return bool(g.service_is_ready() and c.service_is_ready())
+
+            assert spin_until(ex, ready, 120.0), proc.poll()
 
             def call(client: Any, req: Any) -> Any:
                 fut = client.call_async(req)

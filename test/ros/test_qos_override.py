@@ -195,7 +195,7 @@ def test_best_effort_sensor_driver_reaches_the_node_with_an_override(ros_context
 
         def arrived() -> bool:
             pub.publish(msg)  # best effort: sent again until one arrives
-            return fixed.monitor.arrivals > 0
+            return bool(fixed.monitor.arrivals > 0)
 
         assert spin_until(ex, arrived, 20.0)
     finally:
