@@ -21,12 +21,9 @@ API::
 
 Samples must be aligned rows (the node pairs channels with :class:`SampleAligner`). Rows with a
 non-finite value or a time not after the previous row are rejected and counted (a jump back by
-more than 1 s may be a new time base, e.g. a looped bag: its rows are held until they span 1 s,
-then the pipeline resets and takes them; if the old time base goes on first, the held rows were
-stale and are rejected as ``out_of_order``, and the averages are kept); a spacing that
-differs from 1 / ``sample_rate_hz`` by more than 25 % is a gap: the partial Welch segment is
-dropped and averaging resumes after it (nothing is interpolated). A stream at another rate than
-``sample_rate_hz`` is thus all gaps, and says so (``rate_mismatch``).
+more than 1 s is held as a possible new time base, :class:`TimeBaseGuard`); a spacing off
+1 / ``sample_rate_hz`` by more than 25 % is a gap: the partial Welch segment is dropped and
+averaging resumes after it (a stream at another rate is all gaps: ``rate_mismatch``).
 
 Fits are scheduled on data time: after every completed segment whose end time has reached the
 next multiple of ``monitor.update_period_s``.
@@ -43,13 +40,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..config.params import ModelParams, WheelsetParams
-from ..config.schema import Param, Schema
 from ..errors import InputError, ParameterError
 from ..model.modal import WheelsetModel, build_model
 from ..signals.guard import GuardOptions, SignalLimits, TimeBaseGuard
 from ..status import LEVEL_NAMES, STALE, format_value
-from .baseline import CompensatedBaseline, OperatingConditions, load_baseline
-from .frf import FrfConfig, FrfEstimate, FrfEstimator
+from .baseline import CompensatedBaseline
+from .conditions import OperatingConditions
+from .frf import FrfAverages, FrfConfig, FrfEstimate, FrfEstimator
+from .report import read_baseline
+from .rows import by_mode, fit_values, report_head, status_head, status_level, whirl_report
+from .tables import FRF_PARAMETERS as PARAMETERS
 from .tracker import (
     Baseline,
     DetectorConfig,
@@ -60,7 +60,7 @@ from .tracker import (
     ShiftDetector,
     TrackerConfig,
 )
-from .whirl import WhirlTracker, whirl_report, whirl_values
+from .whirl import WhirlTracker
 
 __all__ = [
     "MAX_SEGMENT_SAMPLES",
@@ -68,262 +68,13 @@ __all__ = [
     "PARAMETERS",
     "FrfMonitorParams",
     "FrfMonitorPipeline",
+    "PipelineState",
     "estimate_from_arrays",
     "format_value",
 ]
 
 #: Names of the tracked modes (mode_1 near 90 Hz, mode_2 near 191 Hz for the 060EA).
 MODE_NAMES: tuple[str, str] = ("mode_1", "mode_2")
-
-_N = "numbers"
-
-
-def _p(name: str, default: Any, unit: str, text: str, **rng: Any) -> Param:
-    return Param(name, default, unit, text, **rng)
-
-
-#: The pipeline's parameters (ROS parameter names and YAML keys are the same; the FRF monitor
-#: node declares these and its own, :mod:`wheelset_monitor.monitor.params`).
-PARAMETERS = Schema(
-    (
-        _p(
-            "sample_rate_hz",
-            2000.0,
-            "Hz",
-            "nominal sample rate of the aligned inputs",
-            lo=0.0,
-            lo_open=True,
-            hi=1e5,
-            why_hi="faster than any accelerometer stream here",
-        ),
-        _p(
-            "frf.segment_s",
-            4.0,
-            "s",
-            "Welch segment length (line spacing 1/segment_s)",
-            lo=0.0,
-            lo_open=True,
-            hi=600.0,
-            why_hi="memory: the Welch buffers",
-        ),
-        _p("frf.overlap", 0.5, "1", "segment overlap fraction", lo=0.0, hi=0.95),
-        _p("frf.window", "hann", "", "window name (scipy.signal.get_window)", kind="text", lo=1),
-        _p(
-            "frf.averaging",
-            "exponential",
-            "",
-            "live: exponential; all data equally: linear",
-            kind="text",
-            choices=("exponential", "linear"),
-        ),
-        _p(
-            "frf.memory_s",
-            60.0,
-            "s",
-            "exponential averaging memory: variance of a linear average over this long",
-            lo=0.0,
-            lo_open=True,
-            hi=86400.0,
-            why_hi="longer than a day: the average would never follow a change",
-        ),
-        _p(
-            "frf.detrend",
-            "linear",
-            "",
-            "per-segment static-load removal",
-            kind="text",
-            choices=("linear", "constant"),
-        ),
-        _p("frf.fmin_hz", 1.0, "Hz", "lowest FRF line kept", lo=0.0, hi=1e5),
-        _p(
-            "frf.fmax_hz",
-            500.0,
-            "Hz",
-            "highest FRF line kept (clipped to Nyquist)",
-            lo=0.0,
-            lo_open=True,
-            hi=1e5,
-        ),
-        _p(
-            "frf.max_condition",
-            100.0,
-            "1",
-            "cond(Gxx) above which the 2x2 FRF is not identifiable",
-            lo=1.0,
-            lo_open=True,
-        ),
-        _p(
-            "tracker.prior_hz",
-            (0.0, 0.0),
-            "Hz",
-            "priors of mode_1, mode_2; 0 = the model's",
-            kind=_N,
-            count=2,
-            lo=0.0,
-        ),
-        _p(
-            "tracker.damping_prior",
-            0.0,
-            "1",
-            "prior damping ratio; 0 = model.damping_ratio",
-            lo=0.0,
-            hi=0.5,
-            hi_open=True,
-        ),
-        _p(
-            "tracker.search_fraction",
-            0.15,
-            "1",
-            "coarse search band: prior (1 -/+ this)",
-            lo=0.0,
-            lo_open=True,
-            hi=0.5,
-            hi_open=True,
-        ),
-        _p(
-            "tracker.fit_halfwidth",
-            3.0,
-            "1",
-            "fit band half-width in units of zeta f",
-            lo=0.5,
-            hi=20.0,
-        ),
-        _p(
-            "tracker.min_averages",
-            6.0,
-            "1",
-            "no fit below this many independent averages n_d",
-            lo=1.0,
-        ),
-        _p(
-            "tracker.max_chi2",
-            10.0,
-            "1",
-            "a fit with a larger reduced chi-square is rejected",
-            lo=0.0,
-            lo_open=True,
-        ),
-        _p(
-            "tracker.sigma_floor_factor",
-            0.1,
-            "1",
-            "a fit with sigma below this x sqrt(B / (3 T SNR_pk)) is rejected",
-            lo=0.0,
-            hi=1.0,
-        ),
-        _p(
-            "monitor.update_period_s",
-            1.0,
-            "s",
-            "refit period (data time)",
-            lo=0.0,
-            lo_open=True,
-            hi=3600.0,
-        ),
-        _p(
-            "monitor.baseline_hz",
-            (0.0, 0.0),
-            "Hz",
-            "baseline of mode_1, mode_2; 0 = report/model",
-            kind=_N,
-            count=2,
-            lo=0.0,
-        ),
-        _p(
-            "monitor.baseline_sigma_hz",
-            (0.0, 0.0),
-            "Hz",
-            "standard uncertainty of the baselines",
-            kind=_N,
-            count=2,
-            lo=0.0,
-        ),
-        _p(
-            "monitor.baseline_report",
-            "",
-            "",
-            "commissioning report.json, or a compensated baseline (docs/baselines.md)",
-            kind="text",
-        ),
-        _p(
-            "monitor.warn_sigma",
-            4.7,
-            "1",
-            "WARN when |shift| >= this many combined sigmas",
-            lo=0.0,
-        ),
-        _p(
-            "monitor.error_sigma",
-            7.0,
-            "1",
-            "ERROR when |shift| >= this many combined sigmas",
-            lo=0.0,
-        ),
-        _p(
-            "monitor.min_shift_percent",
-            0.2,
-            "%",
-            "WARN floor of |shift| (ERROR: 2x) vs a measured baseline",
-            lo=0.0,
-        ),
-        _p(
-            "monitor.model_min_shift_percent",
-            10.0,
-            "%",
-            "the floor when the baseline is the model",
-            lo=0.0,
-        ),
-        _p(
-            "monitor.hysteresis_sigma",
-            1.0,
-            "1",
-            "a level is left this many sigmas below its threshold",
-            lo=0.0,
-        ),
-        _p(
-            "monitor.min_coherence",
-            0.5,
-            "1",
-            "no verdict below this mean coherence in the fit band",
-            lo=0.0,
-            hi=1.0,
-        ),
-        _p(
-            "monitor.min_averaging_s",
-            30.0,
-            "s",
-            "no verdict before this much averaged data",
-            lo=0.0,
-        ),
-        # Raising and latching (issue 23 item 5; monitor/detector.py, docs/monitor.md).
-        _p(
-            "monitor.confirm_k",
-            1,
-            "verdicts",
-            "a level is raised when reached in this many of the last monitor.confirm_n "
-            "verdicts (1 of 1: at once)",
-            kind="integer",
-            lo=1,
-            hi=100,
-        ),
-        _p(
-            "monitor.confirm_n",
-            1,
-            "verdicts",
-            "the window of monitor.confirm_k (>= monitor.confirm_k)",
-            kind="integer",
-            lo=1,
-            hi=100,
-        ),
-        _p(
-            "monitor.latch_error",
-            True,
-            "",
-            "an ERROR stays until acknowledged (the node's ~/reset service)",
-            kind="bool",
-        ),
-    )
-)
 
 #: Samples of one Welch segment above which the buffers (5 x n doubles, 16 complex spectra of
 #: n / 2 lines) would take more than about 100 MB.
@@ -344,6 +95,8 @@ class FrfMonitorParams:
     update_period_s: float
     #: A temperature-compensated baseline (monitor.baseline_report), or None.
     compensated: CompensatedBaseline | None = None
+    #: The method of the estimates in monitor.baseline_report (None without one).
+    baseline_method: str | None = None
 
     @classmethod
     def from_flat(
@@ -415,9 +168,10 @@ class FrfMonitorParams:
         base_sig = v["monitor.baseline_sigma_hz"]
         report = v["monitor.baseline_report"]
         try:
-            loaded = load_baseline(report, MODE_NAMES) if report else {}
+            file = read_baseline(report, MODE_NAMES) if report else None
         except InputError as err:
             raise ParameterError(f"parameter monitor.baseline_report: {err}") from err
+        loaded = file.baselines if file is not None else {}
         # A report gives fixed baselines; a compensated baseline (monitor.baseline) the
         # expected frequency at the conditions of each fit (here: without conditions).
         compensated = loaded if isinstance(loaded, CompensatedBaseline) else None
@@ -441,8 +195,27 @@ class FrfMonitorParams:
         )
         upd = v["monitor.update_period_s"]
         return cls(
-            ws, mp, frf, tracker, (priors[0], priors[1]), baselines, detector, upd, compensated
-        )
+            ws, mp, frf, tracker, (priors[0], priors[1]), baselines, detector, upd, compensated,
+            file.method if file is not None else None,
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class PipelineState:
+    """What a state file keeps of an :class:`FrfMonitorPipeline` (:meth:`~FrfMonitorPipeline.
+    snapshot`): the FRF averages, the rows taken and fits made, the time base (``last_t``,
+    ``first_t`` [s], ``next_fit`` [s], -inf: at the next segment), the verdict levels and the
+    latest estimates and verdicts."""
+
+    averages: FrfAverages
+    samples: int
+    fits: int
+    last_t: float
+    first_t: float
+    next_fit: float
+    levels: dict[str, int]
+    estimates: list[ModeEstimate]
+    verdicts: list[ModeVerdict]
 
 
 class FrfMonitorPipeline:
@@ -647,6 +420,25 @@ class FrfMonitorPipeline:
         self._last_t = math.nan
         self._next_fit = -math.inf
 
+    def snapshot(self) -> PipelineState:
+        """The state to resume from (:mod:`monitor.state`; the averages are not copies)."""
+        return PipelineState(
+            self.estimator.snapshot(), self.samples, self.fits, self._last_t, self._first_t,
+            self._next_fit, dict(self.detector.levels), self.estimates, self.verdicts,
+        )  # fmt: skip
+
+    def restore(self, state: PipelineState) -> None:
+        """Resume from ``state`` (a :meth:`snapshot` of a pipeline with these parameters)."""
+        self.estimator.restore(state.averages)
+        self.samples = int(state.samples)
+        self.fits = int(state.fits)
+        self._last_t = float(state.last_t)
+        self._first_t = float(state.first_t)
+        self._next_fit = float(state.next_fit)
+        self.detector.levels.clear()
+        self.detector.levels.update(state.levels)
+        self.estimates, self.verdicts = list(state.estimates), list(state.verdicts)
+
     # --- output -----------------------------------------------------------------------------
     @property
     def last_t(self) -> float:
@@ -668,49 +460,24 @@ class FrfMonitorPipeline:
         damping_ratio, coherence, then baseline_source, baseline_sigma_hz, z, frf_source,
         averaged_time_s, fit_points, chi2, data_time_s)."""
         out: list[dict[str, Any]] = []
-        by_est = {e.name: e for e in self.estimates}
-        by_ver = {v.name: v for v in self.verdicts}
-        for prior in self.params.priors:
+        for prior, e, v in by_mode(self.params.priors, self.estimates, self.verdicts):
             name = prior.name
             base = self.detector.baselines[name]
-            e, v = by_est.get(name), by_ver.get(name)
             if e is None or v is None:  # no verdict is never OK (issue 9): STALE with why
                 level, msg = STALE, "waiting for data"
-                vals = dict.fromkeys(
-                    ("frequency_hz", "shift_hz", "shift_percent", "sigma_hz"), "nan"
-                )
-                vals |= {"damping_ratio": "nan", "coherence": "nan"}
+                head = status_head(None, None, base)
                 extra: dict[str, str] = {"frf_source": "", "averaged_time_s": "0"}
             else:
-                level, msg = v.level, self.conditions.message(name, v.message)
-                if name not in self.detector.levels or not math.isfinite(e.frequency_hz):
-                    level = STALE  # never a verdict, or a NaN estimate: not OK (issue 9)
-                vals = {
-                    "frequency_hz": format_value(e.frequency_hz),
-                    "shift_hz": format_value(v.shift_hz),
-                    "shift_percent": format_value(v.shift_percent),
-                    "sigma_hz": format_value(e.sigma_hz),
-                    "damping_ratio": format_value(e.damping_ratio),
-                    "coherence": format_value(e.coherence),
-                }
+                level = status_level(name, e, v, self.detector.levels)
+                msg = self.conditions.message(name, v.message)
+                head = status_head(e, v, base)
                 extra = {
                     "frf_source": e.source,
                     "averaged_time_s": format_value(e.averaged_time_s),
-                    "z": format_value(v.z),
-                    "fit_points": str(e.points),
-                    "chi2": format_value(e.chi2),
-                    "data_time_s": format_value(e.t),
-                    "verdict": "yes" if v.verdict else "held",
-                    **whirl_values(e),
+                    **fit_values(e, v),
                 }
             values = {
-                "frequency_hz": vals["frequency_hz"],
-                "baseline_hz": format_value(base.frequency_hz),
-                "shift_hz": vals["shift_hz"],
-                "shift_percent": vals["shift_percent"],
-                "sigma_hz": vals["sigma_hz"],
-                "damping_ratio": vals["damping_ratio"],
-                "coherence": vals["coherence"],
+                **head,
                 "baseline_source": base.source,
                 "baseline_sigma_hz": format_value(base.sigma_hz),
                 "prior_hz": format_value(prior.frequency_hz),
@@ -756,28 +523,11 @@ class FrfMonitorPipeline:
         ``reason`` key.
         """
 
-        def num(x: float) -> float | None:
-            return float(x) if math.isfinite(x) else None
-
         out: list[dict[str, Any]] = []
-        by_est = {e.name: e for e in self.estimates}
-        by_ver = {v.name: v for v in self.verdicts}
-        for prior in self.params.priors:
+        for prior, e, v in by_mode(self.params.priors, self.estimates, self.verdicts):
             base = self.detector.baselines[prior.name]
-            e, v = by_est.get(prior.name), by_ver.get(prior.name)
-            mode: dict[str, Any] = {
-                "name": prior.name,
-                "frequency_hz": num(e.frequency_hz) if e else None,
-                "sigma_hz": num(e.sigma_hz) if e else None,
-                "damping_ratio": num(e.damping_ratio) if e else None,
-                "baseline_hz": base.frequency_hz,
-                "baseline_source": base.source,
-                "shift_hz": num(v.shift_hz) if v else None,
-                "shift_percent": num(v.shift_percent) if v else None,
-                "status": LEVEL_NAMES[v.level] if v else LEVEL_NAMES[STALE],
-                **self.conditions.report_values(prior.name),
-                **whirl_report(e),
-            }
+            mode = report_head(prior.name, e, v, base)
+            mode |= {**self.conditions.report_values(prior.name), **whirl_report(e)}
             if e is None or v is None:
                 mode["reason"] = self._no_estimate_reason()
             elif mode["frequency_hz"] is None:

@@ -47,11 +47,11 @@ class DeflectionNode(ManagedNode[DeflectionSettings]):
         s = self.params.current
         self.pipeline: DeflectionPipeline | None = None
         self._health: Any = None  # the input counters, kept over rebuilds of the pipeline
-        self.status = DeflectionStatus(s["stale_after_s"])
+        self.status = DeflectionStatus(s.stale_after_s)
         self._labels = ",".join(batch_labels())
         self.published_samples = 0  # deflection/wheels messages
         self.published_batch_samples = 0  # rows of deflection/batch
-        qos = signal_qos(int(s["qos_depth"]))
+        qos = signal_qos(int(s.qos_depth))
         pub = self.create_lifecycle_publisher
         self.pub_wheels = pub(JointState, "deflection/wheels", qos)
         self.pub_bending = pub(JointState, "deflection/bending", qos)
@@ -70,7 +70,7 @@ class DeflectionNode(ManagedNode[DeflectionSettings]):
         self._rows = JointStateRows(STATIONS)  # deflection/wheels and /bending, serialized
         self._profile_msg = JointState()
         self.start()
-        self._samples.start(self.flush, s["flush_period_s"])
+        self._samples.start(self.flush, s.flush_period_s)
 
     @property
     def malformed(self) -> dict[str, int]:
@@ -85,14 +85,14 @@ class DeflectionNode(ManagedNode[DeflectionSettings]):
             pipe.health = pipe.aligner.health = self._health
             self._health.gap_limit_s = pipe.options.integrator.gap_limit_s
         self.pipeline = pipe
-        self.status.stale_after_s = settings["stale_after_s"]
+        self.status.stale_after_s = settings.stale_after_s
         self._profile_msg = JointState(name=[f"x={x:.4f}" for x in pipe.profile_x])
 
     def free(self) -> None:
         self.pipeline = None
 
     def make_timers(self, settings: DeflectionSettings) -> list[Timer]:
-        return [self.create_timer(settings["diagnostics_period_s"], self._publish_diagnostics)]
+        return [self.create_timer(settings.diagnostics_period_s, self._publish_diagnostics)]
 
     def apply(self, settings: DeflectionSettings) -> None:
         """An accepted runtime change: a new pipeline (state restarts), counters kept."""

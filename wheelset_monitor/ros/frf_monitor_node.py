@@ -52,7 +52,7 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
         self._monitor: FrfMonitor | None = None
         self._state: StateFile | None = None
         self._published_segments = -1
-        qos = signal_qos(int(s["qos_depth"]))
+        qos = signal_qos(int(s.qos_depth))
         self.pub_diag = self.create_lifecycle_publisher(DiagnosticArray, "/diagnostics", 10)
         self.pub_frf = self.create_lifecycle_publisher(Float64MultiArray, "frf/estimate", 10)
         opts = qos_options()
@@ -109,8 +109,8 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
 
     def make_timers(self, settings: MonitorSettings) -> list[Timer]:
         timers = [
-            self.create_timer(settings["diagnostics_period_s"], self._publish_diagnostics),
-            self.create_timer(settings["frf_period_s"], self._publish_frf),
+            self.create_timer(settings.diagnostics_period_s, self._publish_diagnostics),
+            self.create_timer(settings.frf_period_s, self._publish_frf),
         ]
         if self._state is not None and self._state.path:
             timers.append(self.create_timer(self._state.period_s, self.save_state))

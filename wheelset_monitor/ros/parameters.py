@@ -16,7 +16,6 @@ the node keeps its old values and pipeline.
 from __future__ import annotations
 
 import array
-import math
 import sys
 from collections.abc import Callable, Mapping
 from typing import Any, Generic, TypeVar
@@ -49,48 +48,44 @@ T = TypeVar("T")
 _DOUBLE_MAX = sys.float_info.max  # an open end of a floating_point_range
 
 
-def _row_range(p: Param) -> tuple[str, float, float, bool, bool]:
-    """``(kind, lo, hi, lo_open, hi_open)`` of a schema row.
-
-    The one place that reads a row's range: when the schema's rows carry their range in other
-    fields, this is where they plug in (the descriptor is built from what this returns).
-    """
-    return p.kind, p.lo, p.hi, p.lo_open, p.hi_open
-
-
 def descriptor(p: Param) -> ParameterDescriptor:
-    """The ``ParameterDescriptor`` of schema row ``p`` (see the module docstring).
+    """The ``ParameterDescriptor`` of schema row ``p``, from the row's own
+    :attr:`~wheelset_monitor.config.schema.Param.descriptor` (type, description, unit, bounds
+    with their inclusive flags, choices, count, read-only; see the module docstring).
 
-    ``floating_point_range`` for a number with a finite bound (an infinite end is the largest
-    double; rclpy's range is closed, so an open end such as ``> 0`` is in the range and refused
-    by the node's own check, with the reason, as ``additional_constraints`` says);
-    ``integer_range`` (step 1) for an integer; none for text, flags and lists. Typing stays
-    dynamic, as before: ``-p wheelset.axle_length:=2`` (an integer for a number) is accepted.
+    ``floating_point_range`` for a number with a bound (an unbounded end is the largest double;
+    rclpy's range is closed, so an excluded end such as ``> 0`` is in the range and refused by
+    the node's own check, with the reason, as ``additional_constraints`` says);
+    ``integer_range`` (step 1) for an integer; none for text, flags and lists (a list's bound
+    is per element: in ``additional_constraints``). Typing stays dynamic, as before:
+    ``-p wheelset.axle_length:=2`` (an integer for a number) is accepted.
     """
-    kind, lo, hi, lo_open, hi_open = _row_range(p)
-    unit = f" [{p.unit}]" if p.unit and p.unit != "1" else ""
+    d = p.descriptor
+    unit = f" [{d.unit}]" if d.unit and d.unit != "1" else ""
     constraints = f"{p.range_text}{p.reasons}"
-    if lo_open or hi_open:
+    if not (d.min_inclusive and d.max_inclusive) and d.type == "double":
         constraints += " (an excluded end is refused by the node's check)"
-    if p.read_only:
+    if d.read_only:
         constraints += "; read-only: set at startup (a change needs a restart)"
     desc = ParameterDescriptor(
-        name=p.name,
+        name=d.name,
         description=f"{p.description}{unit}",
         additional_constraints=constraints,
-        read_only=p.read_only,
+        read_only=d.read_only,
         dynamic_typing=True,
     )
-    if kind == "number" and (math.isfinite(lo) or math.isfinite(hi)):
+    if d.type == "double" and (d.minimum is not None or d.maximum is not None):
         desc.floating_point_range = [
             FloatingPointRange(
-                from_value=lo if math.isfinite(lo) else -_DOUBLE_MAX,
-                to_value=hi if math.isfinite(hi) else _DOUBLE_MAX,
+                from_value=d.minimum if d.minimum is not None else -_DOUBLE_MAX,
+                to_value=d.maximum if d.maximum is not None else _DOUBLE_MAX,
                 step=0.0,
             )
         ]
-    elif kind == "integer":
-        desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+    elif d.type == "integer" and d.minimum is not None and d.maximum is not None:
+        desc.integer_range = [
+            IntegerRange(from_value=int(d.minimum), to_value=int(d.maximum), step=1)
+        ]
     return desc
 
 

@@ -115,6 +115,8 @@ def test_schema_defaults_and_the_monitor_acknowledgement() -> None:
     cfg = s.pipeline.detector
     assert (cfg.confirm_k, cfg.confirm_n, cfg.latch_error) == (1, 1, True)
     with pytest.raises(ParameterError, match=r"monitor\.confirm_k: must be <= monitor\.conf"):
+        monitor_settings({"monitor.confirm_k": 4})  # n at its default (1)
+    with pytest.raises(ParameterError, match=r"monitor\.confirm_n: must be >= monitor\.conf"):
         monitor_settings({"monitor.confirm_k": 4, "monitor.confirm_n": 3})
     with pytest.raises(ParameterError, match=r"monitor\.latch_error: expected true or false"):
         monitor_settings({"monitor.latch_error": "yes"})
