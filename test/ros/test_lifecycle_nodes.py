@@ -248,9 +248,10 @@ def test_deflection_node_per_sample_input_is_counted_while_inactive(ros_context:
         assert spin_until(p.executor, lambda: node.published_samples > 0)
         assert node.inactive_inputs == 40
         assert p.transition("deactivate")
-        before = node.published_samples
+        # What the input thread had not taken yet at deactivate is dropped and counted too.
+        before, base = node.published_samples, node.inactive_inputs
         send(420, 20)
-        assert spin_until(p.executor, lambda: node.inactive_inputs == 80)
+        assert spin_until(p.executor, lambda: node.inactive_inputs >= base + 40)
         assert node.published_samples == before
         assert p.transition("cleanup")
         assert node.pipeline is None
