@@ -31,6 +31,7 @@ __all__ = [
     "ParamDescriptor",
     "Relation",
     "Schema",
+    "boolean",
     "did_you_mean",
     "finite_number",
     "integer",
@@ -130,6 +131,13 @@ def integer(name: str, value: Any, lo: int, hi: int) -> int:
     return int(value)
 
 
+def boolean(name: str, value: Any) -> bool:
+    """``true`` or ``false`` (a bool, not 0 / 1 or a string)."""
+    if not isinstance(value, bool):
+        raise ParameterError(f"parameter {name}: expected true or false, got {shown(value)}")
+    return value
+
+
 def text(name: str, value: Any, choices: Sequence[str] = (), *, non_empty: bool = False) -> str:
     """A string (one of ``choices`` if given; not empty if ``non_empty``)."""
     if not isinstance(value, str) or (non_empty and not value):
@@ -172,6 +180,7 @@ _ROS_TYPES = {
     "integer": "integer",
     "text": "string",
     "numbers": "double_array",
+    "bool": "bool",
 }
 
 
@@ -206,8 +215,8 @@ class ParamDescriptor:
 class Param:
     """One parameter. ``kind``: ``number`` (``lo``..``hi``, strict with ``lo_open`` /
     ``hi_open``; ``why_lo`` / ``why_hi``: why a physical limit), ``integer`` (``lo``..``hi``),
-    ``text`` (``choices``; ``lo`` > 0: not empty) or ``numbers`` (a list, ``count`` long if
-    given, each >= ``lo``).
+    ``text`` (``choices``; ``lo`` > 0: not empty), ``bool`` (true or false) or ``numbers`` (a
+    list, ``count`` long if given, each >= ``lo``).
     ``read_only``: fixed at startup (a ROS read-only parameter). ``orders``: the
     :class:`Relation` this row takes part in, in words (``> monitor.hysteresis_sigma``), set by
     the :class:`Schema` that holds the relation, so the row says what its checks refuse."""
@@ -250,6 +259,8 @@ class Param:
             return text(self.name, value, self.choices, non_empty=self.lo > 0)
         if self.kind == "numbers":
             return numbers(self.name, value, self.count, self.lo)
+        if self.kind == "bool":
+            return boolean(self.name, value)
         raise AssertionError(f"parameter {self.name}: unknown kind {self.kind!r}")
 
     @property
@@ -268,6 +279,8 @@ class Param:
             if self.choices:
                 return " or ".join(f"'{c}'" for c in self.choices)
             return "non-empty text" if self.lo > 0 else "text"
+        if self.kind == "bool":
+            return "true or false"
         n = f"{self.count} numbers" if self.count else "list of numbers"
         return n + (f" >= {_bound(self.lo)}" if self.lo > -math.inf else "")
 
@@ -422,6 +435,8 @@ def markdown_table(schema: Iterable[Param]) -> str:
             default = f"{p.default:g}"
         if isinstance(p.default, str):
             default = f'"{p.default}"'
+        if isinstance(p.default, bool):
+            default = "true" if p.default else "false"
         if p.kind == "numbers" and len(p.default) > 4:
             default = f"{len(p.default)} values"
         text_ = p.description + p.reasons

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..config.params import QOS_DEPTH, WHEELSET_PARAMETERS
+from ..config.params import AUTOSTART, QOS_DEPTH, WHEELSET_PARAMETERS
 from ..config.schema import Param, Relation, Schema
 from ..signals.guard import LIMIT_PARAMETERS, LIMIT_RELATIONS
 
@@ -130,6 +130,7 @@ PARAMETERS = Schema(
         ),
         *LIMIT_PARAMETERS,
         QOS_DEPTH,
+        AUTOSTART,
     )
 )
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..config.params import (
+    AUTOSTART,
     MODEL_PARAMETERS,
     QOS_DEPTH,
     WHEELSET_PARAMETERS,
@@ -110,6 +111,7 @@ PARAMETERS = Schema(
             why_lo="a file write that often costs disk and a core for nothing",
         ),
         QOS_DEPTH,
+        AUTOSTART,
     )
 )
 
@@ -118,6 +120,7 @@ PARAMETERS = Schema(
 RELATIONS = (
     Relation("frf.segment_s", "frf.memory_s", strict=False),
     Relation("frf.fmin_hz", "frf.fmax_hz"),
+    Relation("monitor.confirm_k", "monitor.confirm_n", strict=False),
 )
 
 #: Every parameter the FRF monitor node declares.

@@ -23,6 +23,7 @@ def _p(name: str, default: Any, unit: str, text: str, **rng: Any) -> Param:
 DETECTOR_RELATIONS = (
     Relation("monitor.hysteresis_sigma", "monitor.warn_sigma"),
     Relation("monitor.warn_sigma", "monitor.error_sigma", strict=False),
+    Relation("monitor.confirm_k", "monitor.confirm_n", strict=False),
 )
 
 #: The pipeline's parameters (ROS parameter names and YAML keys are the same; the FRF monitor
@@ -237,6 +238,33 @@ FRF_PARAMETERS = Schema(
             "s",
             "no verdict before this much averaged data",
             lo=0.0,
+        ),
+        # Raising and latching (issue 23 item 5; monitor/detector.py, docs/monitor.md).
+        _p(
+            "monitor.confirm_k",
+            1,
+            "verdicts",
+            "a level is raised when reached in this many of the last monitor.confirm_n "
+            "verdicts (1 of 1: at once)",
+            kind="integer",
+            lo=1,
+            hi=100,
+        ),
+        _p(
+            "monitor.confirm_n",
+            1,
+            "verdicts",
+            "the window of monitor.confirm_k (>= monitor.confirm_k)",
+            kind="integer",
+            lo=1,
+            hi=100,
+        ),
+        _p(
+            "monitor.latch_error",
+            True,
+            "",
+            "an ERROR stays until acknowledged (the node's ~/reset service)",
+            kind="bool",
         ),
     ),
     relations=DETECTOR_RELATIONS,

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import pytest
 from helpers import assert_clean_error, run_cli
@@ -96,8 +97,9 @@ def test_the_detector_config_built_in_python_names_the_parameter_given(
     name: str, value: float, says: str
 ) -> None:
     """DetectorConfig(warn_sigma=0.0) names monitor.warn_sigma (it named error_sigma)."""
+    kwargs: dict[str, Any] = {name.removeprefix("monitor."): value}
     with pytest.raises(ParameterError) as err:
-        DetectorConfig(**{name.removeprefix("monitor."): value})
+        DetectorConfig(**kwargs)
     _only(err, name, says)
 
 
