@@ -20,7 +20,9 @@ __all__ = [
     "STALE",
     "WARN",
     "Activity",
+    "ReasonLog",
     "Status",
+    "describe_counts",
     "format_value",
     "level_name",
 ]
@@ -90,8 +92,46 @@ class Activity:
         self._seen = 0
 
     def note(self, count: int, now: float) -> bool:
-        """Record ``count`` at ``now``; returns whether the input is stale."""
+        """Record ``count`` at ``now``; returns whether the input is stale.
+
+        A clock that went back (``now`` before the last input: a ``/clock`` jump back, a
+        restarted simulation) restarts the wait from ``now``: staleness is then told after
+        ``stale_after_s`` of the new clock, not switched off until the old time comes again.
+        """
         if count != self._seen:
             self._seen = count
             self.last = now
+        elif self.last is not None and now < self.last:
+            self.last = now
         return self.last is None or now - self.last > self.stale_after_s
+
+
+class ReasonLog:
+    """Rejections by reason, as counters that only grow: what grew since the last report and
+    when each reason last grew (its age), so a status names each reason by its own count."""
+
+    def __init__(self) -> None:
+        self.counts: dict[str, int] = {}
+        self.moved_at: dict[str, float] = {}
+
+    def update(self, counts: Mapping[str, int], now: float) -> dict[str, int]:
+        """Take the current totals; returns the reasons that grew since the last call, by how
+        much (a total that fell, e.g. a counter restarted, counts from its new value)."""
+        grew: dict[str, int] = {}
+        for reason, n in counts.items():
+            d = int(n) - self.counts.get(reason, 0)
+            if d > 0:
+                grew[reason] = d
+                self.moved_at[reason] = now
+            self.counts[reason] = int(n)
+        return grew
+
+    def ages(self, now: float) -> dict[str, float]:
+        """Seconds since each reason last grew (on the caller's clock, never negative)."""
+        return {r: max(0.0, now - t) for r, t in sorted(self.moved_at.items())}
+
+
+def describe_counts(counts: Mapping[str, int]) -> str:
+    """``"out_of_order 3, unmatched 1"``: reasons by count, largest first."""
+    items = sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))
+    return ", ".join(f"{r} {n}" for r, n in items)

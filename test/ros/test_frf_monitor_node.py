@@ -279,7 +279,8 @@ def test_unequal_rates_and_one_channel_missing(harness):
     # Both happen (unmatched force samples are rejected, rows come at 1 kHz): the status names
     # the one of this period, rejections first, in its exact words.
     assert re.fullmatch(
-        r"\d+ samples rejected|row spacing differs from 1 / sample_rate_hz", st.message
+        r"\d+ samples rejected \(unmatched \d+\)|row spacing differs from 1 / sample_rate_hz",
+        st.message,
     ), st.message
     assert int(kv(st)["force_left.rejected.unmatched"]) > 1000
     assert h.node.pipeline.frf() is None  # no segment from rows at the wrong rate

@@ -108,7 +108,12 @@ def test_bad_rows_counted_dropouts_split_segments():
     pipe.push(t2[[0, 1, 1, 0, 2]], q[-5:], a[-5:])
     assert pipe.input_values()["rejected.out_of_order"] == "1"
     assert pipe.input_values()["rejected.duplicate"] == "1"  # (as the aligner counts it)
-    assert pipe.samples == before + 3
+    # Rows 30 s ahead are a gap once the rows after them span 1 s (RESET_AFTER_S): held till
+    # then (two strays ahead in a row are not a time base, issue 20).
+    assert pipe.samples == before
+    t3 = t2[2] + np.arange(1, 2101) / 2000.0
+    pipe.push(t3, q[-2100:], a[-2100:])
+    assert pipe.samples == before + 3 + 2100
     # The estimate from the remaining segments is still right.
     est = pipe.estimates
     for m, f in zip(est, FN, strict=True):

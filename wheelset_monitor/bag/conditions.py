@@ -4,9 +4,12 @@
 ``vehicle/twist``: geometry_msgs/msg/TwistStamped, ``twist.linear.x`` = vehicle speed [m/s];
 both relative to the wheelset's namespace, both optional, stamped by their headers. A replay
 reads them in one pass before the data (they are small: 1-10 Hz) and gives them to the FRF
-pipeline, which averages them over the data of each estimate (:mod:`..monitor.baseline`); the
-result is the one of a live node that received them with the data. A topic with another type
-is not used, and the report says so; messages whose value cannot be read are counted.
+pipeline, which averages them over the data of each estimate (:mod:`..monitor.baseline`). They
+are given to it in stamp order as the data goes on, at most :data:`REPLAY_LEAD_S` ahead of the
+data (:meth:`ConditionSamples.push_until`), as a live node receives them: the monitor keeps only
+a bounded window of condition samples, so all of a long record at once would not fit it. A
+topic with another type is not used, and the report says so; messages whose value cannot be
+read are counted.
 """
 
 from __future__ import annotations
@@ -18,7 +21,12 @@ import numpy as np
 
 from .io import BagReader
 
-__all__ = ["CONDITION_TOPICS", "ConditionSamples", "read_conditions"]
+__all__ = ["CONDITION_TOPICS", "REPLAY_LEAD_S", "ConditionSamples", "read_conditions"]
+
+#: How far [s] ahead of the data the replay gives the condition samples: more than the
+#: output-only method's wait for the speed (``oma.speed_horizon_s`` <= 60 s), less than the
+#: monitor's lead allowance (ConditionAverager.LEAD_S, 120 s).
+REPLAY_LEAD_S = 61.0
 
 #: channel -> (topic relative to the namespace, message type).
 CONDITION_TOPICS: dict[str, tuple[str, str]] = {
@@ -43,11 +51,26 @@ class ConditionSamples:
     topics: dict[str, str] = field(default_factory=dict)
     notes: dict[str, str] = field(default_factory=dict)
     malformed: dict[str, int] = field(default_factory=dict)
+    #: Per channel, how many samples (in stamp order) were given to the monitor so far.
+    given: dict[str, int] = field(default_factory=dict)
 
     def push_to(self, pipeline: Any) -> None:
-        """Give every channel's samples to ``pipeline.push_condition``."""
+        """Give every channel's remaining samples to ``pipeline.push_condition``."""
+        self.push_until(pipeline, float("inf"))
+
+    def push_until(self, pipeline: Any, t: float) -> None:
+        """Give ``pipeline.push_condition`` each channel's samples stamped up to ``t`` [s] not
+        given yet, in stamp order."""
         for ch in self.t:
-            pipeline.push_condition(ch, self.t[ch], self.v[ch])
+            if ch not in self.given:  # first call: stamp order (stable: bag order at ties)
+                order = np.argsort(self.t[ch], kind="stable")
+                self.t[ch], self.v[ch] = self.t[ch][order], self.v[ch][order]
+                self.given[ch] = 0
+            i = self.given[ch]
+            j = int(np.searchsorted(self.t[ch], t, side="right"))
+            if j > i:
+                pipeline.push_condition(ch, self.t[ch][i:j], self.v[ch][i:j])
+                self.given[ch] = j
 
     def as_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {}

@@ -51,7 +51,7 @@ from ..monitor.params import SCHEMA as MONITOR_SCHEMA
 from ..monitor.params import MonitorSettings, build_frf_monitor, monitor_settings
 from ..monitor.status import FRF_LABELS
 from ..status import LEVEL_NAMES, STALE
-from .conditions import ConditionSamples, read_conditions
+from .conditions import REPLAY_LEAD_S, ConditionSamples, read_conditions
 from .io import (
     BagReader,
     BagWriter,
@@ -735,13 +735,44 @@ def _run(bag: str | Path, out: Path | None, options: ReplayOptions) -> ReplayRes
     return ReplayResult(report, out, bag_out, plots, inputs, timings, run.messages, start)
 
 
+class _DataClock:
+    """The data time the replay has reached, for giving the condition samples with the data:
+    a message's median stamp, taken when finite and within JUMP_S of the clock, or when two
+    messages in a row agree on a new time (one stray stamp does not move it)."""
+
+    JUMP_S = 600.0
+
+    def __init__(self) -> None:
+        self.t = -math.inf
+        self._candidate = math.nan
+
+    def see(self, t: NDArray[np.float64]) -> bool:
+        """Note a message's stamps; returns whether the clock moved forward."""
+        if not t.size:
+            return False
+        x = float(np.median(t))
+        if not math.isfinite(x):
+            return False
+        near = abs(x - self.t) <= self.JUMP_S or abs(x - self._candidate) <= self.JUMP_S
+        self._candidate = x
+        if self.t == -math.inf or near:
+            moved = x > self.t
+            self.t = x if near or self.t == -math.inf else self.t
+            return moved
+        return False
+
+
 def _stream(run: _Replay, reader: BagReader, inputs: InputTopics, progress: Progress) -> None:
     run.conditions = read_conditions(reader, inputs.namespace)
-    run.conditions.push_to(run.monitor)
+    conditions = run.conditions
+    clock = _DataClock()
     for blk in iter_signal_blocks(reader, inputs):
+        if not isinstance(blk, str) and clock.see(blk.t):
+            conditions.push_until(run.monitor, clock.t + REPLAY_LEAD_S)
         run.feed(blk)
         if not isinstance(blk, str):
             progress.update(blk.log_ns)
+    conditions.push_to(run.monitor)
     run.flush()
     if run.monitor.flush():  # the output-only method's final fit on all the data
         run._on_fit()

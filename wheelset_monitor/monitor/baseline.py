@@ -84,6 +84,15 @@ SPEED_MIN_REPORTS, SPEED_MIN_SPAN_MPS = 4, 5.0
 MODES: tuple[str, str] = ("mode_1", "mode_2")
 RATIO = "ratio"
 
+#: The fastest a rail vehicle's speed changes [m/s^2]: service braking and traction stay below
+#: 1.5, emergency braking about 3; 5 leaves room for a measured speed's noise. A speed that
+#: moves faster within one segment is not a speed (a flapping or corrupt source).
+MAX_SPEED_RATE_MPS2 = 5.0
+#: Spread [m/s] of a speed reading always accepted within one segment (quantisation, noise).
+SPEED_SPREAD_FLOOR_MPS = 1.0
+#: Share of the averaged weight with an inconsistent speed above which no verdict is given.
+MAX_INCONSISTENT_FRACTION = 0.1
+
 #: Condition channels: name -> (report key, unit, lowest, highest accepted value).
 CONDITIONS: dict[str, tuple[str, str, float, float]] = {
     "temperature": ("temperature_c", "deg C", -80.0, 200.0),
@@ -103,10 +112,25 @@ class ConditionAverager:
     ``segment(t_end)`` is called for each completed Welch segment ending at ``t_end`` [s] with
     the estimator's forgetting factor ``lam`` (1 = linear); ``value`` is the weighted mean over
     the segments averaged so far (NaN when none had a value).
+
+    ``speed`` is averaged as its magnitude |v|: the whirl pair and the frequencies depend on
+    the spin rate, not on the direction of travel (docs/rotation.md). A segment over which the
+    speed spreads by more than a rail vehicle can change it (:data:`MAX_SPEED_RATE_MPS2` over
+    the segment, plus :data:`SPEED_SPREAD_FLOOR_MPS`) has no speed: it is counted as
+    ``inconsistent_segments`` and its weight kept in :attr:`inconsistent_fraction`.
+
+    Memory is bounded (:data:`KEEP_S`, :data:`MAX_SAMPLES`) whether or not segments complete.
     """
 
     #: A segment without a sample of its own takes the newest one up to this old [s].
     MAX_AGE_S = 60.0
+    #: How far [s] condition samples may run ahead of the data they are averaged with (the live
+    #: topics lead the signals by the pairing horizon and the transport; the replay feeds them
+    #: :data:`REPLAY_LEAD_S` ahead): samples older than the newest by more than MAX_AGE_S +
+    #: segment_s + LEAD_S can serve no later segment and are dropped.
+    LEAD_S = 120.0
+    #: At most this many samples are kept (the newest): 2 MB; 700 Hz over the kept window.
+    MAX_SAMPLES = 2**17
 
     def __init__(self, name: str, segment_s: float, lam: float) -> None:
         self.name = name
@@ -116,9 +140,24 @@ class ConditionAverager:
         self.samples = 0
         self.rejected: dict[str, int] = {}
         self.missing_segments = 0
+        self.inconsistent_segments = 0
+        self.dropped = 0  # samples dropped by the memory bound
+        self.spread: tuple[float, float] | None = None  # the last inconsistent segment's
         self._t: NDArray[np.float64] = np.empty(0)
         self._v: NDArray[np.float64] = np.empty(0)
+        self._recent: list[float] = []  # stamps of the newest pushes (the bound's reference)
+        self._pruned_at = 0
         self.reset()
+
+    @property
+    def keep_s(self) -> float:
+        """Data time [s] behind the newest sample that is kept."""
+        return self.MAX_AGE_S + self.segment_s + self.LEAD_S
+
+    @property
+    def buffered(self) -> int:
+        """Samples held now."""
+        return int(self._t.size)
 
     @property
     def present(self) -> bool:
@@ -129,7 +168,14 @@ class ConditionAverager:
         """Forget the averages (with the FRF estimator's); samples are kept."""
         self._sum = 0.0
         self._wsum = 0.0
+        self._wall = 0.0
+        self._wbad = 0.0
         self.segments = 0
+
+    def accepts(self, t: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Which samples are usable: finite stamp and value within [lo, hi]."""
+        with np.errstate(invalid="ignore"):
+            return np.isfinite(t) & np.isfinite(v) & (v >= self.lo) & (v <= self.hi)
 
     def push(self, t: ArrayLike, v: ArrayLike) -> int:
         """Add samples (``t`` [s] stamps, ``v`` in the channel's unit); returns how many were
@@ -139,34 +185,76 @@ class ConditionAverager:
         if tt.size != vv.size:
             raise InputError(f"{self.name}: {tt.size} stamps for {vv.size} values")
         finite = np.isfinite(tt) & np.isfinite(vv)
-        inside = finite & (vv >= self.lo) & (vv <= self.hi)
+        inside = self.accepts(tt, vv)
         bad_nf = int(np.count_nonzero(~finite))
         bad_range = int(np.count_nonzero(finite & ~inside))
         for reason, n in (("nonfinite", bad_nf), ("out_of_range", bad_range)):
             if n:
                 self.rejected[reason] = self.rejected.get(reason, 0) + n
         if np.any(inside):
-            self._t = np.concatenate([self._t, tt[inside]])
-            self._v = np.concatenate([self._v, vv[inside]])
-            self.samples += int(np.count_nonzero(inside))
+            good_t, good_v = tt[inside], vv[inside]
+            if self.name == "speed":
+                good_v = np.abs(good_v)
+            self._t = np.concatenate([self._t, good_t])
+            self._v = np.concatenate([self._v, good_v])
+            self.samples += int(good_t.size)
+            self._recent = [*self._recent, *good_t[-9:].tolist()][-9:]
+            if self._t.size > max(1024, 2 * self._pruned_at):
+                self._bound()
         return bad_nf + bad_range
+
+    def _bound(self) -> None:
+        """Drop what no later segment can use: samples more than :attr:`keep_s` before the
+        newest (the median of the last nine pushed: a stray stamped far ahead moves it not),
+        then all but the newest :data:`MAX_SAMPLES`. Run when the buffer doubled since the last
+        time (amortised O(1) per sample)."""
+        ref = float(np.median(self._recent))
+        keep = self._t >= ref - self.keep_s
+        if not np.all(keep):
+            old = np.flatnonzero(~keep)
+            keep[old[np.argmax(self._t[old])]] = True  # the newest older one (MAX_AGE_S rule)
+        if np.count_nonzero(keep) > self.MAX_SAMPLES:
+            idx = np.flatnonzero(keep)
+            cut = np.argsort(self._t[idx], kind="stable")[: idx.size - self.MAX_SAMPLES]
+            keep[idx[cut]] = False
+        n = int(np.count_nonzero(keep))
+        self.dropped += self._t.size - n
+        if n < self._t.size:
+            self._t, self._v = self._t[keep], self._v[keep]
+        self._pruned_at = n
+
+    def allowed_spread(self) -> float:
+        """The largest speed spread [m/s] one segment can hold (speed channel)."""
+        return MAX_SPEED_RATE_MPS2 * self.segment_s + SPEED_SPREAD_FLOOR_MPS
 
     def segment(self, t_end: float) -> None:
         """Average in the segment (t_end - segment_s, t_end] with the estimator's weight."""
         t0 = t_end - self.segment_s
         inside = (self._t > t0) & (self._t <= t_end)
+        bad = False
         if np.any(inside):
-            value = float(np.mean(self._v[inside]))
+            vals = self._v[inside]
+            value = float(np.mean(vals))
+            if self.name == "speed":
+                lo, hi = float(vals.min()), float(vals.max())
+                if hi - lo > self.allowed_spread():
+                    bad, value = True, math.nan
+                    self.inconsistent_segments += 1
+                    self.spread = (lo, hi)
         else:
             before = np.flatnonzero((self._t <= t0) & (self._t >= t0 - self.MAX_AGE_S))
             value = float(self._v[before[np.argmax(self._t[before])]]) if before.size else math.nan
         if math.isnan(value):
-            if self.present:
+            if self.present and not bad:
                 self.missing_segments += 1
         else:
             lam = self.lam
             self._sum = self._sum + value if lam == 1.0 else lam * self._sum + (1 - lam) * value
             self._wsum = self._wsum + 1.0 if lam == 1.0 else lam * self._wsum + (1 - lam)
+        lam = self.lam
+        b = 1.0 if bad else 0.0
+        self._wall = self._wall + 1.0 if lam == 1.0 else lam * self._wall + (1 - lam)
+        self._wbad = self._wbad + b if lam == 1.0 else lam * self._wbad + (1 - lam) * b
         self.segments += 1
         # Bounded memory: keep what later segments can still use.
         keep = self._t > t0 - self.MAX_AGE_S
@@ -177,6 +265,11 @@ class ConditionAverager:
             self._t, self._v = self._t[keep], self._v[keep]
 
     @property
+    def inconsistent_fraction(self) -> float:
+        """Share of the averaged segments' weight whose speed was inconsistent (0..1)."""
+        return self._wbad / self._wall if self._wall > 0.0 else 0.0
+
+    @property
     def value(self) -> float:
         """Weighted mean over the averaged segments (NaN when none had a value)."""
         return self._sum / self._wsum if self._wsum > 0.0 else math.nan
@@ -185,10 +278,14 @@ class ConditionAverager:
         key = CONDITIONS[self.name][0]
         vals = {
             f"{self.name}.samples": str(self.samples),
+            f"{self.name}.buffered": str(self.buffered),
+            f"{self.name}.dropped": str(self.dropped),
             f"{self.name}.missing_segments": str(self.missing_segments),
             f"{self.name}.rejected": str(sum(self.rejected.values())),
             key: _fmt(self.value),
         }
+        if self.name == "speed":
+            vals["speed.inconsistent_segments"] = str(self.inconsistent_segments)
         for reason in sorted(self.rejected):
             vals[f"{self.name}.rejected.{reason}"] = str(self.rejected[reason])
         return vals
@@ -692,6 +789,20 @@ class OperatingConditions:
         ch = self.channels[name]
         v = ch.value
         return v if ch.present and math.isfinite(v) else None
+
+    def speed_unreliable(self) -> str | None:
+        """Why the averaged speed cannot be trusted (too much of the average had a speed
+        that spread beyond what a vehicle can do within a segment), or None."""
+        ch = self.channels["speed"]
+        frac = ch.inconsistent_fraction
+        if not ch.present or frac <= MAX_INCONSISTENT_FRACTION or ch.spread is None:
+            return None
+        lo, hi = ch.spread
+        return (
+            f"speed inconsistent: {lo:.1f}-{hi:.1f} m/s within one {ch.segment_s:g} s segment "
+            f"(more than {ch.allowed_spread():.1f} m/s) in {100.0 * frac:.0f} % of the average, "
+            f"{ch.inconsistent_segments} segments"
+        )
 
     def before_verdicts(self, detector: ShiftDetector) -> None:
         """Set the detector's baselines to the compensated expectation at the conditions."""

@@ -69,6 +69,7 @@ and leakage, and excludes lines.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -82,6 +83,7 @@ from scipy.linalg import eigh
 from ..config.schema import Param, Schema
 from ..errors import InputError, ParameterError
 from ..status import STALE
+from .baseline import MAX_INCONSISTENT_FRACTION, MAX_SPEED_RATE_MPS2, SPEED_SPREAD_FLOOR_MPS
 from .tracker import (
     LEVEL_NAMES,
     Baseline,
@@ -315,6 +317,9 @@ class OutputSpectrumEstimator:
         self._wall2 = 0.0
         self._speed_sum = 0.0
         self._speed_w = 0.0
+        self._wbad = 0.0
+        self.inconsistent_speed_segments = 0
+        self.speed_spread: tuple[float, float] | None = None
         self.segments = 0
         self.masked_segments = 0
         self.unknown_speed_segments = 0
@@ -408,11 +413,22 @@ class OutputSpectrumEstimator:
             self._average(p)
         self._trim_speed()
 
+    #: Speed samples kept behind the newest whatever the data does [s] (the accelerations
+    #: may stop while the speed goes on): the pending wait, a segment and the lead the
+    #: condition topics may have on the data (ConditionAverager.LEAD_S); and at most this many.
+    SPEED_LEAD_S = 120.0
+    MAX_SPEED_SAMPLES = 2**17
+
     def _trim_speed(self) -> None:
         if not self._vt:
             return
         oldest = self._pending[0].t0 if self._pending else self._last_t - self.config.segment_s
         cut = oldest - self.SPEED_KEEP_S
+        window = self.SPEED_KEEP_S + self.config.segment_s + self.config.speed_horizon_s
+        cut = max(cut, self._vt[-1] - window - self.SPEED_LEAD_S)
+        over = len(self._vt) - self.MAX_SPEED_SAMPLES
+        if over > 0:
+            cut = max(cut, self._vt[over])
         k = 0
         while k < len(self._vt) - 1 and self._vt[k + 1] < cut:
             k += 1
@@ -444,8 +460,14 @@ class OutputSpectrumEstimator:
         clean = np.ones(nf)
         speed = math.nan
         rng = self._speed_range(p.t0, p.t1)
+        bad = 0.0
         if rng is not None:  # the mean speed (the whirl fit's) also without a radius
-            speed = 0.5 * (rng[0] + rng[1])
+            if rng[1] - rng[0] > MAX_SPEED_RATE_MPS2 * cfg.segment_s + SPEED_SPREAD_FLOOR_MPS:
+                bad = 1.0  # not a vehicle's speed over one segment: none for this segment
+                self.inconsistent_speed_segments += 1
+                self.speed_spread = rng
+            else:
+                speed = 0.5 * (rng[0] + rng[1])
         if self.uses_speed:
             if rng is None:
                 self.unknown_speed_segments += 1
@@ -469,6 +491,7 @@ class OutputSpectrumEstimator:
             self._w2 += clean
             self._wall += 1.0
             self._wall2 += 1.0
+            self._wbad += bad
             if math.isfinite(speed):
                 self._speed_sum += speed
                 self._speed_w += 1.0
@@ -482,6 +505,7 @@ class OutputSpectrumEstimator:
             self._w2 = lam * lam * self._w2 + a * a * clean
             self._wall = lam * self._wall + a
             self._wall2 = lam * lam * self._wall2 + a * a
+            self._wbad = lam * self._wbad + a * bad
             self._speed_sum *= lam
             self._speed_w *= lam
             if math.isfinite(speed):
@@ -493,6 +517,19 @@ class OutputSpectrumEstimator:
             self.on_segment(p.t1)
 
     # --- output -------------------------------------------------------------------------------
+    def speed_unreliable(self) -> str | None:
+        """Why the averaged speed cannot be trusted (as the FRF pipeline's), or None."""
+        frac = self._wbad / self._wall if self._wall > 0.0 else 0.0
+        if frac <= MAX_INCONSISTENT_FRACTION or self.speed_spread is None:
+            return None
+        lo, hi = self.speed_spread
+        seg = self.config.segment_s
+        return (
+            f"speed inconsistent: {lo:.1f}-{hi:.1f} m/s within one {seg:g} s segment (more "
+            f"than {MAX_SPEED_RATE_MPS2 * seg + SPEED_SPREAD_FLOOR_MPS:.1f} m/s) in "
+            f"{100.0 * frac:.0f} % of the average, {self.inconsistent_speed_segments} segments"
+        )
+
     @property
     def n_averages(self) -> float:
         if self._wall2 == 0.0:
@@ -1383,6 +1420,11 @@ class OutputOnlyPipeline:
         if spec is None:
             return
         self.estimates = self.tracker.update(spec)
+        why = self.estimator.speed_unreliable()
+        if why is not None:  # no verdict on a speed that is not one (issue 20)
+            self.estimates = [
+                dataclasses.replace(e, ok=False, message=why) for e in self.estimates
+            ]
         self.verdicts = [self._judge(e) for e in self.estimates]
         self.fits += 1
         self._new_fits += 1
@@ -1470,7 +1512,9 @@ class OutputOnlyPipeline:
             "pending_segments": str(est.pending),
             "masked_segments": str(est.masked_segments),
             "unknown_speed_segments": str(est.unknown_speed_segments),
+            "inconsistent_speed_segments": str(est.inconsistent_speed_segments),
             "speed_samples": str(self.speed_samples),
+            "speed_buffered": str(len(est._vt)),
             "gaps": str(self.gaps),
             "dropped_partial_segment_samples": str(self.dropped_partial),
             "fits": str(self.fits),

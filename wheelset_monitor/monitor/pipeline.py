@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
@@ -468,8 +468,11 @@ class FrfMonitorPipeline:
         self.limits = lim
         f, acc = lim.max_abs_force_n, lim.max_abs_accel_mps2
         back = self.RESET_AFTER_S
+        # A step ahead is confirmed by 1 s of rows after it (confirm_ahead): two rows stamped
+        # ahead in a row must not become the time base and reset the averages (issue 20).
         self.guard = TimeBaseGuard(
-            GuardOptions.from_limits(lim, back, back, (f, f, acc, acc)), self._reject
+            GuardOptions.from_limits(lim, back, back, (f, f, acc, acc), confirm_ahead=True),
+            self._reject,
         )
 
     # --- input ------------------------------------------------------------------------------
@@ -601,6 +604,9 @@ class FrfMonitorPipeline:
         # Each mode's fit starts from its previous estimate when that is close (tracker).
         self.tracker.previous = {e.name: e for e in self.estimates}
         self.estimates = self.whirl.update(est, self.conditions.value("speed"))
+        why = self.conditions.speed_unreliable()
+        if why is not None:  # no verdict on a speed that is not one (issue 20)
+            self.estimates = [replace(e, ok=False, message=why) for e in self.estimates]
         self.conditions.before_verdicts(self.detector)
         self.verdicts = [self.detector.update(e) for e in self.estimates]
         self.conditions.after_verdicts(self.estimates)

@@ -171,6 +171,9 @@ def restore_state(
     pipe.samples = int(meta["samples"])
     pipe.fits = int(meta["fits"])
     pipe._last_t = float(meta["last_t"])
+    # The guard goes on from the restored time: an earlier time base (the bag played again, a
+    # restarted simulation) is then a jump back, confirmed and reset, not out of order forever.
+    pipe.guard.resume(pipe._last_t)
     pipe._first_t = float(meta["first_t"])
     pipe._next_fit = -math.inf if meta["next_fit"] is None else float(meta["next_fit"])
     pipe.detector.levels.clear()

@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
 from ..signals.timebase import SampleAligner
-from ..status import ERROR, OK, STALE, WARN, Activity, Status
+from ..status import ERROR, OK, STALE, WARN, Activity, ReasonLog, Status, describe_counts
 from .frf import FrfEstimate
 from .oma import OUTPUT_ONLY, OutputOnlyPipeline
 from .pipeline import FrfMonitorPipeline
@@ -79,6 +79,7 @@ class FrfMonitor:
             align_horizon_s,
             value_limits=(f, f, a, a),
             limits=lim,
+            confirm_ahead=True,  # strays stamped ahead in a row are no gap (issue 20)
         )
         #: The output-only method (issue 11): ``method`` "output_only" always, "auto" until the
         #: first force sample; its own aligner pairs the two accelerations.
@@ -92,12 +93,13 @@ class FrfMonitor:
             align_horizon_s,
             value_limits=(a, a),
             limits=lim,
+            confirm_ahead=True,
         )
         self.malformed: dict[str, int] = {}
         self.arrivals = 0
         self._input = Activity(stale_after_s)
         self._rows = Activity(stale_after_s)
-        self._last_rejected = 0
+        self._reasons = ReasonLog()
         self._last_mismatch = 0
 
     def carry_over(self, old: FrfMonitor) -> None:
@@ -110,7 +112,7 @@ class FrfMonitor:
         self._input, self._rows = old._input, old._rows
         self._rows.restart()  # the new pipeline counts its rows from 0
         self._input.stale_after_s = self._rows.stale_after_s = after
-        self._last_rejected = old._last_rejected
+        self._reasons = old._reasons
 
     # --- input ------------------------------------------------------------------------------
     def push(self, channel: str, t: ArrayLike, v: ArrayLike, topic: str | None = None) -> int:
@@ -145,13 +147,18 @@ class FrfMonitor:
 
     def push_condition(self, name: str, t: ArrayLike, v: ArrayLike) -> int:
         """Operating-condition samples (``name`` "temperature" [deg C] or "speed" [m/s]) for the
-        pipeline; returns how many were rejected (counted there, never raised)."""
-        if name == "speed" and self.oma is not None and self.output_only:
+        pipeline; returns how many were rejected (counted there, never raised). The
+        output-only method gets the speed samples the pipeline accepted (finite, in range)."""
+        tt = np.atleast_1d(np.asarray(t, dtype=float)).reshape(-1)
+        vv = np.atleast_1d(np.asarray(v, dtype=float)).reshape(-1)
+        bad = self.pipeline.push_condition(name, tt, vv)
+        if name == "speed" and self.oma is not None and self.output_only and tt.size:
+            good = self.pipeline.conditions.channels[name].accepts(tt, vv)
             try:
-                self.oma.push_speed(t, v)
+                self.oma.push_speed(tt[good], vv[good])
             except InputError:
                 self.count_malformed("speed")
-        return self.pipeline.push_condition(name, t, v)
+        return bad
 
     @property
     def output_only(self) -> bool:
@@ -207,19 +214,32 @@ class FrfMonitor:
 
     @property
     def rejected_total(self) -> int:
-        """Samples and messages rejected so far (alignment, pipeline rows, malformed)."""
+        """Samples and messages rejected so far (alignment, pipeline rows, operating
+        conditions, malformed)."""
+        return sum(self.rejected_by_reason().values())
+
+    def rejected_by_reason(self) -> dict[str, int]:
+        """Totals by reason of the reporting method: the aligner's and the pipeline's reasons
+        (``out_of_order``, ``unmatched`` ...), each condition's (``temperature.nonfinite``,
+        ``speed.out_of_range``) and ``malformed`` messages."""
         if self.output_only:
             assert self.oma is not None
-            return (
-                self.oma_aligner.health.rejected_total
-                + sum(self.malformed.values())
-                + sum(self.oma.rejected.values())
-            )
-        return (
-            self.aligner.health.rejected_total
-            + sum(self.malformed.values())
-            + sum(self.pipeline.rejected.values())
-        )
+            aligner, rows = self.oma_aligner, self.oma.rejected
+        else:
+            aligner, rows = self.aligner, self.pipeline.rejected
+        counts: dict[str, int] = {}
+        for h in aligner.health.channels.values():
+            for reason, n in h.rejected.items():
+                counts[reason] = counts.get(reason, 0) + n
+        for reason, n in rows.items():
+            counts[reason] = counts.get(reason, 0) + n
+        for name, ch in self.pipeline.conditions.channels.items():
+            for reason, n in ch.rejected.items():
+                counts[f"{name}.{reason}"] = n
+        malformed = sum(self.malformed.values())
+        if malformed:
+            counts["malformed"] = malformed
+        return counts
 
     # --- statuses ---------------------------------------------------------------------------
     def statuses(self, now: float) -> list[Status]:
@@ -260,32 +280,43 @@ class FrfMonitor:
         else:
             fine = OK, "ok"
         self._last_mismatch = pipe.rate_mismatch
-        out.append(self._inputs_status(stale, fine, self.aligner, pipe.input_values()))
+        out.append(self._inputs_status(now, stale, fine, self.aligner, pipe.input_values()))
         return out
 
     def _inputs_status(
         self,
+        now: float,
         stale: bool,
         fine: tuple[int, str],
         aligner: SampleAligner,
         input_values: dict[str, str],
     ) -> Status:
-        """``inputs``: no input, malformed messages, rejected samples, else ``fine``."""
-        rejected = self.rejected_total
+        """``inputs``: no input; ERROR when malformed messages came since the last status;
+        WARN when samples were rejected since then (each reason with its count); else
+        ``fine``. Each reason's total and age are KeyValues (``rejected.<reason>.age_s``)."""
+        counts = self.rejected_by_reason()
+        grew = self._reasons.update(counts, now)
+        malformed = grew.pop("malformed", 0)
+        samples = sum(grew.values())
+        why = f" ({describe_counts(grew)})" if grew else ""
         if stale:
             level, text = STALE, "no input"
-        elif self.malformed and rejected > self._last_rejected:
-            level, text = ERROR, "malformed messages"
-        elif rejected > self._last_rejected:
-            level, text = WARN, f"{rejected - self._last_rejected} samples rejected"
+            if samples:  # (condition topics may go on without the signals)
+                text += f"; {samples} samples rejected{why}"
+        elif malformed:
+            level, text = ERROR, f"{malformed} malformed messages"
+            if samples:
+                text += f"; {samples} samples rejected{why}"
+        elif samples:
+            level, text = WARN, f"{samples} samples rejected{why}"
         else:
             level, text = fine
-        self._last_rejected = rejected
         values: list[tuple[str, str]] = list(aligner.health.key_values())
         values.append(("held", str(sum(aligner.held.values()))))
         values += [(f"pipeline.{k}", v) for k, v in input_values.items()]
         values += [(f"malformed.{k}", str(v)) for k, v in sorted(self.malformed.items())]
-        values.append(("rejected", str(rejected)))
+        values += [(f"rejected.{r}.age_s", f"{a:.3f}") for r, a in self._reasons.ages(now).items()]
+        values.append(("rejected", str(sum(counts.values()))))
         return Status.of("inputs", level, text, values)
 
     def _output_only_statuses(self, now: float) -> list[Status]:
@@ -304,7 +335,7 @@ class FrfMonitor:
                 level, text = STALE, f"stale: no usable input for {after:g} s; last: {text}"
             out.append(Status.of(st["name"], level, text, st["values"]))
         fine = OK, "ok (output-only: accelerations alone)"
-        out.append(self._inputs_status(stale, fine, self.oma_aligner, oma.input_values()))
+        out.append(self._inputs_status(now, stale, fine, self.oma_aligner, oma.input_values()))
         return out
 
     def frf_table(self) -> Any:

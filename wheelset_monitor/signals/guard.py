@@ -16,9 +16,11 @@ Per sample (``L`` the time of the last sample passed on):
   reaches a filter design or moves a grid; a rate that rises more than 4 times at once loses a
   sample or two and is followed);
 - ``t > L + ahead`` (``ahead`` = ``ahead_factor`` times ``dt``, at most ``back_s``) may be a gap
-  or a stray stamped ahead: the sample is *held* until the next one tells. If the stream goes on
-  from ``L`` the held one was a stray (``out_of_order``); if it goes on from the held one, that
-  was a gap and both are passed on;
+  or a stray stamped ahead: the sample is *held* until the samples after it tell. If the stream
+  goes on from ``L`` the held ones were strays (``out_of_order``); if it goes on from the held
+  one, that was a gap and both are passed on. With ``confirm_ahead`` the samples going on from
+  it are held until they span as long as the step exceeded ``ahead`` (at most ``confirm_s``):
+  a short gap is told by the next sample, two samples 50 s ahead in a row are not a time base;
 - ``t < L - back_s`` may be a new time base (a looped bag) or stale samples (a resent batch, a
   lagging copy): held, with the samples that go on from it (up to ``L``), until they span
   ``confirm_s`` (then the guard passes them on as a new time base: a *reset* piece) or the
@@ -29,7 +31,8 @@ Per sample (``L`` the time of the last sample passed on):
 
 So no single stray or stale sample is ever passed on, the other samples of the stream are never
 lost or withheld because of one, and held samples wait at most ``confirm_s`` of their own data
-time (a hold ahead: one sample).
+time (a hold ahead: one sample, or with ``confirm_ahead`` as long as its gap, at most
+``confirm_s``).
 
 :meth:`TimeBaseGuard.screen` returns :class:`Piece` s: runs of passed-on samples in time order;
 ``reset`` marks a piece that starts a confirmed new time base (the consumer resets its state
@@ -124,6 +127,10 @@ class GuardOptions:
     confirm_s: float
     value_limits: tuple[float, ...] = ()
     ahead_factor: float = 2.5
+    #: Confirm a step ahead like a jump back (for as long as the step, at most confirm_s)
+    #: instead of by the next sample: for a consumer whose state a false gap would cost (the
+    #: FRF monitor's averages), at the price of holding the samples after a gap that long.
+    confirm_ahead: bool = False
     min_interval_s: float = 2.0e-5
     stamp_min_s: float = 0.0
     stamp_max_s: float = float(2**31 - 1)
@@ -146,11 +153,13 @@ class GuardOptions:
         back_s: float,
         confirm_s: float,
         value_limits: Sequence[float] = (),
+        confirm_ahead: bool = False,
     ) -> GuardOptions:
         return cls(
             back_s=back_s,
             confirm_s=confirm_s,
             value_limits=tuple(float(v) for v in value_limits),
+            confirm_ahead=confirm_ahead,
             min_interval_s=limits.min_interval_s,
             stamp_min_s=limits.stamp_min_s,
             stamp_max_s=limits.stamp_max_s,
@@ -231,6 +240,14 @@ class TimeBaseGuard:
         self._last = -math.inf
         self._dt = math.nan
         self._drop_held()
+
+    def resume(self, last_t: float) -> None:
+        """Take ``last_t`` [s] as the time of the last sample passed on (a state restored from
+        a file): samples before it are then a jump back (a new time base once confirmed), not
+        rejected one by one as out of order."""
+        self._drop_held()
+        self._dt = math.nan
+        self._last = float(last_t) if math.isfinite(last_t) else -math.inf
 
     def adopt(self) -> Piece | None:
         """Take the held jump back as the time base now (the caller confirmed it): its samples,
@@ -494,14 +511,22 @@ class TimeBaseGuard:
                         self.jumps += 1
                     return k
             else:
-                gap = hl - last
+                gap = self._held_first - last
                 if floor <= step <= max(ahead, o.ahead_factor * gap):
-                    # Goes on from the held step ahead: it was a gap; both are passed on.
+                    # Goes on from the held step ahead: a gap once the samples after it span
+                    # as long as the step went beyond the expected one (at most confirm_s);
+                    # then all are passed on. Until then the stream going on from L tells
+                    # they were strays (two or more samples stamped ahead in a row).
                     self._hold(*one, back=False)
-                    out.append(self._release(reset=False))
+                    need = min(o.confirm_s, gap - ahead) if o.confirm_ahead else 0.0
+                    if self._held_last - self._held_first >= need:
+                        out.append(self._release(reset=False))
                     return i + 1
             if step == 0.0:
                 self._reject("duplicate")
+                return i + 1
+            if not self._held_back and self._held_first <= tj < hl:
+                self._reject("out_of_order")  # out of order within the held run ahead
                 return i + 1
             new_back = tj < last - o.back_s
             new_ahead = d > ahead

@@ -218,7 +218,10 @@ class SampleAligner:
     ``confirm_s``: how long (data time) every channel must go on from the earlier time before
     the aligner resets (default: half the horizon; 0 < ``confirm_s`` <= ``horizon_s``).
     ``value_limits``: per channel the largest plausible |value| (default: none);
-    ``limits``: the stamp range and the interval floor (default :class:`SignalLimits`).
+    ``limits``: the stamp range and the interval floor (default :class:`SignalLimits`);
+    ``confirm_ahead``: each channel's guard confirms a step ahead by ``confirm_s`` of samples
+    after it (:class:`~wheelset_monitor.signals.guard.GuardOptions`), so strays stamped ahead
+    in a row do not move the channel's time base.
     """
 
     def __init__(
@@ -231,6 +234,7 @@ class SampleAligner:
         confirm_s: float | None = None,
         value_limits: Sequence[float] | None = None,
         limits: SignalLimits | None = None,
+        confirm_ahead: bool = False,
     ) -> None:
         if len(channels) < 1 or len(set(channels)) != len(channels):
             raise ParameterError(f"aligner channels: need distinct names, got {list(channels)!r}")
@@ -266,7 +270,8 @@ class SampleAligner:
         if len(vl) != k:
             raise ParameterError(f"aligner value_limits: need {k} (one per channel), got {vl!r}")
         opts = [
-            GuardOptions.from_limits(lim, self.reset_after_s, self.confirm_s, (v,)) for v in vl
+            GuardOptions.from_limits(lim, self.reset_after_s, self.confirm_s, (v,), confirm_ahead)
+            for v in vl
         ]
         self._guards = [
             TimeBaseGuard(o, self._rejecter(name))

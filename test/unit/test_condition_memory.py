@@ -1,0 +1,57 @@
+"""The operating-condition buffers are bounded whether or not FRF segments complete (issue 20,
+hostile 6): 8 h of a 100 Hz speed topic with no signal keeps at most twice the window, and a
+segment after that uses the newest samples exactly as an unbounded buffer would."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wheelset_monitor.monitor.baseline import ConditionAverager
+from wheelset_monitor.monitor.oma import OmaConfig, OutputSpectrumEstimator
+
+
+def test_eight_hours_of_speed_without_signals_stay_in_the_window() -> None:
+    rate, hours = 100.0, 8.0
+    ch = ConditionAverager("speed", 4.0, 1.0)
+    ref = ConditionAverager("speed", 4.0, 1.0)  # given only the last 10 minutes
+    chunk = 1000  # 10 s per push
+    n = int(hours * 3600 * rate)
+    rng = np.random.default_rng(6)
+    peak = 0
+    for i in range(0, n, chunk):
+        t = (i + np.arange(chunk)) / rate
+        v = 30.0 + 0.1 * rng.standard_normal(chunk)
+        ch.push(t, v)
+        if t[0] >= hours * 3600 - 600:
+            ref.push(t, v)
+        peak = max(peak, ch.buffered)
+    window = ch.keep_s * rate
+    assert ch.samples == n
+    assert peak <= 2 * window + chunk  # about 37 000 samples (0.6 MB), not 2.9 million
+    assert ch.dropped == n - ch.buffered
+    # The signals come back: a segment at the end is averaged from the same samples.
+    t_end = n / rate
+    ch.segment(t_end)
+    ref.segment(t_end)
+    assert ch.value == pytest.approx(ref.value, rel=0, abs=1e-12)
+
+
+def test_a_stray_stamp_far_ahead_does_not_empty_the_buffer() -> None:
+    ch = ConditionAverager("temperature", 4.0, 1.0)
+    ch.push(np.arange(2000) / 10.0, np.full(2000, 20.0))
+    ch.push([1e6], [20.0])  # one stamp far ahead
+    ch.push(200.0 + np.arange(2000) / 10.0, np.full(2000, 21.0))
+    assert ch.buffered >= ch.keep_s * 10.0  # the window behind the real newest, not the stray
+    ch.segment(399.9)
+    assert ch.value == pytest.approx(21.0)
+
+
+def test_output_only_speed_buffer_is_bounded_when_the_accelerations_stop() -> None:
+    est = OutputSpectrumEstimator(OmaConfig(sample_rate_hz=2000.0, wheel_radius_m=0.46))
+    est.push(np.arange(8000) / 2000.0, np.zeros((8000, 2)))
+    for k in range(100):  # 1000 s of speed at 20 Hz after the accelerations stopped
+        t = 4.0 + (k * 200 + np.arange(200)) / 20.0
+        est.push_speed(t, np.full(200, 30.0))
+    keep_s = est.SPEED_KEEP_S + est.config.segment_s + est.config.speed_horizon_s
+    assert len(est._vt) <= (keep_s + est.SPEED_LEAD_S) * 20.0 + 2
