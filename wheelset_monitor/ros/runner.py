@@ -30,7 +30,14 @@ from ..config.schema import Schema
 from ..errors import ParameterError, WheelsetMonitorError
 from .startup import signals_held
 
-__all__ = ["explain_ros_error", "params_files", "run_node", "usage"]
+__all__ = [
+    "explain_ros_error",
+    "namespace_error",
+    "namespace_problem",
+    "params_files",
+    "run_node",
+    "usage",
+]
 
 N = TypeVar("N", bound=Node)
 
@@ -122,6 +129,45 @@ def _stderr_held() -> Iterator[None]:
                     os.write(2, data)
 
 
+_NS_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def namespace_problem(ns: str) -> str | None:
+    """What is wrong with a node namespace as ``-r __ns:=`` gives it (ROS 2 name rules), or
+    None: absolute (a leading ``/``), no trailing ``/`` (but ``/`` itself), tokens of letters,
+    digits and ``_`` not starting with a digit, no empty token (``//``)."""
+    if ns == "/":
+        return None
+    if not ns.startswith("/"):
+        return f"must start with '/' (e.g. /{ns})"
+    if ns.endswith("/"):
+        return f"must not end with '/' (e.g. {ns.rstrip('/') or '/'})"
+    for token in ns[1:].split("/"):
+        if not token:
+            return "has an empty part ('//')"
+        if token[0].isdigit():
+            return f"part {token!r} starts with a digit"
+        if not _NS_TOKEN.fullmatch(token):
+            bad = next(c for c in token if not (c.isalnum() or c == "_") or not c.isascii())
+            return f"part {token!r} has {bad!r} (letters, digits and '_' only)"
+    return None
+
+
+def namespace_error(argv: Sequence[str]) -> str | None:
+    """The one-line error for an invalid ``-r [node:]__ns:=NS`` remap in ``argv``, or None."""
+    for i, tok in enumerate(argv[:-1]):
+        if tok not in ("-r", "--remap"):
+            continue
+        rule = argv[i + 1]
+        name, sep, value = rule.partition("__ns:=")
+        if not sep or (name and not name.endswith(":")):
+            continue
+        why = namespace_problem(value)
+        if why is not None:
+            return f"namespace {value!r} in -r {rule}: {why}"
+    return None
+
+
 def _user_args(argv: Sequence[str]) -> list[str]:
     """The arguments outside ``--ros-args ... [--]`` (after the program name)."""
     out: list[str] = []
@@ -167,6 +213,10 @@ def run_node(
         return 0
     if user:
         print(f"error: unknown argument {user[0]} (see {prog} --help)", file=sys.stderr)
+        return 1
+    bad_ns = namespace_error(argv)
+    if bad_ns is not None:  # rcl says "node name must not start with a number" for /ax/
+        print(f"error: {bad_ns}", file=sys.stderr)
         return 1
     with signals_held() as release:
         return _init_build_spin(factory, argv, started, release)
