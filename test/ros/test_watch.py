@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import textwrap
@@ -114,3 +115,116 @@ def test_watch_without_rclpy_is_one_error_line() -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60
     )
     assert_clean_error(proc, "watch needs the module 'rclpy'")
+
+
+def _start_node(script: str, ns: str, period: float) -> subprocess.Popen[bytes]:
+    exe = shutil.which(script, path=str(Path(sys.executable).parent))
+    assert exe, f"console script {script} not installed"
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    args = ["--ros-args", "-r", f"__ns:={ns}", "-p", f"diagnostics_period_s:={period}"]
+    return subprocess.Popen(
+        [exe, *args], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+
+
+def _wait_for_publishers(ns: str, n: int, timeout_s: float = 60.0) -> None:
+    """Until ``n`` nodes of ``ns`` publish /diagnostics (the ROS graph, seen from a probe)."""
+    import time
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        probe = Node("probe", context=ctx)
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(probe)
+        deadline = time.monotonic() + timeout_s
+        while True:
+            infos = probe.get_publishers_info_by_topic("/diagnostics")
+            if sum(i.node_namespace == ns for i in infos) >= n:
+                break
+            assert time.monotonic() < deadline, f"not {n} /diagnostics publishers in {ns}"
+            executor.spin_once(timeout_sec=0.1)
+        executor.shutdown()
+        probe.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture(scope="module")
+def two_nodes() -> Iterator[str]:
+    """An FRF monitor (every 0.3 s) and a deflection node (every 2 s) in one namespace."""
+    ns = f"{RUN_NS}_watch2"
+    procs = [_start_node("frf_monitor_node", ns, 0.3), _start_node("deflection_node", ns, 2.0)]
+    try:
+        _wait_for_publishers(ns, 2)  # both running (a watch can only wait for nodes that exist)
+        yield ns
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.wait(timeout=30)
+
+
+def _tables(out: str) -> list[list[str]]:
+    return [t.splitlines() for t in out.split("\n\n") if t.strip()]
+
+
+def test_watch_once_waits_for_every_node_of_the_namespace(two_nodes: str) -> None:
+    """Issue 20: --once printed the first message (the FRF monitor's, every 0.3 s) without the
+    deflection node's (every 2 s); --count counted messages. Now each table has every status of
+    the namespace, and --count 2 prints two such tables."""
+    ns = two_nodes
+    want = {f"{ns}/frf_monitor: {s}" for s in ("inputs", "mode_1", "mode_2")}
+    want.add(f"{ns}/deflection: inputs")
+    proc = run_cli("watch", ns, "--count", "2", "--timeout", "60")
+    assert proc.returncode == 0, proc.stderr
+    tables = _tables(proc.stdout)
+    assert len(tables) == 2, proc.stdout
+    for table in tables:
+        rows = {" ".join(ln.split()[:2]) for ln in table[3:]}
+        assert rows == want, table
+
+
+def _watch_proc(ns: str, ignore_sigint: bool = False) -> subprocess.Popen[str]:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH")) if p)
+
+    def child() -> None:
+        if ignore_sigint:  # as a background job of a non-interactive shell starts it
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    from helpers import wheelset_monitor_cmd
+
+    return subprocess.Popen(
+        [*wheelset_monitor_cmd(), "watch", ns],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=child,
+    )
+
+
+@pytest.mark.parametrize(("sig", "ignored"), [(signal.SIGTERM, False), (signal.SIGINT, True)])
+def test_watch_ends_cleanly_on_sigterm_and_on_an_inherited_ignored_sigint(
+    node: str, sig: int, ignored: bool
+) -> None:
+    """SIGTERM ended watch with 143; started with SIGINT ignored it ran on after Ctrl-C."""
+    proc = _watch_proc(node, ignore_sigint=ignored)
+    try:
+        assert proc.stdout is not None
+        first = proc.stdout.readline()  # the first table's title: watch is running
+        assert first.startswith(node), first
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, (proc.returncode, err)
+    assert "Traceback" not in err, err

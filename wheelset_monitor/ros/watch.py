@@ -2,9 +2,13 @@
 
 One row per status (``<node>: mode_1``, ``mode_2``, ``ratio``, ``inputs``, the deflection node's
 status) with its level, frequency, shift, sigma, method, verdict and the message (the reason).
-The table is redrawn on each ``DiagnosticArray`` (cleared on a terminal, appended otherwise).
-``--once`` / ``--count N`` stop after one / N arrays (for scripts and tests); ``--timeout S``
-ends with one ``error:`` line when nothing arrived. Without NAMESPACE every wheelset is shown.
+A table is a complete picture: it is drawn once every node of the namespace that publishes
+``/diagnostics`` (from the ROS graph and from what arrived) was heard since the last table
+(cleared on a terminal, appended otherwise); the nodes still waited for are named on stderr.
+``--once`` / ``--count N`` stop after one / N tables (for scripts and tests); ``--timeout S``
+ends with one ``error:`` line when nothing arrived (naming nodes that run but publish nothing,
+e.g. under ``use_sim_time`` after ``/clock`` stopped), or with the table so far and the nodes
+not heard. Without NAMESPACE every wheelset is shown. Ctrl-C and SIGTERM end it with exit 0.
 
 rclpy is imported when the verb runs: without it the command line says so in one line.
 """
@@ -13,15 +17,27 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 from ..errors import WheelsetMonitorError
 from ..status import LEVEL_NAMES
 
 __all__ = ["Row", "add_arguments", "format_table", "run"]
+
+#: Live (no --once/--count): a table is drawn at least this often [s] while something arrives,
+#: naming the nodes not heard since the last one.
+DRAW_AFTER_S = 5.0
+#: The first table waits at least this long [s] after the watch starts: the nodes of the
+#: namespace are found in the ROS graph as discovery goes on (on loopback within about a
+#: second), and a node not discovered yet cannot be waited for.
+DISCOVERY_S = 2.0
+#: How often [s] the nodes still waited for are named on stderr.
+NOTE_EVERY_S = 5.0
 
 #: KeyValues shown as columns: (key, header, width).
 COLUMNS: tuple[tuple[str, str, int], ...] = (
@@ -99,6 +115,60 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _source(status_name: str) -> str:
+    """The node a status comes from: ``/axle_1/frf_monitor`` of ``/axle_1/frf_monitor: mode_1``."""
+    return status_name.split(": ", 1)[0]
+
+
+class _Picture:
+    """Which nodes of the namespace publish ``/diagnostics`` (from the graph and from what
+    arrived) and which of them were heard since the last table: a table is complete when every
+    one was."""
+
+    def __init__(self) -> None:
+        self.known: set[str] = set()
+        self.heard: set[str] = set()
+
+    def missing(self) -> list[str]:
+        return sorted(self.known - self.heard)
+
+    def complete(self) -> bool:
+        return bool(self.heard) and not self.missing()
+
+
+def _publishers(node: Any, namespace: str, me: str) -> set[str]:
+    """Fully qualified names of the nodes publishing /diagnostics in ``namespace``."""
+    out: set[str] = set()
+    for info in node.get_publishers_info_by_topic("/diagnostics"):
+        ns = info.node_namespace.rstrip("/")
+        fq = f"{ns}/{info.node_name}"
+        if fq != me and _in_namespace(fq, namespace):
+            out.add(fq)
+    return out
+
+
+def _graph_hint(node: Any, namespace: str, me: str) -> str:
+    """For a watch that heard nothing: the nodes of the namespace that run but publish nothing
+    (their timers run on ROS time: with use_sim_time they stop when /clock stops)."""
+    names = sorted(
+        f"{ns.rstrip('/')}/{name}"
+        for name, ns in node.get_node_names_and_namespaces()
+        if _in_namespace(f"{ns.rstrip('/')}/{name}", namespace)
+        and f"{ns.rstrip('/')}/{name}" != me
+    )
+    if not names:
+        return ""
+    return (
+        f"; nodes {', '.join(names)} run but published nothing (with use_sim_time a node's "
+        f"timers stop when /clock stops: after play ended, or without play --clock)"
+    )
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    """SIGTERM: stop as on Ctrl-C (exit 0)."""
+    raise KeyboardInterrupt
+
+
 def run(args: argparse.Namespace) -> int:
     namespace = "/" + str(args.namespace).strip("/") if args.namespace != "/" else "/"
     count = 1 if args.once else args.count
@@ -113,18 +183,25 @@ def run(args: argparse.Namespace) -> int:
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
 
     from .common import level_int
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    # Ctrl-C and SIGTERM end the watch cleanly (exit 0), also when started with SIGINT ignored
+    # (a background job, nohup: Python keeps an inherited SIG_IGN) and without rclpy's handlers
+    # (which end the process with 143 on SIGTERM).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _on_sigterm)
     rows: dict[str, Row] = {}
+    picture = _Picture()
     shown = 0
     tty = sys.stdout.isatty()
     ctx = Context()
-    rclpy.init(context=ctx)
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = Node(f"wheelset_watch_{os.getpid()}", context=ctx)
-        fresh: list[bool] = [False]
+        me = node.get_fully_qualified_name()
 
         def on_diag(msg: DiagnosticArray) -> None:
             for st in msg.status:
@@ -135,26 +212,57 @@ def run(args: argparse.Namespace) -> int:
                         st.message,
                         {kv.key: kv.value for kv in st.values},
                     )
-                    fresh[0] = True
+                    picture.heard.add(_source(st.name))
+                    picture.known.add(_source(st.name))
 
         node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
         start = time.monotonic()
+        round_start = start  # since the last table
+        last_note = start
         while count is None or shown < count:
             executor.spin_once(timeout_sec=0.1)
-            if fresh[0]:
-                fresh[0] = False
+            now = time.monotonic()
+            picture.known |= _publishers(node, namespace, me)
+            waited = now - round_start
+            # A complete picture: every node of the namespace heard since the last table. Live
+            # (no --once/--count) a table is also drawn after DRAW_AFTER_S with what came.
+            partial_due = count is None and picture.heard and waited > DRAW_AFTER_S
+            settled = shown > 0 or now - start >= DISCOVERY_S
+            if (settled and picture.complete()) or partial_due:
                 shown += 1
                 stamp = time.strftime("%H:%M:%S")
-                table = format_table(rows, f"{namespace}  /diagnostics  {stamp}")
+                title = f"{namespace}  /diagnostics  {stamp}"
+                if picture.missing():
+                    title += f"  (waiting for {', '.join(picture.missing())})"
+                table = format_table(rows, title)
                 sys.stdout.write(("\x1b[H\x1b[2J" if tty else "") + table + "\n\n")
                 sys.stdout.flush()
-            elif shown == 0 and timeout is not None and time.monotonic() - start > timeout:
-                raise WheelsetMonitorError(
-                    f"watch {namespace}: no /diagnostics from a node in it within {timeout:g} s "
-                    f"(ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID', '0')})"
+                picture.heard = set()
+                round_start = last_note = now
+                continue
+            if picture.heard and picture.missing() and now - last_note > NOTE_EVERY_S:
+                last_note = now
+                print(
+                    f"watch: waiting for /diagnostics from {', '.join(picture.missing())}",
+                    file=sys.stderr,
                 )
+            if timeout is not None and waited > timeout:
+                missing = picture.missing()
+                if shown == 0 and not rows:
+                    raise WheelsetMonitorError(
+                        f"watch {namespace}: no /diagnostics from a node in it within "
+                        f"{timeout:g} s (ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID', '0')})"
+                        + _graph_hint(node, namespace, me)
+                    )
+                if missing:
+                    sys.stdout.write(format_table(rows, f"{namespace}  (incomplete)") + "\n\n")
+                    sys.stdout.flush()
+                    raise WheelsetMonitorError(
+                        f"watch {namespace}: no /diagnostics from {', '.join(missing)} within "
+                        f"{timeout:g} s (the table above has the others)"
+                    )
         executor.shutdown()
         node.destroy_node()
     except KeyboardInterrupt:
