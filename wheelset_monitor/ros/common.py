@@ -7,15 +7,30 @@ status objects); this module only turns a :class:`~wheelset_monitor.status.Statu
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import time
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.timer import Timer
 
 from ..status import ERROR, OK, STALE, WARN, Status
 
-__all__ = ["diagnostic_array", "level_byte", "level_int", "signal_qos"]
+__all__ = [
+    "CLOCK_STOPPED_AFTER_S",
+    "clock_watch",
+    "diagnostic_array",
+    "level_byte",
+    "level_int",
+    "signal_qos",
+]
+
+#: Wall time [s] the node's ROS clock may stand still (use_sim_time) before the node says so.
+CLOCK_STOPPED_AFTER_S = 3.0
 
 
 def signal_qos(depth: int = 10000) -> QoSProfile:
@@ -58,3 +73,43 @@ def diagnostic_array(
     )
     arr.header.stamp = stamp
     return arr
+
+
+def clock_watch(
+    node: Node,
+    publisher: Publisher,
+    statuses: Callable[[float], list[Status]],
+    hardware_id: Callable[[], str],
+    period_s: float = 1.0,
+) -> Timer:
+    """Keep ``/diagnostics`` going when the node's clock stops (``use_sim_time`` and ``/clock``
+    stopped: ``play`` ended, a paused simulation). The node's own timers run on ROS time and
+    fall silent then; this timer runs on the steady clock and, once the ROS clock has stood
+    still for :data:`CLOCK_STOPPED_AFTER_S` of wall time, publishes every ``period_s`` the
+    node's ``statuses(now)`` as STALE, saying since when the clock stopped. Without
+    ``use_sim_time`` it does nothing."""
+    last: list[Any] = [None, 0.0]  # ROS time [ns] last seen moving, wall time then [s]
+
+    def tick() -> None:
+        if not node.get_parameter("use_sim_time").value:
+            return
+        now = node.get_clock().now()
+        wall = time.monotonic()
+        if last[0] != now.nanoseconds:
+            last[0], last[1] = now.nanoseconds, wall
+            return
+        stood = wall - last[1]
+        if stood < CLOCK_STOPPED_AFTER_S:
+            return
+        t = now.nanoseconds * 1e-9
+        why = (
+            f"no /clock for {stood:.0f} s (use_sim_time: is a clock published? play --clock)"
+            if now.nanoseconds == 0
+            else f"clock stopped at {t:.3f} s for {stood:.0f} s (use_sim_time: /clock stopped; "
+            f"play ended?)"
+        )
+        sts = [st.with_level(STALE, f"{why}; last: {st.message}") for st in statuses(t)]
+        fq = node.get_fully_qualified_name()
+        publisher.publish(diagnostic_array(sts, fq, hardware_id(), now.to_msg()))
+
+    return node.create_timer(period_s, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))

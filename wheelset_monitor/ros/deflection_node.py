@@ -26,7 +26,7 @@ from ..deflection.params import SCHEMA, DeflectionSettings, build_deflection, de
 from ..deflection.status import DeflectionStatus
 from ..errors import InputError
 from ..signals import fill_batch_layout, parse_batch, seconds_to_stamp_parts, to_float64_sequence
-from .common import diagnostic_array, signal_qos
+from .common import clock_watch, diagnostic_array, signal_qos
 from .parameters import NodeParameters
 from .runner import run_node
 from .samples import JointStateRows, SampleTaker
@@ -67,6 +67,9 @@ class DeflectionNode(Node):
         self._profile_msg = JointState(name=[f"x={x:.4f}" for x in self.pipeline.profile_x])
         self._diag_timer = self.create_timer(s["diagnostics_period_s"], self._publish_diagnostics)
         self._lock = threading.Lock()  # the pipeline: the input thread against the executor's
+        self._clock_watch = clock_watch(
+            self, self.pub_diag, self._statuses, lambda: self.params.current.wheelset.id
+        )
         self._samples.start(self.flush, s["flush_period_s"])
 
     @property
@@ -164,6 +167,14 @@ class DeflectionNode(Node):
             msg.velocity = to_float64_sequence(prof.velocity[i])
             msg.effort = to_float64_sequence(prof.effort[i])
             self.pub_profile.publish(msg)
+
+    def _statuses(self, now_s: float) -> list[Any]:
+        with self._lock:
+            published = {
+                "wheels": self.published_samples,
+                "batch_samples": self.published_batch_samples,
+            }
+            return [self.status.inputs(self.pipeline, now_s, published)]
 
     def _publish_diagnostics(self) -> None:
         with self._lock:

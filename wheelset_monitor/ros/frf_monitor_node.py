@@ -29,7 +29,7 @@ from ..monitor.params import SCHEMA, MonitorSettings, build_frf_monitor, monitor
 from ..monitor.state import StateFile
 from ..monitor.status import CHANNELS, FRF_LABELS
 from ..signals import fill_batch_layout, parse_batch, stamp_to_seconds, to_float64_sequence
-from .common import diagnostic_array, signal_qos
+from .common import clock_watch, diagnostic_array, signal_qos
 from .parameters import NodeParameters
 from .runner import run_node
 
@@ -69,6 +69,9 @@ class FrfMonitorNode(Node):
         self.create_subscription(TwistStamped, "vehicle/twist", self._condition("speed"), cond_qos)
         self._diag_timer = self.create_timer(s["diagnostics_period_s"], self._publish_diagnostics)
         self._frf_timer = self.create_timer(s["frf_period_s"], self._publish_frf)
+        self._clock_watch = clock_watch(
+            self, self.pub_diag, self.monitor_statuses, lambda: self.params.current.wheelset.id
+        )
         self._state = StateFile(s)
         if self._state.path:
             now_s = self.get_clock().now().nanoseconds * 1e-9
@@ -165,6 +168,9 @@ class FrfMonitorNode(Node):
                 self._feed(f"{kind}_right", t, right, topic)
 
         return cb
+
+    def monitor_statuses(self, now_s: float) -> list[Any]:
+        return self.monitor.statuses(now_s)
 
     def _publish_diagnostics(self) -> None:
         now = self.get_clock().now()
