@@ -157,3 +157,22 @@ def test_two_rows_far_ahead_in_a_row_do_not_become_the_time_base(ros_context):
         assert st.level == OK, st.message
     finally:
         h.close()
+
+
+def test_output_only_takes_a_looped_bag_as_a_new_time_base(ros_context):
+    """Accelerations only, then the same 6 s again from their start (a looped bag, a restarted
+    simulation): a new time base (one reset), not 12000 of 12000 rows rejected as out of order."""
+    h = FrfNodeHarness(ros_context, FAST)
+    try:
+        run = simulate(MODEL, SimulationSpec(duration_s=6.0, seed=6), kinematics=False)
+        h.publish_run(run, forces=False)
+        oma = h.node.monitor.oma
+        assert h.node.monitor.output_only
+        before = oma.samples
+        h.publish_run(run, forces=False)  # again from t = 0
+        assert oma.resets == 1
+        # all but the rows held while the jump back was confirmed (1 s) are taken
+        assert oma.samples - before >= run.t.size - 2100, (oma.samples, oma.rejected)
+        assert oma.rejected.get("out_of_order", 0) == 0
+    finally:
+        h.close()

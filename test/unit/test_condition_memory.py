@@ -55,3 +55,35 @@ def test_output_only_speed_buffer_is_bounded_when_the_accelerations_stop() -> No
         est.push_speed(t, np.full(200, 30.0))
     keep_s = est.SPEED_KEEP_S + est.config.segment_s + est.config.speed_horizon_s
     assert len(est._vt) <= (keep_s + est.SPEED_LEAD_S) * 20.0 + 2
+
+
+def test_power_outliers_flag_a_spike_not_stationary_data_or_a_real_rise() -> None:
+    """The segment outlier test (monitor.welch.PowerOutliers): 0 of 6000 segments of coloured
+    stationary noise flagged (200 seeds), a level rising 10 times at once not flagged, a spike
+    flagged, a lasting rise of 1000 times followed after at most 8 segments."""
+    from wheelset_monitor.monitor.welch import PowerOutliers
+
+    nf = 1600
+    flagged = 0
+    for seed in range(200):
+        rng = np.random.default_rng(seed)
+        shape = np.exp(rng.uniform(-3.0, 3.0, size=(nf, 1)))  # a coloured spectrum
+        po = PowerOutliers()
+        for _ in range(30):
+            spec = shape * (rng.standard_normal((nf, 4)) + 1j * rng.standard_normal((nf, 4)))
+            flagged += po.check(spec)
+    assert flagged == 0
+    rng = np.random.default_rng(1)
+
+    def seg(level: float) -> np.ndarray:
+        return level * (rng.standard_normal((nf, 2)) + 1j * rng.standard_normal((nf, 2)))
+
+    po = PowerOutliers()
+    for _ in range(8):
+        assert not po.check(seg(1.0))
+    assert not po.check(seg(np.sqrt(10.0)))  # the excitation 10 times stronger: real
+    spike = seg(1.0)
+    spike[:, 0] += 300.0  # a spike: flat spectrum, 90000 times the power
+    assert po.check(spike)
+    follows = [po.check(seg(np.sqrt(1000.0))) for _ in range(12)]
+    assert not any(follows[8:]), follows

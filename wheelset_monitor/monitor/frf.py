@@ -40,7 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError, ParameterError
 from ..model.modal import FrfKind
-from .welch import WELCH_NUMBERS, WelchConfig, WelchSegments
+from .welch import WELCH_NUMBERS, PowerOutliers, WelchConfig, WelchSegments
 
 __all__ = ["LINE_FIELDS", "FrfConfig", "FrfEstimate", "FrfEstimator", "kind_factor"]
 
@@ -328,10 +328,13 @@ class FrfEstimator:
         self._scale = self._seg.scale
         self._overlap_factor = self._seg.overlap_factor
         self._lam = config.forgetting_factor
+        #: Segments left out as outliers (a spike: :class:`~.welch.PowerOutliers`).
+        self.outliers = PowerOutliers()
         self.reset()
 
     def reset(self) -> None:
         """Forget everything (averages and the partial segment)."""
+        self.outliers.reset()
         nf = self._keep.size
         self._g: NDArray[np.complex128] = np.zeros((nf, 4, 4), dtype=complex)
         self._wsum = 0.0
@@ -391,6 +394,8 @@ class FrfEstimator:
             # averages: it counts as missing data.
             self.rejected_segments += 1
             return
+        if self.outliers.check(spec):
+            return  # a spike: not averaged (its end time still schedules the fits)
         lam = self._lam
         if lam == 1.0:
             self._g += g

@@ -82,6 +82,7 @@ from scipy.linalg import eigh
 
 from ..config.schema import Param, Schema
 from ..errors import InputError, ParameterError
+from ..signals.guard import GuardOptions, TimeBaseGuard
 from ..status import STALE
 from .baseline import MAX_INCONSISTENT_FRACTION, MAX_SPEED_RATE_MPS2, SPEED_SPREAD_FLOOR_MPS
 from .tracker import (
@@ -100,7 +101,7 @@ from .tracker import (
     sigma_bound_hz,
     window_correlation_factor,
 )
-from .welch import WELCH_FIELDS, WELCH_NUMBERS, WelchConfig, WelchSegments
+from .welch import WELCH_FIELDS, WELCH_NUMBERS, PowerOutliers, WelchConfig, WelchSegments
 from .whirl import (
     DEFAULT_RESOLVE_FACTOR,
     PairShape,
@@ -305,10 +306,13 @@ class OutputSpectrumEstimator:
         #: Called with the end time [s] of each segment right after it was averaged (the
         #: pipeline fits there: the same states whatever the chunking).
         self.on_segment: Callable[[float], None] | None = None
+        #: Segments left out as outliers (a spike: :class:`~.welch.PowerOutliers`).
+        self.outliers = PowerOutliers()
         self.reset()
 
     def reset(self) -> None:
         """Forget everything (averages, partial segment, pending segments, speed)."""
+        self.outliers.reset()
         nf = self._keep.size
         self._g = np.zeros((nf, 2, 2), dtype=complex)
         self._w = np.zeros(nf)
@@ -456,6 +460,11 @@ class OutputSpectrumEstimator:
 
     def _average(self, p: _Pending) -> None:
         cfg = self.config
+        if self.outliers.check(p.spec):  # a spike: not averaged; the fits stay on schedule
+            self._t_end = p.t1
+            if self.on_segment is not None:
+                self.on_segment(p.t1)
+            return
         nf = self.freqs_hz.size
         clean = np.ones(nf)
         speed = math.nan
@@ -1333,8 +1342,12 @@ class OutputOnlyPipeline:
         self.speed_samples = 0
         self.rejected: dict[str, int] = {}
         self.dropped_partial = 0
+        self.resets = 0
         self._last_t = math.nan
         self._next_fit = -math.inf
+        # The time-base guard of the FRF pipeline's (its reasons counted here): a jump back
+        # held until it spans 1 s, then a new time base; a step ahead confirmed likewise.
+        self.guard = TimeBaseGuard(GuardOptions(1.0, 1.0, confirm_ahead=True), self._reject)
 
     @property
     def comparable(self) -> bool:
@@ -1355,7 +1368,9 @@ class OutputOnlyPipeline:
         return self._new_fits
 
     def push(self, t: ArrayLike, accelerations: ArrayLike) -> int:
-        """Add rows; returns the fits made. Mismatched shapes raise InputError."""
+        """Add rows; returns the fits made. Mismatched shapes raise InputError. A jump back
+        by more than 1 s that goes on for 1 s is a new time base (a looped bag, a restarted
+        simulation): the averages restart with it (``resets``), as in the FRF pipeline."""
         tt = np.asarray(t, dtype=float).reshape(-1)
         a = np.asarray(accelerations, dtype=float)
         if a.shape != (tt.size, 2):
@@ -1363,6 +1378,16 @@ class OutputOnlyPipeline:
                 f"output-only input: expected t (n,), accelerations (n, 2); got {tt.shape}, "
                 f"{a.shape}"
             )
+        fits = 0
+        self._new_fits = 0
+        for piece in self.guard.screen(tt, a):
+            if piece.reset:
+                self.reset()
+                self.resets += 1
+            fits += self._push_rows(piece.t, piece.values)
+        return fits
+
+    def _push_rows(self, tt: NDArray[np.float64], a: NDArray[np.float64]) -> int:
         good = np.isfinite(tt) & np.all(np.isfinite(a), axis=1)
         self._reject("nonfinite", int(tt.size - np.count_nonzero(good)))
         idx = np.flatnonzero(good)
@@ -1513,11 +1538,13 @@ class OutputOnlyPipeline:
             "masked_segments": str(est.masked_segments),
             "unknown_speed_segments": str(est.unknown_speed_segments),
             "inconsistent_speed_segments": str(est.inconsistent_speed_segments),
+            "outlier_segments": str(est.outliers.outliers),
             "speed_samples": str(self.speed_samples),
             "speed_buffered": str(len(est._vt)),
             "gaps": str(self.gaps),
             "dropped_partial_segment_samples": str(self.dropped_partial),
             "fits": str(self.fits),
+            "resets": str(self.resets),
             "averaged_time_s": _fmt(est.averaged_time_s),
             "last_t": _fmt(self._last_t),
         }

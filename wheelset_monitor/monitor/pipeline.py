@@ -705,6 +705,7 @@ class FrfMonitorPipeline:
         vals = {
             "rows": str(self.samples),
             "segments": str(est.segments),
+            "outlier_segments": str(est.outliers.outliers),
             "gaps": str(self.gaps),
             "rate_mismatch": str(self.rate_mismatch),
             "dropped_partial_segment_samples": str(self.dropped_partial),

@@ -27,6 +27,7 @@ __all__ = [
     "WELCH_NUMBERS",
     "Averaging",
     "Detrend",
+    "PowerOutliers",
     "WelchConfig",
     "WelchSegments",
     "finite_param",
@@ -232,3 +233,43 @@ class WelchSegments:
         cfg = self.config
         span = ((segments - 1) * cfg.hop + cfg.nperseg) / cfg.sample_rate_hz
         return span if cfg.averaging == "linear" else min(span, cfg.memory_s)
+
+
+class PowerOutliers:
+    """A robust outlier test of Welch segments: a segment whose power in any channel (the sum of
+    |spectrum|^2 over the kept lines) exceeds :data:`FACTOR` times that channel's median over
+    the last :data:`HISTORY` segments is an outlier, and is left out of the averages (a spike
+    within the physical limits, e.g. 1e5 m/s^2 on one accelerometer, would otherwise dominate
+    the exponential average for minutes and take the verdicts with it).
+
+    The factor: the power of one segment of stationary data over its ~1000-2000 lines scatters
+    by a few per cent, and a real change of excitation (track, speed) moves it by a few times
+    within a segment; 100 (20 dB) leaves both far inside and catches a spike that carries more
+    energy than the whole segment's signal. The median is over every segment (outliers too), so
+    a lasting rise of the level is followed after half the history (8 segments) instead of
+    being refused for ever. The first :data:`MIN_HISTORY` segments are not tested."""
+
+    FACTOR = 100.0
+    HISTORY = 16
+    MIN_HISTORY = 4
+
+    def __init__(self) -> None:
+        self._hist: list[NDArray[np.float64]] = []
+        self.outliers = 0
+
+    def reset(self) -> None:
+        self._hist = []
+
+    def check(self, spec: NDArray[np.complex128]) -> bool:
+        """Whether the segment of spectrum ``spec`` (nf, channels) is an outlier (counted)."""
+        p = np.asarray(np.sum(spec.real**2 + spec.imag**2, axis=0), dtype=np.float64)
+        out = False
+        if len(self._hist) >= self.MIN_HISTORY:
+            med = np.median(np.stack(self._hist), axis=0)
+            out = bool(np.any((med > 0.0) & (p > self.FACTOR * med)))
+        self._hist.append(p)
+        if len(self._hist) > self.HISTORY:
+            del self._hist[0]
+        if out:
+            self.outliers += 1
+        return out
