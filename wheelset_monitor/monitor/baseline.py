@@ -588,12 +588,40 @@ class CompensatedBaseline:
                 and bool(np.all(np.linalg.eigvalsh(0.5 * (c + c.T)) >= -1e-12 * np.abs(c).max())),
                 f"quantities.{name}.covariance", cov,
             )  # fmt: skip
+            # Every other field is checked too: a non-numeric one (dof: [1], prior_mean: 5,
+            # birge_ratio: {}) is this file's error, not a traceback later (issue 20).
+            unit = q.get("unit", "")
+            need(isinstance(unit, str), f"quantities.{name}.unit", unit)
+            chi2 = q.get("chi2")
+            need(chi2 is None or _number(chi2) is not None, f"quantities.{name}.chi2", chi2)
+            dof = q.get("dof", 0)
+            need(_number(dof) is not None and dof >= 0 and float(dof).is_integer(),
+                 f"quantities.{name}.dof", dof)  # fmt: skip
+            birge = q.get("birge_ratio", 1.0)
+            need(_number(birge) is not None and birge > 0.0, f"quantities.{name}.birge_ratio",
+                 birge)  # fmt: skip
+            lists: dict[str, tuple[float | None, ...]] = {}
+            for key, length, positive in (("prior_mean", k, False), ("prior_sigma", k, True),
+                                          ("residuals", None, False),
+                                          ("normalised_residuals", None, False)):  # fmt: skip
+                val = q.get(key, [None] * k if length else [])
+                ok = (
+                    isinstance(val, list)
+                    and (length is None or len(val) == length)
+                    and all(
+                        x is None or (_number(x) is not None and (not positive or x > 0.0))
+                        for x in val
+                    )
+                )
+                need(ok, f"quantities.{name}.{key}", val)
+                lists[key] = tuple(None if x is None else float(x) for x in val)
             fits[name] = QuantityFit(
-                name, str(q.get("unit", "")), tuple(terms), tuple(float(x) for x in coef),
-                tuple(tuple(float(x) for x in r) for r in c), float(q.get("chi2", math.nan)),
-                int(q.get("dof", 0)), float(q.get("birge_ratio", 1.0)),
-                tuple(q.get("prior_mean", [None] * k)), tuple(q.get("prior_sigma", [None] * k)),
-                tuple(q.get("residuals", [])), tuple(q.get("normalised_residuals", [])),
+                name, unit, tuple(terms), tuple(float(x) for x in coef),
+                tuple(tuple(float(x) for x in r) for r in c),
+                math.nan if chi2 is None else float(chi2), int(dof), float(birge),
+                lists["prior_mean"], lists["prior_sigma"],
+                tuple(math.nan if x is None else x for x in lists["residuals"]),
+                tuple(math.nan if x is None else x for x in lists["normalised_residuals"]),
             )  # fmt: skip
         reports = doc.get("reports", [])
         return cls(
