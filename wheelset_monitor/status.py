@@ -20,6 +20,7 @@ __all__ = [
     "STALE",
     "WARN",
     "Activity",
+    "LevelLog",
     "ReasonLog",
     "Status",
     "describe_counts",
@@ -135,3 +136,34 @@ def describe_counts(counts: Mapping[str, int]) -> str:
     """``"out_of_order 3, unmatched 1"``: reasons by count, largest first."""
     items = sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))
     return ", ".join(f"{r} {n}" for r, n in items)
+
+
+#: KeyValues a level-change log line quotes, when the status has them.
+LOGGED_VALUES = ("frequency_hz", "shift_percent", "z", "sigma_hz", "baseline_hz", "rejected")
+
+
+class LevelLog:
+    """The level of each status by name, and a log line for each change with its numbers:
+    ``/axle_1/frf_monitor: mode_1: OK -> ERROR: large shift ... (frequency_hz 88.6,
+    shift_percent -1.03, z 9.1, ...)``. The first level of a status is logged unless STALE
+    (every status starts so)."""
+
+    def __init__(self) -> None:
+        self.levels: dict[str, int] = {}
+
+    def changes(self, statuses: Iterable[Status], prefix: str = "") -> list[tuple[int, str]]:
+        """(new level, log line) of each status whose level changed since the last call."""
+        out: list[tuple[int, str]] = []
+        for st in statuses:
+            prev = self.levels.get(st.name)
+            self.levels[st.name] = st.level
+            if prev == st.level or (prev is None and st.level == STALE):
+                continue
+            vals = dict(st.values)
+            nums = ", ".join(
+                f"{k} {vals[k]}" for k in LOGGED_VALUES if vals.get(k) not in (None, "", "nan")
+            )
+            was = "none" if prev is None else level_name(prev)
+            line = f"{prefix}{st.name}: {was} -> {level_name(st.level)}: {st.message}"
+            out.append((st.level, line + (f" ({nums})" if nums else "")))
+        return out

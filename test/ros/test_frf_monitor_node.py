@@ -104,11 +104,16 @@ def test_batches_ok_then_shift_flagged_then_stale(harness):
     assert abs(pct + 2.0) < 3.3 * sigma_pct + 0.05, (pct, sigma_pct)
     assert h.status("mode_2").level == OK
 
-    # Inputs stop: every status goes STALE on the node clock.
+    # Inputs stop: every status goes STALE on the node clock, except the raised ERROR, which
+    # stays visible as ERROR with the age of the last input (issue 20).
     st = h.wait_status("inputs", lambda s: s.level == STALE, timeout=10.0)
     arr = h.diag[-1]
-    assert {s.level for s in arr.status} == {STALE}
-    assert "stale" in h.status("mode_1").message
+    levels = {s.name.rsplit(": ", 1)[1]: s.level for s in arr.status}
+    assert levels == {"inputs": STALE, "mode_1": ERROR, "mode_2": STALE}, levels
+    st = h.status("mode_1")
+    assert st.message.startswith("ERROR held, stale: no input for "), st.message
+    assert "large shift" in st.message
+    assert float(kv(st)["stale_age_s"]) >= 1.0
 
 
 def test_per_sample_messages_match_the_core_pipeline(ros_context):

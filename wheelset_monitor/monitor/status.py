@@ -253,7 +253,6 @@ class FrfMonitor:
             return self._output_only_statuses(now)
         stale = self._input.note(self.arrivals, now)
         unusable = self._rows.note(self.pipeline.samples, now)
-        after = self._input.stale_after_s
         out: list[Status] = []
         why = self._unlike()
         for st in self.pipeline.mode_statuses():
@@ -261,18 +260,14 @@ class FrfMonitor:
             st["values"] = {**st["values"], "method": "frf"}
             if why is not None:
                 level, text = STALE, why
-            if stale:
-                level, text = STALE, f"stale: no input for {after:g} s; last: {text}"
-            elif unusable:
-                level, text = STALE, f"stale: no usable input for {after:g} s; last: {text}"
+            level, text = self._stale(level, text, now, stale, unusable, st["values"])
             out.append(Status.of(st["name"], level, text, st["values"]))
         ratio = self.pipeline.ratio_status()  # f2 / f1 against its baseline (issue 12)
         if ratio is not None:
             level, text = ratio["level"], ratio["message"]
-            if stale or unusable:
-                level, text = STALE, f"stale: no usable input for {after:g} s; last: {text}"
-            elif not ratio["verdict"]:
+            if not ratio["verdict"]:
                 level = STALE
+            level, text = self._stale(level, text, now, stale, unusable, ratio["values"])
             out.append(Status.of("ratio", level, text, ratio["values"]))
         pipe = self.pipeline
         if pipe.rate_mismatch > self._last_mismatch:
@@ -282,6 +277,32 @@ class FrfMonitor:
         self._last_mismatch = pipe.rate_mismatch
         out.append(self._inputs_status(now, stale, fine, self.aligner, pipe.input_values()))
         return out
+
+    def _stale(
+        self,
+        level: int,
+        text: str,
+        now: float,
+        stale: bool,
+        unusable: bool,
+        values: dict[str, str],
+    ) -> tuple[int, str]:
+        """A mode's level and message when its input stopped (or gives no usable rows): STALE
+        with the reason, except that a raised ERROR stays ERROR, with how long ago the last
+        input came (a stopped input must not hide a flag); ``stale_age_s`` beside it."""
+        if not (stale or unusable):
+            return level, text
+        after = self._input.stale_after_s
+        activity = self._input if stale else self._rows
+        age = now - activity.last if activity.last is not None else math.inf
+        values["stale_age_s"] = f"{age:.3f}" if math.isfinite(age) else "inf"
+        what = "no input" if stale else "no usable input"
+        if level == ERROR:
+            return (
+                ERROR,
+                f"ERROR held, stale: {what} for {age:.1f} s (> {after:g} s); last: {text}",
+            )
+        return STALE, f"stale: {what} for {after:g} s; last: {text}"
 
     def _inputs_status(
         self,
@@ -325,14 +346,10 @@ class FrfMonitor:
         assert oma is not None
         stale = self._input.note(self.arrivals, now)
         unusable = self._rows.note(oma.samples, now)
-        after = self._input.stale_after_s
         out: list[Status] = []
         for st in oma.mode_statuses():
             level, text = st["level"], st["message"]
-            if stale:
-                level, text = STALE, f"stale: no input for {after:g} s; last: {text}"
-            elif unusable:
-                level, text = STALE, f"stale: no usable input for {after:g} s; last: {text}"
+            level, text = self._stale(level, text, now, stale, unusable, st["values"])
             out.append(Status.of(st["name"], level, text, st["values"]))
         fine = OK, "ok (output-only: accelerations alone)"
         out.append(self._inputs_status(now, stale, fine, self.oma_aligner, oma.input_values()))

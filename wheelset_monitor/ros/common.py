@@ -18,7 +18,7 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.timer import Timer
 
-from ..status import ERROR, OK, STALE, WARN, Status
+from ..status import ERROR, OK, STALE, WARN, LevelLog, Status
 
 __all__ = [
     "CLOCK_STOPPED_AFTER_S",
@@ -26,6 +26,7 @@ __all__ = [
     "diagnostic_array",
     "level_byte",
     "level_int",
+    "log_level_changes",
     "signal_qos",
 ]
 
@@ -113,3 +114,16 @@ def clock_watch(
         publisher.publish(diagnostic_array(sts, fq, hardware_id(), now.to_msg()))
 
     return node.create_timer(period_s, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+def log_level_changes(node: Node, log: LevelLog, statuses: Iterable[Status]) -> None:
+    """Log each status whose level changed, with its numbers (:class:`LevelLog`): an ERROR as
+    an error, a WARN as a warning, the rest (back to OK, STALE) as info."""
+    logger = node.get_logger()
+    for level, line in log.changes(statuses):
+        if level == ERROR:
+            logger.error(line)
+        elif level == WARN:
+            logger.warning(line)
+        else:
+            logger.info(line)

@@ -26,7 +26,8 @@ from ..deflection.params import SCHEMA, DeflectionSettings, build_deflection, de
 from ..deflection.status import DeflectionStatus
 from ..errors import InputError
 from ..signals import fill_batch_layout, parse_batch, seconds_to_stamp_parts, to_float64_sequence
-from .common import clock_watch, diagnostic_array, signal_qos
+from ..status import LevelLog
+from .common import clock_watch, diagnostic_array, log_level_changes, signal_qos
 from .parameters import NodeParameters
 from .runner import run_node
 from .samples import JointStateRows, SampleTaker
@@ -70,6 +71,7 @@ class DeflectionNode(Node):
         self._clock_watch = clock_watch(
             self, self.pub_diag, self._statuses, lambda: self.params.current.wheelset.id
         )
+        self._levels = LevelLog()  # every level change is logged with its numbers
         self._samples.start(self.flush, s["flush_period_s"])
 
     @property
@@ -184,6 +186,7 @@ class DeflectionNode(Node):
                 "batch_samples": self.published_batch_samples,
             }
             st = self.status.inputs(self.pipeline, now.nanoseconds * 1e-9, published)
+            log_level_changes(self, self._levels, [st])
             fq, hw = self.get_fully_qualified_name(), self.params.current.wheelset.id
             self.pub_diag.publish(diagnostic_array([st], fq, hw, now.to_msg()))
 

@@ -29,7 +29,8 @@ from ..monitor.params import SCHEMA, MonitorSettings, build_frf_monitor, monitor
 from ..monitor.state import StateFile
 from ..monitor.status import CHANNELS, FRF_LABELS
 from ..signals import fill_batch_layout, parse_batch, stamp_to_seconds, to_float64_sequence
-from .common import clock_watch, diagnostic_array, signal_qos
+from ..status import LevelLog
+from .common import clock_watch, diagnostic_array, log_level_changes, signal_qos
 from .parameters import NodeParameters
 from .runner import run_node
 
@@ -72,6 +73,7 @@ class FrfMonitorNode(Node):
         self._clock_watch = clock_watch(
             self, self.pub_diag, self.monitor_statuses, lambda: self.params.current.wheelset.id
         )
+        self._levels = LevelLog()  # every level change is logged with its numbers
         self._state = StateFile(s)
         if self._state.path:
             now_s = self.get_clock().now().nanoseconds * 1e-9
@@ -175,6 +177,7 @@ class FrfMonitorNode(Node):
     def _publish_diagnostics(self) -> None:
         now = self.get_clock().now()
         statuses = self.monitor.statuses(now.nanoseconds * 1e-9)
+        log_level_changes(self, self._levels, statuses)
         fq, hw = self.get_fully_qualified_name(), self.params.current.wheelset.id
         self.pub_diag.publish(diagnostic_array(statuses, fq, hw, now.to_msg()))
 
