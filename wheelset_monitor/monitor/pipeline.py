@@ -216,8 +216,9 @@ PARAMETERS = Schema(
             1.0,
             "s",
             "refit period (data time)",
-            lo=0.0,
-            lo_open=True,
+            lo=1e-3,
+            why_lo="below a Welch hop every segment is refit anyway; 1e-300 overflowed the fit "
+            "schedule",
             hi=3600.0,
         ),
         _p(

@@ -88,6 +88,39 @@ def _estimate(d: dict[str, Any]) -> ModeEstimate:
     return cls(**kw)
 
 
+def _check(ok: bool, field: str, value: Any) -> None:
+    if not ok:
+        raise ValueError(f"field {field!r}: {value!r}")
+
+
+def _is_real(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _real(meta: Mapping[str, Any], key: str) -> float:
+    """A finite number, or NaN where the file wrote none yet (``first_t`` before any row)."""
+    x = meta[key]
+    _check(_is_real(x) or (isinstance(x, float) and math.isnan(x)), key, x)
+    return float(x)
+
+
+def _count(meta: Mapping[str, Any], key: str) -> int:
+    x = meta[key]
+    _check(isinstance(x, int) and not isinstance(x, bool) and x >= 0, key, x)
+    return int(x)
+
+
+def _levels(raw: Any) -> dict[str, int]:
+    """The detector's levels: mode name -> 0 (OK), 1 (WARN) or 2 (ERROR)."""
+    _check(isinstance(raw, dict), "levels", raw)
+    out: dict[str, int] = {}
+    for k, v in raw.items():
+        _check(isinstance(k, str) and k.startswith("mode_"), "levels", k)
+        _check(isinstance(v, int) and not isinstance(v, bool) and v in (0, 1, 2), f"levels.{k}", v)
+        out[k] = v
+    return out
+
+
 def save_state(
     monitor: Any, path: str | Path, wheelset_id: str, values: Mapping[str, Any]
 ) -> None:
@@ -161,21 +194,30 @@ def restore_state(
     try:
         estimates = [_estimate(dict(d)) for d in meta["estimates"]]
         verdicts = [ModeVerdict(**v) for v in meta["verdicts"]]
-        levels = {str(k): int(v) for k, v in meta["levels"].items()}
-    except (KeyError, TypeError, ValueError) as err:
+        levels = _levels(meta["levels"])
+        for v in verdicts:
+            _check(v.level in (0, 1, 2), "verdicts.level", v.level)
+        numbers = {k: _real(meta, k) for k in ("wsum", "t_end", "last_t", "first_t")}
+        counts = {k: _count(meta, k) for k in ("segments", "samples", "fits")}
+        _check(numbers["wsum"] > 0.0 or counts["segments"] == 0, "wsum", meta["wsum"])
+        next_fit = meta["next_fit"]
+        _check(next_fit is None or _is_real(next_fit), "next_fit", next_fit)
+    except (KeyError, TypeError, ValueError, AttributeError) as err:
+        # A crafted or damaged field (levels.mode_1: 99, wsum: "x") is this file's fault: the
+        # node starts afresh and says why (it crashed at startup, issue 20).
         return False, f"state file {path}: malformed ({err}), not resumed"
     est._g = g.astype(complex)
-    est._wsum = float(meta["wsum"])
-    est.segments = int(meta["segments"])
-    est._t_end = float(meta["t_end"])
-    pipe.samples = int(meta["samples"])
-    pipe.fits = int(meta["fits"])
-    pipe._last_t = float(meta["last_t"])
+    est._wsum = numbers["wsum"]
+    est.segments = counts["segments"]
+    est._t_end = numbers["t_end"]
+    pipe.samples = counts["samples"]
+    pipe.fits = counts["fits"]
+    pipe._last_t = numbers["last_t"]
     # The guard goes on from the restored time: an earlier time base (the bag played again, a
     # restarted simulation) is then a jump back, confirmed and reset, not out of order forever.
     pipe.guard.resume(pipe._last_t)
-    pipe._first_t = float(meta["first_t"])
-    pipe._next_fit = -math.inf if meta["next_fit"] is None else float(meta["next_fit"])
+    pipe._first_t = numbers["first_t"]
+    pipe._next_fit = -math.inf if next_fit is None else float(next_fit)
     pipe.detector.levels.clear()
     pipe.detector.levels.update(levels)
     pipe.estimates, pipe.verdicts = estimates, verdicts
