@@ -1296,6 +1296,75 @@ def _fmt(v: float) -> str:
     return "nan" if not math.isfinite(v) else f"{v:.9g}"
 
 
+class ModeEvidence:
+    """Whether a fitted output-only mode is shown to be a mode, before it gets a verdict.
+
+    Without the forces nothing says that a peak of the output spectra is a resonance: white
+    noise on a detached sensor gave a 'mode' with a dominance just above the gate, a sine
+    sweeping through the band one with dominance 0.98 (and a false ERROR). Beside the
+    dominance gate (both accelerometers see it together: ``monitor.min_coherence``), a fit is
+    taken as a mode only when
+
+    - its damping ratio is that of a wheelset's bending mode: within [1/4, 4] times the prior's
+      (0.5-8 % for the default 2 %; a sine has none, a fit to a noise bump any);
+    - it is stable: every fit of the last :data:`STABLE_S` of data time with a frequency
+      (whether it passed the test above or was rejected) lies within 3 combined sigmas plus
+      0.1 % of it (a sweep drags the fit away and back, a noise peak jumps; a real mode's
+      estimates from overlapping averages move by far less than a sigma; a run fitted once,
+      at its end, has only the test above).
+
+    Otherwise the estimate is not ok, with the reason (``no verdict: not shown to be a mode:
+    ...``); the detector then gives no verdict (a mode never shown is STALE).
+    """
+
+    STABLE_S = 20.0
+    DAMPING_FACTOR = 4.0
+
+    def __init__(self, search_fraction: float) -> None:
+        self.search_fraction = float(search_fraction)
+        self._history: dict[str, list[tuple[float, float, float]]] = {}
+
+    def reset(self) -> None:
+        self._history = {}
+
+    def problem(self, e: OutputModeEstimate, spec: OutputSpectrum, prior: ModePrior) -> str | None:
+        """Why ``e`` is not shown to be a mode by its damping, or None."""
+        z0, z = prior.damping_ratio, e.damping_ratio
+        lo, hi = z0 / self.DAMPING_FACTOR, z0 * self.DAMPING_FACTOR
+        if not lo <= z <= hi:
+            return f"damping ratio {z:.4f} outside [{lo:.4f}, {hi:.4f}] (a bending mode's)"
+        return None
+
+    def judge(
+        self, e: OutputModeEstimate, spec: OutputSpectrum, prior: ModePrior
+    ) -> OutputModeEstimate:
+        """``e``, or ``e`` made not ok with the reason it is not shown to be a mode."""
+        hist = self._history.setdefault(e.name, [])
+        if math.isfinite(e.frequency_hz) and math.isfinite(e.sigma_hz):
+            hist.append((e.t, e.frequency_hz, e.sigma_hz))  # every fit with a number
+        while hist and hist[0][0] < e.t - self.STABLE_S:
+            del hist[0]
+        if not e.ok or not math.isfinite(e.frequency_hz):
+            return e
+        why = self.problem(e, spec, prior)
+        if why is None:
+            recent = hist[:-1]
+            if recent:  # (a run fitted once, at its end, has no earlier fit to compare)
+                worst = max(
+                    abs(fi - e.frequency_hz)
+                    / (3.0 * math.hypot(si, e.sigma_hz) + 1e-3 * e.frequency_hz)
+                    for _, fi, si in recent
+                )
+                if worst > 1.0:
+                    why = (
+                        f"not stable: the fits of the last {self.STABLE_S:g} s move by "
+                        f"{worst:.1f} x their tolerance (3 sigma + 0.1 %)"
+                    )
+        if why is None:
+            return e
+        return dataclasses.replace(e, ok=False, message=f"not shown to be a mode: {why}")
+
+
 class OutputOnlyPipeline:
     """Accelerations (and speed) in, mode estimates and verdicts out, output-only.
 
@@ -1348,6 +1417,8 @@ class OutputOnlyPipeline:
         # The time-base guard of the FRF pipeline's (its reasons counted here): a jump back
         # held until it spans 1 s, then a new time base; a step ahead confirmed likewise.
         self.guard = TimeBaseGuard(GuardOptions(1.0, 1.0, confirm_ahead=True), self._reject)
+        #: Whether each fitted mode is shown to be a mode before it gets a verdict (issue 20).
+        self._evidence = ModeEvidence(tracker.search_fraction)
 
     @property
     def comparable(self) -> bool:
@@ -1450,6 +1521,8 @@ class OutputOnlyPipeline:
             self.estimates = [
                 dataclasses.replace(e, ok=False, message=why) for e in self.estimates
             ]
+        self.estimates = [self._evidence.judge(e, spec, p) for e, p in
+                          zip(self.estimates, self.priors, strict=True)]  # fmt: skip
         self.verdicts = [self._judge(e) for e in self.estimates]
         self.fits += 1
         self._new_fits += 1
@@ -1468,6 +1541,7 @@ class OutputOnlyPipeline:
 
     def reset(self) -> None:
         self.estimator.reset()
+        self._evidence.reset()
         self.detector.levels.clear()
         self.estimates, self.verdicts = [], []
         self._last_t = math.nan
@@ -1588,7 +1662,7 @@ class OutputOnlyPipeline:
                 )
             elif mode["frequency_hz"] is None or not v.verdict:
                 mode["reason"] = v.message if not v.verdict else e.message
-                if prior.name not in self.detector.levels:
-                    mode["status"] = LEVEL_NAMES[3]
+                if prior.name not in self.detector.levels or mode["frequency_hz"] is None:
+                    mode["status"] = LEVEL_NAMES[3]  # no verdict, or no number: never OK
             out.append(mode)
         return out

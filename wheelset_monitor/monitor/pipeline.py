@@ -763,8 +763,7 @@ class FrfMonitorPipeline:
                 mode["reason"] = self._no_estimate_reason()
             elif mode["frequency_hz"] is None:
                 mode["reason"] = f"no frequency from the latest fit: {e.message or v.message}"
-                if prior.name not in self.detector.levels:  # never a verdict: not "OK"
-                    mode["status"] = LEVEL_NAMES[STALE]
+                mode["status"] = LEVEL_NAMES[STALE]  # no number: never OK (issue 20)
             elif prior.name not in self.detector.levels:  # fitted, but never a verdict yet
                 mode["status"] = LEVEL_NAMES[STALE]
                 mode["reason"] = v.message  # e.g. "no verdict: averaging 22.0 of 30.0 s"
