@@ -5,6 +5,8 @@ negative speed (running in reverse) is fitted as its magnitude; a speed flapping
 
 from __future__ import annotations
 
+from typing import Any
+
 import pytest
 from helpers import FrfNodeHarness
 from helpers import status_values as kv
@@ -13,7 +15,7 @@ from wheelset_monitor.config.params import ModelParams, WheelsetParams
 from wheelset_monitor.model import build_model
 from wheelset_monitor.model.rotor import kmh
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
-from wheelset_monitor.monitor.baseline import ConditionAverager
+from wheelset_monitor.monitor.conditions import ConditionAverager
 
 MODEL = build_model(WheelsetParams(), ModelParams())
 FAST = {
@@ -25,7 +27,7 @@ FAST = {
 }
 
 
-def test_conditions_going_on_without_signals_keep_a_bounded_memory(ros_context):
+def test_conditions_going_on_without_signals_keep_a_bounded_memory(ros_context: Any) -> None:
     """Output-only (accelerations for 6 s), then the accelerometers stop while temperature and
     vehicle/twist go on at 20 Hz for 1000 s of data time: the node keeps at most twice its
     window of them (it kept all 20000 of each: 140 MB a day at 100 Hz)."""
@@ -52,6 +54,7 @@ def test_conditions_going_on_without_signals_keep_a_bounded_memory(ros_context):
             assert ch.dropped >= ch.samples - ch.buffered
         st = h.wait_status("inputs", lambda s: "pipeline.speed_buffered" in kv(s))
         values = kv(st)
+        assert h.node.monitor.oma is not None
         est = h.node.monitor.oma.estimator
         keep_s = est.SPEED_KEEP_S + 4.0 + est.config.speed_horizon_s + est.SPEED_LEAD_S
         assert int(values["pipeline.speed_buffered"]) <= keep_s * rate + 2
@@ -80,7 +83,7 @@ def _run_at_speed(h: FrfNodeHarness, twist) -> None:  # type: ignore[no-untyped-
     h.spin(lambda: h.node.pipeline.last_t >= float(run.t[-1]) - 1e-9, 30.0)
 
 
-def test_running_in_reverse_is_fitted_as_the_speed_magnitude(ros_context):
+def test_running_in_reverse_is_fitted_as_the_speed_magnitude(ros_context: Any) -> None:
     """twist.linear.x = -100 km/h: the whirl pair is fitted as at +100 km/h (the vertical FRF
     is even in the spin rate, docs/rotation.md); it was skipped, biasing the modes by +3.9 %."""
     h = FrfNodeHarness(ros_context, FAST, namespace="/axle_1")
@@ -103,7 +106,9 @@ def test_running_in_reverse_is_fitted_as_the_speed_magnitude(ros_context):
         h.close()
 
 
-def test_a_speed_flapping_between_0_and_120_gives_no_verdict_with_its_reason(ros_context):
+def test_a_speed_flapping_between_0_and_120_gives_no_verdict_with_its_reason(
+    ros_context: Any,
+) -> None:
     """twist alternating 0 and 120 m/s every 0.1 s: not averaged to 60 m/s; the segments are
     marked inconsistent and the modes get no verdict, saying why."""
     h = FrfNodeHarness(ros_context, FAST, namespace="/axle_1")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import re
+from typing import Any
 
 import numpy as np
 from helpers import FrfNodeHarness
@@ -21,7 +22,9 @@ def _rows(h: FrfNodeHarness, t: np.ndarray, q: np.ndarray) -> None:
     h.batch(h.pub_ab, t, q, q)
 
 
-def test_one_malformed_message_is_an_error_once_then_each_reason_by_its_count(ros_context):
+def test_one_malformed_message_is_an_error_once_then_each_reason_by_its_count(
+    ros_context: Any,
+) -> None:
     h = FrfNodeHarness(ros_context, FAST)
     try:
         t = 10.0 + np.arange(200) / FS
@@ -52,7 +55,7 @@ def test_one_malformed_message_is_an_error_once_then_each_reason_by_its_count(ro
         h.close()
 
 
-def test_bad_temperatures_and_speeds_are_counted_and_reported(ros_context):
+def test_bad_temperatures_and_speeds_are_counted_and_reported(ros_context: Any) -> None:
     """20 NaN temperatures and 5 speeds of 1e9 m/s: WARN statuses naming both reasons with
     their counts (they said OK)."""
     h = FrfNodeHarness(ros_context, FAST)

@@ -58,9 +58,11 @@ def test_a_poisoned_baseline_stops_only_its_wheelset(ros_context: Any, tmp_path:
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
     peer = Node("fault_peer", context=ros_context)
     seen: dict[str, Any] = {}
-    peer.create_subscription(
-        DiagnosticArray, "/diagnostics", lambda m: seen.update({s.name: s for s in m.status}), 50
-    )
+
+    def keep(msg: DiagnosticArray) -> None:
+        seen.update({s.name: s for s in msg.status})
+
+    peer.create_subscription(DiagnosticArray, "/diagnostics", keep, 50)
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(peer)
     want = [f"{a}/frf_monitor: mode_1", f"{a}/deflection: inputs", f"{b}/frf_monitor: inputs",
@@ -102,9 +104,11 @@ def test_a_fault_in_a_callback_stops_only_that_node(ros_context: Any) -> None:
     a, b = f"{RUN_NS}_ca", f"{RUN_NS}_cb"
     seen: dict[str, Any] = {}
     peer = Node("fault_peer2", context=ros_context)
-    peer.create_subscription(
-        DiagnosticArray, "/diagnostics", lambda m: seen.update({s.name: s for s in m.status}), 50
-    )
+
+    def keep(msg: DiagnosticArray) -> None:
+        seen.update({s.name: s for s in msg.status})
+
+    peer.create_subscription(DiagnosticArray, "/diagnostics", keep, 50)
     real = FrfMonitorNode._publish_diagnostics
 
     def broken(self: FrfMonitorNode) -> None:  # the injected bug: in /a's node only

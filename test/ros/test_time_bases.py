@@ -4,6 +4,7 @@ stamped far ahead in a row. Launch-free, a fresh Context per test, no sleeps."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from helpers import FrfNodeHarness, spin_until
@@ -39,7 +40,9 @@ def _shifted(run: Any, dt: float, s: slice = slice(None)) -> _Run:
     return _Run(run.t[s] + dt, run.forces[s], run.accelerations[s])
 
 
-def test_an_earlier_time_base_after_a_restart_from_the_state_file(ros_context, tmp_path):
+def test_an_earlier_time_base_after_a_restart_from_the_state_file(
+    ros_context: Any, tmp_path: Path
+) -> None:
     """A node restarted from its state file, then fed a bag played again from its start (an
     earlier time base): the rows are a new time base (one reset), not rejected forever."""
     state = tmp_path / "state.npz"
@@ -80,7 +83,7 @@ def _clock_msg(t: float) -> Any:
     return msg
 
 
-def test_a_backward_clock_jump_does_not_switch_staleness_off(ros_context):
+def test_a_backward_clock_jump_does_not_switch_staleness_off(ros_context: Any) -> None:
     """use_sim_time: data while /clock runs, then /clock jumps back 100 s and runs on with no
     input: the statuses go STALE after stale_after_s of the new clock (they stayed OK)."""
     from rclpy.qos import QoSProfile
@@ -126,7 +129,7 @@ def test_a_backward_clock_jump_does_not_switch_staleness_off(ros_context):
         h.close()
 
 
-def test_two_rows_far_ahead_in_a_row_do_not_become_the_time_base(ros_context):
+def test_two_rows_far_ahead_in_a_row_do_not_become_the_time_base(ros_context: Any) -> None:
     """Two rows stamped 50 s ahead, then the stream goes on: the two are rejected as strays,
     the averages are kept (no reset), the verdict stands."""
     h = FrfNodeHarness(ros_context, FAST)
@@ -159,7 +162,7 @@ def test_two_rows_far_ahead_in_a_row_do_not_become_the_time_base(ros_context):
         h.close()
 
 
-def test_output_only_takes_a_looped_bag_as_a_new_time_base(ros_context):
+def test_output_only_takes_a_looped_bag_as_a_new_time_base(ros_context: Any) -> None:
     """Accelerations only, then the same 6 s again from their start (a looped bag, a restarted
     simulation): a new time base (one reset), not 12000 of 12000 rows rejected as out of order."""
     h = FrfNodeHarness(ros_context, FAST)
@@ -167,6 +170,7 @@ def test_output_only_takes_a_looped_bag_as_a_new_time_base(ros_context):
         run = simulate(MODEL, SimulationSpec(duration_s=6.0, seed=6), kinematics=False)
         h.publish_run(run, forces=False)
         oma = h.node.monitor.oma
+        assert oma is not None
         assert h.node.monitor.output_only
         before = oma.samples
         h.publish_run(run, forces=False)  # again from t = 0

@@ -31,7 +31,10 @@ import numpy as np
 from ..errors import ParameterError
 from ..status import LEVEL_NAMES
 from .detector import ModeEstimate, ModeVerdict
-from .whirl import WhirlEstimate
+from .frf import FrfAverages
+from .pairs import WhirlEstimate
+from .pipeline import PipelineState
+from .status import FrfMonitor
 
 __all__ = ["NODE_ONLY", "StateFile", "fingerprint", "restore_state", "save_state"]
 
@@ -122,33 +125,33 @@ def _levels(raw: Any) -> dict[str, int]:
 
 
 def save_state(
-    monitor: Any, path: str | Path, wheelset_id: str, values: Mapping[str, Any]
+    monitor: FrfMonitor, path: str | Path, wheelset_id: str, values: Mapping[str, Any]
 ) -> None:
     """Write ``monitor``'s FRF state to ``path`` atomically (see the module docstring)."""
     path = Path(path)
-    pipe = monitor.pipeline
-    est = pipe.estimator
+    snap = monitor.pipeline.snapshot()
+    avg = snap.averages
     meta = {
         "version": VERSION,
         "wheelset_id": wheelset_id,
         "fingerprint": fingerprint(values),
-        "wsum": float(est._wsum),
-        "segments": int(est.segments),
-        "t_end": float(est._t_end),
-        "samples": int(pipe.samples),
-        "fits": int(pipe.fits),
-        "last_t": float(pipe._last_t),
-        "first_t": float(pipe._first_t),
-        "next_fit": float(pipe._next_fit) if math.isfinite(pipe._next_fit) else None,
-        "levels": {k: int(v) for k, v in pipe.detector.levels.items()},
-        "estimates": [_estimate_dict(e) for e in pipe.estimates],
-        "verdicts": [dataclasses.asdict(v) for v in pipe.verdicts],
+        "wsum": float(avg.wsum),
+        "segments": int(avg.segments),
+        "t_end": float(avg.t_end),
+        "samples": int(snap.samples),
+        "fits": int(snap.fits),
+        "last_t": float(snap.last_t),
+        "first_t": float(snap.first_t),
+        "next_fit": float(snap.next_fit) if math.isfinite(snap.next_fit) else None,
+        "levels": {k: int(v) for k, v in snap.levels.items()},
+        "estimates": [_estimate_dict(e) for e in snap.estimates],
+        "verdicts": [dataclasses.asdict(v) for v in snap.verdicts],
         "forces_seen": bool(monitor.forces_seen),
     }
     tmp = path.with_name(f".{path.name}.partial-{os.getpid()}.npz")
     try:
         with open(tmp, "wb") as fh:
-            np.savez(fh, g=est._g, meta=np.array(json.dumps(meta)))
+            np.savez(fh, g=avg.g, meta=np.array(json.dumps(meta)))
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -158,7 +161,7 @@ def save_state(
 
 
 def restore_state(
-    monitor: Any, path: str | Path, wheelset_id: str, values: Mapping[str, Any]
+    monitor: FrfMonitor, path: str | Path, wheelset_id: str, values: Mapping[str, Any]
 ) -> tuple[bool, str]:
     """Load ``path`` into ``monitor`` (freshly built); returns (resumed, what happened)."""
     path = Path(path)
@@ -188,8 +191,7 @@ def restore_state(
     if meta.get("fingerprint") != fingerprint(values):
         return False, f"state file {path}: written with other parameters, not resumed"
     pipe = monitor.pipeline
-    est = pipe.estimator
-    if g.shape != est._g.shape or not np.all(np.isfinite(g)):
+    if g.shape != pipe.snapshot().averages.g.shape or not np.all(np.isfinite(g)):
         return False, f"state file {path}: averages of another shape or not finite, not resumed"
     try:
         estimates = [_estimate(dict(d)) for d in meta["estimates"]]
@@ -206,26 +208,18 @@ def restore_state(
         # A crafted or damaged field (levels.mode_1: 99, wsum: "x") is this file's fault: the
         # node starts afresh and says why (it crashed at startup, issue 20).
         return False, f"state file {path}: malformed ({err}), not resumed"
-    est._g = g.astype(complex)
-    est._wsum = numbers["wsum"]
-    est.segments = counts["segments"]
-    est._t_end = numbers["t_end"]
-    pipe.samples = counts["samples"]
-    pipe.fits = counts["fits"]
-    pipe._last_t = numbers["last_t"]
-    # The guard goes on from the restored time: an earlier time base (the bag played again, a
-    # restarted simulation) is then a jump back, confirmed and reset, not out of order forever.
-    pipe.guard.resume(pipe._last_t)
-    pipe._first_t = numbers["first_t"]
-    pipe._next_fit = -math.inf if next_fit is None else float(next_fit)
-    pipe.detector.levels.clear()
-    pipe.detector.levels.update(levels)
-    pipe.estimates, pipe.verdicts = estimates, verdicts
+    averages = FrfAverages(g, numbers["wsum"], counts["segments"], numbers["t_end"])
+    pipe.restore(
+        PipelineState(
+            averages, counts["samples"], counts["fits"], numbers["last_t"], numbers["first_t"],
+            -math.inf if next_fit is None else float(next_fit), levels, estimates, verdicts,
+        )
+    )  # fmt: skip
     monitor.forces_seen = bool(meta.get("forces_seen", False)) or monitor.forces_seen
     raised = ", ".join(f"{k} {LEVEL_NAMES[v]}" for k, v in levels.items())
     return True, (
-        f"state file {path}: resumed {est.segments} segments up to t = {est._t_end:.3f} s"
-        + (f", levels {raised}" if raised else "")
+        f"state file {path}: resumed {averages.segments} segments up to t = "
+        f"{averages.t_end:.3f} s" + (f", levels {raised}" if raised else "")
     )
 
 
@@ -237,7 +231,7 @@ class StateFile:
         self.path = str(settings["monitor.state_file"])
         self.period_s = float(settings["monitor.state_period_s"])
 
-    def resume(self, monitor: Any, settings: Any, now_s: float) -> str:
+    def resume(self, monitor: FrfMonitor, settings: Any, now_s: float) -> str:
         """Restore into ``monitor``; the restored verdicts stand until stale_after_s passes
         without input from ``now_s`` on. Returns what happened (a log line)."""
         resumed, text = restore_state(monitor, self.path, settings.wheelset.id, settings.values)
@@ -245,7 +239,7 @@ class StateFile:
             monitor.mark_input(now_s)
         return text
 
-    def save(self, monitor: Any, settings: Any) -> str | None:
+    def save(self, monitor: FrfMonitor, settings: Any) -> str | None:
         """Write the file now; None, or why it could not be written."""
         try:
             save_state(monitor, self.path, settings.wheelset.id, settings.values)

@@ -25,259 +25,67 @@ rho(V) = sqrt(fb_m ff_m) / f_m the model's ratio of the pair's geometric mean to
 frequency at this speed (mode_1: within 5e-5 of 1 up to 300 km/h; mode_2: 1 + 6e-4 at
 300 km/h), so runs at any speed compare with one baseline.
 
-:class:`PairShape` (the parameters, bounds, starts and at-rest equivalent of a pair fit) and
-:class:`ModelPairs` (the model's pairs by speed) serve this FRF fit and the output-only one
-(:mod:`monitor.oma`) alike.
+The pairs and their parameterisation (:class:`monitor.pairs.PairShape`,
+:class:`monitor.pairs.ModelPairs`) serve this fit and the output-only one alike.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..config.params import ModelParams, WheelsetParams
-from ..errors import ParameterError
-from .frf import FrfEstimate
-from .tracker import (
+from .fitkit import (
+    BandData,
+    FitResult,
     LeakageKernel,
-    ModeEstimate,
-    ModePrior,
-    ResonanceTracker,
-    TrackerConfig,
-    _BandData,
-    _coarse_peak,
-    _ModeTerm,
-    _paths,
-    _whitened,
+    ModeTerm,
+    coarse_peak,
+    failed_estimate,
     fit_in_bounds,
-    fit_mode,
-    sigma_bound_hz,
+    reject,
+    too_few_averages,
+    whitened,
 )
+from .frf import FrfEstimate
+from .pairs import (
+    DEFAULT_RESOLVE_FACTOR,
+    ModelPairs,
+    PairShape,
+    WhirlEstimate,
+    WhirlPrior,
+    at_speed,
+)
+from .tracker import ModeEstimate, ModePrior, ResonanceTracker, TrackerConfig, fit_mode
 
 __all__ = [
-    "DEFAULT_RESOLVE_FACTOR",
-    "EQUAL_RESIDUE_FACTOR",
-    "ModelPairs",
-    "PairShape",
-    "WhirlEstimate",
-    "WhirlPrior",
+    "PAIR_TOLERANCES",
+    "PairBandFit",
     "WhirlTracker",
-    "at_speed",
+    "failed_pair",
     "fit_whirl_pair",
+    "pair_band",
+    "pair_estimate",
     "track_mode",
-    "whirl_priors",
-    "whirl_report",
-    "whirl_values",
 ]
 
-#: The pair counts as resolved when the model's split is at least this many half-power
-#: bandwidths (2 zeta f): below it the free split is poorly determined (docs/rotation.md).
-DEFAULT_RESOLVE_FACTOR = 1.0
-#: Below this many half-power bandwidths the unresolved pair's two residues are taken equal.
-EQUAL_RESIDUE_FACTOR = 0.5
+
+def failed_pair(
+    name: str, message: str, est: FrfEstimate | None, pair: WhirlPrior
+) -> WhirlEstimate:
+    """The estimate of a pair fit that failed (:func:`fitkit.failed_estimate`, with the pair's
+    speed and ratio)."""
+    return failed_estimate(
+        WhirlEstimate, name, message, est, speed_mps=pair.speed_mps, ratio=pair.ratio
+    )
 
 
-@dataclass(frozen=True)
-class WhirlPrior:
-    """The model's whirl pair of one mode at ``speed_mps`` [m/s]: ``at_rest_hz``,
-    ``backward_hz``, ``forward_hz`` [Hz] (undamped)."""
-
-    speed_mps: float
-    at_rest_hz: float
-    backward_hz: float
-    forward_hz: float
-
-    def __post_init__(self) -> None:
-        vals = (self.speed_mps, self.at_rest_hz, self.backward_hz, self.forward_hz)
-        if not all(math.isfinite(v) for v in vals) or not (
-            self.speed_mps >= 0.0 and 0.0 < self.backward_hz <= self.forward_hz
-        ):
-            raise ParameterError(f"whirl prior: invalid pair {vals!r}")
-
-    @property
-    def split_hz(self) -> float:
-        return self.forward_hz - self.backward_hz
-
-    @property
-    def ratio(self) -> float:
-        """rho = sqrt(fb ff) / f_at_rest of the model at this speed."""
-        return math.sqrt(self.backward_hz * self.forward_hz) / self.at_rest_hz
-
-
-def whirl_priors(rotor: object, speed_mps: float, n_modes: int = 2) -> list[WhirlPrior]:
-    """The pairs of the first ``n_modes`` modes of a :class:`model.rotor.RotatingWheelset`."""
-    wf = rotor.whirl_frequencies(speed_mps)  # type: ignore[attr-defined]
-    return [
-        WhirlPrior(
-            float(speed_mps),
-            float(wf.at_rest_hz[i]),
-            float(wf.backward_hz[i]),
-            float(wf.forward_hz[i]),
-        )
-        for i in range(n_modes)
-    ]
-
-
-def at_speed(speed_mps: float | None) -> bool:
-    """Whether a mean speed [m/s] calls for the whirl fit (known, finite and > 0)."""
-    return speed_mps is not None and math.isfinite(speed_mps) and speed_mps > 0.0
-
-
-@dataclass(frozen=True)
-class PairShape:
-    """How one mode's pair is parameterised in a fit (module docstring; shared by the FRF fit
-    here and the output-only fit, :mod:`monitor.oma`).
-
-    ``resolved``: the parameters are (centre c, split s, zeta), fb, ff = c -/+ s / 2; else
-    (geometric mean g, zeta) with the model's split. ``free_residues``: the FRF fit's two
-    residues are free (resolved, or the split at least ``EQUAL_RESIDUE_FACTOR`` bandwidths).
-    """
-
-    pair: WhirlPrior
-    resolved: bool
-    free_residues: bool
-
-    @classmethod
-    def choose(
-        cls, prior: ModePrior, pair: WhirlPrior, resolve_factor: float = DEFAULT_RESOLVE_FACTOR
-    ) -> PairShape:
-        """The shape for ``prior`` (at rest) and the model's ``pair`` at this speed."""
-        s_m = pair.split_hz
-        bw = 2.0 * prior.damping_ratio * prior.frequency_hz
-        resolved = s_m >= resolve_factor * bw
-        return cls(pair, resolved, resolved or s_m >= EQUAL_RESIDUE_FACTOR * bw)
-
-    @property
-    def split_hz(self) -> float:
-        """The model's split [Hz]."""
-        return self.pair.split_hz
-
-    def centre_prior_hz(self, prior: ModePrior) -> float:
-        """The pair's expected centre (fb + ff) / 2 [Hz] for the at-rest ``prior``."""
-        g_prior = prior.frequency_hz * self.pair.ratio
-        return math.sqrt(g_prior**2 + self.split_hz**2 / 4)
-
-    def starts(self, peak_hz: float) -> tuple[float, float, float]:
-        """Centres to start from: the peak is one whirl (which one the data say) or the
-        pair's centre."""
-        s_m = self.split_hz
-        return (peak_hz - s_m / 2, peak_hz, peak_hz + s_m / 2)
-
-    def whirls(self, theta: NDArray[np.float64]) -> tuple[float, float, float]:
-        """(fb, ff, g) [Hz] of the parameters."""
-        if self.resolved:
-            c, s = float(theta[0]), float(theta[1])
-            fb, ff = c - s / 2, c + s / 2
-            return fb, ff, math.sqrt(max(fb * ff, 0.0))
-        s_m = self.split_hz
-        g = float(theta[0])
-        c = math.sqrt(g * g + s_m * s_m / 4)
-        return c - s_m / 2, c + s_m / 2, g
-
-    def theta(self, fb: float, ff: float, zeta: float) -> NDArray[np.float64]:
-        """The parameters of the whirls ``fb``, ``ff`` [Hz] and damping ratio ``zeta`` (the
-        FRF fit's; unresolved: the geometric mean)."""
-        if self.resolved:
-            return np.array([0.5 * (fb + ff), ff - fb, zeta])
-        return np.array([math.sqrt(fb * ff), zeta])
-
-    def start(
-        self, centre_hz: float, zeta0: float, inner: tuple[float, float]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """(x0, lower, upper, x_scale) of a fit centred at ``centre_hz`` whose whirls stay in
-        ``inner`` [Hz] (x0 clipped into the bounds; check lower < upper)."""
-        s_m = self.split_hz
-        if self.resolved:
-            x0 = np.array([centre_hz, s_m, zeta0])
-            lo_b = np.array([inner[0] + s_m / 2, 0.3 * s_m, 1e-4])
-            hi_b = np.array([inner[1] - s_m / 2, 2.5 * s_m, 0.3])
-            x_scale = np.array([zeta0 * centre_hz, zeta0 * centre_hz, zeta0])
-        else:
-            g0 = math.sqrt(max(centre_hz**2 - s_m**2 / 4, 1e-12))
-            x0 = np.array([g0, zeta0])
-            lo_b = np.array([inner[0] + s_m / 2, 1e-4])
-            hi_b = np.array([inner[1] - s_m / 2, 0.3])
-            x_scale = np.array([zeta0 * centre_hz, zeta0])
-        return np.clip(x0, lo_b, np.maximum(lo_b, hi_b)), lo_b, hi_b, x_scale
-
-    def at_rest(
-        self, theta: NDArray[np.float64], pcov: NDArray[np.float64]
-    ) -> tuple[float, float, float]:
-        """(at-rest equivalent sqrt(fb ff) / rho, its sigma, sigma of the split (NaN when the
-        split is the model's)) [Hz] of the parameters and their covariance."""
-        fb, ff, g = self.whirls(theta)
-        rho = self.pair.ratio
-        if self.resolved:
-            # f0 = sqrt(fb ff) / rho with fb = c - s/2, ff = c + s/2: d f0 / d(c, s).
-            grad = np.array([(fb + ff) / (2 * g), (fb - ff) / (4 * g)]) / rho
-            var = float(grad @ pcov[:2, :2] @ grad)
-            sd_split = math.sqrt(max(float(pcov[1, 1]), 0.0))
-        else:
-            var = float(pcov[0, 0]) / rho**2
-            sd_split = math.nan
-        return g / rho, math.sqrt(max(var, 0.0)), sd_split
-
-
-class ModelPairs:
-    """The model's pairs of the first ``n_modes`` modes of ``wheelset`` / ``model``
-    (:class:`model.rotor.RotatingWheelset`, built on first use) by speed, cached."""
-
-    #: Pairs are computed for the speed rounded to this [m/s] (0.01 m/s moves a pair < 1e-4 Hz).
-    SPEED_STEP = 0.01
-
-    def __init__(self, wheelset: WheelsetParams, model: ModelParams, n_modes: int) -> None:
-        self.wheelset = wheelset
-        self.model = model
-        self.n_modes = int(n_modes)
-        self._rotor: Any = None
-        self._pairs: dict[float, list[WhirlPrior]] = {}
-
-    def __call__(self, speed_mps: float) -> list[WhirlPrior]:
-        v = round(float(speed_mps) / self.SPEED_STEP) * self.SPEED_STEP
-        if v not in self._pairs:
-            if self._rotor is None:
-                from ..model import build_model
-                from ..model.rotor import RotatingWheelset
-
-                self._rotor = RotatingWheelset(build_model(self.wheelset, self.model))
-            if len(self._pairs) > 256:
-                self._pairs.clear()
-            self._pairs[v] = whirl_priors(self._rotor, v, self.n_modes)
-        return self._pairs[v]
-
-
-@dataclass(frozen=True)
-class WhirlEstimate(ModeEstimate):
-    """A :class:`ModeEstimate` of a turning mode: ``frequency_hz`` / ``sigma_hz`` are the
-    at-rest equivalent; ``backward_hz``, ``forward_hz`` [Hz] the fitted whirls (unresolved:
-    from the fitted geometric mean and the model's split), ``sigma_split_hz`` (NaN when the
-    split is the model's), ``speed_mps`` [m/s], ``resolved``, ``ratio`` rho(V) used."""
-
-    backward_hz: float = math.nan
-    forward_hz: float = math.nan
-    sigma_split_hz: float = math.nan
-    speed_mps: float = math.nan
-    resolved: bool = False
-    ratio: float = math.nan
-
-
-def _failed(name: str, message: str, est: FrfEstimate | None, pair: WhirlPrior) -> WhirlEstimate:
-    t = est.t_end if est is not None else math.nan
-    avg = est.averaged_time_s if est is not None else 0.0
-    nan = math.nan
-    return WhirlEstimate(
-        name, nan, nan, nan, nan, nan, "", (nan, nan), 0, nan, avg, t, False, message,
-        speed_mps=pair.speed_mps, ratio=pair.ratio,
-    )  # fmt: skip
-
-
-def _pair_estimate(
-    sol: Any,
+def pair_estimate(
+    sol: FitResult,
     lo_b: NDArray[np.float64],
     hi_b: NDArray[np.float64],
     n_lin: int,
@@ -296,9 +104,9 @@ def _pair_estimate(
     dof = max(sol.fun.size - n_lin - sol.x.size, 1)
     chi2 = float(np.sum(sol.fun**2)) / dof
     try:
-        pcov = np.linalg.inv(sol.jac.T @ sol.jac) * window_factor
+        pcov = np.asarray(np.linalg.inv(sol.jac.T @ sol.jac) * window_factor, dtype=float)
     except np.linalg.LinAlgError:
-        return _failed(name, "singular fit (no resonance in the band?)", est, pair)
+        return failed_pair(name, "singular fit (no resonance in the band?)", est, pair)
     x = np.asarray(sol.x, dtype=float)
     fb, ff, _ = shape.whirls(x)
     f0, sd_f, sd_split = shape.at_rest(x, pcov)
@@ -332,7 +140,7 @@ def _pair_estimate(
     )
 
 
-def _pair_band(
+def pair_band(
     est: FrfEstimate, centre_hz: float, zeta0: float, shape: PairShape, cfg: TrackerConfig
 ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64], tuple[float, float]] | str:
     """The lines of a pair's fit band about ``centre_hz`` (the mode band widened by the split),
@@ -350,85 +158,30 @@ def _pair_band(
     return sel, w, slope, (band[0] + 0.25 * half, band[1] - 0.25 * half)
 
 
-def _fit_pair_reference(
-    est: FrfEstimate,
-    name: str,
-    centre_hz: float,
-    zeta0: float,
-    shape: PairShape,
-    cfg: TrackerConfig,
-    window_factor: float,
-    force_symmetric: bool,
-    kernel: LeakageKernel | None,
-) -> WhirlEstimate:
-    f = est.freqs_hz
-    pair, free_residues = shape.pair, shape.free_residues
-    lines = _pair_band(est, centre_hz, zeta0, shape, cfg)
-    if isinstance(lines, str):
-        return _failed(name, lines, est, pair)
-    sel, w, slope, inner = lines
-    h, cov, coh, source = _paths(est, sel, force_symmetric)
-    if not (np.all(np.isfinite(h)) and np.all(np.isfinite(cov))):
-        return _failed(name, "FRF not finite in the fit band", est, pair)
-    m, npath = h.shape
-    eye = np.eye(npath)
-    ridge = 1e-12 * np.real(np.einsum("fpp->f", cov))[:, None, None] * eye
-    try:
-        chol = np.linalg.cholesky(cov + ridge)
-    except np.linalg.LinAlgError:
-        return _failed(name, "FRF error covariance not positive definite", est, pair)
-    wmat = np.linalg.inv(chol) * math.sqrt(2.0)
-    hw = np.einsum("fqp,fp->fq", wmat, h)
-    rhs = np.concatenate([hw.real.reshape(-1), hw.imag.reshape(-1)])
-    if kernel is not None:
-        wj = w[:, None] + 2.0 * np.pi * kernel[0][None, :]
-        kj = kernel[1][None, :]
+#: A fit of a pair on one band: (est, name, centre_hz, zeta0, shape, cfg, window_factor,
+#: force_symmetric, kernel) -> its estimate (:func:`fit_whirl_pair`'s ``band_fit``).
+PairBandFit = Callable[
+    [
+        FrfEstimate,
+        str,
+        float,
+        float,
+        "PairShape",
+        TrackerConfig,
+        float,
+        bool,
+        LeakageKernel | None,
+    ],
+    "WhirlEstimate",
+]
 
-    whirls = shape.whirls
-
-    def term(fn: float, z: float) -> NDArray[np.complex128]:
-        wn = 2.0 * np.pi * fn
-        if kernel is None:
-            return np.asarray(w**2 / (wn**2 - w**2 + 2j * z * wn * w))
-        return np.asarray(np.sum(kj * (wj**2 / (wn**2 - wj**2 + 2j * z * wn * wj)), axis=1))
-
-    def solve(theta: NDArray[np.float64]) -> NDArray[np.float64]:
-        fb, ff, g = whirls(theta)
-        z = float(theta[-1])
-        tb, tf = term(fb, z), term(ff, z)
-        if free_residues:
-            b = np.stack([tb, tf, np.ones(m), slope + 0j], axis=1)
-        else:  # one broadened peak: the whirls' residues equal (accelerance weights g / f)
-            b = np.stack([(g / fb) * tb + (g / ff) * tf, np.ones(m), slope + 0j], axis=1)
-        cols = (wmat[:, :, :, None] * b[:, None, None, :]).reshape(m * npath, -1)
-        a_mat = np.block([[cols.real, -cols.imag], [cols.imag, cols.real]])
-        # Small products by einsum, not BLAS: a threaded BLAS on a busy machine spends 10-20x
-        # longer in these (2 x 268 x 16) products than the arithmetic takes.
-        normal = np.einsum("ki,kj->ij", a_mat, a_mat)
-        sol = np.linalg.solve(normal, np.einsum("ki,k->i", a_mat, rhs))
-        return np.asarray(rhs - np.einsum("ki,i->k", a_mat, sol))
-
-    x0, lo_b, hi_b, x_scale = shape.start(centre_hz, zeta0, inner)
-    if not np.all(lo_b < hi_b):
-        return _failed(name, "fit band too narrow for the pair", est, pair)
-    try:
-        sol = fit_in_bounds(
-            solve, "2-point", x0, lo_b, hi_b, x_scale, PAIR_TOLERANCES, lm_first=False
-        )
-    except (ValueError, np.linalg.LinAlgError) as err:
-        return _failed(name, f"fit failed ({err})", est, pair)
-    return _pair_estimate(
-        sol, lo_b, hi_b, (8 if free_residues else 6) * npath, window_factor, shape, name, est,
-        f[sel], coh, source,
-    )  # fmt: skip
-
-
-#: Stopping tolerances of the pair fit (those of the reference fit, `_fit_pair_reference`).
+#: Stopping tolerances of the pair fit.
 PAIR_TOLERANCES: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 300}
 
 
 class _PairVarPro:
-    """The projected residual of the pair fit (`_fit_pair_reference`'s, in complex form) and its
+    """The projected residual of the pair fit (the dense real one's of the tests' reference fit,
+    test/unit/monitor/whirl_reference.py, in complex form) and its
     exact Jacobian (Golub & Pereyra 1973), from the per-line normal equations (as the tracker's
     `_VarPro`).
 
@@ -440,7 +193,7 @@ class _PairVarPro:
     problem is the same problem). With dG_j the derivative of G (mode columns only):
     de/dtheta_j = -v_j + G N^-1 (G^H v_j - dG_j^H e), v_j = dG_j c. The mode terms (with the
     leakage kernel) and their derivatives in (f_n, zeta) come from the tracker's
-    :class:`monitor.tracker._ModeTerm`.
+    :class:`monitor.fitkit.ModeTerm`.
     """
 
     def __init__(
@@ -459,7 +212,7 @@ class _PairVarPro:
         self.wmat, self.hw, self.q, self.u = wmat, hw, q, u
         self.qflat = q.reshape(m, npath * npath)
         self.wmat_c = wmat.conj()
-        self.term = _ModeTerm(w, kernel)
+        self.term = ModeTerm(w, kernel)
         self.km = 2 if shape.free_residues else 1  # mode columns
         self.fixed = np.stack([np.ones(m), slope], axis=1).astype(complex)  # (m, 2)
         self._theta: NDArray[np.float64] | None = None
@@ -550,31 +303,32 @@ def _fit_pair(
     force_symmetric: bool,
     kernel: LeakageKernel | None,
     start: NDArray[np.float64] | None = None,
-    data: _BandData | None = None,
+    data: BandData | None = None,
     tols: dict[str, Any] | None = None,
 ) -> WhirlEstimate:
-    """`_fit_pair_reference` with the exact Jacobian (:class:`_PairVarPro`), Levenberg-Marquardt
-    first (MINPACK through the tracker's `_minpack_lm`; its minimum counts when it lies clear
-    of the bounds, else the bounded trust-region fit decides), the whitened band from ``data``
-    when it holds it. ``start``: the parameters to start from (default: the band's centre and
-    ``zeta0``); ``tols`` the stopping tolerances (default :data:`PAIR_TOLERANCES`)."""
+    """The fit of a pair on the band about ``centre_hz``: the exact Jacobian
+    (:class:`_PairVarPro`), Levenberg-Marquardt first (MINPACK through `fitkit.minpack_lm`; its
+    minimum counts when it lies clear of the bounds, else the bounded trust-region fit decides),
+    the whitened band from ``data`` when it holds it. ``start``: the parameters to start from
+    (default: the band's centre and ``zeta0``); ``tols`` the stopping tolerances (default
+    :data:`PAIR_TOLERANCES`)."""
     f = est.freqs_hz
     pair, free_residues = shape.pair, shape.free_residues
-    lines = _pair_band(est, centre_hz, zeta0, shape, cfg)
+    lines = pair_band(est, centre_hz, zeta0, shape, cfg)
     if isinstance(lines, str):
-        return _failed(name, lines, est, pair)
+        return failed_pair(name, lines, est, pair)
     sel, w, slope, inner = lines
     part = data.sub(sel) if data is not None else None
     if part is None:
-        part_or_why = _whitened(est, sel, force_symmetric)
+        part_or_why = whitened(est, sel, force_symmetric)
         if isinstance(part_or_why, str):
-            return _failed(name, part_or_why, est, pair)
+            return failed_pair(name, part_or_why, est, pair)
         part = part_or_why
     h, _, coh, source, wmat, hw, qf, uf = part
     npath = h.shape[1]
     x0, lo_b, hi_b, x_scale = shape.start(centre_hz, zeta0, inner)
     if not np.all(lo_b < hi_b):
-        return _failed(name, "fit band too narrow for the pair", est, pair)
+        return failed_pair(name, "fit band too narrow for the pair", est, pair)
     if start is not None:
         x0 = np.clip(np.asarray(start, dtype=float), lo_b, hi_b)
     vp = _PairVarPro(wmat, hw, qf, uf, slope, w, kernel, shape)
@@ -582,8 +336,8 @@ def _fit_pair(
     try:
         sol = fit_in_bounds(vp.residual, vp.jacobian, x0, lo_b, hi_b, x_scale, tols)
     except (ValueError, np.linalg.LinAlgError) as err:
-        return _failed(name, f"fit failed ({err})", est, pair)
-    return _pair_estimate(
+        return failed_pair(name, f"fit failed ({err})", est, pair)
+    return pair_estimate(
         sol, lo_b, hi_b, (8 if free_residues else 6) * npath, window_factor, shape, name, est,
         f[sel], coh, source,
     )  # fmt: skip
@@ -592,32 +346,8 @@ def _fit_pair(
 def _sanity(
     e: WhirlEstimate, est: FrfEstimate, prior: ModePrior, cfg: TrackerConfig, pair: WhirlPrior
 ) -> WhirlEstimate:
-    """The tracker's rejections (search band, chi2, sigma floor) for the at-rest equivalent."""
-    what = f"f {e.frequency_hz:.3f} Hz, sigma_hz {e.sigma_hz:.3g}"
-    if not e.ok:
-        if math.isnan(e.frequency_hz):
-            return e
-        return _failed(e.name, f"{e.message} ({what})", est, pair)
-    lo = prior.frequency_hz * (1 - cfg.search_fraction)
-    hi = prior.frequency_hz * (1 + cfg.search_fraction)
-    if not lo < e.frequency_hz < hi:
-        return _failed(
-            e.name, f"fit rejected: {what} outside the search band {lo:.2f}-{hi:.2f} Hz", est,
-            pair,
-        )  # fmt: skip
-    if not e.chi2 <= cfg.max_chi2:
-        return _failed(
-            e.name, f"fit rejected: chi2 {e.chi2:.3g} > tracker.max_chi2 {cfg.max_chi2:g} "
-            f"({what})", est, pair,
-        )  # fmt: skip
-    bound = sigma_bound_hz(e.frequency_hz, e.damping_ratio, est.averaged_time_s, e.peak_coherence)
-    floor = cfg.sigma_floor_factor * bound
-    if math.isfinite(floor) and not e.sigma_hz >= floor:
-        return _failed(
-            e.name, f"fit rejected: {what} below {cfg.sigma_floor_factor:g} x the bound "
-            f"{bound:.3g} Hz for {est.averaged_time_s:.1f} s of data", est, pair,
-        )  # fmt: skip
-    return e
+    """:func:`fitkit.reject` of the at-rest equivalent."""
+    return reject(e, prior, cfg, est.averaged_time_s, lambda m: failed_pair(e.name, m, est, pair))
 
 
 def fit_whirl_pair(
@@ -629,21 +359,22 @@ def fit_whirl_pair(
     force_symmetric: bool = False,
     kernel: LeakageKernel | None = None,
     resolve_factor: float = DEFAULT_RESOLVE_FACTOR,
-    reference: bool = False,
+    band_fit: PairBandFit | None = None,
 ) -> WhirlEstimate:
     """Locate and fit one mode as its whirl pair (module docstring). ``prior`` is the at-rest
     prior of the mode (the tracker's), ``pair`` the model's pair at the data's mean speed. Never
-    raises on bad data: a failed fit has ``ok=False`` and a message. ``reference``: every fit
-    by `_fit_pair_reference` (scipy's trust-region fit with a finite-difference Jacobian on
-    the dense residual: the former path, for the tests). Otherwise the refined fit's
-    iterations start from the first fit's result (the same band and minimum in fewer
-    iterations); the fits from the peak start from their bands' centres, as the reference's:
+    raises on bad data: a failed fit has ``ok=False`` and a message. ``band_fit``: every fit by
+    this function of (est, name, centre_hz, zeta0, shape, cfg, window_factor, force_symmetric,
+    kernel), each from its band's centre (the tests' reference fit,
+    test/unit/monitor/whirl_reference.py). Otherwise the refined fit's iterations start from
+    the first fit's result (the same band and minimum in fewer iterations); the fits from the
+    peak start from their bands' centres, as the reference's:
     started from the previous update's estimate instead, the side bands' fits, which from
     their centres may end in a poorer local minimum, find the better one, another band wins
     and the estimate moves (0.06 sigma seen), so they are not warm-started."""
     return _fit_whirl_pair(
         est, prior, pair, config, window_factor, force_symmetric, kernel, resolve_factor,
-        reference,
+        band_fit,
     )[0]  # fmt: skip
 
 
@@ -656,34 +387,33 @@ def _fit_whirl_pair(
     force_symmetric: bool,
     kernel: LeakageKernel | None,
     resolve_factor: float,
-    reference: bool,
+    band_fit: PairBandFit | None,
 ) -> tuple[WhirlEstimate, str]:
     """:func:`fit_whirl_pair` and how its fits started: "peak" (from the band centres) or ""
     (no fit)."""
     cfg = config if config is not None else TrackerConfig()
-    if not est.n_averages >= cfg.min_averages:
-        return _failed(
-            prior.name, f"no fit: {est.n_averages:.2f} independent averages < "
-            f"tracker.min_averages {cfg.min_averages:g} ({est.segments} segments)", est, pair,
-        ), ""  # fmt: skip
+    few = too_few_averages(est, cfg.min_averages)
+    if few is not None:
+        return failed_pair(prior.name, few, est, pair), ""
     shape = PairShape.choose(prior, pair, resolve_factor)
-    peak = _coarse_peak(est, shape.centre_prior_hz(prior), cfg)
+    peak = coarse_peak(est, shape.centre_prior_hz(prior), cfg)
     if peak is None:
-        return _failed(prior.name, "no resonance peak inside the search band", est, pair), ""
+        return failed_pair(prior.name, "no resonance peak inside the search band", est, pair), ""
     args = (shape, cfg, window_factor, force_symmetric, kernel)
     zeta0 = prior.damping_ratio
     fit: Callable[[float], WhirlEstimate]
     start: NDArray[np.float64] | None = None
-    if reference:
+    if band_fit is not None:
+        reference = band_fit
 
         def fit(c: float) -> WhirlEstimate:
-            return _fit_pair_reference(est, prior.name, c, zeta0, *args)
+            return reference(est, prior.name, c, zeta0, *args)
 
     else:
-        # The whitened FRF of every line the fits can use, once (the tracker's _BandData).
+        # The whitened FRF of every line the fits can use, once (fitkit.BandData).
         f = est.freqs_hz
         reach = pair.split_hz + 2.5 * cfg.fit_halfwidth * zeta0 * peak
-        data = _BandData(
+        data = BandData(
             est, np.flatnonzero((f >= peak - reach) & (f <= peak + reach)), force_symmetric
         )
 
@@ -697,7 +427,7 @@ def _fit_whirl_pair(
     first = min(good, key=lambda e: e.chi2) if good else fits[1]
     if cfg.refine and first.ok:
         c1 = 0.5 * (first.backward_hz + first.forward_hz)
-        if not reference:  # the refined fit starts from the first's result
+        if band_fit is None:  # the refined fit starts from the first's result
             start = shape.theta(first.backward_hz, first.forward_hz, first.damping_ratio)
         second = fit(c1)
         if second.ok:
@@ -765,45 +495,9 @@ class WhirlTracker:
                 continue
             e, how = _fit_whirl_pair(
                 est, p, pair, t.config, t.window_factor, force_symmetric, t.kernel,
-                self.resolve_factor, False,
+                self.resolve_factor, None,
             )  # fmt: skip
             if how:
                 t.starts[how] += 1
             out.append(e)
         return out
-
-
-def _num(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
-
-
-def whirl_values(e: ModeEstimate | None) -> dict[str, str]:
-    """Extra KeyValues of a mode status at speed: ``backward_hz``, ``forward_hz``,
-    ``whirl_fit`` ("pair": split fitted; "broadened": the model's split), ``split_hz``; nothing
-    for an estimate at rest."""
-    if not isinstance(e, WhirlEstimate):
-        return {}
-
-    def fmt(x: float) -> str:
-        return f"{x:.6g}" if math.isfinite(x) else "nan"
-
-    return {
-        "backward_hz": fmt(e.backward_hz),
-        "forward_hz": fmt(e.forward_hz),
-        "split_hz": fmt(e.forward_hz - e.backward_hz),
-        "whirl_fit": "pair" if e.resolved else "broadened",
-    }
-
-
-def whirl_report(e: ModeEstimate | None) -> dict[str, Any]:
-    """Extra keys of a report.json mode at speed (as :func:`whirl_values`, numbers or None)."""
-    if not isinstance(e, WhirlEstimate):
-        return {}
-    return {
-        "backward_hz": _num(e.backward_hz),
-        "forward_hz": _num(e.forward_hz),
-        "split_hz": _num(e.forward_hz - e.backward_hz),
-        "sigma_split_hz": _num(e.sigma_split_hz),
-        "whirl_fit": "pair" if e.resolved else "broadened",
-        "at_rest_ratio": _num(e.ratio),
-    }

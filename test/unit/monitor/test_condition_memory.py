@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wheelset_monitor.monitor.baseline import ConditionAverager
+from wheelset_monitor.monitor.conditions import ConditionAverager
 from wheelset_monitor.monitor.oma import OmaConfig, OutputSpectrumEstimator
 
 

@@ -5,6 +5,8 @@ Through the monitor the node and the replay run (FrfMonitor, output-only)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -18,11 +20,12 @@ FN = [float(f) for f in MODEL.natural_frequencies_hz[:2]]
 T = 120.0
 
 
-def _levels(t: np.ndarray, y: np.ndarray) -> tuple[list[int], list[dict]]:
+def _levels(t: np.ndarray, y: np.ndarray) -> tuple[list[int], list[dict[str, Any]]]:
     m = build_frf_monitor(monitor_settings({
         "monitor.method": "output_only", "monitor.baseline_hz": FN,
         "monitor.baseline_sigma_hz": [0.02, 0.03],
     }))  # fmt: skip
+    assert m.oma is not None
     verdicts: list[int] = []
     for i in range(0, t.size, 4000):
         m.push("accel_left", t[i : i + 4000], y[i : i + 4000, 0])
