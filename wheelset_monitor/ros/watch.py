@@ -36,6 +36,9 @@ DRAW_AFTER_S = 5.0
 #: namespace are found in the ROS graph as discovery goes on (on loopback within about a
 #: second), and a node not discovered yet cannot be waited for.
 DISCOVERY_S = 2.0
+#: ... and until no new node of the namespace appeared in the graph for this long [s] (under
+#: load discovery trickles in).
+GRAPH_SETTLE_S = 1.0
 #: How often [s] the nodes still waited for are named on stderr.
 NOTE_EVERY_S = 5.0
 
@@ -202,15 +205,21 @@ def run(args: argparse.Namespace) -> int:
         start = time.monotonic()
         round_start = start  # since the last table
         last_note = start
+        graph_changed = start  # when the last /diagnostics publisher of the namespace appeared
         while count is None or shown < count:
             executor.spin_once(timeout_sec=0.1)
             now = time.monotonic()
-            picture.known |= _publishers(node, namespace, me)
+            found = _publishers(node, namespace, me)
+            if not found <= picture.known:
+                picture.known |= found
+                graph_changed = now
             waited = now - round_start
             # A complete picture: every node of the namespace heard since the last table. Live
             # (no --once/--count) a table is also drawn after DRAW_AFTER_S with what came.
             partial_due = count is None and picture.heard and waited > DRAW_AFTER_S
-            settled = shown > 0 or now - start >= DISCOVERY_S
+            settled = shown > 0 or (
+                now - start >= DISCOVERY_S and now - graph_changed >= GRAPH_SETTLE_S
+            )
             if (settled and picture.complete()) or partial_due:
                 shown += 1
                 stamp = time.strftime("%H:%M:%S")
