@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -54,5 +55,39 @@ def test_crafted_state_file_fields_start_afresh(ros_context, tmp_path: Path, fie
         assert h.node.pipeline.estimator.segments == 0  # afresh
         st = h.wait_status("mode_1", lambda s: True)
         assert st.level == b"\x03"
+    finally:
+        h.close()
+
+
+def test_a_poisoned_compensated_baseline_set_at_runtime_is_refused(
+    ros_context: Any, tmp_path: Path
+) -> None:
+    """A compensated baseline with ``dof: [1]`` set at runtime: refused with the field named,
+    the node answers and runs on (it gave no reply and exited 1)."""
+    from rclpy.parameter import Parameter
+
+    from wheelset_monitor.config.params import WheelsetParams
+    from wheelset_monitor.monitor.baseline import CommissioningReport, fit_baseline
+
+    ws = WheelsetParams()
+    reports = [
+        CommissioningReport(
+            f"c{t}", ws.id, "frf",
+            {"mode_1": (89.5 + 0.01 * t, 0.015, t, None), "mode_2": (191.3, 0.02, t, None)},
+        )
+        for t in (-10.0, 10.0, 30.0)
+    ]  # fmt: skip
+    good = tmp_path / "baseline.json"
+    fit_baseline(reports).save(good)
+    doc = json.loads(good.read_text())
+    doc["quantities"]["mode_1"]["dof"] = [1]
+    bad = tmp_path / "poisoned.json"
+    bad.write_text(json.dumps(doc))
+    h = FrfNodeHarness(ros_context, {"diagnostics_period_s": 0.2})
+    try:
+        res = h.node.set_parameters([Parameter("monitor.baseline_report", value=str(bad))])
+        assert not res[0].successful
+        assert "quantities.mode_1.dof" in res[0].reason, res[0].reason
+        h.wait_status("inputs", lambda s: True)  # still publishing
     finally:
         h.close()
