@@ -87,3 +87,16 @@ def test_power_outliers_flag_a_spike_not_stationary_data_or_a_real_rise() -> Non
     assert po.check(spike)
     follows = [po.check(seg(np.sqrt(1000.0))) for _ in range(12)]
     assert not any(follows[8:]), follows
+
+
+def test_one_speed_stamp_far_ahead_does_not_block_the_later_ones() -> None:
+    """Output-only speed: a single stamp 1e6 s ahead was taken as the newest, and every later
+    sample (not after it) was dropped; now it is held until the next one tells, and a speed
+    that goes on after a pause is taken with its first sample."""
+    est = OutputSpectrumEstimator(OmaConfig(sample_rate_hz=2000.0, wheel_radius_m=0.46))
+    assert est.push_speed(np.arange(100) / 10.0, np.full(100, 30.0)) == 100
+    assert est.push_speed([1e6], [30.0]) == 0  # held
+    assert est.push_speed(10.0 + np.arange(100) / 10.0, np.full(100, 31.0)) == 100
+    assert max(est._vt) < 1e6
+    # a pause of 300 s, then the speed goes on: both of the first two samples kept
+    assert est.push_speed(320.0 + np.arange(2) / 10.0, np.full(2, 32.0)) == 2

@@ -217,6 +217,7 @@ class OutputSpectrumEstimator:
         self._last_t = -math.inf
         self._pending: list[_Pending] = []
         self._vt: list[float] = []
+        self._speed_ahead: tuple[float, float] | None = None
         self._vv: list[float] = []
 
     def discard_partial(self) -> int:
@@ -245,11 +246,23 @@ class OutputSpectrumEstimator:
         kept = 0
         last = self._vt[-1] if self._vt else -math.inf
         for ti, vi in zip(tt.tolist(), np.abs(vv).tolist(), strict=True):
-            if ti > last:
-                self._vt.append(ti)
-                self._vv.append(vi)
-                last = ti
+            if not ti > last:
+                continue
+            if last > -math.inf and ti - last > self.SPEED_JUMP_S:
+                # Far ahead: a stray (one wrong stamp would block every later sample) or the
+                # speed going on after a pause; held until the next sample tells (issue 20).
+                held = self._speed_ahead
+                self._speed_ahead = (ti, vi)
+                if held is None or not 0.0 < ti - held[0] <= self.SPEED_JUMP_S:
+                    continue
+                self._vt.append(held[0])
+                self._vv.append(held[1])
                 kept += 1
+            self._speed_ahead = None
+            self._vt.append(ti)
+            self._vv.append(vi)
+            last = ti
+            kept += 1
         if kept:
             self._drain()
         return kept
@@ -301,6 +314,9 @@ class OutputSpectrumEstimator:
             self._pending.pop(0)
             self._average(p)
         self._trim_speed()
+
+    #: A speed sample this far [s] after the last one is held until the next one confirms it.
+    SPEED_JUMP_S = 60.0
 
     #: Speed samples kept behind the newest whatever the data does [s] (the accelerations
     #: may stop while the speed goes on): the pending wait, a segment and the lead the
