@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
@@ -268,8 +268,11 @@ class FrfMonitorPipeline:
         self.limits = lim
         f, acc = lim.max_abs_force_n, lim.max_abs_accel_mps2
         back = self.RESET_AFTER_S
+        # A step ahead is confirmed by 1 s of rows after it (confirm_ahead): two rows stamped
+        # ahead in a row must not become the time base and reset the averages (issue 20).
         self.guard = TimeBaseGuard(
-            GuardOptions.from_limits(lim, back, back, (f, f, acc, acc)), self._reject
+            GuardOptions.from_limits(lim, back, back, (f, f, acc, acc), confirm_ahead=True),
+            self._reject,
         )
 
     # --- input ------------------------------------------------------------------------------
@@ -401,6 +404,9 @@ class FrfMonitorPipeline:
         # Each mode's fit starts from its previous estimate when that is close (tracker).
         self.tracker.previous = {e.name: e for e in self.estimates}
         self.estimates = self.whirl.update(est, self.conditions.value("speed"))
+        why = self.conditions.speed_unreliable()
+        if why is not None:  # no verdict on a speed that is not one (issue 20)
+            self.estimates = [replace(e, ok=False, message=why) for e in self.estimates]
         self.conditions.before_verdicts(self.detector)
         self.verdicts = [self.detector.update(e) for e in self.estimates]
         self.conditions.after_verdicts(self.estimates)
@@ -433,6 +439,10 @@ class FrfMonitorPipeline:
         self.samples = int(state.samples)
         self.fits = int(state.fits)
         self._last_t = float(state.last_t)
+        # The guard goes on from the restored time: an earlier time base (the bag played again,
+        # a restarted simulation) is then a jump back, confirmed and reset, not out of order
+        # forever (issue 20).
+        self.guard.resume(self._last_t)
         self._first_t = float(state.first_t)
         self._next_fit = float(state.next_fit)
         self.detector.levels.clear()
@@ -493,6 +503,7 @@ class FrfMonitorPipeline:
         vals = {
             "rows": str(self.samples),
             "segments": str(est.segments),
+            "outlier_segments": str(est.outliers.outliers),
             "gaps": str(self.gaps),
             "rate_mismatch": str(self.rate_mismatch),
             "dropped_partial_segment_samples": str(self.dropped_partial),
@@ -532,8 +543,7 @@ class FrfMonitorPipeline:
                 mode["reason"] = self._no_estimate_reason()
             elif mode["frequency_hz"] is None:
                 mode["reason"] = f"no frequency from the latest fit: {e.message or v.message}"
-                if prior.name not in self.detector.levels:  # never a verdict: not "OK"
-                    mode["status"] = LEVEL_NAMES[STALE]
+                mode["status"] = LEVEL_NAMES[STALE]  # no number: never OK (issue 20)
             elif prior.name not in self.detector.levels:  # fitted, but never a verdict yet
                 mode["status"] = LEVEL_NAMES[STALE]
                 mode["reason"] = v.message  # e.g. "no verdict: averaging 22.0 of 30.0 s"

@@ -93,6 +93,39 @@ def _estimate(d: dict[str, Any]) -> ModeEstimate:
     return cls(**kw)
 
 
+def _check(ok: bool, field: str, value: Any) -> None:
+    if not ok:
+        raise ValueError(f"field {field!r}: {value!r}")
+
+
+def _is_real(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _real(meta: Mapping[str, Any], key: str) -> float:
+    """A finite number, or NaN where the file wrote none yet (``first_t`` before any row)."""
+    x = meta[key]
+    _check(_is_real(x) or (isinstance(x, float) and math.isnan(x)), key, x)
+    return float(x)
+
+
+def _count(meta: Mapping[str, Any], key: str) -> int:
+    x = meta[key]
+    _check(isinstance(x, int) and not isinstance(x, bool) and x >= 0, key, x)
+    return int(x)
+
+
+def _levels(raw: Any) -> dict[str, int]:
+    """The detector's levels: mode name -> 0 (OK), 1 (WARN) or 2 (ERROR)."""
+    _check(isinstance(raw, dict), "levels", raw)
+    out: dict[str, int] = {}
+    for k, v in raw.items():
+        _check(isinstance(k, str) and k.startswith("mode_"), "levels", k)
+        _check(isinstance(v, int) and not isinstance(v, bool) and v in (0, 1, 2), f"levels.{k}", v)
+        out[k] = v
+    return out
+
+
 def save_state(
     monitor: FrfMonitor, path: str | Path, wheelset_id: str, values: Mapping[str, Any]
 ) -> None:
@@ -166,22 +199,26 @@ def restore_state(
     try:
         estimates = [_estimate(dict(d)) for d in meta["estimates"]]
         verdicts = [ModeVerdict(**v) for v in meta["verdicts"]]
-        levels = {str(k): int(v) for k, v in meta["levels"].items()}
-        w2 = meta.get("w2sum")  # absent in files of before 2026-12-24: derived from segments
-        w2sum = None if w2 is None else float(w2)
-        if w2sum is not None and not (math.isfinite(w2sum) and w2sum >= 0.0):
-            raise ValueError(f"w2sum {w2sum}")
-    except (KeyError, TypeError, ValueError) as err:
+        levels = _levels(meta["levels"])
+        for v in verdicts:
+            _check(v.level in (0, 1, 2), "verdicts.level", v.level)
+        numbers = {k: _real(meta, k) for k in ("wsum", "t_end", "last_t", "first_t")}
+        counts = {k: _count(meta, k) for k in ("segments", "samples", "fits")}
+        _check(numbers["wsum"] > 0.0 or counts["segments"] == 0, "wsum", meta["wsum"])
+        next_fit = meta["next_fit"]
+        _check(next_fit is None or _is_real(next_fit), "next_fit", next_fit)
+        # absent in files of before 2026-12-24: derived from the segments
+        w2sum = _real(meta, "w2sum") if meta.get("w2sum") is not None else None
+        _check(w2sum is None or (math.isfinite(w2sum) and w2sum >= 0.0), "w2sum", w2sum)
+    except (KeyError, TypeError, ValueError, AttributeError) as err:
+        # A crafted or damaged field (levels.mode_1: 99, wsum: "x") is this file's fault: the
+        # node starts afresh and says why (it crashed at startup, issue 20).
         return False, f"state file {path}: malformed ({err}), not resumed"
-    averages = FrfAverages(
-        g, float(meta["wsum"]), int(meta["segments"]), float(meta["t_end"]), w2sum
-    )
+    averages = FrfAverages(g, numbers["wsum"], counts["segments"], numbers["t_end"], w2sum)
     pipe.restore(
         PipelineState(
-            averages, int(meta["samples"]), int(meta["fits"]), float(meta["last_t"]),
-            float(meta["first_t"]),
-            -math.inf if meta["next_fit"] is None else float(meta["next_fit"]), levels,
-            estimates, verdicts,
+            averages, counts["samples"], counts["fits"], numbers["last_t"], numbers["first_t"],
+            -math.inf if next_fit is None else float(next_fit), levels, estimates, verdicts,
         )
     )  # fmt: skip
     monitor.forces_seen = bool(meta.get("forces_seen", False)) or monitor.forces_seen

@@ -27,7 +27,8 @@ from ..deflection.params import SCHEMA, DeflectionSettings, build_deflection, de
 from ..deflection.status import DeflectionStatus
 from ..errors import InputError
 from ..signals import fill_batch_layout, parse_batch, seconds_to_stamp_parts, to_float64_sequence
-from .common import diagnostic_array, signal_qos
+from ..status import LevelLog
+from .common import clock_watch, diagnostic_array, log_level_changes, signal_qos
 from .managed import ManagedNode, own_qos, qos_options
 from .runner import run_node
 from .samples import JointStateRows, SampleTaker
@@ -69,6 +70,7 @@ class DeflectionNode(ManagedNode[DeflectionSettings]):
         self._batch_topic = self.resolve_topic_name("contact_force/batch")
         self._rows = JointStateRows(STATIONS)  # deflection/wheels and /bending, serialized
         self._profile_msg = JointState()
+        self._levels = LevelLog()  # every level change is logged with its numbers
         self.start()
         self._samples.start(self.flush, s.flush_period_s)
 
@@ -92,7 +94,13 @@ class DeflectionNode(ManagedNode[DeflectionSettings]):
         self.pipeline = None
 
     def make_timers(self, settings: DeflectionSettings) -> list[Timer]:
-        return [self.create_timer(settings.diagnostics_period_s, self._publish_diagnostics)]
+        return [
+            self.create_timer(settings.diagnostics_period_s, self._publish_diagnostics),
+            # /diagnostics on the steady clock when the ROS clock stops (play ended)
+            clock_watch(
+                self, self.pub_diag, self._statuses, lambda: self.params.current.wheelset.id
+            ),
+        ]
 
     def apply(self, settings: DeflectionSettings) -> None:
         """An accepted runtime change: a new pipeline (state restarts), counters kept."""
@@ -186,6 +194,16 @@ class DeflectionNode(ManagedNode[DeflectionSettings]):
             msg.effort = to_float64_sequence(prof.effort[i])
             self.pub_profile.publish(msg)
 
+    def _statuses(self, now_s: float) -> list[Any]:
+        with self._lock:
+            if self.pipeline is None:
+                return []
+            published = {
+                "wheels": self.published_samples,
+                "batch_samples": self.published_batch_samples,
+            }
+            return [self.status.inputs(self.pipeline, now_s, published)]
+
     def _publish_diagnostics(self) -> None:
         with self._lock:
             if self.pipeline is None:
@@ -196,6 +214,7 @@ class DeflectionNode(ManagedNode[DeflectionSettings]):
                 "batch_samples": self.published_batch_samples,
             }
             st = self.status.inputs(self.pipeline, now.nanoseconds * 1e-9, published)
+            log_level_changes(self, self._levels, [st])
             fq, hw = self.get_fully_qualified_name(), self.params.current.wheelset.id
             statuses = self.with_inactive([st])
             self.pub_diag.publish(diagnostic_array(statuses, fq, hw, now.to_msg()))

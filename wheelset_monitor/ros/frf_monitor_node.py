@@ -34,8 +34,8 @@ from ..monitor.params import SCHEMA, MonitorSettings, build_frf_monitor, monitor
 from ..monitor.state import StateFile
 from ..monitor.status import CHANNELS, FRF_LABELS, FrfMonitor
 from ..signals import fill_batch_layout, parse_batch, stamp_to_seconds, to_float64_sequence
-from ..status import OK, STALE, WARN, Status
-from .common import diagnostic_array, signal_qos
+from ..status import OK, STALE, WARN, LevelLog, Status
+from .common import clock_watch, diagnostic_array, log_level_changes, signal_qos
 from .managed import ManagedNode, own_qos, qos_options
 from .runner import run_node
 
@@ -86,6 +86,7 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
             qos_overriding_options=opts,
         )
         self.srv_reset = self.create_service(Trigger, "~/reset", self._on_reset)
+        self._levels = LevelLog()  # every level change is logged with its numbers
         self.start()
 
     @property
@@ -112,6 +113,10 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
         timers = [
             self.create_timer(settings.diagnostics_period_s, self._publish_diagnostics),
             self.create_timer(settings.frf_period_s, self._publish_frf),
+            # /diagnostics on the steady clock when the ROS clock stops (play ended)
+            clock_watch(
+                self, self.pub_diag, self.monitor_statuses, lambda: self.params.current.wheelset.id
+            ),
         ]
         if self._state is not None and self._state.path:
             timers.append(self.create_timer(self._state.period_s, self.save_state))
@@ -231,12 +236,16 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
 
         return cb
 
+    def monitor_statuses(self, now_s: float) -> list[Any]:
+        return self.monitor.statuses(now_s)
+
     def _publish_diagnostics(self) -> None:
         if self._monitor is None:
             return
         now = self.get_clock().now()
         statuses = self.with_inactive(self.monitor.statuses(now.nanoseconds * 1e-9))
         statuses += diagnosis_status(self.monitor, self.params.current.wheelset, statuses)
+        log_level_changes(self, self._levels, statuses)
         fq, hw = self.get_fully_qualified_name(), self.params.current.wheelset.id
         self.pub_diag.publish(diagnostic_array(statuses, fq, hw, now.to_msg()))
 

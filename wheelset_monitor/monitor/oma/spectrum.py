@@ -13,7 +13,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ...errors import InputError, ParameterError
-from ..welch import WELCH_NUMBERS, WelchConfig, WelchSegments
+from ..conditions import MAX_INCONSISTENT_FRACTION, MAX_SPEED_RATE_MPS2, SPEED_SPREAD_FLOOR_MPS
+from ..welch import WELCH_NUMBERS, PowerOutliers, WelchConfig, WelchSegments
 
 __all__ = ["OmaConfig", "OutputSpectrum", "OutputSpectrumEstimator", "wheel_order_mask"]
 
@@ -190,10 +191,13 @@ class OutputSpectrumEstimator:
         #: Called with the end time [s] of each segment right after it was averaged (the
         #: pipeline fits there: the same states whatever the chunking).
         self.on_segment: Callable[[float], None] | None = None
+        #: Segments left out as outliers (a spike: :class:`~.welch.PowerOutliers`).
+        self.outliers = PowerOutliers()
         self.reset()
 
     def reset(self) -> None:
         """Forget everything (averages, partial segment, pending segments, speed)."""
+        self.outliers.reset()
         nf = self._keep.size
         self._g = np.zeros((nf, 2, 2), dtype=complex)
         self._w = np.zeros(nf)
@@ -202,6 +206,9 @@ class OutputSpectrumEstimator:
         self._wall2 = 0.0
         self._speed_sum = 0.0
         self._speed_w = 0.0
+        self._wbad = 0.0
+        self.inconsistent_speed_segments = 0
+        self.speed_spread: tuple[float, float] | None = None
         self.segments = 0
         self.masked_segments = 0
         self.unknown_speed_segments = 0
@@ -210,6 +217,7 @@ class OutputSpectrumEstimator:
         self._last_t = -math.inf
         self._pending: list[_Pending] = []
         self._vt: list[float] = []
+        self._speed_ahead: tuple[float, float] | None = None
         self._vv: list[float] = []
 
     def discard_partial(self) -> int:
@@ -238,11 +246,23 @@ class OutputSpectrumEstimator:
         kept = 0
         last = self._vt[-1] if self._vt else -math.inf
         for ti, vi in zip(tt.tolist(), np.abs(vv).tolist(), strict=True):
-            if ti > last:
-                self._vt.append(ti)
-                self._vv.append(vi)
-                last = ti
+            if not ti > last:
+                continue
+            if last > -math.inf and ti - last > self.SPEED_JUMP_S:
+                # Far ahead: a stray (one wrong stamp would block every later sample) or the
+                # speed going on after a pause; held until the next sample tells (issue 20).
+                held = self._speed_ahead
+                self._speed_ahead = (ti, vi)
+                if held is None or not 0.0 < ti - held[0] <= self.SPEED_JUMP_S:
+                    continue
+                self._vt.append(held[0])
+                self._vv.append(held[1])
                 kept += 1
+            self._speed_ahead = None
+            self._vt.append(ti)
+            self._vv.append(vi)
+            last = ti
+            kept += 1
         if kept:
             self._drain()
         return kept
@@ -295,11 +315,25 @@ class OutputSpectrumEstimator:
             self._average(p)
         self._trim_speed()
 
+    #: A speed sample this far [s] after the last one is held until the next one confirms it.
+    SPEED_JUMP_S = 60.0
+
+    #: Speed samples kept behind the newest whatever the data does [s] (the accelerations
+    #: may stop while the speed goes on): the pending wait, a segment and the lead the
+    #: condition topics may have on the data (ConditionAverager.LEAD_S); and at most this many.
+    SPEED_LEAD_S = 120.0
+    MAX_SPEED_SAMPLES = 2**17
+
     def _trim_speed(self) -> None:
         if not self._vt:
             return
         oldest = self._pending[0].t0 if self._pending else self._last_t - self.config.segment_s
         cut = oldest - self.SPEED_KEEP_S
+        window = self.SPEED_KEEP_S + self.config.segment_s + self.config.speed_horizon_s
+        cut = max(cut, self._vt[-1] - window - self.SPEED_LEAD_S)
+        over = len(self._vt) - self.MAX_SPEED_SAMPLES
+        if over > 0:
+            cut = max(cut, self._vt[over])
         k = 0
         while k < len(self._vt) - 1 and self._vt[k + 1] < cut:
             k += 1
@@ -327,12 +361,23 @@ class OutputSpectrumEstimator:
 
     def _average(self, p: _Pending) -> None:
         cfg = self.config
+        if self.outliers.check(p.spec):  # a spike: not averaged; the fits stay on schedule
+            self._t_end = p.t1
+            if self.on_segment is not None:
+                self.on_segment(p.t1)
+            return
         nf = self.freqs_hz.size
         clean = np.ones(nf)
         speed = math.nan
         rng = self._speed_range(p.t0, p.t1)
+        bad = 0.0
         if rng is not None:  # the mean speed (the whirl fit's) also without a radius
-            speed = 0.5 * (rng[0] + rng[1])
+            if rng[1] - rng[0] > MAX_SPEED_RATE_MPS2 * cfg.segment_s + SPEED_SPREAD_FLOOR_MPS:
+                bad = 1.0  # not a vehicle's speed over one segment: none for this segment
+                self.inconsistent_speed_segments += 1
+                self.speed_spread = rng
+            else:
+                speed = 0.5 * (rng[0] + rng[1])
         if self.uses_speed:
             if rng is None:
                 self.unknown_speed_segments += 1
@@ -356,6 +401,7 @@ class OutputSpectrumEstimator:
             self._w2 += clean
             self._wall += 1.0
             self._wall2 += 1.0
+            self._wbad += bad
             if math.isfinite(speed):
                 self._speed_sum += speed
                 self._speed_w += 1.0
@@ -369,6 +415,7 @@ class OutputSpectrumEstimator:
             self._w2 = lam * lam * self._w2 + a * a * clean
             self._wall = lam * self._wall + a
             self._wall2 = lam * lam * self._wall2 + a * a
+            self._wbad = lam * self._wbad + a * bad
             self._speed_sum *= lam
             self._speed_w *= lam
             if math.isfinite(speed):
@@ -380,6 +427,24 @@ class OutputSpectrumEstimator:
             self.on_segment(p.t1)
 
     # --- output -------------------------------------------------------------------------------
+    def speed_unreliable(self) -> str | None:
+        """Why the averaged speed cannot be trusted (as the FRF pipeline's), or None."""
+        frac = self._wbad / self._wall if self._wall > 0.0 else 0.0
+        if frac <= MAX_INCONSISTENT_FRACTION or self.speed_spread is None:
+            return None
+        lo, hi = self.speed_spread
+        seg = self.config.segment_s
+        return (
+            f"speed inconsistent: {lo:.1f}-{hi:.1f} m/s within one {seg:g} s segment (more "
+            f"than {MAX_SPEED_RATE_MPS2 * seg + SPEED_SPREAD_FLOOR_MPS:.1f} m/s) in "
+            f"{100.0 * frac:.0f} % of the average, {self.inconsistent_speed_segments} segments"
+        )
+
+    @property
+    def speed_buffered(self) -> int:
+        """Speed samples held now."""
+        return len(self._vt)
+
     @property
     def t_end(self) -> float:
         """End time [s] of the newest averaged segment (NaN before the first)."""
