@@ -112,7 +112,13 @@ def test_batches_ok_then_shift_flagged_then_stale(harness: FrfNodeHarness) -> No
     st = h.wait_status("inputs", lambda s: s.level == STALE, timeout=10.0)
     arr = h.diag[-1]
     levels = {s.name.rsplit(": ", 1)[1]: s.level for s in arr.status}
-    assert levels == {"inputs": STALE, "mode_1": ERROR, "mode_2": STALE}, levels
+    # the diagnosis of the held ERROR is held too (a crack at mid-span explains -2 %)
+    assert levels == {
+        "inputs": STALE,
+        "mode_1": ERROR,
+        "mode_2": STALE,
+        "diagnosis": ERROR,
+    }, levels
     st = h.status("mode_1")
     assert st.message.startswith("ERROR held, stale: no input for "), st.message
     assert "large shift" in st.message

@@ -34,7 +34,7 @@ from ..monitor.params import SCHEMA, MonitorSettings, build_frf_monitor, monitor
 from ..monitor.state import StateFile
 from ..monitor.status import CHANNELS, FRF_LABELS, FrfMonitor
 from ..signals import fill_batch_layout, parse_batch, stamp_to_seconds, to_float64_sequence
-from ..status import OK, STALE, WARN, LevelLog, Status
+from ..status import ERROR, OK, STALE, WARN, LevelLog, Status
 from .common import clock_watch, diagnostic_array, log_level_changes, signal_qos
 from .managed import ManagedNode, own_qos, qos_options
 from .runner import run_node
@@ -265,7 +265,8 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
 
 def diagnosis_status(monitor: Any, wheelset: Any, statuses: Sequence[Status]) -> list[Status]:
     """The ``diagnosis`` status (docs/crack.md) from the core's diagnosis of the monitor, as a
-    list of none (no measured baseline) or one: STALE while a mode has no verdict or is stale,
+    list of none (no measured baseline) or one: STALE while a mode has no verdict or is stale
+    (ERROR, "held", when a crack's ERROR is held while stale),
     else OK for no_change, the modes' worst level for crack, WARN for not_a_crack and
     undetermined."""
     from ..diagnosis.report import monitor_diagnosis, status_values
@@ -279,6 +280,10 @@ def diagnosis_status(monitor: Any, wheelset: Any, statuses: Sequence[Status]) ->
             ]
         return []
     if any(level == STALE for level in modes.values()) or len(modes) < 2:
+        if diag.verdict == "crack" and ERROR in modes.values():  # a held ERROR stays ERROR
+            return [
+                Status.of("diagnosis", ERROR, f"held, stale: {diag.reason}", status_values(diag))
+            ]
         return [Status.of("diagnosis", STALE, f"stale: {diag.reason}", status_values(diag))]
     level = {"no_change": OK, "crack": max(WARN, *modes.values())}.get(diag.verdict, WARN)
     return [Status.of("diagnosis", level, diag.reason, status_values(diag))]
