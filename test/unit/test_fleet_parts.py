@@ -107,9 +107,8 @@ def test_parameter_layers_refuse_bad_items(tmp_path: Path) -> None:
         "frf_monitor:\n  ros__parameters:\n    sample_rate_hz: 2000.0\n",
         encoding="utf-8",
     )
-    layers = ParameterLayers.from_args(None, [], [f"/axle_1={two}"], [])
-    with pytest.raises(ParameterError, match="sample_rate_hz differs"):
-        layers.for_axle("/axle_1")
+    with pytest.raises(ParameterError, match="sample_rate_hz differs"):  # read at once
+        ParameterLayers.from_args(None, [], [f"/axle_1={two}"], [])
 
 
 def test_expand_inputs_and_content_hash(tmp_path: Path) -> None:

@@ -132,7 +132,11 @@ class PipelineParams:
 
 
 def _flat(path: str | None, node: str, overrides: Sequence[str]) -> dict[str, Any]:
-    flat = load_parameter_file(path, node) if path is not None else default_parameters(node)
+    flat = (
+        load_parameter_file(path, node, readers=(DEFLECTION_NODE, FRF_NODE))
+        if path is not None
+        else default_parameters(node)
+    )
     known = (*DEFLECTION_SCHEMA.names, *MONITOR_SCHEMA.names)
     if path is not None:
         refuse_unknown(flat, known, f"in {path}")

@@ -30,6 +30,12 @@ the node that uses it (the same name in a parameter YAML file, `-p NAME:=VALUE`,
 `wheelset-monitor replay --params FILE` / `--set NAME=VALUE`). Both nodes declare `wheelset.*`
 and `model.*`. A parameters file may hold the parameters of both nodes; a name that is a
 parameter of neither is refused at startup, with the closest known name ("did you mean").
+Every verb and node reads a file by one rule: the `/**` section, then the section named after
+the node (`deflection:`, `/**/frf_monitor:`, `/axle_1/deflection:`), each with
+`ros__parameters`; a file from which no section applies (the `/**: ros__parameters:` wrapper
+left out, only another node's section, an empty mapping) is an error naming the file and the
+sections it has. `replay` and `fleet` read the file for both nodes; `model` and `synth` need a
+`/**` section.
 
 Ranges: `(0, 10]` excludes 0 and includes 10; a limit with a reason in parentheses is a
 physical limit (a value beyond it is refused with that reason). A runtime change

@@ -15,7 +15,7 @@ import functools
 import math
 import re
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -408,30 +408,54 @@ def _parse_document(path: str, _mtime_ns: int, _size: int) -> Mapping[Any, Any]:
     return doc
 
 
-def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[str, Any]:
-    """Read a ROS 2 parameter YAML file into a flat dotted dict.
-
-    Sections ``/**`` and ``**`` apply to every node; a section named after ``node_name`` (with or
-    without a namespace wildcard ``/**/``) is applied on top, as ROS does.
-    """
-    p = Path(path)
-    doc = _read_document(p)
-    merged: dict[str, Any] = {}
+def _applying_sections(doc: Mapping[Any, Any], node_name: str | None) -> list[Any]:
+    """The sections of ``doc`` that apply to ``node_name``: ``/**`` (or ``**``) first, then
+    the node's own (``name``, ``/**/name``, ``/ns/name``), as ROS applies them."""
     wildcard = [k for k in doc if str(k).strip("/") in ("**", "")]
-    specific = []
+    specific: list[Any] = []
     if node_name:
         base = node_name.strip("/").split("/")[-1]
         specific = [
             k for k in doc if str(k).strip("/").split("/")[-1] == base and k not in wildcard
         ]
-    if not wildcard and node_name is None and doc:
-        # Without this, a file of node-specific sections read for no node (the command line)
-        # would silently give the built-in defaults instead of the user's values.
-        raise ParameterError(
-            f"parameter file {p}: no section applies to every node (need '/**'; found "
-            f"{', '.join(str(k) for k in doc)})"
-        )
-    for key in wildcard + specific:
+    return wildcard + specific
+
+
+def _nothing_applies(p: Path, doc: Mapping[Any, Any], readers: Sequence[str | None]) -> str:
+    found = ", ".join(repr(str(k)) for k in doc) or "nothing"
+    named = [r for r in readers if r]
+    whom = f"to the {' or '.join(named)} node" if named else "to every node"
+    need = "'/**'" + "".join(f" or '{r}'" for r in named)
+    return (
+        f"parameter file {p}: no section applies {whom} (found {found}; need a {need} section "
+        "with ros__parameters, e.g. '/**: {ros__parameters: {wheelset: {gear_mass: 350.0}}}'; "
+        "docs/parameters.md)"
+    )
+
+
+def load_parameter_file(
+    path: str | Path, node_name: str | None = None, readers: Sequence[str | None] | None = None
+) -> dict[str, Any]:
+    """Read a ROS 2 parameter YAML file into a flat dotted dict.
+
+    Sections ``/**`` and ``**`` apply to every node; a section named after ``node_name`` (with or
+    without a namespace wildcard ``/**/``) is applied on top, as ROS does.
+
+    The one rule of every verb and node (docs/parameters.md): a file from which nothing
+    applies is an error. ``readers`` are the nodes the caller reads the file for (default:
+    ``node_name`` alone; None: the command line, which needs a ``/**`` section); at least one
+    section must apply to one of them, else :class:`ParameterError` names what the file has.
+    """
+    p = Path(path)
+    doc = _read_document(p)
+    who: Sequence[str | None] = (node_name,) if readers is None else readers
+    if not any(_applying_sections(doc, r) for r in who):
+        # Without this, a file of node-specific sections read for no node (the command line),
+        # or a file without the '/**: ros__parameters:' wrapper, would silently give the
+        # built-in defaults instead of the user's values.
+        raise ParameterError(_nothing_applies(p, doc, who))
+    merged: dict[str, Any] = {}
+    for key in _applying_sections(doc, node_name):
         section = doc[key]
         if not isinstance(section, Mapping) or "ros__parameters" not in section:
             raise ParameterError(f"parameter file {p}: section '{key}' has no ros__parameters")

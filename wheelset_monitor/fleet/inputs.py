@@ -191,7 +191,7 @@ def _yaml_value(v: Any) -> str:
 def _file_overrides(path: str) -> list[str]:
     """A per-axle parameter file as overrides: its ``/**`` section and the two nodes' sections
     (which must agree where both set a key)."""
-    flats = [load_parameter_file(path, node) for node in NODES]
+    flats = [load_parameter_file(path, node, readers=NODES) for node in NODES]
     merged: dict[str, Any] = {}
     for flat in flats:
         for k, v in flat.items():
@@ -239,6 +239,7 @@ class ParameterLayers:
                 )
             if not Path(path.strip()).is_file():
                 raise ParameterError(f"--axle-params {item!r}: no such file {path.strip()}")
+            _file_overrides(path.strip())  # read now: one that gives nothing is refused here
             files[_selector(sel)] = path.strip()
         sets: dict[str, list[str]] = {}
         for item in axle_set:
@@ -258,7 +259,7 @@ class ParameterLayers:
 
     def _base(self) -> dict[str, Any]:
         if self.params_file is not None:
-            return load_parameter_file(self.params_file, NODES[1])
+            return load_parameter_file(self.params_file, NODES[1], readers=NODES)
         return default_parameters(NODES[1])  # says so on stderr if it falls back
 
     def for_axle(self, namespace: str) -> AxleParams:

@@ -15,6 +15,8 @@ import os
 import sys
 from typing import Any
 
+from ..config import load_parameter_file
+
 __all__ = ["add_arguments", "run"]
 
 
@@ -66,6 +68,7 @@ def _plan(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
             path = files[ns]
             if not os.path.isfile(path):
                 raise ValueError(f"--params {ns}={path}: no such file")
+            load_parameter_file(path, "deflection", readers=("deflection", "frf_monitor"))
             ros += ["--params-file", path]
         if ns in ids:
             ros += ["-p", f"wheelset.id:={ids[ns]}"]
@@ -76,7 +79,7 @@ def _plan(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
 def run(args: argparse.Namespace) -> int:
     try:
         plan = _plan(args)
-    except ValueError as err:
+    except ValueError as err:  # ParameterError too
         print(f"error: {err}", file=sys.stderr)
         return 1
     from .startup import signals_held  # before the imports that start threads

@@ -203,6 +203,8 @@ def _init_build_spin(
                     f"error: cannot create the node{given}: {_one_line(str(err))}", file=sys.stderr
                 )
                 return 1
+        for path in params_files(argv):  # the rule of every verb: something must apply
+            load_parameter_file(path, node.get_name())
         files = ", ".join(params_files(argv)) or "none (defaults = wheelset_060ea.yaml)"
         wheelset = node.get_parameter("wheelset.id").value
         node.get_logger().info(
