@@ -54,14 +54,36 @@ def signals_held() -> Iterator[Callable[[], None]]:
 def deflection_node() -> int:
     """Console script ``deflection_node``."""
     hold_signals()
-    from .deflection_node import main
-
+    try:
+        from .deflection_node import main
+    except ModuleNotFoundError as err:
+        return _without_ros("deflection_node", err)
     return main()
 
 
 def frf_monitor_node() -> int:
     """Console script ``frf_monitor_node``."""
     hold_signals()
-    from .frf_monitor_node import main
-
+    try:
+        from .frf_monitor_node import main
+    except ModuleNotFoundError as err:
+        return _without_ros("frf_monitor_node", err)
     return main()
+
+
+def _without_ros(script: str, err: ModuleNotFoundError) -> int:
+    """One ``error:`` line when ROS 2 (rclpy, the message packages) is not there: a plain
+    ``pip install .`` installs the scripts but not ROS. Any other missing module is raised."""
+    import sys
+
+    from ..cli.main import ROS_MODULES
+
+    missing = (err.name or "").split(".")[0]
+    if missing not in ROS_MODULES:
+        raise err
+    print(
+        f"error: {script} needs ROS 2 (the module {missing!r} is not installed): source ROS 2 "
+        "Jazzy's setup.bash, or pip install 'wheelset_monitor[ros]'",
+        file=sys.stderr,
+    )
+    return 1
