@@ -31,6 +31,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="a commissioning report.json, or a compensated BASELINE.json (docs/baselines.md)",
     )
+    parser.add_argument(
+        "--baseline-any-wheelset",
+        action="store_true",
+        help="accept a --baseline of another wheelset.id (refused by default)",
+    )
     parser.add_argument("--storage", choices=STORAGES, help="of the output bag (input's)")
     parser.add_argument(
         "--topic",
@@ -82,7 +87,10 @@ def run(args: argparse.Namespace) -> int:
             args.output,
             namespace=args.namespace,
             params=args.params,
-            overrides=tuple(args.set),
+            overrides=(
+                *args.set,
+                *(["monitor.baseline_wheelset=any"] if args.baseline_any_wheelset else []),
+            ),
             baseline=args.baseline,
             topics=parse_topic_overrides(args.topic),
             storage=args.storage,

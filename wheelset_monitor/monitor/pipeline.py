@@ -49,6 +49,7 @@ from ..model.modal import WheelsetModel, build_model
 from ..signals.guard import GuardOptions, SignalLimits, TimeBaseGuard
 from ..status import LEVEL_NAMES, STALE, format_value
 from .baseline import CompensatedBaseline, OperatingConditions, load_baseline
+from .baseline_checks import check_baseline_file, check_baselines, compensated_sigmas
 from .frf import FrfConfig, FrfEstimate, FrfEstimator
 from .tracker import (
     Baseline,
@@ -246,6 +247,14 @@ PARAMETERS = Schema(
             kind="text",
         ),
         _p(
+            "monitor.baseline_wheelset",
+            "same",
+            "",
+            "'same': monitor.baseline_report must be of this wheelset.id; 'any': of any",
+            kind="text",
+            choices=("same", "any"),
+        ),
+        _p(
             "monitor.warn_sigma",
             4.7,
             "1",
@@ -395,10 +404,12 @@ class FrfMonitorParams:
         # expected frequency at the conditions of each fit (here: without conditions).
         compensated = loaded if isinstance(loaded, CompensatedBaseline) else None
         from_report = loaded if isinstance(loaded, dict) else loaded.baselines_at(None)[0]
-        if compensated is not None and compensated.wheelset_id != ws.id:
-            raise ParameterError(
-                f"parameter monitor.baseline_report: {report} is the baseline of wheelset "
-                f"{compensated.wheelset_id!r}, not of wheelset.id {ws.id!r}"
+        if report:  # another wheelset's, or a report mode without a verdict: refused
+            check_baseline_file(
+                report,
+                None if compensated is None else compensated.wheelset_id,
+                ws.id,
+                v["monitor.baseline_wheelset"],
             )
         baselines: dict[str, Baseline] = {}
         for i, name in enumerate(MODE_NAMES):
@@ -411,6 +422,12 @@ class FrfMonitorParams:
         # Each monitor.<field> of DetectorConfig (which checks them, naming the parameter).
         detector = DetectorConfig(
             **{f.name: v[f"monitor.{f.name}"] for f in fields(DetectorConfig)}
+        )
+        check_baselines(  # a sigma that hides every shift: refused
+            baselines,
+            detector,
+            "parameter monitor.baseline_report/baseline_sigma_hz",
+            None if compensated is None else compensated_sigmas(compensated),
         )
         upd = v["monitor.update_period_s"]
         return cls(
