@@ -65,20 +65,19 @@ def test_another_wheelsets_baseline_is_refused_naming_both_ids(
     assert rep["modes"][0]["status"] == "ERROR"
 
 
-@pytest.mark.parametrize("status", ["STALE", None])
 def test_a_report_whose_mode_had_no_verdict_is_refused(
-    status: str | None, commissioning: dict[str, Any], tmp_path: Path
+    commissioning: dict[str, Any], tmp_path: Path
 ) -> None:
     doc = json.loads(json.dumps(commissioning))
-    if status is None:
-        del doc["modes"][1]["status"]
-    else:
-        doc["modes"][1]["status"] = status
-        doc["modes"][1]["reason"] = "coherence 0.31 < 0.50"
+    doc["modes"][1]["status"] = "STALE"
+    doc["modes"][1]["reason"] = "coherence 0.31 < 0.50"
     proc = _replay_shifted(tmp_path, _write(tmp_path, doc))
-    line = assert_clean_error(proc, "mode_2 had no verdict")
-    if status:
-        assert "coherence 0.31 < 0.50" in line
+    assert_clean_error(proc, "mode_2 had no verdict", "coherence 0.31 < 0.50")
+    for m in doc["modes"]:  # a hand-written baseline (name, frequency, sigma) is judged
+        m.pop("status")
+        m.pop("reason", None)
+    proc = _replay_shifted(tmp_path, _write(tmp_path, doc))
+    assert proc.returncode == 0, proc.stderr
 
 
 @pytest.mark.parametrize("sigma", [1000.0, 1e300, 1.3])

@@ -41,7 +41,8 @@ def commissioning_baseline(
     reports: Sequence[Mapping[str, Any]], runs: Sequence[str], names: Sequence[str]
 ) -> dict[str, Any]:
     """The baseline document from commissioning ``reports`` (``runs``: their names). A mode
-    that no report estimated is left out (its runs then keep the model's baseline)."""
+    that no report estimated, or judged (STALE), is left out (its runs then keep the model's
+    baseline)."""
     modes = []
     for name in names:
         pairs = []
@@ -50,6 +51,8 @@ def commissioning_baseline(
                 f, s = m.get("frequency_hz"), m.get("sigma_hz")
                 if m.get("name") != name or f is None or s is None:
                     continue
+                if m.get("status", "OK") not in ("OK", "WARN", "ERROR"):
+                    continue  # no verdict in that run (STALE): not a baseline
                 if math.isfinite(f) and math.isfinite(s) and s > 0:
                     pairs.append((float(f), float(s)))
         if not pairs:

@@ -3,6 +3,7 @@ error), its columns, and ``results.parquet`` (Apache Parquet through pyarrow).""
 
 from __future__ import annotations
 
+import hashlib
 import math
 import re
 from collections.abc import Iterable, Mapping, Sequence
@@ -173,6 +174,14 @@ def read_parquet(path: str | Path, columns: Sequence[str] | None = None) -> list
 
 
 def axle_slug(namespace: str) -> str:
-    """A file name for an axle: ``/loco_7/axle_1`` -> ``loco_7_axle_1``; the root -> ``root``."""
-    s = re.sub(r"[^A-Za-z0-9_.-]+", "_", namespace.strip("/"))
-    return s or "root"
+    """A file name for an axle, one per namespace (two axles never share a baseline, plot or
+    run key): ``/loco_7/axle_1`` -> ``loco_7.axle_1`` (a ROS name has no ``.``, so
+    ``/loco_7_axle_1`` -> ``loco_7_axle_1`` stays apart); the root -> ``root``; any other text
+    (not a valid ROS namespace, or ``/root``) -> its letters and a hash, ``x_y-1a2b3c4d``."""
+    s = namespace.strip("/")
+    if not s:
+        return "root"
+    if s != "root" and re.fullmatch(r"[A-Za-z0-9_]+(?:/[A-Za-z0-9_]+)*", s):
+        return s.replace("/", ".")
+    h = hashlib.blake2b(namespace.encode("utf-8", "surrogatepass"), digest_size=4).hexdigest()
+    return f"{re.sub(r'[^A-Za-z0-9_]+', '_', s)[:64]}-{h}"

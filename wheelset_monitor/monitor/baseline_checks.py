@@ -4,8 +4,9 @@ A baseline that cannot reveal a shift is refused, with the reason, rather than g
 
 - **another wheelset's** baseline (its ``wheelset.id`` is not this wheelset's): refused, naming
   both ids, unless ``monitor.baseline_wheelset`` is ``any`` (``replay --baseline-any-wheelset``).
-- a commissioning report whose mode had **no verdict** in its own run (STALE, or no status):
-  that run did not show the mode, so its frequency is no baseline.
+- a commissioning report whose mode had **no verdict** in its own run (a ``status`` that is
+  not OK, WARN or ERROR: STALE): that run did not show the mode, so its frequency is no
+  baseline (a hand-written file of ``name``, ``frequency_hz``, ``sigma_hz`` has no status).
 - an **uncertainty that hides every shift**: a baseline (of any source) whose sigma is so large
   that even a perfect estimate could not raise ERROR for a shift smaller than the model
   prior's floor (``error_sigma * sigma > model_min_shift_percent`` of the frequency; 1.43 % of
@@ -58,8 +59,8 @@ def check_baseline_file(
         for m in modes if isinstance(modes, list) else []:
             if not isinstance(m, Mapping) or m.get("name") not in ("mode_1", "mode_2"):
                 continue
-            status = m.get("status")
-            if status not in ("OK", "WARN", "ERROR"):
+            status = m.get("status")  # a hand-written baseline file may have none
+            if "status" in m and status not in ("OK", "WARN", "ERROR"):
                 why = m.get("reason")
                 said = f": {why}" if isinstance(why, str) and why else ""
                 raise ParameterError(

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ParameterError
-from ..status import LEVEL_NAMES
+from ..status import LEVEL_NAMES, OK, WARN, Status
 from .detector import ModeEstimate, ModeVerdict
 from .whirl import WhirlEstimate
 
@@ -191,19 +191,83 @@ class StateFile:
     def __init__(self, settings: Any) -> None:
         self.path = str(settings["monitor.state_file"])
         self.period_s = float(settings["monitor.state_period_s"])
+        self._lock_fd: int | None = None
+        self._lock_problem: str | None = None
+        self._write_problem: str | None = None
+
+    @property
+    def problem(self) -> str | None:
+        """Why the state is not being kept (the last write failed, no lock), or None: for the
+        inputs status, which is not OK while a restart would lose the averages."""
+        return self._write_problem or self._lock_problem
+
+    def lock(self) -> None:
+        """Take ``<state file>.lock`` (``flock``, held by this process until :meth:`close` or
+        its end, a kill -9 too): a second monitor on the same file would resume and overwrite
+        the other's averages and levels, so it is refused (:class:`ParameterError` naming the
+        process that holds it). Where no lock file can be made (a read-only directory), the
+        monitor runs on and :attr:`problem` says so."""
+        import fcntl
+
+        lock = f"{self.path}.lock"
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        except OSError as err:
+            self._lock_problem = f"state file {self.path}: no lock {lock} ({err.strerror})"
+            return
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "unknown"
+            os.close(fd)
+            raise ParameterError(
+                f"parameter monitor.state_file: {self.path} is in use by another monitor "
+                f"(process {holder} holds {lock}); give each monitor its own state file"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self._lock_fd = fd
+
+    def close(self) -> None:
+        """Release the lock (the file stays; an unheld lock file is free)."""
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
 
     def resume(self, monitor: Any, settings: Any, now_s: float) -> str:
-        """Restore into ``monitor``; the restored verdicts stand until stale_after_s passes
-        without input from ``now_s`` on. Returns what happened (a log line)."""
+        """Take the lock (:meth:`lock`), then restore into ``monitor``; the restored verdicts
+        stand until stale_after_s passes without input from ``now_s`` on. Returns what
+        happened (a log line)."""
+        if self._lock_fd is None:
+            self.lock()
         resumed, text = restore_state(monitor, self.path, settings.wheelset.id, settings.values)
         if resumed:
             monitor.mark_input(now_s)
         return text
+
+    def annotate(self, statuses: list[Status]) -> list[Status]:
+        """``statuses`` with the state file's problem on ``inputs`` (WARN where it was OK, and
+        a KeyValue ``state_file``): a monitor whose state is not kept is not all OK."""
+        problem = self.problem
+        if not self.path:
+            return statuses
+        out = []
+        for st in statuses:
+            if st.name == "inputs":
+                kv = (*st.values, ("state_file", problem or "ok"))
+                level, text = st.level, st.message
+                if problem and level == OK:
+                    level, text = WARN, problem
+                st = Status(st.name, level, text, kv)
+            out.append(st)
+        return out
 
     def save(self, monitor: Any, settings: Any) -> str | None:
         """Write the file now; None, or why it could not be written."""
         try:
             save_state(monitor, self.path, settings.wheelset.id, settings.values)
         except OSError as err:
-            return f"state file {self.path}: cannot be written ({err.strerror})"
+            self._write_problem = f"state file {self.path}: cannot be written ({err.strerror})"
+            return self._write_problem
+        self._write_problem = None  # written (again)
         return None

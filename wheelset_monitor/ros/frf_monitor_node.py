@@ -82,6 +82,7 @@ class FrfMonitorNode(Node):
 
     def destroy_node(self) -> None:
         self.save_state()
+        self._state.close()
         super().destroy_node()
 
     # The monitor's parts, as the tests and tools look at them.
@@ -168,7 +169,7 @@ class FrfMonitorNode(Node):
 
     def _publish_diagnostics(self) -> None:
         now = self.get_clock().now()
-        statuses = self.monitor.statuses(now.nanoseconds * 1e-9)
+        statuses = self._state.annotate(self.monitor.statuses(now.nanoseconds * 1e-9))
         fq, hw = self.get_fully_qualified_name(), self.params.current.wheelset.id
         self.pub_diag.publish(diagnostic_array(statuses, fq, hw, now.to_msg()))
 
