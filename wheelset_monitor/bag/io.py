@@ -19,6 +19,7 @@ import heapq
 import os
 import shutil
 import sqlite3
+import stat
 import struct
 import tempfile
 from collections.abc import Iterator, Mapping, Sequence
@@ -109,6 +110,37 @@ class TopicSummary:
     count: int
 
 
+def _kind(mode: int) -> str:
+    for test, name in (
+        (stat.S_ISFIFO, "a FIFO"),
+        (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+    ):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def refuse_special_files(p: Path) -> None:
+    """:class:`BagError` when the bag ``p`` (a file, or a directory's ``metadata.yaml`` and
+    storage files) is a FIFO, socket or device: opening one blocks until a writer comes (a
+    replay or fleet that hangs in silence), or reads without end."""
+    if p.is_dir():
+        names = [
+            q for q in p.iterdir() if q.name == "metadata.yaml" or q.suffix in (".db3", ".mcap")
+        ]
+    else:
+        names = [p]
+    for q in sorted(names):
+        try:
+            mode = q.stat().st_mode
+        except OSError:
+            continue  # a dangling link: the reader names it
+        if not stat.S_ISREG(mode) and not stat.S_ISDIR(mode):
+            raise BagError(f"bag {p}: {q.name} is {_kind(mode)}, not a regular file")
+
+
 class BagReader:
     """A bag opened for reading (context manager). Raises :class:`BagError` naming the file.
 
@@ -138,6 +170,7 @@ class BagReader:
         p = self.path
         if not p.exists():
             raise BagError(f"bag {p}: no such file or directory")
+        refuse_special_files(p)
         if p.is_dir() and not (p / "metadata.yaml").is_file():
             inside = sorted(q.name for q in p.iterdir())[:10]
             raise BagError(f"bag {p}: not a bag directory (no metadata.yaml; found {inside})")

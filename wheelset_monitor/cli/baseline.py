@@ -12,12 +12,14 @@ monitor node's ``monitor.baseline_report`` take the file.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..bag.io import write_text_atomic
 from ..errors import InputError
 from ..monitor.baseline import (
     DEFAULT_TEMPERATURE_SIGMA_K,
@@ -149,7 +151,9 @@ def run(args: argparse.Namespace) -> int:
     if out.is_dir():
         raise InputError(f"output {out}: is a directory (give BASELINE.json)")
     try:
-        base.save(out)
+        # Through a temporary name: a full disk or a kill leaves the old file (or none),
+        # never a half-written or empty BASELINE.json that a monitor would then refuse.
+        write_text_atomic(out, json.dumps(base.to_dict(), indent=2) + "\n")
     except OSError as err:
         raise InputError(f"output {out}: cannot be written ({err.strerror})") from err
     plot: Any = None

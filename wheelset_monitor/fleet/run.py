@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TextIO
 
+from ..bag.io import write_text_atomic
 from ..errors import WheelsetMonitorError
 from .baseline import (
     baseline_file_for,
@@ -267,11 +268,28 @@ def _resolve_baseline(opts: FleetOptions, ax: _Axle) -> None:
         f = opts.out / "baselines" / f"{axle_slug(ax.namespace)}.json"
         ax.commissioning_file = f
         if f.is_file():
-            text = f.read_text(encoding="utf-8")
-            doc = json.loads(text)
+            text, doc = _read_commissioning(f)
             ax.commissioning_keys = set(doc.get("runs", []))
             if doc.get("modes") or is_compensated(text):
                 ax.baseline_text, ax.baseline_label = text, "commissioning"
+
+
+def _read_commissioning(f: Path) -> tuple[str, dict[str, Any]]:
+    """The text and document of a commissioning baseline written by an earlier run; one
+    that is not a JSON object (a hand edit, a disk error) is an error naming it, never a
+    traceback (it is written atomically, so a killed run leaves the previous one)."""
+    try:
+        text = f.read_text(encoding="utf-8")
+        doc = json.loads(text)
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        raise FleetError(
+            f"commissioning baseline {f}: unreadable ({err}); delete it to commission again"
+        ) from err
+    if not isinstance(doc, dict) or not isinstance(doc.get("runs", []), list):
+        raise FleetError(
+            f"commissioning baseline {f}: not a baseline document; delete it to commission again"
+        )
+    return text, doc
 
 
 def _config(ax: _Axle, commissioning: bool) -> str:
@@ -493,7 +511,7 @@ def _commission(
     if complete and ax.commissioning_file is not None:
         ax.commissioning_file.parent.mkdir(parents=True, exist_ok=True)
         text = dumps(doc)
-        ax.commissioning_file.write_text(text, encoding="utf-8")
+        write_text_atomic(ax.commissioning_file, text)  # a kill leaves the old one or none
         ax.baseline_text, ax.baseline_label = text, "commissioning"
     else:
         missing = sorted(set(MODE_NAMES) - {m["name"] for m in doc.get("modes", [])})
