@@ -71,17 +71,20 @@ def test_verdict_compares_like_with_like(bags) -> None:  # type: ignore[no-untyp
     """An output-only run against an FRF commissioning report gives no verdict and says why;
     against an output-only report it has one."""
     d, b = bags
-    frf_report = d / "out_both" / "report.json"
+    # A baseline must come from a run with verdicts: this 40 s bag fitted at 20 s periods
+    # has 22 s averaged at the end, so the commissioning run takes verdicts from 20 s on.
+    judged = ("--set", "monitor.min_averaging_s=20")
+    frf_report = d / "out_both_judged" / "report.json"
     if not frf_report.exists():
-        _replay(d, b["both"], "both")
+        _replay(d, b["both"], "both_judged", *judged)
     rep = _replay(d, b["accel"], "vs_frf", "--baseline", str(frf_report))
     for m in rep["modes"]:
         assert m["status"] == "STALE"
         assert "like with like" in m["reason"]
     assert rep["status"] == "STALE"
-    oo_report = d / "out_forced" / "report.json"
+    oo_report = d / "out_forced_judged" / "report.json"
     if not oo_report.exists():
-        _replay(d, b["both"], "forced", "--set", "monitor.method=output_only")
+        _replay(d, b["both"], "forced_judged", "--set", "monitor.method=output_only", *judged)
     same = _replay(d, b["accel"], "vs_oo", "--baseline", str(oo_report))
     assert [m["baseline_source"] for m in same["modes"]] == ["report", "report"]
     assert all(m["status"] in ("OK", "WARN", "ERROR") for m in same["modes"])

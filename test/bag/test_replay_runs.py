@@ -86,6 +86,8 @@ def test_runs_give_the_message_by_message_outputs(
     monkeypatch.setattr(rp._Replay, "RUN_SPAN_S", 0.0)  # every message on its own
     single = rp.replay(faulty_bag, tmp_path / "single", opts)
     a, b = dict(gathered.report), dict(single.report)
+    for r in (a, b):  # where and when it ran: the same but for the time
+        assert r.pop("provenance")["bag"] is not None
     pa, pb = a.pop("processing"), b.pop("processing")
     assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
     # The report says what was done: the same fits, the messages in fewer pipeline calls.

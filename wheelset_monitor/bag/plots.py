@@ -168,6 +168,18 @@ def _conditions(run: Any) -> str:
     return f", at {text}" if text else ""
 
 
+def _no_verdict(run: Any, name: str) -> str:
+    """Why mode ``name`` ends without a verdict (its report reason), or ""."""
+    try:
+        modes = run.monitor.report_modes()
+    except AttributeError:
+        return ""
+    for m in modes:
+        if m.get("name") == name and m.get("status") == "STALE":
+            return str(m.get("reason") or "no verdict")
+    return ""
+
+
 def plot_modes(run: Any, path: Path) -> Path | None:
     if not run.tracks:
         return None
@@ -187,10 +199,18 @@ def plot_modes(run: Any, path: Path) -> Path | None:
         if base.source == "compensated":  # expected at the run's temperature (baselines.md)
             lo, hi = base.frequency_hz - 2 * base.sigma_hz, base.frequency_hz + 2 * base.sigma_hz
             ax.axhspan(lo, hi, color="k", alpha=0.08, lw=0, label="expected ±2σ")
+        judged = np.array([len(tr[1][i]) < 5 or bool(tr[1][i][4]) for tr in run.tracks])
         for level, colour, text in ((1, "orange", "WARN"), (2, "red", "ERROR")):
-            m = lvl == level
+            m = (lvl == level) & judged
             if m.any():
                 ax.plot(t[m], f[m], "o", color=colour, ms=3, label=text)
+        if (~judged).any():  # fits without a verdict (too little data, low coherence, ...)
+            ax.plot(t[~judged], f[~judged], "o", mfc="none", mec="0.45", ms=3.5,
+                    label="no verdict")  # fmt: skip
+        why = _no_verdict(run, name)
+        if why:
+            ax.text(0.01, 0.04, f"STALE: {why}"[:110], transform=ax.transAxes, fontsize=7.5,
+                    color="0.25", va="bottom")  # fmt: skip
         ok = np.isfinite(f) & np.isfinite(s)
         if ok.any():
             # Robust limits: the typical value and uncertainty, not the first, unsettled fits.

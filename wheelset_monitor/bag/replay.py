@@ -52,6 +52,7 @@ from ..monitor.params import MonitorSettings, build_frf_monitor, monitor_setting
 from ..monitor.status import FRF_LABELS
 from ..status import LEVEL_NAMES, STALE
 from .conditions import ConditionSamples, read_conditions
+from .explain import explain_report
 from .io import (
     BagReader,
     BagWriter,
@@ -261,7 +262,8 @@ class _Replay:
         self.messages = 0
         self.env = _Envelope(t0, t1, 2000, 6)
         self.stats = _Stats()
-        self.tracks: list[tuple[float, list[tuple[float, float, float, int]]]] = []
+        # per fit: (t, [(f, sigma, zeta, level, had a verdict) per mode])
+        self.tracks: list[tuple[float, list[tuple[float, float, float, int, bool]]]] = []
         self.t_first = math.inf
         self.t_last = -math.inf
         self.force_counts = {"left": 0, "right": 0}
@@ -509,11 +511,18 @@ class _Replay:
             return
         t = float(est[0].t)
         levels = {v.name: v.level for v in active.verdicts}
+        judged = {v.name for v in active.verdicts if v.verdict}  # the others: no verdict
         self.tracks.append(
             (
                 t,
                 [
-                    (e.frequency_hz, e.sigma_hz, e.damping_ratio, levels.get(e.name, 0))
+                    (
+                        e.frequency_hz,
+                        e.sigma_hz,
+                        e.damping_ratio,
+                        levels.get(e.name, 0),
+                        e.name in judged,
+                    )
                     for e in est
                 ],
             )
@@ -721,7 +730,7 @@ def _run(bag: str | Path, out: Path | None, options: ReplayOptions) -> ReplayRes
     timings["replay_s"] = time.perf_counter() - t_start
     plots: list[Path] = []
     try:
-        report = run.report()
+        report = explain_report(run.report(), run.monitor.active, bag, options)
         if out is not None:
             write_text_atomic(out / "report.json", json.dumps(report, indent=2) + "\n")
             if options.plots:

@@ -54,17 +54,39 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def format_summary(result: ReplayResult) -> str:
     """A few lines for a person: status, modes, deflection, input."""
     r = result.report
-    lines = [f"status {r['status']}"]
+    method = r.get("processing", {}).get("method")
+    lines = [f"status {r['status']}" + (f" (method {method})" if method else "")]
     for m in r["modes"]:
         f = m["frequency_hz"]
+        why = f": {m['reason']}" if m.get("reason") else ""
         if f is None:
-            lines.append(f"  {m['name']}: no estimate ({m['status']})")
+            lines.append(f"  {m['name']}: no estimate ({m['status']}{why})")
             continue
+        shift = (
+            f"shift {m['shift_hz']:+.4f} Hz ({m['shift_percent']:+.3f} %"
+            + (f", z {m['z']:.1f}" if m.get("z") is not None else "")
+            + ")"
+            if m.get("shift_hz") is not None
+            else "no shift"
+        )
         lines.append(
             f"  {m['name']}: {f:9.4f} Hz +- {m['sigma_hz']:.4f}  baseline {m['baseline_hz']:.4f}"
-            f" ({m['baseline_source']})  shift {m['shift_hz']:+.4f} Hz "
-            f"({m['shift_percent']:+.3f} %)  {m['status']}"
+            f" ({m['baseline_source']})  {shift}  {m['status']}"
         )
+        if m["status"] == "STALE" and why:
+            lines.append(f"    no verdict: {m['reason'].removeprefix('no verdict: ')}")
+        th = m.get("thresholds") or {}
+        z, pct = m.get("z"), m.get("shift_percent")
+        big_z_ok = (
+            m["status"] == "OK" and z is not None and pct is not None and bool(th)
+            and z >= th["warn_sigma"] and abs(pct) < th["warn_shift_percent"]
+        )  # fmt: skip
+        if big_z_ok:
+            lines.append(
+                f"    OK: z {z:.1f} >= {th['warn_sigma']:g}, but |shift| {abs(pct):.3f} % is "
+                f"below the {th['warn_shift_percent']:g} % floor of a "
+                f"{m['baseline_source']} baseline (give a commissioning --baseline)"
+            )
     for name, d in r["deflection"].items():
         if d["rms_m"] is not None:
             lines.append(
