@@ -56,3 +56,48 @@ def test_look_alike_namespaces_keep_their_own_commissioning_baselines(
     assert base["/loco_7_axle_1"] < 0.995 * base["/loco_7/axle_1"]  # each its own
     for f in files:
         json.loads((out / "baselines" / f).read_text())
+
+
+def test_bags_of_the_same_start_are_told_apart_and_ordered_by_a_rule(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The repository's three bags start at the same stamp (100.0995 s): the commissioning run
+    is chosen by bag path (``commissioning`` < ``later`` < ``shifted``) whatever their order on
+    the command line, the summary names each row's bag and the tie, the trend plot spans
+    minutes around 100 s (it spanned 1968-1972)."""
+    from helpers import REPO
+
+    bags = REPO / "bags"
+    out = tmp_path / "out"
+    proc = run_cli("fleet", bags / "shifted", bags / "later", bags / "commissioning", "-o", out,
+                   "--commissioning", "1", "--workers", "1", timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    comm = {Path(r["bag"]).name for r in _rows(out) if r["commissioning"]}
+    assert comm == {"commissioning"}
+    shifted = [r for r in _rows(out) if Path(r["bag"]).name == "shifted"]
+    assert {r["mode"]: r["status"] for r in shifted} == {"mode_1": "ERROR", "mode_2": "OK"}
+    summary = (out / "summary.md").read_text()
+    assert "| axle | wheelset id | bag |" in summary
+    for name in ("bags/commissioning", "bags/later", "bags/shifted"):
+        assert f"| {name} |" in summary, summary
+    assert "start at the same data time" in summary
+    assert "then bag path: commissioning" in summary
+
+    import matplotlib.dates as mdates
+    from matplotlib.figure import Figure
+
+    from wheelset_monitor.fleet.report import write_trends
+
+    spans: list[float] = []
+    save = Figure.savefig
+
+    def spy(fig: Figure, *args: Any, **kw: Any) -> Any:  # the real figure, saved as before
+        lo, hi = fig.axes[-1].get_xlim()
+        spans.append((hi - lo) * 86400.0)  # matplotlib dates are days
+        assert mdates.num2date(lo).year == 1970
+        return save(fig, *args, **kw)
+
+    monkeypatch.setattr(Figure, "savefig", spy)
+    assert len(write_trends(tmp_path / "trend", _rows(out))) == 1
+    assert len(spans) == 1
+    assert 60.0 <= spans[0] <= 600.0, spans

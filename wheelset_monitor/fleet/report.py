@@ -33,6 +33,18 @@ def _when(t: float | None) -> datetime | None:
     return None if t is None else datetime.fromtimestamp(t, tz=timezone.utc)
 
 
+def _fit_time_axis(ax: Any, starts: Sequence[float | None]) -> None:
+    """Calendar limits that fit the runs: their span plus 5 % each side, at least a minute
+    (matplotlib widens a single time, or a few seconds, to years: 1968-1972 for runs at 100 s
+    after the epoch)."""
+    ts = [float(t) for t in starts if t is not None and math.isfinite(t)]
+    if not ts:
+        return
+    lo, hi = min(ts), max(ts)
+    pad = max(0.05 * (hi - lo), 60.0)
+    ax.set_xlim(_when(lo - pad), _when(hi + pad))
+
+
 def write_trends(folder: Path, rows: Sequence[Mapping[str, Any]]) -> list[Path]:
     """One PNG per axle: each mode's frequency over calendar time with its sigma (error bars,
     1 sigma), the baseline and its band (+- 2 sigma of the baseline), the flags (colour and
@@ -100,6 +112,7 @@ def write_trends(folder: Path, rows: Sequence[Mapping[str, Any]]) -> list[Path]:
             ax.set_title(f"{mode} ({', '.join(methods)})", fontsize=9, loc="left")
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=7, loc="best")
+        _fit_time_axis(axes[-1], [r.get("start_time_s") for r in arows])
         axes[-1].set_xlabel("data start (UTC)")
         fig.suptitle(f"axle {axle} (wheelset {wid}): {len({r['bag'] for r in arows})} runs")
         fig.autofmt_xdate()
@@ -115,11 +128,21 @@ def _f(x: Any, fmt: str) -> str:
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else fmt.format(x)
 
 
+def _bag_name(row: Mapping[str, Any]) -> str:
+    """The bag of a row as the table shows it: its name, with its parent (``later/later.mcap``
+    and ``run7`` are told apart), ``|`` escaped for Markdown."""
+    bag = row.get("bag")
+    if not bag:
+        return "-"
+    p = Path(str(bag))
+    return str(Path(p.parent.name) / p.name).replace("|", "\\|")
+
+
 def _latest_table(axles: Mapping[str, list[Mapping[str, Any]]]) -> list[str]:
     lines = [
-        "| axle | wheelset id | latest run (UTC) | mode | method | frequency [Hz] | sigma [Hz] "
-        "| baseline [Hz] | shift [%] | z | status | runs flagged |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| axle | wheelset id | bag | latest run (UTC) | mode | method | frequency [Hz] "
+        "| sigma [Hz] | baseline [Hz] | shift [%] | z | status | runs flagged |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for axle, rows in axles.items():
         last_t = max(r.get("start_time_s") or -math.inf for r in rows)
@@ -129,7 +152,7 @@ def _latest_table(axles: Mapping[str, list[Mapping[str, Any]]]) -> list[str]:
             flagged = sum(q.get("status") in FLAGS for q in mode_rows)
             when = _when(r.get("start_time_s"))
             lines.append(
-                f"| {axle} | {r.get('wheelset_id')} | "
+                f"| {axle} | {r.get('wheelset_id')} | {_bag_name(r)} | "
                 f"{when.strftime('%Y-%m-%d %H:%M:%S') if when else '-'} | {r['mode']} | "
                 f"{r.get('method')} | {_f(r.get('frequency_hz'), '{:.4f}')} | "
                 f"{_f(r.get('sigma_hz'), '{:.4f}')} | {_f(r.get('baseline_hz'), '{:.4f}')} | "

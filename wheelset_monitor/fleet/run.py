@@ -251,6 +251,7 @@ class _Axle:
     commissioning_keys: set[str] = field(default_factory=set)
     pending: set[str] = field(default_factory=set)  # commissioning runs not finished
     waiting: list[AxleTask] = field(default_factory=list)  # runs waiting for the baseline
+    tie_note: str | None = None  # commissioning runs chosen among runs of the same start
     runs: list[tuple[int, AxleTask]] = field(default_factory=list)  # (bag start, task)
 
 
@@ -290,6 +291,26 @@ def _read_commissioning(f: Path) -> tuple[str, dict[str, Any]]:
             f"commissioning baseline {f}: not a baseline document; delete it to commission again"
         )
     return text, doc
+
+
+def _run_order(run: tuple[int, AxleTask]) -> tuple[int, str, str]:
+    """The order of an axle's runs (the first N are its commissioning runs): data start time,
+    then, for runs that start at the same time, the bag's path, then its content hash."""
+    start, task = run
+    return start, task.bag, task.key
+
+
+def _tie_note(runs: Sequence[tuple[int, AxleTask]], n: int) -> str | None:
+    """A note when the N-th and the next run start at the same time (which of them
+    commissions is then decided by the bag path, and the summary says so)."""
+    if not 0 < n < len(runs) or runs[n - 1][0] != runs[n][0]:
+        return None
+    tied = [Path(t.bag).name for st, t in runs if st == runs[n][0]]
+    chosen = [Path(t.bag).name for _, t in runs[:n]]
+    return (
+        f"{len(tied)} runs start at the same data time ({', '.join(tied)}): the commissioning "
+        f"runs are the first {n} by start time, then bag path: {', '.join(chosen)}"
+    )
 
 
 def _config(ax: _Axle, commissioning: bool) -> str:
@@ -390,9 +411,10 @@ def run_fleet(opts: FleetOptions) -> FleetResult:
     # 2. which runs are done, which to submit now, which wait for a commissioning baseline
     submit: list[AxleTask] = []
     for ax in axles.values():
-        ax.runs.sort(key=lambda st: (st[0], st[1].key))
+        ax.runs.sort(key=_run_order)
         if ax.commissioning_file is not None and not ax.commissioning_keys:
             ax.commissioning_keys = {t.key for _, t in ax.runs[: opts.commissioning]}
+            ax.tie_note = _tie_note(ax.runs, opts.commissioning)
         need_baseline = ax.commissioning_file is not None and ax.baseline_text is None
         for _, task in ax.runs:
             result.runs += 1
@@ -485,6 +507,7 @@ def run_fleet(opts: FleetOptions) -> FleetResult:
         for ax in axles.values()
         if ax.baseline_note and ax.baseline_text is None
     ]
+    notes += [f"{ax.namespace or '/'}: {ax.tie_note}" for ax in axles.values() if ax.tie_note]
     write_summary(out / "summary.md", rows, result, notes)
     result.timings["outputs_s"] = time.perf_counter() - t2
     result.timings["total_s"] = time.perf_counter() - t_start
