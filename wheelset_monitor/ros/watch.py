@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from ..errors import WheelsetMonitorError
 from ..status import LEVEL_NAMES
 
-__all__ = ["Row", "add_arguments", "format_table", "run"]
+__all__ = ["Row", "add_arguments", "format_table", "printable", "run"]
 
 #: KeyValues shown as columns: (key, header, width).
 COLUMNS: tuple[tuple[str, str, int], ...] = (
@@ -58,8 +58,29 @@ def _short(value: str, width: int) -> str:
     return f"{x:.{max(1, width - 6)}g}" if abs(x) >= 1e5 else f"{x:.4f}"[:width]
 
 
+_CONTROL = {c: f"\\x{c:02x}" for c in (*range(0x20), 0x7F, *range(0x80, 0xA0))}
+
+
+def printable(text: str) -> str:
+    """``text`` with every control character (C0, DEL, C1: ESC, BEL, CR, the CSI of
+    terminal escapes) written as ``\\xNN``: a status message from any node on the domain
+    must not move the cursor, clear the screen or retitle the terminal of the person who
+    watches. Tabs and newlines become escapes too (one status, one line)."""
+    return text.translate(_CONTROL)
+
+
 def format_table(rows: Mapping[str, Row], title: str = "") -> str:
-    """The table of ``rows`` (by status name), sorted by name."""
+    """The table of ``rows`` (by status name), sorted by name; every text from the wire
+    through :func:`printable`."""
+    rows = {
+        printable(n): Row(
+            printable(r.name),
+            r.level,
+            printable(r.message),
+            {k: printable(v) for k, v in r.values.items()},
+        )
+        for n, r in rows.items()
+    }
     name_w = max([len("status")] + [len(n) for n in rows])
     head = f"{'status':<{name_w}}  {'level':<6}"
     for _, h, w in COLUMNS:
