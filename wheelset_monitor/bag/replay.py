@@ -719,7 +719,10 @@ def _run(bag: str | Path, out: Path | None, options: ReplayOptions) -> ReplayRes
             out.mkdir(parents=True, exist_ok=True)
             bag_out = out / "bag"
             if bag_out.exists():
-                raise BagError(f"output bag {bag_out}: exists already (not overwriting)")
+                raise BagError(
+                    f"output bag {bag_out}: exists already (not overwriting; --overwrite "
+                    "replaces the outputs of an earlier replay)"
+                )
             # deferred: the bag is moved into place after the report and plots, so a killed or
             # failed run leaves no output bag that would make the next run refuse
             staged = BagWriter(bag_out, options.storage or reader.storage, deferred=True)

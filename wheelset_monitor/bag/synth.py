@@ -20,6 +20,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import re
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -52,7 +54,13 @@ __all__ = [
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("-o", "--output", required=True, metavar="BAG", help="bag to create")
+    parser.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="BAG",
+        help="bag directory to create, or a bare NAME.mcap / NAME.db3 file",
+    )
     parser.add_argument("--params", metavar="FILE", help="parameter YAML (default: 060EA)")
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter"
@@ -105,7 +113,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--batch-size", type=int, default=200, metavar="N", help="samples per batch (200)"
     )
-    parser.add_argument("--storage", choices=STORAGES, default="sqlite3", help="(sqlite3)")
+    parser.add_argument(
+        "--storage", choices=STORAGES, help="(sqlite3; the suffix of a bare .mcap/.db3 -o)"
+    )
     parser.add_argument(
         "--compress", action="store_true", help="zstd chunk compression (mcap only)"
     )
@@ -481,8 +491,62 @@ class _Conditions:
 STAMP_LIMIT_S = 2**31
 
 
+#: SimulationSpec field -> (synth option, its argparse dest): errors name the option the user
+#: typed, not the internal field (``simulation.duration_s``).
+SPEC_OPTIONS: dict[str, tuple[str, str]] = {
+    "duration_s": ("--duration", "duration"),
+    "sample_rate_hz": ("--rate", "rate"),
+    "static_load_n": ("--static-load", "static_load"),
+    "force_rms_n": ("--force-rms", "force_rms"),
+    "force_band_hz": ("--force-band", "force_band"),
+    "force_correlation": ("--force-correlation", "force_correlation"),
+    "snr_db": ("--snr", "snr"),
+    "seed": ("--seed", "seed"),
+    "mode_scale": ("--shift", "shift"),
+    "mode_damping": ("--shift", "shift"),
+    "start_time_s": ("--start-time", "start_time"),
+    "speed_mps": ("--speed", "speed"),
+    "force_colour": ("--force-colour", "force_colour"),
+    "wheel_orders": ("--wheel-order", "wheel_order"),
+    "speed_profile": ("--speed-profile", "speed_profile"),
+    "wheel_radius_m": ("wheelset.wheel_radius", "params"),
+}
+
+
+def _as_typed(value: Any) -> str:
+    if isinstance(value, list):
+        return " ".join(str(v) for v in value)
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def option_error(err: ParameterError, args: argparse.Namespace) -> ParameterError:
+    """``err`` of the simulation spec with the option as typed: ``--duration -1: must be > 0``
+    (was ``parameter simulation.duration_s: must be > 0, got -1.0``)."""
+    text = str(err)
+    m = re.match(r"parameter simulation\.(\w+): (.*)$", text)
+    if not m or m.group(1) not in SPEC_OPTIONS:
+        return err
+    option, dest = SPEC_OPTIONS[m.group(1)]
+    why = re.sub(r",? got .*$", "", m.group(2)).replace("sample_rate_hz", "--rate")
+    given = getattr(args, dest, None)
+    shown = (
+        f" {_as_typed(given)}" if given is not None and not option.startswith("wheelset") else ""
+    )
+    return ParameterError(f"{option}{shown}: {why}")
+
+
 def synthesise(args: argparse.Namespace) -> tuple[SimulatedRun, dict[str, Any]]:
-    """Model + spec from the arguments, simulated; also the JSON record of what was done."""
+    """Model + spec from the arguments, simulated; also the JSON record of what was done.
+    A value the spec refuses is named by its option (:func:`option_error`)."""
+    try:
+        return _synthesise(args)
+    except ParameterError as err:
+        raise option_error(err, args) from err
+
+
+def _synthesise(args: argparse.Namespace) -> tuple[SimulatedRun, dict[str, Any]]:
+    if not 0 <= int(args.seed) < 2**63:
+        raise ParameterError(f"--seed {args.seed}: expected an integer 0 .. 2^63-1")
     model = build_synth_model(args)
     start, duration = float(args.start_time), float(args.duration)
     if not (
@@ -539,17 +603,63 @@ def synthesise(args: argparse.Namespace) -> tuple[SimulatedRun, dict[str, Any]]:
     return run, custom
 
 
+_SUFFIX_STORAGE = {".mcap": "mcap", ".db3": "sqlite3"}
+
+
+def output_storage(output: str, storage: str | None, compress: bool) -> tuple[str, bool]:
+    """The storage of ``-o OUTPUT`` and whether it is a bare storage file (``x.mcap``,
+    ``x.db3``: one file, no directory; it was a directory ``x.mcap/x.mcap.mcap``). A
+    ``--storage`` that contradicts the suffix, and ``--compress`` with sqlite3 (which has no
+    compression here: it was silently ignored), are refused."""
+    suffix = Path(output).suffix
+    bare = suffix in _SUFFIX_STORAGE
+    chosen = storage or (_SUFFIX_STORAGE[suffix] if bare else "sqlite3")
+    if bare and _SUFFIX_STORAGE[suffix] != chosen:
+        raise ParameterError(
+            f"-o {output} --storage {storage}: a {suffix} file is {_SUFFIX_STORAGE[suffix]} "
+            f"(give -o {Path(output).with_suffix('')} for a {storage} bag directory)"
+        )
+    if compress and chosen != "mcap":
+        raise ParameterError(
+            "--compress: zstd chunk compression needs --storage mcap (sqlite3 bags are "
+            "written uncompressed)"
+        )
+    return chosen, bare
+
+
+def _write_bare(path: Path, sim: SimulatedRun, options: SynthOptions, custom: Any) -> int:
+    """A bag as one bare storage file ``path`` (its directory written beside, then dropped)."""
+    import shutil
+    import tempfile
+
+    if path.exists():
+        raise ParameterError(f"output bag {path}: exists already (not overwriting)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.partial-{os.getpid()}-", dir=path.parent))
+    try:
+        inner = tmp / path.stem
+        count = write_run(inner, sim, options, custom)
+        os.rename(inner / f"{path.stem}{path.suffix}", path)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return count
+
+
 def run(args: argparse.Namespace) -> int:
+    storage, bare = output_storage(args.output, args.storage, args.compress)
     options = SynthOptions(
         format=args.format,
         batch_size=args.batch_size,
-        storage=args.storage,
+        storage=storage,
         namespace=args.namespace,
         compress=args.compress,
         forces=not getattr(args, "no_forces", False),
     )
     sim, custom = synthesise(args)
-    count = write_run(args.output, sim, options, custom)
+    if bare:
+        count = _write_bare(Path(args.output), sim, options, custom)
+    else:
+        count = write_run(args.output, sim, options, custom)
     freqs = ", ".join(f"{f:.3f}" for f in sim.natural_frequencies_hz[:2])
     if sim.whirl_hz is not None:
         freqs += " at rest; at speed " + ", ".join(f"{b:.3f}/{f:.3f}" for b, f in sim.whirl_hz[:2])

@@ -24,6 +24,7 @@ VERBS: dict[str, tuple[str, str]] = {
     ),
     "synth": ("wheelset_monitor.bag.synth", "write a synthetic bag of forces and accelerations"),
     "replay": ("wheelset_monitor.cli.replay", "run the deflection and FRF pipelines on a bag"),
+    "info": ("wheelset_monitor.cli.info", "what a bag holds and what replay would read"),
     "play": ("wheelset_monitor.ros.play", "publish a bag on live topics with /clock"),
     "watch": ("wheelset_monitor.ros.watch", "the monitor's /diagnostics live as a table"),
     "run": ("wheelset_monitor.ros.run", "every wheelset's nodes in one process (--namespace ...)"),

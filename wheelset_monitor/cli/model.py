@@ -12,9 +12,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from ..config.params import (
     ModelParams,
@@ -366,6 +369,14 @@ def format_rotation(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _kmh(v: Any) -> Any:
+    return np.multiply(v, 3.6)
+
+
+def _mps(v: Any) -> Any:
+    return np.divide(v, 3.6)
+
+
 def plot_campbell(path: str, campbell: dict[str, Any], title: str) -> None:
     """The Campbell diagram (both whirls of every mode against speed) as a PNG."""
     out = Path(path)
@@ -378,13 +389,15 @@ def plot_campbell(path: str, campbell: dict[str, Any], title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    v = [3.6 * s for s in campbell["speeds_mps"]]
+    v = list(campbell["speeds_mps"])  # m/s, as --campbell VMAX and the JSON; km/h on top
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for i, m in enumerate(campbell["modes"]):
         c = f"C{i}"
         ax.plot(v, m["backward_hz"], "--", color=c, label=f"{m['name']} backward")
         ax.plot(v, m["forward_hz"], "-", color=c, label=f"{m['name']} forward")
-    ax.set_xlabel("vehicle speed [km/h]")
+    ax.set_xlabel("vehicle speed [m/s]")
+    top = ax.secondary_xaxis("top", functions=(_kmh, _mps))
+    top.set_xlabel("[km/h]")
     ax.set_ylabel("frequency [Hz]")
     ax.set_title(f"Campbell diagram, {title}")
     ax.grid(True, alpha=0.3)
@@ -414,9 +427,16 @@ def _plot(
         raise ParameterError(f"--plot {path}: expected a .png file name")
     if not out.parent.is_dir():
         raise ParameterError(f"--plot {path}: directory {out.parent} does not exist")
-    models = paper_figure_models(
-        wheelset, options, fe_elements=fe or CONVERGED_ELEMENTS, timoshenko=timoshenko
+    elements = fe or CONVERGED_ELEMENTS
+    # Some 20 s on a laptop core (the FE reference's receptance at every line): said first,
+    # so that the command is not taken for hung.
+    print(
+        f"--plot {path}: the receptance figures of the model and the FE reference "
+        f"({elements} elements), {fmin:g}-{fmax:g} Hz; this takes some 10-30 s ...",
+        file=sys.stderr,
+        flush=True,
     )
+    models = paper_figure_models(wheelset, options, fe_elements=elements, timoshenko=timoshenko)
     try:
         plot_paper_figures(models, out, max(fmin, 1e-3), fmax)
     except OSError as err:

@@ -7,7 +7,12 @@ command line onto it and prints a few lines for a person.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+import shutil
 import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..bag.io import STORAGES, parse_topic_overrides
@@ -46,6 +51,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "accel_left, accel_right",
     )
     parser.add_argument("--namespace", metavar="NS", help="namespace of the input topics (auto)")
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the outputs of an earlier replay in DIR (kept if this one fails)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--progress", action="store_true", help="progress bar (also if a TTY)")
     parser.add_argument("--quiet", action="store_true", help="no summary on stdout")
@@ -100,25 +110,34 @@ def format_summary(result: ReplayResult) -> str:
     return "\n".join(lines)
 
 
+@contextlib.contextmanager
+def _replacing(out: Path, overwrite: bool) -> Iterator[None]:
+    """With ``--overwrite``: an earlier replay's output bag ``out/bag`` is moved aside while
+    this one runs, dropped when it succeeds and put back when it fails (report.json and the
+    plots are replaced file by file, atomically). Only a bag directory is moved."""
+    old = out / "bag"
+    if not overwrite or not old.exists():
+        yield
+        return
+    if not (old / "metadata.yaml").is_file():
+        raise BagError(f"--overwrite: {old} is not a bag of an earlier replay (not removed)")
+    aside = out / f".bag.replaced-{os.getpid()}"
+    os.rename(old, aside)
+    try:
+        yield
+    except BaseException:
+        if not old.exists():
+            os.rename(aside, old)
+        raise
+    shutil.rmtree(aside, ignore_errors=True)
+
+
 def run(args: argparse.Namespace) -> int:
     from ..bag.replay import replay_bag
 
     try:
-        result = replay_bag(
-            args.bag,
-            args.output,
-            namespace=args.namespace,
-            params=args.params,
-            overrides=(
-                *args.set,
-                *(["monitor.baseline_wheelset=any"] if args.baseline_any_wheelset else []),
-            ),
-            baseline=args.baseline,
-            topics=parse_topic_overrides(args.topic),
-            storage=args.storage,
-            plots=not args.no_plots,
-            progress=bool(args.progress or sys.stderr.isatty()),
-        )
+        with _replacing(Path(args.output), bool(args.overwrite)):
+            result = _replay(args, replay_bag)
     except WheelsetMonitorError:
         raise
     except OSError as err:
@@ -127,3 +146,22 @@ def run(args: argparse.Namespace) -> int:
         print(format_summary(result))
         print(f"wrote {result.out_dir}/report.json, {result.bag}, {len(result.plots)} plots")
     return 0
+
+
+def _replay(args: argparse.Namespace, replay_bag: Callable[..., ReplayResult]) -> ReplayResult:
+    """The engine's call for the command line's arguments."""
+    return replay_bag(
+        args.bag,
+        args.output,
+        namespace=args.namespace,
+        params=args.params,
+        overrides=(
+            *args.set,
+            *(["monitor.baseline_wheelset=any"] if args.baseline_any_wheelset else []),
+        ),
+        baseline=args.baseline,
+        topics=parse_topic_overrides(args.topic),
+        storage=args.storage,
+        plots=not args.no_plots,
+        progress=bool(args.progress or sys.stderr.isatty()),
+    )

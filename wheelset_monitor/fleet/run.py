@@ -212,7 +212,8 @@ class _Cluster:
                     processes=True,
                     memory_limit=opts.memory_limit,
                     host="127.0.0.1",
-                    dashboard_address=None,
+                    # a free port: None meant 8787, and a warning on stderr when it is taken
+                    dashboard_address=":0",
                     silence_logs=logging.ERROR,
                 )
             except (ValueError, TypeError) as err:

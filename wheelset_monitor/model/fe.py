@@ -45,7 +45,8 @@ __all__ = [
     "StiffnessLoss",
 ]
 
-#: Timoshenko shear coefficient of a solid circular section (as in physics.md).
+#: Timoshenko shear coefficient of a solid circular section: Cowper's 6(1+nu)/(7+6nu) = 0.886
+#: at Poisson's ratio 0.3, rounded (docs/model.md).
 SHEAR_COEFFICIENT = 0.9
 #: G = E / SHEAR_MODULUS_RATIO (Poisson's ratio 0.3).
 SHEAR_MODULUS_RATIO = 2.6

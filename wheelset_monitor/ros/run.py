@@ -76,6 +76,25 @@ def _plan(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     return plan
 
 
+def shared_ids(ids: dict[str, str]) -> str | None:
+    """The warning when namespaces share a ``wheelset.id`` (the default file gives every one
+    ``060EA-axle-1``): the id is the diagnostics' hardware_id and what a baseline and a state
+    file are checked against, so two wheelsets under one id cannot be told apart."""
+    by_id: dict[str, list[str]] = {}
+    for ns, wid in sorted(ids.items()):
+        by_id.setdefault(wid, []).append(ns)
+    shared = {wid: spaces for wid, spaces in by_id.items() if len(spaces) > 1}
+    if not shared:
+        return None
+    parts = "; ".join(f"{', '.join(spaces)} all have {wid!r}" for wid, spaces in shared.items())
+    first = next(iter(shared.values()))[1]
+    return (
+        f"wheelset.id shared: {parts} (the hardware_id of their diagnostics, and what baselines "
+        f"and state files are checked against); give each its own: --wheelset-id "
+        f"{first}=ID, or wheelset.id in its --params file"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     try:
         plan = _plan(args)
@@ -114,6 +133,10 @@ def _spin_all(plan: list[tuple[str, list[str]]], release: Any) -> int:
                 node.get_logger().info(
                     f"started: namespace {ns}, wheelset {node.get_parameter('wheelset.id').value}"
                 )
+        ids = {n.get_namespace(): str(n.get_parameter("wheelset.id").value) for n in nodes}
+        warning = shared_ids(ids)
+        if warning:
+            print(f"warning: {warning}", file=sys.stderr, flush=True)
         freeze_startup_objects()
         release()
         executor.spin()

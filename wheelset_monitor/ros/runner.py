@@ -79,6 +79,16 @@ def explain_ros_error(err: BaseException) -> str:
             f"parameter file {path}: {why.rstrip('.')} (expected '<node>: ros__parameters:' "
             f"sections)"
         )
+    m = re.match(r"Couldn't parse remap rule: '(-r|--remap) (.*?)'", text)
+    if m:
+        flag, rule = m.groups()
+        name, _, value = rule.partition(":=")
+        if name.endswith("__ns") and value and not value.startswith("/"):
+            return (
+                f"namespace {value!r} in {flag} {rule}: a namespace starts with '/' "
+                f"({flag} __ns:=/{value})"
+            )
+        return f"remap rule {flag} {rule!r}: expected FROM:=TO (e.g. -r __ns:=/axle_1)"
     m = re.match(_OVERRIDE, text)
     if m:
         flag, rule, why = m.groups()
