@@ -8,6 +8,7 @@ docs that disagreed with the program."""
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import json
 import os
@@ -18,7 +19,7 @@ import subprocess
 import sys
 import threading
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import pytest
 from helpers import REPO, assert_clean_error, console_script, run_cli, wheelset_monitor_cmd
@@ -189,7 +190,8 @@ def test_docs_agree_with_the_program() -> None:
     synth_table = iface.split("### `wheelset-monitor synth -o BAG`")[1].split("### ")[0]
     parser = build_parser("synth")
     sub = next(a for a in parser._actions if a.dest == "verb")
-    for action in sub.choices["synth"]._actions:  # type: ignore[attr-defined]
+    choices = cast(dict[str, argparse.ArgumentParser], sub.choices)
+    for action in choices["synth"]._actions:
         names = [o for o in action.option_strings if o not in ("-h", "--help")]
         if names:
             assert any(f"`{o}" in synth_table for o in names), f"synth table lacks {names}"

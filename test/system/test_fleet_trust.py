@@ -83,7 +83,6 @@ def test_bags_of_the_same_start_are_told_apart_and_ordered_by_a_rule(
     assert "start at the same data time" in summary
     assert "then bag path: commissioning" in summary
 
-    import matplotlib.dates as mdates
     from matplotlib.figure import Figure
 
     from wheelset_monitor.fleet.report import write_trends
@@ -94,7 +93,7 @@ def test_bags_of_the_same_start_are_told_apart_and_ordered_by_a_rule(
     def spy(fig: Figure, *args: Any, **kw: Any) -> Any:  # the real figure, saved as before
         lo, hi = fig.axes[-1].get_xlim()
         spans.append((hi - lo) * 86400.0)  # matplotlib dates are days
-        assert mdates.num2date(lo).year == 1970
+        assert 0.0 <= lo * 86400.0 <= 200.0  # days since 1970: around the runs at 100 s
         return save(fig, *args, **kw)
 
     monkeypatch.setattr(Figure, "savefig", spy)

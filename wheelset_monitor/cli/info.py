@@ -32,7 +32,8 @@ def _utc(ns: int) -> str:
 
 def bag_info(path: str) -> dict[str, Any]:
     """The facts :func:`format_info` prints (also the ``--json`` output)."""
-    from ..bag.io import BagReader, _namespaces, select_inputs
+    from ..bag.io import BagReader
+    from ..bag.topics import select_inputs, wheelset_namespaces
 
     with BagReader(path) as reader:
         topics = reader.topics
@@ -40,7 +41,7 @@ def bag_info(path: str) -> dict[str, Any]:
         storage = reader.storage
         count = reader.message_count
     axles: list[dict[str, Any]] = []
-    for ns in _namespaces(topics):
+    for ns in wheelset_namespaces(topics):
         entry: dict[str, Any] = {"namespace": "/" + ns.strip("/")}
         try:
             inputs = select_inputs(path, topics, ns)

@@ -1,9 +1,10 @@
 """The FRF monitor's state file: averages, last estimates and raised levels survive a restart.
 
-:func:`save_state` writes the FRF pipeline's averaged spectral matrix (with its weight and
-segment count), the last estimates and verdicts, the detector's levels (so a raised ERROR and
-its hysteresis go on) and the data-time counters into one ``.npz`` file (numpy, no pickle),
-through a temporary name and :func:`os.replace` (a kill -9 while writing leaves the previous
+:func:`save_state` writes the FRF pipeline's averaged spectral matrix (with its weight, its
+sum of squared weights and segment count), the last estimates and verdicts, the detector's
+levels (so a raised ERROR and its hysteresis go on) and the data-time counters into one
+``.npz`` file (numpy, no pickle; its format: docs/robustness.md#state-file), through a temporary
+name and :func:`os.replace` (a kill -9 while writing leaves the previous
 file). :func:`restore_state` loads it into a freshly built monitor when it was written for the
 same wheelset (``wheelset.id``) and the same pipeline parameters (a fingerprint of them);
 otherwise it says why it does not resume and the monitor starts afresh. Not kept: a partly
@@ -31,7 +32,11 @@ import numpy as np
 from ..errors import ParameterError
 from ..status import LEVEL_NAMES, OK, WARN, Status
 from .detector import ModeEstimate, ModeVerdict
-from .whirl import WhirlEstimate
+from .frf import FrfAverages
+from .pairs import WhirlEstimate
+from .params import MonitorSettings
+from .pipeline import PipelineState
+from .status import FrfMonitor
 
 __all__ = ["NODE_ONLY", "StateFile", "fingerprint", "restore_state", "save_state"]
 
@@ -89,33 +94,34 @@ def _estimate(d: dict[str, Any]) -> ModeEstimate:
 
 
 def save_state(
-    monitor: Any, path: str | Path, wheelset_id: str, values: Mapping[str, Any]
+    monitor: FrfMonitor, path: str | Path, wheelset_id: str, values: Mapping[str, Any]
 ) -> None:
     """Write ``monitor``'s FRF state to ``path`` atomically (see the module docstring)."""
     path = Path(path)
-    pipe = monitor.pipeline
-    est = pipe.estimator
+    snap = monitor.pipeline.snapshot()
+    avg = snap.averages
     meta = {
         "version": VERSION,
         "wheelset_id": wheelset_id,
         "fingerprint": fingerprint(values),
-        "wsum": float(est._wsum),
-        "segments": int(est.segments),
-        "t_end": float(est._t_end),
-        "samples": int(pipe.samples),
-        "fits": int(pipe.fits),
-        "last_t": float(pipe._last_t),
-        "first_t": float(pipe._first_t),
-        "next_fit": float(pipe._next_fit) if math.isfinite(pipe._next_fit) else None,
-        "levels": {k: int(v) for k, v in pipe.detector.levels.items()},
-        "estimates": [_estimate_dict(e) for e in pipe.estimates],
-        "verdicts": [dataclasses.asdict(v) for v in pipe.verdicts],
+        "wsum": float(avg.wsum),
+        "w2sum": None if avg.w2sum is None else float(avg.w2sum),
+        "segments": int(avg.segments),
+        "t_end": float(avg.t_end),
+        "samples": int(snap.samples),
+        "fits": int(snap.fits),
+        "last_t": float(snap.last_t),
+        "first_t": float(snap.first_t),
+        "next_fit": float(snap.next_fit) if math.isfinite(snap.next_fit) else None,
+        "levels": {k: int(v) for k, v in snap.levels.items()},
+        "estimates": [_estimate_dict(e) for e in snap.estimates],
+        "verdicts": [dataclasses.asdict(v) for v in snap.verdicts],
         "forces_seen": bool(monitor.forces_seen),
     }
     tmp = path.with_name(f".{path.name}.partial-{os.getpid()}.npz")
     try:
         with open(tmp, "wb") as fh:
-            np.savez(fh, g=est._g, meta=np.array(json.dumps(meta)))
+            np.savez(fh, g=avg.g, meta=np.array(json.dumps(meta)))
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -125,7 +131,7 @@ def save_state(
 
 
 def restore_state(
-    monitor: Any, path: str | Path, wheelset_id: str, values: Mapping[str, Any]
+    monitor: FrfMonitor, path: str | Path, wheelset_id: str, values: Mapping[str, Any]
 ) -> tuple[bool, str]:
     """Load ``path`` into ``monitor`` (freshly built); returns (resumed, what happened)."""
     path = Path(path)
@@ -155,32 +161,35 @@ def restore_state(
     if meta.get("fingerprint") != fingerprint(values):
         return False, f"state file {path}: written with other parameters, not resumed"
     pipe = monitor.pipeline
-    est = pipe.estimator
-    if g.shape != est._g.shape or not np.all(np.isfinite(g)):
+    if g.shape != pipe.snapshot().averages.g.shape or not np.all(np.isfinite(g)):
         return False, f"state file {path}: averages of another shape or not finite, not resumed"
     try:
         estimates = [_estimate(dict(d)) for d in meta["estimates"]]
         verdicts = [ModeVerdict(**v) for v in meta["verdicts"]]
         levels = {str(k): int(v) for k, v in meta["levels"].items()}
+        w2 = meta.get("w2sum")  # absent in files of before 2026-12-24: derived from segments
+        w2sum = None if w2 is None else float(w2)
+        if w2sum is not None and not (math.isfinite(w2sum) and w2sum >= 0.0):
+            raise ValueError(f"w2sum {w2sum}")
     except (KeyError, TypeError, ValueError) as err:
         return False, f"state file {path}: malformed ({err}), not resumed"
-    est._g = g.astype(complex)
-    est._wsum = float(meta["wsum"])
-    est.segments = int(meta["segments"])
-    est._t_end = float(meta["t_end"])
-    pipe.samples = int(meta["samples"])
-    pipe.fits = int(meta["fits"])
-    pipe._last_t = float(meta["last_t"])
-    pipe._first_t = float(meta["first_t"])
-    pipe._next_fit = -math.inf if meta["next_fit"] is None else float(meta["next_fit"])
-    pipe.detector.levels.clear()
-    pipe.detector.levels.update(levels)
-    pipe.estimates, pipe.verdicts = estimates, verdicts
+    averages = FrfAverages(
+        g, float(meta["wsum"]), int(meta["segments"]), float(meta["t_end"]), w2sum
+    )
+    pipe.restore(
+        PipelineState(
+            averages, int(meta["samples"]), int(meta["fits"]), float(meta["last_t"]),
+            float(meta["first_t"]),
+            -math.inf if meta["next_fit"] is None else float(meta["next_fit"]), levels,
+            estimates, verdicts,
+        )
+    )  # fmt: skip
     monitor.forces_seen = bool(meta.get("forces_seen", False)) or monitor.forces_seen
     raised = ", ".join(f"{k} {LEVEL_NAMES[v]}" for k, v in levels.items())
+    older = "" if w2sum is not None else " (an older file: sum of squared weights from segments)"
     return True, (
-        f"state file {path}: resumed {est.segments} segments up to t = {est._t_end:.3f} s"
-        + (f", levels {raised}" if raised else "")
+        f"state file {path}: resumed {averages.segments} segments up to t = "
+        f"{averages.t_end:.3f} s" + (f", levels {raised}" if raised else "") + older
     )
 
 
@@ -188,9 +197,9 @@ class StateFile:
     """The state file of one monitor as its node uses it (``monitor.state_file``, empty = off;
     written every ``monitor.state_period_s`` and at shutdown)."""
 
-    def __init__(self, settings: Any) -> None:
-        self.path = str(settings["monitor.state_file"])
-        self.period_s = float(settings["monitor.state_period_s"])
+    def __init__(self, settings: MonitorSettings) -> None:
+        self.path = settings.state_file
+        self.period_s = settings.state_period_s
         self._lock_fd: int | None = None
         self._lock_problem: str | None = None
         self._write_problem: str | None = None
@@ -234,7 +243,7 @@ class StateFile:
             os.close(self._lock_fd)
             self._lock_fd = None
 
-    def resume(self, monitor: Any, settings: Any, now_s: float) -> str:
+    def resume(self, monitor: FrfMonitor, settings: MonitorSettings, now_s: float) -> str:
         """Take the lock (:meth:`lock`), then restore into ``monitor``; the restored verdicts
         stand until stale_after_s passes without input from ``now_s`` on. Returns what
         happened (a log line)."""
@@ -262,7 +271,7 @@ class StateFile:
             out.append(st)
         return out
 
-    def save(self, monitor: Any, settings: Any) -> str | None:
+    def save(self, monitor: FrfMonitor, settings: MonitorSettings) -> str | None:
         """Write the file now; None, or why it could not be written."""
         try:
             save_state(monitor, self.path, settings.wheelset.id, settings.values)

@@ -1,0 +1,110 @@
+"""The fast whirl-pair fits equal the reference fits (the former code paths, kept callable).
+
+FRF (monitor.whirl): the exact-Jacobian Levenberg-Marquardt fit of every start and the refined
+fit (its iterations from the first fit's result), against scipy's trust-region fit with a
+finite-difference Jacobian on the dense residual (whirl_reference.py), on short simulated runs
+of the turning wheelset at a few speeds and seeds, resolved and broadened pairs; output-only
+(monitor.oma): the grid-smoothed terms with the exact Jacobian against the line-by-line sums
+with scipy's finite differences. Every estimate within 1e-4 of its sigma.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from whirl_reference import fit_pair_reference
+from whirl_world import FRF_CFG as CFG
+from whirl_world import MP, OMA_CFG, PAIRS, PRIORS, WS, frf_estimate, frf_tracker, run_at
+
+from wheelset_monitor.model.rotor import kmh
+from wheelset_monitor.monitor.frf import FrfEstimator
+from wheelset_monitor.monitor.oma import (
+    OutputOnlyTracker,
+    OutputSpectrumEstimator,
+    OutputWhirlEstimate,
+    fit_output_mode,
+)
+from wheelset_monitor.monitor.pairs import WhirlEstimate
+from wheelset_monitor.monitor.whirl import WhirlTracker, fit_whirl_pair
+
+TOL_SIGMA = 1e-4
+
+
+def _close(a: WhirlEstimate, b: WhirlEstimate) -> None:
+    """Equal to a small fraction of the reference's sigma."""
+    assert a.ok == b.ok, (a.message, b.message)
+    if not a.ok:
+        return
+    assert a.resolved == b.resolved
+    for k in ("frequency_hz", "backward_hz", "forward_hz"):
+        assert abs(getattr(a, k) - getattr(b, k)) <= TOL_SIGMA * a.sigma_hz, k
+    assert abs(a.sigma_hz - b.sigma_hz) <= TOL_SIGMA * a.sigma_hz
+    assert abs(a.damping_ratio - b.damping_ratio) <= TOL_SIGMA * a.sigma_damping
+    assert math.isclose(a.chi2, b.chi2, rel_tol=1e-6)
+    assert a.band_hz == b.band_hz
+    assert a.points == b.points
+
+
+@pytest.mark.parametrize(("vk", "seed"), [(30, 1), (80, 2), (140, 3)])
+def test_frf_pair_fit_equals_the_reference(vk: int, seed: int) -> None:
+    e = frf_estimate(run_at(vk, seed, duration_s=30.0))
+    tr = frf_tracker()
+    for prior, pair in zip(PRIORS, PAIRS(kmh(vk)), strict=True):
+        args = (e, prior, pair, tr.config, tr.window_factor, False, tr.kernel)
+        ref, fast = fit_whirl_pair(*args, band_fit=fit_pair_reference), fit_whirl_pair(*args)
+        assert ref.ok, ref.message
+        _close(ref, fast)
+        # The symmetric FRF (two paths) too.
+        args = (e, prior, pair, tr.config, tr.window_factor, True, tr.kernel)
+        _close(fit_whirl_pair(*args, band_fit=fit_pair_reference), fit_whirl_pair(*args))
+
+
+@pytest.mark.parametrize(("vk", "seed"), [(40, 4), (120, 5)])
+def test_output_only_pair_fit_equals_the_reference(vk: int, seed: int) -> None:
+    """Output-only (monitor.oma): the pair's kernel-smoothed terms from one fine grid against
+    the line-by-line sums (``reference=True``)."""
+    ocfg = OMA_CFG
+    run = run_at(vk, seed, duration_s=40.0)
+    o = OutputSpectrumEstimator(ocfg)
+    ts = run.t[::200]
+    o.push_speed(ts, np.full(ts.size, kmh(vk)))
+    o.push(run.t, run.accelerations)
+    o.flush()
+    spec = o.estimate()
+    assert spec is not None
+    trk = OutputOnlyTracker(PRIORS, ocfg, pairs=PAIRS)
+    for prior, pair in zip(PRIORS, PAIRS(spec.speed_mps), strict=True):
+        args = (spec, prior, trk.config, ocfg, trk.window_factor, trk.kernel, pair)
+        ref, fast = fit_output_mode(*args, reference=True), fit_output_mode(*args)
+        assert isinstance(ref, OutputWhirlEstimate), ref.message
+        assert isinstance(fast, OutputWhirlEstimate), fast.message
+        _close(ref, fast)
+
+
+def test_tracker_updates_equal_the_reference() -> None:
+    """A run of FRF updates through the whirl tracker (the tracker's previous estimates set as
+    the pipeline sets them: they must not move a pair fit) against the reference fit of each
+    update."""
+    vk = 100
+    run = run_at(vk, 9, duration_s=32.0)
+    tr = frf_tracker()
+    wt = WhirlTracker(tr, WS, MP)
+    est = FrfEstimator(CFG)
+    step, compared = 8000, 0
+    for i in range(0, run.t.size, step):
+        est.push(run.t[i : i + step], run.forces[i : i + step], run.accelerations[i : i + step])
+        e = est.estimate()
+        if e is None or e.n_averages < tr.config.min_averages:
+            continue
+        fast = wt.update(e, kmh(vk))
+        tr.previous = {x.name: x for x in fast}
+        for prior, pair, b in zip(PRIORS, wt.pairs(kmh(vk)), fast, strict=True):
+            a = fit_whirl_pair(e, prior, pair, tr.config, tr.window_factor, False, tr.kernel,
+                               band_fit=fit_pair_reference)  # fmt: skip
+            assert isinstance(b, WhirlEstimate)
+            _close(a, b)
+            compared += a.ok
+    assert compared >= 6
+    assert tr.starts["peak"] >= compared
