@@ -142,7 +142,7 @@ def test_synth_records_truth_and_shift(tmp_path: Path) -> None:
         (["--shift", "mode_1=-1"], "--shift"),
         (["--stiffness-loss", "1.0:x:0.5"], "--stiffness-loss"),
         (["--set", "wheelset.axle_length=-1"], "wheelset.axle_length"),
-        (["--duration", "-1"], "simulation.duration_s"),
+        (["--duration", "-1"], "--duration -1"),  # the option typed, not the spec field
         (["--params", "/nonexistent.yaml"], "/nonexistent.yaml"),
     ],
 )

@@ -128,7 +128,7 @@ def test_replay_namespace_topic_quiet_progress(namespaced: tuple[Path, Path]) ->
     assert by_ns["deflection"] == by_topic["deflection"]
     # --quiet: nothing on stdout; without it, the summary (status and both modes, with values).
     assert p2.stdout == ""
-    assert p1.stdout.splitlines()[0] == f"status {by_ns['status']}"
+    assert p1.stdout.splitlines()[0] == f"status {by_ns['status']} (method frf)"
     for m in by_ns["modes"]:
         assert f"{m['name']}: {m['frequency_hz']:9.4f} Hz" in p1.stdout
     # --progress: the bar ends at 100 % (not a TTY here: off without the option).
