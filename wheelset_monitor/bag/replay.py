@@ -50,6 +50,7 @@ from ..monitor.status import FRF_LABELS
 from ..status import LEVEL_NAMES, STALE
 from .conditions import REPLAY_LEAD_S, ConditionSamples, read_conditions
 from .envelope import Envelope, RunningStats
+from .explain import explain_report
 from .io import BagReader, BagWriter, SignalBlock, iter_signal_blocks, write_text_atomic
 from .messages import ARRAY, JOINT_STATE, BagMessages
 from .progress import Progress
@@ -122,7 +123,8 @@ class _Replay:
         self.messages = 0
         self.env = Envelope(t0, t1, 2000, 6)
         self.stats = RunningStats()
-        self.tracks: list[tuple[float, list[tuple[float, float, float, int]]]] = []
+        # per fit: (t, [(f, sigma, zeta, level, had a verdict) per mode])
+        self.tracks: list[tuple[float, list[tuple[float, float, float, int, bool]]]] = []
         self.t_first = math.inf
         self.t_last = -math.inf
         self.force_counts = {"left": 0, "right": 0}
@@ -370,11 +372,18 @@ class _Replay:
             return
         t = float(est[0].t)
         levels = {v.name: v.level for v in active.verdicts}
+        judged = {v.name for v in active.verdicts if v.verdict}  # the others: no verdict
         self.tracks.append(
             (
                 t,
                 [
-                    (e.frequency_hz, e.sigma_hz, e.damping_ratio, levels.get(e.name, 0))
+                    (
+                        e.frequency_hz,
+                        e.sigma_hz,
+                        e.damping_ratio,
+                        levels.get(e.name, 0),
+                        e.name in judged,
+                    )
                     for e in est
                 ],
             )
@@ -571,7 +580,10 @@ def _run(bag: str | Path, out: Path | None, options: ReplayOptions) -> ReplayRes
             out.mkdir(parents=True, exist_ok=True)
             bag_out = out / "bag"
             if bag_out.exists():
-                raise BagError(f"output bag {bag_out}: exists already (not overwriting)")
+                raise BagError(
+                    f"output bag {bag_out}: exists already (not overwriting; --overwrite "
+                    "replaces the outputs of an earlier replay)"
+                )
             # deferred: the bag is moved into place after the report and plots, so a killed or
             # failed run leaves no output bag that would make the next run refuse
             staged = BagWriter(bag_out, options.storage or reader.storage, deferred=True)
@@ -582,7 +594,7 @@ def _run(bag: str | Path, out: Path | None, options: ReplayOptions) -> ReplayRes
     timings["replay_s"] = time.perf_counter() - t_start
     plots: list[Path] = []
     try:
-        report = run.report()
+        report = explain_report(run.report(), run.monitor.active, bag, options)
         attach_diagnosis(report, params.wheelset, out if options.plots else None,
                          run.monitor.active)  # fmt: skip
         if out is not None:

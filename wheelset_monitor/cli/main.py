@@ -47,6 +47,12 @@ def _replay() -> ModuleType:
     return replay
 
 
+def _info() -> ModuleType:
+    from . import info
+
+    return info
+
+
 def _play() -> ModuleType:
     from . import play
 
@@ -94,6 +100,7 @@ VERBS: dict[str, tuple[Callable[[], ModuleType], str]] = {
     "model": (_model, "frequencies, resonances, receptance plots"),
     "synth": (_synth, "write a synthetic bag of forces and accelerations"),
     "replay": (_replay, "run the deflection and FRF pipelines on a bag"),
+    "info": (_info, "what a bag holds and what replay would read"),
     "play": (_play, "publish a bag on live topics with /clock"),
     "watch": (_watch, "the monitor's /diagnostics live as a table"),
     "run": (_run, "every wheelset's nodes in one process (--namespace ...)"),

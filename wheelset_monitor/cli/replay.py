@@ -7,7 +7,12 @@ command line onto it and prints a few lines for a person.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+import shutil
 import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..bag.io import STORAGES
@@ -32,6 +37,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="a commissioning report.json, or a compensated BASELINE.json (docs/baselines.md)",
     )
+    parser.add_argument(
+        "--baseline-any-wheelset",
+        action="store_true",
+        help="accept a --baseline of another wheelset.id (refused by default)",
+    )
     parser.add_argument("--storage", choices=STORAGES, help="of the output bag (input's)")
     parser.add_argument(
         "--topic",
@@ -42,6 +52,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "accel_left, accel_right",
     )
     parser.add_argument("--namespace", metavar="NS", help="namespace of the input topics (auto)")
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the outputs of an earlier replay in DIR (kept if this one fails)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--progress", action="store_true", help="progress bar (also if a TTY)")
     parser.add_argument("--quiet", action="store_true", help="no summary on stdout")
@@ -50,17 +65,39 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def format_summary(result: ReplayResult) -> str:
     """A few lines for a person: status, modes, deflection, input."""
     r = result.report
-    lines = [f"status {r['status']}"]
+    method = r.get("processing", {}).get("method")
+    lines = [f"status {r['status']}" + (f" (method {method})" if method else "")]
     for m in r["modes"]:
         f = m["frequency_hz"]
+        why = f": {m['reason']}" if m.get("reason") else ""
         if f is None:
-            lines.append(f"  {m['name']}: no estimate ({m['status']})")
+            lines.append(f"  {m['name']}: no estimate ({m['status']}{why})")
             continue
+        shift = (
+            f"shift {m['shift_hz']:+.4f} Hz ({m['shift_percent']:+.3f} %"
+            + (f", z {m['z']:.1f}" if m.get("z") is not None else "")
+            + ")"
+            if m.get("shift_hz") is not None
+            else "no shift"
+        )
         lines.append(
             f"  {m['name']}: {f:9.4f} Hz +- {m['sigma_hz']:.4f}  baseline {m['baseline_hz']:.4f}"
-            f" ({m['baseline_source']})  shift {m['shift_hz']:+.4f} Hz "
-            f"({m['shift_percent']:+.3f} %)  {m['status']}"
+            f" ({m['baseline_source']})  {shift}  {m['status']}"
         )
+        if m["status"] == "STALE" and why:
+            lines.append(f"    no verdict: {m['reason'].removeprefix('no verdict: ')}")
+        th = m.get("thresholds") or {}
+        z, pct = m.get("z"), m.get("shift_percent")
+        big_z_ok = (
+            m["status"] == "OK" and z is not None and pct is not None and bool(th)
+            and z >= th["warn_sigma"] and abs(pct) < th["warn_shift_percent"]
+        )  # fmt: skip
+        if big_z_ok:
+            lines.append(
+                f"    OK: z {z:.1f} >= {th['warn_sigma']:g}, but |shift| {abs(pct):.3f} % is "
+                f"below the {th['warn_shift_percent']:g} % floor of a "
+                f"{m['baseline_source']} baseline (give a commissioning --baseline)"
+            )
     for name, d in r["deflection"].items():
         if d["rms_m"] is not None:
             lines.append(
@@ -74,22 +111,34 @@ def format_summary(result: ReplayResult) -> str:
     return "\n".join(lines)
 
 
+@contextlib.contextmanager
+def _replacing(out: Path, overwrite: bool) -> Iterator[None]:
+    """With ``--overwrite``: an earlier replay's output bag ``out/bag`` is moved aside while
+    this one runs, dropped when it succeeds and put back when it fails (report.json and the
+    plots are replaced file by file, atomically). Only a bag directory is moved."""
+    old = out / "bag"
+    if not overwrite or not old.exists():
+        yield
+        return
+    if not (old / "metadata.yaml").is_file():
+        raise BagError(f"--overwrite: {old} is not a bag of an earlier replay (not removed)")
+    aside = out / f".bag.replaced-{os.getpid()}"
+    os.rename(old, aside)
+    try:
+        yield
+    except BaseException:
+        if not old.exists():
+            os.rename(aside, old)
+        raise
+    shutil.rmtree(aside, ignore_errors=True)
+
+
 def run(args: argparse.Namespace) -> int:
     from ..bag.replay import replay_bag
 
     try:
-        result = replay_bag(
-            args.bag,
-            args.output,
-            namespace=args.namespace,
-            params=args.params,
-            overrides=tuple(args.set),
-            baseline=args.baseline,
-            topics=parse_topic_overrides(args.topic),
-            storage=args.storage,
-            plots=not args.no_plots,
-            progress=bool(args.progress or sys.stderr.isatty()),
-        )
+        with _replacing(Path(args.output), bool(args.overwrite)):
+            result = _replay(args, replay_bag)
     except WheelsetMonitorError:
         raise
     except OSError as err:
@@ -98,3 +147,22 @@ def run(args: argparse.Namespace) -> int:
         print(format_summary(result))
         print(f"wrote {result.out_dir}/report.json, {result.bag}, {len(result.plots)} plots")
     return 0
+
+
+def _replay(args: argparse.Namespace, replay_bag: Callable[..., ReplayResult]) -> ReplayResult:
+    """The engine's call for the command line's arguments."""
+    return replay_bag(
+        args.bag,
+        args.output,
+        namespace=args.namespace,
+        params=args.params,
+        overrides=(
+            *args.set,
+            *(["monitor.baseline_wheelset=any"] if args.baseline_any_wheelset else []),
+        ),
+        baseline=args.baseline,
+        topics=parse_topic_overrides(args.topic),
+        storage=args.storage,
+        plots=not args.no_plots,
+        progress=bool(args.progress or sys.stderr.isatty()),
+    )

@@ -10,7 +10,13 @@ __all__ = ["add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("-o", "--output", required=True, metavar="BAG", help="bag to create")
+    parser.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="BAG",
+        help="bag directory to create, or a bare NAME.mcap / NAME.db3 file",
+    )
     parser.add_argument("--params", metavar="FILE", help="parameter YAML (default: 060EA)")
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter"
@@ -71,7 +77,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--batch-size", type=int, default=200, metavar="N", help="samples per batch (200)"
     )
-    parser.add_argument("--storage", choices=STORAGES, default="sqlite3", help="(sqlite3)")
+    parser.add_argument(
+        "--storage", choices=STORAGES, help="(sqlite3; the suffix of a bare .mcap/.db3 -o)"
+    )
     parser.add_argument(
         "--compress", action="store_true", help="zstd chunk compression (mcap only)"
     )

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TextIO
 
+from ..bag.io import write_text_atomic
 from ..errors import InputError, WheelsetMonitorError
 from ..monitor.report import read_text_file
 from .baseline import (
@@ -212,7 +213,8 @@ class _Cluster:
                     processes=True,
                     memory_limit=opts.memory_limit,
                     host="127.0.0.1",
-                    dashboard_address=None,
+                    # a free port: None meant 8787, and a warning on stderr when it is taken
+                    dashboard_address=":0",
                     silence_logs=logging.ERROR,
                 )
             except (ValueError, TypeError) as err:
@@ -251,6 +253,7 @@ class _Axle:
     commissioning_keys: set[str] = field(default_factory=set)
     pending: set[str] = field(default_factory=set)  # commissioning runs not finished
     waiting: list[AxleTask] = field(default_factory=list)  # runs waiting for the baseline
+    tie_note: str | None = None  # commissioning runs chosen among runs of the same start
     runs: list[tuple[int, AxleTask]] = field(default_factory=list)  # (bag start, task)
 
 
@@ -268,11 +271,48 @@ def _resolve_baseline(opts: FleetOptions, ax: _Axle) -> None:
         f = opts.out / "baselines" / f"{axle_slug(ax.namespace)}.json"
         ax.commissioning_file = f
         if f.is_file():
-            text = f.read_text(encoding="utf-8")
-            doc = json.loads(text)
+            text, doc = _read_commissioning(f)
             ax.commissioning_keys = set(doc.get("runs", []))
             if doc.get("modes") or is_compensated(text):
                 ax.baseline_text, ax.baseline_label = text, "commissioning"
+
+
+def _read_commissioning(f: Path) -> tuple[str, dict[str, Any]]:
+    """The text and document of a commissioning baseline written by an earlier run; one
+    that is not a JSON object (a hand edit, a disk error) is an error naming it, never a
+    traceback (it is written atomically, so a killed run leaves the previous one)."""
+    try:
+        text = f.read_text(encoding="utf-8")
+        doc = json.loads(text)
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        raise FleetError(
+            f"commissioning baseline {f}: unreadable ({err}); delete it to commission again"
+        ) from err
+    if not isinstance(doc, dict) or not isinstance(doc.get("runs", []), list):
+        raise FleetError(
+            f"commissioning baseline {f}: not a baseline document; delete it to commission again"
+        )
+    return text, doc
+
+
+def _run_order(run: tuple[int, AxleTask]) -> tuple[int, str, str]:
+    """The order of an axle's runs (the first N are its commissioning runs): data start time,
+    then, for runs that start at the same time, the bag's path, then its content hash."""
+    start, task = run
+    return start, task.bag, task.key
+
+
+def _tie_note(runs: Sequence[tuple[int, AxleTask]], n: int) -> str | None:
+    """A note when the N-th and the next run start at the same time (which of them
+    commissions is then decided by the bag path, and the summary says so)."""
+    if not 0 < n < len(runs) or runs[n - 1][0] != runs[n][0]:
+        return None
+    tied = [Path(t.bag).name for st, t in runs if st == runs[n][0]]
+    chosen = [Path(t.bag).name for _, t in runs[:n]]
+    return (
+        f"{len(tied)} runs start at the same data time ({', '.join(tied)}): the commissioning "
+        f"runs are the first {n} by start time, then bag path: {', '.join(chosen)}"
+    )
 
 
 def _config(ax: _Axle, commissioning: bool) -> str:
@@ -373,9 +413,10 @@ def run_fleet(opts: FleetOptions) -> FleetResult:
     # 2. which runs are done, which to submit now, which wait for a commissioning baseline
     submit: list[AxleTask] = []
     for ax in axles.values():
-        ax.runs.sort(key=lambda st: (st[0], st[1].key))
+        ax.runs.sort(key=_run_order)
         if ax.commissioning_file is not None and not ax.commissioning_keys:
             ax.commissioning_keys = {t.key for _, t in ax.runs[: opts.commissioning]}
+            ax.tie_note = _tie_note(ax.runs, opts.commissioning)
         need_baseline = ax.commissioning_file is not None and ax.baseline_text is None
         for _, task in ax.runs:
             result.runs += 1
@@ -469,6 +510,7 @@ def run_fleet(opts: FleetOptions) -> FleetResult:
         for ax in axles.values()
         if ax.baseline_note and ax.baseline_text is None
     ]
+    notes += [f"{ax.namespace or '/'}: {ax.tie_note}" for ax in axles.values() if ax.tie_note]
     write_summary(out / "summary.md", rows, result, notes)
     fleet_health(out, opts.plots, opts.log)  # advisories.json, health.parquet, report.html
     result.timings["outputs_s"] = time.perf_counter() - t2
@@ -496,7 +538,7 @@ def _commission(
     if complete and ax.commissioning_file is not None:
         ax.commissioning_file.parent.mkdir(parents=True, exist_ok=True)
         text = dumps(doc)
-        ax.commissioning_file.write_text(text, encoding="utf-8")
+        write_text_atomic(ax.commissioning_file, text)  # a kill leaves the old one or none
         ax.baseline_text, ax.baseline_label = text, "commissioning"
     else:
         missing = sorted(set(MODE_NAMES) - {m["name"] for m in doc.get("modes", [])})

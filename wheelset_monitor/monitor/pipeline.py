@@ -45,6 +45,7 @@ from ..model.modal import WheelsetModel, build_model
 from ..signals.guard import GuardOptions, SignalLimits, TimeBaseGuard
 from ..status import LEVEL_NAMES, STALE, format_value
 from .baseline import CompensatedBaseline
+from .baseline_checks import check_baseline_file, check_baselines, compensated_sigmas
 from .conditions import OperatingConditions
 from .frf import FrfAverages, FrfConfig, FrfEstimate, FrfEstimator
 from .report import read_baseline
@@ -176,10 +177,12 @@ class FrfMonitorParams:
         # expected frequency at the conditions of each fit (here: without conditions).
         compensated = loaded if isinstance(loaded, CompensatedBaseline) else None
         from_report = loaded if isinstance(loaded, dict) else loaded.baselines_at(None)[0]
-        if compensated is not None and compensated.wheelset_id != ws.id:
-            raise ParameterError(
-                f"parameter monitor.baseline_report: {report} is the baseline of wheelset "
-                f"{compensated.wheelset_id!r}, not of wheelset.id {ws.id!r}"
+        if report:  # another wheelset's, or a report mode without a verdict: refused
+            check_baseline_file(
+                report,
+                None if compensated is None else compensated.wheelset_id,
+                ws.id,
+                v["monitor.baseline_wheelset"],
             )
         baselines: dict[str, Baseline] = {}
         for i, name in enumerate(MODE_NAMES):
@@ -192,6 +195,12 @@ class FrfMonitorParams:
         # Each monitor.<field> of DetectorConfig (which checks them, naming the parameter).
         detector = DetectorConfig(
             **{f.name: v[f"monitor.{f.name}"] for f in fields(DetectorConfig)}
+        )
+        check_baselines(  # a sigma that hides every shift: refused
+            baselines,
+            detector,
+            "parameter monitor.baseline_report/baseline_sigma_hz",
+            None if compensated is None else compensated_sigmas(compensated),
         )
         upd = v["monitor.update_period_s"]
         return cls(

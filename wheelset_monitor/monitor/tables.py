@@ -191,6 +191,14 @@ FRF_PARAMETERS = Schema(
             kind="text",
         ),
         _p(
+            "monitor.baseline_wheelset",
+            "same",
+            "",
+            "'same': monitor.baseline_report must be of this wheelset.id; 'any': of any",
+            kind="text",
+            choices=("same", "any"),
+        ),
+        _p(
             "monitor.warn_sigma",
             4.7,
             "1",

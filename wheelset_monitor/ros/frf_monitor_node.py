@@ -107,6 +107,8 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
 
     def free(self) -> None:
         self._monitor = None
+        if self._state is not None:
+            self._state.close()  # the state file's lock: another monitor may take it now
         self._state = None
 
     def make_timers(self, settings: MonitorSettings) -> list[Timer]:
@@ -244,6 +246,8 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
             return
         now = self.get_clock().now()
         statuses = self.with_inactive(self.monitor.statuses(now.nanoseconds * 1e-9))
+        if self._state is not None:  # a state file that cannot be kept is not all OK
+            statuses = self._state.annotate(statuses)
         statuses += diagnosis_status(self.monitor, self.params.current.wheelset, statuses)
         log_level_changes(self, self._levels, statuses)
         fq, hw = self.get_fully_qualified_name(), self.params.current.wheelset.id

@@ -86,6 +86,16 @@ def explain_ros_error(err: BaseException) -> str:
             f"parameter file {path}: {why.rstrip('.')} (expected '<node>: ros__parameters:' "
             f"sections)"
         )
+    m = re.match(r"Couldn't parse remap rule: '(-r|--remap) (.*?)'", text)
+    if m:
+        flag, rule = m.groups()
+        name, _, value = rule.partition(":=")
+        if name.endswith("__ns") and value and not value.startswith("/"):
+            return (
+                f"namespace {value!r} in {flag} {rule}: a namespace starts with '/' "
+                f"({flag} __ns:=/{value})"
+            )
+        return f"remap rule {flag} {rule!r}: expected FROM:=TO (e.g. -r __ns:=/axle_1)"
     m = re.match(_OVERRIDE, text)
     if m:
         flag, rule, why = m.groups()
@@ -253,6 +263,8 @@ def _init_build_spin(
                     f"error: cannot create the node{given}: {_one_line(str(err))}", file=sys.stderr
                 )
                 return 1
+        for path in params_files(argv):  # the rule of every verb: something must apply
+            load_parameter_file(path, node.get_name())
         files = ", ".join(params_files(argv)) or "none (defaults = wheelset_060ea.yaml)"
         wheelset = node.get_parameter("wheelset.id").value
         node.get_logger().info(
