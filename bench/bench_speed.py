@@ -23,9 +23,9 @@ Parts:
   array per fit, 9 significant digits): |f_ours - f_before| / sigma_before per mode and update,
   the largest and the share above 0.1 sigma; the same for sigma itself (relative).
 - ``live``: the FRF monitor node (the real ``frf_monitor_node`` process) fed by ``wheelset-
-  monitor play --rate R`` of the first ``--live-s`` seconds of a 100 km/h bag (both methods):
-  the node's CPU seconds (from /proc) per second of data, i.e. its share of one core at real
-  time.
+  monitor play --rate R`` of a ``--live-s`` seconds long 100 km/h bag (both methods): the
+  node's CPU seconds (from /proc, counted from when its start-up is done: its CPU time stopped
+  growing) per second of data, i.e. its share of one core at real time.
 - ``fleet``: ``wheelset-monitor fleet --workers 1`` and ``--workers 2`` on ``--fleet-bags``
   10-minute bags at 100 km/h with forces: per-worker throughput (data seconds per worker
   second, from the results table) and the 2-worker wall-time scaling.
@@ -44,11 +44,15 @@ import signal
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
+#: The children's working directory: not a checkout (``python -m`` puts the working directory
+#: first on the path, before PYTHONPATH: run from a checkout, both codes would be that one).
+NEUTRAL = tempfile.gettempdir()
 
 SPEED = 27.78  # 100 km/h [m/s]
 BAGS: dict[str, tuple[str, ...]] = {
@@ -78,7 +82,9 @@ def cli(code: Path, *args: str | Path, check: bool = True) -> tuple[float, float
     cmd = [sys.executable, "-m", "wheelset_monitor", *map(str, args)]
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, env=env_for(code), capture_output=True, text=True, check=False)
+    proc = subprocess.run(
+        cmd, env=env_for(code), capture_output=True, text=True, check=False, cwd=NEUTRAL
+    )
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
@@ -215,10 +221,19 @@ def part_live(bags: dict[str, Path], base: Path, seconds: float, rate: float) ->
                 [sys.executable, "-c", "from wheelset_monitor.ros.startup import "
                  "frf_monitor_node; frf_monitor_node()", "--ros-args", "-r", f"__ns:={ns}",
                  "-p", "use_sim_time:=true", "--params-file", str(params)],
-                env=env_for(code), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                text=True,
+                env=env_for(code), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                text=True, cwd=NEUTRAL,
             )  # fmt: skip
             try:
+                # Started: its CPU time stops growing (imports, participant, subscriptions
+                # done; bounded); play then waits for its subscriptions.
+                last, t_end = -1.0, time.monotonic() + 60.0
+                while time.monotonic() < t_end and node.poll() is None:
+                    c = _cpu_s(node.pid)
+                    if c - last < 0.02:
+                        break
+                    last = c
+                    time.sleep(1.0)
                 ld = load()
                 c0 = _cpu_s(node.pid)
                 cli(code, "play", clip, "--namespace", ns, "--rate", str(rate), "--quiet",
