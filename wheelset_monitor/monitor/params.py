@@ -14,18 +14,31 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from ..config.params import MODEL_PARAMETERS, QOS_DEPTH, WHEELSET_PARAMETERS, split_sections
-from ..config.schema import Param, Schema
+from ..config.params import (
+    MODEL_PARAMETERS,
+    QOS_DEPTH,
+    WHEELSET_PARAMETERS,
+    WheelsetParams,
+    split_sections,
+)
+from ..config.schema import Param, Relation, Schema
 from ..errors import ParameterError, WheelsetMonitorError
 from ..model.base import usable_model
 from ..model.modal import WheelsetModel
 from .oma import PARAMETERS as OMA_PARAMETERS
-from .oma import OutputOnlyPipeline, oma_config, report_method
+from .oma import OutputOnlyPipeline, oma_config
 from .pipeline import PARAMETERS as PIPELINE_PARAMETERS
 from .pipeline import FrfMonitorParams, FrfMonitorPipeline
 from .status import FrfMonitor
 
-__all__ = ["PARAMETERS", "SCHEMA", "MonitorSettings", "build_frf_monitor", "monitor_settings"]
+__all__ = [
+    "PARAMETERS",
+    "RELATIONS",
+    "SCHEMA",
+    "MonitorSettings",
+    "build_frf_monitor",
+    "monitor_settings",
+]
 
 _FLOOR = "more often costs a core for nothing"
 
@@ -100,25 +113,49 @@ PARAMETERS = Schema(
     )
 )
 
+#: The orders between the FRF monitor's parameters (each row's own range is in its row).
+RELATIONS = (
+    Relation("monitor.hysteresis_sigma", "monitor.warn_sigma"),
+    Relation("monitor.warn_sigma", "monitor.error_sigma", strict=False),
+    Relation("frf.segment_s", "frf.memory_s", strict=False),
+    Relation("frf.fmin_hz", "frf.fmax_hz"),
+)
+
 #: Every parameter the FRF monitor node declares.
 SCHEMA = Schema(
-    WHEELSET_PARAMETERS, MODEL_PARAMETERS, PIPELINE_PARAMETERS, PARAMETERS, OMA_PARAMETERS
+    WHEELSET_PARAMETERS,
+    MODEL_PARAMETERS,
+    PIPELINE_PARAMETERS,
+    PARAMETERS,
+    OMA_PARAMETERS,
+    relations=RELATIONS,
 )
 
 
 @dataclass(frozen=True)
 class MonitorSettings:
-    """Validated parameters of the FRF monitor node (``align_tolerance_s`` resolved)."""
+    """Validated parameters of the FRF monitor node (``align_tolerance_s`` resolved): the
+    pipeline's, and the node's own as typed fields; ``values`` (and ``settings[name]``) has
+    every parameter by its dotted name."""
 
     pipeline: FrfMonitorParams
     align_tolerance_s: float
     values: Mapping[str, Any]
+    align_horizon_s: float
+    stale_after_s: float
+    diagnostics_period_s: float
+    frf_period_s: float
+    qos_depth: int
+    method: str
+    baseline_report: str
+    state_file: str
+    state_period_s: float
 
     def __getitem__(self, name: str) -> Any:
         return self.values[name]
 
     @property
-    def wheelset(self) -> Any:
+    def wheelset(self) -> WheelsetParams:
         return self.pipeline.wheelset
 
 
@@ -154,7 +191,20 @@ def monitor_settings(
             f"parameter align_horizon_s: must be > align_tolerance_s ({tol:g} s), got "
             f"{values['align_horizon_s']:g}"
         )
-    settings = MonitorSettings(params, tol, values)
+    settings = MonitorSettings(
+        params,
+        tol,
+        values,
+        align_horizon_s=float(values["align_horizon_s"]),
+        stale_after_s=float(values["stale_after_s"]),
+        diagnostics_period_s=float(values["diagnostics_period_s"]),
+        frf_period_s=float(values["frf_period_s"]),
+        qos_depth=int(values["qos_depth"]),
+        method=str(values["monitor.method"]),
+        baseline_report=str(values["monitor.baseline_report"] or ""),
+        state_file=str(values["monitor.state_file"]),
+        state_period_s=float(values["monitor.state_period_s"]),
+    )
     _output_only_config(settings)  # oma.* and the Welch settings together (issue 11)
     return settings
 
@@ -181,9 +231,8 @@ def build_frf_monitor(settings: MonitorSettings) -> FrfMonitor:
             f"parameters frf.*/tracker.*: no usable FRF monitor ({type(err).__name__}: {err})"
         ) from None
     # The output-only method (issue 11): forced, or in "auto" until forces are seen.
-    method = str(settings["monitor.method"])
-    report = str(settings["monitor.baseline_report"] or "")
-    baseline_method = report_method(report) if report else None
+    method = settings.method
+    baseline_method = settings.pipeline.baseline_method  # read with the baselines, once
     oma = None
     if method != "frf":
         p = settings.pipeline
@@ -194,8 +243,8 @@ def build_frf_monitor(settings: MonitorSettings) -> FrfMonitor:
     return FrfMonitor(
         pipeline,
         settings.align_tolerance_s,
-        float(settings["align_horizon_s"]),
-        float(settings["stale_after_s"]),
+        settings.align_horizon_s,
+        settings.stale_after_s,
         oma=oma,
         method=method,
         baseline_method=baseline_method,
