@@ -106,7 +106,7 @@ class _Replay:
         self.deflection = build_deflection(params.deflection)
         self.frf_settings = frf_parameter_set(params, sample_rate_hz)
         self.frf_params = self.frf_settings.pipeline
-        self.monitor = build_frf_monitor(self.frf_settings)
+        self.monitor = build_frf_monitor(self.frf_settings, recorded=True)
         self.frf = self.monitor.pipeline  # the FRF pipeline (plots and report)
         self.frf_inputs = self.monitor
         self.labels = ",".join(batch_labels())
@@ -452,6 +452,13 @@ class _Replay:
         for key in ("fits_warm", "fits_from_peak"):  # mode fits by how they started
             if key in values:
                 out[f"mode_{key}"] = int(values[key])
+        # The average the estimates are of: an output-only run is judged on all its data
+        # (oma.record_average "whole": linear), the FRF method on its memory as the node.
+        welch = self.monitor.oma.oma if self.monitor.oma is not None and (
+            self.monitor.output_only) else self.frf_params.frf  # fmt: skip
+        out["averaging"] = str(welch.averaging)
+        if welch.averaging != "linear":
+            out["memory_s"] = float(welch.memory_s)
         out["batch_messages"] = self.batch_messages
         out["batch_pipeline_calls"] = self.batch_calls
         return out

@@ -263,11 +263,22 @@ def fit_in_bounds(
     when it lies inside the bounds, clear of them by 1e-6 of their span. Otherwise the bounded
     trust-region ``least_squares`` from ``x0`` decides (``jac`` a callable or a finite-difference
     scheme such as ``"2-point"``). Returns a result with ``x``, ``fun``, ``jac``, ``success``,
-    ``message``. Raises what scipy raises (ValueError, LinAlgError)."""
+    ``message``. An unbounded run whose residual or Jacobian raises an ArithmeticError (a
+    parameter that enters through ``exp`` run away along a direction in which the model fades:
+    the output-only pair's residue ratio, issue 20) has left the model's domain: its minimum is
+    not inside the bounds, and the bounded fit decides. Raises what scipy raises (ValueError,
+    LinAlgError)."""
     if lm_first and callable(jac):
-        lm = minpack_lm(fun, jac, x0, x_scale, tols, final_jac)
+        try:
+            lm: LmResult | None = minpack_lm(fun, jac, x0, x_scale, tols, final_jac)
+        except ArithmeticError:
+            lm = None
         margin = 1e-6 * (hi_b - lo_b)
-        if lm.success and bool(np.all((lm.x > lo_b + margin) & (lm.x < hi_b - margin))):
+        if (
+            lm is not None
+            and lm.success
+            and bool(np.all((lm.x > lo_b + margin) & (lm.x < hi_b - margin)))
+        ):
             return lm
     return cast(
         FitResult,

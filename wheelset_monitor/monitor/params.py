@@ -209,19 +209,25 @@ def monitor_settings(
     return settings
 
 
-def _output_only_config(settings: MonitorSettings) -> Any:
+def _output_only_config(settings: MonitorSettings, recorded: bool = False) -> Any:
+    """The output-only settings; ``recorded`` (a replay or fleet run) with ``oma.record_average``
+    "whole": averaged linearly over the whole record (issue 20: a recorded run is judged on all
+    its data; the live node keeps ``frf.averaging`` / ``frf.memory_s`` to follow a change)."""
     frf = settings.pipeline.frf
     welch = {
         k: getattr(frf, k)
         for k in ("segment_s", "overlap", "window", "averaging", "memory_s", "detrend",
                   "fmin_hz", "fmax_hz")
     }  # fmt: skip
+    if recorded and settings.values.get("oma.record_average", "whole") == "whole":
+        welch["averaging"] = "linear"
     radius = float(getattr(settings.pipeline.wheelset, "wheel_radius", 0.0))
     return oma_config(frf.sample_rate_hz, welch, settings.values, radius)
 
 
-def build_frf_monitor(settings: MonitorSettings) -> FrfMonitor:
-    """The :class:`FrfMonitor` of ``settings`` (the node's and the replay's)."""
+def build_frf_monitor(settings: MonitorSettings, recorded: bool = False) -> FrfMonitor:
+    """The :class:`FrfMonitor` of ``settings`` (the node's and, with ``recorded``, the replay's:
+    the output-only average of a recorded run, :func:`_output_only_config`)."""
     try:
         pipeline = FrfMonitorPipeline(settings.pipeline)
     except WheelsetMonitorError:
@@ -237,7 +243,8 @@ def build_frf_monitor(settings: MonitorSettings) -> FrfMonitor:
     if method != "frf":
         p = settings.pipeline
         oma = OutputOnlyPipeline(
-            _output_only_config(settings), p.priors, p.tracker, p.baselines, p.detector,
+            _output_only_config(settings, recorded), p.priors, p.tracker, p.baselines,
+            p.detector,
             p.update_period_s, baseline_method, pipeline.whirl.model_pairs,
         )  # fmt: skip
     return FrfMonitor(

@@ -264,5 +264,9 @@ OUTPUT_ONLY_PARAMETERS = Schema(
               "above this fraction of it", lo=0.0, hi=1e6),
         Param("oma.min_clean_fraction", 0.5, "", "lines clean in less of the average than "
               "this are not fitted", lo=0.0, hi=1.0),
+        Param("oma.record_average", "whole", "", "output-only average of a recorded run "
+              "(replay, fleet): whole = linear over the record (sigma ~ 1/sqrt(length)), "
+              "memory = as the live node (frf.averaging, frf.memory_s)", kind="text",
+              choices=("whole", "memory")),
     )
 )  # fmt: skip

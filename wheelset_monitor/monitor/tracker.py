@@ -267,7 +267,7 @@ def fit_band(
             fun, jac_arg, x0, lo_b, hi_b, x_scale, tols,
             lm_first=dense is None, final_jac=tols is not SCOUT_TOLERANCES,
         )  # fmt: skip
-    except (ValueError, np.linalg.LinAlgError) as err:
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
         return _failed(name, f"fit failed ({err})", est)
     jac = sol.jac
     n_lin = 6 * npath

@@ -60,6 +60,7 @@ from .pairs import (
     WhirlPrior,
     at_speed,
 )
+from .scout import SCOUT_TOLERANCES, pick
 from .tracker import ModeEstimate, ModePrior, ResonanceTracker, TrackerConfig, fit_mode
 
 __all__ = [
@@ -335,8 +336,8 @@ def _fit_pair(
     tols = PAIR_TOLERANCES if tols is None else tols
     try:
         sol = fit_in_bounds(vp.residual, vp.jacobian, x0, lo_b, hi_b, x_scale, tols)
-    except (ValueError, np.linalg.LinAlgError) as err:
-        return failed_pair(name, f"fit failed ({err})", est, pair)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
+        return failed_pair(name, f"fit failed ({type(err).__name__}: {err})", est, pair)
     return pair_estimate(
         sol, lo_b, hi_b, (8 if free_residues else 6) * npath, window_factor, shape, name, est,
         f[sel], coh, source,
@@ -422,9 +423,27 @@ def _fit_whirl_pair(
 
     # The peak is one whirl (which one the data say) or the pair's centre: start from each
     # and keep the best fit.
-    fits = [fit(c) for c in shape.starts(peak)]
-    good = [e for e in fits if e.ok]
-    first = min(good, key=lambda e: e.chi2) if good else fits[1]
+    starts = shape.starts(peak)
+    if band_fit is not None:
+        fits = [fit(c) for c in starts]
+        good = [e for e in fits if e.ok]
+        first = min(good, key=lambda e: e.chi2) if good else fits[1]
+    else:
+        # Scouted (monitor.scout): each start's fit at the scout's tolerance; the winner, any
+        # fit tied with it, and all of them when none is good, converged fully from their
+        # scouts' results, so the choice and the band it places are the full fits'.
+        fits = [
+            _fit_pair(est, prior.name, c, zeta0, *args, data=data, tols=SCOUT_TOLERANCES)
+            for c in starts
+        ]
+
+        def converge(i: int) -> WhirlEstimate:
+            e = fits[i]
+            x0 = shape.theta(e.backward_hz, e.forward_hz, e.damping_ratio) if e.ok else None
+            return _fit_pair(est, prior.name, starts[i], zeta0, *args, start=x0, data=data)
+
+        best = pick(fits, converge)
+        first = fits[best] if best is not None else fits[1]
     if cfg.refine and first.ok:
         c1 = 0.5 * (first.backward_hz + first.forward_hz)
         if band_fit is None:  # the refined fit starts from the first's result

@@ -21,7 +21,7 @@ import math
 import numpy as np
 import pytest
 
-from wheelset_monitor.monitor.tracker import fit_in_bounds
+from wheelset_monitor.monitor.fitkit import fit_in_bounds
 
 W = np.linspace(0.0, 1.0, 20)
 P = 0.02  # how slowly the model fades along the parameter

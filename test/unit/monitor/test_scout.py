@@ -20,7 +20,9 @@ from wheelset_monitor.config.params import ModelParams, WheelsetParams
 from wheelset_monitor.model.modal import build_model
 from wheelset_monitor.model.rotor import kmh
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
+from wheelset_monitor.monitor.fitkit import coarse_peak
 from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimator
+from wheelset_monitor.monitor.pairs import ModelPairs, PairShape
 from wheelset_monitor.monitor.scout import (
     REACH_SIGMA,
     SCOUT_TOLERANCES,
@@ -28,8 +30,8 @@ from wheelset_monitor.monitor.scout import (
     pick,
     settled,
 )
-from wheelset_monitor.monitor.tracker import ModePrior, ResonanceTracker, _coarse_peak
-from wheelset_monitor.monitor.whirl import ModelPairs, PairShape, _fit_pair
+from wheelset_monitor.monitor.tracker import ModePrior, ResonanceTracker
+from wheelset_monitor.monitor.whirl import _fit_pair
 
 
 @dataclass(frozen=True)
@@ -114,7 +116,7 @@ def test_a_scout_stops_well_within_the_margins_of_the_full_fit(vk: int, seed: in
     compared = 0
     for prior, pair in zip(PRIORS, PAIRS(kmh(vk)), strict=True):
         shape = PairShape.choose(prior, pair)
-        peak = _coarse_peak(e, shape.centre_prior_hz(prior), tr.config)
+        peak = coarse_peak(e, shape.centre_prior_hz(prior), tr.config)
         assert peak is not None
         for c in shape.starts(peak):
             args = (e, prior.name, c, prior.damping_ratio, shape, tr.config, tr.window_factor,

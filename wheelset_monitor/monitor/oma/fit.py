@@ -309,9 +309,11 @@ def _fit(
             sol = fit_in_bounds(
                 resid, jac_arg, theta, lo_b, hi_b, x_scale, _PAIR_TOLS, lm_first=grid is not None
             )
-        except (ValueError, np.linalg.LinAlgError) as err:
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
+            # A fit that cannot be computed (also after the bounded fit) is rejected with its
+            # reason, never an exception out of the pipeline (issue 20).
             return _Fit(theta, np.diag(nan2), nan2, np.full(f_all.size, np.nan), math.nan,
-                        False, f"fit failed ({err})", 0.0)  # fmt: skip
+                        False, f"fit failed ({type(err).__name__}: {err})", 0.0)  # fmt: skip
         theta = sol.x
         a = basis(theta, w_use) * inv_sig[:, None]
         coef = np.asarray(np.linalg.lstsq(a, rhs, rcond=None)[0], dtype=float)

@@ -40,6 +40,10 @@ class OmaConfig(WelchConfig):
     - ``fit_halfwidth`` (6.0): half-width of the fit band in units of zeta_prior f (+/- 12 %
       at zeta 2 %; twice the FRF fit's: the background and the excitation's colour are
       unknowns here, and a wide band pins them: sigma at 60 s 0.25 Hz with 3, 0.17 with 6).
+    - ``record_average`` ("whole" | "memory"): the average of a recorded run (replay, fleet;
+      :func:`monitor.params.build_frf_monitor` with ``recorded``): linear over the whole
+      record, or the live node's (``averaging``, ``memory_s``). The estimator reads
+      ``averaging``; this only chooses it for a recorded run.
     """
 
     wheel_radius_m: float = 0.0
@@ -51,6 +55,7 @@ class OmaConfig(WelchConfig):
     line_min_ratio: float = 0.25
     min_clean_fraction: float = 0.5
     fit_halfwidth: float = 6.0
+    record_average: str = "whole"
 
     def __post_init__(self) -> None:
         self._set_numbers(
@@ -98,6 +103,11 @@ class OmaConfig(WelchConfig):
             v = getattr(self, name)
             if not lo <= v <= hi:
                 raise ParameterError(f"parameter oma.{name}: must be in [{lo}, {hi}], got {v}")
+        if self.record_average not in ("whole", "memory"):
+            raise ParameterError(
+                f"parameter oma.record_average: expected whole or memory, got "
+                f"{self.record_average!r}"
+            )
         self._check_window()
 
 
