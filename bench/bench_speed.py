@@ -27,8 +27,9 @@ Parts:
   node's CPU seconds (from /proc, counted from when its start-up is done: its CPU time stopped
   growing) per second of data, i.e. its share of one core at real time.
 - ``fleet``: ``wheelset-monitor fleet --workers 1`` and ``--workers 2`` on ``--fleet-bags``
-  10-minute bags at 100 km/h with forces: per-worker throughput (data seconds per worker
-  second, from the results table) and the 2-worker wall-time scaling.
+  10-minute bags at 100 km/h with forces: per-worker throughput (data seconds per wall second
+  and worker, the cluster's start included), the rows' own ``elapsed_s``, and the 2-worker
+  wall-time scaling.
 
 The machine is shared: every figure is printed with the load average before it.
 """
@@ -202,14 +203,16 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def part_live(bags: dict[str, Path], base: Path, seconds: float, rate: float) -> None:
+def part_live(
+    bags: dict[str, Path], base: Path, seconds: float, rate: float, names: list[str]
+) -> None:
     """The real FRF monitor node fed by ``play`` at ``rate`` x real time."""
-    print(f"\n## live FRF monitor node at 100 km/h, 2 kHz batch input, first {seconds:.0f} s "
-          f"played at {rate:g}x")  # fmt: skip
+    print(f"\n## live FRF monitor node, 2 kHz batch input, {seconds:.0f} s bags played at "
+          f"{rate:g}x")  # fmt: skip
     print("| bag (method) | code | node CPU s | data s | share of one core at 1x | load |")
     print("|---|---|---|---|---|---|")
     params = REPO / "wheelset_monitor" / "config" / "wheelset_060ea.yaml"
-    for name in ("speed_frf", "speed_oma"):
+    for name in names:
         clip = bags[name].with_name(f"{name}_{seconds:.0f}s.mcap")
         if not clip.exists():
             extra = BAGS[name]
@@ -255,7 +258,8 @@ def part_fleet(where: Path, base: Path, n_bags: int, minutes: float) -> None:
     from wheelset_monitor.fleet import read_parquet
 
     print(f"\n## fleet: {n_bags} bags of {60 * minutes:.0f} s at 100 km/h with forces")
-    print("| code | workers | wall s | worker s (sum) | per-worker RTF | 2 / 1 workers | load |")
+    print("| code | workers | wall s | data s / wall s per worker | rows' elapsed_s (sum) | "
+          "2 / 1 workers (wall) | load |")  # fmt: skip
     print("|---|---|---|---|---|---|---|")
     bags = []
     for i in range(n_bags):
@@ -276,9 +280,9 @@ def part_fleet(where: Path, base: Path, n_bags: int, minutes: float) -> None:
             rows = read_parquet(out / "results.parquet")
             work = sum(float(r["elapsed_s"]) for r in rows)
             walls[workers] = wall
-            rtf = 60 * minutes * len(rows) / work
+            rtf = 60 * minutes * len(rows) / wall / workers  # the cluster's start included
             scale = f"{walls[1] / wall:.2f}x" if workers == 2 else ""
-            print(f"| {who} | {workers} | {wall:.1f} | {work:.1f} | {rtf:.0f}x | {scale} | "
+            print(f"| {who} | {workers} | {wall:.1f} | {rtf:.0f}x | {work:.1f} | {scale} | "
                   f"{ld:.1f} |", flush=True)  # fmt: skip
 
 
@@ -292,6 +296,7 @@ def main() -> None:
     ap.add_argument("--only", default="", help="bags of the replay part (default all)")
     ap.add_argument("--live-s", type=float, default=60.0)
     ap.add_argument("--live-rate", type=float, default=1.0)
+    ap.add_argument("--live-bags", default="speed_frf,speed_oma", help="also: rest")
     ap.add_argument("--fleet-bags", type=int, default=4)
     args = ap.parse_args()
     parts = set(args.parts.split(","))
@@ -309,7 +314,7 @@ def main() -> None:
         part_diff(keep, bags)
     if "live" in parts:
         part_live(make_bags(args.bags, args.minutes), args.base.resolve(), args.live_s,
-                  args.live_rate)  # fmt: skip
+                  args.live_rate, args.live_bags.split(","))  # fmt: skip
     if "fleet" in parts:
         part_fleet(args.bags, args.base.resolve(), args.fleet_bags, args.minutes)
     print(f"load after: {load():.2f}")
