@@ -7,8 +7,9 @@ as the live nodes, built by the same functions from the same validated parameter
 (:func:`~wheelset_monitor.deflection.params.build_deflection`,
 :func:`~wheelset_monitor.monitor.params.build_frf_monitor`; ``--params FILE`` with the
 nodes' sections, ``--set KEY=VALUE``) and fed the same samples in the same order, so the
-numbers are the nodes' numbers; the /diagnostics statuses are the nodes' status objects at
-data time. Options and parameters: :mod:`.replay_params`; the plots' envelopes: :mod:`.envelope`.
+numbers are the nodes' numbers (but for one rule: an output-only run is averaged over the
+whole record, ``oma.record_average``; docs/output-only.md); the /diagnostics statuses are the
+nodes' status objects at data time. Options and parameters: :mod:`.replay_params`; the plots' envelopes: :mod:`.envelope`.
 
 Outputs in ``DIR``:
 
