@@ -9,7 +9,8 @@ as the live nodes, built by the same functions from the same validated parameter
 nodes' sections, ``--set KEY=VALUE``) and fed the same samples in the same order, so the
 numbers are the nodes' numbers (but for one rule: an output-only run is averaged over the
 whole record, ``oma.record_average``; docs/output-only.md); the /diagnostics statuses are the
-nodes' status objects at data time. Options and parameters: :mod:`.replay_params`; the plots' envelopes: :mod:`.envelope`.
+nodes' status objects at data time. Options and parameters: :mod:`.replay_params`; the plots'
+envelopes: :mod:`.envelope`.
 
 Outputs in ``DIR``:
 

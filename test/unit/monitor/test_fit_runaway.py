@@ -5,9 +5,9 @@ The output-only whirl-pair fit frees the log of the forward whirl's residue rela
 backward one's, ln r (bounds +-0.5), and tries the unbounded Levenberg-Marquardt first. As r
 grows the pair is one whirl and the linear coefficients absorb the scale: the model fades along
 ln r (its derivative falls as the ratio's effect does), so the Gauss-Newton step in ln r grows
-as that effect shrinks, and on a long at-speed record (tens of thousands of such evaluations) one step
-jumped past ln r = 709: ``math.exp`` raised OverflowError and ended the replay (issue 20). Seen
-mid-fit on three 10-minute records at 100 km/h: ln r up to 41 and down to -73.
+as that effect shrinks, and on a long at-speed record (tens of thousands of such evaluations)
+one step jumped past ln r = 709: ``math.exp`` raised OverflowError and ended the replay (issue
+20). Seen mid-fit on three 10-minute records at 100 km/h: ln r up to 41 and down to -73.
 
 Here the same mechanism on a residual whose parameter enters through exp and fades slowly: the
 unbounded run overflows deterministically (the failure before the fix); the bounded fit then
