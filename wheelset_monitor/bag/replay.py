@@ -7,8 +7,10 @@ as the live nodes, built by the same functions from the same validated parameter
 (:func:`~wheelset_monitor.deflection.params.build_deflection`,
 :func:`~wheelset_monitor.monitor.params.build_frf_monitor`; ``--params FILE`` with the
 nodes' sections, ``--set KEY=VALUE``) and fed the same samples in the same order, so the
-numbers are the nodes' numbers; the /diagnostics statuses are the nodes' status objects at
-data time. Options and parameters: :mod:`.replay_params`; the plots' envelopes: :mod:`.envelope`.
+numbers are the nodes' numbers (but for one rule: an output-only run is averaged over the
+whole record, ``oma.record_average``; docs/output-only.md); the /diagnostics statuses are the
+nodes' status objects at data time. Options and parameters: :mod:`.replay_params`; the plots'
+envelopes: :mod:`.envelope`.
 
 Outputs in ``DIR``:
 
@@ -108,7 +110,7 @@ class _Replay:
         self.deflection = build_deflection(params.deflection)
         self.frf_settings = frf_parameter_set(params, sample_rate_hz)
         self.frf_params = self.frf_settings.pipeline
-        self.monitor = build_frf_monitor(self.frf_settings)
+        self.monitor = build_frf_monitor(self.frf_settings, recorded=True)
         self.frf = self.monitor.pipeline  # the FRF pipeline (plots and report)
         self.frf_inputs = self.monitor
         self.labels = ",".join(batch_labels())
@@ -462,6 +464,13 @@ class _Replay:
         for key in ("fits_warm", "fits_from_peak"):  # mode fits by how they started
             if key in values:
                 out[f"mode_{key}"] = int(values[key])
+        # The average the estimates are of: an output-only run is judged on all its data
+        # (oma.record_average "whole": linear), the FRF method on its memory as the node.
+        welch = self.monitor.oma.oma if self.monitor.oma is not None and (
+            self.monitor.output_only) else self.frf_params.frf  # fmt: skip
+        out["averaging"] = str(welch.averaging)
+        if welch.averaging != "linear":
+            out["memory_s"] = float(welch.memory_s)
         out["batch_messages"] = self.batch_messages
         out["batch_pipeline_calls"] = self.batch_calls
         return out
