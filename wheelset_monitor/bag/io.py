@@ -58,6 +58,7 @@ __all__ = [
     "detect_storage",
     "iter_signal_blocks",
     "parse_topic_overrides",
+    "sample_rate",
     "select_inputs",
     "staged_path",
     "typestore",
@@ -554,3 +555,23 @@ def write_text_atomic(path: Path, text: str) -> None:
 def msg_type(name: str) -> Any:
     """The rosbags class of a message type (``"std_msgs/msg/Float64MultiArray"``)."""
     return typestore().types[name]
+
+
+def _round_rate(fs: float) -> float:
+    """A rate from stamp differences, to 6 significant digits (2000.0, not 1999.99999998)."""
+    return float(f"{fs:.6g}")
+
+
+def sample_rate(reader: BagReader, inputs: InputTopics) -> float:
+    """Sample rate [Hz] of the force input, from the first messages."""
+    stamps: list[float] = []
+    for blk in iter_signal_blocks(reader, inputs):
+        if isinstance(blk, str) or blk.signal != ("accel" if inputs.force == "none" else "force"):
+            continue
+        if blk.side == "both" and blk.t.size >= 2:
+            return _round_rate(float(1.0 / np.median(np.diff(blk.t))))
+        if blk.side in ("left", "both"):
+            stamps.extend(blk.t.tolist())
+        if len(stamps) >= 16:
+            return _round_rate(float(1.0 / np.median(np.diff(stamps))))
+    raise BagError(f"bag {reader.path}: not enough force samples to tell the sample rate")

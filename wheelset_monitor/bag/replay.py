@@ -12,16 +12,8 @@ whole record, ``oma.record_average``; docs/output-only.md); the /diagnostics sta
 nodes' status objects at data time. Options and parameters: :mod:`.replay_params`; the plots'
 envelopes: :mod:`.envelope`.
 
-Outputs in ``DIR``:
-
-- ``report.json`` (docs/interface.md): status, the modes (frequency, sigma, damping, baseline,
-  shift, status), the elastic deflection's rms and peak at the wheels and the gear, the input
-  (duration, samples, rejected).
-- ``bag``: the derived topics, in the input's storage format (``--storage`` to change):
-  ``<ns>/deflection/batch`` (batch input) or ``<ns>/deflection/wheels`` and ``.../bending``
-  (per-sample input), ``<ns>/deflection/profile``, ``/diagnostics`` (one array per fit, stamped
-  with data time) and ``<ns>/frf/estimate`` (the final FRF estimate).
-- ``frf.png``, ``modes.png``, ``deflection.png``: plots (see :mod:`.plots`; they need matplotlib).
+Outputs in ``DIR`` (report.json, the output bag, the plots and with a baseline the diagnosis):
+docs/interface.md and docs/bags.md.
 
 Bad input: a missing or broken bag, missing topics, wrong types end in :class:`BagError`
 (one ``error:`` line, exit 1). Malformed messages, non-finite values, duplicate or backward
@@ -53,7 +45,14 @@ from ..status import LEVEL_NAMES, STALE
 from .conditions import REPLAY_LEAD_S, ConditionSamples, read_conditions
 from .envelope import Envelope, RunningStats
 from .explain import explain_report
-from .io import BagReader, BagWriter, SignalBlock, iter_signal_blocks, write_text_atomic
+from .io import (
+    BagReader,
+    BagWriter,
+    SignalBlock,
+    iter_signal_blocks,
+    sample_rate,
+    write_text_atomic,
+)
 from .messages import ARRAY, JOINT_STATE, BagMessages
 from .progress import Progress
 from .replay_params import (
@@ -503,26 +502,6 @@ _BLOCK_FIELDS = (
 _PROFILE_FIELDS = ("t", "position", "velocity", "effort")
 
 
-def _round_rate(fs: float) -> float:
-    """A rate from stamp differences, to 6 significant digits (2000.0, not 1999.99999998)."""
-    return float(f"{fs:.6g}")
-
-
-def _sample_rate(reader: BagReader, inputs: InputTopics) -> float:
-    """Sample rate [Hz] of the force input, from the first messages."""
-    stamps: list[float] = []
-    for blk in iter_signal_blocks(reader, inputs):
-        if isinstance(blk, str) or blk.signal != ("accel" if inputs.force == "none" else "force"):
-            continue
-        if blk.side == "both" and blk.t.size >= 2:
-            return _round_rate(float(1.0 / np.median(np.diff(blk.t))))
-        if blk.side in ("left", "both"):
-            stamps.extend(blk.t.tolist())
-        if len(stamps) >= 16:
-            return _round_rate(float(1.0 / np.median(np.diff(stamps))))
-    raise BagError(f"bag {reader.path}: not enough force samples to tell the sample rate")
-
-
 def replay(bag: str | Path, out_dir: str | Path, options: ReplayOptions) -> ReplayResult:
     """Replay ``bag`` into ``out_dir`` (see the module docstring; :func:`replay_bag`)."""
     return _run(bag, Path(out_dir), options)
@@ -577,7 +556,7 @@ def _run(bag: str | Path, out: Path | None, options: ReplayOptions) -> ReplayRes
     bag_out: Path | None = None
     with BagReader(bag) as reader:
         inputs = select_inputs(bag, reader.topics, options.namespace, options.topics)
-        fs = None if params.sample_rate_given else _sample_rate(reader, inputs)
+        fs = None if params.sample_rate_given else sample_rate(reader, inputs)
         t0, t1 = reader.start_ns * 1e-9, reader.end_ns * 1e-9
         progress = Progress(options.progress, reader.start_ns, reader.end_ns)
         if out is None:

@@ -26,9 +26,7 @@ solved for the ARL0 that gives the stated false-alarm rate per axle-year at the 
 so the stated rate is an upper bound for data the compensation describes; the rate measured on
 the simulated fleet is in docs/health.md.
 
-The EWMA chart beside it (``kind="ewma"``: E_t = (1 - lam) E_{t-1} + lam (w_t - dead), the
-statistic (E_t - k) / sqrt(lam / (2 - lam)), in the EWMA's in-control sigmas above the same
-reference), with the same robustness, is the measured alternative (bench/bench_health.py).
+The EWMA chart beside it (``kind="ewma"``) is the measured alternative (bench/bench_health.py).
 """
 
 from __future__ import annotations

@@ -23,16 +23,9 @@ b = sqrt(1 - (1 - 2 a/D)^2)); nu = 0.3 (:data:`POISSON_RATIO`). For a shallow cr
 (a/D -> 0) the double integral tends to the closed form 1.122^2 (8 sqrt 2 / 15) (2 a/D)^{5/2}
 (:func:`shallow_crack_compliance`).
 
-Models with cracks:
-
-- :class:`CrackedFiniteElementModel`: the finite-element reference (Euler-Bernoulli, Hermite
-  elements) with each crack a zero-length rotational spring of stiffness 1 / c between the
-  section rotations either side of a node at the crack: one more coordinate per crack (the
-  rotation just right of it, appended to q). The reference the diagnosis is judged against.
-- :class:`CrackedAssumedModesModel`: the assumed-modes model with one more Ritz function per
-  crack, the kink g(x) = (x - x_c)_+ (its coordinate is the crack's rotation jump, its strain
-  energy 1/2 phi^2 / c, no curvature of the beam): exact energies of a kinked beam, so it
-  converges to the cracked beam as the number of elastic modes grows.
+Models with cracks (docs/crack.md): :class:`CrackedFiniteElementModel`, the FE reference with
+each crack a zero-length rotational spring (the reference the diagnosis is judged against), and
+:class:`CrackedAssumedModesModel`, the assumed-modes model with a kink function per crack.
 """
 
 from __future__ import annotations
@@ -328,11 +321,11 @@ class CrackedFiniteElementModel(FiniteElementModel):
         self, xs: NDArray[np.float64], node: int, derivative: int
     ) -> NDArray[np.float64]:
         """The psi_i entry of half the right element's row at its left node (``xs`` there)."""
-        from .fe import _shape_functions
+        from .fe import shape_functions
 
         order = (0, 2, 3)[derivative]
         L = np.full(xs.size, self._length[node])
-        vals = _shape_functions(np.zeros(xs.size), L, np.zeros(xs.size), order)
+        vals = shape_functions(np.zeros(xs.size), L, np.zeros(xs.size), order)
         return np.asarray(0.5 * vals[:, 1])
 
 

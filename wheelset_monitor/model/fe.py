@@ -116,7 +116,7 @@ def _distribute(lengths: NDArray[np.float64], total: int) -> NDArray[np.int64]:
     return counts
 
 
-def _shape_functions(
+def shape_functions(
     xi: NDArray[np.float64], length: NDArray[np.float64], phi: NDArray[np.float64], order: int
 ) -> NDArray[np.float64]:
     """Interdependent shape functions (Friedman & Kosmatka 1993) and their x-derivatives.
@@ -250,8 +250,8 @@ class FiniteElementModel(WheelsetModel):
         p = self._phi[:, None]
         xi = _GAUSS_X[None, :]  # (1, nq)
         wq = (_GAUSS_W[None, :] * L)[..., None, None]  # (ne, nq, 1, 1): dx weights
-        nw = _shape_functions(xi, L, p, 0)  # (ne, nq, 4)
-        dpsi = _shape_functions(xi, L, p, 3)
+        nw = shape_functions(xi, L, p, 0)  # (ne, nq, 4)
+        dpsi = shape_functions(xi, L, p, 3)
         ei = ws.bending_stiffness * self.element_ei_factor[:, None, None, None]
 
         def outer(a: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -261,8 +261,8 @@ class FiniteElementModel(WheelsetModel):
         me = np.sum(wq * ws.mass_per_length * outer(nw), axis=1)
         if self.timoshenko:
             ga = SHEAR_COEFFICIENT * ws.youngs_modulus / SHEAR_MODULUS_RATIO * ws.area
-            gamma = _shape_functions(xi, L, p, 1) - _shape_functions(xi, L, p, 2)
-            psi = _shape_functions(xi, L, p, 2)
+            gamma = shape_functions(xi, L, p, 1) - shape_functions(xi, L, p, 2)
+            psi = shape_functions(xi, L, p, 2)
             ke += np.sum(wq * ga * outer(gamma), axis=1)
             me += np.sum(wq * ws.density * ws.second_moment * outer(psi), axis=1)
         n = self.DOF_PER_NODE * self.nodes.size
@@ -383,7 +383,7 @@ class FiniteElementModel(WheelsetModel):
             e = np.clip(np.searchsorted(self.nodes, xs, side=side) - 1, 0, last)
             L = self._length[e]
             xi = (xs - self.nodes[e]) / L
-            vals = _shape_functions(xi, L, self._phi[e], order)  # (nx, 4)
+            vals = shape_functions(xi, L, self._phi[e], order)  # (nx, 4)
             cols = self.DOF_PER_NODE * e[:, None] + np.arange(4)[None, :]
             np.add.at(rows, (np.broadcast_to(hits[:, None], cols.shape), cols), 0.5 * vals)
         return rows
