@@ -96,7 +96,10 @@ def test_empty_parameter_value_is_one_error_line(script: str, tmp_path: Path) ->
         # Issue 9: an 18-line RCLError before.
         # Issue 20: rcl said "node name must not start with a number" for /ax/.
         (["-r", "__ns:=/ax/"], ["namespace '/ax/'", "must not end with '/' (e.g. /ax)"]),
-        (["-r", "__ns:=axle_1"], ["namespace 'axle_1'", "must start with '/' (e.g. /axle_1)"]),
+        (
+            ["-r", "__ns:=axle_1"],
+            ["namespace 'axle_1'", "must start with '/' (e.g. -r __ns:=/axle_1)"],
+        ),
         (["-r", "__ns:=/1ax"], ["namespace '/1ax'", "part '1ax' starts with a digit"]),
         (["-r", "__ns:=/a-b"], ["namespace '/a-b'", "part 'a-b' has '-'"]),
     ],

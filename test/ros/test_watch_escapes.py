@@ -23,7 +23,8 @@ def test_watch_prints_control_characters_as_text(ros_context: Any) -> None:
     from rclpy.node import Node
 
     ns = f"{RUN_NS}_esc"
-    node = Node("hostile", context=ros_context, namespace=ns)
+    # named as the statuses it publishes: watch waits for every /diagnostics publisher it sees
+    node = Node("frf_monitor", context=ros_context, namespace=ns)
     pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(node)

@@ -149,7 +149,7 @@ class DetectorConfig:
                 v = float(v)
             object.__setattr__(self, f, v)
             if not isinstance(v, bool):
-                values[name] = float(v)
+                values[name] = v  # integers stay integers in the messages
         for r in DETECTOR_RELATIONS:
             r.check(values, FRF_PARAMETERS)
 

@@ -196,7 +196,11 @@ def _spin_all(plan: list[tuple[str, list[str]]], release: Any) -> int:
                 node.get_logger().info(
                     f"started: namespace {ns}, wheelset {node.get_parameter('wheelset.id').value}"
                 )
-        ids = {n.get_namespace(): str(n.get_parameter("wheelset.id").value) for n in nodes}
+        ids = {  # a fault's stand-in has no parameters: its wheelset is named by its partner
+            n.get_namespace(): str(n.get_parameter("wheelset.id").value)
+            for n in nodes
+            if n.has_parameter("wheelset.id")
+        }
         warning = shared_ids(ids)
         if warning:
             print(f"warning: {warning}", file=sys.stderr, flush=True)

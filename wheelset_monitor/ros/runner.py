@@ -149,7 +149,7 @@ def namespace_problem(ns: str) -> str | None:
     if ns == "/":
         return None
     if not ns.startswith("/"):
-        return f"must start with '/' (e.g. /{ns})"
+        return f"must start with '/' (e.g. -r __ns:=/{ns})"
     if ns.endswith("/"):
         return f"must not end with '/' (e.g. {ns.rstrip('/') or '/'})"
     for token in ns[1:].split("/"):

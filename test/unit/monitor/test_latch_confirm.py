@@ -101,7 +101,11 @@ def test_confirmed_level() -> None:
     [
         ({"confirm_k": 0}, r"monitor\.confirm_k: expected an integer in 1\.\.100, got 0"),
         ({"confirm_n": 101}, r"monitor\.confirm_n: expected an integer in 1\.\.100"),
-        ({"confirm_k": 3, "confirm_n": 2}, r"monitor\.confirm_k: must be <= monitor\.confirm_n"),
+        # both moved off their defaults: the upper one is named, as on every other path
+        (
+            {"confirm_k": 3, "confirm_n": 2},
+            r"monitor\.confirm_n: must be >= monitor\.confirm_k \(3\), got 2$",
+        ),
         ({"latch_error": 1}, r"monitor\.latch_error: expected true or false"),
     ],
 )
