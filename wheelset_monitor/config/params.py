@@ -14,6 +14,7 @@ import contextlib
 import functools
 import math
 import re
+import stat
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
@@ -27,12 +28,15 @@ from .schema import Param, Schema, did_you_mean, finite_number
 
 __all__ = [
     "AUTOSTART",
+    "MAX_FILE_BYTES",
+    "MAX_FILE_NAMES",
     "MODEL_PARAMETERS",
     "QOS_DEPTH",
     "WHEELSET_PARAMETERS",
     "ModelParams",
     "WheelsetParams",
     "apply_overrides",
+    "check_parameter_file_size",
     "default_config_path",
     "default_parameters",
     "finite_number",
@@ -384,6 +388,44 @@ def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
+#: The most a parameter file may hold: 1 MiB and 10,000 names (a ':' counts as one, an upper
+#: bound of the keys in block and flow style). A complete file of both nodes has 81 parameters
+#: and a QoS override per topic, about 200 names in 20 kB; the limits are 50 times that. They
+#: protect the start-up: rcl's parser checks each name against all before it (quadratic: 1.5 s
+#: at 30,000 names, 10 s at 90,000, minutes at 300,000), inside rclpy.init, which no signal can
+#: interrupt; at the limit it takes 0.2 s.
+MAX_FILE_BYTES = 1 << 20
+MAX_FILE_NAMES = 10_000
+
+
+def check_parameter_file_size(path: str | Path) -> None:
+    """Refuse a parameter file beyond :data:`MAX_FILE_BYTES` or :data:`MAX_FILE_NAMES`
+    (:class:`ParameterError` naming the file and the limit); called before rcl reads it.
+
+    Only regular files are checked (a missing one is left to the reader's own message)."""
+    p = Path(path)
+    try:
+        st = p.stat()
+        if not stat.S_ISREG(st.st_mode):
+            return
+        if st.st_size > MAX_FILE_BYTES:
+            raise ParameterError(
+                f"parameter file {p}: {st.st_size} bytes, more than the {MAX_FILE_BYTES} a "
+                "parameter file may have (a complete file is about 20 kB; the limit keeps "
+                "start-up, which no signal interrupts while rcl parses, under a second)"
+            )
+        with p.open("rb") as fh:
+            names = fh.read(MAX_FILE_BYTES + 1).count(b":")
+    except OSError:
+        return
+    if names > MAX_FILE_NAMES:
+        raise ParameterError(
+            f"parameter file {p}: {names} names (':'), more than the {MAX_FILE_NAMES} a "
+            "parameter file may have (the nodes have 81 parameters; the limit keeps start-up, "
+            "which no signal interrupts while rcl parses, under a second)"
+        )
+
+
 def _read_document(p: Path) -> Mapping[Any, Any]:
     """The parsed YAML document of parameter file ``p`` (parsed once per file version: the
     replay and the nodes' checks read the same file for both nodes)."""
@@ -397,6 +439,7 @@ def _read_document(p: Path) -> Mapping[Any, Any]:
 @functools.lru_cache(maxsize=16)
 def _parse_document(path: str, _mtime_ns: int, _size: int) -> Mapping[Any, Any]:
     p = Path(path)
+    check_parameter_file_size(p)
     try:
         text = p.read_text(encoding="utf-8")
     except OSError as err:

@@ -25,7 +25,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from .. import __version__
-from ..config.params import load_parameter_file
+from ..config.params import check_parameter_file_size, load_parameter_file
 from ..config.schema import Schema
 from ..errors import ParameterError, WheelsetMonitorError
 from .sigmask import signals_held
@@ -227,6 +227,12 @@ def run_node(
     bad_ns = namespace_error(argv)
     if bad_ns is not None:  # rcl says "node name must not start with a number" for /ax/
         print(f"error: {bad_ns}", file=sys.stderr)
+        return 1
+    try:  # before rcl parses them, which no signal interrupts (quadratic in the names)
+        for path in params_files(argv):
+            check_parameter_file_size(path)
+    except ParameterError as err:
+        print(f"error: {err}", file=sys.stderr)
         return 1
     with signals_held() as release:
         return _init_build_spin(factory, argv, started, release)
