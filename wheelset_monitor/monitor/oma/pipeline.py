@@ -80,11 +80,17 @@ class ModeEvidence:
 
     - its damping ratio is that of a wheelset's bending mode: within [1/4, 4] times the prior's
       (0.5-8 % for the default 2 %; a sine has none, a fit to a noise bump any);
+    - its line is stationary: a segment's power at the fitted line scatters as a random
+      response's does (:attr:`OutputSpectrum.power_dispersion`, mean square over squared
+      mean, 2 for a stationary response) and not as a line a sweep crosses in a few segments
+      (about 1 / f for a fraction f): at most :data:`DISPERSION_FACTOR` times the larger of 2
+      and the median over the spectrum's lines (broadband bursts, e.g. a switch, raise every
+      line alike). Healthy runs 1.1-2.3, the sweeps' ERROR fits 9.9-18.5 (output-only.md);
+      one average tells, so a run fitted once at its end has this test too;
     - it is stable: every fit of the last :data:`STABLE_S` of data time with a frequency
       (whether it passed the test above or was rejected) lies within 3 combined sigmas plus
       0.1 % of it (a sweep drags the fit away and back, a noise peak jumps; a real mode's
-      estimates from overlapping averages move by far less than a sigma; a run fitted once,
-      at its end, has only the test above).
+      estimates from overlapping averages move by far less than a sigma).
 
     Otherwise the estimate is not ok, with the reason (``no verdict: not shown to be a mode:
     ...``); the detector then gives no verdict (a mode never shown is STALE).
@@ -92,6 +98,7 @@ class ModeEvidence:
 
     STABLE_S = 20.0
     DAMPING_FACTOR = 4.0
+    DISPERSION_FACTOR = 2.0
 
     def __init__(self, search_fraction: float) -> None:
         self.search_fraction = float(search_fraction)
@@ -106,6 +113,17 @@ class ModeEvidence:
         lo, hi = z0 / self.DAMPING_FACTOR, z0 * self.DAMPING_FACTOR
         if not lo <= z <= hi:
             return f"damping ratio {z:.4f} outside [{lo:.4f}, {hi:.4f}] (a bending mode's)"
+        disp = spec.power_dispersion
+        if disp is not None and disp.size:
+            k = int(np.argmin(np.abs(spec.freqs_hz - e.frequency_hz)))
+            floor = max(2.0, float(np.nanmedian(disp)))
+            if float(disp[k]) > self.DISPERSION_FACTOR * floor:
+                return (
+                    f"not stationary: the segments' power at {spec.freqs_hz[k]:.2f} Hz "
+                    f"scatters {float(disp[k]):.1f} (mean square / squared mean; a random "
+                    f"response's is 2, at most {self.DISPERSION_FACTOR * floor:.1f}): a swept "
+                    "line, not a mode"
+                )
         return None
 
     def judge(

@@ -161,6 +161,11 @@ class OutputSpectrum:
     speed_mps: float
     masked_segments: int
     unknown_speed_segments: int
+    #: (nf,) mean over the averaged segments of the squared segment power (the trace of a
+    #: segment's spectral matrix) over the square of its mean, per line: 2 for a stationary
+    #: random response (a segment's power at a line is exponentially distributed), about
+    #: 1 / f for a line a sweep crosses in a fraction f of the segments (None: not kept).
+    power_dispersion: NDArray[np.float64] | None = None
 
     @property
     def first_eigenvalue(self) -> NDArray[np.float64]:
@@ -212,6 +217,7 @@ class OutputSpectrumEstimator:
         self._g = np.zeros((nf, 2, 2), dtype=complex)
         self._w = np.zeros(nf)
         self._w2 = np.zeros(nf)
+        self._p2 = np.zeros(nf)  # weighted sum of the squared segment power, per line
         self._wall = 0.0  # weight of all segments (clean or not)
         self._wall2 = 0.0
         self._speed_sum = 0.0
@@ -404,9 +410,11 @@ class OutputSpectrumEstimator:
                     self.masked_segments += 1
         spec = p.spec
         g = spec[:, :, None] * spec.conj()[:, None, :] * self._scale
+        power = np.sum(np.abs(spec) ** 2, axis=1) * self._scale  # the trace of g
         lam = self._lam
         if lam == 1.0:
             self._g += clean[:, None, None] * g
+            self._p2 += clean * power**2
             self._w += clean
             self._w2 += clean
             self._wall += 1.0
@@ -421,6 +429,7 @@ class OutputSpectrumEstimator:
             # average and loses independent averages (n_d) as the memory moves on.
             self._g *= lam
             self._g += (a * clean)[:, None, None] * g
+            self._p2 = lam * self._p2 + a * clean * power**2
             self._w = lam * self._w + a * clean
             self._w2 = lam * lam * self._w2 + a * a * clean
             self._wall = lam * self._wall + a
@@ -481,6 +490,9 @@ class OutputSpectrumEstimator:
             n_d = np.where(self._w2 > 0.0, w**2 / np.where(self._w2 > 0, self._w2, 1.0), 0.0)
         n_d = n_d / self._overlap
         frac = np.minimum(w / max(self._wall, 1e-300), 1.0)
+        mean_p = np.trace(g, axis1=1, axis2=2).real
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dispersion = np.asarray(self._p2 / safe / mean_p**2, dtype=float)
         return OutputSpectrum(
             freqs_hz=self.freqs_hz,
             g=g,
@@ -493,4 +505,5 @@ class OutputSpectrumEstimator:
             speed_mps=self._speed_sum / self._speed_w if self._speed_w > 0 else math.nan,
             masked_segments=self.masked_segments,
             unknown_speed_segments=self.unknown_speed_segments,
+            power_dispersion=dispersion,
         )
