@@ -85,7 +85,7 @@ class ModeEvidence:
       mean, 2 for a stationary response) and not as a line a sweep crosses in a few segments
       (about 1 / f for a fraction f): at most :data:`DISPERSION_FACTOR` times the larger of 2
       and the median over the spectrum's lines (broadband bursts, e.g. a switch, raise every
-      line alike). Healthy runs 1.1-2.3, the sweeps' ERROR fits 9.9-18.5 (output-only.md);
+      line alike). Healthy fits at most 3.8, the sweeps' ERROR fits 9.9-18.5 (output-only.md);
       one average tells, so a run fitted once at its end has this test too;
     - it is stable: every fit of the last :data:`STABLE_S` of data time with a frequency
       (whether it passed the test above or was rejected) lies within 3 combined sigmas plus
@@ -98,7 +98,7 @@ class ModeEvidence:
 
     STABLE_S = 20.0
     DAMPING_FACTOR = 4.0
-    DISPERSION_FACTOR = 2.0
+    DISPERSION_FACTOR = 3.0
 
     def __init__(self, search_fraction: float) -> None:
         self.search_fraction = float(search_fraction)
