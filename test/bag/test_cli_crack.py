@@ -108,10 +108,13 @@ def test_replay_with_baseline_writes_the_diagnosis_and_diagnose_prints_it(  # ty
               "--seed", "4")  # fmt: skip
     assert res.returncode == 0, res.stderr
     out = tmp_path / "out"
-    res = cli("replay", str(bag), "-o", str(out), "--baseline", str(base), "--quiet")
+    # a WARN floor other than the default: diagnose must take the run's rule from the report
+    res = cli("replay", str(bag), "-o", str(out), "--baseline", str(base), "--quiet",
+              "--set", "monitor.min_shift_percent=0.25")  # fmt: skip
     assert res.returncode == 0, res.stderr
     report = json.loads((out / "report.json").read_text())
     diag = report["diagnosis"]
+    assert [m["baseline_sigma_hz"] for m in report["modes"][:2]] == [0.017, 0.019]
     assert diag["verdict"] == "crack", diag["reason"]
     first = diag["candidates"][0]
     lo, hi = first["position_interval_m"]
@@ -124,10 +127,32 @@ def test_replay_with_baseline_writes_the_diagnosis_and_diagnose_prints_it(  # ty
     assert (out / "diagnosis.png").stat().st_size > 10_000
     res = cli("diagnose", str(out / "report.json"), "--json")
     assert res.returncode == 0, res.stderr
-    again = json.loads(res.stdout)
-    assert again["verdict"] == "crack"
-    # the report's modes carry the baseline frequency, not its sigma: close, not identical
-    assert abs(again["candidates"][0]["position_m"] - first["position_m"]) < 0.05
+    assert res.stderr == ""
+    # the report's own baselines (baseline_hz, baseline_sigma_hz) and thresholds: the replay's
+    # diagnosis exactly, intervals and smallest detectable depths included
+    assert json.loads(res.stdout) == diag
+    # with the default WARN floor the smallest detectable depths differ: the rule mattered
+    default_rule = json.loads(json.dumps(report))
+    for m in default_rule["modes"]:
+        m.pop("thresholds")
+    (tmp_path / "default_rule.json").write_text(json.dumps(default_rule))
+    status, text, _ = inproc(capsys, "diagnose", str(tmp_path / "default_rule.json"), "--json")
+    assert status == 0
+    other = json.loads(text)
+    assert other["candidates"] == diag["candidates"]
+    assert other["detectable_depth_ratio"] != diag["detectable_depth_ratio"]
+    # a report without baseline_sigma_hz (older): exact baselines, narrower intervals, a warning
+    older = json.loads(json.dumps(report))
+    for m in older["modes"]:
+        m.pop("baseline_sigma_hz")
+    (tmp_path / "older.json").write_text(json.dumps(older))
+    status, text, err = inproc(capsys, "diagnose", str(tmp_path / "older.json"), "--json")
+    assert status == 0
+    assert err.startswith("warning:")
+    assert "baseline_sigma_hz" in err
+    assert "--baseline" in err
+    narrow = json.loads(text)["candidates"][0]
+    assert np.ptp(narrow["depth_interval"]) < np.ptp(first["depth_interval"])
     status, text, _ = inproc(capsys, "diagnose", str(out / "report.json"), "--baseline", str(base))
     assert status == 0
     assert text.startswith("verdict: crack")

@@ -1,9 +1,11 @@
 """``wheelset-monitor diagnose REPORT.json [--baseline B] [--json] [--plot FILE.png]``.
 
 The diagnosis of an existing report (docs/crack.md): the shifts of its modes against their
-baselines (the report's own, or ``--baseline``: a commissioning report.json or a compensated
-BASELINE.json, evaluated at the report's temperature and speed), the verdict, the candidates
-and the smallest detectable depth, as text or as the ``diagnosis`` JSON of report.json.
+baselines (the report's own ``baseline_hz`` and ``baseline_sigma_hz``, so the diagnosis equals
+the one replay wrote; or ``--baseline``: a commissioning report.json or a compensated
+BASELINE.json, evaluated at the report's temperature and speed), judged by the WARN rule of the
+report's ``thresholds``; the verdict, the candidates and the smallest detectable depth, as text
+or as the ``diagnosis`` JSON of report.json.
 """
 
 from __future__ import annotations
@@ -11,13 +13,23 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from ..diagnosis.forward import MODES
+from ..diagnosis.inverse import DiagnosisConfig
 from ..errors import InputError, ParameterError
 
-__all__ = ["add_arguments", "format_diagnosis", "run"]
+__all__ = [
+    "add_arguments",
+    "format_diagnosis",
+    "missing_baseline_sigma",
+    "report_config",
+    "run",
+]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -60,6 +72,52 @@ def _baselines(path: str, report: Mapping[str, Any]) -> dict[str, tuple[float, f
         t, v = _conditions(report)
         loaded, _ = loaded.baselines_at(t, v)
     return {n: (b.frequency_hz, b.sigma_hz) for n, b in loaded.items()}
+
+
+def _num(value: object) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    v = float(value)
+    return v if math.isfinite(v) else None
+
+
+def report_config(report: Mapping[str, Any]) -> DiagnosisConfig:
+    """The WARN rule the report's own run was judged by: the ``thresholds`` of its modes
+    mode_1 and mode_2 (``warn_sigma``; ``warn_shift_percent`` where the mode's baseline was a
+    measured one, whose floor is monitor.min_shift_percent), else the defaults (older reports,
+    without ``thresholds``). So ``diagnose REPORT.json`` applies the rule the replay did."""
+    sigmas: list[float] = []
+    floors: list[float] = []
+    modes = report.get("modes")
+    for m in modes if isinstance(modes, list) else []:
+        if not isinstance(m, Mapping) or m.get("name") not in MODES:
+            continue
+        th = m.get("thresholds")
+        if not isinstance(th, Mapping):
+            continue
+        z, floor = _num(th.get("warn_sigma")), _num(th.get("warn_shift_percent"))
+        if z is not None and z >= 0:
+            sigmas.append(z)
+        if floor is not None and floor >= 0 and m.get("baseline_source") not in (None, "model"):
+            floors.append(floor)
+    default = DiagnosisConfig()
+    return replace(
+        default,
+        warn_sigma=max(sigmas) if sigmas else default.warn_sigma,
+        min_shift_percent=max(floors) if floors else default.min_shift_percent,
+    )
+
+
+def missing_baseline_sigma(report: Mapping[str, Any]) -> list[str]:
+    """The modes mode_1, mode_2 of ``report`` without a finite ``baseline_sigma_hz`` (a report
+    written before report.json carried it): their baselines count as exact."""
+    modes = report.get("modes")
+    have = {
+        str(m.get("name"))
+        for m in (modes if isinstance(modes, list) else [])
+        if isinstance(m, Mapping) and _num(m.get("baseline_sigma_hz")) is not None
+    }
+    return [n for n in MODES if n not in have]
 
 
 def format_diagnosis(diag: dict[str, Any]) -> str:
@@ -111,8 +169,17 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.plot and Path(args.plot).suffix.lower() != ".png":
         raise ParameterError(f"--plot {args.plot}: expected a .png file name")
+    if baselines is None and (missing := missing_baseline_sigma(doc)):
+        print(
+            f"warning: report {args.report}: no baseline_sigma_hz for {', '.join(missing)} "
+            "(an older report): its baselines are taken as exact, the intervals are too "
+            "narrow; give --baseline B for the commissioning sigmas",
+            file=sys.stderr,
+        )
     wheelset, _ = load_params(args.params, list(args.set))
-    diag = diagnose_report(doc, wheelset, baselines, what=f"report {args.report}")
+    diag = diagnose_report(
+        doc, wheelset, baselines, report_config(doc), what=f"report {args.report}"
+    )
     if args.plot:
         from ..diagnosis.plots import plot_diagnosis
 
