@@ -201,11 +201,31 @@ def main() -> int:
         help="only print the tables (and --plot) of FILE (several: their configurations "
         "together, e.g. of runs split over processes; --json FILE writes them as one)",
     )
+    ap.add_argument(
+        "--false-alarm-pairs",
+        type=int,
+        metavar="N",
+        help="only the real pipeline's false alarms: per configuration up to N disjoint pairs "
+        "of healthy runs (seeds 20000 + 2i as commissioning, 20001 + 2i judged by replay "
+        "against it, hysteresis and all); written as 'real_false_alarms' (--json)",
+    )
     args = ap.parse_args()
+    if args.false_alarm_pairs:
+        return false_alarm_main(args)
     if args.from_json:
         parts = [json.loads(Path(f).read_text()) for f in args.from_json]
+        fa = [c for d in parts for c in d.get("real_false_alarms", [])]
+        parts = [d for d in parts if d.get("configs")]
         done = {**parts[0], "configs": [c for d in parts for c in d["configs"]],
                 "wall_s": max(d.get("wall_s", 0.0) for d in parts)}  # fmt: skip
+        for c in done["configs"]:
+            for f in fa:
+                if (f["method"], f["duration_s"], f["speed_kmh"]) == (
+                    c["method"],
+                    c["duration_s"],
+                    c["speed_kmh"],
+                ):
+                    c["real_false_alarms"] = f
         done["configs"].sort(key=lambda c: (c["method"], c["duration_s"], c["speed_kmh"]))
         if args.json and len(parts) > 1:
             Path(args.json).write_text(json.dumps(done, indent=1) + "\n")
@@ -319,6 +339,42 @@ def main() -> int:
     return 0
 
 
+def false_alarm_main(args: argparse.Namespace) -> int:
+    """The real pipeline's verdicts on healthy runs: per configuration, disjoint pairs (a
+    commissioning run and a judged run, each its own seed), the judged run replayed against
+    the commissioning run's report.json as its baseline; under ``--budget-s`` per
+    configuration."""
+    res: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory() as tmpd:
+        tmp = Path(tmpd)
+        for method in args.methods.split(","):
+            for dur in (float(v) for v in args.durations.split(",")):
+                for vk in (float(v) for v in args.speeds.split(",")):
+                    t0 = time.time()
+                    tag = f"fa_{method}_{dur:g}_{vk:g}"
+                    statuses: list[str] = []
+                    for i in range(args.false_alarm_pairs):
+                        if args.budget_s and time.time() > t0 + args.budget_s:
+                            break
+                        b = run_once(tmp, tag, method, dur, vk / 3.6, 20000 + 2 * i, None, None)
+                        base = tmp / f"{tag}_b{i}.json"
+                        base.write_text(json.dumps(b))
+                        r = run_once(tmp, tag, method, dur, vk / 3.6, 20001 + 2 * i, None, base)
+                        statuses.append(str(r["status"]))
+                    n = len(statuses)
+                    cfg = {"method": method, "duration_s": dur, "speed_kmh": vk, "judged": n,
+                           "WARN": sum(v in ("WARN", "ERROR") for v in statuses),
+                           "ERROR": sum(v == "ERROR" for v in statuses),
+                           "statuses": statuses, "wall_s": round(time.time() - t0, 1)}  # fmt: skip
+                    res.append(cfg)
+                    print(f"{tag}: WARN+ {cfg['WARN']} / ERROR {cfg['ERROR']} of {n}", flush=True)
+                    if args.json:
+                        Path(args.json).write_text(
+                            json.dumps({"configs": [], "real_false_alarms": res}, indent=1) + "\n"
+                        )
+    return 0
+
+
 def d_at(curve: list[float], p: float) -> float | None:
     """The smallest depth with POD >= p (None if none up to 0.3)."""
     for d, v in zip(DEPTHS, curve, strict=True):
@@ -376,12 +432,19 @@ def table_md(out: dict[str, Any]) -> str:
     lines = [
         "| method | record | speed | seeds | sigma_emp mode_1 / mode_2 [%] (90 % range) | "
         "sigma_rep / sigma_emp | bias [%] | false WARN: pairs; disjoint [95 % CP] (predicted) | "
-        "false ERROR: same | a/D at 90 % WARN: wheel / gear / mid | a/D at 90 % ERROR | "
+        "false ERROR: same | real pipeline, WARN+ / ERROR of disjoint pairs [95 % CP of WARN+] | "
+        "a/D at 90 % WARN: wheel / gear / mid | a/D at 90 % ERROR | "
         "cracked flagged WARN+ [95 % CP] (expected) | shift residual rms [sigma] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in out["configs"]:
         se, sr, b = c["sigma_emp_percent"], c["sigma_rep_percent"], c["bias_percent"]
+        rf = c.get("real_false_alarms")
+        if rf:
+            rl, rh = clopper_pearson(int(rf["WARN"]), int(rf["judged"]))
+            real = f"{rf['WARN']} / {rf['ERROR']} of {rf['judged']} [{rl:.2f}, {rh:.2f}]"
+        else:
+            real = "-"
         fac = c.get("sigma_emp_factor_90")
         rng = f" (x{fac[0]:.2f}-{fac[1]:.2f})" if fac else ""
         warn = " / ".join(_d90(c, g, "WARN", k) for k in LOCATIONS)
@@ -398,7 +461,7 @@ def table_md(out: dict[str, Any]) -> str:
             f"| {c['method']} | {c['duration_s']:g} s | {c['speed_kmh']:g} km/h | "
             f"{c['healthy_seeds']} + {len(done)} | {se[0]:.4f} / {se[1]:.4f}{rng} | "
             f"{sr[0] / se[0]:.2f} / {sr[1] / se[1]:.2f} | {b[0]:+.3f} / {b[1]:+.3f} | "
-            f"{_fa_cell(c, 'WARN')} | {_fa_cell(c, 'ERROR')} | {warn} | {err} | "
+            f"{_fa_cell(c, 'WARN')} | {_fa_cell(c, 'ERROR')} | {real} | {warn} | {err} | "
             f"{flagged} of {len(done)} [{lo:.2f}, {hi:.2f}] ({expected:.1f}) | {rms:.2f} |"
         )
     return "\n".join(lines)
