@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 __all__ = ["add_arguments", "run"]
 
@@ -24,6 +25,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..config.wheelsets import wheelset_plan
+
+    try:
+        plan = wheelset_plan(args.namespace, args.params, args.wheelset_id)
+    except ValueError as err:  # ParameterError too
+        print(f"error: {err}", file=sys.stderr)
+        return 1
     from ..ros.run import run as run_nodes
 
-    return run_nodes(args)
+    return run_nodes(plan)

@@ -322,7 +322,7 @@ def _modal_receptance_factors(
     return np.asarray(1.0 / den)
 
 
-def _kind_factor(w: NDArray[np.float64], kind: FrfKind) -> NDArray[np.complex128]:
+def kind_factor(w: NDArray[np.float64], kind: FrfKind) -> NDArray[np.complex128]:
     """1, i w or -w^2: receptance, mobility or accelerance from receptance, (n_freq,)."""
     if kind == "receptance":
         return np.ones(w.size, dtype=complex)
@@ -348,7 +348,7 @@ def _modal_sum(
     (mobility), 1 (accelerance, the mass line), so that f = 0 gives the finite accelerance and
     an infinite (not NaN) receptance and mobility.
     """
-    kf = _kind_factor(w, kind)
+    kf = kind_factor(w, kind)
     h = _modal_receptance_factors(w, wr[n_rigid:], zr[n_rigid:]) @ res[n_rigid:]
     if kind != "receptance":
         h *= kf[:, None]

@@ -22,8 +22,8 @@ from .base import (
     FrfKind,
     ResonanceSet,
     WheelsetModel,
-    _kind_factor,
     _modal_sum,
+    kind_factor,
     load_vector,
     normalise_modes,
 )
@@ -37,9 +37,9 @@ __all__ = [
     "FrfKind",
     "ResonanceSet",
     "WheelsetModel",
-    "_kind_factor",
     "_modal_sum",
     "build_model",
+    "kind_factor",
     "load_vector",
     "normalise_modes",
 ]

@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..config.params import finite_number
 from ..errors import InputError, ParameterError
-from .modal import FrfKind, WheelsetModel, _kind_factor
+from .modal import FrfKind, WheelsetModel, kind_factor
 
 __all__ = [
     "STATIONS",
@@ -361,7 +361,7 @@ def modal_frf_matrix(
     res = (out[:, :, None] * gen[None, :, :]).transpose(1, 0, 2)  # (n, nx, 2)
     r2 = res.reshape(res.shape[0], -1)
     h = (inv.real @ r2 + 1j * (inv.imag @ r2)).reshape(f.size, xs.size, 2)
-    factor = _kind_factor(w, kind)  # also rejects an unknown kind
+    factor = kind_factor(w, kind)  # also rejects an unknown kind
     if kind == "receptance":
         return np.asarray(h)
     # Real -w^2 for accelerance (as before): a complex factor with a 0 imaginary part would

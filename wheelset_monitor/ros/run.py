@@ -15,81 +15,16 @@ reason every second; every other node runs on. The log says which node failed an
 
 from __future__ import annotations
 
-import argparse
-import os
 import sys
 from typing import Any
 
-from ..config import load_parameter_file
+from ..config.wheelsets import shared_ids
 
 __all__ = ["run"]
 
 
-def _per_ns(items: list[str], option: str, namespaces: list[str]) -> dict[str, str]:
-    out: dict[str, str] = {}
-    for item in items:
-        ns, sep, value = item.partition("=")
-        ns = "/" + ns.strip("/")
-        if not sep or not value:
-            raise ValueError(f"{option} {item!r}: expected NS=VALUE")
-        if ns not in namespaces:
-            raise ValueError(f"{option} {item!r}: namespace {ns} is not one of --namespace")
-        if ns in out:
-            raise ValueError(f"{option}: namespace {ns} given twice")
-        out[ns] = value
-    return out
-
-
-def _plan(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
-    """(namespace, node-local ROS arguments) per wheelset; ValueError on bad arguments."""
-    namespaces = ["/" + ns.strip("/") for ns in args.namespace]
-    for ns in namespaces:
-        if ns == "/":
-            raise ValueError("--namespace: the root namespace '/' is not a wheelset's")
-    if len(set(namespaces)) != len(namespaces):
-        raise ValueError(f"--namespace: given twice in {' '.join(args.namespace)}")
-    files = _per_ns(args.params, "--params", namespaces)
-    ids = _per_ns(args.wheelset_id, "--wheelset-id", namespaces)
-    plan = []
-    for ns in namespaces:
-        ros: list[str] = ["--ros-args"]
-        if ns in files:
-            path = files[ns]
-            if not os.path.isfile(path):
-                raise ValueError(f"--params {ns}={path}: no such file")
-            load_parameter_file(path, "deflection", readers=("deflection", "frf_monitor"))
-            ros += ["--params-file", path]
-        if ns in ids:
-            ros += ["-p", f"wheelset.id:={ids[ns]}"]
-        plan.append((ns, ros))
-    return plan
-
-
-def shared_ids(ids: dict[str, str]) -> str | None:
-    """The warning when namespaces share a ``wheelset.id`` (the default file gives every one
-    ``060EA-axle-1``): the id is the diagnostics' hardware_id and what a baseline and a state
-    file are checked against, so two wheelsets under one id cannot be told apart."""
-    by_id: dict[str, list[str]] = {}
-    for ns, wid in sorted(ids.items()):
-        by_id.setdefault(wid, []).append(ns)
-    shared = {wid: spaces for wid, spaces in by_id.items() if len(spaces) > 1}
-    if not shared:
-        return None
-    parts = "; ".join(f"{', '.join(spaces)} all have {wid!r}" for wid, spaces in shared.items())
-    first = next(iter(shared.values()))[1]
-    return (
-        f"wheelset.id shared: {parts} (the hardware_id of their diagnostics, and what baselines "
-        f"and state files are checked against); give each its own: --wheelset-id "
-        f"{first}=ID, or wheelset.id in its --params file"
-    )
-
-
-def run(args: argparse.Namespace) -> int:
-    try:
-        plan = _plan(args)
-    except ValueError as err:  # ParameterError too
-        print(f"error: {err}", file=sys.stderr)
-        return 1
+def run(plan: list[tuple[str, list[str]]]) -> int:
+    """Spin every wheelset of ``plan`` (:func:`..config.wheelsets.wheelset_plan`)."""
     from .sigmask import signals_held  # before the imports that start threads
 
     with signals_held() as release:  # a signal during start-up stops at release()
