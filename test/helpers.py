@@ -310,3 +310,22 @@ def batch_msg(t: Any, left: Any, right: Any) -> Any:
     fill_batch_layout(arr, len(t), "t,left,right", msg_type("std_msgs/msg/MultiArrayDimension"))
     arr.data = batch_data(t, left, right)
     return arr
+
+
+def compensated_baseline(tmp_path: Path) -> Path:
+    """A compensated baseline (``baseline -o``'s format) of the default wheelset fitted from
+    three FRF commissioning runs at -10, 10 and 30 deg C, saved as ``tmp_path/baseline.json``."""
+    from wheelset_monitor.config.params import WheelsetParams
+    from wheelset_monitor.monitor.baseline import CommissioningReport, fit_baseline
+
+    ws = WheelsetParams()
+    reports = [
+        CommissioningReport(
+            f"c{t}", ws.id, "frf",
+            {"mode_1": (89.5 + 0.01 * t, 0.015, t, None), "mode_2": (191.3, 0.02, t, None)},
+        )
+        for t in (-10.0, 10.0, 30.0)
+    ]  # fmt: skip
+    path = tmp_path / "baseline.json"
+    fit_baseline(reports).save(path)
+    return path

@@ -8,31 +8,14 @@ import json
 from pathlib import Path
 
 import pytest
-from helpers import REPO, assert_clean_error, run_cli
-
-from wheelset_monitor.config.params import WheelsetParams
-from wheelset_monitor.monitor.baseline import CommissioningReport, fit_baseline
-
-
-def _baseline(tmp_path: Path) -> Path:
-    ws = WheelsetParams()
-    reports = [
-        CommissioningReport(
-            f"c{t}", ws.id, "frf",
-            {"mode_1": (89.5 + 0.01 * t, 0.015, t, None), "mode_2": (191.3, 0.02, t, None)},
-        )
-        for t in (-10.0, 10.0, 30.0)
-    ]  # fmt: skip
-    path = tmp_path / "baseline.json"
-    fit_baseline(reports).save(path)
-    return path
+from helpers import REPO, assert_clean_error, compensated_baseline, run_cli
 
 
 @pytest.mark.parametrize(
     ("field", "value"), [("dof", [1]), ("prior_mean", 5), ("birge_ratio", {}), ("chi2", "1")]
 )
 def test_a_non_numeric_field_is_one_error_line(tmp_path: Path, field: str, value: object) -> None:
-    doc = json.loads(_baseline(tmp_path).read_text())
+    doc = json.loads(compensated_baseline(tmp_path).read_text())
     doc["quantities"]["mode_1"][field] = value
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(doc))

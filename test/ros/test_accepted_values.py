@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from helpers import REPO, FrfNodeHarness, assert_clean_error, run_cli
+from helpers import REPO, FrfNodeHarness, assert_clean_error, compensated_baseline, run_cli
 
 
 @pytest.mark.parametrize("value", ["1e-300", "5e-324"])
@@ -66,20 +66,7 @@ def test_a_poisoned_compensated_baseline_set_at_runtime_is_refused(
     the node answers and runs on (it gave no reply and exited 1)."""
     from rclpy.parameter import Parameter
 
-    from wheelset_monitor.config.params import WheelsetParams
-    from wheelset_monitor.monitor.baseline import CommissioningReport, fit_baseline
-
-    ws = WheelsetParams()
-    reports = [
-        CommissioningReport(
-            f"c{t}", ws.id, "frf",
-            {"mode_1": (89.5 + 0.01 * t, 0.015, t, None), "mode_2": (191.3, 0.02, t, None)},
-        )
-        for t in (-10.0, 10.0, 30.0)
-    ]  # fmt: skip
-    good = tmp_path / "baseline.json"
-    fit_baseline(reports).save(good)
-    doc = json.loads(good.read_text())
+    doc = json.loads(compensated_baseline(tmp_path).read_text())
     doc["quantities"]["mode_1"]["dof"] = [1]
     bad = tmp_path / "poisoned.json"
     bad.write_text(json.dumps(doc))

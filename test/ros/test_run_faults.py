@@ -13,27 +13,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import RUN_NS, spin_until, wheelset_monitor_cmd
+from helpers import RUN_NS, compensated_baseline, spin_until, wheelset_monitor_cmd
 
 pytest.importorskip("rclpy")
 ERROR = b"\x02"
 
 
 def _poisoned_baseline(tmp_path: Path) -> Path:
-    from wheelset_monitor.config.params import WheelsetParams
-    from wheelset_monitor.monitor.baseline import CommissioningReport, fit_baseline
-
-    ws = WheelsetParams()
-    reports = [
-        CommissioningReport(
-            f"c{t}", ws.id, "frf",
-            {"mode_1": (89.5 + 0.01 * t, 0.015, t, None), "mode_2": (191.3, 0.02, t, None)},
-        )
-        for t in (-10.0, 10.0, 30.0)
-    ]  # fmt: skip
-    good = tmp_path / "baseline.json"
-    fit_baseline(reports).save(good)
-    doc = json.loads(good.read_text())
+    doc = json.loads(compensated_baseline(tmp_path).read_text())
     doc["quantities"]["mode_1"]["dof"] = [1]  # one non-numeric field
     bad = tmp_path / "poisoned.json"
     bad.write_text(json.dumps(doc))
