@@ -128,10 +128,13 @@ def _start_node(script: str, ns: str, period: float) -> subprocess.Popen[bytes]:
 
 
 def _wait_for_publishers(ns: str, n: int, timeout_s: float = 60.0) -> None:
-    """Until ``n`` nodes of ``ns`` publish /diagnostics (the ROS graph, seen from a probe)."""
+    """Until ``n`` nodes of ``ns`` publish /diagnostics (the ROS graph, seen from a probe) and
+    each has published once: a node still starting (its publisher made, its pipeline being
+    configured, its imports loading the two cores) is not yet what a watch is tested against."""
     import time
 
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
@@ -140,12 +143,20 @@ def _wait_for_publishers(ns: str, n: int, timeout_s: float = 60.0) -> None:
     rclpy.init(context=ctx)
     try:
         probe = Node("probe", context=ctx)
+        heard: set[str] = set()
+
+        def on_diag(msg: DiagnosticArray) -> None:
+            heard.update(
+                st.name.split(":", 1)[0] for st in msg.status if st.name.startswith(ns + "/")
+            )
+
+        probe.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(probe)
         deadline = time.monotonic() + timeout_s
         while True:
             infos = probe.get_publishers_info_by_topic("/diagnostics")
-            if sum(i.node_namespace == ns for i in infos) >= n:
+            if sum(i.node_namespace == ns for i in infos) >= n and len(heard) >= n:
                 break
             assert time.monotonic() < deadline, f"not {n} /diagnostics publishers in {ns}"
             executor.spin_once(timeout_sec=0.1)
