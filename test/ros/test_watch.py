@@ -188,17 +188,37 @@ def _tables(out: str) -> list[list[str]]:
 def test_watch_once_waits_for_every_node_of_the_namespace(two_nodes: str) -> None:
     """Issue 20: --once printed the first message (the FRF monitor's, every 0.3 s) without the
     deflection node's (every 2 s); --count counted messages. Now each table has every status of
-    the namespace, and --count 2 prints two such tables."""
+    the namespace, and --count 2 prints two such tables. The nodes are named (--expect, one
+    relative, one absolute): a CI run on a loaded machine discovered the FRF monitor after the
+    2 s the watch then waited for discovery, and its tables lacked it."""
     ns = two_nodes
     want = {f"{ns}/frf_monitor: {s}" for s in ("inputs", "mode_1", "mode_2")}
     want.add(f"{ns}/deflection: inputs")
-    proc = run_cli("watch", ns, "--count", "2", "--timeout", "60")
+    proc = run_cli(
+        "watch", ns, "--count", "2", "--timeout", "60",
+        "--expect", "frf_monitor", "--expect", f"{ns}/deflection",
+    )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     tables = _tables(proc.stdout)
     assert len(tables) == 2, proc.stdout
     for table in tables:
         rows = {" ".join(ln.split()[:2]) for ln in table[3:]}
         assert rows == want, table
+
+
+def test_watch_names_an_expected_node_that_never_speaks(node: str) -> None:
+    """--expect a node that does not run: the table of those heard, then one error line naming
+    the one not heard; a name outside the namespace and an empty name are refused."""
+    proc = run_cli(
+        "watch", node, "--once", "--timeout", "10", "--discovery", "0", "--expect", "ghost"
+    )  # fmt: skip
+    assert_clean_error(proc, f"{node}/ghost", "within 10 s")
+    assert f"{node}/frf_monitor: mode_1" in proc.stdout  # the others were shown
+    for bad, words in (("/elsewhere/x", ("'/elsewhere/x'", "not in the watched")), ("", ("''",))):
+        proc = run_cli("watch", node, "--once", "--expect", bad)
+        assert_clean_error(proc, "--expect", *words)
+    proc = run_cli("watch", node, "--once", "--discovery", "-1")
+    assert_clean_error(proc, "--discovery", "-1")
 
 
 def _watch_proc(ns: str, ignore_sigint: bool = False) -> subprocess.Popen[str]:

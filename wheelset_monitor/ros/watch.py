@@ -5,6 +5,8 @@ status) with its level, frequency, shift, sigma, method, verdict and the message
 A table is a complete picture: it is drawn once every node of the namespace that publishes
 ``/diagnostics`` (from the ROS graph and from what arrived) was heard since the last table
 (cleared on a terminal, appended otherwise); the nodes still waited for are named on stderr.
+The first table waits ``--discovery S`` (3.5 s) for discovery; ``--expect NODE`` names a node
+every table must have, found or not (deterministic, for scripts that know what runs).
 ``--once`` / ``--count N`` stop after one / N tables (for scripts and tests); ``--timeout S``
 ends with one ``error:`` line when nothing arrived (naming nodes that run but publish nothing,
 e.g. under ``use_sim_time`` after ``/clock`` stopped), or with the table so far and the nodes
@@ -32,10 +34,13 @@ __all__ = ["Row", "format_table", "printable", "run"]
 #: Live (no --once/--count): a table is drawn at least this often [s] while something arrives,
 #: naming the nodes not heard since the last one.
 DRAW_AFTER_S = 5.0
-#: The first table waits at least this long [s] after the watch starts: the nodes of the
-#: namespace are found in the ROS graph as discovery goes on (on loopback within about a
-#: second), and a node not discovered yet cannot be waited for.
-DISCOVERY_S = 2.0
+#: The first table waits at least this long [s] after the watch starts (``--discovery``): the
+#: nodes of the namespace are found in the ROS graph as discovery goes on (on an idle loopback
+#: within about a second), and a node not discovered yet cannot be waited for. Fast DDS sends a
+#: participant's first announcements within 0.5 s and then one every 3 s: a node whose first
+#: ones a loaded machine lost is found at the next, within 3 s (a CI run missed one at 2 s).
+#: ``--expect NODE`` makes the wait deterministic.
+DISCOVERY_S = 3.5
 #: ... and until no new node of the namespace appeared in the graph for this long [s] (under
 #: load discovery trickles in).
 GRAPH_SETTLE_S = 1.0
@@ -169,6 +174,20 @@ def _graph_hint(node: Any, namespace: str, me: str) -> str:
     )
 
 
+def _qualified(name: str, namespace: str) -> str:
+    """``--expect`` NAME as a fully qualified node name (relative names are in ``namespace``)."""
+    name = name.strip()
+    if not name or any(c.isspace() for c in name) or name.endswith("/"):
+        raise WheelsetMonitorError(f"--expect: expected a node name, got {name!r}")
+    if name.startswith("/"):
+        if not _in_namespace(name, namespace):
+            raise WheelsetMonitorError(
+                f"--expect: node {name!r} is not in the watched namespace {namespace!r}"
+            )
+        return name
+    return f"{namespace.rstrip('/')}/{name}"
+
+
 def _on_sigterm(signum: int, frame: object) -> None:
     """SIGTERM: stop as on Ctrl-C (exit 0)."""
     raise KeyboardInterrupt
@@ -182,6 +201,10 @@ def run(args: argparse.Namespace) -> int:
     timeout = args.timeout if args.timeout is not None else (30.0 if count else None)
     if timeout is not None and not timeout > 0.0:
         raise WheelsetMonitorError(f"--timeout: expected seconds > 0, got {timeout}")
+    discovery = DISCOVERY_S if getattr(args, "discovery", None) is None else args.discovery
+    if not 0.0 <= discovery < 3600.0:
+        raise WheelsetMonitorError(f"--discovery: expected seconds in [0, 3600), got {discovery}")
+    expected = {_qualified(n, namespace) for n in getattr(args, "expect", None) or []}
 
     import rclpy  # the ROS part: a missing rclpy is one error line (cli.main)
     from diagnostic_msgs.msg import DiagnosticArray
@@ -200,6 +223,7 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, _on_sigterm)
     rows: dict[str, Row] = {}
     picture = _Picture()
+    picture.known |= expected
     shown = 0
     tty = sys.stdout.isatty()
     ctx = Context()
@@ -239,7 +263,7 @@ def run(args: argparse.Namespace) -> int:
             # (no --once/--count) a table is also drawn after DRAW_AFTER_S with what came.
             partial_due = count is None and picture.heard and waited > DRAW_AFTER_S
             settled = shown > 0 or (
-                now - start >= DISCOVERY_S and now - graph_changed >= GRAPH_SETTLE_S
+                now - start >= discovery and now - graph_changed >= GRAPH_SETTLE_S
             )
             if (settled and picture.complete()) or partial_due:
                 shown += 1
