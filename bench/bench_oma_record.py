@@ -2,7 +2,7 @@
 covariance-driven SSI on the same records, and the 1 % drop found.
 
     python bench/bench_oma_record.py [--seeds 20] [--lengths 60,150,300] [--speeds 0,100]
-                                     [--drop-seeds 40] [--colour 1.0]
+                                     [--drop-seeds 40] [--colour 1.0] [--first-seed 5000]
 
 Simulated runs (model.simulate: the 4-DOF model, default forces with a density ~ (f / 50 Hz)^-P
 (``--colour``), 20 dB sensor noise), per speed and seed:
@@ -122,6 +122,12 @@ def main() -> None:
     ap.add_argument("--lengths", default="60,150,300")
     ap.add_argument("--speeds", default="0,100", help="km/h")
     ap.add_argument("--drop-seeds", type=int, default=40)
+    ap.add_argument(
+        "--first-seed",
+        type=int,
+        default=5000,
+        help="healthy runs' seeds: N, N+1, ... (tune on one set, report on another)",
+    )
     ap.add_argument("--colour", type=float, default=1.0, help="force density exponent P")
     args = ap.parse_args()
     lengths = [float(x) for x in args.lengths.split(",")]
@@ -137,7 +143,7 @@ def main() -> None:
         exp: list[list[Any]] = []
         ssi: list[list[float]] = []
         for s in range(args.seeds):
-            run = run_of(5000 + s, vk, longest, args.colour)
+            run = run_of(args.first_seed + s, vk, longest, args.colour)
             lin.append(ours(run, vk, lengths, "linear"))
             exp.append(ours(run, vk, [longest], "exponential")[0])
             if vk == 0:

@@ -96,3 +96,22 @@ def test_run_refuses_a_file_with_only_another_nodes_section(tmp_path: Path) -> N
     path.write_text(OTHER_NODE, encoding="utf-8")
     proc = run_cli("run", "--namespace", "/ax", "--params", f"/ax={path}", timeout=60)
     assert_clean_error(proc, str(path), "no section applies")
+
+
+def test_fleet_refuses_a_selector_that_matches_no_axle(tmp_path: Path) -> None:
+    """A per-axle file or value for a namespace or wheelset id no bag has (a typo: /axle_9 for
+    the root axle, an id nobody gave) was silently unused: now one error line naming each such
+    argument and the namespaces and ids there are, before any work (no results written)."""
+    good = tmp_path / "axle.yaml"
+    good.write_text("/**:\n  ros__parameters:\n    monitor:\n      warn_sigma: 5.0\n")
+    out = tmp_path / "out"
+    proc = run_cli(
+        "fleet", BAG, "-o", out, "--no-plots", "--axle-params", f"/axle_9={good}",
+        "--axle-set", "LOCO-X:monitor.error_sigma=9",
+    )  # fmt: skip
+    line = assert_clean_error(
+        proc, f"--axle-params /axle_9={good}", "--axle-set LOCO-X:monitor.error_sigma=9",
+        "matches no axle", "namespaces: /",
+    )  # fmt: skip
+    assert "060EA" in line  # the wheelset id there is
+    assert not (out / "results.parquet").exists()

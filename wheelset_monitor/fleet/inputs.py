@@ -257,6 +257,20 @@ class ParameterLayers:
             raise ParameterError(f"--params {params_file}: no such file")
         return cls(params_file, tuple(overrides), files, {k: tuple(v) for k, v in sets.items()})
 
+    def unmatched(self, axles: Mapping[str, AxleParams]) -> list[str]:
+        """The ``--axle-params`` / ``--axle-set`` arguments whose selector is neither one of
+        ``axles``' namespaces nor one of their wheelset ids (``axles`` by namespace): they
+        would be silently unused (a typo in a namespace, an id no bag has)."""
+        names = {_selector(ns or "/") for ns in axles} | {a.wheelset_id for a in axles.values()}
+        out = [f"--axle-params {s}={f}" for s, f in self.axle_files.items() if s not in names]
+        out += [
+            f"--axle-set {sel}:{kv}"
+            for sel, kvs in self.axle_sets.items()
+            if sel not in names
+            for kv in kvs
+        ]
+        return out
+
     def _base(self) -> dict[str, Any]:
         if self.params_file is not None:
             return load_parameter_file(self.params_file, NODES[1], readers=NODES)

@@ -409,6 +409,17 @@ def run_fleet(opts: FleetOptions) -> FleetResult:
             ax.runs.append((info.start_ns, _task(ax, key, str(bi.path), h, params_text, False)))
     cache.save()
     result.timings["inspect_s"] = time.perf_counter() - t0
+    unused = opts.layers.unmatched({ns: ax.params for ns, ax in axles.items()})
+    if unused:
+        known = ", ".join(sorted(axles)) or "none"
+        ids = ", ".join(sorted({ax.params.wheelset_id for ax in axles.values()})) or "none"
+        text = (
+            f"{'; '.join(unused)}: the selector matches no axle of the inputs (namespaces: "
+            f"{known}; wheelset ids: {ids})"
+        )
+        if not result.failures:  # nothing else wrong: refused before any work
+            raise FleetError(text)
+        result.failures.append(text + " (or one of the inputs that could not be read)")
 
     # 2. which runs are done, which to submit now, which wait for a commissioning baseline
     submit: list[AxleTask] = []

@@ -10,6 +10,7 @@ Monte Carlo (many seeds per speed, sigma against scatter) is bench/bench_whirl_s
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import cast
 
 import numpy as np
@@ -26,6 +27,7 @@ from wheelset_monitor.monitor.oma import (
     OutputSpectrumEstimator,
     OutputWhirlEstimate,
 )
+from wheelset_monitor.monitor.oma.fit import akaike_weight, model_average
 from wheelset_monitor.monitor.pairs import whirl_priors
 from wheelset_monitor.monitor.tracker import Baseline, DetectorConfig, TrackerConfig
 
@@ -68,8 +70,8 @@ def test_fit_model_bias_on_exact_spectra(vk: int) -> None:
 
 def test_residue_ratio_freed_when_the_data_ask() -> None:
     """mode_2 at 100 km/h (broadened, split 0.68 bandwidths, the data's residue ratio 0.86):
-    with a 60 s run's weights r = 1 is kept (its bias, -0.175 Hz, is half a sigma); with 40
-    times more data the free ratio fits significantly better and removes the bias."""
+    with a 60 s run's weights r = 1 weighs most (its bias, -0.175 Hz, is half a sigma); with 40
+    times more data the free ratio's Akaike weight is nearly 1 and removes the bias."""
     short = OutputOnlyTracker(PRIORS, CFG, pairs=PAIRS).update(_exact_spectrum(kmh(100), 25.0))
     long = OutputOnlyTracker(PRIORS, CFG, pairs=PAIRS).update(_exact_spectrum(kmh(100), 1e3))
     err = short[1].frequency_hz - FN[1]
@@ -78,6 +80,28 @@ def test_residue_ratio_freed_when_the_data_ask() -> None:
     assert abs(long[1].frequency_hz - FN[1]) < 0.05 < long[1].sigma_hz
     assert not cast(OutputWhirlEstimate, short[1]).resolved
     assert not cast(OutputWhirlEstimate, long[1]).resolved
+
+
+def test_model_average_closed_forms() -> None:
+    """The Akaike weight and the mixture: equal weights where the extra parameter buys exactly
+    its penalty (a sum-of-squares drop of 2), the mean and sigma^2 = sum w (sigma^2 + d^2) by
+    hand, the more probable fit's other fields, and no overflow at absurd sums of squares."""
+    assert akaike_weight(10.0, 8.0) == pytest.approx(0.5)
+    assert akaike_weight(10.0, 1.0) == pytest.approx(1 / (1 + math.exp(-3.5)))
+    assert akaike_weight(0.0, 1e308) == 0.0
+    assert akaike_weight(1e308, 0.0) == 1.0
+    a = OutputWhirlEstimate("mode_2", 191.0, 0.15, 0.02, 0.0, 0.9, "output_only",
+                            (185.0, 197.0), 70, 1.0, 300.0, 300.0, True,
+                            backward_hz=190.0, forward_hz=192.0)  # fmt: skip
+    b = replace(a, frequency_hz=191.5, sigma_hz=0.20, points=77, backward_hz=190.4,
+                forward_hz=192.6)  # fmt: skip
+    m = model_average(a, 10.0, b, 8.0)  # w = 0.5 each
+    assert m.frequency_hz == pytest.approx(191.25)
+    assert m.sigma_hz == pytest.approx(math.sqrt(0.5 * (0.15**2 + 0.25**2 + 0.2**2 + 0.25**2)))
+    m = cast(OutputWhirlEstimate, model_average(a, 100.0, b, 0.0))  # b: weight 1 - 5e-22
+    assert (m.frequency_hz, m.backward_hz, m.forward_hz) == pytest.approx((191.5, 190.4, 192.6))
+    assert m.sigma_hz == pytest.approx(0.2)
+    assert m.points == 77
 
 
 def test_no_speed_is_the_method_unchanged() -> None:

@@ -12,7 +12,6 @@ alone (``monitor.method = "output_only"``; docs/output-only.md, at speed docs/ro
 
 from .fit import (
     OUTPUT_ONLY,
-    RATIO_TEST_CHI2,
     OutputModeEstimate,
     OutputWhirlEstimate,
     fit_output_mode,
@@ -31,7 +30,6 @@ __all__ = [
     "METHODS",
     "OUTPUT_ONLY",
     "PARAMETERS",
-    "RATIO_TEST_CHI2",
     "OmaConfig",
     "OutputModeEstimate",
     "OutputOnlyPipeline",

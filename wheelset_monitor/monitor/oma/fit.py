@@ -7,7 +7,7 @@ docs/rotation.md).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -38,10 +38,11 @@ from .spectrum import OmaConfig, OutputSpectrum
 
 __all__ = [
     "OUTPUT_ONLY",
-    "RATIO_TEST_CHI2",
     "OutputModeEstimate",
     "OutputWhirlEstimate",
+    "akaike_weight",
     "fit_output_mode",
+    "model_average",
 ]
 
 #: The method's name in statuses, reports, plots and baselines.
@@ -106,9 +107,6 @@ class _Fit:
 _PAIR_TOLS: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 200}
 #: Bounds of the log of the forward whirl's residue relative to the backward one's.
 _LOG_RATIO_BOUND = 0.5
-#: A broadened pair's free residue ratio is used when it lowers the chi-square by more than
-#: this (3 sigma for one parameter; docs/rotation.md).
-RATIO_TEST_CHI2 = 9.0
 
 
 def _n_pair(shape: PairShape) -> int:
@@ -434,15 +432,15 @@ def fit_output_mode(
         c1 = 0.5 * (best.backward_hz + best.forward_hz)
         final = _fit_at(*args, c1, valid, guard, equal, reference=reference)
         if shape is not equal and shape.free_residues:
-            # Broadened with a split of B/2..B: the free ratio replaces r = 1 only where it
-            # fits significantly better (chi-square drop > RATIO_TEST_CHI2, 3 sigma for one
-            # parameter): the bias of r = 1 (mode_2: up to -0.27 Hz at 100 km/h) stays below
-            # what the data resolve, and the free ratio's up to 2x larger sigma is paid only
-            # when it is needed.
+            # Broadened with a split of B/2..B: equal residues (r = 1, biased by up to -0.27 Hz
+            # for mode_2 at 100 km/h) and a free ratio (unbiased, up to 2x the sigma), averaged
+            # with their Akaike weights (:func:`model_average`): where the data cannot tell
+            # them apart the answer and its sigma carry both (a hard switch at a chi-square
+            # drop of 9 scattered 1.76x its sigma over 300 s records, docs/rotation.md).
             free = _fit_at(*args, c1, valid, guard, shape, reference=reference)
-            if free.ok and (
-                not final.ok or _ssq(final, equal) - _ssq(free, shape) > RATIO_TEST_CHI2
-            ):
+            if free.ok and final.ok:
+                final = model_average(final, _ssq(final, equal), free, _ssq(free, shape))
+            elif free.ok:
                 final = free
         return _sanity(final, spec, prior, cfg, pair)
 
@@ -458,6 +456,42 @@ def fit_output_mode(
         centre = e.frequency_hz
     assert est is not None
     return _sanity(est, spec, prior, cfg)
+
+
+def akaike_weight(ssq_a: float, ssq_b: float, extra: int = 1) -> float:
+    """The Akaike weight of model b (``extra`` more parameters than a) against a, from their
+    weighted sums of squares (-2 log likelihood up to a constant): 1 / (1 + exp((AIC_b -
+    AIC_a) / 2)), AIC = ssq + 2 k (Burnham & Anderson 2002, section 2.9)."""
+    d = 0.5 * ((ssq_b + 2.0 * extra) - ssq_a)
+    if d > 700.0:
+        return 0.0
+    return 1.0 / (1.0 + math.exp(d)) if d > -700.0 else 1.0
+
+
+def model_average(
+    a: OutputModeEstimate, ssq_a: float, b: OutputModeEstimate, ssq_b: float
+) -> OutputModeEstimate:
+    """The Akaike-weighted average of two fits of one mode (b: one parameter more):
+    frequency_hz and the whirls averaged, sigma_hz^2 = sum_i w_i (sigma_i^2 + (f_i - f)^2),
+    the variance of the mixture (Burnham & Anderson 2002, eq. 6.12, unconditional on the
+    model); the other fields of the more probable fit. ``ok`` both."""
+    wb = akaike_weight(ssq_a, ssq_b)
+    wa = 1.0 - wb
+    f = wa * a.frequency_hz + wb * b.frequency_hz
+    var = wa * (a.sigma_hz**2 + (a.frequency_hz - f) ** 2) + wb * (
+        b.sigma_hz**2 + (b.frequency_hz - f) ** 2
+    )
+    base = b if wb > 0.5 else a
+    if isinstance(base, OutputWhirlEstimate) and isinstance(a, WhirlEstimate):
+        assert isinstance(b, WhirlEstimate)
+        return replace(
+            base,
+            frequency_hz=f,
+            sigma_hz=math.sqrt(var),
+            backward_hz=wa * a.backward_hz + wb * b.backward_hz,
+            forward_hz=wa * a.forward_hz + wb * b.forward_hz,
+        )
+    return replace(base, frequency_hz=f, sigma_hz=math.sqrt(var))
 
 
 def _ssq(e: OutputModeEstimate, shape: PairShape) -> float:
