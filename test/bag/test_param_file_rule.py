@@ -115,3 +115,24 @@ def test_fleet_refuses_a_selector_that_matches_no_axle(tmp_path: Path) -> None:
     )  # fmt: skip
     assert "060EA" in line  # the wheelset id there is
     assert not (out / "results.parquet").exists()
+
+
+def test_replay_is_one_wheelset_whichever_section_names_it(tmp_path: Path) -> None:
+    """The report's wheelset.id came from the deflection section: a file giving it in the FRF
+    monitor's section only reported the default id, while the FRF fit used the file's. A value
+    in one section applies to both; two different values are refused naming the key."""
+    import json
+
+    one = tmp_path / "frf_only.yaml"
+    one.write_text("frf_monitor:\n  ros__parameters:\n    wheelset:\n      id: LOCO-9\n")
+    out = tmp_path / "out"
+    proc = run_cli("replay", BAG, "-o", out, "--params", one, "--no-plots")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads((out / "report.json").read_text())["wheelset"]["id"] == "LOCO-9"
+    two = tmp_path / "two.yaml"
+    two.write_text(
+        "deflection:\n  ros__parameters:\n    wheelset:\n      gear_mass: 300.0\n"
+        "frf_monitor:\n  ros__parameters:\n    wheelset:\n      gear_mass: 310.0\n"
+    )
+    proc = run_cli("replay", BAG, "-o", tmp_path / "o2", "--params", two, "--no-plots")
+    assert_clean_error(proc, str(two), "wheelset.gear_mass", "300.0", "310.0", "one wheelset")

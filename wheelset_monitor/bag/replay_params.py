@@ -17,6 +17,7 @@ from ..config.params import (
     load_parameter_file,
 )
 from ..config.schema import refuse_unknown
+from ..errors import ParameterError
 from ..deflection.params import SCHEMA as DEFLECTION_SCHEMA
 from ..deflection.params import DeflectionSettings, deflection_settings
 from ..monitor.params import SCHEMA as MONITOR_SCHEMA
@@ -84,11 +85,38 @@ def _flat(path: str | None, node: str, overrides: Sequence[str]) -> dict[str, An
     return apply_overrides(flat, list(overrides))
 
 
+def _one_wheelset(flat_d: dict[str, Any], flat_f: dict[str, Any], path: str | None) -> None:
+    """A replay is one wheelset: the ``wheelset.*`` and ``model.*`` values of both pipelines
+    are made one (the report's ``wheelset.id`` and both fits' physics). A value set in one
+    node's section only (the other has the default) applies to both; set to two different
+    values it is refused naming the key (the nodes may each read their own section)."""
+    default = default_parameters(DEFLECTION_NODE)
+    for key in sorted(set(flat_d) | set(flat_f)):
+        if not key.startswith(("wheelset.", "model.")):
+            continue
+        if key not in flat_d or key not in flat_f:  # given for one: for both
+            flat_d.setdefault(key, flat_f.get(key))
+            flat_f.setdefault(key, flat_d.get(key))
+        elif flat_d[key] == flat_f[key]:
+            continue
+        elif flat_d[key] == default.get(key):
+            flat_d[key] = flat_f[key]
+        elif flat_f[key] == default.get(key):
+            flat_f[key] = flat_d[key]
+        else:
+            raise ParameterError(
+                f"parameter file {path}: {key} differs between the sections of "
+                f"{DEFLECTION_NODE} and {FRF_NODE} ({flat_d[key]!r} vs {flat_f[key]!r}); a "
+                "replay is one wheelset: give it once (under /**)"
+            )
+
+
 def pipeline_params(options: ReplayOptions) -> PipelineParams:
     """Parameters of both pipelines, validated as the nodes validate theirs (the same
     functions, :func:`deflection_settings` and :func:`monitor_settings`)."""
     flat_d = _flat(options.params_file, DEFLECTION_NODE, options.overrides)
     flat_f = _flat(options.params_file, FRF_NODE, options.overrides)
+    _one_wheelset(flat_d, flat_f, options.params_file)
     if options.baseline:
         flat_f["monitor.baseline_report"] = str(options.baseline)
     return PipelineParams(deflection_settings(flat_d), flat_f, "sample_rate_hz" in flat_f)
