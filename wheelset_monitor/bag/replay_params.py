@@ -17,9 +17,9 @@ from ..config.params import (
     load_parameter_file,
 )
 from ..config.schema import refuse_unknown
-from ..errors import ParameterError
 from ..deflection.params import SCHEMA as DEFLECTION_SCHEMA
 from ..deflection.params import DeflectionSettings, deflection_settings
+from ..errors import ParameterError
 from ..monitor.params import SCHEMA as MONITOR_SCHEMA
 from ..monitor.params import MonitorSettings, monitor_settings
 
