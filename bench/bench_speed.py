@@ -25,7 +25,9 @@ Parts:
 - ``live``: the FRF monitor node (the real ``frf_monitor_node`` process) fed by ``wheelset-
   monitor play --rate R`` of a ``--live-s`` seconds long 100 km/h bag (both methods): the
   node's CPU seconds (from /proc, counted from when its start-up is done: its CPU time stopped
-  growing) per second of data, i.e. its share of one core at real time.
+  growing) per second of data, i.e. its share of one core at real time. ``--live-clock wall``:
+  the node on its own clock as on a vehicle (no ``use_sim_time``: play's /clock does not
+  wake it).
 - ``fleet``: ``wheelset-monitor fleet --workers 1`` and ``--workers 2`` on ``--fleet-bags``
   10-minute bags at 100 km/h with forces: per-worker throughput (data seconds per wall second
   and worker, the cluster's start included), the rows' own ``elapsed_s``, and the 2-worker
@@ -204,11 +206,18 @@ def _cpu_s(pid: int) -> float:
 
 
 def part_live(
-    bags: dict[str, Path], base: Path, seconds: float, rate: float, names: list[str]
+    bags: dict[str, Path],
+    base: Path,
+    seconds: float,
+    rate: float,
+    names: list[str],
+    clock: str = "sim",
 ) -> None:
-    """The real FRF monitor node fed by ``play`` at ``rate`` x real time."""
+    """The real FRF monitor node fed by ``play`` at ``rate`` x real time; ``clock`` "sim": the
+    node on play's /clock (use_sim_time), "wall": on its own clock, as on a vehicle (it does not
+    subscribe to /clock, so play's 100 Hz /clock does not wake it)."""
     print(f"\n## live FRF monitor node, 2 kHz batch input, {seconds:.0f} s bags played at "
-          f"{rate:g}x")  # fmt: skip
+          f"{rate:g}x, the node's clock: {clock}")  # fmt: skip
     print("| bag (method) | code | node CPU s | data s | share of one core at 1x | load |")
     print("|---|---|---|---|---|---|")
     params = REPO / "wheelset_monitor" / "config" / "wheelset_060ea.yaml"
@@ -223,7 +232,8 @@ def part_live(
             node = subprocess.Popen(
                 [sys.executable, "-c", "from wheelset_monitor.ros.startup import "
                  "frf_monitor_node; frf_monitor_node()", "--ros-args", "-r", f"__ns:={ns}",
-                 "-p", "use_sim_time:=true", "--params-file", str(params)],
+                 "-p", f"use_sim_time:={'true' if clock == 'sim' else 'false'}",
+                 "--params-file", str(params)],
                 env=env_for(code), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                 text=True, cwd=NEUTRAL,
             )  # fmt: skip
@@ -296,6 +306,12 @@ def main() -> None:
     ap.add_argument("--only", default="", help="bags of the replay part (default all)")
     ap.add_argument("--live-s", type=float, default=60.0)
     ap.add_argument("--live-rate", type=float, default=1.0)
+    ap.add_argument(
+        "--live-clock",
+        choices=("sim", "wall"),
+        default="sim",
+        help="the node on play's /clock (sim) or on its own clock, as on a vehicle (wall)",
+    )
     ap.add_argument("--live-bags", default="speed_frf,speed_oma", help="also: rest")
     ap.add_argument("--fleet-bags", type=int, default=4)
     args = ap.parse_args()
@@ -314,7 +330,7 @@ def main() -> None:
         part_diff(keep, bags)
     if "live" in parts:
         part_live(make_bags(args.bags, args.minutes), args.base.resolve(), args.live_s,
-                  args.live_rate, args.live_bags.split(","))  # fmt: skip
+                  args.live_rate, args.live_bags.split(","), args.live_clock)  # fmt: skip
     if "fleet" in parts:
         part_fleet(args.bags, args.base.resolve(), args.fleet_bags, args.minutes)
     print(f"load after: {load():.2f}")
