@@ -41,6 +41,7 @@ __all__ = [
     "Whitened",
     "coarse_peak",
     "failed_estimate",
+    "finite",
     "fit_in_bounds",
     "leakage_kernel",
     "minpack_lm",
@@ -247,6 +248,17 @@ class LmResult:
     message: str
 
 
+def finite(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``a``, or FloatingPointError when an element is not finite: a model evaluated where it
+    overflows (a damping run to zero in an unbounded step) has left its domain. Raised before
+    LAPACK sees the NaNs (its SVD then iterates to its limit on each call, and says "On entry
+    to DLASCL parameter number 4 had an illegal value" on stderr: a 60 s output-only record at
+    100 km/h took minutes to replay)."""
+    if not np.isfinite(a).all():
+        raise FloatingPointError("the model is not finite at these parameters (overflow)")
+    return a
+
+
 def fit_in_bounds(
     fun: Callable[[NDArray[np.float64]], NDArray[np.float64]],
     jac: Callable[[NDArray[np.float64]], NDArray[np.float64]] | str,
@@ -265,12 +277,15 @@ def fit_in_bounds(
     scheme such as ``"2-point"``). Returns a result with ``x``, ``fun``, ``jac``, ``success``,
     ``message``. An unbounded run whose residual or Jacobian raises an ArithmeticError (a
     parameter that enters through ``exp`` run away along a direction in which the model fades:
-    the output-only pair's residue ratio, issue 20) has left the model's domain: its minimum is
-    not inside the bounds, and the bounded fit decides. Raises what scipy raises (ValueError,
+    the output-only pair's residue ratio, issue 20) or whose residual is not finite (an
+    overflow: :func:`finite`) has left the model's domain: its minimum is not inside the
+    bounds, and the bounded fit decides. Raises what scipy raises (ValueError,
     LinAlgError)."""
     if lm_first and callable(jac):
         try:
-            lm: LmResult | None = minpack_lm(fun, jac, x0, x_scale, tols, final_jac)
+            lm: LmResult | None = minpack_lm(
+                lambda x: finite(fun(x)), jac, x0, x_scale, tols, final_jac
+            )
         except ArithmeticError:
             lm = None
         margin = 1e-6 * (hi_b - lo_b)

@@ -17,11 +17,12 @@ decides, and its minimum at the bound is what the pair fit rejects ("fit hit a b
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from wheelset_monitor.monitor.fitkit import fit_in_bounds
+from wheelset_monitor.monitor.fitkit import finite, fit_in_bounds
 
 W = np.linspace(0.0, 1.0, 20)
 P = 0.02  # how slowly the model fades along the parameter
@@ -51,3 +52,54 @@ def test_a_runaway_unbounded_run_is_decided_by_the_bounded_fit() -> None:
     assert lo[0] <= float(sol.x[0]) <= hi[0]
     assert float(sol.x[0]) == pytest.approx(hi[0], abs=1e-12)  # at the bound: rejected
     assert np.all(np.isfinite(sol.fun))
+
+
+def test_an_unbounded_run_into_an_overflow_is_decided_by_the_bounded_fit() -> None:
+    """A residual that is not finite where the unbounded run goes (a resonance whose damping
+    ran to zero: its term overflows) stops that run at its first such evaluation
+    (FloatingPointError from fitkit.finite) and the bounded fit decides. Before, MINPACK went
+    on with the NaNs, and the output-only fit's lstsq on them (LAPACK's SVD iterating to its
+    limit, printing "DLASCL parameter number 4 had an illegal value") made a 60 s record take
+    minutes to replay."""
+    outside: list[float] = []
+
+    def fun(x: np.ndarray) -> np.ndarray:
+        if float(x[0]) < 0.5:  # the model's domain ends here (as an overflow)
+            outside.append(float(x[0]))
+            return np.full(W.size, np.nan)
+        return np.asarray(x[0] * (1.0 + W))  # the unbounded minimum: x = 0
+
+    def jac(x: np.ndarray) -> np.ndarray:
+        return np.asarray((1.0 + W)[:, None])
+
+    lo, hi = np.array([0.6]), np.array([2.0])
+    sol = fit_in_bounds(fun, jac, np.array([1.0]), lo, hi, np.array([0.1]), TOLS)
+    assert len(outside) == 1  # the unbounded run stopped at its first step out
+    assert np.all(np.isfinite(sol.fun))
+    assert float(sol.x[0]) == pytest.approx(0.6, abs=1e-9)  # the bounded minimum
+    with pytest.raises(FloatingPointError, match="not finite"):
+        finite(np.array([1.0, np.inf]))
+
+
+def test_an_output_only_record_whose_fit_overflowed_replays_quietly(tmp_path: Path) -> None:
+    """The record that found it (study_pod's false-alarm seed 20010: 60 s, accelerations alone,
+    100 km/h, FE 30 elements): its replay printed numpy overflow warnings and LAPACK's DLASCL
+    line and ran for minutes (over 3 CPU minutes when stopped); now a few seconds, no stderr
+    noise, both modes estimated."""
+    import json
+    import time
+
+    from helpers import run_cli
+
+    bag = tmp_path / "bag"
+    proc = run_cli("synth", "-o", bag, "--fe", "30", "--duration", "60", "--seed", "20010",
+                   "--no-forces", "--speed", "27.7778")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    t0 = time.monotonic()
+    proc = run_cli("replay", bag, "-o", tmp_path / "out", "--no-plots")
+    assert proc.returncode == 0, proc.stderr
+    assert time.monotonic() - t0 < 60.0
+    for noise in ("RuntimeWarning", "DLASCL", "overflow"):
+        assert noise not in proc.stderr, proc.stderr
+    modes = json.loads((tmp_path / "out" / "report.json").read_text())["modes"]
+    assert all(m["frequency_hz"] is not None for m in modes[:2]), modes

@@ -18,6 +18,7 @@ from ..fitkit import (
     LeakageKernel,
     ModeTerm,
     failed_estimate,
+    finite,
     fit_in_bounds,
     reject,
     too_few_averages,
@@ -278,7 +279,7 @@ def _fit(
 
         def resid(th: NDArray[np.float64], inv_sig: NDArray[np.float64] = inv_sig,
                   rhs: NDArray[np.float64] = rhs) -> NDArray[np.float64]:  # fmt: skip
-            a = basis(th, w_use) * inv_sig[:, None]
+            a = finite(basis(th, w_use) * inv_sig[:, None])
             c, *_ = np.linalg.lstsq(a, rhs, rcond=None)
             return np.asarray(rhs - a @ c)
 
@@ -288,7 +289,7 @@ def _fit(
             # c = A^+ y, e = y - A c: de/dth_j = -(P_perp dA_j c + Q R^-T dA_j^T e).
             t = pair_terms(th)[use]
             nt = th.size
-            a = basis(th, w_use) * inv_sig[:, None]
+            a = finite(basis(th, w_use) * inv_sig[:, None])
             q, r_ = np.linalg.qr(a)
             c = np.linalg.solve(r_, q.T @ rhs)
             e = rhs - a @ c
@@ -304,9 +305,11 @@ def _fit(
             # Levenberg-Marquardt first with the exact Jacobian (on the kernel grid), else the
             # bounded fit with finite differences
             jac_arg = "2-point" if grid is None else jacobian
-            sol = fit_in_bounds(
-                resid, jac_arg, theta, lo_b, hi_b, x_scale, _PAIR_TOLS, lm_first=grid is not None
-            )
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                sol = fit_in_bounds(
+                    resid, jac_arg, theta, lo_b, hi_b, x_scale, _PAIR_TOLS,
+                    lm_first=grid is not None,
+                )  # fmt: skip
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
             # A fit that cannot be computed (also after the bounded fit) is rejected with its
             # reason, never an exception out of the pipeline (issue 20).
