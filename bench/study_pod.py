@@ -60,6 +60,7 @@ from wheelset_monitor.bag.replay import replay_bag
 from wheelset_monitor.cli.main import main as cli_main
 from wheelset_monitor.config.params import WheelsetParams
 from wheelset_monitor.diagnosis.forward import shift_table
+from wheelset_monitor.errors import WheelsetMonitorError
 from wheelset_monitor.model.fe import FiniteElementModel
 
 WS = WheelsetParams()
@@ -353,21 +354,32 @@ def false_alarm_main(args: argparse.Namespace) -> int:
                     t0 = time.time()
                     tag = f"fa_{method}_{dur:g}_{vk:g}"
                     statuses: list[str] = []
+                    refused: list[str] = []
                     for i in range(args.false_alarm_pairs):
                         if args.budget_s and time.time() > t0 + args.budget_s:
                             break
                         b = run_once(tmp, tag, method, dur, vk / 3.6, 20000 + 2 * i, None, None)
                         base = tmp / f"{tag}_b{i}.json"
                         base.write_text(json.dumps(b))
-                        r = run_once(tmp, tag, method, dur, vk / 3.6, 20001 + 2 * i, None, base)
+                        try:
+                            r = run_once(tmp, tag, method, dur, vk / 3.6, 20001 + 2 * i, None,
+                                         base)  # fmt: skip
+                        except WheelsetMonitorError as err:
+                            # a commissioning run in which a mode had no verdict is refused as
+                            # a baseline (as a user's would be): counted, no verdict judged
+                            refused.append(f"seed {20000 + 2 * i}: {err}")
+                            continue
                         statuses.append(str(r["status"]))
                     n = len(statuses)
                     cfg = {"method": method, "duration_s": dur, "speed_kmh": vk, "judged": n,
                            "WARN": sum(v in ("WARN", "ERROR") for v in statuses),
                            "ERROR": sum(v == "ERROR" for v in statuses),
-                           "statuses": statuses, "wall_s": round(time.time() - t0, 1)}  # fmt: skip
+                           "statuses": statuses, "refused_baselines": refused,
+                           "wall_s": round(time.time() - t0, 1)}  # fmt: skip
                     res.append(cfg)
-                    print(f"{tag}: WARN+ {cfg['WARN']} / ERROR {cfg['ERROR']} of {n}", flush=True)
+                    print(f"{tag}: WARN+ {cfg['WARN']} / ERROR {cfg['ERROR']} of {n} "
+                          f"(commissioning runs refused as baselines: {len(refused)})",
+                          flush=True)  # fmt: skip
                     if args.json:
                         Path(args.json).write_text(
                             json.dumps({"configs": [], "real_false_alarms": res}, indent=1) + "\n"
