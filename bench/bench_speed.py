@@ -290,7 +290,8 @@ def part_fleet(where: Path, base: Path, n_bags: int, minutes: float) -> None:
             rows = read_parquet(out / "results.parquet")
             work = sum(float(r["elapsed_s"]) for r in rows)
             walls[workers] = wall
-            rtf = 60 * minutes * len(rows) / wall / workers  # the cluster's start included
+            runs = len({(r["bag"], r["axle"]) for r in rows})  # rows: one per mode
+            rtf = 60 * minutes * runs / wall / workers  # the cluster's start included
             scale = f"{walls[1] / wall:.2f}x" if workers == 2 else ""
             print(f"| {who} | {workers} | {wall:.1f} | {rtf:.0f}x | {work:.1f} | {scale} | "
                   f"{ld:.1f} |", flush=True)  # fmt: skip
