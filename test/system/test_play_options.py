@@ -112,8 +112,10 @@ def test_default_clock_period_and_faster_rate(ros_context: Any, bag: Path) -> No
     assert 0.95 * bag_span / 5 <= wall <= bag_span / 5 + 1.0, wall
     d = np.diff(r["ticks"])
     # Every 10 ms of bag time; when play runs late (a loaded machine) it skips the ticks it
-    # is late for, but never more than to the next message (50 ms of bag time apart).
-    assert np.median(d[d > 0]) == 10_000_000
+    # is late for, but never more than to the next message (50 ms of bag time apart). At 5x a
+    # tick is due every 2 ms of wall time: a CI run skipped so many that the median gap was
+    # 15 ms, so the period is asserted as the smallest gap (ticks on time at least once).
+    assert d[d > 0].min() == 10_000_000
     assert d.max() <= 50_000_000
 
 
