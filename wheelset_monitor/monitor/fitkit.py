@@ -283,9 +283,11 @@ def fit_in_bounds(
     LinAlgError)."""
     if lm_first and callable(jac):
         try:
-            lm: LmResult | None = minpack_lm(
-                lambda x: finite(fun(x)), jac, x0, x_scale, tols, final_jac
-            )
+            # An overflow is an ArithmeticError raised by finite(), not a warning on stderr.
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                lm: LmResult | None = minpack_lm(
+                    lambda x: finite(fun(x)), jac, x0, x_scale, tols, final_jac
+                )
         except ArithmeticError:
             lm = None
         margin = 1e-6 * (hi_b - lo_b)

@@ -305,11 +305,9 @@ def _fit(
             # Levenberg-Marquardt first with the exact Jacobian (on the kernel grid), else the
             # bounded fit with finite differences
             jac_arg = "2-point" if grid is None else jacobian
-            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                sol = fit_in_bounds(
-                    resid, jac_arg, theta, lo_b, hi_b, x_scale, _PAIR_TOLS,
-                    lm_first=grid is not None,
-                )  # fmt: skip
+            sol = fit_in_bounds(
+                resid, jac_arg, theta, lo_b, hi_b, x_scale, _PAIR_TOLS, lm_first=grid is not None
+            )
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
             # A fit that cannot be computed (also after the bounded fit) is rejected with its
             # reason, never an exception out of the pipeline (issue 20).
