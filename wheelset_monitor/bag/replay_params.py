@@ -90,16 +90,19 @@ def _one_wheelset(flat_d: dict[str, Any], flat_f: dict[str, Any], path: str | No
     are made one (the report's ``wheelset.id`` and both fits' physics). A value set in one
     node's section only (the other has the default) applies to both; set to two different
     values it is refused naming the key (the nodes may each read their own section)."""
-    default = default_parameters(DEFLECTION_NODE)
+    default: dict[str, Any] | None = None  # read only when two values differ
     for key in sorted(set(flat_d) | set(flat_f)):
         if not key.startswith(("wheelset.", "model.")):
             continue
         if key not in flat_d or key not in flat_f:  # given for one: for both
             flat_d.setdefault(key, flat_f.get(key))
             flat_f.setdefault(key, flat_d.get(key))
-        elif flat_d[key] == flat_f[key]:
             continue
-        elif flat_d[key] == default.get(key):
+        if flat_d[key] == flat_f[key]:
+            continue
+        if default is None:
+            default = default_parameters(DEFLECTION_NODE)
+        if flat_d[key] == default.get(key):
             flat_d[key] = flat_f[key]
         elif flat_f[key] == default.get(key):
             flat_f[key] = flat_d[key]

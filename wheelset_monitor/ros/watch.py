@@ -201,10 +201,10 @@ def run(args: argparse.Namespace) -> int:
     timeout = args.timeout if args.timeout is not None else (30.0 if count else None)
     if timeout is not None and not timeout > 0.0:
         raise WheelsetMonitorError(f"--timeout: expected seconds > 0, got {timeout}")
-    discovery = DISCOVERY_S if getattr(args, "discovery", None) is None else args.discovery
+    discovery = DISCOVERY_S if args.discovery is None else args.discovery
     if not 0.0 <= discovery < 3600.0:
         raise WheelsetMonitorError(f"--discovery: expected seconds in [0, 3600), got {discovery}")
-    expected = {_qualified(n, namespace) for n in getattr(args, "expect", None) or []}
+    expected = {_qualified(n, namespace) for n in args.expect}
 
     import rclpy  # the ROS part: a missing rclpy is one error line (cli.main)
     from diagnostic_msgs.msg import DiagnosticArray
