@@ -111,44 +111,41 @@ def stats(reports: list[dict[str, Any]], true_hz: np.ndarray) -> dict[str, Any]:
     }
 
 
-def pairwise_alarms(reports: list[dict[str, Any]]) -> tuple[dict[str, int], int]:
-    """Every healthy run judged against every other as its commissioning baseline, with the
-    detector's rule on the reports' numbers (z = |f - f_b| / hypot(sigma, sigma_b) and the
-    floor; no hysteresis): the pairs flagged WARN-or-worse and ERROR, and the pairs judged."""
+def _judged(
+    reports: list[dict[str, Any]], pairs: list[tuple[int, int]]
+) -> tuple[dict[str, int], int]:
+    """Run j judged against run i as its baseline, for each (i, j) of ``pairs`` whose runs
+    both have finite numbers, by the detector's rule on the reports' numbers (z = |f - f_b| /
+    hypot(sigma, sigma_b) and the floor; no hysteresis): the pairs flagged per level and the
+    pairs judged."""
     f = np.array([[m["frequency_hz"] for m in r["modes"][:2]] for r in reports], float)
     s = np.array([[m["sigma_hz"] for m in r["modes"][:2]] for r in reports], float)
     counts = dict.fromkeys(LEVELS, 0)
     n = 0
-    for i in range(len(reports)):
-        for j in range(len(reports)):
-            if i == j or not (np.isfinite(f[i]).all() and np.isfinite(f[j]).all()):
-                continue
-            n += 1
-            pct = 100 * np.abs(f[j] - f[i]) / f[i]
-            z = np.abs(f[j] - f[i]) / np.hypot(s[i], s[j])
-            for lv, (zt, floor) in LEVELS.items():
-                counts[lv] += bool(np.any((z >= zt) & (pct >= floor)))
-    return counts, n
-
-
-def disjoint_alarms(reports: list[dict[str, Any]]) -> dict[str, int]:
-    """Independent judgments for a rate with confidence bounds: run 2i+1 against run 2i as its
-    baseline (disjoint pairs, so no run enters twice): the pairs flagged per level and
-    ``judged``."""
-    f = np.array([[m["frequency_hz"] for m in r["modes"][:2]] for r in reports], float)
-    s = np.array([[m["sigma_hz"] for m in r["modes"][:2]] for r in reports], float)
-    out = dict.fromkeys(LEVELS, 0)
-    n = 0
-    for i in range(0, len(reports) - 1, 2):
-        j = i + 1
+    for i, j in pairs:
         if not (np.isfinite(f[i]).all() and np.isfinite(f[j]).all()):
             continue
         n += 1
         pct = 100 * np.abs(f[j] - f[i]) / f[i]
         z = np.abs(f[j] - f[i]) / np.hypot(s[i], s[j])
         for lv, (zt, floor) in LEVELS.items():
-            out[lv] += bool(np.any((z >= zt) & (pct >= floor)))
-    return {**out, "judged": n}
+            counts[lv] += bool(np.any((z >= zt) & (pct >= floor)))
+    return counts, n
+
+
+def pairwise_alarms(reports: list[dict[str, Any]]) -> tuple[dict[str, int], int]:
+    """Every healthy run judged against every other as its commissioning baseline
+    (:func:`_judged`): the pairs flagged WARN-or-worse and ERROR, and the pairs judged."""
+    k = range(len(reports))
+    return _judged(reports, [(i, j) for i in k for j in k if i != j])
+
+
+def disjoint_alarms(reports: list[dict[str, Any]]) -> dict[str, int]:
+    """Independent judgments for a rate with confidence bounds: run 2i+1 against run 2i as its
+    baseline (disjoint pairs, so no run enters twice): the pairs flagged per level and
+    ``judged``."""
+    counts, n = _judged(reports, [(i, i + 1) for i in range(0, len(reports) - 1, 2)])
+    return {**counts, "judged": n}
 
 
 def clopper_pearson(k: int, n: int, conf: float = 0.95) -> tuple[float, float]:
