@@ -18,16 +18,18 @@ from numpy.typing import NDArray
 from ..config.params import ModelParams, WheelsetParams
 from ..errors import ParameterError
 from .detector import ModeEstimate
-from .tracker import ModePrior
+from .tracker import WARM_START_FRACTION, ModePrior
 
 __all__ = [
     "DEFAULT_RESOLVE_FACTOR",
     "EQUAL_RESIDUE_FACTOR",
+    "TRACK_REACH_SIGMA",
     "ModelPairs",
     "PairShape",
     "WhirlEstimate",
     "WhirlPrior",
     "at_speed",
+    "trackable",
     "whirl_priors",
 ]
 
@@ -37,6 +39,12 @@ __all__ = [
 DEFAULT_RESOLVE_FACTOR = 1.0
 #: Below this many half-power bandwidths the unresolved pair's two residues are taken equal.
 EQUAL_RESIDUE_FACTOR = 0.5
+
+#: A tracked pair fit (from the previous update's winner, :func:`trackable`) counts only when
+#: the band centred on its result keeps its lines for a centre this many of its sigmas either
+#: side: the fit from another start (the one the full search would choose) ends within about
+#: that of it, and places the same band.
+TRACK_REACH_SIGMA = 0.5
 
 
 @dataclass(frozen=True)
@@ -221,3 +229,31 @@ class WhirlEstimate(ModeEstimate):
     speed_mps: float = math.nan
     resolved: bool = False
     ratio: float = math.nan
+
+
+def trackable(
+    previous: ModeEstimate | None,
+    prior: ModePrior,
+    shape: PairShape,
+    peak: float,
+    fit_halfwidth: float,
+) -> bool:
+    """Whether the previous update's estimate of this mode may be tracked (the FRF's
+    :func:`monitor.whirl._tracked`, the output-only :func:`monitor.oma.fit._tracked_centre`):
+    a good pair fit of the same mode and parameterisation (resolved or not), a damping inside
+    the bounds, and the coarse peak still within ``WARM_START_FRACTION`` of the fit band's
+    half-width (``fit_halfwidth`` half-power bandwidths) of one of its starts (either whirl or
+    the pair's centre)."""
+    if not (
+        isinstance(previous, WhirlEstimate)
+        and previous.ok
+        and previous.name == prior.name
+        and previous.resolved == shape.resolved
+        and 0.0 < previous.damping_ratio < 0.3
+        and math.isfinite(previous.backward_hz)
+        and math.isfinite(previous.forward_hz)
+    ):
+        return False
+    fb, ff = previous.backward_hz, previous.forward_hz
+    near = min(abs(peak - fb), abs(peak - 0.5 * (fb + ff)), abs(peak - ff))
+    return near <= WARM_START_FRACTION * fit_halfwidth * prior.damping_ratio * peak

@@ -67,15 +67,16 @@ class Scouted(Protocol):
 F = TypeVar("F", bound=Scouted)
 
 
-def pick(fits: list[F], refine: Callable[[int], F]) -> int | None:
+def pick(fits: list[F], refine: Callable[[int], F], converged: Sequence[int] = ()) -> int | None:
     """The index of the good fit with the smallest chi-square, converged fully (None when none
     is good). Scouted fits in ``fits`` are replaced in place by ``refine(i)`` (the same start
     converged fully, best from the scout's result): the winner and the fits tied with it
     (:data:`TIE_RELATIVE`), or all of them when none is good (a scout that failed where the
     full fit would not); then compared again, until the winner is a converged fit. A scout
     stopped just short of a bound counts as good where the converged fit hits the bound: as
-    the winner it is converged and drops out; as a loser it does not matter."""
-    refined: set[int] = set()
+    the winner it is converged and drops out; as a loser it does not matter. ``converged``:
+    the indices of fits that are full fits already (never refined)."""
+    refined: set[int] = set(converged)
     while True:
         good = [i for i, e in enumerate(fits) if e.ok]
         best: int | None = None

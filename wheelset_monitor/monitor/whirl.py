@@ -54,14 +54,22 @@ from .fitkit import (
 from .frf import FrfEstimate
 from .pairs import (
     DEFAULT_RESOLVE_FACTOR,
+    TRACK_REACH_SIGMA,
     ModelPairs,
     PairShape,
     WhirlEstimate,
     WhirlPrior,
     at_speed,
+    trackable,
 )
-from .scout import SCOUT_TOLERANCES, pick
-from .tracker import ModeEstimate, ModePrior, ResonanceTracker, TrackerConfig, fit_mode
+from .scout import SCOUT_TOLERANCES, pick, settled
+from .tracker import (
+    ModeEstimate,
+    ModePrior,
+    ResonanceTracker,
+    TrackerConfig,
+    fit_mode,
+)
 
 __all__ = [
     "PAIR_TOLERANCES",
@@ -389,17 +397,21 @@ def _fit_whirl_pair(
     kernel: LeakageKernel | None,
     resolve_factor: float,
     band_fit: PairBandFit | None,
-) -> tuple[WhirlEstimate, str]:
-    """:func:`fit_whirl_pair` and how its fits started: "peak" (from the band centres) or ""
-    (no fit)."""
+    previous: ModeEstimate | None = None,
+    won: int | None = None,
+) -> tuple[WhirlEstimate, str, int | None]:
+    """:func:`fit_whirl_pair`, how its fits started: "peak" (from every start), "warm"
+    (tracked from ``previous``, the estimate of the previous update whose start ``won``,
+    :func:`_tracked`) or "" (no fit); and the index of the start that won (None: none)."""
     cfg = config if config is not None else TrackerConfig()
     few = too_few_averages(est, cfg.min_averages)
     if few is not None:
-        return failed_pair(prior.name, few, est, pair), ""
+        return failed_pair(prior.name, few, est, pair), "", None
     shape = PairShape.choose(prior, pair, resolve_factor)
     peak = coarse_peak(est, shape.centre_prior_hz(prior), cfg)
     if peak is None:
-        return failed_pair(prior.name, "no resonance peak inside the search band", est, pair), ""
+        why = "no resonance peak inside the search band"
+        return failed_pair(prior.name, why, est, pair), "", None
     args = (shape, cfg, window_factor, force_symmetric, kernel)
     zeta0 = prior.damping_ratio
     fit: Callable[[float], WhirlEstimate]
@@ -424,17 +436,31 @@ def _fit_whirl_pair(
     # The peak is one whirl (which one the data say) or the pair's centre: start from each
     # and keep the best fit.
     starts = shape.starts(peak)
+    known: WhirlEstimate | None = None  # start won's full fit, from the tracked attempt
+    if (
+        band_fit is None
+        and won is not None
+        and cfg.refine
+        and trackable(previous, prior, shape, peak, cfg.fit_halfwidth)
+    ):
+        assert isinstance(previous, WhirlEstimate)
+        tracked, known = _tracked(est, prior, shape, previous, starts[won], args, data)
+        if tracked is not None:
+            return _sanity(tracked, est, prior, cfg, pair), "warm", won
     if band_fit is not None:
         fits = [fit(c) for c in starts]
-        good = [e for e in fits if e.ok]
-        first = min(good, key=lambda e: e.chi2) if good else fits[1]
+        good = [i for i, e in enumerate(fits) if e.ok]
+        best = min(good, key=lambda i: fits[i].chi2) if good else None
+        first = fits[best] if best is not None else fits[1]
     else:
         # Scouted (monitor.scout): each start's fit at the scout's tolerance; the winner, any
         # fit tied with it, and all of them when none is good, converged fully from their
         # scouts' results, so the choice and the band it places are the full fits'.
         fits = [
-            _fit_pair(est, prior.name, c, zeta0, *args, data=data, tols=SCOUT_TOLERANCES)
-            for c in starts
+            known
+            if known is not None and i == won
+            else _fit_pair(est, prior.name, c, zeta0, *args, data=data, tols=SCOUT_TOLERANCES)
+            for i, c in enumerate(starts)
         ]
 
         def converge(i: int) -> WhirlEstimate:
@@ -442,7 +468,7 @@ def _fit_whirl_pair(
             x0 = shape.theta(e.backward_hz, e.forward_hz, e.damping_ratio) if e.ok else None
             return _fit_pair(est, prior.name, starts[i], zeta0, *args, start=x0, data=data)
 
-        best = pick(fits, converge)
+        best = pick(fits, converge, [won] if known is not None and won is not None else [])
         first = fits[best] if best is not None else fits[1]
     if cfg.refine and first.ok:
         c1 = 0.5 * (first.backward_hz + first.forward_hz)
@@ -451,7 +477,51 @@ def _fit_whirl_pair(
         second = fit(c1)
         if second.ok:
             first = second
-    return _sanity(first, est, prior, cfg, pair), "peak"
+    return _sanity(first, est, prior, cfg, pair), "peak", best
+
+
+def _tracked(
+    est: FrfEstimate,
+    prior: ModePrior,
+    shape: PairShape,
+    previous: WhirlEstimate,
+    centre_hz: float,
+    args: tuple[PairShape, TrackerConfig, float, bool, LeakageKernel | None],
+    data: BandData,
+) -> tuple[WhirlEstimate | None, WhirlEstimate | None]:
+    """The pair tracked from the previous update: the fit on the band of the start that won
+    then (``centre_hz``: the same start of this update's peak), started from the previous
+    estimate, then the refined fit on the band centred on its result, started from it (skipped
+    when that band has the same lines: the same minimum). The other starts' scout fits and the
+    choice among them are skipped: the previous update made that choice on nearly the same
+    averages (an update adds a few segments to a running average). Returns (the estimate,
+    the first fit); the estimate None when a fit fails or when another start's result might
+    place another band (:data:`TRACK_REACH_SIGMA`): the pair is then fitted from every start,
+    the first fit (a good one) standing for its start's."""
+    cfg = args[1]
+    zeta0, name = prior.damping_ratio, prior.name
+    x0 = shape.theta(previous.backward_hz, previous.forward_hz, previous.damping_ratio)
+    first = _fit_pair(est, name, centre_hz, zeta0, *args, start=x0, data=data)
+    if not first.ok:
+        return None, None
+    if not cfg.refine:
+        return first, first
+    c1 = 0.5 * (first.backward_hz + first.forward_hz)
+
+    def lines_at(c: float) -> list[NDArray[np.intp]]:
+        band = pair_band(est, c, zeta0, shape, cfg)
+        return [np.array([], dtype=np.intp)] if isinstance(band, str) else [band[0]]
+
+    # Another start's fit ends a fraction of a sigma away: its refined band must be this one.
+    reach = TRACK_REACH_SIGMA * first.sigma_hz * shape.pair.ratio
+    if not settled(lines_at, c1, reach):
+        return None, first
+    if not np.array_equal(lines_at(centre_hz)[0], lines_at(c1)[0]):
+        x1 = shape.theta(first.backward_hz, first.forward_hz, first.damping_ratio)
+        second = _fit_pair(est, name, c1, zeta0, *args, start=x1, data=data)
+        if second.ok:
+            return second, first
+    return first, first
 
 
 def track_mode(
@@ -494,6 +564,9 @@ class WhirlTracker:
         self.resolve_factor = resolve_factor
         #: The model's pairs by speed (also the output-only tracker's, monitor.oma).
         self.model_pairs = ModelPairs(wheelset, model, len(tracker.priors))
+        #: Per mode: (time, index) of the start that won the last pair fit, tracked at the
+        #: next update when the tracker's previous estimate is that fit's (:func:`_tracked`).
+        self._won: dict[str, tuple[float, int]] = {}
 
     def pairs(self, speed_mps: float) -> list[WhirlPrior]:
         """The model's pairs of the tracked modes at ``speed_mps`` (cached)."""
@@ -512,11 +585,19 @@ class WhirlTracker:
                 out.append(track_mode(est, p, pair, t.config, t.window_factor, force_symmetric,
                                       t.kernel, self.resolve_factor))  # fmt: skip
                 continue
-            e, how = _fit_whirl_pair(
+            previous = t.previous.get(p.name)
+            won = self._won.get(p.name)
+            e, how, best = _fit_whirl_pair(
                 est, p, pair, t.config, t.window_factor, force_symmetric, t.kernel,
-                self.resolve_factor, None,
+                self.resolve_factor, None, previous,
+                won[1] if won is not None and previous is not None and won[0] == previous.t
+                else None,
             )  # fmt: skip
             if how:
                 t.starts[how] += 1
+            if best is not None and e.ok:
+                self._won[p.name] = (e.t, best)
+            else:
+                self._won.pop(p.name, None)
             out.append(e)
         return out

@@ -85,8 +85,8 @@ def test_output_only_pair_fit_equals_the_reference(vk: int, seed: int) -> None:
 
 def test_tracker_updates_equal_the_reference() -> None:
     """A run of FRF updates through the whirl tracker (the tracker's previous estimates set as
-    the pipeline sets them: they must not move a pair fit) against the reference fit of each
-    update."""
+    the pipeline sets them: a pair is tracked from them, skipping the other starts' fits)
+    against the reference fit of each update from every start."""
     vk = 100
     run = run_at(vk, 9, duration_s=32.0)
     tr = frf_tracker()
@@ -107,4 +107,44 @@ def test_tracker_updates_equal_the_reference() -> None:
             _close(a, b)
             compared += a.ok
     assert compared >= 6
-    assert tr.starts["peak"] >= compared
+    assert tr.starts["warm"] >= 2  # tracked
+    assert tr.starts["peak"] + tr.starts["warm"] >= compared
+
+
+#: Tracked output-only updates against the full search: within this of the sigma (the
+#: issue's bound for a faster path; the final band placed from another start's quick fit).
+TRACK_TOL_SIGMA = 0.1
+
+
+@pytest.mark.parametrize(("vk", "seed"), [(100, 11)])
+def test_output_only_tracker_updates_equal_the_full_search(vk: int, seed: int) -> None:
+    """Output-only updates every 4 s of a running spectrum: the tracker fed its previous
+    estimates (as the pipeline feeds it: each pair tracked from the start that won) against
+    one never fed them (every start's quick fit at every update). A pair is tracked once its
+    sigma is small against the line spacing (the final band settled within half a sigma):
+    the second half of a long run."""
+    ocfg = OMA_CFG
+    run = run_at(vk, seed, duration_s=240.0)
+    o = OutputSpectrumEstimator(ocfg)
+    ts = run.t[::200]
+    o.push_speed(ts, np.full(ts.size, kmh(vk)))
+    tracked = OutputOnlyTracker(PRIORS, ocfg, pairs=PAIRS)
+    full = OutputOnlyTracker(PRIORS, ocfg, pairs=PAIRS)
+    step, compared, moved = 8000, 0, 0.0
+    for i in range(0, run.t.size, step):
+        o.push(run.t[i : i + step], run.accelerations[i : i + step])
+        spec = o.estimate()
+        if spec is None or spec.n_averages < tracked.config.min_averages or i < run.t.size // 2:
+            continue
+        a, b = full.update(spec), tracked.update(spec)
+        tracked.previous = {x.name: x for x in b}
+        for x, y in zip(a, b, strict=True):
+            assert x.ok == y.ok, (x.message, y.message)
+            if x.ok:
+                moved = max(moved, abs(x.frequency_hz - y.frequency_hz) / x.sigma_hz)
+                compared += 1
+    assert compared >= 20
+    assert full.starts["warm"] == 0
+    assert full.starts["peak"] >= compared
+    assert tracked.starts["warm"] >= 5, tracked.starts
+    assert moved <= TRACK_TOL_SIGMA

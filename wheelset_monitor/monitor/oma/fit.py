@@ -7,6 +7,7 @@ docs/rotation.md).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -25,10 +26,13 @@ from ..fitkit import (
 )
 from ..pairs import (
     DEFAULT_RESOLVE_FACTOR,
+    TRACK_REACH_SIGMA,
     PairShape,
     WhirlEstimate,
     WhirlPrior,
+    trackable,
 )
+from ..scout import settled
 from ..tracker import (
     ModeEstimate,
     ModePrior,
@@ -105,7 +109,7 @@ class _Fit:
 
 
 #: Stopping tolerances of the output-only fits.
-_PAIR_TOLS: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 200}
+_PAIR_TOLS: dict[str, Any] = {"xtol": 1e-7, "ftol": 1e-9, "gtol": 1e-12, "max_nfev": 200}
 #: Bounds of the log of the forward whirl's residue relative to the backward one's.
 _LOG_RATIO_BOUND = 0.5
 
@@ -138,43 +142,51 @@ def _mode_terms(
 
 
 def _pair_terms_jac(
-    theta: NDArray[np.float64], w: NDArray[np.float64], shape: PairShape
+    theta: NDArray[np.float64],
+    w: NDArray[np.float64],
+    shape: PairShape,
+    w2: NDArray[np.float64] | None = None,
+    out: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     """(|D|^2, Re D) of the pair (as :func:`_mode_terms`) and their derivatives in theta:
-    (m, 2 + 2 n), the derivatives of |D|^2 in columns 2..2+n, of Re D after them. With
-    d = w^2 / den, den = w_n^2 - w^2 + 2i z w_n w: dd/dw_n = -w^2 (2 w_n + 2i z w) / den^2,
-    dd/dz = -w^2 2i w_n w / den^2; d|D|^2 = 2 Re(conj(D) dD)."""
+    (m, 2 + 2 n), the derivatives of |D|^2 in columns 2..2+n, of Re D after them (into
+    ``out`` when given; ``w2`` = w^2 when known). With d = w^2 / den, den = w_n^2 - w^2 +
+    2i z w_n w: dd/dw_n = -(d / den) (2 w_n + 2i z w), dd/dz = -(d / den) 2i w_n w;
+    d|D|^2 = 2 Re(conj(D) dD). The whirls' frequencies depend on theta as
+    :meth:`PairShape.whirls`: resolved fb, ff = c -/+ s / 2; unresolved d fb = d ff =
+    g / ((fb + ff) / 2) d g."""
     fb, ff, g = shape.whirls(theta)
     free = shape.free_residues
     r = math.exp(float(theta[-1])) if free else 1.0
     z = float(theta[-2] if free else theta[-1])
     n = theta.size
     iz = n - 2 if free else n - 1  # the damping's index
+    if w2 is None:
+        w2 = w * w
+    wb, wf = 2.0 * np.pi * fb, 2.0 * np.pi * ff
+    hr = 0.5 * r  # the forward whirl's weight in D = (d_b + r d_f) / 2
+    zw = (2j * z) * w
+    inv_b = 1.0 / ((wb * wb - w2) + wb * zw)
+    inv_f = 1.0 / ((wf * wf - w2) + wf * zw)
+    d_b = w2 * inv_b
+    d_f = w2 * inv_f
+    q_b = d_b * inv_b
+    q_f = d_f * inv_f
+    dsum = 0.5 * d_b + hr * d_f
+    # 2 pi x weight x dd/dw_n of each whirl: dD/df of its frequency.
+    a_b = (-np.pi) * q_b * (2.0 * wb + zw)
+    a_f = (-2.0 * np.pi * hr) * q_f * (2.0 * wf + zw)
+    dD = np.empty((n, w.size), dtype=complex)
     if shape.resolved:
-        dfb = np.zeros(n)
-        dff = np.zeros(n)
-        dfb[:2], dff[:2] = (1.0, -0.5), (1.0, 0.5)
+        dD[0] = a_b + a_f
+        dD[1] = 0.5 * (a_f - a_b)
     else:
-        dfb = np.zeros(n)
-        dfb[0] = g / (0.5 * (fb + ff))
-        dff = dfb
-    w2 = w * w
-    out = np.empty((w.size, 2 + 2 * n))
-    dD = np.zeros((n, w.size), dtype=complex)
-    dsum = np.zeros(w.size, dtype=complex)
-    for fn, dfn, weight in ((fb, dfb, 0.5), (ff, dff, 0.5 * r)):
-        wn = 2.0 * np.pi * fn
-        den = wn**2 - w2 + 2j * z * wn * w
-        d = w2 / den
-        gq = w2 / (den * den)
-        d_wn = -gq * (2.0 * wn + 2j * z * w)
-        d_z = -gq * (2j * wn * w)
-        dD += weight * (2.0 * np.pi * dfn[:, None] * d_wn[None, :])
-        dD[iz] += weight * d_z
-        dsum += weight * d
+        dD[0] = (g / (0.5 * (fb + ff))) * (a_b + a_f)
+    dD[iz] = (-1j) * (wb * q_b + (2.0 * hr * wf) * q_f) * w
     if free:  # d/d ln r of r d_f / 2
-        wn = 2.0 * np.pi * ff
-        dD[-1] += 0.5 * r * (w2 / (wn**2 - w2 + 2j * z * wn * w))
+        dD[-1] = hr * d_f
+    if out is None:
+        out = np.empty((w.size, 2 + 2 * n))
     out[:, 0] = dsum.real**2 + dsum.imag**2
     out[:, 1] = dsum.real
     out[:, 2 : 2 + n] = (2.0 * (dsum.conj()[None, :] * dD).real).T
@@ -190,10 +202,12 @@ def _fit(
     shape: PairShape | None = None,
     passes: int = 3,
     reference: bool = False,
+    start: NDArray[np.float64] | None = None,
 ) -> _Fit:
     """Weighted VarPro fit on ``band.use`` of one mode (``shape`` None: theta (f_n, zeta)) or
     of its whirl pair (theta of ``shape``). ``reference``: a pair's smoothed terms summed line
-    by line (the former path, for the tests)."""
+    by line (the former path, for the tests). ``start``: a pair's parameters to start the
+    first pass from (default the band's centre and ``zeta0``; a free residue ratio from 1)."""
     use = band.use
     f_all = band.f
     w_all = 2.0 * np.pi * f_all
@@ -214,6 +228,13 @@ def _fit(
     if grid is not None and not grid.stride:
         grid = None
     smoothed: dict[bytes, NDArray[np.float64]] = {}
+    if grid is not None:
+        assert kernel is not None
+        assert shape is not None
+        # The terms on the grid are written into one buffer, seen through one strided window.
+        grid_terms = np.empty((grid.wg.size, 2 + 2 * _n_pair(shape)))
+        window = np.lib.stride_tricks.sliding_window_view(grid_terms, kernel[1].size, axis=0)
+        grid_win = window[:: grid.stride]
 
     def pair_terms(theta: NDArray[np.float64]) -> NDArray[np.float64]:
         """K * (|D|^2, Re D) on all the band's lines (m, 2), for the last theta."""
@@ -223,9 +244,9 @@ def _fit(
         key = theta.tobytes()
         hit = smoothed.get(key)
         if hit is None:
-            t = _pair_terms_jac(theta, grid.wg, shape)  # (G, 2 + 2 n): terms, derivatives
-            win = np.lib.stride_tricks.sliding_window_view(t, kernel[1].size, axis=0)
-            hit = np.asarray(win[:: grid.stride] @ kernel[1])  # (m, 2 + 2 n)
+            # (G, 2 + 2 n): terms, derivatives
+            _pair_terms_jac(theta, grid.wg, shape, grid.wg2, grid_terms)
+            hit = np.asarray(grid_win @ kernel[1])  # (m, 2 + 2 n)
             smoothed.clear()
             smoothed[key] = hit
         return hit
@@ -271,28 +292,47 @@ def _fit(
         if not np.all(lo_b < hi_b):
             return _Fit(theta, np.diag(nan2), nan2, np.full(f_all.size, np.nan), math.nan,
                         False, "fit band too narrow for the pair", 0.0)  # fmt: skip
+        if start is not None:
+            x0 = np.asarray(start, dtype=float)
+            if x0.size == theta.size - 1:  # the residue ratio's log from 0 (r = 1)
+                x0 = np.append(x0, 0.0)
+            theta = np.clip(x0, lo_b, hi_b)
     sol: Any = None
     coef: NDArray[np.float64] = np.zeros(4)
     for _ in range(passes):
         inv_sig = 1.0 / sigma
         rhs = s * inv_sig
 
-        def resid(th: NDArray[np.float64], inv_sig: NDArray[np.float64] = inv_sig,
-                  rhs: NDArray[np.float64] = rhs) -> NDArray[np.float64]:  # fmt: skip
-            a = finite(basis(th, w_use) * inv_sig[:, None])
-            c, *_ = np.linalg.lstsq(a, rhs, rcond=None)
-            return np.asarray(rhs - a @ c)
+        # The projection at the last theta (A = Q R, c = A^+ y, e = y - A c), shared by the
+        # residual and the Jacobian (MINPACK asks for the Jacobian where it just evaluated).
+        last: dict[bytes, tuple[Any, ...]] = {}
+
+        def project(th: NDArray[np.float64], inv_sig: NDArray[np.float64] = inv_sig,
+                    rhs: NDArray[np.float64] = rhs,
+                    last: dict[bytes, tuple[Any, ...]] = last) -> tuple[Any, ...]:  # fmt: skip
+            key = th.tobytes()
+            hit = last.get(key)
+            if hit is None:
+                a = finite(basis(th, w_use) * inv_sig[:, None])
+                q, r_ = np.linalg.qr(a)
+                c = np.linalg.solve(r_, q.T @ rhs)
+                hit = (a, q, r_, c, rhs - a @ c)
+                last.clear()
+                last[key] = hit
+            return hit
+
+        Projection = Callable[..., tuple[Any, ...]]
+
+        def resid(th: NDArray[np.float64], project: Projection = project) -> NDArray[np.float64]:
+            return np.array(project(th)[4])
 
         def jacobian(th: NDArray[np.float64], inv_sig: NDArray[np.float64] = inv_sig,
-                rhs: NDArray[np.float64] = rhs) -> NDArray[np.float64]:  # fmt: skip
+                     project: Projection = project) -> NDArray[np.float64]:  # fmt: skip
             # The exact variable-projection Jacobian (Golub & Pereyra 1973): with A = Q R,
             # c = A^+ y, e = y - A c: de/dth_j = -(P_perp dA_j c + Q R^-T dA_j^T e).
             t = pair_terms(th)[use]
             nt = th.size
-            a = finite(basis(th, w_use) * inv_sig[:, None])
-            q, r_ = np.linalg.qr(a)
-            c = np.linalg.solve(r_, q.T @ rhs)
-            e = rhs - a @ c
+            _, q, r_, c, e = project(th)
             dt0 = t[:, 2 : 2 + nt] * inv_sig[:, None]  # d(column |D|^2) (n_use, nt)
             dt1 = t[:, 2 + nt :] * inv_sig[:, None]  # d(column Re D)
             u = dt0 * c[0] + dt1 * c[1]  # dA_j c
@@ -362,6 +402,28 @@ def fit_output_mode(
     pair at the spectrum's mean speed, split > 0) as its whirl pair (:class:`OutputWhirlEstimate`,
     docs/rotation.md). Never raises on bad data: a failed fit has ``ok=False`` and a message.
     ``reference``: a pair's fits by the former path (`_fit`, for the tests)."""
+    return _fit_output_mode(
+        spec, prior, config, oma, window_factor, kernel, pair, resolve_factor, reference
+    )[0]
+
+
+def _fit_output_mode(
+    spec: OutputSpectrum,
+    prior: ModePrior,
+    config: TrackerConfig | None = None,
+    oma: OmaConfig | None = None,
+    window_factor: float = 1.0,
+    kernel: LeakageKernel | None = None,
+    pair: WhirlPrior | None = None,
+    resolve_factor: float = DEFAULT_RESOLVE_FACTOR,
+    reference: bool = False,
+    previous: ModeEstimate | None = None,
+    won: int | None = None,
+) -> tuple[OutputModeEstimate, int | None, str]:
+    """:func:`fit_output_mode`, the index of the pair's start that won (None: none, or not a
+    pair) and how the pair's fits started: "warm" (tracked from ``previous``, the previous
+    update's estimate of this mode whose start ``won``: :func:`_tracked_centre`), "peak"
+    (every start) or "" (no pair fit)."""
     cfg = config if config is not None else TrackerConfig()
     shape = None
     if pair is not None and pair.split_hz > 0.0:
@@ -371,7 +433,7 @@ def fit_output_mode(
     ocfg = oma if oma is not None else OmaConfig(sample_rate_hz=2.0 * float(spec.freqs_hz[-1]))
     few = too_few_averages(spec, cfg.min_averages)
     if few is not None:
-        return _failed(prior.name, few, spec, pair)
+        return _failed(prior.name, few, spec, pair), None, ""
     f = spec.freqs_hz
     df = float(f[1] - f[0]) if f.size > 1 else 1.0
     guard = max(0, math.ceil(ocfg.line_guard_lines - 1e-9))
@@ -387,14 +449,14 @@ def fit_output_mode(
     hi = centre0 * (1 + cfg.search_fraction)
     sel = np.flatnonzero((f >= lo) & (f <= hi))
     if sel.size < 9:
-        return _failed(prior.name, "search band has fewer than 9 lines", spec, pair)
+        return _failed(prior.name, "search band has fewer than 9 lines", spec, pair), None, ""
     ext = np.flatnonzero((f >= lo - 6 * df) & (f <= hi + 6 * df))
     spikes_ext = grow(spikes(lam1[ext], valid[ext], ocfg.spike_ratio), guard)
     good_ext = valid[ext] & ~spikes_ext
     off = int(sel[0] - ext[0])
     good = good_ext[off : off + sel.size]
     if np.count_nonzero(good) < 9:
-        return _failed(prior.name, "too few clean lines in the search band", spec, pair)
+        return _failed(prior.name, "too few clean lines in the search band", spec, pair), None, ""
     x = np.where(good, lam1[sel], np.nan)
     # Light smoothing over the clean lines (3-line moving mean, NaN-aware).
     with np.errstate(invalid="ignore"):
@@ -412,7 +474,8 @@ def fit_output_mode(
         + 1
     )
     if inner.size == 0:
-        return _failed(prior.name, "no resonance peak inside the search band", spec, pair)
+        why = "no resonance peak inside the search band"
+        return _failed(prior.name, why, spec, pair), None, ""
     peak = float(f[sel[inner[np.argmax(sm[inner])]]])
 
     if shape is not None:
@@ -423,27 +486,55 @@ def fit_output_mode(
         args = (spec, prior, cfg, ocfg, window_factor, kernel)
         equal = shape if shape.resolved else PairShape(shape.pair, False, False)
         starts = [*shape.starts(peak), centre0]
-        fits = [
-            _fit_at(*args, c, valid, guard, equal, quick=True, reference=reference) for c in starts
-        ]
-        good_fits = [e for e in fits if e.ok and isinstance(e, OutputWhirlEstimate)]
-        if not good_fits:
-            return _sanity(fits[1], spec, prior, cfg, pair)
-        best = min(good_fits, key=lambda e: e.chi2)
-        c1 = 0.5 * (best.backward_hz + best.forward_hz)
-        final = _fit_at(*args, c1, valid, guard, equal, reference=reference)
+        c1, known = math.nan, None
+        if (
+            not reference
+            and won is not None
+            and isinstance(previous, OutputWhirlEstimate)
+            and trackable(previous, prior, shape, peak, ocfg.fit_halfwidth)
+        ):
+            c1, known = _tracked_centre(
+                args, starts[won], valid, guard, equal, previous, f, ocfg, shape
+            )
+        best_i, how = won, "warm"
+        if not math.isfinite(c1):
+            how = "peak"
+            fits = [
+                known
+                if known is not None and i == won
+                else _fit_at(*args, c, valid, guard, equal, quick=True, reference=reference)
+                for i, c in enumerate(starts)
+            ]
+            oks = [i for i, e in enumerate(fits) if e.ok and isinstance(e, OutputWhirlEstimate)]
+            if not oks:
+                return _sanity(fits[1], spec, prior, cfg, pair), None, how
+            best_i = min(oks, key=lambda i: fits[i].chi2)
+            known = fits[best_i]
+        assert isinstance(known, OutputWhirlEstimate)
+        c1 = 0.5 * (known.backward_hz + known.forward_hz)
+        x1 = (
+            None
+            if reference
+            else equal.theta(known.backward_hz, known.forward_hz, known.damping_ratio)
+        )
+        # The final fit starts from the chosen quick fit's result, the free ratio's from the
+        # equal residues' (not the reference's: from the band's centre).
+        final = _fit_at(*args, c1, valid, guard, equal, reference=reference, start=x1)
         if shape is not equal and shape.free_residues:
             # Broadened with a split of B/2..B: equal residues (r = 1, biased by up to -0.27 Hz
             # for mode_2 at 100 km/h) and a free ratio (unbiased, up to 2x the sigma), averaged
             # with their Akaike weights (:func:`model_average`): where the data cannot tell
             # them apart the answer and its sigma carry both (a hard switch at a chi-square
             # drop of 9 scattered 1.76x its sigma over 300 s records, docs/rotation.md).
-            free = _fit_at(*args, c1, valid, guard, shape, reference=reference)
+            x2 = None
+            if final.ok and isinstance(final, OutputWhirlEstimate) and not reference:
+                x2 = equal.theta(final.backward_hz, final.forward_hz, final.damping_ratio)
+            free = _fit_at(*args, c1, valid, guard, shape, reference=reference, start=x2)
             if free.ok and final.ok:
                 final = model_average(final, _ssq(final, equal), free, _ssq(free, shape))
             elif free.ok:
                 final = free
-        return _sanity(final, spec, prior, cfg, pair)
+        return _sanity(final, spec, prior, cfg, pair), best_i, how
 
     est: OutputModeEstimate | None = None
     centre = peak
@@ -456,7 +547,36 @@ def fit_output_mode(
         est = e
         centre = e.frequency_hz
     assert est is not None
-    return _sanity(est, spec, prior, cfg)
+    return _sanity(est, spec, prior, cfg), None, ""
+
+
+def _tracked_centre(
+    args: tuple[OutputSpectrum, ModePrior, TrackerConfig, OmaConfig, float, LeakageKernel | None],
+    centre: float,
+    valid: NDArray[np.bool_],
+    guard: int,
+    equal: PairShape,
+    previous: OutputWhirlEstimate,
+    f: NDArray[np.float64],
+    ocfg: OmaConfig,
+    shape: PairShape,
+) -> tuple[float, OutputModeEstimate | None]:
+    """The pair tracked from the previous update (as the FRF's, :func:`monitor.whirl._tracked`):
+    the quick fit of the start that won then (``centre``: that start of this update's peak),
+    started from the previous estimate, places the final band at its centre, the other
+    starts' quick fits skipped. Returns (that centre, the quick fit); the centre NaN when the
+    fit fails or when a centre :data:`TRACK_REACH_SIGMA` of its sigmas away selects other
+    lines (the pair is then fitted from every start, the quick fit standing for its start's)."""
+    x0 = equal.theta(previous.backward_hz, previous.forward_hz, previous.damping_ratio)
+    quick = _fit_at(*args, centre, valid, guard, equal, quick=True, start=x0)
+    if not (quick.ok and isinstance(quick, OutputWhirlEstimate)):
+        return math.nan, None
+    c1 = 0.5 * (quick.backward_hz + quick.forward_hz)
+    zeta0 = args[1].damping_ratio
+    reach = TRACK_REACH_SIGMA * quick.sigma_hz * shape.pair.ratio
+    if not settled(lambda c: _selections(f, c, zeta0, ocfg, shape)[:1], c1, reach):
+        return math.nan, quick
+    return c1, quick
 
 
 def akaike_weight(ssq_a: float, ssq_b: float, extra: int = 1) -> float:
@@ -513,13 +633,14 @@ def _fit_at(
     shape: PairShape | None = None,
     quick: bool = False,
     reference: bool = False,
+    start: NDArray[np.float64] | None = None,
 ) -> OutputModeEstimate:
     f = spec.freqs_hz
     zeta0 = prior.damping_ratio
     pair = shape.pair if shape is not None else None
     s2 = shape.split_hz / 2 if shape is not None else 0.0  # a pair widens the band by its split
     half = ocfg.fit_halfwidth * zeta0 * centre + s2
-    sel = np.flatnonzero((f >= centre - half) & (f <= centre + half))
+    sel, core_lines, edge_lines = _selections(f, centre, zeta0, ocfg, shape)
     if sel.size < cfg.min_points:
         return _failed(prior.name, f"fit band {centre - half:.2f}-{centre + half:.2f} Hz: "
                        f"{sel.size} lines", spec, pair)  # fmt: skip
@@ -531,14 +652,14 @@ def _fit_at(
     # (2) modal filter: of G summed over the half-power band, the direction of the largest
     # ratio to the band's edges (background), a generalised eigenvector (principal eigenvector
     # when the edges are not usable).
-    core = use & (np.abs(f[sel] - centre) <= zeta0 * centre + s2)
+    core = use & core_lines
     if np.count_nonzero(core) < 3:
         core = use
     if np.count_nonzero(use) < cfg.min_points:
         return _failed(prior.name, f"fit band: {np.count_nonzero(use)} clean lines", spec, pair)
     gs = np.sum(g[core], axis=0)
     gs = 0.5 * (gs + gs.conj().T)
-    edge = use & (np.abs(f[sel] - centre) >= 0.6 * (half - s2) + s2)
+    edge = use & edge_lines
     vec: NDArray[np.complex128]
     try:
         if np.count_nonzero(edge) < 4:
@@ -552,11 +673,15 @@ def _fit_at(
     band = _Band(f[sel], s, np.maximum(spec.n_d[sel], 1e-9), use, centre, half)
     detected = np.zeros(sel.size, dtype=bool)
     fit: _Fit | None = None
+    # Each round after the first starts from the last one's result (a few lines fewer: the
+    # same minimum, nearly, in a few iterations).
+    begin = start
     for _round in range(1 if quick else 4):
         if np.count_nonzero(band.use) < cfg.min_points:
             return _failed(prior.name, f"fit band: {np.count_nonzero(band.use)} clean lines "
                            "after line exclusion", spec, pair)  # fmt: skip
-        fit = _fit(band, zeta0, kernel, window_factor, shape, 1 if quick else 3, reference)
+        fit = _fit(band, zeta0, kernel, window_factor, shape, 1 if quick else 3, reference,
+                   begin)  # fmt: skip
         model = fit.model
         if not np.all(np.isfinite(model)):
             break
@@ -570,6 +695,8 @@ def _fit_at(
         grown = grow(new, guard)
         detected |= grown
         band.use = band.use & ~grown
+        if fit.ok and shape is not None and not reference:
+            begin = fit.theta
     # Everything set aside in the band: masked from the speed, spikes, lines from the data.
     lines = clusters(band.f, ~band.use | speed_masked)
     assert fit is not None
@@ -604,6 +731,23 @@ def _fit_at(
         frequency_hz=f0, sigma_hz=sd_f, backward_hz=fb, forward_hz=ff,
         sigma_split_hz=sd_split, resolved=shape.resolved, ratio=shape.pair.ratio, **common,
     )  # fmt: skip
+
+
+def _selections(
+    f: NDArray[np.float64],
+    centre: float,
+    zeta0: float,
+    ocfg: OmaConfig,
+    shape: PairShape | None,
+) -> tuple[NDArray[np.intp], NDArray[np.bool_], NDArray[np.bool_]]:
+    """What a fit band centred on ``centre`` selects (:func:`_fit_at`): its lines (indices of
+    ``f``), and over them the half-power core and the edges of the modal filter (before the
+    clean-line mask)."""
+    s2 = shape.split_hz / 2 if shape is not None else 0.0  # a pair widens the band by its split
+    half = ocfg.fit_halfwidth * zeta0 * centre + s2
+    sel = np.flatnonzero((f >= centre - half) & (f <= centre + half))
+    dist = np.abs(f[sel] - centre)
+    return sel, dist <= zeta0 * centre + s2, dist >= 0.6 * (half - s2) + s2
 
 
 def _sanity(

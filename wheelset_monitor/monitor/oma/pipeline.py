@@ -306,6 +306,8 @@ class OutputOnlyPipeline:
         spec = self.estimator.estimate()
         if spec is None:
             return
+        # A pair is tracked from its previous estimate when that is the tracker's last fit.
+        self.tracker.previous = {e.name: e for e in self.estimates}
         self.estimates = self.tracker.update(spec)
         why = self.estimator.speed_unreliable()
         if why is not None:  # no verdict on a speed that is not one (issue 20)

@@ -22,7 +22,7 @@ from ..tracker import (
     ModePrior,
     TrackerConfig,
 )
-from .fit import OutputModeEstimate, fit_output_mode
+from .fit import OutputModeEstimate, _fit_output_mode
 from .spectrum import OmaConfig, OutputSpectrum
 
 __all__ = ["OutputOnlyTracker"]
@@ -30,9 +30,12 @@ __all__ = ["OutputOnlyTracker"]
 
 @dataclass
 class OutputOnlyTracker:
-    """Fits every prior mode on an :class:`OutputSpectrum`; stateless between calls. With
-    ``pairs`` (the model's whirl pairs by speed, :class:`monitor.pairs.ModelPairs`) and a mean
-    speed > 0 in the spectrum, each mode is fitted as its whirl pair (docs/rotation.md)."""
+    """Fits every prior mode on an :class:`OutputSpectrum`. With ``pairs`` (the model's whirl
+    pairs by speed, :class:`monitor.pairs.ModelPairs`) and a mean speed > 0 in the spectrum,
+    each mode is fitted as its whirl pair (docs/rotation.md), tracked from :attr:`previous`
+    (the pipeline's estimates of the previous update) when that is this tracker's last fit of
+    the mode (``monitor.oma.fit._tracked_centre``); deterministic: the result depends only on
+    the spectrum, :attr:`previous` and the start that won it."""
 
     priors: Sequence[ModePrior]
     oma: OmaConfig
@@ -41,6 +44,12 @@ class OutputOnlyTracker:
     resolve_factor: float = DEFAULT_RESOLVE_FACTOR
     window_factor: float = field(init=False)
     kernel: LeakageKernel = field(init=False)
+    #: The estimates of the previous update by mode name (set by the pipeline before each).
+    previous: dict[str, OutputModeEstimate] = field(init=False, default_factory=dict)
+    #: Pair fits by how they started: "warm" (tracked from :attr:`previous`), "peak".
+    starts: dict[str, int] = field(init=False, default_factory=lambda: {"warm": 0, "peak": 0})
+    #: Per mode: (time, index) of the start that won its last pair fit.
+    _won: dict[str, tuple[float, int]] = field(init=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.priors:
@@ -54,10 +63,21 @@ class OutputOnlyTracker:
             pairs: Sequence[WhirlPrior | None] = self.pairs(spec.speed_mps)
         else:
             pairs = [None] * len(self.priors)
-        return [
-            fit_output_mode(
+        out: list[OutputModeEstimate] = []
+        for p, pair in zip(self.priors, pairs, strict=True):
+            previous = self.previous.get(p.name)
+            won = self._won.get(p.name)
+            e, best, how = _fit_output_mode(
                 spec, p, self.config, self.oma, self.window_factor, self.kernel, pair,
-                self.resolve_factor,
-            )
-            for p, pair in zip(self.priors, pairs, strict=True)
-        ]  # fmt: skip
+                self.resolve_factor, False, previous,
+                won[1] if won is not None and previous is not None and won[0] == previous.t
+                else None,
+            )  # fmt: skip
+            if how:
+                self.starts[how] += 1
+            if best is not None and e.ok:
+                self._won[p.name] = (e.t, best)
+            else:
+                self._won.pop(p.name, None)
+            out.append(e)
+        return out
