@@ -34,6 +34,7 @@ from ..pairs import (
 )
 from ..scout import settled
 from ..tracker import (
+    WARM_START_FRACTION,
     ModeEstimate,
     ModePrior,
     TrackerConfig,
@@ -109,7 +110,7 @@ class _Fit:
 
 
 #: Stopping tolerances of the output-only fits.
-_PAIR_TOLS: dict[str, Any] = {"xtol": 1e-7, "ftol": 1e-9, "gtol": 1e-12, "max_nfev": 200}
+_PAIR_TOLS: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 200}
 #: Bounds of the log of the forward whirl's residue relative to the backward one's.
 _LOG_RATIO_BOUND = 0.5
 
@@ -303,8 +304,8 @@ def _fit(
         inv_sig = 1.0 / sigma
         rhs = s * inv_sig
 
-        # The projection at the last theta (A = Q R, c = A^+ y, e = y - A c), shared by the
-        # residual and the Jacobian (MINPACK asks for the Jacobian where it just evaluated).
+        # The projection at the last theta (c = A^+ y, e = y - A c), shared by the residual
+        # and the Jacobian (MINPACK asks for the Jacobian where it just evaluated).
         last: dict[bytes, tuple[Any, ...]] = {}
 
         def project(th: NDArray[np.float64], inv_sig: NDArray[np.float64] = inv_sig,
@@ -313,10 +314,14 @@ def _fit(
             key = th.tobytes()
             hit = last.get(key)
             if hit is None:
+                # The normal equations of the equilibrated columns (unit norms; four columns,
+                # so the Gram matrix's condition is the square of a small one).
                 a = finite(basis(th, w_use) * inv_sig[:, None])
-                q, r_ = np.linalg.qr(a)
-                c = np.linalg.solve(r_, q.T @ rhs)
-                hit = (a, q, r_, c, rhs - a @ c)
+                sc = 1.0 / np.maximum(np.sqrt(np.einsum("ij,ij->j", a, a)), 1e-300)
+                a_s = a * sc
+                gram = a_s.T @ a_s
+                c_s = np.linalg.solve(gram, a_s.T @ rhs)
+                hit = (a_s, sc, gram, c_s * sc, rhs - a_s @ c_s)
                 last.clear()
                 last[key] = hit
             return hit
@@ -328,18 +333,20 @@ def _fit(
 
         def jacobian(th: NDArray[np.float64], inv_sig: NDArray[np.float64] = inv_sig,
                      project: Projection = project) -> NDArray[np.float64]:  # fmt: skip
-            # The exact variable-projection Jacobian (Golub & Pereyra 1973): with A = Q R,
-            # c = A^+ y, e = y - A c: de/dth_j = -(P_perp dA_j c + Q R^-T dA_j^T e).
+            # The exact variable-projection Jacobian (Golub & Pereyra 1973): with c = A^+ y,
+            # e = y - A c, G = A^T A: de/dth_j = -(P_perp dA_j c + A G^-1 dA_j^T e)
+            # = -(u_j + A G^-1 (dA_j^T e - A^T u_j)), u_j = dA_j c; here A = A_s S^-1 with
+            # A_s's columns of unit norm (S = diag(sc)): A G^-1 w = A_s G_s^-1 (S w).
             t = pair_terms(th)[use]
             nt = th.size
-            _, q, r_, c, e = project(th)
+            a_s, sc, gram, c, e = project(th)
             dt0 = t[:, 2 : 2 + nt] * inv_sig[:, None]  # d(column |D|^2) (n_use, nt)
             dt1 = t[:, 2 + nt :] * inv_sig[:, None]  # d(column Re D)
             u = dt0 * c[0] + dt1 * c[1]  # dA_j c
-            pu = u - q @ (q.T @ u)
-            dte = np.zeros((c.size, nt))
-            dte[0], dte[1] = e @ dt0, e @ dt1  # dA_j^T e
-            return np.asarray(-(pu + q @ np.linalg.solve(r_.T, dte)))
+            w = -(a_s.T @ u)  # S (dA^T e - A^T u)
+            w[0] += sc[0] * (e @ dt0)
+            w[1] += sc[1] * (e @ dt1)
+            return np.asarray(-(u + a_s @ np.linalg.solve(gram, w)))
 
         try:
             # Levenberg-Marquardt first with the exact Jacobian (on the kernel grid), else the
@@ -418,12 +425,13 @@ def _fit_output_mode(
     resolve_factor: float = DEFAULT_RESOLVE_FACTOR,
     reference: bool = False,
     previous: ModeEstimate | None = None,
-    won: int | None = None,
-) -> tuple[OutputModeEstimate, int | None, str]:
-    """:func:`fit_output_mode`, the index of the pair's start that won (None: none, or not a
+    memory: QuickMemory | None = None,
+) -> tuple[OutputModeEstimate, QuickMemory | None, str]:
+    """:func:`fit_output_mode`, this update's quick fits of the pair (None: none, or not a
     pair) and how the pair's fits started: "warm" (tracked from ``previous``, the previous
-    update's estimate of this mode whose start ``won``: :func:`_tracked_centre`), "peak"
-    (every start) or "" (no pair fit)."""
+    update's estimate of this mode, whose quick fits are ``memory``: :func:`_tracked_centre`),
+    "peak" (every start's quick fit; from its result in ``memory`` when the peak is where it
+    was) or "" (no pair fit)."""
     cfg = config if config is not None else TrackerConfig()
     shape = None
     if pair is not None and pair.split_hz > 0.0:
@@ -487,30 +495,46 @@ def _fit_output_mode(
         equal = shape if shape.resolved else PairShape(shape.pair, False, False)
         starts = [*shape.starts(peak), centre0]
         c1, known = math.nan, None
+        # Each start's quick fit from its result of the previous update (the peak where it
+        # was: nearly the same band and minimum, in a few iterations), else its band's centre.
+        begin: tuple[NDArray[np.float64] | None, ...] = (None,) * len(starts)
+        if memory is not None and not reference and len(memory.thetas) == len(starts):
+            near = WARM_START_FRACTION * ocfg.fit_halfwidth * prior.damping_ratio * peak
+            if abs(peak - memory.peak_hz) <= near:
+                begin = memory.thetas
+        won = memory.won if memory is not None else None
         if (
             not reference
             and won is not None
             and isinstance(previous, OutputWhirlEstimate)
             and trackable(previous, prior, shape, peak, ocfg.fit_halfwidth)
         ):
-            c1, known = _tracked_centre(
-                args, starts[won], valid, guard, equal, previous, f, ocfg, shape
-            )
+            x0 = begin[won]
+            if x0 is None:
+                x0 = equal.theta(previous.backward_hz, previous.forward_hz, previous.damping_ratio)
+            c1, known = _tracked_centre(args, starts[won], valid, guard, equal, x0, f, ocfg, shape)
         best_i, how = won, "warm"
+        thetas = list(begin)
         if not math.isfinite(c1):
             how = "peak"
             fits = [
                 known
                 if known is not None and i == won
-                else _fit_at(*args, c, valid, guard, equal, quick=True, reference=reference)
-                for i, c in enumerate(starts)
+                else _fit_at(
+                    *args, c, valid, guard, equal, quick=True, reference=reference, start=x0
+                )
+                for i, (c, x0) in enumerate(zip(starts, begin, strict=True))
             ]
+            thetas = [_theta_of(e, equal) for e in fits]
             oks = [i for i, e in enumerate(fits) if e.ok and isinstance(e, OutputWhirlEstimate)]
             if not oks:
                 return _sanity(fits[1], spec, prior, cfg, pair), None, how
             best_i = min(oks, key=lambda i: fits[i].chi2)
             known = fits[best_i]
         assert isinstance(known, OutputWhirlEstimate)
+        assert best_i is not None
+        thetas[best_i] = _theta_of(known, equal)
+        remembered = QuickMemory(best_i, peak, tuple(thetas))
         c1 = 0.5 * (known.backward_hz + known.forward_hz)
         x1 = (
             None
@@ -534,7 +558,7 @@ def _fit_output_mode(
                 final = model_average(final, _ssq(final, equal), free, _ssq(free, shape))
             elif free.ok:
                 final = free
-        return _sanity(final, spec, prior, cfg, pair), best_i, how
+        return _sanity(final, spec, prior, cfg, pair), remembered, how
 
     est: OutputModeEstimate | None = None
     centre = peak
@@ -550,24 +574,41 @@ def _fit_output_mode(
     return _sanity(est, spec, prior, cfg), None, ""
 
 
+@dataclass(frozen=True)
+class QuickMemory:
+    """One update's quick fits of a pair, one per start (:func:`_fit_output_mode`): ``won``
+    the index of the start that won, ``peak_hz`` the coarse peak the starts came from,
+    ``thetas`` each start's result in the equal-residue parameters (None: not good)."""
+
+    won: int
+    peak_hz: float
+    thetas: tuple[NDArray[np.float64] | None, ...]
+
+
+def _theta_of(e: OutputModeEstimate, equal: PairShape) -> NDArray[np.float64] | None:
+    """The equal-residue parameters of a good pair estimate (None otherwise)."""
+    if not (e.ok and isinstance(e, OutputWhirlEstimate)):
+        return None
+    return equal.theta(e.backward_hz, e.forward_hz, e.damping_ratio)
+
+
 def _tracked_centre(
     args: tuple[OutputSpectrum, ModePrior, TrackerConfig, OmaConfig, float, LeakageKernel | None],
     centre: float,
     valid: NDArray[np.bool_],
     guard: int,
     equal: PairShape,
-    previous: OutputWhirlEstimate,
+    x0: NDArray[np.float64],
     f: NDArray[np.float64],
     ocfg: OmaConfig,
     shape: PairShape,
 ) -> tuple[float, OutputModeEstimate | None]:
     """The pair tracked from the previous update (as the FRF's, :func:`monitor.whirl._tracked`):
     the quick fit of the start that won then (``centre``: that start of this update's peak),
-    started from the previous estimate, places the final band at its centre, the other
+    started from ``x0`` (its previous result), places the final band at its centre, the other
     starts' quick fits skipped. Returns (that centre, the quick fit); the centre NaN when the
     fit fails or when a centre :data:`TRACK_REACH_SIGMA` of its sigmas away selects other
     lines (the pair is then fitted from every start, the quick fit standing for its start's)."""
-    x0 = equal.theta(previous.backward_hz, previous.forward_hz, previous.damping_ratio)
     quick = _fit_at(*args, centre, valid, guard, equal, quick=True, start=x0)
     if not (quick.ok and isinstance(quick, OutputWhirlEstimate)):
         return math.nan, None

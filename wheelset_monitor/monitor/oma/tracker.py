@@ -22,7 +22,7 @@ from ..tracker import (
     ModePrior,
     TrackerConfig,
 )
-from .fit import OutputModeEstimate, _fit_output_mode
+from .fit import OutputModeEstimate, QuickMemory, _fit_output_mode
 from .spectrum import OmaConfig, OutputSpectrum
 
 __all__ = ["OutputOnlyTracker"]
@@ -48,8 +48,8 @@ class OutputOnlyTracker:
     previous: dict[str, OutputModeEstimate] = field(init=False, default_factory=dict)
     #: Pair fits by how they started: "warm" (tracked from :attr:`previous`), "peak".
     starts: dict[str, int] = field(init=False, default_factory=lambda: {"warm": 0, "peak": 0})
-    #: Per mode: (time, index) of the start that won its last pair fit.
-    _won: dict[str, tuple[float, int]] = field(init=False, default_factory=dict)
+    #: Per mode: (time, quick fits) of its last pair fit.
+    _quick: dict[str, tuple[float, QuickMemory]] = field(init=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.priors:
@@ -66,18 +66,21 @@ class OutputOnlyTracker:
         out: list[OutputModeEstimate] = []
         for p, pair in zip(self.priors, pairs, strict=True):
             previous = self.previous.get(p.name)
-            won = self._won.get(p.name)
-            e, best, how = _fit_output_mode(
+            last = self._quick.get(p.name)
+            memory = (
+                last[1]
+                if last is not None and previous is not None and last[0] == previous.t
+                else None
+            )
+            e, quick, how = _fit_output_mode(
                 spec, p, self.config, self.oma, self.window_factor, self.kernel, pair,
-                self.resolve_factor, False, previous,
-                won[1] if won is not None and previous is not None and won[0] == previous.t
-                else None,
+                self.resolve_factor, False, previous, memory,
             )  # fmt: skip
             if how:
                 self.starts[how] += 1
-            if best is not None and e.ok:
-                self._won[p.name] = (e.t, best)
+            if quick is not None:
+                self._quick[p.name] = (e.t, quick)
             else:
-                self._won.pop(p.name, None)
+                self._quick.pop(p.name, None)
             out.append(e)
         return out
