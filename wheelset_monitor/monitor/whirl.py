@@ -184,6 +184,12 @@ PairBandFit = Callable[
     "WhirlEstimate",
 ]
 
+#: A tracked fit's band must be settled over this many times the spread of the good starts'
+#: centres at the last full search (at least TRACK_REACH_SIGMA of its sigma).
+SPREAD_MARGIN = 1.25
+#: ... of the starts whose reduced chi-square was within this (relative) of the winner's.
+SPREAD_CHI2 = 0.2
+
 #: Stopping tolerances of the pair fit.
 PAIR_TOLERANCES: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 300}
 
@@ -398,11 +404,12 @@ def _fit_whirl_pair(
     resolve_factor: float,
     band_fit: PairBandFit | None,
     previous: ModeEstimate | None = None,
-    won: int | None = None,
-) -> tuple[WhirlEstimate, str, int | None]:
+    won: tuple[int, float] | None = None,
+) -> tuple[WhirlEstimate, str, tuple[int, float] | None]:
     """:func:`fit_whirl_pair`, how its fits started: "peak" (from every start), "warm"
-    (tracked from ``previous``, the estimate of the previous update whose start ``won``,
-    :func:`_tracked`) or "" (no fit); and the index of the start that won (None: none)."""
+    (tracked from ``previous``, the estimate of the previous update whose start won: ``won``
+    its index and the spread of the good starts' centres then [Hz], :func:`_tracked`) or ""
+    (no fit); and the winner's index and that spread of this update (None: none)."""
     cfg = config if config is not None else TrackerConfig()
     few = too_few_averages(est, cfg.min_averages)
     if few is not None:
@@ -444,7 +451,7 @@ def _fit_whirl_pair(
         and trackable(previous, prior, shape, peak, cfg.fit_halfwidth)
     ):
         assert isinstance(previous, WhirlEstimate)
-        tracked, known = _tracked(est, prior, shape, previous, starts[won], args, data)
+        tracked, known = _tracked(est, prior, shape, previous, starts[won[0]], won[1], args, data)
         if tracked is not None:
             return _sanity(tracked, est, prior, cfg, pair), "warm", won
     if band_fit is not None:
@@ -458,7 +465,7 @@ def _fit_whirl_pair(
         # scouts' results, so the choice and the band it places are the full fits'.
         fits = [
             known
-            if known is not None and i == won
+            if known is not None and won is not None and i == won[0]
             else _fit_pair(est, prior.name, c, zeta0, *args, data=data, tols=SCOUT_TOLERANCES)
             for i, c in enumerate(starts)
         ]
@@ -468,7 +475,7 @@ def _fit_whirl_pair(
             x0 = shape.theta(e.backward_hz, e.forward_hz, e.damping_ratio) if e.ok else None
             return _fit_pair(est, prior.name, starts[i], zeta0, *args, start=x0, data=data)
 
-        best = pick(fits, converge, [won] if known is not None and won is not None else [])
+        best = pick(fits, converge, [won[0]] if known is not None and won is not None else [])
         first = fits[best] if best is not None else fits[1]
     if cfg.refine and first.ok:
         c1 = 0.5 * (first.backward_hz + first.forward_hz)
@@ -477,7 +484,16 @@ def _fit_whirl_pair(
         second = fit(c1)
         if second.ok:
             first = second
-    return _sanity(first, est, prior, cfg, pair), "peak", best
+    if best is None:
+        return _sanity(first, est, prior, cfg, pair), "peak", None
+    # How far apart the good starts' fits end (the other starts' from their scouts, to 1e-3
+    # of a sigma): the reach a tracked fit's band must be settled over (_tracked).
+    c_best = 0.5 * (fits[best].backward_hz + fits[best].forward_hz)
+    near = fits[best].chi2 * (1.0 + SPREAD_CHI2)
+    spread = max(
+        abs(0.5 * (e.backward_hz + e.forward_hz) - c_best) for e in fits if e.ok and e.chi2 <= near
+    )
+    return _sanity(first, est, prior, cfg, pair), "peak", (best, spread)
 
 
 def _tracked(
@@ -486,6 +502,7 @@ def _tracked(
     shape: PairShape,
     previous: WhirlEstimate,
     centre_hz: float,
+    spread_hz: float,
     args: tuple[PairShape, TrackerConfig, float, bool, LeakageKernel | None],
     data: BandData,
 ) -> tuple[WhirlEstimate | None, WhirlEstimate | None]:
@@ -513,7 +530,7 @@ def _tracked(
         return [np.array([], dtype=np.intp)] if isinstance(band, str) else [band[0]]
 
     # Another start's fit ends a fraction of a sigma away: its refined band must be this one.
-    reach = TRACK_REACH_SIGMA * first.sigma_hz * shape.pair.ratio
+    reach = max(TRACK_REACH_SIGMA * first.sigma_hz * shape.pair.ratio, SPREAD_MARGIN * spread_hz)
     if not settled(lines_at, c1, reach):
         return None, first
     if not np.array_equal(lines_at(centre_hz)[0], lines_at(c1)[0]):
@@ -564,9 +581,9 @@ class WhirlTracker:
         self.resolve_factor = resolve_factor
         #: The model's pairs by speed (also the output-only tracker's, monitor.oma).
         self.model_pairs = ModelPairs(wheelset, model, len(tracker.priors))
-        #: Per mode: (time, index) of the start that won the last pair fit, tracked at the
+        #: Per mode: (time, (index, spread)) of the start that won the last pair fit, tracked at the
         #: next update when the tracker's previous estimate is that fit's (:func:`_tracked`).
-        self._won: dict[str, tuple[float, int]] = {}
+        self._won: dict[str, tuple[float, tuple[int, float]]] = {}
 
     def pairs(self, speed_mps: float) -> list[WhirlPrior]:
         """The model's pairs of the tracked modes at ``speed_mps`` (cached)."""
