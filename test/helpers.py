@@ -260,6 +260,8 @@ class FrfNodeHarness:
         spinning in between; with ``speed_mps`` a ``vehicle/twist`` every ``speed_every``
         samples, ahead of the block's samples. Returns when the node has taken the last row."""
         n = run.t.size
+        # The node takes its batches on its own thread: wait until it has taken every one.
+        taken = self._batches_taken() + len(range(0, n, block)) * (2 if forces else 1)
         for i in range(0, n, block):
             s = slice(i, min(i + block, n))
             if speed_mps is not None:
@@ -269,8 +271,14 @@ class FrfNodeHarness:
                 self.batch(self.pub_fb, run.t[s], run.forces[s, 0], run.forces[s, 1])
             self.batch(self.pub_ab, run.t[s], run.accelerations[s, 0], run.accelerations[s, 1])
             self.executor.spin_once(timeout_sec=0.0)
-        last = float(run.t[-1])
-        self.spin(lambda: self.node.monitor.active.last_t >= last - 1e-9, 30.0)
+        self.spin(lambda: self._batches_taken() >= taken, 30.0)
+
+    def _batches_taken(self) -> int:
+        """Input messages the node has taken (processed, or counted while not active); read
+        under the node's lock (its thread processes a block under it)."""
+        with self.node._lock:
+            mon = self.node._monitor
+            return (mon.arrivals if mon is not None else 0) + self.node.inactive_inputs
 
     def status(self, suffix: str, fresh_after: int = 0) -> Any:
         """The newest DiagnosticStatus named '<fq name>: suffix' (received after index)."""

@@ -75,7 +75,7 @@ def test_input_thread_processes_arrivals_without_an_executor_and_stops_with_the_
     peer.create_subscription(JointState, "deflection/wheels", got.append, qos)
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(peer)
-    thread = node._samples._thread
+    thread = node._samples.thread
     assert thread is not None
     assert thread.is_alive()
 
@@ -128,3 +128,69 @@ def test_the_per_sample_subscriptions_are_the_nodes_own() -> None:
             node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+def test_frf_monitor_takes_batches_and_conditions_on_its_thread(ros_context: Context) -> None:
+    """The FRF monitor's batch topics and its conditions are its own subscriptions, in no
+    executor's wait set: with the node in no executor its thread takes them (batches and
+    speed samples counted, in publishing order), and destroying the node ends the thread."""
+    from geometry_msgs.msg import TwistStamped
+    from helpers import deliver_probe
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64MultiArray
+
+    from wheelset_monitor.ros.common import signal_qos
+    from wheelset_monitor.ros.frf_monitor_node import FrfMonitorNode
+    from wheelset_monitor.signals import fill_batch_layout, to_float64_sequence
+    from wheelset_monitor.signals.messages import seconds_to_stamp_parts
+
+    node = FrfMonitorNode(context=ros_context)
+    peer = Node("peer", context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(peer)
+    try:
+        probe = SingleThreadedExecutor(context=ros_context)
+        probe.add_node(node)
+        names = ("/contact_force/batch", "/acceleration/batch", "/temperature", "/vehicle/twist")
+        taken = [s for s in node.subscriptions if s.topic_name in names]
+        assert sorted(s.topic_name for s in taken) == sorted(names)
+        assert not any(probe.can_execute(s) for s in taken)  # the input thread's alone
+        probe.remove_node(node)
+        probe.shutdown()
+        thread = node._taker.thread
+        assert thread is not None
+        assert thread.is_alive()
+        qos = signal_qos(1000)
+        pubs = {
+            kind: peer.create_publisher(Float64MultiArray, f"{kind}/batch", qos)
+            for kind in ("contact_force", "acceleration")
+        }
+        best = QoSProfile(
+            reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=10
+        )
+        twist = peer.create_publisher(TwistStamped, "vehicle/twist", best)
+
+        def send(k: int) -> None:  # 0.1 s of 2 kHz batches and one speed sample per probe
+            t = 100.0 + 0.1 * k + np.arange(200) / 2000.0
+            for pub in pubs.values():
+                msg = Float64MultiArray()
+                fill_batch_layout(msg, t.size, ("t", "left", "right"))
+                rows = np.column_stack([t, np.ones_like(t), np.ones_like(t)])
+                msg.data = to_float64_sequence(rows.reshape(-1))
+                pub.publish(msg)
+            tw = TwistStamped()
+            tw.header.stamp.sec, tw.header.stamp.nanosec = seconds_to_stamp_parts(float(t[0]))
+            tw.twist.linear.x = 10.0
+            twist.publish(tw)
+
+        def taken_all() -> bool:
+            mon = node.monitor
+            return mon.arrivals >= 4 and mon.pipeline.conditions.channels["speed"].samples >= 2
+
+        deliver_probe(executor, send, taken_all, timeout_s=60.0, retry_s=0.2)
+    finally:
+        node.destroy_node()
+        peer.destroy_node()
+    assert not thread.is_alive()

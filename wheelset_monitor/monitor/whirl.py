@@ -581,8 +581,8 @@ class WhirlTracker:
         self.resolve_factor = resolve_factor
         #: The model's pairs by speed (also the output-only tracker's, monitor.oma).
         self.model_pairs = ModelPairs(wheelset, model, len(tracker.priors))
-        #: Per mode: (time, (index, spread)) of the start that won the last pair fit, tracked at the
-        #: next update when the tracker's previous estimate is that fit's (:func:`_tracked`).
+        #: Per mode: (time, (index, spread)) of the start that won the last pair fit, tracked
+        #: at the next update when the tracker's previous estimate is that fit's (`_tracked`).
         self._won: dict[str, tuple[float, tuple[int, float]]] = {}
 
     def pairs(self, speed_mps: float) -> list[WhirlPrior]:

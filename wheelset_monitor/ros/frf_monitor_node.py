@@ -38,10 +38,14 @@ from ..status import ERROR, OK, STALE, WARN, LevelLog, Status
 from .common import clock_watch, diagnostic_array, log_level_changes, signal_qos
 from .managed import ManagedNode, own_qos, qos_options
 from .runner import run_node
+from .samples import MessageTaker
 
 __all__ = ["CHANNELS", "FRF_LABELS", "NODE_NAME", "FrfMonitorNode", "main"]
 
 NODE_NAME = "frf_monitor"
+#: The taker's thread takes the batch topics and the conditions at most this often [s]: ten
+#: blocks a second (a fit is every 2 s hop; a block is what arrived meanwhile).
+TAKE_PERIOD_S = 0.1
 
 
 class FrfMonitorNode(ManagedNode[MonitorSettings]):
@@ -63,31 +67,38 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
             sub(WrenchStamped, topic, self._force(side), own_qos(qos), qos_overriding_options=opts)
             topic = f"acceleration/{side}"
             sub(Imu, topic, self._accel(side), own_qos(qos), qos_overriding_options=opts)
-        for kind, topic in (("force", "contact_force/batch"), ("accel", "acceleration/batch")):
-            resolved = self.resolve_topic_name(topic)
-            cb = self._batch(kind, resolved)
-            sub(Float64MultiArray, topic, cb, own_qos(qos), qos_overriding_options=opts)
-        # Operating conditions, optional (docs/baselines.md): best effort matches any publisher.
+        # The batch topics and the operating conditions (optional, docs/baselines.md: best
+        # effort matches any publisher) are taken by a thread in blocks, in their publishing
+        # order (ros/samples.py: one wake-up per block, not an executor round per message).
         cond_qos = QoSProfile(
             reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=100
         )
-        sub(
-            Temperature,
-            "temperature",
-            self._condition("temperature"),
-            own_qos(cond_qos),
-            qos_overriding_options=opts,
-        )
-        sub(
-            TwistStamped,
-            "vehicle/twist",
-            self._condition("speed"),
-            own_qos(cond_qos),
-            qos_overriding_options=opts,
-        )
+        taken: list[tuple[Any, str, Any, Callable[[Any], None]]] = [
+            (Float64MultiArray, topic, qos, self._batch(kind, self.resolve_topic_name(topic)))
+            for kind, topic in (("force", "contact_force/batch"), ("accel", "acceleration/batch"))
+        ]
+        taken += [
+            (Temperature, "temperature", cond_qos, self._condition("temperature")),
+            (TwistStamped, "vehicle/twist", cond_qos, self._condition("speed")),
+        ]
+        self._taker = MessageTaker(self, [(t, topic, q) for t, topic, q, _ in taken])
+        self._handlers = [cb for *_, cb in taken]
         self.srv_reset = self.create_service(Trigger, "~/reset", self._on_reset)
         self._levels = LevelLog()  # every level change is logged with its numbers
         self.start()
+        self._taker.start(self.flush, TAKE_PERIOD_S)
+
+    def flush(self) -> None:
+        """The queued messages of the taken topics, each to its handler, in publishing order
+        (the taker's thread; the monitor under the node's lock)."""
+        with self._lock:
+            for k, msg in self._taker.take():
+                self._handlers[k](msg)
+
+    def destroy_node(self) -> None:
+        if self._taker.subs:  # not yet destroyed (start() destroys a node it cannot start)
+            self._taker.destroy()
+        super().destroy_node()
 
     @property
     def monitor(self) -> FrfMonitor:
@@ -137,11 +148,12 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
 
     def save_state(self) -> None:
         """Write the state file now (periodically, at deactivate and when destroyed)."""
-        st, mon = self._state, self._monitor
-        if st is None or mon is None or not st.path:
-            return
-        if err := st.save(mon, self.params.current):
-            self.get_logger().error(err, throttle_duration_sec=10.0)
+        with self._lock:
+            st, mon = self._state, self._monitor
+            if st is None or mon is None or not st.path:
+                return
+            if err := st.save(mon, self.params.current):
+                self.get_logger().error(err, throttle_duration_sec=10.0)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         """``~/reset``: acknowledge the latched ERRORs (the monitor's rule, as in replay)."""
@@ -185,10 +197,11 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
         channel = f"force_{side}"
 
         def cb(msg: WrenchStamped) -> None:
-            if (mon := self._taking()) is None:
-                return
-            mon.arrivals += 1
-            self._feed(channel, [stamp_to_seconds(msg.header.stamp)], [msg.wrench.force.z])
+            with self._lock:
+                if (mon := self._taking()) is None:
+                    return
+                mon.arrivals += 1
+                self._feed(channel, [stamp_to_seconds(msg.header.stamp)], [msg.wrench.force.z])
 
         return cb
 
@@ -196,11 +209,12 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
         channel = f"accel_{side}"
 
         def cb(msg: Imu) -> None:
-            if (mon := self._taking()) is None:
-                return
-            mon.arrivals += 1
-            t = stamp_to_seconds(msg.header.stamp)
-            self._feed(channel, [t], [msg.linear_acceleration.z])
+            with self._lock:
+                if (mon := self._taking()) is None:
+                    return
+                mon.arrivals += 1
+                t = stamp_to_seconds(msg.header.stamp)
+                self._feed(channel, [t], [msg.linear_acceleration.z])
 
         return cb
 
@@ -239,9 +253,14 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
         return cb
 
     def monitor_statuses(self, now_s: float) -> list[Any]:
-        return self.monitor.statuses(now_s)
+        with self._lock:
+            return self.monitor.statuses(now_s)
 
     def _publish_diagnostics(self) -> None:
+        with self._lock:
+            self._publish_diagnostics_locked()
+
+    def _publish_diagnostics_locked(self) -> None:
         if self._monitor is None:
             return
         now = self.get_clock().now()
@@ -254,6 +273,10 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
         self.pub_diag.publish(diagnostic_array(statuses, fq, hw, now.to_msg()))
 
     def _publish_frf(self) -> None:
+        with self._lock:
+            self._publish_frf_locked()
+
+    def _publish_frf_locked(self) -> None:
         if self._monitor is None:
             return
         est = self.monitor.pipeline.frf()

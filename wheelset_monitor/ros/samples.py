@@ -39,7 +39,7 @@ from sensor_msgs.msg import JointState
 
 from .managed import own_qos, qos_options
 
-__all__ = ["JointStateRows", "SampleTaker", "TakenByThread", "wrench_fields"]
+__all__ = ["JointStateRows", "MessageTaker", "SampleTaker", "TakenByThread", "wrench_fields"]
 
 _STAMPS_KEPT = 100_000  # exact input stamps remembered (about 25 s at 2 kHz)
 _CDR_LE = b"\x00\x01"  # encapsulation of plain little-endian CDR
@@ -79,7 +79,7 @@ class SampleTaker:
     def __init__(self, owner: Node, sides: tuple[str, ...], qos: Any) -> None:
         self.node = owner
         self._group = TakenByThread()
-        self._thread: threading.Thread | None = None
+        self._waiter: _Waiter | None = None
         self.subs = {
             side: owner.create_subscription(
                 WrenchStamped,
@@ -141,13 +141,94 @@ class SampleTaker:
         """Call ``flush`` from a thread of this taker when input arrives, at most once every
         ``min_period_s`` (steady clock): the thread sleeps in the middleware's wait (no executor
         round, and no wake-up while no input comes)."""
-        self._stop = GuardCondition(None, None, context=self.node.context)
-        args = (flush, min_period_s)
-        self._thread = threading.Thread(target=self._run, args=args, daemon=True)
-        self._thread.start()
+        self._waiter = _Waiter(self.node, list(self.subs.values()), flush, min_period_s)
 
-    def _run(self, flush: Callable[[], None], min_period_s: float) -> None:
-        subs, ctx, stop = list(self.subs.values()), self.node.context, self._stop
+    @property
+    def thread(self) -> threading.Thread | None:
+        """The input thread (None before :meth:`start` and after :meth:`destroy`)."""
+        return self._waiter.thread if self._waiter is not None else None
+
+    def destroy(self) -> None:
+        if self._waiter is not None:
+            self._waiter.stop()
+            self._waiter = None
+        for sub in self.subs.values():  # the owner's: gone before the owner is
+            self.node.destroy_subscription(sub)
+        self.subs = {}
+
+
+class MessageTaker:
+    """Subscriptions of ``owner`` (its name, namespace, remapping and QoS override parameters
+    apply) whose messages a thread of the taker takes in blocks, in the order they were
+    published, instead of an executor round per message (:class:`TakenByThread`)."""
+
+    def __init__(self, owner: Node, topics: Sequence[tuple[Any, str, Any]]) -> None:
+        """``topics``: (message type, topic, QoS profile) of each subscription."""
+        self.node = owner
+        self._group = TakenByThread()
+        self._waiter: _Waiter | None = None
+        self.subs = [
+            owner.create_subscription(
+                msg_type,
+                topic,
+                lambda _: None,
+                own_qos(qos),  # each its own: the QoS override parameters apply in place
+                callback_group=self._group,
+                qos_overriding_options=qos_options(),
+            )
+            for msg_type, topic, qos in topics
+        ]
+
+    def take(self, limit: int = 10_000) -> list[tuple[int, Any]]:
+        """Every queued message (at most ``limit`` per subscription) as (index of its
+        subscription, message), in the order of their source timestamps (the publishers'
+        order; stable across topics)."""
+        got: list[tuple[int, int, int, Any]] = []
+        for k, sub in enumerate(self.subs):
+            with sub.handle:
+                for n in range(limit):
+                    info = sub.handle.take_message(sub.msg_type, False)
+                    if info is None:
+                        break
+                    got.append((int(info[1].get("source_timestamp", 0)), k, n, info[0]))
+        got.sort(key=lambda x: (x[0], x[1], x[2]))
+        return [(k, msg) for _, k, _, msg in got]
+
+    def start(self, flush: Callable[[], None], min_period_s: float) -> None:
+        """Call ``flush`` from a thread of this taker when a message arrives, at most once every
+        ``min_period_s`` (as :meth:`SampleTaker.start`)."""
+        self._waiter = _Waiter(self.node, self.subs, flush, min_period_s)
+
+    @property
+    def thread(self) -> threading.Thread | None:
+        """The input thread (None before :meth:`start` and after :meth:`destroy`)."""
+        return self._waiter.thread if self._waiter is not None else None
+
+    def destroy(self) -> None:
+        if self._waiter is not None:
+            self._waiter.stop()
+            self._waiter = None
+        for sub in self.subs:  # the owner's: gone before the owner is
+            self.node.destroy_subscription(sub)
+        self.subs = []
+
+
+class _Waiter:
+    """The thread of a taker: it waits in the middleware's wait set for ``subs`` (the GIL
+    released) and calls ``flush`` when one is ready, at most once every ``min_period_s``
+    (input arriving meanwhile joins the block); a failed flush is logged, never the end."""
+
+    def __init__(
+        self, node: Node, subs: list[Any], flush: Callable[[], None], min_period_s: float
+    ) -> None:
+        self.node = node
+        self._stop = GuardCondition(None, None, context=node.context)
+        args = (subs, flush, min_period_s)
+        self.thread = threading.Thread(target=self._run, args=args, daemon=True)
+        self.thread.start()
+
+    def _run(self, subs: list[Any], flush: Callable[[], None], min_period_s: float) -> None:
+        ctx, stop = self.node.context, self._stop
         wait_set = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, ctx.handle)
         last = -float("inf")
         while ctx.ok():
@@ -178,16 +259,10 @@ class SampleTaker:
                 log = self.node.get_logger()
                 log.error(f"flush failed:\n{traceback.format_exc()}", throttle_duration_sec=1.0)
 
-    def destroy(self) -> None:
-        thread = self._thread
-        if thread is not None:
-            self._stop.trigger()
-            thread.join(timeout=5.0)
-            self._stop.destroy()
-            self._thread = None
-        for sub in self.subs.values():  # the owner's: gone before the owner is
-            self.node.destroy_subscription(sub)
-        self.subs = {}
+    def stop(self) -> None:
+        self._stop.trigger()
+        self.thread.join(timeout=5.0)
+        self._stop.destroy()
 
 
 class JointStateRows:
