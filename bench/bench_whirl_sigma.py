@@ -13,6 +13,7 @@ run at the first speed (levels: 2 = ERROR). The numbers are in docs/rotation.md.
     python bench/bench_whirl_sigma.py --method oma --seeds 40 --duration 60
     python bench/bench_whirl_sigma.py --method oma --seeds 10 --duration 300 --detect
     python bench/bench_whirl_sigma.py --method frf --cost --seeds 3 --speeds 0,60,120
+    python bench/bench_whirl_sigma.py --method frf --seeds 40 --detect --update-s 2
 
 ``--cost``: the CPU time of one tracker update (both modes) on the same estimates, at speed
 against at rest (speed 0 in ``--speeds``), and at speed the fast pair fits against the
@@ -63,11 +64,15 @@ PRIORS = [ModePrior(f"mode_{i + 1}", float(FN[i]), 0.02) for i in range(2)]
 
 
 class Method:
-    """One method's estimates of one simulated run."""
+    """One method's estimates of one simulated run: fitted once at its end, or with
+    ``update_s`` > 0 at every ``update_s`` of data as the pipelines fit (each update's
+    estimates the tracker's previous ones: a pair tracked from the start that won,
+    docs/rotation.md), the last update's estimates returned."""
 
-    def __init__(self, name: str, duration_s: float) -> None:
+    def __init__(self, name: str, duration_s: float, update_s: float = 0.0) -> None:
         self.name = name
         self.duration_s = duration_s
+        self.update_s = update_s
         if name == "frf":
             self.cfg = FrfConfig(2000.0, averaging="linear")
             tr = ResonanceTracker(PRIORS, nperseg=self.cfg.nperseg, sample_rate_hz=2000.0)
@@ -86,7 +91,45 @@ class Method:
         dur = duration_s if duration_s is not None else self.duration_s
         spec = SimulationSpec(seed=seed, speed_mps=kmh(vk), mode_scale=scale or {}, duration_s=dur)
         run = simulate(MODEL, spec, kinematics=False)
+        if self.update_s > 0:
+            return self.updates(run, vk)
         return self.fit(self.spectrum(run, vk), vk)
+
+    def updates(self, run: Any, vk: float) -> list[Any]:
+        """The estimates of the last of the updates every ``update_s`` of ``run``, each
+        tracked from the one before (as the pipelines track: the tracker's ``previous``)."""
+        step = round(self.update_s * 2000.0)
+        out: list[Any] = []
+        if self.name == "frf":
+            tr = self.whirl.tracker
+            tr.previous = {}
+            self.whirl._won.clear()
+            est = FrfEstimator(self.cfg)
+            for i in range(0, run.t.size, step):
+                s = slice(i, i + step)
+                est.push(run.t[s], run.forces[s], run.accelerations[s])
+                e = est.estimate()
+                if e is None or e.n_averages < tr.config.min_averages:
+                    continue
+                out = self.whirl.update(e, kmh(vk) if vk > 0 else None)
+                tr.previous = {x.name: x for x in out}
+            return out
+        o = OutputSpectrumEstimator(self.ocfg)
+        if vk > 0:
+            ts = run.t[::200]
+            o.push_speed(ts, np.full(ts.size, kmh(vk)))
+        self.oma.previous = {}
+        self.oma._quick.clear()
+        for i in range(0, run.t.size, step):
+            o.push(run.t[i : i + step], run.accelerations[i : i + step])
+            if i + step >= run.t.size:
+                o.flush()
+            spec = o.estimate()
+            if spec is None or spec.n_averages < self.oma.config.min_averages:
+                continue
+            out = self.oma.update(spec)
+            self.oma.previous = {x.name: x for x in out}
+        return out
 
     def spectrum(self, run: Any, vk: float) -> Any:
         """The method's estimate (FRF or output spectrum) of a simulated run."""
@@ -195,9 +238,16 @@ def main() -> None:
     ap.add_argument(
         "--commission", type=float, default=0.0, help="commissioning run length [s] (--duration)"
     )
+    ap.add_argument(
+        "--update-s",
+        type=float,
+        default=0.0,
+        help="fit at every UPDATE_S s of data, each tracked from the one before (the pipelines' "
+        "way; default 0: once, at the end)",
+    )
     args = ap.parse_args()
     speeds = [float(v) for v in args.speeds.split(",")]
-    m = Method(args.method, args.duration)
+    m = Method(args.method, args.duration, args.update_s)
     if args.cost:
         cost(m, speeds, args.seeds)
         return

@@ -186,9 +186,9 @@ PairBandFit = Callable[
 
 #: A tracked fit's band must be settled over this many times the spread of the good starts'
 #: centres at the last full search (at least TRACK_REACH_SIGMA of its sigma).
-SPREAD_MARGIN = 1.25
+SPREAD_MARGIN = 1.0
 #: ... of the starts whose reduced chi-square was within this (relative) of the winner's.
-SPREAD_CHI2 = 0.2
+SPREAD_CHI2 = 0.1
 
 #: Stopping tolerances of the pair fit.
 PAIR_TOLERANCES: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 300}
