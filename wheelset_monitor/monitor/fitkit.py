@@ -259,6 +259,15 @@ def finite(a: NDArray[np.float64]) -> NDArray[np.float64]:
     return a
 
 
+#: An unbounded run whose trial point leaves the bounds by more than this many of their spans
+#: has left for a minimum outside them: it stops there, and the bounded fit decides.
+LEFT_BOUNDS_SPANS = 1.0
+
+
+class _LeftBoundsError(ArithmeticError):
+    """An unbounded fit run far outside the bounds (:data:`LEFT_BOUNDS_SPANS`)."""
+
+
 def fit_in_bounds(
     fun: Callable[[NDArray[np.float64]], NDArray[np.float64]],
     jac: Callable[[NDArray[np.float64]], NDArray[np.float64]] | str,
@@ -282,12 +291,18 @@ def fit_in_bounds(
     bounds, and the bounded fit decides. Raises what scipy raises (ValueError,
     LinAlgError)."""
     if lm_first and callable(jac):
+        span = hi_b - lo_b
+        far_lo, far_hi = lo_b - LEFT_BOUNDS_SPANS * span, hi_b + LEFT_BOUNDS_SPANS * span
+
+        def inside(x: NDArray[np.float64]) -> NDArray[np.float64]:
+            if not bool(np.all((x >= far_lo) & (x <= far_hi))):
+                raise _LeftBoundsError
+            return finite(fun(x))
+
         try:
             # An overflow is an ArithmeticError raised by finite(), not a warning on stderr.
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                lm: LmResult | None = minpack_lm(
-                    lambda x: finite(fun(x)), jac, x0, x_scale, tols, final_jac
-                )
+                lm: LmResult | None = minpack_lm(inside, jac, x0, x_scale, tols, final_jac)
         except ArithmeticError:
             lm = None
         margin = 1e-6 * (hi_b - lo_b)

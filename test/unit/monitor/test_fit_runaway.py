@@ -10,8 +10,11 @@ one step jumped past ln r = 709: ``math.exp`` raised OverflowError and ended the
 20). Seen mid-fit on three 10-minute records at 100 km/h: ln r up to 41 and down to -73.
 
 Here the same mechanism on a residual whose parameter enters through exp and fades slowly: the
-unbounded run overflows deterministically (the failure before the fix); the bounded fit then
-decides, and its minimum at the bound is what the pair fit rejects ("fit hit a bound").
+unbounded run overflowed deterministically (the failure before the fix); it now stops at its
+first point more than ``LEFT_BOUNDS_SPANS`` spans outside the bounds (a minimum out there does
+not count anyway, issue 21: the evaluations it spent getting there cost 6 % of a replay at
+100 km/h), the bounded fit then decides, and its minimum at the bound is what the pair fit
+rejects ("fit hit a bound").
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wheelset_monitor.monitor.fitkit import finite, fit_in_bounds
+from wheelset_monitor.monitor.fitkit import LEFT_BOUNDS_SPANS, finite, fit_in_bounds
 
 W = np.linspace(0.0, 1.0, 20)
 P = 0.02  # how slowly the model fades along the parameter
@@ -48,7 +51,10 @@ def test_a_runaway_unbounded_run_is_decided_by_the_bounded_fit() -> None:
 
     lo, hi = np.array([-0.5]), np.array([0.5])
     sol = fit_in_bounds(fun, _jac, np.array([0.0]), lo, hi, np.array([0.1]), TOLS)
-    assert max(seen) > 700.0  # the unbounded run did run away
+    far = hi[0] + LEFT_BOUNDS_SPANS * (hi[0] - lo[0])
+    # The unbounded run goes to ln r = 709 and beyond (an overflow) when let run; it stops
+    # at its first point that far out, before the model is evaluated there.
+    assert max(seen) <= far
     assert lo[0] <= float(sol.x[0]) <= hi[0]
     assert float(sol.x[0]) == pytest.approx(hi[0], abs=1e-12)  # at the bound: rejected
     assert np.all(np.isfinite(sol.fun))
@@ -103,3 +109,23 @@ def test_an_output_only_record_whose_fit_overflowed_replays_quietly(tmp_path: Pa
         assert noise not in proc.stderr, proc.stderr
     modes = json.loads((tmp_path / "out" / "report.json").read_text())["modes"]
     assert all(m["frequency_hz"] is not None for m in modes[:2]), modes
+
+
+def test_without_the_far_stop_the_run_overflows_and_the_bounded_fit_still_decides(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The same fit with the far stop out of reach: the unbounded run goes past ln r = 700
+    (to its overflow), and the bounded fit decides as before."""
+    import wheelset_monitor.monitor.fitkit as fitkit
+
+    monkeypatch.setattr(fitkit, "LEFT_BOUNDS_SPANS", 1e9)
+    seen: list[float] = []
+
+    def fun(x: np.ndarray) -> np.ndarray:
+        seen.append(float(x[0]))
+        return _fun(x)
+
+    lo, hi = np.array([-0.5]), np.array([0.5])
+    sol = fitkit.fit_in_bounds(fun, _jac, np.array([0.0]), lo, hi, np.array([0.1]), TOLS)
+    assert max(seen) > 700.0
+    assert float(sol.x[0]) == pytest.approx(hi[0], abs=1e-12)
