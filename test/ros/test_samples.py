@@ -29,6 +29,38 @@ def test_wrench_fields_are_rclpys_for_any_frame_id(frame_id: str) -> None:
         assert got == (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.wrench.force.z)
 
 
+@pytest.mark.parametrize(
+    ("n", "labels"),
+    [(1, "t,left,right"), (200, "t,left,right"), (7, "t,a,b"), (3, ""), (0, "x" * 13)],
+)
+def test_float64_multiarray_reads_what_rclpy_reads(n: int, labels: str) -> None:
+    """A Float64MultiArray read from its CDR bytes (the FRF monitor's batch topics) has the
+    layout and data of rclpy's deserializer, for label lengths of every alignment; bytes that
+    do not parse go through rclpy's deserializer."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    from wheelset_monitor.ros.samples import float64_multiarray
+
+    rng = np.random.default_rng(n)
+    msg = Float64MultiArray()
+    msg.layout.dim = [
+        MultiArrayDimension(label="samples", size=n, stride=3 * n),
+        MultiArrayDimension(label=labels, size=3, stride=3),
+    ]
+    msg.layout.data_offset = 5
+    msg.data = rng.normal(size=3 * n).tolist()
+    raw = serialize_message(msg)
+    got = float64_multiarray(raw)
+    ref = deserialize_message(raw, Float64MultiArray)
+    assert [(d.label, d.size, d.stride) for d in got.layout.dim] == [
+        (d.label, d.size, d.stride) for d in ref.layout.dim
+    ]
+    assert got.layout.data_offset == ref.layout.data_offset
+    assert np.array_equal(np.asarray(got.data), np.asarray(ref.data))
+    with pytest.raises(Exception):  # noqa: B017, PT011 - rclpy's own error for cut bytes
+        float64_multiarray(raw[: len(raw) // 2])
+
+
 def test_joint_state_rows_equal_messages_built_field_by_field() -> None:
     rows = JointStateRows(NAMES)
     rng = np.random.default_rng(7)

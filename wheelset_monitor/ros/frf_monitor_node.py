@@ -38,7 +38,7 @@ from ..status import ERROR, OK, STALE, WARN, LevelLog, Status
 from .common import clock_watch, diagnostic_array, log_level_changes, signal_qos
 from .managed import ManagedNode, own_qos, qos_options
 from .runner import run_node
-from .samples import MessageTaker
+from .samples import MessageTaker, float64_multiarray
 
 __all__ = ["CHANNELS", "FRF_LABELS", "NODE_NAME", "FrfMonitorNode", "main"]
 
@@ -73,15 +73,22 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
         cond_qos = QoSProfile(
             reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=100
         )
-        taken: list[tuple[Any, str, Any, Callable[[Any], None]]] = [
-            (Float64MultiArray, topic, qos, self._batch(kind, self.resolve_topic_name(topic)))
+        # The batches are read from their CDR bytes (samples.float64_multiarray).
+        taken: list[tuple[Any, str, Any, Any, Callable[[Any], None]]] = [
+            (
+                Float64MultiArray,
+                topic,
+                qos,
+                float64_multiarray,
+                self._batch(kind, self.resolve_topic_name(topic)),
+            )
             for kind, topic in (("force", "contact_force/batch"), ("accel", "acceleration/batch"))
         ]
         taken += [
-            (Temperature, "temperature", cond_qos, self._condition("temperature")),
-            (TwistStamped, "vehicle/twist", cond_qos, self._condition("speed")),
+            (Temperature, "temperature", cond_qos, None, self._condition("temperature")),
+            (TwistStamped, "vehicle/twist", cond_qos, None, self._condition("speed")),
         ]
-        self._taker = MessageTaker(self, [(t, topic, q) for t, topic, q, _ in taken])
+        self._taker = MessageTaker(self, [(t, topic, q, r) for t, topic, q, r, _ in taken])
         self._handlers = [cb for *_, cb in taken]
         self.srv_reset = self.create_service(Trigger, "~/reset", self._on_reset)
         self._levels = LevelLog()  # every level change is logged with its numbers

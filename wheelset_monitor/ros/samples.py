@@ -36,10 +36,18 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from .managed import own_qos, qos_options
 
-__all__ = ["JointStateRows", "MessageTaker", "SampleTaker", "TakenByThread", "wrench_fields"]
+__all__ = [
+    "JointStateRows",
+    "MessageTaker",
+    "SampleTaker",
+    "TakenByThread",
+    "float64_multiarray",
+    "wrench_fields",
+]
 
 _STAMPS_KEPT = 100_000  # exact input stamps remembered (about 25 s at 2 kHz)
 _CDR_LE = b"\x00\x01"  # encapsulation of plain little-endian CDR
@@ -57,6 +65,70 @@ def wrench_fields(raw: bytes) -> tuple[int, int, float]:
             return sec, nsec, _DOUBLE.unpack_from(raw, off + 16)[0]
     msg = deserialize_message(raw, WrenchStamped)
     return msg.header.stamp.sec, msg.header.stamp.nanosec, msg.wrench.force.z
+
+
+class _Dim:
+    """A ``MultiArrayDimension`` read from CDR bytes (``label``, ``size``, ``stride``)."""
+
+    __slots__ = ("label", "size", "stride")
+
+    def __init__(self, label: str, size: int, stride: int) -> None:
+        self.label, self.size, self.stride = label, size, stride
+
+
+class _Layout:
+    __slots__ = ("data_offset", "dim")
+
+    def __init__(self, dim: list[_Dim], data_offset: int) -> None:
+        self.dim, self.data_offset = dim, data_offset
+
+
+class _Array:
+    """A ``Float64MultiArray`` read from CDR bytes: ``layout`` and ``data`` (a read-only
+    float64 view of the bytes), what :func:`signals.parse_batch` reads of a message."""
+
+    __slots__ = ("data", "layout")
+
+    def __init__(self, layout: _Layout, data: np.ndarray) -> None:
+        self.layout, self.data = layout, data
+
+
+_U32 = struct.Struct("<I")
+_SIZE_STRIDE = struct.Struct("<II")
+
+
+def float64_multiarray(raw: bytes) -> Any:
+    """The ``layout`` and ``data`` of a serialized ``std_msgs/Float64MultiArray`` (plain
+    little-endian CDR: the doubles viewed in place, no Python float per value); any other
+    encoding, or bytes that do not parse, through rclpy's deserializer (whose message has the
+    same fields, or whose error names the fault)."""
+    if raw[:2] == _CDR_LE:
+        try:
+            off = 4
+            (n_dims,) = _U32.unpack_from(raw, off)
+            off += 4
+            if n_dims <= 64:
+                dims = []
+                for _ in range(n_dims):
+                    (n,) = _U32.unpack_from(raw, off)
+                    off += 4
+                    if n < 1 or off + n > len(raw) or raw[off + n - 1] != 0:
+                        raise ValueError("label")
+                    label = raw[off : off + n - 1].decode()
+                    off += n
+                    off += -(off - 4) % 4
+                    size, stride = _SIZE_STRIDE.unpack_from(raw, off)
+                    off += 8
+                    dims.append(_Dim(label, size, stride))
+                (data_offset, count) = _SIZE_STRIDE.unpack_from(raw, off)
+                off += 8
+                off += -(off - 4) % 8  # the doubles are aligned to 8 from the CDR body's start
+                if off + 8 * count <= len(raw):
+                    data = np.frombuffer(raw, dtype="<f8", count=count, offset=off)
+                    return _Array(_Layout(dims, data_offset), data)
+        except (struct.error, ValueError, UnicodeDecodeError):
+            pass
+    return deserialize_message(raw, Float64MultiArray)
 
 
 class TakenByThread(CallbackGroup):
@@ -162,21 +234,27 @@ class MessageTaker:
     apply) whose messages a thread of the taker takes in blocks, in the order they were
     published, instead of an executor round per message (:class:`TakenByThread`)."""
 
-    def __init__(self, owner: Node, topics: Sequence[tuple[Any, str, Any]]) -> None:
-        """``topics``: (message type, topic, QoS profile) of each subscription."""
+    def __init__(
+        self, owner: Node, topics: Sequence[tuple[Any, str, Any, Callable[[bytes], Any] | None]]
+    ) -> None:
+        """``topics``: (message type, topic, QoS profile, reader) of each subscription; a
+        reader (such as :func:`float64_multiarray`) takes its messages serialized and reads
+        them from their bytes, None: rclpy's Python messages."""
         self.node = owner
         self._group = TakenByThread()
         self._waiter: _Waiter | None = None
+        self._readers = [reader for *_, reader in topics]
         self.subs = [
             owner.create_subscription(
                 msg_type,
                 topic,
                 lambda _: None,
                 own_qos(qos),  # each its own: the QoS override parameters apply in place
+                raw=reader is not None,
                 callback_group=self._group,
                 qos_overriding_options=qos_options(),
             )
-            for msg_type, topic, qos in topics
+            for msg_type, topic, qos, reader in topics
         ]
 
     def take(self, limit: int = 10_000) -> list[tuple[int, Any]]:
@@ -185,12 +263,14 @@ class MessageTaker:
         order; stable across topics)."""
         got: list[tuple[int, int, int, Any]] = []
         for k, sub in enumerate(self.subs):
+            reader = self._readers[k]
             with sub.handle:
                 for n in range(limit):
-                    info = sub.handle.take_message(sub.msg_type, False)
+                    info = sub.handle.take_message(sub.msg_type, reader is not None)
                     if info is None:
                         break
-                    got.append((int(info[1].get("source_timestamp", 0)), k, n, info[0]))
+                    msg = info[0] if reader is None else reader(info[0])
+                    got.append((int(info[1].get("source_timestamp", 0)), k, n, msg))
         got.sort(key=lambda x: (x[0], x[1], x[2]))
         return [(k, msg) for _, k, _, msg in got]
 
