@@ -261,7 +261,7 @@ def finite(a: NDArray[np.float64]) -> NDArray[np.float64]:
 
 #: An unbounded run whose trial point leaves the bounds by more than this many of their spans
 #: has left for a minimum outside them: it stops there, and the bounded fit decides.
-LEFT_BOUNDS_SPANS = 0.25
+LEFT_BOUNDS_SPANS = 1.0
 
 
 class _LeftBoundsError(ArithmeticError):
