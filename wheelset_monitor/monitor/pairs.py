@@ -239,7 +239,7 @@ def trackable(
     fit_halfwidth: float,
 ) -> bool:
     """Whether the previous update's estimate of this mode may be tracked (the FRF's
-    :func:`monitor.whirl._tracked`, the output-only :func:`monitor.oma.fit._tracked_centre`):
+    :func:`monitor.whirl._tracked`, the output-only :func:`monitor.oma.mode._tracked_centre`):
     a good pair fit of the same mode and parameterisation (resolved or not), a damping inside
     the bounds, and the coarse peak still within ``WARM_START_FRACTION`` of the fit band's
     half-width (``fit_halfwidth`` half-power bandwidths) of one of its starts (either whirl or

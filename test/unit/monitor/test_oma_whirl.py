@@ -27,7 +27,7 @@ from wheelset_monitor.monitor.oma import (
     OutputSpectrumEstimator,
     OutputWhirlEstimate,
 )
-from wheelset_monitor.monitor.oma.fit import akaike_weight, model_average
+from wheelset_monitor.monitor.oma.mode import akaike_weight, model_average
 from wheelset_monitor.monitor.pairs import whirl_priors
 from wheelset_monitor.monitor.tracker import Baseline, DetectorConfig, TrackerConfig
 

@@ -4,7 +4,9 @@ alone (``monitor.method = "output_only"``; docs/output-only.md, at speed docs/ro
 - :mod:`.spectrum`: the streaming estimate of the 2 x 2 output spectral matrix, wheel-order
   lines from the speed left out line by line;
 - :mod:`.lines`: narrow lines in a spectrum (spikes, runs);
-- :mod:`.fit`: the fit of one mode or its whirl pair (:func:`fit_output_mode`);
+- :mod:`.fit`: the fit of one mode or its whirl pair on one band;
+- :mod:`.mode`: locating a mode and choosing its band (:func:`fit_output_mode`), tracked from
+  the previous update;
 - :mod:`.tracker`: every mode of an output spectrum (:class:`OutputOnlyTracker`);
 - :mod:`.pipeline`: accelerations and speed in, estimates and verdicts out
   (:class:`OutputOnlyPipeline`).
@@ -14,8 +16,8 @@ from .fit import (
     OUTPUT_ONLY,
     OutputModeEstimate,
     OutputWhirlEstimate,
-    fit_output_mode,
 )
+from .mode import fit_output_mode
 from .pipeline import (
     METHODS,
     PARAMETERS,

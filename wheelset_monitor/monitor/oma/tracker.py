@@ -22,7 +22,8 @@ from ..tracker import (
     ModePrior,
     TrackerConfig,
 )
-from .fit import OutputModeEstimate, QuickMemory, _fit_output_mode
+from .fit import OutputModeEstimate
+from .mode import QuickMemory, locate_mode
 from .spectrum import OmaConfig, OutputSpectrum
 
 __all__ = ["OutputOnlyTracker"]
@@ -34,7 +35,7 @@ class OutputOnlyTracker:
     pairs by speed, :class:`monitor.pairs.ModelPairs`) and a mean speed > 0 in the spectrum,
     each mode is fitted as its whirl pair (docs/rotation.md), tracked from :attr:`previous`
     (the pipeline's estimates of the previous update) when that is this tracker's last fit of
-    the mode (``monitor.oma.fit._tracked_centre``); deterministic: the result depends only on
+    the mode (``monitor.oma.mode._tracked_centre``); deterministic: the result depends only on
     the spectrum, :attr:`previous` and the start that won it."""
 
     priors: Sequence[ModePrior]
@@ -72,7 +73,7 @@ class OutputOnlyTracker:
                 if last is not None and previous is not None and last[0] == previous.t
                 else None
             )
-            e, quick, how = _fit_output_mode(
+            e, quick, how = locate_mode(
                 spec, p, self.config, self.oma, self.window_factor, self.kernel, pair,
                 self.resolve_factor, False, previous, memory,
             )  # fmt: skip
