@@ -145,7 +145,40 @@ class TakenByThread(CallbackGroup):
         return None
 
 
-class SampleTaker:
+class _Taker:
+    """What both takers share: the thread that calls the owner's flush when input arrives
+    (:class:`_Waiter`), and their end (the thread, then the subscriptions)."""
+
+    node: Node
+    _waiter: _Waiter | None = None
+
+    def _subscriptions(self) -> list[Any]:
+        raise NotImplementedError
+
+    def _forget(self) -> None:
+        raise NotImplementedError
+
+    def start(self, flush: Callable[[], None], min_period_s: float) -> None:
+        """Call ``flush`` from a thread of this taker when input arrives, at most once every
+        ``min_period_s`` (steady clock): the thread sleeps in the middleware's wait (no executor
+        round, and no wake-up while no input comes)."""
+        self._waiter = _Waiter(self.node, self._subscriptions(), flush, min_period_s)
+
+    @property
+    def thread(self) -> threading.Thread | None:
+        """The input thread (None before :meth:`start` and after :meth:`destroy`)."""
+        return self._waiter.thread if self._waiter is not None else None
+
+    def destroy(self) -> None:
+        if self._waiter is not None:
+            self._waiter.stop()
+            self._waiter = None
+        for sub in self._subscriptions():  # the owner's: gone before the owner is
+            self.node.destroy_subscription(sub)
+        self._forget()
+
+
+class SampleTaker(_Taker):
     """``contact_force/<side>`` subscriptions of ``owner``, taken on demand (not by callbacks)."""
 
     def __init__(self, owner: Node, sides: tuple[str, ...], qos: Any) -> None:
@@ -209,27 +242,14 @@ class SampleTaker:
                 n += 1
         return n
 
-    def start(self, flush: Callable[[], None], min_period_s: float) -> None:
-        """Call ``flush`` from a thread of this taker when input arrives, at most once every
-        ``min_period_s`` (steady clock): the thread sleeps in the middleware's wait (no executor
-        round, and no wake-up while no input comes)."""
-        self._waiter = _Waiter(self.node, list(self.subs.values()), flush, min_period_s)
+    def _subscriptions(self) -> list[Any]:
+        return list(self.subs.values())
 
-    @property
-    def thread(self) -> threading.Thread | None:
-        """The input thread (None before :meth:`start` and after :meth:`destroy`)."""
-        return self._waiter.thread if self._waiter is not None else None
-
-    def destroy(self) -> None:
-        if self._waiter is not None:
-            self._waiter.stop()
-            self._waiter = None
-        for sub in self.subs.values():  # the owner's: gone before the owner is
-            self.node.destroy_subscription(sub)
+    def _forget(self) -> None:
         self.subs = {}
 
 
-class MessageTaker:
+class MessageTaker(_Taker):
     """Subscriptions of ``owner`` (its name, namespace, remapping and QoS override parameters
     apply) whose messages a thread of the taker takes in blocks, in the order they were
     published, instead of an executor round per message (:class:`TakenByThread`)."""
@@ -274,22 +294,10 @@ class MessageTaker:
         got.sort(key=lambda x: (x[0], x[1], x[2]))
         return [(k, msg) for _, k, _, msg in got]
 
-    def start(self, flush: Callable[[], None], min_period_s: float) -> None:
-        """Call ``flush`` from a thread of this taker when a message arrives, at most once every
-        ``min_period_s`` (as :meth:`SampleTaker.start`)."""
-        self._waiter = _Waiter(self.node, self.subs, flush, min_period_s)
+    def _subscriptions(self) -> list[Any]:
+        return list(self.subs)
 
-    @property
-    def thread(self) -> threading.Thread | None:
-        """The input thread (None before :meth:`start` and after :meth:`destroy`)."""
-        return self._waiter.thread if self._waiter is not None else None
-
-    def destroy(self) -> None:
-        if self._waiter is not None:
-            self._waiter.stop()
-            self._waiter = None
-        for sub in self.subs:  # the owner's: gone before the owner is
-            self.node.destroy_subscription(sub)
+    def _forget(self) -> None:
         self.subs = []
 
 
