@@ -190,11 +190,7 @@ def locate_mode(
         thetas[best_i] = _theta_of(known, equal)
         remembered = QuickMemory(best_i, peak, tuple(thetas))
         c1 = 0.5 * (known.backward_hz + known.forward_hz)
-        x1 = (
-            None
-            if reference
-            else equal.theta(known.backward_hz, known.forward_hz, known.damping_ratio)
-        )
+        x1 = None if reference else thetas[best_i]
         # The final fit starts from the chosen quick fit's result, the free ratio's from the
         # equal residues' (not the reference's: from the band's centre).
         final = fit_band(*args, c1, valid, guard, equal, reference=reference, start=x1)
@@ -204,9 +200,7 @@ def locate_mode(
             # with their Akaike weights (:func:`model_average`): where the data cannot tell
             # them apart the answer and its sigma carry both (a hard switch at a chi-square
             # drop of 9 scattered 1.76x its sigma over 300 s records, docs/rotation.md).
-            x2 = None
-            if final.ok and isinstance(final, OutputWhirlEstimate) and not reference:
-                x2 = equal.theta(final.backward_hz, final.forward_hz, final.damping_ratio)
+            x2 = None if reference else _theta_of(final, equal)
             free = fit_band(*args, c1, valid, guard, shape, reference=reference, start=x2)
             if free.ok and final.ok:
                 final = model_average(final, _ssq(final, equal), free, _ssq(free, shape))
