@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg.lapack import zpotrf, zpotrs
 
 from ..config.params import ModelParams, WheelsetParams
 from .fitkit import (
@@ -203,11 +204,13 @@ class _PairVarPro:
     Whitened data y_f = W_f h_f, design G[(f, q), (p, k)] = W_f[q, p] b_k(f) with the columns
     b = (d_b, d_f, 1, s) (free residues) or ((g / f_b) d_b + (g / f_f) d_f, 1, s). With
     Q_f = W_f^H W_f and u_f = Q_f h_f: N = G^H G [(p, k), (p', k')] = sum_f conj(b_k) b_k'
-    Q_f[p, p'], G^H y = sum_f conj(b_k) u_f[p], c = N^-1 G^H y, e = y - G c, returned as
-    (Re e, Im e) in the reference's row order (the real block form of a complex least-squares
-    problem is the same problem). With dG_j the derivative of G (mode columns only):
-    de/dtheta_j = -v_j + G N^-1 (G^H v_j - dG_j^H e), v_j = dG_j c. The mode terms (with the
-    leakage kernel) and their derivatives in (f_n, zeta) come from the tracker's
+    Q_f[p, p'], G^H y = sum_f conj(b_k) u_f[p], c = N^-1 G^H y (N Hermitian positive definite:
+    one Cholesky factor, kept for the Jacobian), e = y - G c, returned as (Re e, Im e) in the
+    reference's row order (the real block form of a complex least-squares problem is the same
+    problem). With dG_j the derivative of G (mode columns only): de/dtheta_j = -v_j +
+    G N^-1 (G^H v_j - dG_j^H e), v_j = dG_j c, every parameter j at once (the per-line
+    products as batched matrix products, the sums over lines as single ones). The mode terms
+    (with the leakage kernel) and their derivatives in (f_n, zeta) come from the tracker's
     :class:`monitor.fitkit.ModeTerm`.
     """
 
@@ -224,14 +227,27 @@ class _PairVarPro:
     ) -> None:
         m, npath = hw.shape
         self.m, self.npath, self.shape = m, npath, shape
-        self.wmat, self.hw, self.q, self.u = wmat, hw, q, u
+        self.hw, self.u = hw, u
         self.qflat = q.reshape(m, npath * npath)
-        self.wmat_c = wmat.conj()
+        self.wmat_t = np.ascontiguousarray(wmat.transpose(0, 2, 1))  # x @ W_f^T = W_f x
+        self.wmat_c = wmat.conj()  # e @ conj(W_f) = W_f^H e
+        self.q_t = np.ascontiguousarray(q.transpose(0, 2, 1))  # x @ Q_f^T = Q_f x
         self.term = ModeTerm(w, kernel)
-        self.km = 2 if shape.free_residues else 1  # mode columns
-        self.fixed = np.stack([np.ones(m), slope], axis=1).astype(complex)  # (m, 2)
+        self.km = km = 2 if shape.free_residues else 1  # mode columns
+        self.b = np.empty((m, km + 2), dtype=complex)  # the design's columns (m, K)
+        self.b[:, km] = 1.0
+        self.b[:, km + 1] = slope
         self._theta: NDArray[np.float64] | None = None
         self._jac: NDArray[np.float64] | None = None
+
+    def _solve(self, rhs: NDArray[np.complex128]) -> NDArray[np.complex128]:
+        """N^-1 rhs (the Cholesky factor of this theta's N; LU when N is not numerically
+        positive definite, which raises LinAlgError when it is singular)."""
+        if self._chol is not None:
+            x, info = zpotrs(self._chol, rhs)
+            if info == 0:
+                return np.asarray(x)
+        return np.asarray(np.linalg.solve(self.normal, rhs))
 
     def _update(self, theta: NDArray[np.float64]) -> None:
         if self._theta is not None and np.array_equal(theta, self._theta):
@@ -239,33 +255,16 @@ class _PairVarPro:
         shape = self.shape
         fb, ff, g = shape.whirls(theta)
         z = float(theta[-1])
-        tb, dtb = self.term(fb, z)
-        tf, dtf = self.term(ff, z)
-        nt = theta.size
-        # d(f_b, f_f)/d theta_j (z is the last parameter).
-        if shape.resolved:
-            dfb = np.array([1.0, -0.5, 0.0])
-            dff = np.array([1.0, 0.5, 0.0])
-        else:
-            c = 0.5 * (fb + ff)
-            dfb = dff = np.array([g / c, 0.0])
-        dz = np.zeros(nt)
-        dz[-1] = 1.0
-        # Derivatives of the mode terms (nt, m).
-        db_t = dfb[:, None] * dtb[0][None, :] + dz[:, None] * dtb[1][None, :]
-        df_t = dff[:, None] * dtf[0][None, :] + dz[:, None] * dtf[1][None, :]
+        tb, self.dtb = self.term(fb, z)
+        tf, self.dtf = self.term(ff, z)
+        b = self.b
         if shape.free_residues:
-            mode = np.stack([tb, tf], axis=1)  # (m, 2)
-            dmode = np.stack([db_t, df_t], axis=2)  # (nt, m, 2)
+            b[:, 0] = tb
+            b[:, 1] = tf
         else:  # unresolved, equal residues: theta = (g, z)
-            rb, rf = g / fb, g / ff
-            drb = np.array([1.0 / fb - g / fb**2 * dfb[0], 0.0])
-            drf = np.array([1.0 / ff - g / ff**2 * dff[0], 0.0])
-            mode = (rb * tb + rf * tf)[:, None]
-            dmode = (
-                drb[:, None] * tb[None, :] + rb * db_t + drf[:, None] * tf[None, :] + rf * df_t
-            )[:, :, None]
-        b = np.concatenate([mode, self.fixed], axis=1)  # (m, K)
+            b[:, 0] = (g / fb) * tb + (g / ff) * tf
+            self.tb, self.tf = tb, tf
+        self.fb, self.ff, self.g = fb, ff, g
         m, npath, kk = self.m, self.npath, b.shape[1]
         bc = b.conj()
         # N[(p, k), (p', k')] = sum_f conj(b_k) b_k' Q_f[p, p']: one product (K^2, m) (m, P^2).
@@ -273,15 +272,38 @@ class _PairVarPro:
             kk, kk, npath, npath
         )
         normal = nk.transpose(2, 0, 3, 1).reshape(npath * kk, npath * kk)
+        self.normal = normal
+        chol, info = zpotrf(normal)
+        self._chol = chol if info == 0 else None
         ghy = (bc.T @ self.u).T.reshape(-1)  # [(p, k)] = sum_f conj(b_k) u_f[p]
-        coef = np.linalg.solve(normal, ghy).reshape(npath, kk)  # C[p, k]
+        coef = self._solve(ghy).reshape(npath, kk)  # C[p, k]
         model = b @ coef.T  # (m, P): sum_k b_k C[p, k]
-        e = self.hw - np.einsum("fqp,fp->fq", self.wmat, model)
+        e = self.hw - (model[:, None, :] @ self.wmat_t)[:, 0, :]
         self._theta = theta.copy()
         self._jac = None
-        self.b, self.bc, self.normal, self.coef, self.e, self.dmode = (
-            b, bc, normal, coef, e, dmode
-        )  # fmt: skip
+        self.bc, self.coef, self.e = bc, coef, e
+
+    def _dmode(self, nt: int) -> NDArray[np.complex128]:
+        """The mode columns' derivatives dmode[f, j, k] = d b_k(f) / d theta_j (m, nt, km)."""
+        shape, m = self.shape, self.m
+        (db0, db1), (df0, df1) = self.dtb, self.dtf  # d/d f_n, d/d zeta of each whirl's term
+        out = np.empty((m, nt, self.km), dtype=complex)
+        if shape.resolved:  # theta = (c, s, z): fb, ff = c -/+ s / 2
+            out[:, 0, 0], out[:, 1, 0], out[:, 2, 0] = db0, -0.5 * db0, db1
+            out[:, 0, 1], out[:, 1, 1], out[:, 2, 1] = df0, 0.5 * df0, df1
+            return out
+        fb, ff, g = self.fb, self.ff, self.g
+        dfg = g / (0.5 * (fb + ff))  # d fb / d g = d ff / d g
+        if shape.free_residues:  # theta = (g, z)
+            out[:, 0, 0], out[:, 1, 0] = dfg * db0, db1
+            out[:, 0, 1], out[:, 1, 1] = dfg * df0, df1
+            return out
+        # Equal residues: b_0 = (g / fb) d_b + (g / ff) d_f.
+        rb, rf = g / fb, g / ff
+        drb, drf = 1.0 / fb - g / fb**2 * dfg, 1.0 / ff - g / ff**2 * dfg
+        out[:, 0, 0] = drb * self.tb + (rb * dfg) * db0 + drf * self.tf + (rf * dfg) * df0
+        out[:, 1, 0] = rb * db1 + rf * df1
+        return out
 
     def residual(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
         self._update(theta)
@@ -294,16 +316,19 @@ class _PairVarPro:
         m, npath, km = self.m, self.npath, self.km
         kk = km + 2
         nt = theta.size
-        dmodel = self.dmode @ self.coef[:, :km].T  # dG_j c before W: (nt, m, P)
-        qdm = np.einsum("fpr,jfr->jfp", self.q, dmodel)  # Q_f dmodel_j,f
-        rhs = np.einsum("fk,jfp->jpk", self.bc, qdm)  # G^H v_j (nt, P, K)
-        whe = np.einsum("fqp,fq->fp", self.wmat_c, self.e)  # W_f^H e_f (m, P)
-        rhs[:, :, :km] -= np.einsum("jfk,fp->jpk", self.dmode.conj(), whe)  # dG_j^H e
-        zsol = np.linalg.solve(self.normal, rhs.reshape(nt, -1).T)  # (P K, nt)
-        # G z_j - v_j = W_f (B_f Z_j - dmodel_j,f).
-        inner = np.einsum("fk,pkj->jfp", self.b, zsol.reshape(npath, kk, nt)) - dmodel
-        jc = np.einsum("fqp,jfp->jfq", self.wmat, inner).reshape(nt, m * npath)
-        self._jac = np.concatenate([jc.real, jc.imag], axis=1).T.copy()
+        dmode = self._dmode(nt)  # (m, nt, km)
+        dm = (dmode.reshape(m * nt, km) @ self.coef[:, :km].T).reshape(m, nt, npath)  # dG_j c
+        qdm = dm @ self.q_t  # Q_f dm_j,f (m, nt, P)
+        rhs = (self.bc.T @ qdm.reshape(m, nt * npath)).reshape(kk, nt, npath)  # G^H v_j
+        whe = (self.e[:, None, :] @ self.wmat_c)[:, 0, :]  # W_f^H e_f (m, P)
+        dge = (dmode.reshape(m, nt * km).conj().T @ whe).reshape(nt, km, npath)  # dG_j^H e
+        rhs[:km] -= dge.transpose(1, 0, 2)
+        zsol = self._solve(rhs.transpose(2, 0, 1).reshape(npath * kk, nt))  # [(p, k), j]
+        # G z_j - v_j = W_f (B_f Z_j - dm_j,f).
+        zk = zsol.reshape(npath, kk, nt).transpose(1, 2, 0).reshape(kk, nt * npath)
+        inner = (self.b @ zk).reshape(m, nt, npath) - dm
+        jc = (inner @ self.wmat_t).transpose(0, 2, 1).reshape(m * npath, nt)  # [(f, q), j]
+        self._jac = np.concatenate([jc.real, jc.imag], axis=0)
         return self._jac
 
 
