@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import eigh
+from scipy.linalg.lapack import dpotrf, dpotrs
 
 from ..fitkit import (
     LeakageKernel,
@@ -190,6 +191,18 @@ def _pair_terms_jac(
     return out
 
 
+def _spd_solve(
+    gram: NDArray[np.float64], factor: NDArray[np.float64] | None, rhs: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """gram^-1 rhs by its Cholesky ``factor`` (LAPACK dpotrf); LU when it has none (not
+    numerically positive definite: np.linalg.solve, which raises LinAlgError when singular)."""
+    if factor is not None:
+        x, info = dpotrs(factor, rhs)
+        if info == 0:
+            return np.asarray(x)
+    return np.asarray(np.linalg.solve(gram, rhs))
+
+
 def _fit(
     band: _Band,
     zeta0: float,
@@ -223,7 +236,7 @@ def _fit(
         grid = ModeTerm(w_all, kernel)
     if grid is not None and not grid.stride:
         grid = None
-    smoothed: dict[bytes, NDArray[np.float64]] = {}
+    smoothed: dict[bytes, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
     if grid is not None:
         assert kernel is not None
         assert shape is not None
@@ -232,8 +245,9 @@ def _fit(
         window = np.lib.stride_tricks.sliding_window_view(grid_terms, kernel[1].size, axis=0)
         grid_win = window[:: grid.stride]
 
-    def pair_terms(theta: NDArray[np.float64]) -> NDArray[np.float64]:
-        """K * (|D|^2, Re D) on all the band's lines (m, 2), for the last theta."""
+    def pair_terms(theta: NDArray[np.float64], used: bool = False) -> NDArray[np.float64]:
+        """K * (|D|^2, Re D) and their derivatives on all the band's lines (m, 2 + 2 n), for
+        the last theta; ``used``: on the fitted lines only (``band.use``)."""
         assert grid is not None
         assert kernel is not None
         assert shape is not None
@@ -242,18 +256,17 @@ def _fit(
         if hit is None:
             # (G, 2 + 2 n): terms, derivatives
             _pair_terms_jac(theta, grid.wg, shape, grid.wg2, grid_terms)
-            hit = np.asarray(grid_win @ kernel[1])  # (m, 2 + 2 n)
+            whole = np.asarray(grid_win @ kernel[1])  # (m, 2 + 2 n)
+            hit = (whole, whole[use])
             smoothed.clear()
             smoothed[key] = hit
-        return hit
+        return hit[1] if used else hit[0]
 
     def basis(theta: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.float64]:
         x = (w - wc) / scale_w
         if shape is not None:  # a pair: |D|^2, Re D, 1, x
             if grid is not None and (w is w_all or w is w_use):
-                t = pair_terms(theta)[:, :2]
-                if w is w_use:
-                    t = t[use]
+                t = pair_terms(theta, w is w_use)[:, :2]
             elif kernel is None:
                 t = _mode_terms(theta, w, shape)
             else:
@@ -303,20 +316,32 @@ def _fit(
         # and the Jacobian (MINPACK asks for the Jacobian where it just evaluated).
         last: dict[bytes, tuple[Any, ...]] = {}
 
+        # The background's columns (1, x) of the weighted design: the same at every theta.
+        a_fixed = np.stack([inv_sig, ((w_use - wc) / scale_w) * inv_sig], axis=1)
+        a_buf = np.empty((w_use.size, 4))
+        a_buf[:, 2:] = a_fixed
+
         def project(th: NDArray[np.float64], inv_sig: NDArray[np.float64] = inv_sig,
-                    rhs: NDArray[np.float64] = rhs,
+                    rhs: NDArray[np.float64] = rhs, a_buf: NDArray[np.float64] = a_buf,
                     last: dict[bytes, tuple[Any, ...]] = last) -> tuple[Any, ...]:  # fmt: skip
             key = th.tobytes()
             hit = last.get(key)
             if hit is None:
                 # The normal equations of the equilibrated columns (unit norms; four columns,
-                # so the Gram matrix's condition is the square of a small one).
-                a = finite(basis(th, w_use) * inv_sig[:, None])
+                # so the Gram matrix's condition is the square of a small one): one Cholesky
+                # factor, kept for the Jacobian.
+                if grid is not None:
+                    np.multiply(pair_terms(th, True)[:, :2], inv_sig[:, None], out=a_buf[:, :2])
+                    a = finite(a_buf)
+                else:
+                    a = finite(basis(th, w_use) * inv_sig[:, None])
                 sc = 1.0 / np.maximum(np.sqrt(np.einsum("ij,ij->j", a, a)), 1e-300)
                 a_s = a * sc
                 gram = a_s.T @ a_s
-                c_s = np.linalg.solve(gram, a_s.T @ rhs)
-                hit = (a_s, sc, gram, c_s * sc, rhs - a_s @ c_s)
+                chol, info = dpotrf(gram)
+                factor = chol if info == 0 else None
+                c_s = _spd_solve(gram, factor, a_s.T @ rhs)
+                hit = (a_s, sc, gram, c_s * sc, rhs - a_s @ c_s, factor)
                 last.clear()
                 last[key] = hit
             return hit
@@ -332,16 +357,16 @@ def _fit(
             # e = y - A c, G = A^T A: de/dth_j = -(P_perp dA_j c + A G^-1 dA_j^T e)
             # = -(u_j + A G^-1 (dA_j^T e - A^T u_j)), u_j = dA_j c; here A = A_s S^-1 with
             # A_s's columns of unit norm (S = diag(sc)): A G^-1 w = A_s G_s^-1 (S w).
-            t = pair_terms(th)[use]
+            t = pair_terms(th, True)
             nt = th.size
-            a_s, sc, gram, c, e = project(th)
+            a_s, sc, gram, c, e, factor = project(th)
             dt0 = t[:, 2 : 2 + nt] * inv_sig[:, None]  # d(column |D|^2) (n_use, nt)
             dt1 = t[:, 2 + nt :] * inv_sig[:, None]  # d(column Re D)
             u = dt0 * c[0] + dt1 * c[1]  # dA_j c
             w = -(a_s.T @ u)  # S (dA^T e - A^T u)
             w[0] += sc[0] * (e @ dt0)
             w[1] += sc[1] * (e @ dt1)
-            return np.asarray(-(u + a_s @ np.linalg.solve(gram, w)))
+            return np.asarray(-(u + a_s @ _spd_solve(gram, factor, w)))
 
         try:
             # Levenberg-Marquardt first with the exact Jacobian (on the kernel grid), else the
