@@ -615,9 +615,13 @@ class _DataClock:
 
     def see(self, t: NDArray[np.float64]) -> bool:
         """Note a message's stamps; returns whether the clock moved forward."""
-        if not t.size:
+        n = t.size
+        if not n:
             return False
-        x = float(np.median(t))
+        if bool((t[1:] >= t[:-1]).all()):  # in order (no NaN): the middle, as np.median's
+            x = 0.5 * (float(t[(n - 1) // 2]) + float(t[n // 2]))
+        else:
+            x = float(np.median(t))
         if not math.isfinite(x):
             return False
         near = abs(x - self.t) <= self.JUMP_S or abs(x - self._candidate) <= self.JUMP_S
