@@ -187,10 +187,23 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
+#: dask settings of the embedded cluster: no statistical profiler on the workers (it samples the
+#: task's stack every 10 ms, for a dashboard nobody sees here), the event loops' tick monitor,
+#: system monitor and memory monitor at 1 s / 5 s / 1 s instead of 20 ms / 0.5 s / 0.1 s (they
+#: woke every process 50 times a second). The memory limit is still enforced (within 1 s).
+QUIET_CLUSTER: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1000ms",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
 class _Cluster:
     """An embedded LocalCluster (worker processes, one thread each) or a scheduler's client."""
 
     def __init__(self, opts: FleetOptions) -> None:
+        import dask
         from distributed import Client, LocalCluster
 
         self.cluster: Any = None
@@ -207,16 +220,17 @@ class _Cluster:
             if n < 1:
                 raise FleetError(f"--workers: must be >= 1, got {n}")
             try:
-                self.cluster = LocalCluster(
-                    n_workers=n,
-                    threads_per_worker=1,
-                    processes=True,
-                    memory_limit=opts.memory_limit,
-                    host="127.0.0.1",
-                    # a free port: None meant 8787, and a warning on stderr when it is taken
-                    dashboard_address=":0",
-                    silence_logs=logging.ERROR,
-                )
+                with dask.config.set(QUIET_CLUSTER):  # the workers inherit it (their nannies)
+                    self.cluster = LocalCluster(
+                        n_workers=n,
+                        threads_per_worker=1,
+                        processes=True,
+                        memory_limit=opts.memory_limit,
+                        host="127.0.0.1",
+                        # a free port: None meant 8787, and a warning on stderr when it is taken
+                        dashboard_address=":0",
+                        silence_logs=logging.ERROR,
+                    )
             except (ValueError, TypeError) as err:
                 raise FleetError(f"--memory-limit {opts.memory_limit}: {err}") from err
             self.client = Client(self.cluster)

@@ -2,29 +2,38 @@
 
 Import from here (``from ..monitor import FrfMonitorPipeline``); the modules behind these names may
 be split or renamed.
+
+The names are imported on first use (PEP 562): importing one submodule does not import
+the others (a light user, such as the fleet's client, stays light).
 """
 
-from .frf import FrfConfig, FrfEstimate, FrfEstimator, kind_factor
-from .pipeline import FrfMonitorParams, FrfMonitorPipeline
-from .report import baselines_from_report, read_json_file
-from .tracker import (
-    ERROR,
-    LEVEL_NAMES,
-    OK,
-    WARN,
-    Baseline,
-    DetectorConfig,
-    ModeEstimate,
-    ModePrior,
-    ModeVerdict,
-    ResonanceTracker,
-    ShiftDetector,
-    TrackerConfig,
-    fit_mode,
-    leakage_kernel,
-    sigma_bound_hz,
-    window_correlation_factor,
-)
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .frf import FrfConfig, FrfEstimate, FrfEstimator, kind_factor
+    from .pipeline import FrfMonitorParams, FrfMonitorPipeline
+    from .report import baselines_from_report, read_json_file
+    from .tracker import (
+        ERROR,
+        LEVEL_NAMES,
+        OK,
+        WARN,
+        Baseline,
+        DetectorConfig,
+        ModeEstimate,
+        ModePrior,
+        ModeVerdict,
+        ResonanceTracker,
+        ShiftDetector,
+        TrackerConfig,
+        fit_mode,
+        leakage_kernel,
+        sigma_bound_hz,
+        window_correlation_factor,
+    )
 
 __all__ = [
     "ERROR",
@@ -52,3 +61,44 @@ __all__ = [
     "sigma_bound_hz",
     "window_correlation_factor",
 ]
+
+#: The module of each name (imported on first use).
+_WHERE: dict[str, str] = {
+    **dict.fromkeys(("FrfConfig", "FrfEstimate", "FrfEstimator", "kind_factor"), ".frf"),
+    **dict.fromkeys(("FrfMonitorParams", "FrfMonitorPipeline"), ".pipeline"),
+    **dict.fromkeys(("baselines_from_report", "read_json_file"), ".report"),
+    **dict.fromkeys(
+        (
+            "ERROR",
+            "LEVEL_NAMES",
+            "OK",
+            "WARN",
+            "Baseline",
+            "DetectorConfig",
+            "ModeEstimate",
+            "ModePrior",
+            "ModeVerdict",
+            "ResonanceTracker",
+            "ShiftDetector",
+            "TrackerConfig",
+            "fit_mode",
+            "leakage_kernel",
+            "sigma_bound_hz",
+            "window_correlation_factor",
+        ),
+        ".tracker",
+    ),
+}
+
+
+def __getattr__(name: str) -> Any:
+    where = _WHERE.get(name)
+    if where is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(where, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..config.steel import E_TEMPERATURE_COEFFICIENT
 from ..errors import InputError
-from ..model.simulate import E_TEMPERATURE_COEFFICIENT
 from .detector import Baseline
 
 __all__ = [

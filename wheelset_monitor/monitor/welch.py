@@ -18,7 +18,6 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import get_window
 
 from ..errors import ParameterError
 
@@ -108,6 +107,8 @@ class WelchConfig:
             )
 
     def _check_window(self) -> None:
+        from scipy.signal import get_window  # scipy.signal: 0.3 s to import, on first use
+
         try:
             get_window(self.window, 16)
         except (ValueError, TypeError) as err:
@@ -159,6 +160,8 @@ class WelchSegments:
 
     def __init__(self, config: WelchConfig, channels: int) -> None:
         self.config = config
+        from scipy.signal import get_window
+
         n = config.nperseg
         self.window = np.asarray(get_window(config.window, n, fftbins=True), dtype=float)
         freqs = np.fft.rfftfreq(n, 1.0 / config.sample_rate_hz)
