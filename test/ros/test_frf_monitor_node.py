@@ -125,6 +125,30 @@ def test_batches_ok_then_shift_flagged_then_stale(harness: FrfNodeHarness) -> No
     assert float(kv(st)["stale_age_s"]) >= 1.0
 
 
+def test_frf_estimate_is_computed_only_while_subscribed(harness: FrfNodeHarness) -> None:
+    """Without a subscriber the node computes no ``frf/estimate`` table (about 4 ms each, a
+    tenth of the node's cost at speed); a subscriber matched later gets the current one."""
+    from std_msgs.msg import Float64MultiArray
+
+    h = harness
+    for sub in list(h.peer.subscriptions):
+        if sub.topic_name.endswith("/frf/estimate"):
+            h.peer.destroy_subscription(sub)
+    h.spin(lambda: h.node.pub_frf.get_subscription_count() == 0)
+    h.publish_run(simulate(MODEL, SimulationSpec(duration_s=12.0, seed=3), kinematics=False))
+    est = h.node.pipeline.frf()
+    assert est is not None and est.segments > 0
+    # Several frf_period_s ticks pass (diagnostics and frf/estimate share the 0.2 s period).
+    seen = len(h.diag)
+    h.spin(lambda: len(h.diag) >= seen + 3)
+    assert h.node._published_segments == -1  # no table computed
+    got: list[Any] = []
+    h.peer.create_subscription(Float64MultiArray, "frf/estimate", got.append, 10)
+    h.spin(lambda: len(got) > 0)
+    assert h.node._published_segments == est.segments
+    assert got[-1].layout.dim[1].size == 19
+
+
 def test_per_sample_messages_match_the_core_pipeline(ros_context: Context) -> None:
     over = FAST | {"sample_rate_hz": 500.0, "frf.segment_s": 2.0, "frf.fmax_hz": 250.0}
     h = Harness(ros_context, over)

@@ -4,7 +4,8 @@ Subscribes ``contact_force/left|right`` (WrenchStamped, ``wrench.force.z`` [N]),
 ``acceleration/left|right`` (Imu, ``linear_acceleration.z`` [m/s^2]) and ``contact_force/batch``,
 ``acceleration/batch`` (Float64MultiArray N x 3 ``t,left,right``), mixed freely; publishes
 ``/diagnostics`` every ``diagnostics_period_s`` (``<node>: mode_1``, ``mode_2``, ``inputs``) and
-``frf/estimate`` (N x 19, columns FRF_LABELS) every ``frf_period_s`` when it changed.
+``frf/estimate`` (N x 19, columns FRF_LABELS) every ``frf_period_s`` when it changed and has
+a subscriber (the table of every line costs about 4 ms, a tenth of the node at speed).
 Optional conditions: ``temperature`` (sensor_msgs/Temperature [deg C]) and ``vehicle/twist``
 (TwistStamped ``twist.linear.x`` [m/s]). Processing runs on the samples' stamps; only staleness
 uses the node's clock. Topics and parameters: docs/interface.md, docs/parameters.md. The monitor,
@@ -284,7 +285,9 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
             self._publish_frf_locked()
 
     def _publish_frf_locked(self) -> None:
-        if self._monitor is None:
+        # Nobody subscribed, nothing computed (a volatile topic: a subscriber matched later
+        # gets the next table, as it would have).
+        if self._monitor is None or self.pub_frf.get_subscription_count() == 0:
             return
         est = self.monitor.pipeline.frf()
         if est is None or est.segments == self._published_segments:
