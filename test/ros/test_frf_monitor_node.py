@@ -137,7 +137,8 @@ def test_frf_estimate_is_computed_only_while_subscribed(harness: FrfNodeHarness)
     h.spin(lambda: h.node.pub_frf.get_subscription_count() == 0)
     h.publish_run(simulate(MODEL, SimulationSpec(duration_s=12.0, seed=3), kinematics=False))
     est = h.node.pipeline.frf()
-    assert est is not None and est.segments > 0
+    assert est is not None
+    assert est.segments > 0
     # Several frf_period_s ticks pass (diagnostics and frf/estimate share the 0.2 s period).
     seen = len(h.diag)
     h.spin(lambda: len(h.diag) >= seen + 3)
