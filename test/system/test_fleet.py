@@ -504,6 +504,28 @@ def test_bad_parameter_one_error_line(bags: dict[str, Path], tmp_path: Path) -> 
     assert "Traceback" not in proc.stderr
 
 
+def test_client_imports_no_fits() -> None:
+    """The fleet's client process (inspecting bags, planning, collecting rows) imports neither
+    the fits nor the model: scipy.signal, scipy.optimize and the model's modules cost 0.5 s
+    of every fleet run's serial start (the monitor package's names are imported on first
+    use)."""
+    code = """
+import sys
+import wheelset_monitor.cli.fleet, wheelset_monitor.fleet.run
+heavy = [m for m in ("scipy.signal", "scipy.optimize", "wheelset_monitor.model.base",
+                     "wheelset_monitor.monitor.frf", "wheelset_monitor.monitor.tracker")
+         if m in sys.modules]
+print(heavy)
+import wheelset_monitor.monitor as mon
+assert mon.FrfMonitorPipeline.__name__ == "FrfMonitorPipeline"  # the names still resolve
+"""
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]", proc.stdout
+
+
 def test_worker_needs_no_rclpy(bags: dict[str, Path]) -> None:
     """A worker's task (the fleet's whole per-axle path) in a process where importing rclpy or
     any ROS message package fails."""

@@ -62,40 +62,18 @@ __all__ = [
     "window_correlation_factor",
 ]
 
-#: The module of each name (imported on first use).
+#: The module of each name but the tracker's (imported on first use).
 _WHERE: dict[str, str] = {
     **dict.fromkeys(("FrfConfig", "FrfEstimate", "FrfEstimator", "kind_factor"), ".frf"),
     **dict.fromkeys(("FrfMonitorParams", "FrfMonitorPipeline"), ".pipeline"),
     **dict.fromkeys(("baselines_from_report", "read_json_file"), ".report"),
-    **dict.fromkeys(
-        (
-            "ERROR",
-            "LEVEL_NAMES",
-            "OK",
-            "WARN",
-            "Baseline",
-            "DetectorConfig",
-            "ModeEstimate",
-            "ModePrior",
-            "ModeVerdict",
-            "ResonanceTracker",
-            "ShiftDetector",
-            "TrackerConfig",
-            "fit_mode",
-            "leakage_kernel",
-            "sigma_bound_hz",
-            "window_correlation_factor",
-        ),
-        ".tracker",
-    ),
 }
 
 
 def __getattr__(name: str) -> Any:
-    where = _WHERE.get(name)
-    if where is None:
+    if name not in __all__:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(where, __name__), name)
+    value = getattr(importlib.import_module(_WHERE.get(name, ".tracker"), __name__), name)
     globals()[name] = value
     return value
 
