@@ -504,6 +504,24 @@ def test_bad_parameter_one_error_line(bags: dict[str, Path], tmp_path: Path) -> 
     assert "Traceback" not in proc.stderr
 
 
+def test_embedded_cluster_workers_run_quiet(tmp_path: Path) -> None:
+    """The embedded cluster's workers run with QUIET_CLUSTER (no 10 ms statistical profiler,
+    slower monitors), and the memory limit still reaches them."""
+    import dask
+
+    from wheelset_monitor.fleet.run import QUIET_CLUSTER, FleetOptions, _Cluster
+
+    cluster = _Cluster(FleetOptions(inputs=[], out=tmp_path, workers=1, memory_limit="1GiB"))
+    try:
+        got = cluster.client.run(lambda: {k: dask.config.get(k) for k in QUIET_CLUSTER})
+        limits = [w["memory_limit"] for w in cluster.client.scheduler_info()["workers"].values()]
+    finally:
+        cluster.close()
+    assert list(got.values()) == [QUIET_CLUSTER]
+    assert limits == [2**30]
+    assert dask.config.get("distributed.worker.profile.enabled") is True  # not set here
+
+
 def test_client_imports_no_fits() -> None:
     """The fleet's client process (inspecting bags, planning, collecting rows) imports neither
     the fits nor the model: scipy.signal, scipy.optimize and the model's modules cost 0.5 s
