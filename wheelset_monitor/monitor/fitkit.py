@@ -29,6 +29,7 @@ from .detector import ModeEstimate
 from .frf import FrfEstimate
 
 __all__ = [
+    "KERNEL_PER_LINE",
     "Averaged",
     "Averages",
     "BandData",
@@ -129,15 +130,33 @@ def window_correlation_factor(window: str, n: int) -> float:
 LeakageKernel = tuple[NDArray[np.float64], NDArray[np.float64]]
 
 
-def leakage_kernel(window: str, nperseg: int, sample_rate_hz: float) -> LeakageKernel:
-    """|W(nu)|^2 of the segment window, normalised, on a 1/8-line grid over +/- 4 lines.
+#: Kernel points per line (:func:`leakage_kernel`).
+KERNEL_PER_LINE = 2
+
+
+def leakage_kernel(
+    window: str, nperseg: int, sample_rate_hz: float, per_line: int = KERNEL_PER_LINE
+) -> LeakageKernel:
+    """|W(nu)|^2 of the segment window, normalised, on a 1/``per_line``-line grid over +/- 4
+    lines.
 
     The expected Welch H1 is the true FRF smoothed by this kernel (for smooth input spectra;
     Bendat & Piersol 2010, sec. 8.5 and 9.1.4): fitting the smoothed model removes the leakage
     bias of a resonance that is a few lines wide. The DTFT comes from numpy's zero-padded FFT.
+
+    Two points per line suffice: the smoothing is an integral of |W(nu)|^2 g(w + nu) over
+    nu, and a sum over a grid of step 1 / (p T) (T the segment) is that integral plus its
+    Fourier transform at lags k p T (Poisson's summation formula). |W|^2 is the transform of
+    the window's autocorrelation, zero beyond lag T, and g's (a resonance's impulse response)
+    decays as exp(-zeta w_n t): with p = 2 the first alias is at lag 2 T, where it is
+    exp(-zeta w_n T) = e^-44 (mode_1, 4 s segments). What is left comes from the cut at
+    +/- 4 lines: with the Hann window 3e-7 of the peak of a 1/64-line quadrature (zeta
+    0.005), 8e-8 (0.02) (test_leakage_kernel). Fits with 2 or 8 points per line agree within
+    1e-5 of their sigma (docs/performance.md); 2 makes the fits' fine grid 2 m + 15 points
+    instead of 8 m + 57 (m lines).
     """
     w = np.asarray(get_window(window, nperseg, fftbins=True), dtype=float)
-    pad = 8
+    pad = per_line
     spec = np.abs(np.fft.fft(w, n=pad * nperseg)) ** 2
     j = np.arange(-4 * pad, 4 * pad + 1)
     weights = spec[j % spec.size]
@@ -373,11 +392,11 @@ class ModeTerm:
     nu_j)) at the lines w (m,) [rad/s] and its derivatives in (f_n [Hz], zeta) (``kernel``
     None: K = 1, nu = 0).
 
-    The leakage kernel's offsets are a uniform grid whose step divides the line spacing (1/8
-    line): every w + nu_j is then a point of one fine grid, and the terms are evaluated once
-    per grid point (8 m + 57 points instead of 65 m) and summed per line with the kernel's
-    weights (a strided window of the grid, one matrix product). The same sums, in another
-    order: equal to rounding.
+    The leakage kernel's offsets are a uniform grid whose step divides the line spacing (1/2
+    line, :data:`KERNEL_PER_LINE`): every w + nu_j is then a point of one fine grid, and the
+    terms are evaluated once per grid point (2 m + 15 points instead of 17 m) and summed per
+    line with the kernel's weights (a strided window of the grid, one matrix product). The
+    same sums, in another order: equal to rounding.
     """
 
     def __init__(self, w: NDArray[np.float64], kernel: LeakageKernel | None) -> None:

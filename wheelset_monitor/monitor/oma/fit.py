@@ -229,8 +229,8 @@ def _fit(
     nd = band.nd[use]
     w_use = w_all[use]
     # A pair's kernel-smoothed terms on the band's lines from one fine grid (the tracker's
-    # ModeTerm grid: every line + kernel offset is a grid point; 8 m + 57 points instead of
-    # 65 m), summed per line over a strided window: the same sums in another order.
+    # ModeTerm grid: every line + kernel offset is a grid point; 2 m + 15 points instead of
+    # 17 m), summed per line over a strided window: the same sums in another order.
     grid = None
     if shape is not None and kernel is not None and not reference:
         grid = ModeTerm(w_all, kernel)
