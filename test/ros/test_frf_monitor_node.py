@@ -229,6 +229,15 @@ def test_only_unusable_messages_make_the_modes_stale(harness: FrfNodeHarness) ->
     assert st.level == STALE, st.message
     t0 = float(run.t[-1])
     k = [0]
+    # The inputs status is WARN for samples rejected since the last status: one published
+    # while the NaN batches go on says so (statuses come every diagnostics period, blocks of
+    # input every TAKE_PERIOD_S: look at every status received, not the newest).
+    start = len(h.diag)
+    name = f"{h.namespace}/frf_monitor: inputs"
+
+    def warned() -> list[Any]:
+        return [st for arr in h.diag[start:] for st in arr.status
+                if st.name == name and st.level in (WARN, ERROR)]  # fmt: skip
 
     def nan_batch_then_check() -> bool:
         k[0] += 1
@@ -239,14 +248,15 @@ def test_only_unusable_messages_make_the_modes_stale(harness: FrfNodeHarness) ->
         h.batch(h.pub_ab, t, bad, bad)
         assert spin_until(h.executor, lambda: h.node.monitor.arrivals >= n + 2, 5.0)
         mode = h.status("mode_1")
-        return mode is not None and mode.level == STALE and "no usable input" in mode.message
+        stale = mode is not None and mode.level == STALE and "no usable input" in mode.message
+        return stale and bool(warned())
 
     h.spin(nan_batch_then_check, timeout=15.0)
     assert "no usable input" in h.status("mode_1").message
     assert h.status("mode_2").level == STALE
-    inputs = h.status("inputs")
-    assert inputs.level in (WARN, ERROR)  # messages do arrive: the inputs say what is wrong
+    inputs = warned()[-1]  # messages do arrive: the inputs say what is wrong
     assert int(kv(inputs)["accel_left.rejected.nonfinite"]) > 0
+    assert "nonfinite" in inputs.message, inputs.message
 
 
 def test_lagging_per_sample_copies_are_rejected_and_a_loop_still_resets(

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as hst
 
 from wheelset_monitor.config.params import ModelParams, WheelsetParams
 from wheelset_monitor.errors import InputError, ParameterError
@@ -268,3 +270,34 @@ def test_detection_one_percent_drop(model: WheelsetModel) -> None:
         levels["shifted"].append(run_pipe(7000 + k, {1: 0.99}, base).level)
     assert levels["healthy"] == [0, 0, 0]
     assert levels["shifted"] == [2, 2, 2]
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    hst.lists(
+        hst.lists(hst.integers(min_value=0, max_value=40), min_size=0, max_size=12),
+        min_size=1,
+        max_size=5,
+    )
+)
+def test_pipeline_keeps_rows_that_increase_in_time(
+    model: WheelsetModel, blocks: list[list[int]]
+) -> None:
+    """The pipeline's own check behind the time-base guard (rows the guard passed, here
+    given to it directly): a row whose time is not after the last kept row's is rejected as
+    out_of_order, in order and across blocks, the same whether a block is in order (the
+    vectorised path) or not (row by row): against a plain loop over all rows."""
+    pipe = _pipeline(model)
+    last, kept, dropped = math.nan, 0, 0
+    for block in blocks:
+        t = 10.0 + np.array(block, dtype=float) / FS
+        for tj in t.tolist():
+            if not tj <= last:
+                kept, last = kept + 1, tj
+            else:
+                dropped += 1
+        pipe._push_rows(t, np.ones((t.size, 2)))
+    assert pipe.samples == kept
+    assert pipe.rejected.get("out_of_order", 0) == dropped

@@ -255,16 +255,21 @@ class OutputOnlyPipeline:
         idx = np.flatnonzero(good)
         if idx.size == 0:
             return 0
-        keep = np.zeros(idx.size, dtype=bool)
-        last = self._last_t
-        for j, tj in enumerate(tt[idx].tolist()):
-            if not tj <= last:
-                keep[j] = True
-                last = tj
-        self._reject("out_of_order", int(idx.size - np.count_nonzero(keep)))
-        idx = idx[keep]
-        if idx.size == 0:
-            return 0
+        # Times must increase (as the FRF pipeline's): row by row against the last kept only
+        # for a block with rows out of order.
+        ts = tt[idx]
+        inc = ~(ts <= np.concatenate(([self._last_t], ts[:-1])))  # NaN-safe after a reset
+        if not inc.all():
+            keep = np.zeros(idx.size, dtype=bool)
+            last = self._last_t
+            for j, tj in enumerate(ts.tolist()):
+                if not tj <= last:
+                    keep[j] = True
+                    last = tj
+            self._reject("out_of_order", int(idx.size - np.count_nonzero(keep)))
+            idx = idx[keep]
+            if idx.size == 0:
+                return 0
         ts, ys = tt[idx], a[idx]
         dt = 1.0 / self.oma.sample_rate_hz
         prev = np.concatenate(([self._last_t], ts[:-1]))
