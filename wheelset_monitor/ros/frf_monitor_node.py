@@ -44,10 +44,11 @@ from .samples import MessageTaker, float64_multiarray
 __all__ = ["CHANNELS", "FRF_LABELS", "NODE_NAME", "FrfMonitorNode", "main"]
 
 NODE_NAME = "frf_monitor"
-#: The taker's thread takes the batch topics and the conditions at most this often [s]: two
+#: The taker's thread takes the batch topics and the conditions at most this often [s]: ten
 #: blocks a second (a fit is every 2 s hop; a block is what arrived meanwhile). Each wake-up
-#: costs about 0.2 ms of Python (the wait set, the handles): 10 a second were 0.2 % of a core.
-TAKE_PERIOD_S = 0.5
+#: costs about 0.2 ms of Python (the wait set, the handles); 0.5 s saved most of that but made
+#: every exchange with the node (a request, then its effect) wait up to half a second.
+TAKE_PERIOD_S = 0.1
 
 
 class FrfMonitorNode(ManagedNode[MonitorSettings]):
