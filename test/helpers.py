@@ -185,7 +185,10 @@ class FrfNodeHarness:
         from wheelset_monitor.ros.common import signal_qos
         from wheelset_monitor.ros.frf_monitor_node import FrfMonitorNode
 
-        params = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
+        # The tests exchange with the node step by step (an input, then its effect): its input
+        # taken every 0.1 s, not the default 0.5 s, unless a test says otherwise.
+        over = {"input_period_s": 0.1, **(overrides or {})}
+        params = [Parameter(k, value=v) for k, v in over.items()]
         self.namespace = namespace
         self.node = FrfMonitorNode(context=ctx, parameter_overrides=params, namespace=namespace)
         self.peer = Node("peer", context=ctx, namespace=namespace)

@@ -219,6 +219,14 @@ def test_bad_inputs_counted_and_good_data_kept(harness: FrfNodeHarness) -> None:
     h.wait_status("inputs", lambda s: s.level == OK)
 
 
+def test_input_is_taken_every_input_period_s(harness: FrfNodeHarness) -> None:
+    """The input thread takes what arrived at most every ``input_period_s`` (the harness sets
+    0.1 s for its step-by-step exchanges; the default, 0.5 s, in test_samples)."""
+    waiter = harness.node._taker._waiter
+    assert waiter is not None
+    assert waiter.min_period_s == harness.node.params.current.input_period_s == 0.1
+
+
 def test_only_unusable_messages_make_the_modes_stale(harness: FrfNodeHarness) -> None:
     """A sensor that keeps sending NaN must not keep the last verdicts looking current."""
     h = harness
@@ -231,7 +239,7 @@ def test_only_unusable_messages_make_the_modes_stale(harness: FrfNodeHarness) ->
     k = [0]
     # The inputs status is WARN for samples rejected since the last status: one published
     # while the NaN batches go on says so (statuses come every diagnostics period, blocks of
-    # input every TAKE_PERIOD_S: look at every status received, not the newest).
+    # input every input_period_s: look at every status received, not the newest).
     start = len(h.diag)
     name = f"{h.namespace}/frf_monitor: inputs"
 

@@ -194,6 +194,9 @@ def test_frf_monitor_takes_batches_and_conditions_on_its_thread(ros_context: Con
         thread = node._taker.thread
         assert thread is not None
         assert thread.is_alive()
+        # At most every input_period_s (read-only; here its default, 0.5 s).
+        assert node._taker._waiter is not None
+        assert node._taker._waiter.min_period_s == node.params.current.input_period_s == 0.5
         qos = signal_qos(1000)
         pubs = {
             kind: peer.create_publisher(Float64MultiArray, f"{kind}/batch", qos)

@@ -84,6 +84,18 @@ PARAMETERS = Schema(
             why_lo=_FLOOR,
         ),
         Param(
+            "input_period_s",
+            0.5,
+            "s",
+            "the batch topics and the conditions are taken in blocks at most this often (steady "
+            "clock): an input waits up to one period, each block costs about 0.2 ms of CPU",
+            lo=0.01,
+            hi=1.0,
+            why_lo=_FLOOR,
+            why_hi="a fit is every 2 s hop: input later than that delays it",
+            read_only=True,
+        ),
+        Param(
             "stale_after_s",
             3.0,
             "s",
@@ -147,6 +159,7 @@ class MonitorSettings:
     stale_after_s: float
     diagnostics_period_s: float
     frf_period_s: float
+    input_period_s: float
     qos_depth: int
     method: str
     baseline_report: str
@@ -201,6 +214,7 @@ def monitor_settings(
         stale_after_s=float(values["stale_after_s"]),
         diagnostics_period_s=float(values["diagnostics_period_s"]),
         frf_period_s=float(values["frf_period_s"]),
+        input_period_s=float(values["input_period_s"]),
         qos_depth=int(values["qos_depth"]),
         method=str(values["monitor.method"]),
         baseline_report=str(values["monitor.baseline_report"] or ""),

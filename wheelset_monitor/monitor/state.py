@@ -48,6 +48,7 @@ NODE_ONLY = frozenset(
     {
         "diagnostics_period_s",
         "frf_period_s",
+        "input_period_s",
         "stale_after_s",
         "qos_depth",
         "monitor.state_file",

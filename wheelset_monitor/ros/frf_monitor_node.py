@@ -44,11 +44,6 @@ from .samples import MessageTaker, float64_multiarray
 __all__ = ["CHANNELS", "FRF_LABELS", "NODE_NAME", "FrfMonitorNode", "main"]
 
 NODE_NAME = "frf_monitor"
-#: The taker's thread takes the batch topics and the conditions at most this often [s]: ten
-#: blocks a second (a fit is every 2 s hop; a block is what arrived meanwhile). Each wake-up
-#: costs about 0.2 ms of Python (the wait set, the handles); 0.5 s saved most of that but made
-#: every exchange with the node (a request, then its effect) wait up to half a second.
-TAKE_PERIOD_S = 0.1
 
 
 class FrfMonitorNode(ManagedNode[MonitorSettings]):
@@ -96,7 +91,10 @@ class FrfMonitorNode(ManagedNode[MonitorSettings]):
         self.srv_reset = self.create_service(Trigger, "~/reset", self._on_reset)
         self._levels = LevelLog()  # every level change is logged with its numbers
         self.start()
-        self._taker.start(self.flush, TAKE_PERIOD_S)
+        # The taker's thread takes the batch topics and the conditions at most every
+        # input_period_s (read-only): a block is what arrived meanwhile; each wake-up costs
+        # about 0.2 ms of Python (the wait set, the handles, the taking).
+        self._taker.start(self.flush, s.input_period_s)
 
     def flush(self) -> None:
         """The queued messages of the taken topics, each to its handler, in publishing order

@@ -310,6 +310,7 @@ class _Waiter:
         self, node: Node, subs: list[Any], flush: Callable[[], None], min_period_s: float
     ) -> None:
         self.node = node
+        self.min_period_s = float(min_period_s)
         self._stop = GuardCondition(None, None, context=node.context)
         args = (subs, flush, min_period_s)
         self.thread = threading.Thread(target=self._run, args=args, daemon=True)
