@@ -504,7 +504,8 @@ def test_params_from_flat_match_node_defaults() -> None:
     assert set(CORE.names) <= set(SCHEMA.names)
     extra = set(SCHEMA.names) - set(CORE.names)
     node_level = {"align_horizon_s", "align_tolerance_s", "diagnostics_period_s"}
-    node_level |= {"frf_period_s", "qos_depth", "stale_after_s", "monitor.method"}
+    node_level |= {"frf_period_s", "input_period_s", "qos_depth", "stale_after_s"}
+    node_level |= {"monitor.method"}
     node_level |= {"monitor.state_file", "monitor.state_period_s"}
     node_level |= {"autostart"}
     outside = {n for n in extra if n.split(".")[0] not in ("wheelset", "model", "oma")}
