@@ -42,7 +42,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..config.params import ModelParams, WheelsetParams
 from ..errors import InputError, ParameterError
 from ..model.modal import WheelsetModel, build_model
-from ..signals.guard import GuardOptions, SignalLimits, TimeBaseGuard
+from ..signals.guard import GuardOptions, SignalLimits, TimeBaseGuard, later_rows
 from ..status import LEVEL_NAMES, STALE, format_value
 from .baseline import CompensatedBaseline
 from .baseline_checks import check_baseline_file, check_baselines, compensated_sigmas
@@ -343,16 +343,8 @@ class FrfMonitorPipeline:
         if idx.size == 0:
             return 0
         ts = tt[idx]
-        prev = np.concatenate(([self._last_t], ts[:-1]))
-        inc = ~(ts <= prev)  # NaN-safe: the first row after a reset compares with NaN
-        if not inc.all():
-            # Fall back to a running maximum for a block with out-of-order rows.
-            keep = np.zeros(idx.size, dtype=bool)
-            last = self._last_t
-            for j, tj in enumerate(ts.tolist()):
-                if not tj <= last:
-                    keep[j] = True
-                    last = tj
+        keep = later_rows(ts, self._last_t)
+        if not keep.all():
             self._reject("out_of_order", int(idx.size - np.count_nonzero(keep)))
             idx = idx[keep]
             ts = tt[idx]

@@ -35,6 +35,7 @@ __all__ = [
     "Piece",
     "SignalLimits",
     "TimeBaseGuard",
+    "later_rows",
 ]
 
 #: Reasons the guard rejects a sample for.
@@ -607,3 +608,18 @@ def _pieces(t: _FloatArray, v: _FloatArray, out: list[Piece | tuple[int, int]]) 
             ranges.append(item)
     flush()
     return pieces
+
+
+def later_rows(ts: NDArray[np.float64], last: float) -> NDArray[np.bool_]:
+    """Which of the times ``ts`` (finite) are strictly later than ``last`` (NaN: none yet) and
+    than every time kept before them: a block in order at once, one out of order row by row
+    (the pipelines' own order check behind the guard)."""
+    inc = ~(ts <= np.concatenate(([last], ts[:-1])))  # NaN-safe: the first row after a reset
+    if inc.all():
+        return inc
+    keep = np.zeros(ts.size, dtype=bool)
+    for j, tj in enumerate(ts.tolist()):
+        if not tj <= last:
+            keep[j] = True
+            last = tj
+    return keep

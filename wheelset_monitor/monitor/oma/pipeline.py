@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ...errors import InputError, ParameterError
-from ...signals.guard import GuardOptions, TimeBaseGuard
+from ...signals.guard import GuardOptions, TimeBaseGuard, later_rows
 from ...status import STALE
 from ..pairs import WhirlPrior
 from ..rows import by_mode, fit_values, report_head, status_head, status_level, whirl_report
@@ -255,17 +255,9 @@ class OutputOnlyPipeline:
         idx = np.flatnonzero(good)
         if idx.size == 0:
             return 0
-        # Times must increase (as the FRF pipeline's): row by row against the last kept only
-        # for a block with rows out of order.
-        ts = tt[idx]
-        inc = ~(ts <= np.concatenate(([self._last_t], ts[:-1])))  # NaN-safe after a reset
-        if not inc.all():
-            keep = np.zeros(idx.size, dtype=bool)
-            last = self._last_t
-            for j, tj in enumerate(ts.tolist()):
-                if not tj <= last:
-                    keep[j] = True
-                    last = tj
+        # Times must increase (as the FRF pipeline's).
+        keep = later_rows(tt[idx], self._last_t)
+        if not keep.all():
             self._reject("out_of_order", int(idx.size - np.count_nonzero(keep)))
             idx = idx[keep]
             if idx.size == 0:
