@@ -312,12 +312,11 @@ class _Waiter:
         self.node = node
         self.min_period_s = float(min_period_s)
         self._stop = GuardCondition(None, None, context=node.context)
-        args = (subs, flush, min_period_s)
-        self.thread = threading.Thread(target=self._run, args=args, daemon=True)
+        self.thread = threading.Thread(target=self._run, args=(subs, flush), daemon=True)
         self.thread.start()
 
-    def _run(self, subs: list[Any], flush: Callable[[], None], min_period_s: float) -> None:
-        ctx, stop = self.node.context, self._stop
+    def _run(self, subs: list[Any], flush: Callable[[], None]) -> None:
+        ctx, stop, min_period_s = self.node.context, self._stop, self.min_period_s
         wait_set = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, ctx.handle)
         last = -float("inf")
         while ctx.ok():

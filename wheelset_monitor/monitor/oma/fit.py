@@ -109,7 +109,7 @@ class _Fit:
 #: parameters (frequencies in units of zeta f, about 50 of them in the norm): 1e-6 is a step
 #: below 1e-4 zeta f, under 1 % of a sigma; ftol 1e-8 a relative change of the sum of squares
 #: (a few hundred) of about 1e-6, a move of 1e-3 sigma at most. Against 1e-10 / 1e-12: every
-#: estimate within 4e-4 of its sigma, 15 % less time (docs/performance.md).
+#: estimate within 8.6e-4 of its sigma, 10-14 % less replay time (docs/performance.md).
 _PAIR_TOLS: dict[str, Any] = {"xtol": 1e-6, "ftol": 1e-8, "gtol": 1e-12, "max_nfev": 200}
 #: Bounds of the log of the forward whirl's residue relative to the backward one's.
 _LOG_RATIO_BOUND = 0.5
