@@ -297,18 +297,19 @@ def fit_in_bounds(
     tols: dict[str, Any],
     lm_first: bool = True,
     final_jac: bool = True,
+    bounded_tols: dict[str, Any] | None = None,
 ) -> FitResult:
     """The fits' minimiser: Levenberg-Marquardt without bounds first (MINPACK lmder through
-    :func:`minpack_lm`, when ``lm_first`` and ``jac`` is a callable); its minimum counts only
-    when it lies inside the bounds, clear of them by 1e-6 of their span. Otherwise the bounded
-    trust-region ``least_squares`` from ``x0`` decides (``jac`` a callable or a finite-difference
-    scheme such as ``"2-point"``). Returns a result with ``x``, ``fun``, ``jac``, ``success``,
-    ``message``. An unbounded run whose residual or Jacobian raises an ArithmeticError (a
-    parameter that enters through ``exp`` run away along a direction in which the model fades:
-    the output-only pair's residue ratio, issue 20) or whose residual is not finite (an
+    :func:`minpack_lm`, when ``lm_first`` and ``jac`` is a callable); its minimum counts
+    only when it lies inside the bounds, clear of them by 1e-6 of their span. Otherwise the
+    bounded trust-region ``least_squares`` from ``x0`` decides (``jac`` a callable or a
+    finite-difference scheme such as ``"2-point"``), with ``bounded_tols`` if given (else
+    ``tols``). Returns a result with ``x``, ``fun``, ``jac``, ``success``, ``message``. An
+    unbounded run whose residual or Jacobian raises an ArithmeticError (a parameter that
+    enters through ``exp`` run away along a direction in which the model fades: the
+    output-only pair's residue ratio, issue 20) or whose residual is not finite (an
     overflow: :func:`finite`) has left the model's domain: its minimum is not inside the
-    bounds, and the bounded fit decides. Raises what scipy raises (ValueError,
-    LinAlgError)."""
+    bounds, and the bounded fit decides. Raises what scipy raises (ValueError, LinAlgError)."""
     if lm_first and callable(jac):
         span = hi_b - lo_b
         far_lo, far_hi = lo_b - LEFT_BOUNDS_SPANS * span, hi_b + LEFT_BOUNDS_SPANS * span
@@ -334,7 +335,13 @@ def fit_in_bounds(
     return cast(
         FitResult,
         least_squares(
-            fun, x0, bounds=(lo_b, hi_b), x_scale=x_scale, method="trf", jac=jac, **tols
+            fun,
+            x0,
+            bounds=(lo_b, hi_b),
+            x_scale=x_scale,
+            method="trf",
+            jac=jac,
+            **(tols if bounded_tols is None else bounded_tols),
         ),
     )
 

@@ -5,7 +5,8 @@ fit (its iterations from the first fit's result), against scipy's trust-region f
 finite-difference Jacobian on the dense residual (whirl_reference.py), on short simulated runs
 of the turning wheelset at a few speeds and seeds, resolved and broadened pairs; output-only
 (monitor.oma): the grid-smoothed terms with the exact Jacobian against the line-by-line sums
-with scipy's finite differences. Every estimate within 1e-4 of its sigma.
+with scipy's finite differences. Every estimate within 1e-4 of its sigma (output-only 1e-3:
+its Levenberg-Marquardt runs stop at tolerances designed for that).
 """
 
 from __future__ import annotations
@@ -32,18 +33,20 @@ from wheelset_monitor.monitor.whirl import WhirlTracker, fit_whirl_pair
 TOL_SIGMA = 1e-4
 
 
-def _close(a: WhirlEstimate, b: WhirlEstimate, chi2_rel: float = 1e-6) -> None:
-    """Equal to a small fraction of the reference's sigma; chi2 to ``chi2_rel`` (the
-    output-only fits stop at ftol 1e-8, and each pass weights the next by its model: their
-    chi2 agree to a few 1e-6)."""
+def _close(
+    a: WhirlEstimate, b: WhirlEstimate, chi2_rel: float = 1e-6, tol_sigma: float = TOL_SIGMA
+) -> None:
+    """Equal to ``tol_sigma`` of the reference's sigma; chi2 to ``chi2_rel`` (the output-only
+    fits' Levenberg-Marquardt runs stop at xtol 1e-6, ftol 1e-8, designed for 1e-3 of a sigma,
+    and each pass weights the next by its model: their chi2 agree to a few 1e-6)."""
     assert a.ok == b.ok, (a.message, b.message)
     if not a.ok:
         return
     assert a.resolved == b.resolved
     for k in ("frequency_hz", "backward_hz", "forward_hz"):
-        assert abs(getattr(a, k) - getattr(b, k)) <= TOL_SIGMA * a.sigma_hz, k
-    assert abs(a.sigma_hz - b.sigma_hz) <= TOL_SIGMA * a.sigma_hz
-    assert abs(a.damping_ratio - b.damping_ratio) <= TOL_SIGMA * a.sigma_damping
+        assert abs(getattr(a, k) - getattr(b, k)) <= tol_sigma * a.sigma_hz, k
+    assert abs(a.sigma_hz - b.sigma_hz) <= tol_sigma * a.sigma_hz
+    assert abs(a.damping_ratio - b.damping_ratio) <= tol_sigma * a.sigma_damping
     assert math.isclose(a.chi2, b.chi2, rel_tol=chi2_rel), (a.chi2, b.chi2)
     assert a.band_hz == b.band_hz
     assert a.points == b.points
@@ -82,7 +85,7 @@ def test_output_only_pair_fit_equals_the_reference(vk: int, seed: int) -> None:
         ref, fast = fit_output_mode(*args, reference=True), fit_output_mode(*args)
         assert isinstance(ref, OutputWhirlEstimate), ref.message
         assert isinstance(fast, OutputWhirlEstimate), fast.message
-        _close(ref, fast, chi2_rel=2e-5)
+        _close(ref, fast, chi2_rel=2e-5, tol_sigma=1e-3)
 
 
 def test_tracker_updates_equal_the_reference() -> None:
@@ -150,3 +153,47 @@ def test_output_only_tracker_updates_equal_the_full_search(vk: int, seed: int) -
     assert full.starts["peak"] >= compared
     assert tracked.starts["warm"] >= 5, tracked.starts
     assert moved <= TRACK_TOL_SIGMA
+
+
+def _oma_updates(vk: float, seed: int, duration_s: float) -> list[list[float]]:
+    """(frequency, sigma) of each mode at every 2 s update of a simulated output-only run, each
+    update tracked from the one before (the pipeline's way)."""
+    run = run_at(vk, seed, duration_s=duration_s)
+    o = OutputSpectrumEstimator(OMA_CFG)
+    ts = run.t[::200]
+    o.push_speed(ts, np.full(ts.size, kmh(vk)))
+    trk = OutputOnlyTracker(PRIORS, OMA_CFG, pairs=PAIRS)
+    out: list[list[float]] = []
+    step = 4000
+    for i in range(0, run.t.size, step):
+        o.push(run.t[i : i + step], run.accelerations[i : i + step])
+        if i + step >= run.t.size:
+            o.flush()
+        spec = o.estimate()
+        if spec is None or spec.n_averages < trk.config.min_averages:
+            continue
+        est = trk.update(spec)
+        trk.previous = {x.name: x for x in est}
+        out.append([v for e in est for v in ((e.frequency_hz, e.sigma_hz) if e.ok else (0, 0))])
+    return out
+
+
+def test_output_only_bounded_fits_are_tight(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The output-only fits' Levenberg-Marquardt runs stop at loose tolerances, the bounded fits
+    that decide when such a run's minimum is not inside the bounds at tight ones: every update
+    of a run within 1e-3 of its sigma of the fits at tight tolerances throughout. The run (40
+    km/h, 60 s, 2 s updates) is one where the bounded fit at the loose tolerances stopped short
+    of the bound the tight one reaches: its last update moved by 0.32 sigma."""
+    from wheelset_monitor.monitor.oma import fit as oma_fit
+
+    ours = _oma_updates(40.0, 400017, 60.0)
+    tight = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 200}
+    monkeypatch.setattr(oma_fit, "_PAIR_TOLS", tight)
+    ref = _oma_updates(40.0, 400017, 60.0)
+    assert len(ours) == len(ref) > 20
+    for a, b in zip(ours, ref, strict=True):
+        for k in (0, 2):
+            assert (a[k] == 0) == (b[k] == 0)
+            if b[k]:
+                assert abs(a[k] - b[k]) <= 1e-3 * b[k + 1], (a, b)
+                assert abs(a[k + 1] - b[k + 1]) <= 1e-3 * b[k + 1], (a, b)

@@ -105,12 +105,21 @@ class _Fit:
     dominance: float
 
 
-#: Stopping tolerances of the output-only fits. xtol bounds the last step in the scaled
-#: parameters (frequencies in units of zeta f, about 50 of them in the norm): 1e-6 is a step
-#: below 1e-4 zeta f, under 1 % of a sigma; ftol 1e-8 a relative change of the sum of squares
-#: (a few hundred) of about 1e-6, a move of 1e-3 sigma at most. Against 1e-10 / 1e-12: every
-#: estimate within 8.6e-4 of its sigma, 10-14 % less replay time (docs/performance.md).
+#: Stopping tolerances of the output-only fits' Levenberg-Marquardt runs. xtol bounds the last
+#: step in the scaled parameters (frequencies in units of zeta f, about 50 of them in the
+#: norm): 1e-6 is a step below 1e-4 zeta f, under 1 % of a sigma; ftol 1e-8 a relative change
+#: of the sum of squares (a few hundred) of about 1e-6, a move of 1e-3 sigma at most. Against
+#: 1e-10 / 1e-12: 10-14 % less replay time (docs/performance.md).
 _PAIR_TOLS: dict[str, Any] = {"xtol": 1e-6, "ftol": 1e-8, "gtol": 1e-12, "max_nfev": 200}
+#: ... and of the bounded fit that decides when that run's minimum is not inside the bounds.
+#: Those are the runs that end on or near a bound, where whether the fit hit it (and is set
+#: aside, e.g. the free residue ratio at its limit for the equal residues' fit) decides the
+#: estimate: at 1e-6 / 1e-8 a trust-region run stopped short of a bound the tight one reaches,
+#: and an output-only update moved by 0.32 of its sigma (40 km/h, 60 s, seed 400017;
+#: test_output_only_bounded_fits_are_tight). With these, the statistics' runs (20 seeds x 60 s
+#: at 0-160 km/h, 10 x 300 s at 0 and 100 km/h, every 2 s) are within 1.6e-3 of their sigmas
+#: of the tight tolerances throughout, for 2.5 % more replay time.
+_BOUNDED_TOLS: dict[str, Any] = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 200}
 #: Bounds of the log of the forward whirl's residue relative to the backward one's.
 _LOG_RATIO_BOUND = 0.5
 
@@ -377,7 +386,15 @@ def _fit(
             # bounded fit with finite differences
             jac_arg = "2-point" if grid is None else jacobian
             sol = fit_in_bounds(
-                resid, jac_arg, theta, lo_b, hi_b, x_scale, _PAIR_TOLS, lm_first=grid is not None
+                resid,
+                jac_arg,
+                theta,
+                lo_b,
+                hi_b,
+                x_scale,
+                _PAIR_TOLS,
+                lm_first=grid is not None,
+                bounded_tols=_BOUNDED_TOLS,
             )
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
             # A fit that cannot be computed (also after the bounded fit) is rejected with its
