@@ -469,10 +469,18 @@ def _fit_whirl_pair(
     # and keep the best fit.
     starts = shape.starts(peak)
     known: WhirlEstimate | None = None  # start won's full fit, from the tracked attempt
+    # Only a resolved pair is tracked. A broadened one's starts lie within the model's split of
+    # each other, and from its band's centre a start's fit falls, from one update to the next,
+    # into the near minimum or a far one (mode_2 at 100 km/h: 191.38 Hz at reduced chi2 0.93,
+    # or 199 Hz at 14): the winner among the near starts switches with it and the estimate
+    # with the winner, which a tracked update cannot see. Tracked, 5 of 920 estimates of the
+    # statistics' runs moved by over 0.1 of their sigma (up to 0.33) from the full search's;
+    # untracked none (bench/bench_updates.py; 1.17x the CPU of a 100 km/h replay).
     if (
         band_fit is None
         and won is not None
         and cfg.refine
+        and shape.resolved
         and trackable(previous, prior, shape, peak, cfg.fit_halfwidth)
     ):
         assert isinstance(previous, WhirlEstimate)

@@ -116,6 +116,39 @@ def test_tracker_updates_equal_the_reference() -> None:
     assert tr.starts["peak"] + tr.starts["warm"] >= compared
 
 
+def test_broadened_pairs_are_never_tracked() -> None:
+    """At 100 km/h mode_2 is a broadened pair, mode_1 a resolved one. Through 2 s updates
+    (the tracker fed its previous estimates, as the pipeline feeds it) the broadened pair is
+    fitted from every start at every update: equal to the reference fit to 1e-4 of its sigma
+    where tracked it moved by 0.32 sigma (updates 6 and 7 of this run: the pair's centre start
+    fell into the near minimum and won); the resolved pair tracked, within 0.1 sigma."""
+    vk = 100
+    run = run_at(vk, 1_000_003, duration_s=60.0)  # the statistics' run (bench_updates.py)
+    tr = frf_tracker()
+    wt = WhirlTracker(tr, WS, MP)
+    est = FrfEstimator(CFG)
+    step, compared = 4000, 0
+    for i in range(0, 32 * 2000, step):  # its first 10 updates
+        est.push(run.t[i : i + step], run.forces[i : i + step], run.accelerations[i : i + step])
+        e = est.estimate()
+        if e is None or e.n_averages < tr.config.min_averages:
+            continue
+        fast = wt.update(e, kmh(vk))
+        tr.previous = {x.name: x for x in fast}
+        for prior, pair, b in zip(PRIORS, wt.pairs(kmh(vk)), fast, strict=True):
+            a = fit_whirl_pair(e, prior, pair, tr.config, tr.window_factor, False, tr.kernel,
+                               band_fit=fit_pair_reference)  # fmt: skip
+            assert isinstance(b, WhirlEstimate)
+            assert a.ok == b.ok
+            if b.resolved:
+                assert abs(a.frequency_hz - b.frequency_hz) <= 0.1 * a.sigma_hz
+            else:
+                _close(a, b)
+                compared += a.ok
+    assert compared >= 6
+    assert tr.starts["warm"] >= 2  # mode_1 tracked
+
+
 #: Tracked output-only updates against the full search: within this of the sigma (the
 #: issue's bound for a faster path; the final band placed from another start's quick fit).
 TRACK_TOL_SIGMA = 0.1
