@@ -9,7 +9,8 @@ in its own process (``--base DIR``: its checkout on PYTHONPATH) and writes every
 the comparison prints, per method and speed, the estimates compared, the largest
 |df| / sigma_base, how many are over 0.1 and where, and the estimates finite on one side only.
 
-    python bench/bench_updates.py --base ../ref              # 20 seeds x 60 s, 0-160 km/h
+    python bench/bench_updates.py                      # against 75c9808, 20 seeds x 60 s
+    python bench/bench_updates.py --base ../ref        # against a checkout, the same runs
     python bench/bench_updates.py --base ../ref --method oma --duration 300 --seeds 10 \\
         --speeds 0,100
 
@@ -31,6 +32,9 @@ from pathlib import Path
 from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
+#: The code of the day issue 21 was filed: every start fitted from its band's centre at every
+#: update (the reference fits of its 0.1-sigma rule).
+REFERENCE_REV = "75c9808"
 
 
 def emit(method: str, speeds: list[float], seeds: int, duration_s: float, out: Path) -> None:
@@ -133,6 +137,11 @@ def compare(ours: dict[str, Any], base: dict[str, Any], method: str) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--base", type=Path, help="the other checkout (its repository root)")
+    ap.add_argument(
+        "--base-rev",
+        default=REFERENCE_REV,
+        help="without --base: this commit, checked out into a temporary git worktree",
+    )
     ap.add_argument("--method", default="frf,oma")
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--duration", type=float, default=60.0, help="run length [s]")
@@ -143,23 +152,32 @@ def main() -> None:
     if args.emit is not None:
         emit(args.method, speeds, args.seeds, args.duration, args.emit)
         return
-    if args.base is None:
-        ap.error("--base DIR is required")
+    with tempfile.TemporaryDirectory() as tmp:
+        base = args.base
+        if base is None:
+            base = Path(tmp) / "base"
+            subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(base),
+                            args.base_rev], check=True, capture_output=True)  # fmt: skip
+        try:
+            run_all(args, base.resolve(), Path(tmp))
+        finally:
+            if args.base is None:
+                subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force",
+                                str(base)], check=False, capture_output=True)  # fmt: skip
+
+
+def run_all(args: argparse.Namespace, base: Path, tmp: Path) -> None:
     print(f"every 2 s update, {args.seeds} seeds x {args.duration:g} s per speed; ours: {REPO}, "
-          f"base: {args.base.resolve()}")  # fmt: skip
+          f"base: {base}")  # fmt: skip
     print("| method | km/h | runs | estimates | max abs(df) / sigma | > 0.1 sigma | "
           "finite on one side | where |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|")
-    with tempfile.TemporaryDirectory() as tmp:
-        for method in args.method.split(","):
-            a, b = Path(tmp) / f"{method}_ours.json", Path(tmp) / f"{method}_base.json"
-            procs = [
-                run_code(REPO, args, method, a),
-                run_code(args.base.resolve(), args, method, b),
-            ]
-            if any(p.wait() != 0 for p in procs):
-                sys.exit(f"error: a child of method {method} failed")
-            compare(json.loads(a.read_text()), json.loads(b.read_text()), method)
+    for method in args.method.split(","):
+        a, b = tmp / f"{method}_ours.json", tmp / f"{method}_base.json"
+        procs = [run_code(REPO, args, method, a), run_code(base, args, method, b)]
+        if any(p.wait() != 0 for p in procs):
+            sys.exit(f"error: a child of method {method} failed")
+        compare(json.loads(a.read_text()), json.loads(b.read_text()), method)
 
 
 if __name__ == "__main__":
