@@ -12,6 +12,7 @@ its Levenberg-Marquardt runs stop at tolerances designed for that).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -28,6 +29,7 @@ from wheelset_monitor.monitor.oma import (
     fit_output_mode,
 )
 from wheelset_monitor.monitor.pairs import WhirlEstimate
+from wheelset_monitor.monitor.tracker import ResonanceTracker
 from wheelset_monitor.monitor.whirl import WhirlTracker, fit_whirl_pair
 
 TOL_SIGMA = 1e-4
@@ -88,17 +90,23 @@ def test_output_only_pair_fit_equals_the_reference(vk: int, seed: int) -> None:
         _close(ref, fast, chi2_rel=2e-5, tol_sigma=1e-3)
 
 
-def test_tracker_updates_equal_the_reference() -> None:
-    """A run of FRF updates through the whirl tracker (the tracker's previous estimates set as
-    the pipeline sets them: a pair is tracked from them, skipping the other starts' fits)
-    against the reference fit of each update from every start."""
-    vk = 100
-    run = run_at(vk, 9, duration_s=32.0)
-    tr = frf_tracker()
+def _tracked_against_reference(
+    tr: ResonanceTracker,
+    vk: float,
+    seed: int,
+    duration_s: float,
+    step: int,
+    until_s: float | None = None,
+) -> Iterator[tuple[WhirlEstimate, WhirlEstimate]]:
+    """(reference, tracked) per mode at every ``step`` samples of a run through the whirl
+    tracker of ``tr`` (fed its previous estimates as the pipeline feeds it: a pair may be
+    tracked from them, skipping the other starts' fits); the reference fitted from every
+    start. Up to ``until_s`` of the run (all of it: None)."""
+    run = run_at(vk, seed, duration_s=duration_s)
     wt = WhirlTracker(tr, WS, MP)
     est = FrfEstimator(CFG)
-    step, compared = 8000, 0
-    for i in range(0, run.t.size, step):
+    end = run.t.size if until_s is None else round(until_s * 2000)
+    for i in range(0, end, step):
         est.push(run.t[i : i + step], run.forces[i : i + step], run.accelerations[i : i + step])
         e = est.estimate()
         if e is None or e.n_averages < tr.config.min_averages:
@@ -108,9 +116,18 @@ def test_tracker_updates_equal_the_reference() -> None:
         for prior, pair, b in zip(PRIORS, wt.pairs(kmh(vk)), fast, strict=True):
             a = fit_whirl_pair(e, prior, pair, tr.config, tr.window_factor, False, tr.kernel,
                                band_fit=fit_pair_reference)  # fmt: skip
+            assert isinstance(a, WhirlEstimate)
             assert isinstance(b, WhirlEstimate)
-            _close(a, b)
-            compared += a.ok
+            yield a, b
+
+
+def test_tracker_updates_equal_the_reference() -> None:
+    """A run of FRF updates through the whirl tracker against the reference fit of each update
+    from every start."""
+    tr, compared = frf_tracker(), 0
+    for a, b in _tracked_against_reference(tr, 100, 9, 32.0, 8000):
+        _close(a, b)
+        compared += a.ok
     assert compared >= 6
     assert tr.starts["warm"] >= 2  # tracked
     assert tr.starts["peak"] + tr.starts["warm"] >= compared
@@ -121,30 +138,16 @@ def test_broadened_pairs_are_never_tracked() -> None:
     (the tracker fed its previous estimates, as the pipeline feeds it) the broadened pair is
     fitted from every start at every update: equal to the reference fit to 1e-4 of its sigma
     where tracked it moved by 0.32 sigma (updates 6 and 7 of this run: the pair's centre start
-    fell into the near minimum and won); the resolved pair tracked, within 0.1 sigma."""
-    vk = 100
-    run = run_at(vk, 1_000_003, duration_s=60.0)  # the statistics' run (bench_updates.py)
-    tr = frf_tracker()
-    wt = WhirlTracker(tr, WS, MP)
-    est = FrfEstimator(CFG)
-    step, compared = 4000, 0
-    for i in range(0, 32 * 2000, step):  # its first 10 updates
-        est.push(run.t[i : i + step], run.forces[i : i + step], run.accelerations[i : i + step])
-        e = est.estimate()
-        if e is None or e.n_averages < tr.config.min_averages:
-            continue
-        fast = wt.update(e, kmh(vk))
-        tr.previous = {x.name: x for x in fast}
-        for prior, pair, b in zip(PRIORS, wt.pairs(kmh(vk)), fast, strict=True):
-            a = fit_whirl_pair(e, prior, pair, tr.config, tr.window_factor, False, tr.kernel,
-                               band_fit=fit_pair_reference)  # fmt: skip
-            assert isinstance(b, WhirlEstimate)
-            assert a.ok == b.ok
-            if b.resolved:
-                assert abs(a.frequency_hz - b.frequency_hz) <= 0.1 * a.sigma_hz
-            else:
-                _close(a, b)
-                compared += a.ok
+    fell into the near minimum and won); the resolved pair tracked, within 0.1 sigma. The run
+    is one of the statistics' (bench_updates.py), its first 32 s."""
+    tr, compared = frf_tracker(), 0
+    for a, b in _tracked_against_reference(tr, 100, 1_000_003, 60.0, 4000, until_s=32.0):
+        assert a.ok == b.ok
+        if b.resolved:
+            assert abs(a.frequency_hz - b.frequency_hz) <= 0.1 * a.sigma_hz
+        else:
+            _close(a, b)
+            compared += a.ok
     assert compared >= 6
     assert tr.starts["warm"] >= 2  # mode_1 tracked
 
