@@ -22,6 +22,7 @@ from wheelset_monitor.model.rotor import kmh
 from wheelset_monitor.model.simulate import SimulationSpec, simulate
 from wheelset_monitor.monitor.fitkit import coarse_peak
 from wheelset_monitor.monitor.frf import FrfConfig, FrfEstimator
+from wheelset_monitor.monitor.pair_fit import fit_pair
 from wheelset_monitor.monitor.pairs import ModelPairs, PairShape
 from wheelset_monitor.monitor.scout import (
     REACH_SIGMA,
@@ -31,7 +32,6 @@ from wheelset_monitor.monitor.scout import (
     settled,
 )
 from wheelset_monitor.monitor.tracker import ModePrior, ResonanceTracker
-from wheelset_monitor.monitor.whirl import _fit_pair
 
 
 @dataclass(frozen=True)
@@ -121,8 +121,8 @@ def test_a_scout_stops_well_within_the_margins_of_the_full_fit(vk: int, seed: in
         for c in shape.starts(peak):
             args = (e, prior.name, c, prior.damping_ratio, shape, tr.config, tr.window_factor,
                     False, tr.kernel)  # fmt: skip
-            full = _fit_pair(*args)
-            scout = _fit_pair(*args, tols=SCOUT_TOLERANCES)
+            full = fit_pair(*args)
+            scout = fit_pair(*args, tols=SCOUT_TOLERANCES)
             # Never a failed scout where the full fit is good (pick does not converge those);
             # the other way round (a scout just short of the bound the full fit hits) is caught
             # by converging the winner.

@@ -14,9 +14,14 @@ from numpy.typing import NDArray
 
 from wheelset_monitor.monitor.fitkit import LeakageKernel, fit_in_bounds, paths
 from wheelset_monitor.monitor.frf import FrfEstimate
+from wheelset_monitor.monitor.pair_fit import (
+    PAIR_TOLERANCES,
+    failed_pair,
+    pair_band,
+    pair_estimate,
+)
 from wheelset_monitor.monitor.pairs import PairShape, WhirlEstimate
 from wheelset_monitor.monitor.tracker import TrackerConfig
-from wheelset_monitor.monitor.whirl import PAIR_TOLERANCES, failed_pair, pair_band, pair_estimate
 
 __all__ = ["fit_pair_reference"]
 
