@@ -612,14 +612,9 @@ def _pieces(t: _FloatArray, v: _FloatArray, out: list[Piece | tuple[int, int]]) 
 
 def later_rows(ts: NDArray[np.float64], last: float) -> NDArray[np.bool_]:
     """Which of the times ``ts`` (finite) are strictly later than ``last`` (NaN: none yet) and
-    than every time kept before them: a block in order at once, one out of order row by row
-    (the pipelines' own order check behind the guard)."""
-    inc = ~(ts <= np.concatenate(([last], ts[:-1])))  # NaN-safe: the first row after a reset
-    if inc.all():
-        return inc
-    keep = np.zeros(ts.size, dtype=bool)
-    for j, tj in enumerate(ts.tolist()):
-        if not tj <= last:
-            keep[j] = True
-            last = tj
-    return keep
+    than every time kept before them (the pipelines' own order check behind the guard). The
+    latest time kept before a row is the latest of ``last`` and all rows before it (a row not
+    kept is no later than that), so one running maximum decides every row (``fmax``: NaN
+    ignored)."""
+    before = np.fmax.accumulate(np.concatenate(([last], ts[:-1])))
+    return np.asarray(~(ts <= before))  # NaN-safe: the first row after a reset
