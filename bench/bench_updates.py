@@ -81,10 +81,13 @@ def emit(method: str, speeds: list[float], seeds: int, duration_s: float, out: P
                 ocfg = OmaConfig(sample_rate_hz=2000.0, averaging="linear", wheel_radius_m=0.625)
                 trk = OutputOnlyTracker(priors, ocfg, pairs=ModelPairs(ws, mp, 2))
                 o = OutputSpectrumEstimator(ocfg)
-                if vk > 0:
-                    ts = run.t[::200]
-                    o.push_speed(ts, np.full(ts.size, v))
                 for i in range(0, run.t.size, step):
+                    # The speed with the data, as a replay reads them: the estimator keeps
+                    # about 120 s of speed ahead of its data (a run's whole speed pushed first
+                    # leaves a 300 s run's first half without one).
+                    if vk > 0:
+                        ts = run.t[i : i + step : 200]
+                        o.push_speed(ts, np.full(ts.size, v))
                     o.push(run.t[i : i + step], run.accelerations[i : i + step])
                     if i + step >= run.t.size:
                         o.flush()

@@ -63,6 +63,15 @@ FN = MODEL.natural_frequencies_hz[:2]
 PRIORS = [ModePrior(f"mode_{i + 1}", float(FN[i]), 0.02) for i in range(2)]
 
 
+def _push_speed(o: OutputSpectrumEstimator, t: Any, vk: float) -> None:
+    """The vehicle's speed at 10 Hz over the data ``t`` about to be pushed: with the data, as a
+    replay reads them (the estimator keeps about 120 s of speed ahead of its data, so a run's
+    whole speed pushed first would leave a 300 s run's first half without one)."""
+    if vk > 0:
+        ts = t[::200]
+        o.push_speed(ts, np.full(ts.size, kmh(vk)))
+
+
 class Method:
     """One method's estimates of one simulated run: fitted once at its end, or with
     ``update_s`` > 0 at every ``update_s`` of data as the pipelines fit (each update's
@@ -115,12 +124,10 @@ class Method:
                 tr.previous = {x.name: x for x in out}
             return out
         o = OutputSpectrumEstimator(self.ocfg)
-        if vk > 0:
-            ts = run.t[::200]
-            o.push_speed(ts, np.full(ts.size, kmh(vk)))
         self.oma.previous = {}
         self.oma._quick.clear()
         for i in range(0, run.t.size, step):
+            _push_speed(o, run.t[i : i + step], vk)
             o.push(run.t[i : i + step], run.accelerations[i : i + step])
             if i + step >= run.t.size:
                 o.flush()
@@ -140,10 +147,9 @@ class Method:
             assert e is not None
             return e
         o = OutputSpectrumEstimator(self.ocfg)
-        if vk > 0:
-            ts = run.t[::200]
-            o.push_speed(ts, np.full(ts.size, kmh(vk)))
-        o.push(run.t, run.accelerations)
+        for i in range(0, run.t.size, 4000):
+            _push_speed(o, run.t[i : i + 4000], vk)
+            o.push(run.t[i : i + 4000], run.accelerations[i : i + 4000])
         o.flush()
         spec_o = o.estimate()
         assert spec_o is not None

@@ -167,12 +167,11 @@ def test_output_only_tracker_updates_equal_the_full_search(vk: int, seed: int) -
     ocfg = OMA_CFG
     run = run_at(vk, seed, duration_s=240.0)
     o = OutputSpectrumEstimator(ocfg)
-    ts = run.t[::200]
-    o.push_speed(ts, np.full(ts.size, kmh(vk)))
     tracked = OutputOnlyTracker(PRIORS, ocfg, pairs=PAIRS)
     full = OutputOnlyTracker(PRIORS, ocfg, pairs=PAIRS)
     step, compared, moved = 8000, 0, 0.0
     for i in range(0, run.t.size, step):
+        _push_speed(o, run.t[i : i + step], vk)
         o.push(run.t[i : i + step], run.accelerations[i : i + step])
         spec = o.estimate()
         if spec is None or spec.n_averages < tracked.config.min_averages or i < run.t.size // 2:
@@ -191,17 +190,49 @@ def test_output_only_tracker_updates_equal_the_full_search(vk: int, seed: int) -
     assert moved <= TRACK_TOL_SIGMA
 
 
+def test_output_only_final_fits_start_where_the_reference_does() -> None:
+    """The final band's fits (equal residues and the free ratio) start from the band's centre,
+    as the reference's do: started from the chosen quick fit's result, the first update of
+    this run (160 km/h, 60 s, 2 s updates, 6 averages) ended 0.75 of its sigma away from the
+    reference's estimate, in another minimum of its flat objective."""
+    run = run_at(160.0, 1_600_016, duration_s=60.0)
+    o = OutputSpectrumEstimator(OMA_CFG)
+    trk = OutputOnlyTracker(PRIORS, OMA_CFG, pairs=PAIRS)
+    spec = None
+    for i in range(0, run.t.size, 4000):
+        _push_speed(o, run.t[i : i + 4000], 160.0)
+        o.push(run.t[i : i + 4000], run.accelerations[i : i + 4000])
+        spec = o.estimate()
+        if spec is not None and spec.n_averages >= trk.config.min_averages:
+            break
+    assert spec is not None
+    assert spec.n_averages < 8  # the first update, its objective flat
+    for prior, pair in zip(PRIORS, PAIRS(spec.speed_mps), strict=True):
+        args = (spec, prior, trk.config, OMA_CFG, trk.window_factor, trk.kernel, pair)
+        ref, fast = fit_output_mode(*args, reference=True), fit_output_mode(*args)
+        assert isinstance(ref, OutputWhirlEstimate), ref.message
+        assert isinstance(fast, OutputWhirlEstimate), fast.message
+        # chi2 to 5e-5 here: the flat objective's minimum, 4e-4 of a sigma apart
+        _close(ref, fast, chi2_rel=5e-5, tol_sigma=1e-3)
+
+
+def _push_speed(o: OutputSpectrumEstimator, t: np.ndarray, vk: float) -> None:
+    """The speed at 10 Hz over the data ``t`` about to be pushed, with them as a replay reads
+    them (the estimator keeps about 120 s of speed ahead of its data)."""
+    ts = t[::200]
+    o.push_speed(ts, np.full(ts.size, kmh(vk)))
+
+
 def _oma_updates(vk: float, seed: int, duration_s: float) -> list[list[float]]:
     """(frequency, sigma) of each mode at every 2 s update of a simulated output-only run, each
     update tracked from the one before (the pipeline's way)."""
     run = run_at(vk, seed, duration_s=duration_s)
     o = OutputSpectrumEstimator(OMA_CFG)
-    ts = run.t[::200]
-    o.push_speed(ts, np.full(ts.size, kmh(vk)))
     trk = OutputOnlyTracker(PRIORS, OMA_CFG, pairs=PAIRS)
     out: list[list[float]] = []
     step = 4000
     for i in range(0, run.t.size, step):
+        _push_speed(o, run.t[i : i + step], vk)
         o.push(run.t[i : i + step], run.accelerations[i : i + step])
         if i + step >= run.t.size:
             o.flush()

@@ -488,15 +488,14 @@ def fit_band(
     band = _Band(f[sel], s, np.maximum(spec.n_d[sel], 1e-9), use, centre, half)
     detected = np.zeros(sel.size, dtype=bool)
     fit: _Fit | None = None
-    # Each round after the first starts from the last one's result (a few lines fewer: the
-    # same minimum, nearly, in a few iterations).
-    begin = start
+    # Every round starts where the first did (from the last round's result: as many
+    # evaluations, and one update of 2,719 rejected where the reference's was not).
     for _round in range(1 if quick else 4):
         if np.count_nonzero(band.use) < cfg.min_points:
             return failed_fit(prior.name, f"fit band: {np.count_nonzero(band.use)} clean lines "
                            "after line exclusion", spec, pair)  # fmt: skip
         fit = _fit(band, zeta0, kernel, window_factor, shape, 1 if quick else 3, reference,
-                   begin)  # fmt: skip
+                   start)  # fmt: skip
         model = fit.model
         if not np.all(np.isfinite(model)):
             break
@@ -510,8 +509,6 @@ def fit_band(
         grown = grow(new, guard)
         detected |= grown
         band.use = band.use & ~grown
-        if fit.ok and shape is not None and not reference:
-            begin = fit.theta
     # Everything set aside in the band: masked from the speed, spikes, lines from the data.
     lines = clusters(band.f, ~band.use | speed_masked)
     assert fit is not None

@@ -190,18 +190,18 @@ def locate_mode(
         thetas[best_i] = _theta_of(known, equal)
         remembered = QuickMemory(best_i, peak, tuple(thetas))
         c1 = 0.5 * (known.backward_hz + known.forward_hz)
-        x1 = None if reference else thetas[best_i]
-        # The final fit starts from the chosen quick fit's result, the free ratio's from the
-        # equal residues' (not the reference's: from the band's centre).
-        final = fit_band(*args, c1, valid, guard, equal, reference=reference, start=x1)
+        # The final fits start from their band's centre, as the reference's: started from the
+        # chosen quick fit's result (and the free ratio's from the equal residues'), they cost
+        # as many evaluations and moved 2 of 2,719 updates by 0.15-0.75 of their sigma from the
+        # reference (docs/performance.md, session 12).
+        final = fit_band(*args, c1, valid, guard, equal, reference=reference)
         if shape is not equal and shape.free_residues:
             # Broadened with a split of B/2..B: equal residues (r = 1, biased by up to -0.27 Hz
             # for mode_2 at 100 km/h) and a free ratio (unbiased, up to 2x the sigma), averaged
             # with their Akaike weights (:func:`model_average`): where the data cannot tell
             # them apart the answer and its sigma carry both (a hard switch at a chi-square
             # drop of 9 scattered 1.76x its sigma over 300 s records, docs/rotation.md).
-            x2 = None if reference else _theta_of(final, equal)
-            free = fit_band(*args, c1, valid, guard, shape, reference=reference, start=x2)
+            free = fit_band(*args, c1, valid, guard, shape, reference=reference)
             if free.ok and final.ok:
                 final = model_average(final, _ssq(final, equal), free, _ssq(free, shape))
             elif free.ok:
