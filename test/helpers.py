@@ -53,6 +53,59 @@ def claim_ros_domain(lock_dir: Path | None = None) -> int:
     raise RuntimeError(f"no free ROS domain in 0-101 (all locked in {lock_dir})")
 
 
+def start_node_process(exe: str, args: list[str]) -> subprocess.Popen[bytes]:
+    """A node's console script as a background process of a fixture: loopback only, its
+    stderr in a temporary file and Python's fault handler on, so that :func:`stop_node_process`
+    can show where it hangs."""
+    import tempfile
+
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONFAULTHANDLER="1")
+    err = tempfile.TemporaryFile()  # noqa: SIM115 (closed by stop_node_process)
+    proc = subprocess.Popen([exe, *args], env=env, stdout=subprocess.DEVNULL, stderr=err)
+    proc._stderr_file = err  # type: ignore[attr-defined]
+    return proc
+
+
+def stop_node_process(
+    proc: subprocess.Popen[bytes], timeout_s: float = 30.0, terminate: bool = True
+) -> None:
+    """SIGTERM (unless ``terminate`` is False: sent already), then wait up to ``timeout_s``
+    for the exit of a fixture's node (the tests of the nodes' own exit on a signal are
+    elsewhere). A node that does not exit by then gets SIGABRT (the fault handler writes every
+    thread's Python stack to its stderr) and a warning with that stack, not a teardown error:
+    a rare hang of the middleware's shutdown (seen once in CI, in 1 of about 6 runs; never
+    reproduced in 63 local SIGTERMs at random times) must not hide the results of the tests
+    the fixture served."""
+    import signal
+    import warnings
+
+    err = getattr(proc, "_stderr_file", None)
+    if terminate:
+        proc.terminate()
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGABRT)
+        try:
+            proc.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        text = ""
+        if err is not None:
+            err.seek(0)
+            text = err.read().decode(errors="replace")[-6000:]
+        warnings.warn(
+            f"{proc.args!r} did not exit within {timeout_s:.0f} s of SIGTERM; its stacks "
+            f"(SIGABRT):\n{text}",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    finally:
+        if err is not None:
+            err.close()
+
+
 def in_ci() -> bool:
     """True under a CI run (``CI`` set to a true value, as CI services do)."""
     return os.environ.get("CI", "").strip().lower() in ("1", "true", "yes", "on")

@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from helpers import RUN_NS, assert_clean_error, run_cli
+from helpers import RUN_NS, assert_clean_error, run_cli, start_node_process, stop_node_process
 
 from wheelset_monitor.ros.watch import Row, format_table
 
@@ -25,16 +25,12 @@ def node() -> Iterator[str]:
     exe = shutil.which("frf_monitor_node", path=str(Path(sys.executable).parent))
     assert exe, "console script frf_monitor_node not installed"
     ns = f"{RUN_NS}_watch"
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     args = ["--ros-args", "-r", f"__ns:={ns}", "-p", "diagnostics_period_s:=0.5"]
-    proc = subprocess.Popen(
-        [exe, *args], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-    )
+    proc = start_node_process(exe, args)
     try:
         yield ns
     finally:
-        proc.terminate()
-        proc.wait(timeout=30)
+        stop_node_process(proc)
 
 
 def test_watch_shows_the_nodes_statuses(node: str) -> None:
@@ -120,11 +116,8 @@ def test_watch_without_rclpy_is_one_error_line() -> None:
 def _start_node(script: str, ns: str, period: float) -> subprocess.Popen[bytes]:
     exe = shutil.which(script, path=str(Path(sys.executable).parent))
     assert exe, f"console script {script} not installed"
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     args = ["--ros-args", "-r", f"__ns:={ns}", "-p", f"diagnostics_period_s:={period}"]
-    return subprocess.Popen(
-        [exe, *args], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-    )
+    return start_node_process(exe, args)
 
 
 def _wait_for_publishers(ns: str, n: int, timeout_s: float = 60.0) -> None:
@@ -176,9 +169,9 @@ def two_nodes() -> Iterator[str]:
         yield ns
     finally:
         for p in procs:
-            p.terminate()
+            p.terminate()  # both at once: their shutdowns overlap
         for p in procs:
-            p.wait(timeout=30)
+            stop_node_process(p, terminate=False)
 
 
 def _tables(out: str) -> list[list[str]]:
