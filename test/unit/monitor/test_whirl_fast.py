@@ -24,6 +24,7 @@ from wheelset_monitor.model.rotor import kmh
 from wheelset_monitor.monitor.frf import FrfEstimator
 from wheelset_monitor.monitor.oma import (
     OutputOnlyTracker,
+    OutputSpectrum,
     OutputSpectrumEstimator,
     OutputWhirlEstimate,
     fit_output_mode,
@@ -81,13 +82,19 @@ def test_output_only_pair_fit_equals_the_reference(vk: int, seed: int) -> None:
     o.flush()
     spec = o.estimate()
     assert spec is not None
-    trk = OutputOnlyTracker(PRIORS, ocfg, pairs=PAIRS)
+    _oma_pairs_equal_the_reference(spec, chi2_rel=2e-5)
+
+
+def _oma_pairs_equal_the_reference(spec: OutputSpectrum, chi2_rel: float) -> None:
+    """Both modes' pair fits on ``spec``, the pipeline's (from a fresh tracker's kernel and
+    window) against the reference path's (``reference=True``), to 1e-3 of a sigma."""
+    trk = OutputOnlyTracker(PRIORS, OMA_CFG, pairs=PAIRS)
     for prior, pair in zip(PRIORS, PAIRS(spec.speed_mps), strict=True):
-        args = (spec, prior, trk.config, ocfg, trk.window_factor, trk.kernel, pair)
+        args = (spec, prior, trk.config, OMA_CFG, trk.window_factor, trk.kernel, pair)
         ref, fast = fit_output_mode(*args, reference=True), fit_output_mode(*args)
         assert isinstance(ref, OutputWhirlEstimate), ref.message
         assert isinstance(fast, OutputWhirlEstimate), fast.message
-        _close(ref, fast, chi2_rel=2e-5, tol_sigma=1e-3)
+        _close(ref, fast, chi2_rel=chi2_rel, tol_sigma=1e-3)
 
 
 def _tracked_against_reference(
@@ -207,13 +214,8 @@ def test_output_only_final_fits_start_where_the_reference_does() -> None:
             break
     assert spec is not None
     assert spec.n_averages < 8  # the first update, its objective flat
-    for prior, pair in zip(PRIORS, PAIRS(spec.speed_mps), strict=True):
-        args = (spec, prior, trk.config, OMA_CFG, trk.window_factor, trk.kernel, pair)
-        ref, fast = fit_output_mode(*args, reference=True), fit_output_mode(*args)
-        assert isinstance(ref, OutputWhirlEstimate), ref.message
-        assert isinstance(fast, OutputWhirlEstimate), fast.message
-        # chi2 to 5e-5 here: the flat objective's minimum, 4e-4 of a sigma apart
-        _close(ref, fast, chi2_rel=5e-5, tol_sigma=1e-3)
+    # chi2 to 5e-5 here: the flat objective's minimum, 4e-4 of a sigma apart
+    _oma_pairs_equal_the_reference(spec, chi2_rel=5e-5)
 
 
 def _push_speed(o: OutputSpectrumEstimator, t: np.ndarray, vk: float) -> None:
