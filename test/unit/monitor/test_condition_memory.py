@@ -100,3 +100,31 @@ def test_one_speed_stamp_far_ahead_does_not_block_the_later_ones() -> None:
     assert max(est._vt) < 1e6
     # a pause of 300 s, then the speed goes on: both of the first two samples kept
     assert est.push_speed(320.0 + np.arange(2) / 10.0, np.full(2, 32.0)) == 2
+
+
+@pytest.mark.parametrize("with_the_data", [False, True])
+def test_speed_pushed_far_ahead_is_counted(with_the_data: bool) -> None:
+    """Output-only speed kept from about SPEED_LEAD_S ahead of the data: a 300 s record's whole
+    speed pushed before its accelerations leaves its first part without a speed
+    (``unknown_speed_segments``), and the samples dropped before their data came are counted
+    (``speed_dropped_ahead``, in the inputs status); pushed with the data, none."""
+    fs, dur = 2000.0, 300.0
+    est = OutputSpectrumEstimator(OmaConfig(sample_rate_hz=fs, wheel_radius_m=0.625))
+    rng = np.random.default_rng(12)
+    ts = np.arange(0.0, dur, 0.1)
+    if not with_the_data:
+        est.push_speed(ts, np.full(ts.size, 27.8))
+    step = int(2 * fs)
+    for i in range(0, int(dur * fs), step):
+        t = (i + np.arange(step)) / fs
+        if with_the_data:
+            near = ts[(ts >= t[0]) & (ts <= t[-1])]
+            est.push_speed(near, np.full(near.size, 27.8))
+        est.push(t, rng.standard_normal((step, 2)))
+    est.flush()
+    if with_the_data:
+        assert est.speed_dropped_ahead == 0
+        assert est.unknown_speed_segments == 0
+    else:
+        assert est.speed_dropped_ahead > 1000  # about 150 s of a 10 Hz speed
+        assert est.unknown_speed_segments > 50

@@ -387,6 +387,7 @@ class OutputOnlyPipeline:
             "outlier_segments": str(est.outliers.outliers),
             "speed_samples": str(self.speed_samples),
             "speed_buffered": str(est.speed_buffered),
+            "speed_dropped_ahead": str(est.speed_dropped_ahead),
             "gaps": str(self.gaps),
             "dropped_partial_segment_samples": str(self.dropped_partial),
             "fits": str(self.fits),

@@ -5,6 +5,7 @@ line averaged with its own weight, wheel-order lines from the speed left out seg
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -228,6 +229,9 @@ class OutputSpectrumEstimator:
         self.segments = 0
         self.masked_segments = 0
         self.unknown_speed_segments = 0
+        #: Speed samples dropped before the data reached them (more than about
+        #: :data:`SPEED_LEAD_S` ahead of it).
+        self.speed_dropped_ahead = 0
         self._seg.fill = 0
         self._t_end = math.nan
         self._last_t = -math.inf
@@ -354,6 +358,9 @@ class OutputSpectrumEstimator:
         while k < len(self._vt) - 1 and self._vt[k + 1] < cut:
             k += 1
         if k:
+            # Samples still ahead of the data when dropped: the data stopped, or a caller
+            # pushed the speed far ahead of it (the segments there get no speed).
+            self.speed_dropped_ahead += k - bisect.bisect_right(self._vt, self._last_t, 0, k)
             del self._vt[:k]
             del self._vv[:k]
 
