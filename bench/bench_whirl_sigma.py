@@ -240,6 +240,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0, help="run length [s]")
     ap.add_argument("--speeds", default="0,20,30,40,50,60,80,100,120,140,160", help="km/h")
     ap.add_argument("--detect", action="store_true", help="cross-speed verdicts, 1 %% drop")
+    ap.add_argument("--drop-seeds", type=int, default=3, help="seeds of the 1 %% drop (--detect)")
     ap.add_argument("--cost", action="store_true", help="CPU time per update (docstring)")
     ap.add_argument(
         "--commission", type=float, default=0.0, help="commissioning run length [s] (--duration)"
@@ -317,16 +318,22 @@ def main() -> None:
     )
     com = m.estimate(speeds[0], 999, duration_s=com_s)
     base = {e.name: Baseline(e.frequency_hz, e.sigma_hz, "report") for e in com}
-    levels = []
-    for vk in speeds:
-        levels.append([])
-        for s in range(3):
-            e = m.estimate(vk, 77 + s, {1: 0.99})[0]
-            levels[-1].append(ShiftDetector(base).update(e).level if e.ok else -1)
     print(
-        f"1 % drop of mode_1 (3 seeds) at {', '.join(f'{v:g}' for v in speeds)} km/h against "
-        f"commissioning at {speeds[0]:g} km/h: levels {levels} (2 = ERROR, -1 no fit)"
+        f"1 % drop of mode_1 ({args.drop_seeds} seeds) against commissioning at "
+        f"{speeds[0]:g} km/h: per speed, the levels (2 = ERROR, -1 no fit), the count of "
+        "each and the z of each run"
     )
+    for vk in speeds:
+        levels, zs = [], []
+        for s in range(args.drop_seeds):
+            e = m.estimate(vk, 77 + s, {1: 0.99})[0]
+            v = ShiftDetector(base).update(e) if e.ok else None
+            levels.append(v.level if v is not None else -1)
+            zs.append(v.z if v is not None else math.nan)
+        counts = ", ".join(f"{n} {k}" for k, n in (("ERROR", levels.count(2)),
+                                                  ("WARN", levels.count(1)),
+                                                  ("OK", levels.count(0))))  # fmt: skip
+        print(f"{vk:4.0f} km/h | {counts} | z " + " ".join(f"{z:.1f}" for z in zs), flush=True)
 
 
 if __name__ == "__main__":

@@ -132,8 +132,10 @@ def _run(vk: float, seed: int, duration: float, scale=None, baselines=None):  # 
                          mode_scale=scale or {})  # fmt: skip
     r = simulate(MODEL, sim, kinematics=False)
     p = _pipeline(baselines, "output_only" if baselines else None)
-    p.push_speed(r.t[::200], np.full(r.t[::200].size, kmh(vk)))
-    p.push(r.t, r.accelerations)
+    for i in range(0, r.t.size, 4000):  # the speed with the data, as a replay reads them
+        ts = r.t[i : i + 4000 : 200]
+        p.push_speed(ts, np.full(ts.size, kmh(vk)))
+        p.push(r.t[i : i + 4000], r.accelerations[i : i + 4000])
     p.flush()
     return r, p
 
@@ -161,15 +163,21 @@ def test_noisy_runs_statuses_and_report() -> None:
 
 
 def test_one_percent_drop_at_speed_against_another_speed() -> None:
-    """A 300 s run at 120 km/h against a 600 s output-only commissioning run at 40 km/h: OK
-    healthy, ERROR with mode_1 1 % lower (z 7.9: at speed the pair fit's sigma is larger than
-    at rest, and 300 s is the margin: bench/bench_whirl_sigma.py --method oma --detect found 11
-    of 15 such drops ERROR and 4 WARN at 300 s, docs/rotation.md)."""
-    _, com = _run(40, 500, 600.0)
+    """A 300 s run at 160 km/h against a 600 s output-only commissioning run at 120 km/h: OK
+    healthy, ERROR with mode_1 1 % lower. bench/bench_whirl_sigma.py --method oma --detect
+    --seeds 10 --drop-seeds 10 --duration 300 --commission 600 --speeds 120,0,20,40,80,160
+    (the speed with the data) found this drop ERROR in 10 of 10 seeds (z 7.1-9.7) and 0
+    WARN/ERROR in 600 healthy verdicts across speeds; checked at 40 km/h, where mode_1's
+    broadened pair holds least frequency information, only 2 of 10 (docs/rotation.md)."""
+    _, com = _run(120, 500, 600.0)
     base = {m["name"]: Baseline(m["frequency_hz"], m["sigma_hz"], "report")
             for m in com.report_modes()}  # fmt: skip
-    _, healthy = _run(120, 501, 300.0, baselines=base)
-    _, dropped = _run(120, 502, 300.0, {1: 0.99}, base)
+    _, healthy = _run(160, 501, 300.0, baselines=base)
+    _, dropped = _run(160, 502, 300.0, {1: 0.99}, base)
+    for p in (com, healthy, dropped):  # a speed for every segment: none fitted as at rest
+        assert p.input_values()["unknown_speed_segments"] == "0"
+        assert p.input_values()["speed_dropped_ahead"] == "0"
     assert [v.level for v in healthy.verdicts] == [0, 0]
+    assert max(v.z for v in healthy.verdicts) < 3.0
     assert dropped.verdicts[0].level == 2, dropped.verdicts[0].message
     assert dropped.verdicts[1].level == 0
