@@ -318,11 +318,18 @@ class FrfNodeHarness:
         n = run.t.size
         # The node takes its batches on its own thread: wait until it has taken every one.
         taken = self._batches_taken() + len(range(0, n, block)) * (2 if forces else 1)
+        speed = self.node.pipeline.conditions.channels["speed"]
+        sent = speed.samples
         for i in range(0, n, block):
             s = slice(i, min(i + block, n))
             if speed_mps is not None:
                 for t in run.t[s][::speed_every]:
                     self.condition("vehicle/twist", t, speed_mps)
+                    sent += 1
+                # As a speed source in real time: each twist taken before the next burst (a
+                # whole run's twists at once overflow the best-effort queue of depth 100, and
+                # a segment without a speed sample within 2 s withholds the verdicts).
+                self.spin(lambda want=sent: speed.samples >= want, 10.0)  # type: ignore[misc]
             if forces:
                 self.batch(self.pub_fb, run.t[s], run.forces[s, 0], run.forces[s, 1])
             self.batch(self.pub_ab, run.t[s], run.accelerations[s, 0], run.accelerations[s, 1])

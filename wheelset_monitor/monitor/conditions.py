@@ -32,10 +32,13 @@ from .detector import (
 __all__ = [
     "CONDITIONS",
     "MAX_INCONSISTENT_FRACTION",
+    "MAX_MISSING_FRACTION",
     "MAX_SPEED_RATE_MPS2",
+    "SPEED_MAX_AGE_S",
     "SPEED_SPREAD_FLOOR_MPS",
     "ConditionAverager",
     "OperatingConditions",
+    "speed_missing",
 ]
 
 #: The fastest a rail vehicle's speed changes [m/s^2]: service braking and traction stay below
@@ -46,12 +49,30 @@ MAX_SPEED_RATE_MPS2 = 5.0
 SPEED_SPREAD_FLOOR_MPS = 1.0
 #: Share of the averaged weight with an inconsistent speed above which no verdict is given.
 MAX_INCONSISTENT_FRACTION = 0.1
+#: Share of the averaged weight without a speed (the speed topic seen, then silent) above which
+#: no verdict is given: the whirl pairs would be fitted at a speed the wheelset may have left.
+MAX_MISSING_FRACTION = 0.1
+#: A segment without a speed sample of its own takes the newest one up to this old [s] (the
+#: output-only estimator's ``oma.speed_horizon_s`` default): in 2 s of service braking the speed
+#: changes by 3 m/s, and mode_2's whirl fit moves by about 0.03 Hz per km/h.
+SPEED_MAX_AGE_S = 2.0
 
 #: Condition channels: name -> (report key, unit, lowest, highest accepted value).
 CONDITIONS: dict[str, tuple[str, str, float, float]] = {
     "temperature": ("temperature_c", "deg C", -80.0, 200.0),
     "speed": ("speed_mps", "m/s", -150.0, 150.0),
 }
+
+
+def speed_missing(frac: float, segments: int, max_age_s: float) -> str | None:
+    """The no-verdict reason when more than :data:`MAX_MISSING_FRACTION` of the average had no
+    speed after the speed topic was seen (it went silent), or None."""
+    if frac <= MAX_MISSING_FRACTION:
+        return None
+    return (
+        f"speed unknown in {100.0 * frac:.0f} % of the average ({segments} segments without a "
+        f"speed sample within {max_age_s:g} s: the speed topic was seen, then went silent)"
+    )
 
 
 def _fmt(v: float | None) -> str:
@@ -71,7 +92,10 @@ class ConditionAverager:
     the spin rate, not on the direction of travel (docs/rotation.md). A segment over which the
     speed spreads by more than a rail vehicle can change it (:data:`MAX_SPEED_RATE_MPS2` over
     the segment, plus :data:`SPEED_SPREAD_FLOOR_MPS`) has no speed: it is counted as
-    ``inconsistent_segments`` and its weight kept in :attr:`inconsistent_fraction`.
+    ``inconsistent_segments`` and its weight kept in :attr:`inconsistent_fraction`. A segment
+    without a sample of its own takes the newest one up to :attr:`max_age_s` old (speed:
+    :data:`SPEED_MAX_AGE_S`); without one, once the topic was seen, it is counted as
+    ``missing_segments`` and its weight kept in :attr:`missing_fraction`.
 
     Memory is bounded (:data:`KEEP_S`, :data:`MAX_SAMPLES`) whether or not segments complete.
     """
@@ -124,6 +148,7 @@ class ConditionAverager:
         self._wsum = 0.0
         self._wall = 0.0
         self._wbad = 0.0
+        self._wmiss = 0.0
         self.segments = 0
 
     def accepts(self, t: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -196,11 +221,13 @@ class ConditionAverager:
                     self.inconsistent_segments += 1
                     self.spread = (lo, hi)
         else:
-            before = np.flatnonzero((self._t <= t0) & (self._t >= t0 - self.MAX_AGE_S))
+            before = np.flatnonzero((self._t <= t0) & (self._t >= t0 - self.max_age_s))
             value = float(self._v[before[np.argmax(self._t[before])]]) if before.size else math.nan
+        missing = 0.0
         if math.isnan(value):
             if self.present and not bad:
                 self.missing_segments += 1
+                missing = 1.0
         else:
             lam = self.lam
             self._sum = self._sum + value if lam == 1.0 else lam * self._sum + (1 - lam) * value
@@ -209,6 +236,8 @@ class ConditionAverager:
         b = 1.0 if bad else 0.0
         self._wall = self._wall + 1.0 if lam == 1.0 else lam * self._wall + (1 - lam)
         self._wbad = self._wbad + b if lam == 1.0 else lam * self._wbad + (1 - lam) * b
+        m = missing
+        self._wmiss = self._wmiss + m if lam == 1.0 else lam * self._wmiss + (1 - lam) * m
         self.segments += 1
         # Bounded memory: keep what later segments can still use.
         keep = self._t > t0 - self.MAX_AGE_S
@@ -217,6 +246,16 @@ class ConditionAverager:
             last = newest_old[np.argmax(self._t[newest_old])]
             keep[last] = True
             self._t, self._v = self._t[keep], self._v[keep]
+
+    @property
+    def max_age_s(self) -> float:
+        """How old [s] a sample may be to stand for a segment without one of its own."""
+        return SPEED_MAX_AGE_S if self.name == "speed" else self.MAX_AGE_S
+
+    @property
+    def missing_fraction(self) -> float:
+        """Share of the averaged segments' weight without a value once the topic was seen."""
+        return self._wmiss / self._wall if self._wall > 0.0 else 0.0
 
     @property
     def inconsistent_fraction(self) -> float:
@@ -293,15 +332,17 @@ class OperatingConditions:
         """Why the averaged speed cannot be trusted (too much of the average had a speed
         that spread beyond what a vehicle can do within a segment), or None."""
         ch = self.channels["speed"]
-        frac = ch.inconsistent_fraction
-        if not ch.present or frac <= MAX_INCONSISTENT_FRACTION or ch.spread is None:
+        if not ch.present:
             return None
-        lo, hi = ch.spread
-        return (
-            f"speed inconsistent: {lo:.1f}-{hi:.1f} m/s within one {ch.segment_s:g} s segment "
-            f"(more than {ch.allowed_spread():.1f} m/s) in {100.0 * frac:.0f} % of the average, "
-            f"{ch.inconsistent_segments} segments"
-        )
+        frac = ch.inconsistent_fraction
+        if frac > MAX_INCONSISTENT_FRACTION and ch.spread is not None:
+            lo, hi = ch.spread
+            return (
+                f"speed inconsistent: {lo:.1f}-{hi:.1f} m/s within one {ch.segment_s:g} s "
+                f"segment (more than {ch.allowed_spread():.1f} m/s) in {100.0 * frac:.0f} % of "
+                f"the average, {ch.inconsistent_segments} segments"
+            )
+        return speed_missing(ch.missing_fraction, ch.missing_segments, ch.max_age_s)
 
     def before_verdicts(self, detector: ShiftDetector) -> None:
         """Set the detector's baselines to the compensated expectation at the conditions."""

@@ -383,6 +383,7 @@ class OutputOnlyPipeline:
             "pending_segments": str(est.pending),
             "masked_segments": str(est.masked_segments),
             "unknown_speed_segments": str(est.unknown_speed_segments),
+            "speed_missing_segments": str(est.speed_missing_segments),
             "inconsistent_speed_segments": str(est.inconsistent_speed_segments),
             "outlier_segments": str(est.outliers.outliers),
             "speed_samples": str(self.speed_samples),

@@ -14,7 +14,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ...errors import InputError, ParameterError
-from ..conditions import MAX_INCONSISTENT_FRACTION, MAX_SPEED_RATE_MPS2, SPEED_SPREAD_FLOOR_MPS
+from ..conditions import (
+    MAX_INCONSISTENT_FRACTION,
+    MAX_SPEED_RATE_MPS2,
+    SPEED_SPREAD_FLOOR_MPS,
+    speed_missing,
+)
 from ..welch import WELCH_NUMBERS, PowerOutliers, WelchConfig, WelchSegments
 
 __all__ = ["OmaConfig", "OutputSpectrum", "OutputSpectrumEstimator", "wheel_order_mask"]
@@ -224,6 +229,10 @@ class OutputSpectrumEstimator:
         self._speed_sum = 0.0
         self._speed_w = 0.0
         self._wbad = 0.0
+        self._wunk = 0.0  # weight of the segments without a speed once one was seen
+        self._speed_seen = False
+        #: Segments without a speed after one was seen (the speed topic went silent).
+        self.speed_missing_segments = 0
         self.inconsistent_speed_segments = 0
         self.speed_spread: tuple[float, float] | None = None
         self.segments = 0
@@ -284,6 +293,7 @@ class OutputSpectrumEstimator:
             last = ti
             kept += 1
         if kept:
+            self._speed_seen = True
             self._drain()
         return kept
 
@@ -401,6 +411,10 @@ class OutputSpectrumEstimator:
                 self.speed_spread = rng
             else:
                 speed = 0.5 * (rng[0] + rng[1])
+        unknown = 0.0
+        if rng is None and self._speed_seen:
+            unknown = 1.0
+            self.speed_missing_segments += 1
         if self.uses_speed:
             if rng is None:
                 self.unknown_speed_segments += 1
@@ -427,6 +441,7 @@ class OutputSpectrumEstimator:
             self._wall += 1.0
             self._wall2 += 1.0
             self._wbad += bad
+            self._wunk += unknown
             if math.isfinite(speed):
                 self._speed_sum += speed
                 self._speed_w += 1.0
@@ -442,6 +457,7 @@ class OutputSpectrumEstimator:
             self._wall = lam * self._wall + a
             self._wall2 = lam * lam * self._wall2 + a * a
             self._wbad = lam * self._wbad + a * bad
+            self._wunk = lam * self._wunk + a * unknown
             self._speed_sum *= lam
             self._speed_w *= lam
             if math.isfinite(speed):
@@ -456,15 +472,17 @@ class OutputSpectrumEstimator:
     def speed_unreliable(self) -> str | None:
         """Why the averaged speed cannot be trusted (as the FRF pipeline's), or None."""
         frac = self._wbad / self._wall if self._wall > 0.0 else 0.0
-        if frac <= MAX_INCONSISTENT_FRACTION or self.speed_spread is None:
-            return None
-        lo, hi = self.speed_spread
-        seg = self.config.segment_s
-        return (
-            f"speed inconsistent: {lo:.1f}-{hi:.1f} m/s within one {seg:g} s segment (more "
-            f"than {MAX_SPEED_RATE_MPS2 * seg + SPEED_SPREAD_FLOOR_MPS:.1f} m/s) in "
-            f"{100.0 * frac:.0f} % of the average, {self.inconsistent_speed_segments} segments"
-        )
+        if frac > MAX_INCONSISTENT_FRACTION and self.speed_spread is not None:
+            lo, hi = self.speed_spread
+            seg = self.config.segment_s
+            return (
+                f"speed inconsistent: {lo:.1f}-{hi:.1f} m/s within one {seg:g} s segment (more "
+                f"than {MAX_SPEED_RATE_MPS2 * seg + SPEED_SPREAD_FLOOR_MPS:.1f} m/s) in "
+                f"{100.0 * frac:.0f} % of the average, {self.inconsistent_speed_segments} "
+                "segments"
+            )
+        unk = self._wunk / self._wall if self._wall > 0.0 else 0.0
+        return speed_missing(unk, self.speed_missing_segments, self.config.speed_horizon_s)
 
     @property
     def speed_buffered(self) -> int:
