@@ -329,8 +329,9 @@ class OperatingConditions:
         return v if ch.present and math.isfinite(v) else None
 
     def speed_unreliable(self) -> str | None:
-        """Why the averaged speed cannot be trusted (too much of the average had a speed
-        that spread beyond what a vehicle can do within a segment), or None."""
+        """Why the averaged speed cannot be trusted, or None: too much of the average had a
+        speed that spread beyond what a vehicle can do within a segment, or had none after the
+        topic was seen (:func:`speed_missing`)."""
         ch = self.channels["speed"]
         if not ch.present:
             return None

@@ -470,7 +470,8 @@ class OutputSpectrumEstimator:
 
     # --- output -------------------------------------------------------------------------------
     def speed_unreliable(self) -> str | None:
-        """Why the averaged speed cannot be trusted (as the FRF pipeline's), or None."""
+        """Why the averaged speed cannot be trusted (as the FRF pipeline's: inconsistent, or
+        missing after a speed was seen), or None."""
         frac = self._wbad / self._wall if self._wall > 0.0 else 0.0
         if frac > MAX_INCONSISTENT_FRACTION and self.speed_spread is not None:
             lo, hi = self.speed_spread
