@@ -38,7 +38,7 @@ __all__ = [
     "SPEED_SPREAD_FLOOR_MPS",
     "ConditionAverager",
     "OperatingConditions",
-    "speed_missing",
+    "speed_unreliable_reason",
 ]
 
 #: The fastest a rail vehicle's speed changes [m/s^2]: service braking and traction stay below
@@ -64,13 +64,31 @@ CONDITIONS: dict[str, tuple[str, str, float, float]] = {
 }
 
 
-def speed_missing(frac: float, segments: int, max_age_s: float) -> str | None:
-    """The no-verdict reason when more than :data:`MAX_MISSING_FRACTION` of the average had no
-    speed after the speed topic was seen (it went silent), or None."""
+def speed_unreliable_reason(
+    segment_s: float,
+    inconsistent: tuple[float, int, tuple[float, float] | None],
+    missing: tuple[float, int],
+    max_age_s: float,
+) -> str | None:
+    """The no-verdict reason of an averaged speed (both methods), or None: more than
+    :data:`MAX_INCONSISTENT_FRACTION` of the average's weight with a speed that spread beyond
+    what a vehicle can do within a segment (``inconsistent``: that share, the segments, the
+    last spread), else more than :data:`MAX_MISSING_FRACTION` without a speed sample within
+    ``max_age_s`` after the speed topic was seen (``missing``: that share, the segments)."""
+    frac, n_bad, spread = inconsistent
+    if frac > MAX_INCONSISTENT_FRACTION and spread is not None:
+        lo, hi = spread
+        allowed = MAX_SPEED_RATE_MPS2 * segment_s + SPEED_SPREAD_FLOOR_MPS
+        return (
+            f"speed inconsistent: {lo:.1f}-{hi:.1f} m/s within one {segment_s:g} s segment "
+            f"(more than {allowed:.1f} m/s) in {100.0 * frac:.0f} % of the average, {n_bad} "
+            "segments"
+        )
+    frac, n_missing = missing
     if frac <= MAX_MISSING_FRACTION:
         return None
     return (
-        f"speed unknown in {100.0 * frac:.0f} % of the average ({segments} segments without a "
+        f"speed unknown in {100.0 * frac:.0f} % of the average ({n_missing} segments without a "
         f"speed sample within {max_age_s:g} s: the speed topic was seen, then went silent)"
     )
 
@@ -236,8 +254,9 @@ class ConditionAverager:
         b = 1.0 if bad else 0.0
         self._wall = self._wall + 1.0 if lam == 1.0 else lam * self._wall + (1 - lam)
         self._wbad = self._wbad + b if lam == 1.0 else lam * self._wbad + (1 - lam) * b
-        m = missing
-        self._wmiss = self._wmiss + m if lam == 1.0 else lam * self._wmiss + (1 - lam) * m
+        self._wmiss = (
+            self._wmiss + missing if lam == 1.0 else lam * self._wmiss + (1 - lam) * missing
+        )
         self.segments += 1
         # Bounded memory: keep what later segments can still use.
         keep = self._t > t0 - self.MAX_AGE_S
@@ -331,19 +350,16 @@ class OperatingConditions:
     def speed_unreliable(self) -> str | None:
         """Why the averaged speed cannot be trusted, or None: too much of the average had a
         speed that spread beyond what a vehicle can do within a segment, or had none after the
-        topic was seen (:func:`speed_missing`)."""
+        topic was seen (:func:`speed_unreliable_reason`)."""
         ch = self.channels["speed"]
         if not ch.present:
             return None
-        frac = ch.inconsistent_fraction
-        if frac > MAX_INCONSISTENT_FRACTION and ch.spread is not None:
-            lo, hi = ch.spread
-            return (
-                f"speed inconsistent: {lo:.1f}-{hi:.1f} m/s within one {ch.segment_s:g} s "
-                f"segment (more than {ch.allowed_spread():.1f} m/s) in {100.0 * frac:.0f} % of "
-                f"the average, {ch.inconsistent_segments} segments"
-            )
-        return speed_missing(ch.missing_fraction, ch.missing_segments, ch.max_age_s)
+        return speed_unreliable_reason(
+            ch.segment_s,
+            (ch.inconsistent_fraction, ch.inconsistent_segments, ch.spread),
+            (ch.missing_fraction, ch.missing_segments),
+            ch.max_age_s,
+        )
 
     def before_verdicts(self, detector: ShiftDetector) -> None:
         """Set the detector's baselines to the compensated expectation at the conditions."""

@@ -14,12 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ...errors import InputError, ParameterError
-from ..conditions import (
-    MAX_INCONSISTENT_FRACTION,
-    MAX_SPEED_RATE_MPS2,
-    SPEED_SPREAD_FLOOR_MPS,
-    speed_missing,
-)
+from ..conditions import MAX_SPEED_RATE_MPS2, SPEED_SPREAD_FLOOR_MPS, speed_unreliable_reason
 from ..welch import WELCH_NUMBERS, PowerOutliers, WelchConfig, WelchSegments
 
 __all__ = ["OmaConfig", "OutputSpectrum", "OutputSpectrumEstimator", "wheel_order_mask"]
@@ -472,18 +467,13 @@ class OutputSpectrumEstimator:
     def speed_unreliable(self) -> str | None:
         """Why the averaged speed cannot be trusted (as the FRF pipeline's: inconsistent, or
         missing after a speed was seen), or None."""
-        frac = self._wbad / self._wall if self._wall > 0.0 else 0.0
-        if frac > MAX_INCONSISTENT_FRACTION and self.speed_spread is not None:
-            lo, hi = self.speed_spread
-            seg = self.config.segment_s
-            return (
-                f"speed inconsistent: {lo:.1f}-{hi:.1f} m/s within one {seg:g} s segment (more "
-                f"than {MAX_SPEED_RATE_MPS2 * seg + SPEED_SPREAD_FLOOR_MPS:.1f} m/s) in "
-                f"{100.0 * frac:.0f} % of the average, {self.inconsistent_speed_segments} "
-                "segments"
-            )
-        unk = self._wunk / self._wall if self._wall > 0.0 else 0.0
-        return speed_missing(unk, self.speed_missing_segments, self.config.speed_horizon_s)
+        wall = self._wall if self._wall > 0.0 else math.inf
+        return speed_unreliable_reason(
+            self.config.segment_s,
+            (self._wbad / wall, self.inconsistent_speed_segments, self.speed_spread),
+            (self._wunk / wall, self.speed_missing_segments),
+            self.config.speed_horizon_s,
+        )
 
     @property
     def speed_buffered(self) -> int:
